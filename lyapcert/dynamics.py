@@ -1,0 +1,196 @@
+"""The projected stable dynamical system of the paper's Eq. 5.
+
+    f(xi) = o(xi) - ReLU(o(xi)^T gradV(xi) + rho(xi)) / max(|gradV(xi)|^2, guard) * gradV(xi)
+
+``o`` is a multilayer perceptron (default 2 hidden layers of 200, ``tanh``), ``V`` any lyapcert
+energy and ``rho`` a positive-definite function.
+
+**The guarantee, exactly.** Where ``|gradV|^2 >= guard`` the field satisfies Eqs. 7-10:
+``Vdot = gradV . f <= -rho(xi)`` (equality where the projection is active). Where
+``|gradV|^2 < guard`` only a fraction ``s = |gradV|^2 / guard`` of the correction is applied and
+``Vdot = (1 - s) o.gradV - s rho`` may be positive. That region holds the target (where
+``gradV = 0``), plus any spurious critical point of ``V``; for an energy with a unique
+minimum it shrinks to a small neighbourhood of the target, and it is exactly what
+``lyapcert.verify`` searches (the paper divides by ``|gradV|^2`` without a guard).
+
+**The target is an equilibrium.** At ``xi = 0``, ``gradV = 0`` and Eq. 5 gives
+``f(0) = o(0)``, which the paper leaves free. By default (``center=True``) lyapcert uses
+``o(xi) = N(xi) - N(0)`` so that ``f(0) = 0`` exactly.
+
+**Default rho.** ``rho = rho_scale * V`` (``rho="energy"``, ``rho_scale = 0.1``), as in Manek &
+Kolter (2019). Then ``Vdot <= -0.1 V`` wherever the guard is inactive: V decays at least like
+``exp(-0.1 t)``, a rate that does not change when ``V`` is rescaled. ``rho="quadratic"``
+gives ``rho = rho_scale * |xi|^2`` instead.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Sequence
+
+import torch
+
+from .energies import Energy, from_file_dict
+from .energies.base import numpy_weights
+from .errors import InvalidInputError, ModelFileError, UnknownNameError
+from .nets import MLP
+
+RHO_MODES = ("energy", "quadratic")
+FILE_FORMAT = "lyapcert-model/1"
+
+
+class StableDynamics(torch.nn.Module):
+    """The field ``f`` of Eq. 5 around an energy ``V``.
+
+    Args:
+        energy: the certificate ``V`` (any :class:`lyapcert.energies.Energy`).
+        hidden: hidden widths of ``o``.
+        activation: hidden activation of ``o``.
+        rho: ``"energy"`` (``rho = rho_scale V``) or ``"quadratic"`` (``rho = rho_scale |xi|^2``).
+        rho_scale: the positive factor of ``rho``.
+        guard: floor on ``|gradV|^2`` in the division (see module docstring).
+        center: use ``o(xi) = N(xi) - N(0)`` so that ``f(0) = 0``.
+        grad_method: how ``gradV`` is computed: ``"auto"`` (the energy's closed form where it
+            has one, else autograd) or ``"autograd"``. Both give the same numbers (tested);
+            the closed form makes training about twice as fast for REF.
+    """
+
+    def __init__(
+        self,
+        energy: Energy,
+        *,
+        hidden: Sequence[int] = (200, 200),
+        activation: str = "tanh",
+        rho: str = "energy",
+        rho_scale: float = 0.1,
+        guard: float = 1e-12,
+        center: bool = True,
+        grad_method: str = "auto",
+    ) -> None:
+        super().__init__()
+        if not isinstance(energy, Energy):
+            raise InvalidInputError(f"energy must be a lyapcert Energy, got {type(energy).__name__}")
+        if rho not in RHO_MODES:
+            raise UnknownNameError(f"unknown rho {rho!r}; expected one of {RHO_MODES}")
+        if not rho_scale > 0:
+            raise InvalidInputError(f"rho_scale must be > 0 (rho must be positive definite), got {rho_scale}")
+        if not guard > 0:
+            raise InvalidInputError(f"guard must be > 0, got {guard}")
+        self.energy = energy
+        self.dim = energy.dim
+        self.config = {
+            "hidden": [int(h) for h in hidden],
+            "activation": activation,
+            "rho": rho,
+            "rho_scale": float(rho_scale),
+            "guard": float(guard),
+            "center": bool(center),
+            "grad_method": grad_method,
+        }
+        if grad_method not in ("auto", "autograd"):
+            raise UnknownNameError(f"unknown grad_method {grad_method!r}; expected 'auto' or 'autograd'")
+        self.grad_method = grad_method
+        self.rho_mode, self.rho_scale, self.guard, self.center = rho, float(rho_scale), float(guard), bool(center)
+        self.net = MLP(self.dim, self.config["hidden"], self.dim, activation, energy.dtype)
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.energy.dtype
+
+    # ------------------------------------------------------------------ torch form
+    def nominal(self, x: torch.Tensor) -> torch.Tensor:
+        """``o(x)`` on ``(N, n)`` input: the unconstrained network, centred if configured."""
+        out = self.net(x)
+        if self.center:
+            out = out - self.net(torch.zeros(1, self.dim, dtype=x.dtype))
+        return out
+
+    def rho(self, x: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """``rho(x)`` given ``V(x)``; positive definite."""
+        if self.rho_mode == "energy":
+            return self.rho_scale * v
+        return self.rho_scale * (x * x).sum(-1)
+
+    def terms(self, x: Any, create_graph: bool = False) -> dict[str, torch.Tensor]:
+        """``f``, ``o``, ``V``, ``gradV``, ``rho`` and ``Vdot`` at ``x`` of shape ``(..., n)``.
+
+        Args:
+            create_graph: keep the graph through ``gradV`` (needed to train on ``f``).
+        """
+        flat, batch = self.energy._validate(x)
+        v, g = self.energy._value_and_grad_flat(flat, create_graph=create_graph, method=self.grad_method)
+        with torch.set_grad_enabled(create_graph):
+            o = self.nominal(flat)
+            rho = self.rho(flat, v)
+            g2 = (g * g).sum(-1)
+            push = torch.relu((o * g).sum(-1) + rho) / torch.clamp(g2, min=self.guard)
+            f = o - push.unsqueeze(-1) * g
+            vdot = (f * g).sum(-1)
+        out = {"f": f, "o": o, "V": v, "gradV": g, "rho": rho, "Vdot": vdot}
+        return {k: t.reshape(*batch, -1) if t.ndim == 2 else t.reshape(batch) for k, t in out.items()}
+
+    def forward(self, x: Any, create_graph: bool = False) -> torch.Tensor:
+        """``f(x)`` of Eq. 5 for ``x`` of shape ``(..., n)``."""
+        return self.terms(x, create_graph=create_graph)["f"]
+
+    # ------------------------------------------------------------------ CasADi twin
+    def to_casadi(self, x: Any) -> Any:
+        """``f`` as a CasADi expression of the column symbol ``x`` (ReLU as ``fmax``)."""
+        import casadi as ca
+
+        v = self.energy.to_casadi(x)
+        g = ca.gradient(v, x)
+        o = self.net.casadi(x)
+        if self.center:
+            o = o - ca.DM(numpy_weights(self.net(torch.zeros(1, self.dim, dtype=self.dtype))[0]))
+        rho = self.rho_scale * (v if self.rho_mode == "energy" else ca.dot(x, x))
+        g2 = ca.dot(g, g)
+        push = ca.fmax(ca.dot(o, g) + rho, 0) / ca.fmax(g2, self.guard)
+        return o - push * g
+
+    def casadi_function(self, symbol: str = "SX") -> Any:
+        """``casadi.Function('f', [x], [f, V, gradV, Vdot])``."""
+        import casadi as ca
+
+        x = getattr(ca, symbol).sym("x", self.dim, 1)
+        v = self.energy.to_casadi(x)
+        g = ca.gradient(v, x)
+        f = self.to_casadi(x)
+        return ca.Function("f", [x], [f, v, g, ca.dot(g, f)], ["x"], ["f", "V", "gradV", "Vdot"])
+
+    # ------------------------------------------------------------------ io
+    def to_file_dict(self, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+        """A ``weights_only``-safe dict: the energy's dict, this field's config and weights."""
+        return {
+            "format": FILE_FORMAT,
+            "energy": self.energy.to_file_dict(),
+            "config_json": json.dumps(self.config, sort_keys=True),
+            "net_state_dict": {k: t.detach().clone() for k, t in self.net.state_dict().items()},
+            "extra_json": json.dumps(extra or {}, sort_keys=True),
+        }
+
+    def save(self, path: str | Path, extra: dict[str, Any] | None = None) -> Path:
+        """Save energy and field weights plus configs; ``extra`` is JSON metadata (e.g. data scale)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        torch.save(self.to_file_dict(extra), path)
+        return path
+
+
+def load_model(path: str | Path) -> tuple[StableDynamics, dict[str, Any]]:
+    """Load a model saved with :meth:`StableDynamics.save`; returns ``(model, extra)``."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "model.pt"
+    if not path.exists():
+        raise ModelFileError(f"no lyapcert model at {path}")
+    obj = torch.load(path, weights_only=True, map_location="cpu")
+    if not isinstance(obj, dict) or obj.get("format") != FILE_FORMAT:
+        got = obj.get("format") if isinstance(obj, dict) else type(obj).__name__
+        raise ModelFileError(f"{path} is not a lyapcert model file (expected format {FILE_FORMAT!r}, got {got!r})")
+    energy = from_file_dict(obj["energy"], path)
+    model = StableDynamics(energy, **json.loads(obj["config_json"]))
+    model.net.load_state_dict(obj["net_state_dict"])
+    return model, json.loads(obj["extra_json"])
+

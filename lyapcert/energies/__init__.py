@@ -1,0 +1,28 @@
+"""Energy families behind one certificate interface.
+
+``make(name, dim, **options)`` builds a registered family; ``names()`` lists them. Each
+family lives in its own module and declares what holds for it by construction
+(:class:`EnergyProperties`).
+"""
+
+from .base import Energy, EnergyProperties
+from .registry import family, from_file_dict, load_energy, make, names, options, register
+
+# Importing a family module registers it.
+from .qf import QuadraticEnergy
+from .ref import PaperReshapedEnergy, ReshapedEnergy
+
+__all__ = [
+    "Energy",
+    "EnergyProperties",
+    "PaperReshapedEnergy",
+    "QuadraticEnergy",
+    "ReshapedEnergy",
+    "family",
+    "from_file_dict",
+    "load_energy",
+    "make",
+    "names",
+    "options",
+    "register",
+]

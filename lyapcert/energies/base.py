@@ -1,0 +1,254 @@
+"""The certificate interface shared by every energy family.
+
+An :class:`Energy` is a candidate Lyapunov function ``V : R^n -> R`` with its minimum at the
+target, which lyapcert always places at the origin (the data are shifted so that the target
+is 0, see :mod:`lyapcert.data`). The base class does the shared work, as a gpytorch kernel's
+base does: it validates inputs once, computes ``gradV`` by autograd, saves and loads, and
+exposes the CasADi twin. A family implements only its maths:
+
+* ``_energy(x)``   -- ``V`` in torch, for ``x`` of shape ``(N, n)``, returning ``(N,)``;
+* ``_casadi(x)``   -- the same function rebuilt from the current weights as a CasADi
+  expression of a column symbol ``x`` (SX or MX) of shape ``(n, 1)``;
+* ``properties``   -- a class-level :class:`EnergyProperties` stating what holds *by
+  construction* for every value of the weights (tests check every claim).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from abc import ABC, abstractmethod
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+
+from ..errors import DimensionError, InvalidInputError, ModelFileError, UnknownNameError
+
+FILE_FORMAT = "lyapcert-energy/1"
+GRAD_METHODS = ("autograd", "closed_form", "auto")
+
+
+@dataclasses.dataclass(frozen=True)
+class EnergyProperties:
+    """What holds for an energy family by construction, for all weights.
+
+    Attributes:
+        positive_definite: ``V(0) = 0`` and ``V(x) > 0`` for ``x != 0``.
+        radially_unbounded: ``V(x) -> inf`` as ``|x| -> inf``.
+        unique_minimum: the target is the only critical point (``gradV(x) != 0`` for
+            ``x != 0``), so no spurious minimum or saddle exists.
+        radially_increasing: ``t -> V(t d)`` is strictly increasing on ``t > 0`` for every
+            unit direction ``d`` (straight rays from the target).
+        convex: ``V`` is convex.
+        smoothness: ``"C1"``, ``"C2"`` or ``"Cinf"`` away from the target.
+    """
+
+    positive_definite: bool
+    radially_unbounded: bool
+    unique_minimum: bool
+    radially_increasing: bool
+    convex: bool = False
+    smoothness: str = "Cinf"
+
+    def as_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+class Energy(torch.nn.Module, ABC):
+    """Abstract base of every energy family.
+
+    Args:
+        dim: state dimension ``n`` (at least 2).
+        dtype: parameter dtype; float64 by default, as certificates need it.
+
+    Subclasses call ``super().__init__(dim, dtype)`` first, then ``self._record_config(...)``
+    with their keyword options (which must be JSON-serialisable), then build parameters.
+    """
+
+    #: Registry name of the family, set by :func:`lyapcert.energies.register`.
+    family: ClassVar[str] = ""
+    #: What holds by construction; every concrete family must declare it.
+    properties: ClassVar[EnergyProperties]
+    #: Whether the family writes ``gradV`` out in closed form (``_energy_and_grad``); the
+    #: closed form is differentiable by autograd at first order, which makes training through
+    #: ``gradV`` cheaper than autograd's double backward. Tests hold it equal to autograd.
+    has_closed_form_grad: ClassVar[bool] = False
+
+    def __init__(self, dim: int, dtype: torch.dtype = torch.float64) -> None:
+        super().__init__()
+        if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 2:
+            raise DimensionError(f"dim must be an integer >= 2, got {dim!r}")
+        if dtype not in (torch.float32, torch.float64):
+            raise InvalidInputError(f"dtype must be torch.float64 or torch.float32, got {dtype}")
+        self.dim = int(dim)
+        self._dtype = dtype
+        self._config: dict[str, Any] = {}
+
+    # ------------------------------------------------------------------ config / io
+    def _record_config(self, **options: Any) -> None:
+        try:
+            json.dumps(options)
+        except TypeError as exc:
+            raise InvalidInputError(f"energy options must be JSON-serialisable, got {options!r}") from exc
+        self._config = dict(options)
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The keyword options that rebuild this energy with ``make(family, dim, **config)``."""
+        return dict(self._config)
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self._dtype
+
+    def to_file_dict(self) -> dict[str, Any]:
+        """A ``torch.load(weights_only=True)``-safe dict holding family, config and weights."""
+        return {
+            "format": FILE_FORMAT,
+            "family": self.family,
+            "dim": self.dim,
+            "dtype": str(self._dtype).removeprefix("torch."),
+            "config_json": json.dumps(self._config, sort_keys=True),
+            "state_dict": {k: v.detach().clone() for k, v in self.state_dict().items()},
+        }
+
+    def save(self, path: str | Path) -> Path:
+        """Save weights and config to ``path`` (a torch file); see :func:`load_energy`."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        torch.save(self.to_file_dict(), path)
+        return path
+
+    # ------------------------------------------------------------------ validation
+    def _validate(self, x: Any) -> tuple[torch.Tensor, tuple[int, ...]]:
+        """Check ``x`` once: returns it flattened to ``(N, n)`` plus the batch shape."""
+        if isinstance(x, torch.Tensor):
+            if not torch.is_floating_point(x):
+                raise InvalidInputError(
+                    f"{type(self).__name__} expects a floating tensor of dtype {self._dtype}, got dtype {x.dtype}"
+                )
+            if x.dtype != self._dtype:
+                raise InvalidInputError(
+                    f"{type(self).__name__} has dtype {self._dtype} but the input has dtype {x.dtype}; "
+                    f"convert the input (x.to({self._dtype})) or the model (model.to({x.dtype}))"
+                )
+        else:
+            try:
+                arr = np.asarray(x, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise InvalidInputError(f"expected an array of shape (..., {self.dim}), got {type(x).__name__}") from exc
+            x = torch.as_tensor(arr, dtype=self._dtype)
+        if x.ndim == 0 or x.shape[-1] != self.dim:
+            raise DimensionError(
+                f"{type(self).__name__} of dimension {self.dim} expects shape (..., {self.dim}), got {tuple(x.shape)}"
+            )
+        if not bool(torch.isfinite(x).all()):
+            bad = int((~torch.isfinite(x)).sum())
+            raise InvalidInputError(f"input contains {bad} non-finite entr{'y' if bad == 1 else 'ies'} (NaN or inf)")
+        batch = tuple(x.shape[:-1])
+        return x.reshape(-1, self.dim), batch
+
+    # ------------------------------------------------------------------ public maths
+    def forward(self, x: Any) -> torch.Tensor:
+        """``V(x)`` for ``x`` of shape ``(..., n)``; returns shape ``(...)``."""
+        flat, batch = self._validate(x)
+        return self._energy(flat).reshape(batch)
+
+    def grad(self, x: Any, create_graph: bool = False, method: str = "autograd") -> torch.Tensor:
+        """``dV/dx``, shape ``(..., n)``; by autograd unless ``method`` says otherwise.
+
+        Args:
+            create_graph: keep the graph so that the gradient can itself be differentiated
+                (training through ``gradV``, as the projected field of Eq. 5 requires).
+            method: ``"autograd"``, ``"closed_form"`` (families with
+                ``has_closed_form_grad``) or ``"auto"`` (closed form where available).
+        """
+        return self.value_and_grad(x, create_graph=create_graph, method=method)[1]
+
+    def value_and_grad(
+        self, x: Any, create_graph: bool = False, method: str = "autograd"
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(V(x), dV/dx)`` computed with one forward pass (see :meth:`grad`)."""
+        flat, batch = self._validate(x)
+        return self._value_and_grad_flat(flat, create_graph=create_graph, batch=batch, method=method)
+
+    def _value_and_grad_flat(
+        self,
+        flat: torch.Tensor,
+        create_graph: bool,
+        batch: tuple[int, ...] | None = None,
+        method: str = "autograd",
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(V, gradV)`` on already-validated ``(N, n)`` input (for callers that validated)."""
+        if method not in GRAD_METHODS:
+            raise UnknownNameError(f"unknown gradient method {method!r}; expected one of {GRAD_METHODS}")
+        if method == "closed_form" and not self.has_closed_form_grad:
+            raise UnknownNameError(
+                f"{type(self).__name__} has no closed-form gradient; use method='autograd' or 'auto'"
+            )
+        if method != "autograd" and self.has_closed_form_grad:
+            with torch.set_grad_enabled(create_graph):
+                v, g = self._energy_and_grad(flat)
+            if batch is not None:
+                v, g = v.reshape(batch), g.reshape(*batch, self.dim)
+            return v, g
+        with torch.enable_grad():
+            xg = flat if (flat.requires_grad and create_graph) else flat.detach().requires_grad_(True)
+            v = self._energy(xg)
+            (g,) = torch.autograd.grad(v.sum(), xg, create_graph=create_graph)
+        if not create_graph:
+            v, g = v.detach(), g.detach()
+        if batch is not None:
+            v, g = v.reshape(batch), g.reshape(*batch, self.dim)
+        return v, g
+
+    def to_casadi(self, x: Any) -> Any:
+        """``V`` as a CasADi expression of the column symbol ``x`` (SX or MX, shape ``(n, 1)``).
+
+        Built from the current weights as constants; no ``casadi.Callback``. The gradient is
+        ``casadi.gradient(V, x)``.
+        """
+        shape = tuple(x.shape)
+        if shape not in ((self.dim, 1),):
+            raise DimensionError(f"to_casadi expects a column symbol of shape ({self.dim}, 1), got {shape}")
+        return self._casadi(x)
+
+    def casadi_function(self, symbol: str = "SX") -> Any:
+        """A ``casadi.Function('V', [x], [V, gradV])`` built from :meth:`to_casadi`."""
+        import casadi as ca
+
+        x = getattr(ca, symbol).sym("x", self.dim, 1)
+        v = self.to_casadi(x)
+        return ca.Function("V", [x], [v, ca.gradient(v, x)], ["x"], ["V", "gradV"])
+
+    # ------------------------------------------------------------------ family hooks
+    @abstractmethod
+    def _energy(self, x: torch.Tensor) -> torch.Tensor:
+        """``V`` on validated input of shape ``(N, n)``; returns ``(N,)``."""
+
+    @abstractmethod
+    def _casadi(self, x: Any) -> Any:
+        """``V`` as a CasADi expression of a validated ``(n, 1)`` symbol."""
+
+    def _energy_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(V, gradV)`` in closed form; only for families with ``has_closed_form_grad``."""
+        raise UnknownNameError(f"{type(self).__name__} has no closed-form gradient")
+
+    def extra_repr(self) -> str:
+        opts = ", ".join(f"{k}={v!r}" for k, v in self._config.items())
+        return f"dim={self.dim}" + (f", {opts}" if opts else "")
+
+
+def numpy_weights(t: torch.Tensor) -> np.ndarray:
+    """A float64 NumPy copy of a tensor, for building CasADi constants."""
+    return t.detach().cpu().to(torch.float64).numpy().copy()
+
+
+def check_file_dict(obj: Any, path: Path | str) -> dict[str, Any]:
+    """Validate the dict read from an energy file, raising :class:`ModelFileError`."""
+    if not isinstance(obj, dict) or obj.get("format") != FILE_FORMAT:
+        got = obj.get("format") if isinstance(obj, dict) else type(obj).__name__
+        raise ModelFileError(f"{path} is not a lyapcert energy file (expected format {FILE_FORMAT!r}, got {got!r})")
+    return obj

@@ -1,0 +1,273 @@
+"""REF: the reshaped energy function (paper Eqs. 12-17, Algorithm 1).
+
+``V(xi) = z^T z`` with ``z = f_lambda(y)`` and ``y = f_R(xi)`` (Eq. 12-13): a learned rotation
+first, then a radial scaling of a quadratic.
+
+*Rotation* ``f_R`` (Eqs. 16-17, Algorithm 1). For ``i = 1, ..., n-1`` in turn, the pair
+``s = (xi_i, xi_{i+1})`` of the *current* vector is replaced by ``k(theta_i, s)`` with
+
+    k(theta, s) = [[cos theta, sin theta], [-sin theta, cos theta]] s,
+    theta_i = f_theta_i(r_s),   r_s = s_1^2 + s_2^2,
+
+each ``f_theta_i`` its own small network of one input. Every step preserves ``r_s``, so
+``|f_R(xi)| = |xi|``, and it is inverted exactly by undoing the steps in reverse order
+(``i = n-1, ..., 1``), rotating each pair by ``-f_theta_i(r_s)`` (the angle is recomputed
+from the rotated pair, which has the same ``r_s``). That inverse is :meth:`inverse_rotation`.
+
+*Scaling* ``f_lambda(y) = lambda(y) y`` (Eqs. 14-15) with ``r = |y|``, ``d = y / r`` and
+
+    lambda(y) = omega(d)^T tanh(alpha(d) r + beta(d)),
+    omega = exp(N_1(d)),  alpha = exp(N_2(d)),  beta = N_3(d)  (paper)  or softplus(N_3(d)),
+
+so ``V = lambda(y)^2 r^2``. Whether the order is rotation-then-scaling matters: Prop. 1 of the
+paper writes ``f_R(f_lambda(xi))``, but a rotation preserves the norm, so in that order
+``f_R`` would drop out of ``z^T z`` entirely. lyapcert follows Eqs. 12-13.
+
+**The paper's flaw, and the default fix.** With ``beta`` unconstrained, ``alpha r + beta < 0``
+near the target, so ``lambda`` can vanish or turn negative at ``r > 0``. Where ``lambda = 0``
+both ``V`` and ``gradV`` vanish away from the target (Propositions 1 and 3 fail, and the
+projection of Eq. 5 divides by ~0); where ``lambda < 0`` along a ray, ``V`` can decrease
+outward. The default family ``"ref"`` uses ``beta = softplus(N_3(d))``, which makes ``beta > 0``, hence ``alpha r + beta > 0``,
+``tanh(.) > 0`` and ``lambda > 0`` for every ``r >= 0``, and ``d lambda / d r > 0``. Then
+``dV/dr = 2 lambda lambda' r^2 + 2 lambda^2 r > 0`` (Eq. 24) for ``r > 0``, which gives
+Propositions 1-3. The paper-faithful variant is registered as ``"ref_paper"``
+(:class:`PaperReshapedEnergy`) and declares none of these properties.
+
+**Direction at the target.** ``d = y / |y|`` is undefined at ``y = 0``. lyapcert defines
+``d := e_1`` and ``r := 0`` for ``|y| <= tiny`` (default ``1e-100``), through ``where`` on
+both branches so that no NaN reaches autograd. Because ``V = lambda^2 r^2`` carries the
+factor ``r^2``, ``V(0) = 0`` and ``gradV(0) = 0`` exactly whatever ``d`` is, and near the
+target ``V ~ lambda(d, 0)^2 |xi|^2``: ``V`` is C1 at the target (``lambda(d, 0)`` depends on
+the direction, so it is not C2 there) and C-infinity elsewhere.
+
+**Defaults** (Section IV-A): direction networks with hidden layers 2 x 10; rotation networks
+2 x 10; ``terms = 5``. The paper says in one sentence both "the output layer consists of 5
+neurons" and "(i.e., m = 2)"; the output width *is* ``m`` by Eq. 15, so lyapcert takes
+``m = 5`` (``m = 2`` is the Fig. 5 toy example). Hidden activations are ``tanh`` (the paper
+does not say).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import torch
+
+from ..nets import MLP, ParallelMLP, check_activation
+from .base import Energy, EnergyProperties
+from .registry import register
+
+@register("ref")
+class ReshapedEnergy(Energy):
+    """Reshaped energy ``V = |lambda(f_R(xi)) f_R(xi)|^2`` with ``lambda > 0`` by construction.
+
+    Args:
+        dim: state dimension ``n >= 2`` (``n - 1`` rotation networks).
+        hidden: hidden widths of the direction networks ``omega, alpha, beta``.
+        terms: ``m``, the number of ``tanh`` terms in ``lambda``.
+        rotation_hidden: hidden widths of each rotation-angle network ``f_theta_i``.
+        activation: hidden activation of every network.
+        tiny: radius below which the direction is defined as ``e_1`` (see module docstring).
+    """
+
+    properties = EnergyProperties(
+        positive_definite=True,
+        radially_unbounded=True,
+        unique_minimum=True,
+        radially_increasing=False,  # increasing along rays of y = f_R(xi), not of xi
+        convex=False,
+        smoothness="Cinf",
+    )
+    has_closed_form_grad = True
+
+    def __init__(
+        self,
+        dim: int,
+        *,
+        hidden: Sequence[int] = (10, 10),
+        terms: int = 5,
+        rotation_hidden: Sequence[int] = (10, 10),
+        activation: str = "tanh",
+        tiny: float = 1e-100,
+        dtype: torch.dtype = torch.float64,
+    ) -> None:
+        super().__init__(dim, dtype)
+        if int(terms) < 1:
+            raise ValueError(f"terms must be >= 1, got {terms}")
+        if not (0 < tiny < 1e-10):
+            raise ValueError(f"tiny must be in (0, 1e-10), got {tiny}")
+        hidden, rotation_hidden = [int(h) for h in hidden], [int(h) for h in rotation_hidden]
+        check_activation(activation)
+        self._record_config(
+            hidden=hidden, terms=int(terms), rotation_hidden=rotation_hidden, activation=activation, tiny=float(tiny)
+        )
+        self.terms = int(terms)
+        self.tiny = float(tiny)
+        self.rotation_nets = torch.nn.ModuleList(
+            MLP(1, rotation_hidden, 1, activation, dtype) for _ in range(dim - 1)
+        )
+        # Three independent networks omega, alpha, beta of the direction (Eq. 15).
+        self.direction_nets = ParallelMLP(3, dim, hidden, self.terms, activation, dtype)
+        e1 = torch.zeros(dim, dtype=dtype)
+        e1[0] = 1.0
+        self.register_buffer("_e1", e1, persistent=False)
+
+    # ----------------------------------------------------------------- rotation f_R
+    def rotation(self, x: torch.Tensor) -> torch.Tensor:
+        """``y = f_R(x)`` (Algorithm 1) for ``x`` of shape ``(N, n)``."""
+        return self._rotate(x, inverse=False)
+
+    def inverse_rotation(self, y: torch.Tensor) -> torch.Tensor:
+        """``x = f_R^{-1}(y)``: the steps of Algorithm 1 undone in reverse order."""
+        return self._rotate(y, inverse=True)
+
+    def _rotate(self, x: torch.Tensor, inverse: bool) -> torch.Tensor:
+        cols = list(x.unbind(-1))
+        order = range(self.dim - 2, -1, -1) if inverse else range(self.dim - 1)
+        for i in order:
+            s1, s2 = cols[i], cols[i + 1]
+            theta = self.rotation_nets[i]((s1 * s1 + s2 * s2).unsqueeze(-1)).squeeze(-1)
+            c, s = torch.cos(theta), torch.sin(theta)
+            if inverse:
+                s = -s
+            cols[i], cols[i + 1] = c * s1 + s * s2, c * s2 - s * s1
+        return torch.stack(cols, dim=-1)
+
+    # ----------------------------------------------------------------- scaling f_lambda
+    def _polar(self, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(r^2, r, d)`` with the deliberate definition ``d = e_1``, ``r = 0`` at the target."""
+        r2 = (y * y).sum(-1)
+        away = r2 > self.tiny**2
+        inv_r = torch.rsqrt(torch.where(away, r2, torch.ones_like(r2)))
+        r = torch.where(away, r2 * inv_r, torch.zeros_like(r2))
+        d = torch.where(away.unsqueeze(-1), y * inv_r.unsqueeze(-1), self._e1)
+        return r2, r, d
+
+    def _beta(self, raw: torch.Tensor) -> torch.Tensor:
+        return torch.nn.functional.softplus(raw)
+
+    def _beta_derivative(self, raw: torch.Tensor) -> torch.Tensor:
+        return torch.sigmoid(raw)
+
+    def scale_factor(self, y: torch.Tensor) -> torch.Tensor:
+        """``lambda(y) = omega(d)^T tanh(alpha(d) r + beta(d))`` (Eq. 14), shape ``(N,)``."""
+        _, r, d = self._polar(y)
+        return self._lambda(r, d)
+
+    def _lambda(self, r: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
+        raw = self.direction_nets(d)
+        omega, alpha, beta = torch.exp(raw[0]), torch.exp(raw[1]), self._beta(raw[2])
+        return (omega * torch.tanh(alpha * r.unsqueeze(-1) + beta)).sum(-1)
+
+    def energy_of_y(self, y: torch.Tensor) -> torch.Tensor:
+        """``V`` as a function of ``y = f_R(xi)``: ``lambda(y)^2 |y|^2`` (Eq. 23)."""
+        r2, r, d = self._polar(y)
+        lam = self._lambda(r, d)
+        return lam * lam * r2
+
+    def _energy(self, x: torch.Tensor) -> torch.Tensor:
+        return self.energy_of_y(self.rotation(x))
+
+    def _energy_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(V, gradV)`` with the gradient written out (the chain rule of Eqs. 19-24).
+
+        With ``y = f_R(x)``, ``r = |y|``, ``d = y / r``, ``u = alpha r + beta``:
+
+            grad_y V = 2 lambda r [ r lambda_r d + g_d - (g_d . d) d ] + 2 lambda^2 y,
+
+        where ``lambda_r = sum omega alpha sech^2(u)`` and ``g_d`` is the gradient of
+        ``lambda`` with respect to the direction networks' input (a hand-written backward
+        pass). ``grad_x V = J_R^T grad_y V`` is pulled back through the rotations in reverse
+        order, using for a pair step ``t = k(theta(r_s), s)``
+
+            J^T p = [[c, -s], [s, c]] p + 2 theta'(r_s) (p_1 t_2 - p_2 t_1) s.
+        """
+        cols = list(x.unbind(-1))
+        saved = []
+        for i in range(self.dim - 1):
+            s1, s2 = cols[i], cols[i + 1]
+            rs = (s1 * s1 + s2 * s2).unsqueeze(-1)
+            theta, dtheta = self.rotation_nets[i].forward_with_tangent(rs, torch.ones_like(rs))
+            theta, dtheta = theta.squeeze(-1), dtheta.squeeze(-1)
+            c, s = torch.cos(theta), torch.sin(theta)
+            t1, t2 = c * s1 + s * s2, c * s2 - s * s1
+            saved.append((s1, s2, c, s, dtheta, t1, t2))
+            cols[i], cols[i + 1] = t1, t2
+        y = torch.stack(cols, dim=-1)
+        r2, r, d = self._polar(y)
+        raw, vjp = self.direction_nets.forward_with_vjp(d)
+        omega, alpha = torch.exp(raw[0]), torch.exp(raw[1])
+        rr = r.unsqueeze(-1)
+        th = torch.tanh(alpha * rr + self._beta(raw[2]))
+        sech2 = 1 - th * th
+        w = omega * sech2
+        lam = (omega * th).sum(-1)
+        lam_r = (w * alpha).sum(-1)
+        g_d = vjp(torch.stack([omega * th, w * alpha * rr, w * self._beta_derivative(raw[2])]))
+        radial = (r * lam_r).unsqueeze(-1) * d + g_d - (g_d * d).sum(-1, keepdim=True) * d
+        lam1 = lam.unsqueeze(-1)
+        gy = 2 * lam1 * rr * radial + 2 * lam1 * lam1 * y
+        p = list(gy.unbind(-1))
+        for i in range(self.dim - 2, -1, -1):
+            s1, s2, c, s, dtheta, t1, t2 = saved[i]
+            p1, p2 = p[i], p[i + 1]
+            w2 = 2 * dtheta * (p1 * t2 - p2 * t1)
+            p[i], p[i + 1] = c * p1 - s * p2 + w2 * s1, s * p1 + c * p2 + w2 * s2
+        return lam * lam * r2, torch.stack(p, dim=-1)
+
+    # ----------------------------------------------------------------- CasADi twin
+    def _casadi(self, x: Any) -> Any:
+        import casadi as ca
+
+        cols = [x[i] for i in range(self.dim)]
+        for i in range(self.dim - 1):
+            s1, s2 = cols[i], cols[i + 1]
+            theta = self.rotation_nets[i].casadi(s1 * s1 + s2 * s2)
+            c, s = ca.cos(theta), ca.sin(theta)
+            cols[i], cols[i + 1] = c * s1 + s * s2, c * s2 - s * s1
+        y = ca.vertcat(*cols)
+        r2 = ca.dot(y, y)
+        away = r2 > self.tiny**2
+        r2_safe = ca.if_else(away, r2, 1.0)
+        r = ca.if_else(away, ca.sqrt(r2_safe), 0.0)
+        e1 = ca.DM.zeros(self.dim, 1)
+        e1[0] = 1.0
+        d = ca.if_else(away, y / ca.sqrt(r2_safe), e1)
+        raw_omega, raw_alpha, raw_beta = self.direction_nets.casadi(d)
+        beta = self._casadi_beta(raw_beta)
+        lam = ca.dot(ca.exp(raw_omega), ca.tanh(ca.exp(raw_alpha) * r + beta))
+        return lam * lam * r2
+
+    def _casadi_beta(self, raw: Any) -> Any:
+        from ..nets import casadi_activation
+
+        return casadi_activation("softplus", raw)
+
+
+@register("ref_paper")
+class PaperReshapedEnergy(ReshapedEnergy):
+    """The paper-faithful REF: ``beta = N_3(d)`` unconstrained (Eq. 15).
+
+    ``lambda`` can be zero or negative at ``r > 0``; there ``V = 0`` and ``gradV = 0`` away
+    from the target. Kept for reproducing the paper and for planting violations; it declares
+    only what survives: ``V >= 0`` and radial unboundedness (``alpha > 0`` makes
+    ``tanh(alpha r + beta) -> 1``, so ``lambda -> sum(omega) > 0`` far out).
+    """
+
+    properties = EnergyProperties(
+        positive_definite=False,
+        radially_unbounded=True,
+        unique_minimum=False,
+        radially_increasing=False,
+        convex=False,
+        smoothness="Cinf",
+    )
+
+    def _beta(self, raw: torch.Tensor) -> torch.Tensor:
+        return raw
+
+    def _beta_derivative(self, raw: torch.Tensor) -> torch.Tensor:
+        return torch.ones_like(raw)
+
+    def _casadi_beta(self, raw: Any) -> Any:
+        return raw

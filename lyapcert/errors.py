@@ -1,0 +1,37 @@
+"""Exceptions raised by lyapcert.
+
+Each subclasses the built-in exception a caller would expect (``ValueError`` for bad
+values, ``KeyError``-like lookups as ``ValueError`` with the valid names listed), in the
+manner of python-control's ``ControlDimension(ValueError)``. Messages say what was
+expected and what was received.
+"""
+
+from __future__ import annotations
+
+
+class LyapcertError(Exception):
+    """Base class of every lyapcert exception."""
+
+
+class DimensionError(LyapcertError, ValueError):
+    """An array has the wrong shape or the state dimension does not match."""
+
+
+class InvalidInputError(LyapcertError, ValueError):
+    """An input value is not acceptable (non-finite, wrong dtype, too few samples, ...)."""
+
+
+class UnknownNameError(LyapcertError, ValueError):
+    """A name (energy family, LASA shape, option) is not one of the valid ones."""
+
+
+class DataError(LyapcertError, ValueError):
+    """Demonstration data are inconsistent (no common target, mismatched lengths, ...)."""
+
+
+class TrainingDivergedError(LyapcertError, RuntimeError):
+    """The training loss became non-finite."""
+
+
+class ModelFileError(LyapcertError, ValueError):
+    """A saved model file cannot be read or does not hold what lyapcert wrote."""

@@ -1,0 +1,179 @@
+"""One learned motion end to end: build, train, reproduce, measure, save.
+
+:func:`fit_model` is what ``lyapcert fit`` runs, and what a notebook calls::
+
+    demos = lyapcert.load_lasa("Snake")
+    run = lyapcert.fit_model(demos, energy="ref", epochs=1000, seed=0)
+    run.v_rmse, run.rollouts.all_converged
+    run.save("runs/snake")
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from .analysis.metrics import velocity_rmse
+from .data import Demonstrations
+from .dynamics import StableDynamics, load_model
+from .energies import make
+from .rollout import Rollouts, rollout
+from .train import FitResult, fit_joint
+
+
+@dataclasses.dataclass(frozen=True)
+class RolloutSettings:
+    """How reproductions are integrated, in training coordinates (target at 0).
+
+    ``dt = None`` uses the demonstrations' mean sampling interval; the horizon is
+    ``horizon_factor`` times the longest demonstration; ``tol`` is relative to the data
+    scale (the distance of the farthest sample from the target).
+    """
+
+    dt: float | None = None
+    horizon_factor: float = 3.0
+    tol: float = 1e-2
+
+    def resolve(self, demos: Demonstrations) -> dict[str, float]:
+        steps = [np.diff(t).mean() for t in demos.times]
+        dt = float(self.dt) if self.dt is not None else float(np.mean(steps))
+        return {"dt": dt, "t_max": float(self.horizon_factor * demos.durations.max()), "tol": float(self.tol)}
+
+
+@dataclasses.dataclass
+class FittedModel:
+    """A trained model with its data, training history, rollouts and metrics."""
+
+    model: StableDynamics
+    demos: Demonstrations
+    fit: FitResult | None
+    rollouts: Rollouts
+    v_rmse: float
+    info: dict[str, Any]
+
+    def field_data_units(self, x: np.ndarray) -> np.ndarray:
+        """The learned field in the data's units: ``scale * f_s((x - target) / scale)``."""
+        xs = torch.as_tensor(self.demos.to_scaled(x), dtype=self.model.dtype)
+        return self.demos.velocity_from_scaled(self.model(xs).numpy())
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready metrics and settings."""
+        return {
+            **self.info,
+            "v_rmse": self.v_rmse,
+            "all_converged": self.rollouts.all_converged,
+            "converged": self.rollouts.converged.tolist(),
+            "final_distance_data_units": (self.rollouts.final_distance * self.demos.scale).tolist(),
+            "final_loss": self.fit.final_loss if self.fit else None,
+            "train_seconds": self.fit.seconds if self.fit else None,
+        }
+
+    def save(self, out_dir: str | Path, figure: bool = True) -> dict[str, Path]:
+        """Write ``model.pt``, ``summary.json``, ``loss.json`` and (2-D or 3-D) ``field.png``."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        paths = {"model": self.model.save(out / "model.pt", extra=self.info)}
+        (out / "summary.json").write_text(json.dumps(self.summary(), indent=2))
+        paths["summary"] = out / "summary.json"
+        if self.fit is not None:
+            (out / "loss.json").write_text(json.dumps(self.fit.loss_history))
+            paths["loss"] = out / "loss.json"
+        if figure:
+            from .plotting import plot_energy_and_field, save_figure
+
+            ax = plot_energy_and_field(self.model, self.demos, self.rollouts)
+            paths["figure"] = save_figure(ax, out / "field.png")
+        return paths
+
+
+def data_info(demos: Demonstrations) -> dict[str, Any]:
+    return {
+        "data": demos.name,
+        "dim": demos.dim,
+        "n_demos": demos.n_demos,
+        "n_samples": demos.n_samples,
+        "scale": float(demos.scale),
+        "target": demos.target.tolist(),
+    }
+
+
+@contextlib.contextmanager
+def seeded(seed: int):
+    """Run the block with torch's global RNG seeded, restoring the previous state after."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        yield
+
+
+def build_model(
+    dim: int,
+    energy: str = "ref",
+    *,
+    energy_options: dict[str, Any] | None = None,
+    field_options: dict[str, Any] | None = None,
+    seed: int = 0,
+) -> StableDynamics:
+    """A freshly initialised model, reproducible from ``seed``."""
+    with seeded(seed):
+        V = make(energy, dim, **(energy_options or {}))
+        return StableDynamics(V, **(field_options or {}))
+
+
+def evaluate(
+    model: StableDynamics, demos: Demonstrations, settings: RolloutSettings = RolloutSettings()
+) -> tuple[Rollouts, float]:
+    """Rollouts from every demonstration start and the velocity RMSE in data units."""
+    X, Xdot = demos.stacked(scaled=True)
+    with torch.no_grad():
+        pred = model(torch.as_tensor(X, dtype=model.dtype)).numpy()
+    v_rmse = velocity_rmse(demos.velocity_from_scaled(Xdot), demos.velocity_from_scaled(pred))
+    ro = rollout(model, demos.starts(scaled=True), dtype=model.dtype, **settings.resolve(demos))
+    return ro, v_rmse
+
+
+def fit_model(
+    demos: Demonstrations,
+    energy: str = "ref",
+    *,
+    energy_options: dict[str, Any] | None = None,
+    field_options: dict[str, Any] | None = None,
+    epochs: int = 1000,
+    lr: float = 0.01,
+    seed: int = 0,
+    progress: bool = True,
+    rollout_settings: RolloutSettings = RolloutSettings(),
+) -> FittedModel:
+    """Train a stable field on ``demos`` by single-step joint training (Eq. 2) and evaluate it."""
+    model = build_model(demos.dim, energy, energy_options=energy_options, field_options=field_options, seed=seed)
+    X, Xdot = demos.stacked(scaled=True)
+    with seeded(seed):
+        result = fit_joint(model, X, Xdot, epochs=epochs, lr=lr, progress=progress)
+    start = time.perf_counter()
+    ro, v_rmse = evaluate(model, demos, rollout_settings)
+    info = {
+        **data_info(demos),
+        "energy": energy,
+        "energy_options": model.energy.config,
+        "field_options": model.config,
+        "epochs": epochs,
+        "lr": lr,
+        "seed": seed,
+        "fit": "joint",
+        "rollout": rollout_settings.resolve(demos),
+        "evaluate_seconds": time.perf_counter() - start,
+    }
+    return FittedModel(model, demos, result, ro, v_rmse, info)
+
+
+def load_run(path: str | Path, demos: Demonstrations) -> FittedModel:
+    """Reload a saved model and re-evaluate it on ``demos``."""
+    model, info = load_model(path)
+    ro, v_rmse = evaluate(model, demos)
+    return FittedModel(model, demos, None, ro, v_rmse, info)

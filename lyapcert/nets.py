@@ -1,0 +1,205 @@
+"""Small multilayer perceptrons with a torch form and a CasADi twin from the same weights.
+
+:class:`MLP` is an ordinary fully connected network. :class:`ParallelMLP` holds ``k``
+*independent* networks of identical shape (the paper's three direction networks
+``omega, alpha, beta`` of Eq. 15) and evaluates them with one batched matrix product per
+layer, which is mathematically the same as running them one after another but issues a
+third of the kernel launches -- this matters because REF training is dominated by the
+per-operation overhead of many tiny layers, not by arithmetic.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+
+from .errors import UnknownNameError
+
+ACTIVATIONS = ("tanh", "softplus", "relu", "sigmoid", "silu")
+
+
+def _torch_activation(name: str):
+    return {
+        "tanh": torch.tanh,
+        "softplus": torch.nn.functional.softplus,
+        "relu": torch.relu,
+        "sigmoid": torch.sigmoid,
+        "silu": torch.nn.functional.silu,
+    }[name]
+
+
+def _torch_activation_derivative(name: str, z: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+    """``act'(z)`` given the pre-activation ``z`` and the output ``h = act(z)``."""
+    if name == "tanh":
+        return 1 - h * h
+    if name == "sigmoid":
+        return h * (1 - h)
+    if name == "softplus":
+        return torch.sigmoid(z)
+    if name == "relu":
+        return (z > 0).to(z.dtype)
+    s = torch.sigmoid(z)  # silu
+    return s * (1 + z * (1 - s))
+
+
+def casadi_activation(name: str, z: Any) -> Any:
+    """The CasADi twin of :func:`_torch_activation` applied elementwise to ``z``."""
+    import casadi as ca
+
+    if name == "tanh":
+        return ca.tanh(z)
+    if name == "softplus":  # numerically stable log(1 + exp(z)), as torch's softplus
+        return ca.fmax(z, 0) + ca.log1p(ca.exp(-ca.fabs(z)))
+    if name == "relu":
+        return ca.fmax(z, 0)
+    if name == "sigmoid":
+        return 1 / (1 + ca.exp(-z))
+    if name == "silu":
+        return z / (1 + ca.exp(-z))
+    raise UnknownNameError(f"unknown activation {name!r}; expected one of {ACTIVATIONS}")
+
+
+def check_activation(name: str) -> str:
+    if name not in ACTIVATIONS:
+        raise UnknownNameError(f"unknown activation {name!r}; expected one of {ACTIVATIONS}")
+    return name
+
+
+def _as_np(t: torch.Tensor) -> np.ndarray:
+    return t.detach().cpu().to(torch.float64).numpy()
+
+
+class MLP(torch.nn.Module):
+    """``x -> W_L act(... act(W_1 x + b_1)) + b_L``, no activation on the output layer.
+
+    Initialisation is PyTorch's default for ``nn.Linear`` (uniform in +-1/sqrt(fan_in)).
+    """
+
+    def __init__(
+        self,
+        n_in: int,
+        hidden: Sequence[int],
+        n_out: int,
+        activation: str = "tanh",
+        dtype: torch.dtype = torch.float64,
+    ) -> None:
+        super().__init__()
+        self.activation = check_activation(activation)
+        self._act = _torch_activation(activation)
+        sizes = [n_in, *hidden, n_out]
+        self.layers = torch.nn.ModuleList(
+            torch.nn.Linear(a, b, dtype=dtype) for a, b in zip(sizes[:-1], sizes[1:])
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        for layer in self.layers[:-1]:
+            x = self._act(layer(x))
+        return self.layers[-1](x)
+
+    def forward_with_tangent(self, x: torch.Tensor, dx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(N(x), J_N(x) dx)``: the output and its forward-mode directional derivative.
+
+        ``dx`` has the shape of ``x``; used for the one-input rotation-angle networks, whose
+        derivative ``theta'(r_s)`` costs one extra pass of the same size.
+        """
+        act = self.activation
+        for layer in self.layers[:-1]:
+            z = layer(x)
+            x = self._act(z)
+            dx = (dx @ layer.weight.T) * _torch_activation_derivative(act, z, x)
+        last = self.layers[-1]
+        return last(x), dx @ last.weight.T
+
+    def casadi(self, x: Any) -> Any:
+        """The same network on a CasADi column ``x`` of shape ``(n_in, 1)``."""
+        import casadi as ca
+
+        for i, layer in enumerate(self.layers):
+            x = ca.mtimes(ca.DM(_as_np(layer.weight)), x) + ca.DM(_as_np(layer.bias))
+            if i < len(self.layers) - 1:
+                x = casadi_activation(self.activation, x)
+        return x
+
+
+class ParallelMLP(torch.nn.Module):
+    """``k`` independent MLPs of the same shape, evaluated together.
+
+    ``forward(x)`` maps ``(N, n_in)`` to ``(k, N, n_out)``; network ``j`` has its own weights
+    ``weight_l[j]`` and biases ``bias_l[j]``. Initialisation matches ``nn.Linear``.
+    """
+
+    def __init__(
+        self,
+        k: int,
+        n_in: int,
+        hidden: Sequence[int],
+        n_out: int,
+        activation: str = "tanh",
+        dtype: torch.dtype = torch.float64,
+    ) -> None:
+        super().__init__()
+        self.k = k
+        self.activation = check_activation(activation)
+        self._act = _torch_activation(activation)
+        sizes = [n_in, *hidden, n_out]
+        self.weights = torch.nn.ParameterList()
+        self.biases = torch.nn.ParameterList()
+        for a, b in zip(sizes[:-1], sizes[1:]):
+            bound = 1.0 / math.sqrt(a)
+            self.weights.append(torch.nn.Parameter(torch.empty(k, a, b, dtype=dtype).uniform_(-bound, bound)))
+            self.biases.append(torch.nn.Parameter(torch.empty(k, 1, b, dtype=dtype).uniform_(-bound, bound)))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = x.unsqueeze(0).expand(self.k, *x.shape)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            h = torch.baddbmm(b, h, w)
+            if i < last:
+                h = self._act(h)
+        return h
+
+    def forward_with_vjp(self, x: torch.Tensor):
+        """``(out, vjp)``: ``out = forward(x)`` and ``vjp(c) = sum_j J_j(x)^T c[j]``.
+
+        ``c`` has the shape of ``out``, ``(k, N, n_out)``; the result has the shape of ``x``.
+        The backward pass is written out (not autograd), so that it can itself be
+        differentiated by autograd at first order.
+        """
+        h = x.unsqueeze(0).expand(self.k, *x.shape)
+        last = len(self.weights) - 1
+        derivs = []
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            z = torch.baddbmm(b, h, w)
+            if i < last:
+                h = self._act(z)
+                derivs.append(_torch_activation_derivative(self.activation, z, h))
+            else:
+                h = z
+
+        def vjp(c: torch.Tensor) -> torch.Tensor:
+            g = c
+            for i in range(last, -1, -1):
+                g = torch.bmm(g, self.weights[i].transpose(1, 2))
+                if i > 0:
+                    g = g * derivs[i - 1]
+            return g.sum(0)
+
+        return h, vjp
+
+    def casadi(self, x: Any) -> list[Any]:
+        """The ``k`` networks on a CasADi column ``x``; a list of ``(n_out, 1)`` expressions."""
+        import casadi as ca
+
+        outs = []
+        last = len(self.weights) - 1
+        for j in range(self.k):
+            h = x
+            for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+                h = ca.mtimes(ca.DM(_as_np(w[j]).T), h) + ca.DM(_as_np(b[j]).reshape(-1))
+                if i < last:
+                    h = casadi_activation(self.activation, h)
+            outs.append(h)
+        return outs

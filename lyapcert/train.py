@@ -1,0 +1,102 @@
+"""Single-step joint training of ``V`` and ``o`` (paper Eq. 2, Section IV-A).
+
+The loss is the mean squared error between the projected field and the demonstrated
+velocities, ``mean |f(xi) - xi_dot|^2`` over samples and coordinates (PyTorch's ``MSELoss``,
+as in the paper; Eq. 2 writes the sum, which differs by a constant factor). ``f`` depends on
+``gradV``, which is obtained by autograd with ``create_graph=True``, so the loss gradient with
+respect to the energy's weights is exact (the paper used numerical derivatives).
+Defaults are those of Section IV-A: Adam, learning rate 0.01, 1000 full-batch epochs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Callable
+
+import numpy as np
+import torch
+
+from .dynamics import StableDynamics
+from .errors import DimensionError, TrainingDivergedError
+from .progress import Progress
+
+
+@dataclasses.dataclass
+class FitResult:
+    """What a training run returns: the loss per epoch and the wall time."""
+
+    loss_history: list[float]
+    seconds: float
+
+    @property
+    def final_loss(self) -> float:
+        return self.loss_history[-1]
+
+
+def make_adam(params, lr: float) -> torch.optim.Adam:
+    """Adam with the fused CPU kernel where this torch has it (same update, fewer launches)."""
+    params = list(params)
+    try:
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, TypeError, ValueError):  # older torch without fused CPU Adam
+        return torch.optim.Adam(params, lr=lr)
+
+
+def fit_joint(
+    model: StableDynamics,
+    positions: np.ndarray | torch.Tensor,
+    velocities: np.ndarray | torch.Tensor,
+    *,
+    epochs: int = 1000,
+    lr: float = 0.01,
+    progress: bool = True,
+    callback: Callable[[int, float], None] | None = None,
+) -> FitResult:
+    """Train ``model`` (energy and ``o`` together) on samples ``(positions, velocities)``.
+
+    Args:
+        model: the stable field; trained in place.
+        positions, velocities: arrays of shape ``(N, n)`` in the training coordinates (the
+            target at the origin, see :meth:`lyapcert.data.Demonstrations.stacked`).
+        epochs, lr: full-batch Adam epochs and learning rate.
+        progress: show a progress line on stderr.
+        callback: called as ``callback(epoch, loss)`` after every epoch.
+
+    Raises:
+        TrainingDivergedError: the loss became NaN or inf (the model is left as it was at
+            the failing epoch; nothing silently continues).
+    """
+    x = torch.as_tensor(np.asarray(positions), dtype=model.dtype)
+    v = torch.as_tensor(np.asarray(velocities), dtype=model.dtype)
+    if x.shape != v.shape or x.ndim != 2 or x.shape[1] != model.dim:
+        raise DimensionError(
+            f"positions and velocities must both have shape (N, {model.dim}), got {tuple(x.shape)} and {tuple(v.shape)}"
+        )
+    flat, _ = model.energy._validate(x)
+    model.energy._validate(v)
+    optimiser = make_adam(model.parameters(), lr)
+    history: list[float] = []
+    start = time.perf_counter()
+    bar = Progress(epochs, label="fit", enabled=progress)
+    try:
+        for epoch in range(epochs):
+            optimiser.zero_grad(set_to_none=True)
+            f = model.terms(flat, create_graph=True)["f"]
+            loss = torch.mean((f - v) ** 2)
+            value = float(loss.detach())
+            if not math.isfinite(value):
+                raise TrainingDivergedError(
+                    f"training loss became {value} at epoch {epoch} (last finite loss "
+                    f"{history[-1] if history else 'none'}); try a smaller lr (got {lr}) or check the data scale"
+                )
+            loss.backward()
+            optimiser.step()
+            history.append(value)
+            if callback is not None:
+                callback(epoch, value)
+            bar.update(1, postfix=f"loss {value:.4g}")
+    finally:
+        bar.close()
+    return FitResult(history, time.perf_counter() - start)
