@@ -4,20 +4,25 @@
     python benchmarks/bench_train.py --epochs 200 --repeats 5
 
 Each variant trains the same model from the same seed for ``--epochs`` epochs (full batch,
-7 demos at 1:5 downsampling = 1400 points, float64). Variants are run interleaved, ``repeats``
-times, and the *minimum* and median wall times are reported, since this machine is noisy.
+7 demos at 1:5 downsampling = 1400 points, float64), each run in a fresh Python process (so
+that no process-wide setting of one variant helps another). Variants are run interleaved,
+``repeats`` times, and the *minimum* and median wall times are reported, since this machine
+is noisy.
 
 Variants:
 * ``plain``     -- gradV by autograd with ``create_graph=True`` (double backward), plain Adam.
 * ``closed``    -- gradV in closed form (``grad_method="auto"``), plain Adam.
-* ``lyapcert``  -- what ``fit_joint`` does by default: closed-form gradV and fused Adam, with
-                   denormals flushed to zero during training.
+* ``lyapcert``  -- what ``fit_joint`` does by default: closed-form gradV, fused Adam,
+                   denormals flushed to zero and freed memory kept for reuse.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
+import subprocess
+import sys
 import time
 
 import torch
@@ -29,6 +34,7 @@ from lyapcert.train import fit_joint
 
 
 def plain_fit(model, X, V, epochs):
+    """The straightforward loop: autograd through gradV, default Adam, nothing tuned."""
     x = torch.as_tensor(X)
     v = torch.as_tensor(V)
     opt = torch.optim.Adam(model.parameters(), lr=0.01)
@@ -37,7 +43,7 @@ def plain_fit(model, X, V, epochs):
         loss = torch.mean((model(x, create_graph=True) - v) ** 2)
         loss.backward()
         opt.step()
-    return float(loss)
+    return float(loss.detach())
 
 
 def run(variant: str, X, V, epochs: int, energy: str, seed: int = 0) -> tuple[float, float]:
@@ -52,6 +58,14 @@ def run(variant: str, X, V, epochs: int, energy: str, seed: int = 0) -> tuple[fl
     return time.perf_counter() - start, loss
 
 
+def worker(variant: str, shape: str, energy: str, epochs: int, threads: int | None) -> None:
+    if threads:
+        torch.set_num_threads(threads)
+    X, V = load_lasa(shape, downsample=5).stacked(scaled=True)
+    seconds, loss = run(variant, X, V, epochs, energy)
+    print(json.dumps({"seconds": seconds, "loss": loss, "points": X.shape[0], "threads": torch.get_num_threads()}))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--shape", default="Snake")
@@ -60,26 +74,28 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--variants", default="plain,closed,lyapcert")
+    parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    demos = load_lasa(args.shape, downsample=5)
-    X, V = demos.stacked(scaled=True)
+    if args.worker:
+        worker(args.worker, args.shape, args.energy, args.epochs, args.threads)
+        return
     variants = args.variants.split(",")
     times: dict[str, list[float]] = {v: [] for v in variants}
     losses: dict[str, float] = {}
-    print(f"{args.shape}: {X.shape[0]} points, dim {X.shape[1]}, energy {args.energy}, {args.epochs} epochs, "
-          f"float64, torch {torch.__version__}, {torch.get_num_threads()} threads")
+    print(f"{args.shape}, energy {args.energy}, {args.epochs} epochs, float64, torch {torch.__version__}")
     for rep in range(args.repeats):
         for v in variants:
-            t, loss = run(v, X, V, args.epochs, args.energy)
-            times[v].append(t)
-            losses[v] = loss
-            print(f"  repeat {rep}: {v:9s} {t:7.2f} s  (final loss {loss:.6g})", flush=True)
-    print(f"\n{'variant':10s} {'min s':>8s} {'median s':>9s} {'s / 1000 epochs (min)':>22s}  final loss")
+            cmd = [sys.executable, __file__, "--worker", v, "--shape", args.shape, "--energy", args.energy,
+                   "--epochs", str(args.epochs)] + (["--threads", str(args.threads)] if args.threads else [])
+            out = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.strip().splitlines()[-1])
+            times[v].append(out["seconds"])
+            losses[v] = out["loss"]
+            print(f"  repeat {rep}: {v:9s} {out['seconds']:7.2f} s  ({out['points']} points, {out['threads']} threads, "
+                  f"final loss {out['loss']:.6g})", flush=True)
+    print(f"\n| variant | min s | median s | s per 1000 epochs (min) | final loss |\n|---|---|---|---|---|")
     for v in variants:
         mn, md = min(times[v]), statistics.median(times[v])
-        print(f"{v:10s} {mn:8.2f} {md:9.2f} {mn * 1000 / args.epochs:22.2f}  {losses[v]:.6g}")
+        print(f"| {v} | {mn:.2f} | {md:.2f} | {mn * 1000 / args.epochs:.2f} | {losses[v]:.6g} |")
 
 
 if __name__ == "__main__":

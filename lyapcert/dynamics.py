@@ -101,10 +101,10 @@ class StableDynamics(torch.nn.Module):
     # ------------------------------------------------------------------ torch form
     def nominal(self, x: torch.Tensor) -> torch.Tensor:
         """``o(x)`` on ``(N, n)`` input: the unconstrained network, centred if configured."""
-        out = self.net(x)
-        if self.center:
-            out = out - self.net(torch.zeros(1, self.dim, dtype=x.dtype))
-        return out
+        if not self.center:
+            return self.net(x)
+        out = self.net(torch.cat([x, x.new_zeros(1, self.dim)]))
+        return out[:-1] - out[-1:]
 
     def rho(self, x: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """``rho(x)`` given ``V(x)``; positive definite."""
@@ -119,6 +119,11 @@ class StableDynamics(torch.nn.Module):
             create_graph: keep the graph through ``gradV`` (needed to train on ``f``).
         """
         flat, batch = self.energy._validate(x)
+        out = self._terms_flat(flat, create_graph)
+        return {k: t.reshape(*batch, -1) if t.ndim == 2 else t.reshape(batch) for k, t in out.items()}
+
+    def _terms_flat(self, flat: torch.Tensor, create_graph: bool, with_vdot: bool = True) -> dict[str, torch.Tensor]:
+        """:meth:`terms` on validated ``(N, n)`` input (the training loop calls this directly)."""
         v, g = self.energy._value_and_grad_flat(flat, create_graph=create_graph, method=self.grad_method)
         with torch.set_grad_enabled(create_graph):
             o = self.nominal(flat)
@@ -126,9 +131,10 @@ class StableDynamics(torch.nn.Module):
             g2 = (g * g).sum(-1)
             push = torch.relu((o * g).sum(-1) + rho) / torch.clamp(g2, min=self.guard)
             f = o - push.unsqueeze(-1) * g
-            vdot = (f * g).sum(-1)
-        out = {"f": f, "o": o, "V": v, "gradV": g, "rho": rho, "Vdot": vdot}
-        return {k: t.reshape(*batch, -1) if t.ndim == 2 else t.reshape(batch) for k, t in out.items()}
+            out = {"f": f, "o": o, "V": v, "gradV": g, "rho": rho}
+            if with_vdot:
+                out["Vdot"] = (f * g).sum(-1)
+        return out
 
     def forward(self, x: Any, create_graph: bool = False) -> torch.Tensor:
         """``f(x)`` of Eq. 5 for ``x`` of shape ``(..., n)``."""

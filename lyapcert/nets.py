@@ -152,42 +152,53 @@ class ParallelMLP(torch.nn.Module):
             self.weights.append(torch.nn.Parameter(torch.empty(k, a, b, dtype=dtype).uniform_(-bound, bound)))
             self.biases.append(torch.nn.Parameter(torch.empty(k, 1, b, dtype=dtype).uniform_(-bound, bound)))
 
+    def _stacked_weights(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Per layer, the ``k`` networks as one matrix: inputs concatenated on the first layer
+        (shared input), block-diagonal afterwards; biases concatenated."""
+        out = []
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            if i == 0:
+                big = w.permute(1, 0, 2).reshape(w.shape[1], -1)  # (n_in, k * width)
+            else:
+                big = torch.block_diag(*w.unbind(0))
+            out.append((big, b.reshape(-1)))
+        return out
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        h = x.unsqueeze(0).expand(self.k, *x.shape)
-        last = len(self.weights) - 1
-        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
-            h = torch.baddbmm(b, h, w)
-            if i < last:
-                h = self._act(h)
-        return h
+        return self.forward_with_vjp(x, need_vjp=False)[0]
 
-    def forward_with_vjp(self, x: torch.Tensor):
-        """``(out, vjp)``: ``out = forward(x)`` and ``vjp(c) = sum_j J_j(x)^T c[j]``.
+    def forward_with_vjp(self, x: torch.Tensor, need_vjp: bool = True):
+        """``(out, vjp)``: ``out = forward(x)`` of shape ``(k, N, n_out)`` and
+        ``vjp(c) = sum_j J_j(x)^T c[j]`` for ``c`` shaped like ``out``.
 
-        ``c`` has the shape of ``out``, ``(k, N, n_out)``; the result has the shape of ``x``.
-        The backward pass is written out (not autograd), so that it can itself be
-        differentiated by autograd at first order.
+        The ``k`` networks run as one network with block-diagonal weights (the same numbers,
+        one matrix product a layer). The backward pass is written out, not autograd, so that
+        it can itself be differentiated by autograd at first order.
         """
-        h = x.unsqueeze(0).expand(self.k, *x.shape)
-        last = len(self.weights) - 1
+        layers = self._stacked_weights()
+        last = len(layers) - 1
         derivs = []
-        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
-            z = torch.baddbmm(b, h, w)
+        h = x
+        for i, (w, b) in enumerate(layers):
+            z = torch.addmm(b, h, w)
             if i < last:
                 h = self._act(z)
-                derivs.append(_torch_activation_derivative(self.activation, z, h))
+                if need_vjp:
+                    derivs.append(_torch_activation_derivative(self.activation, z, h))
             else:
                 h = z
+        n_out = self.weights[-1].shape[-1]
+        out = h.reshape(x.shape[0], self.k, n_out).permute(1, 0, 2)
 
         def vjp(c: torch.Tensor) -> torch.Tensor:
-            g = c
+            g = c.permute(1, 0, 2).reshape(x.shape[0], self.k * n_out)
             for i in range(last, -1, -1):
-                g = torch.bmm(g, self.weights[i].transpose(1, 2))
+                g = g @ layers[i][0].T
                 if i > 0:
                     g = g * derivs[i - 1]
-            return g.sum(0)
+            return g
 
-        return h, vjp
+        return out, vjp
 
     def casadi(self, x: Any) -> list[Any]:
         """The ``k`` networks on a CasADi column ``x``; a list of ``(n_out, 1)`` expressions."""

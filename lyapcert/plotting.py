@@ -67,11 +67,16 @@ def plot_energy_and_field(
     X, Y, V, F = evaluate_on_grid(model, lo, hi, resolution)
     Xd, Yd = demos.from_scaled(np.stack([X, Y], -1))[..., 0], demos.from_scaled(np.stack([X, Y], -1))[..., 1]
     Fd = F * demos.scale
-    # Levels spaced evenly in sqrt(V) so that the shading is informative near the target too.
-    root = np.sqrt(np.maximum(V, 0.0))
-    levels = np.linspace(0.0, float(root.max()) or 1.0, 25)
-    cs = ax.contourf(Xd, Yd, root, levels=levels, cmap="viridis")
-    ax.contour(Xd, Yd, root, levels=levels[::2], colors="k", linewidths=0.3, alpha=0.5)
+    # Levels at quantiles of V over the plotted box: every band covers the same area, so the
+    # shading stays informative near the target, where V is small, and far out alike.
+    levels = np.unique(np.quantile(V, np.linspace(0.0, 1.0, 26)))
+    if levels.size < 2:
+        levels = np.array([V.min(), V.min() + 1.0])
+    import matplotlib.colors as mcolors
+
+    norm = mcolors.BoundaryNorm(levels, ncolors=256)
+    cs = ax.contourf(Xd, Yd, V, levels=levels, cmap="viridis", norm=norm)
+    ax.contour(Xd, Yd, V, levels=levels[::2], colors="k", linewidths=0.3, alpha=0.5)
     ax.streamplot(Xd[0], Yd[:, 0], Fd[..., 0], Fd[..., 1], color=(0.2, 0.4, 1.0, 0.8), density=1.1, linewidth=0.7, arrowsize=0.7)
     for i, p in enumerate(demos.positions):
         ax.plot(p[:, 0], p[:, 1], color="white", lw=2.0, label="demonstrations" if i == 0 else None)
@@ -83,7 +88,8 @@ def plot_energy_and_field(
     ax.set_xlim(Xd.min(), Xd.max())
     ax.set_ylim(Yd.min(), Yd.max())
     ax.set_aspect("equal", adjustable="box")
-    ax.figure.colorbar(cs, ax=ax, label=r"$\sqrt{V}$", shrink=0.8)
+    bar = ax.figure.colorbar(cs, ax=ax, label="V (levels at quantiles)", shrink=0.8)
+    bar.ax.tick_params(labelsize=7)
     ax.legend(loc="best", fontsize=8, framealpha=0.7)
     ax.set_title(title or f"{demos.name}: energy level sets and learned field")
     return ax

@@ -20,6 +20,7 @@ import torch
 
 from .dynamics import StableDynamics
 from .errors import DimensionError, TrainingDivergedError
+from ._perf import keep_freed_memory
 from .progress import Progress
 
 
@@ -74,16 +75,18 @@ def fit_joint(
         raise DimensionError(
             f"positions and velocities must both have shape (N, {model.dim}), got {tuple(x.shape)} and {tuple(v.shape)}"
         )
+    keep_freed_memory()
     flat, _ = model.energy._validate(x)
     model.energy._validate(v)
     optimiser = make_adam(model.parameters(), lr)
     history: list[float] = []
     start = time.perf_counter()
     bar = Progress(epochs, label="fit", enabled=progress)
+    flushed = torch.set_flush_denormal(True)  # subnormals in saturated tanh layers are ~100x slower
     try:
         for epoch in range(epochs):
             optimiser.zero_grad(set_to_none=True)
-            f = model.terms(flat, create_graph=True)["f"]
+            f = model._terms_flat(flat, create_graph=True, with_vdot=False)["f"]
             loss = torch.mean((f - v) ** 2)
             value = float(loss.detach())
             if not math.isfinite(value):
@@ -98,5 +101,7 @@ def fit_joint(
                 callback(epoch, value)
             bar.update(1, postfix=f"loss {value:.4g}")
     finally:
+        if flushed:
+            torch.set_flush_denormal(False)
         bar.close()
     return FitResult(history, time.perf_counter() - start)

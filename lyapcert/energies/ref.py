@@ -114,12 +114,14 @@ class ReshapedEnergy(Energy):
 
     # ----------------------------------------------------------------- rotation f_R
     def rotation(self, x: torch.Tensor) -> torch.Tensor:
-        """``y = f_R(x)`` (Algorithm 1) for ``x`` of shape ``(N, n)``."""
-        return self._rotate(x, inverse=False)
+        """``y = f_R(x)`` (Algorithm 1) for ``x`` of shape ``(..., n)``."""
+        flat, batch = self._validate(x)
+        return self._rotate(flat, inverse=False).reshape(*batch, self.dim)
 
     def inverse_rotation(self, y: torch.Tensor) -> torch.Tensor:
         """``x = f_R^{-1}(y)``: the steps of Algorithm 1 undone in reverse order."""
-        return self._rotate(y, inverse=True)
+        flat, batch = self._validate(y)
+        return self._rotate(flat, inverse=True).reshape(*batch, self.dim)
 
     def _rotate(self, x: torch.Tensor, inverse: bool) -> torch.Tensor:
         cols = list(x.unbind(-1))
@@ -150,9 +152,10 @@ class ReshapedEnergy(Energy):
         return torch.sigmoid(raw)
 
     def scale_factor(self, y: torch.Tensor) -> torch.Tensor:
-        """``lambda(y) = omega(d)^T tanh(alpha(d) r + beta(d))`` (Eq. 14), shape ``(N,)``."""
-        _, r, d = self._polar(y)
-        return self._lambda(r, d)
+        """``lambda(y) = omega(d)^T tanh(alpha(d) r + beta(d))`` (Eq. 14), shape ``(...)``."""
+        flat, batch = self._validate(y)
+        _, r, d = self._polar(flat)
+        return self._lambda(r, d).reshape(batch)
 
     def _lambda(self, r: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
         raw = self.direction_nets(d)
@@ -160,13 +163,17 @@ class ReshapedEnergy(Energy):
         return (omega * torch.tanh(alpha * r.unsqueeze(-1) + beta)).sum(-1)
 
     def energy_of_y(self, y: torch.Tensor) -> torch.Tensor:
-        """``V`` as a function of ``y = f_R(xi)``: ``lambda(y)^2 |y|^2`` (Eq. 23)."""
+        """``V`` as a function of ``y = f_R(xi)``: ``lambda(y)^2 |y|^2`` (Eq. 23), shape ``(...)``."""
+        flat, batch = self._validate(y)
+        return self._energy_of_y(flat).reshape(batch)
+
+    def _energy_of_y(self, y: torch.Tensor) -> torch.Tensor:
         r2, r, d = self._polar(y)
         lam = self._lambda(r, d)
         return lam * lam * r2
 
     def _energy(self, x: torch.Tensor) -> torch.Tensor:
-        return self.energy_of_y(self.rotation(x))
+        return self._energy_of_y(self._rotate(x, inverse=False))
 
     def _energy_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(V, gradV)`` with the gradient written out (the chain rule of Eqs. 19-24).

@@ -1,0 +1,45 @@
+"""The command line: ``lyapcert fit`` end to end on bundled data, help, errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from lyapcert.cli import build_parser, main
+
+
+def test_fit_writes_model_summary_and_figure(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["fit", "--shape", "Angle", "--energy", "ref", "--epochs", "80", "--downsample", "10",
+                 "--hidden", "64,64", "--out", str(out), "--quiet"])
+    text = capsys.readouterr().out
+    assert "V_rmse = " in text and "all rollouts converged" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["energy"] == "ref" and summary["epochs"] == 80 and len(summary["converged"]) == 7
+    assert code == (0 if summary["all_converged"] else 1)
+    assert (out / "model.pt").exists() and (out / "field.png").stat().st_size > 10_000
+    from lyapcert.dynamics import load_model
+
+    model, info = load_model(out)
+    assert info["data"] == "Angle" and model.energy.family == "ref"
+
+
+def test_help_documents_every_option():
+    help_text = build_parser()._subparsers._group_actions[0].choices["fit"].format_help()
+    for option in ("--shape", "--data", "--energy", "--energy-option", "--epochs", "--lr", "--seed",
+                   "--hidden", "--rho", "--rho-scale", "--out", "--downsample", "--threads", "--quiet"):
+        assert option in help_text
+
+
+def test_a_typo_in_the_shape_lists_the_valid_names(tmp_path, capsys):
+    code = main(["fit", "--shape", "Snak", "--epochs", "1", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 2 and "Snake" in err
+
+
+def test_console_script_runs_without_the_lasa_banner():
+    res = subprocess.run([sys.executable, "-m", "lyapcert.cli", "--help"], capture_output=True, text=True)
+    assert res.returncode == 0 and "fit" in res.stdout and "Using LASA" not in res.stdout

@@ -1,0 +1,225 @@
+"""The shared suite: every registered energy family, random weights, random points, n = 2, 3.
+
+A family is covered here the moment it is registered. Claims a family declares in its
+``properties`` are checked on sampled points; claims it does not make are not assumed.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+import scipy.optimize
+import torch
+from hypothesis import given
+from hypothesis import strategies as st
+
+from lyapcert.energies import family, load_energy, make, names
+from lyapcert.errors import DimensionError, InvalidInputError, UnknownNameError
+
+from helpers import random_energy, random_points, unit_directions
+
+FAMILIES = names()
+DIMS = (2, 3)
+seeds = st.integers(0, 2**20)
+scales = st.floats(0.5, 2.0)
+
+
+def close(a, b, tol=1e-9):
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return np.all(np.abs(a - b) <= tol * (1.0 + np.abs(a)))
+
+
+@pytest.mark.parametrize("name", FAMILIES)
+@pytest.mark.parametrize("dim", DIMS)
+@given(seed=seeds, scale=scales)
+def test_zero_at_target_and_positive_elsewhere(name, dim, seed, scale):
+    V = random_energy(name, dim, seed, scale)
+    zero = torch.zeros(1, dim, dtype=torch.float64)
+    v0, g0 = V.value_and_grad(zero)
+    assert v0.item() == 0.0
+    assert torch.all(g0 == 0)
+    if family(name).properties.positive_definite:
+        x = random_points(dim, 200, seed)
+        assert torch.all(V(x) > 0), "declared positive definite but V <= 0 at a sampled point"
+
+
+@pytest.mark.parametrize("name", FAMILIES)
+@pytest.mark.parametrize("dim", DIMS)
+@given(seed=seeds, scale=scales)
+def test_torch_and_casadi_agree(name, dim, seed, scale):
+    V = random_energy(name, dim, seed, scale)
+    x = random_points(dim, 64, seed + 1, radius=3.0)
+    v, g = V.value_and_grad(x)
+    for symbol in ("SX", "MX"):
+        F = V.casadi_function(symbol)
+        vc, gc = F(x.numpy().T)
+        assert close(np.array(vc).ravel(), v.numpy()), symbol
+        assert close(np.array(gc).T, g.numpy()), symbol
+
+
+@pytest.mark.parametrize("name", [n for n in FAMILIES if family(n).has_closed_form_grad])
+@pytest.mark.parametrize("dim", DIMS)
+@given(seed=seeds, scale=scales)
+def test_closed_form_gradient_equals_autograd_to_second_order(name, dim, seed, scale):
+    V = random_energy(name, dim, seed, scale)
+    x = random_points(dim, 50, seed + 2)
+    weights = torch.randn(50, dim, dtype=torch.float64, generator=torch.Generator().manual_seed(seed))
+    va, ga = V.value_and_grad(x, create_graph=True)
+    vc, gc = V.value_and_grad(x, create_graph=True, method="closed_form")
+    assert close(vc.detach(), va.detach(), 1e-12) and close(gc.detach(), ga.detach(), 1e-11)
+    params = list(V.parameters())
+    da = torch.autograd.grad((ga * weights).sum() + va.sum(), params)
+    dc = torch.autograd.grad((gc * weights).sum() + vc.sum(), params)
+    for a, c in zip(da, dc):
+        assert close(c, a, 1e-9)
+
+
+@pytest.mark.parametrize("name", FAMILIES)
+@pytest.mark.parametrize("dim", DIMS)
+def test_finite_at_and_near_the_target_and_far_away(name, dim):
+    V = random_energy(name, dim, seed=7, weight_scale=1.5)
+    d = unit_directions(dim, 20, seed=3)
+    F = V.casadi_function()
+    for radius in (0.0, 1e-12, 1e-6, 1.0, 1e6):
+        x = d * radius
+        v, g = V.value_and_grad(x)
+        assert torch.isfinite(v).all() and torch.isfinite(g).all(), f"non-finite at |x| = {radius}"
+        vc, gc = F(x.numpy().T)
+        assert np.isfinite(np.array(vc)).all() and np.isfinite(np.array(gc)).all(), f"CasADi non-finite at {radius}"
+
+
+@pytest.mark.parametrize("name", FAMILIES)
+def test_batching_and_dtype_rules(name):
+    V = make(name, 3)
+    x = random_points(3, 24, seed=0).reshape(2, 4, 3, 3)
+    out = V(x)
+    assert out.shape == (2, 4, 3)
+    assert torch.equal(out.reshape(-1), V(x.reshape(-1, 3)))
+    assert V.grad(x).shape == x.shape
+    assert out.dtype == torch.float64 and next(V.parameters()).dtype == torch.float64
+    assert torch.allclose(V(x.numpy()), out)  # NumPy input is converted
+    with pytest.raises(InvalidInputError, match="float32"):
+        V(x.float())
+    with pytest.raises(InvalidInputError, match="floating"):
+        V(torch.ones(2, 3, dtype=torch.int64))
+    with pytest.raises(DimensionError, match=r"\(\.\.\., 3\)"):
+        V(torch.zeros(5, 2, dtype=torch.float64))
+    bad = x.clone()
+    bad[0, 0, 0, 1] = float("nan")
+    with pytest.raises(InvalidInputError, match="non-finite"):
+        V(bad)
+    V32 = make(name, 3, dtype=torch.float32)
+    assert V32(x.float()).dtype == torch.float32
+
+
+@pytest.mark.parametrize("name", FAMILIES)
+@pytest.mark.parametrize("dim", DIMS)
+def test_save_load_round_trip_is_bit_exact(name, dim, tmp_path):
+    V = random_energy(name, dim, seed=11, weight_scale=1.3)
+    path = V.save(tmp_path / "v.pt")
+    W = load_energy(path)
+    assert type(W) is type(V) and W.config == V.config and W.dim == dim
+    x = random_points(dim, 100, seed=5)
+    assert torch.equal(V(x), W(x))
+    assert torch.equal(V.grad(x), W.grad(x))
+    obj = torch.load(path, weights_only=True)  # loads without pickled code
+    assert obj["family"] == name
+
+
+@pytest.mark.parametrize("name", [n for n in FAMILIES if family(n).properties.radially_unbounded])
+@pytest.mark.parametrize("dim", DIMS)
+@given(seed=seeds, scale=scales)
+def test_declared_radially_unbounded(name, dim, seed, scale):
+    V = random_energy(name, dim, seed, scale)
+    d = unit_directions(dim, 50, seed)
+    inside = V(random_points(dim, 500, seed, radius=1.0)).max()
+    far = V(1e3 * d)
+    assert torch.all(far > 100 * inside), "V on the |x| = 1000 shell does not exceed 100x its max on the unit ball"
+    assert torch.all(V(1e5 * d) > far)
+
+
+@pytest.mark.parametrize("name", [n for n in FAMILIES if family(n).properties.radially_increasing])
+@pytest.mark.parametrize("dim", DIMS)
+@given(seed=seeds, scale=scales)
+def test_declared_radially_increasing(name, dim, seed, scale):
+    V = random_energy(name, dim, seed, scale)
+    d = unit_directions(dim, 40, seed)
+    t = torch.linspace(1e-3, 3.0, 300, dtype=torch.float64)
+    rays = t[:, None, None] * d[None]  # (T, D, n)
+    values = V(rays)
+    assert torch.all(values[1:] > values[:-1]), "V does not increase along a ray"
+    slope = (V.grad(rays) * d[None]).sum(-1)
+    assert torch.all(slope > 0)
+
+
+def _min_gradient_ratio(V, dim: int, seed: int, starts: int = 6) -> float:
+    """Smallest ``|gradV(x)| / |x|`` found by L-BFGS from random starts in 0.05 <= |x| <= 2."""
+    rng = np.random.default_rng(seed)
+
+    def point(u):
+        u = torch.as_tensor(u, dtype=torch.float64)
+        r = 0.05 + 1.95 * torch.sigmoid(u[0])
+        return r * u[1:] / u[1:].norm().clamp_min(1e-12), r
+
+    def objective(u):
+        ut = torch.as_tensor(u, dtype=torch.float64).requires_grad_(True)
+        x, r = point(ut)
+        g = V.grad(x[None], create_graph=True)[0]
+        h = (g * g).sum() / r**2
+        (dh,) = torch.autograd.grad(h, ut)
+        return float(h.detach()), dh.numpy()
+
+    best = np.inf
+    for _ in range(starts):
+        u0 = np.concatenate([[rng.normal()], rng.normal(size=dim)])
+        res = scipy.optimize.minimize(objective, u0, jac=True, method="L-BFGS-B", options={"maxiter": 200})
+        best = min(best, float(res.fun))
+    return float(np.sqrt(best))
+
+
+@pytest.mark.parametrize("name", [n for n in FAMILIES if family(n).properties.unique_minimum])
+@pytest.mark.parametrize("dim", DIMS)
+@given(seed=seeds, scale=scales)
+def test_declared_unique_minimum_has_no_critical_point(name, dim, seed, scale):
+    V = random_energy(name, dim, seed, scale)
+    assert _min_gradient_ratio(V, dim, seed) > 1e-4
+
+
+@pytest.mark.parametrize("name", [n for n in FAMILIES if family(n).properties.convex])
+@pytest.mark.parametrize("dim", DIMS)
+@given(seed=seeds, scale=scales)
+def test_declared_convex(name, dim, seed, scale):
+    V = random_energy(name, dim, seed, scale)
+    a, b = random_points(dim, 200, seed), random_points(dim, 200, seed + 1)
+    lam = torch.rand(200, 1, dtype=torch.float64, generator=torch.Generator().manual_seed(seed))
+    lhs = V(lam * a + (1 - lam) * b)
+    rhs = lam[:, 0] * V(a) + (1 - lam[:, 0]) * V(b)
+    assert torch.all(lhs <= rhs + 1e-12 * (1 + rhs.abs()))
+
+
+def test_critical_point_search_finds_a_planted_critical_point():
+    """The unique-minimum check can fail: on a paper-faithful REF with lambda = 0 at r = 1 it
+    finds gradV = 0 away from the target."""
+    V = make("ref_paper", 2)
+    from test_ref_propositions import plant_vanishing_lambda
+
+    plant_vanishing_lambda(V, radius=1.0)
+    assert _min_gradient_ratio(V, 2, seed=0) < 1e-6
+
+
+def test_registry_errors_are_helpful():
+    with pytest.raises(UnknownNameError, match="registered families are") as err:
+        make("reff", 2)
+    assert "'ref'" in str(err.value)
+    with pytest.raises(UnknownNameError, match="valid options"):
+        make("ref", 2, trems=5)
+    with pytest.raises(DimensionError):
+        make("qf", 1)
+    assert {"qf", "ref", "ref_paper"} <= set(names())
+
+
+def test_to_casadi_rejects_a_wrong_symbol():
+    V = make("qf", 3)
+    with pytest.raises(DimensionError, match=r"\(3, 1\)"):
+        V.to_casadi(ca.SX.sym("x", 2, 1))
