@@ -57,6 +57,12 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--downsample", type=int, default=5, help="keep every k-th sample of each demonstration")
     fit.add_argument("--energy", default="ref", choices=names(), help="energy family")
     fit.add_argument(
+        "--fit", default="joint", choices=["joint", "energy-first", "convex"],
+        help="joint: V and o together (Eq. 2); energy-first: V by gradient alignment, then o; "
+        "convex: V by an SDP (qf, sos), then o",
+    )
+    fit.add_argument("--energy-iterations", type=int, default=500, help="iterations of the energy-first step")
+    fit.add_argument(
         "--energy-option", action="append", type=_key_value, default=[], metavar="KEY=VALUE",
         help="an energy option (repeatable), VALUE in JSON, e.g. --energy-option terms=5",
     )
@@ -96,8 +102,9 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     import torch
 
-    from .experiment import fit_model
+    from .experiment import check_fit_method, fit_model
 
+    check_fit_method(args.energy, args.fit)  # before any work: an unsupported pair is an error
     if args.threads:
         torch.set_num_threads(args.threads)
     demos = _load_demos(args)
@@ -105,6 +112,8 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     run = fit_model(
         demos,
         args.energy,
+        fit=args.fit,
+        energy_iterations=args.energy_iterations,
         energy_options=dict(args.energy_option),
         field_options={"hidden": args.hidden, "activation": args.activation, "rho": args.rho, "rho_scale": args.rho_scale},
         epochs=args.epochs,
@@ -113,7 +122,9 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         progress=not args.quiet,
     )
     paths = run.save(args.out, figure=not args.no_figure)
-    print(f"energy {args.energy}: trained {args.epochs} epochs in {run.fit.seconds:.1f} s, final loss {run.fit.final_loss:.4g}")
+    if "energy_fit_seconds" in run.info:
+        print(f"energy {args.energy}: fitted by {args.fit} in {run.info['energy_fit_seconds']:.1f} s")
+    print(f"energy {args.energy} ({args.fit}): trained {args.epochs} epochs in {run.fit.seconds:.1f} s, final loss {run.fit.final_loss:.4g}")
     print(f"V_rmse = {run.v_rmse:.4f} (data units per second)")
     for i, (ok, dist) in enumerate(zip(run.rollouts.converged, run.rollouts.final_distance * demos.scale)):
         print(f"  demo {i}: rollout {'converged' if ok else 'DID NOT converge'} (final distance {dist:.3g})")

@@ -122,10 +122,16 @@ class StableDynamics(torch.nn.Module):
         out = self._terms_flat(flat, create_graph)
         return {k: t.reshape(*batch, -1) if t.ndim == 2 else t.reshape(batch) for k, t in out.items()}
 
-    def _terms_flat(self, flat: torch.Tensor, create_graph: bool, with_vdot: bool = True) -> dict[str, torch.Tensor]:
-        """:meth:`terms` on validated ``(N, n)`` input (the training loop calls this directly)."""
+    def _terms_flat(
+        self, flat: torch.Tensor, create_graph: bool, with_vdot: bool = True, track_nominal: bool = False
+    ) -> dict[str, torch.Tensor]:
+        """:meth:`terms` on validated ``(N, n)`` input (the training loop calls this directly).
+
+        ``create_graph`` keeps the graph through ``V`` and ``gradV``; ``track_nominal`` keeps
+        it through ``o`` only (training ``o`` against a frozen ``V``).
+        """
         v, g = self.energy._value_and_grad_flat(flat, create_graph=create_graph, method=self.grad_method)
-        with torch.set_grad_enabled(create_graph):
+        with torch.set_grad_enabled(create_graph or track_nominal):
             o = self.nominal(flat)
             rho = self.rho(flat, v)
             g2 = (g * g).sum(-1)

@@ -23,7 +23,10 @@ import torch
 from .analysis.metrics import velocity_rmse
 from .data import Demonstrations
 from .dynamics import StableDynamics, load_model
-from .energies import make
+from .convex_fit import fit_convex
+from .energies import family, make
+from .errors import UnknownNameError
+from .fit_energy import fit_energy_alignment
 from .rollout import Rollouts, rollout
 from .train import FitResult, fit_joint
 
@@ -138,23 +141,51 @@ def evaluate(
     return ro, v_rmse
 
 
+FIT_METHODS = ("joint", "energy-first", "convex")
+
+
+def check_fit_method(energy: str, fit: str) -> None:
+    """Raise :class:`UnknownNameError` listing what ``energy`` supports if it cannot use ``fit``."""
+    supported = family(energy).fit_methods
+    if fit not in FIT_METHODS:
+        raise UnknownNameError(f"unknown fit method {fit!r}; expected one of {FIT_METHODS}")
+    if fit not in supported:
+        raise UnknownNameError(f"energy {energy!r} cannot be learned with --fit {fit}; it supports {list(supported)}")
+
+
 def fit_model(
     demos: Demonstrations,
     energy: str = "ref",
     *,
+    fit: str = "joint",
     energy_options: dict[str, Any] | None = None,
     field_options: dict[str, Any] | None = None,
     epochs: int = 1000,
     lr: float = 0.01,
+    energy_iterations: int = 500,
     seed: int = 0,
     progress: bool = True,
     rollout_settings: RolloutSettings = RolloutSettings(),
 ) -> FittedModel:
-    """Train a stable field on ``demos`` by single-step joint training (Eq. 2) and evaluate it."""
+    """Train a stable field on ``demos`` and evaluate it.
+
+    ``fit`` is ``"joint"`` (V and o together, Eq. 2), ``"energy-first"`` (V by the alignment
+    objective for ``energy_iterations`` iterations, then o with V frozen) or ``"convex"``
+    (V by an SDP, then o with V frozen; Gram-form families only).
+    """
+    check_fit_method(energy, fit)
     model = build_model(demos.dim, energy, energy_options=energy_options, field_options=field_options, seed=seed)
     X, Xdot = demos.stacked(scaled=True)
+    energy_step: dict[str, Any] = {}
     with seeded(seed):
-        result = fit_joint(model, X, Xdot, epochs=epochs, lr=lr, progress=progress)
+        if fit == "energy-first":
+            res = fit_energy_alignment(model.energy, X, Xdot, iterations=energy_iterations, progress=progress)
+            energy_step = {"energy_fit_seconds": res.seconds, "energy_fit_e2": res.e2}
+        elif fit == "convex":
+            res = fit_convex(model.energy, X, Xdot)
+            energy_step = {"energy_fit_seconds": res.seconds, "sdp_total_slack": res.total_slack,
+                           "sdp_min_eigenvalue": res.min_eigenvalue}
+        result = fit_joint(model, X, Xdot, epochs=epochs, lr=lr, progress=progress, train_energy=fit == "joint")
     start = time.perf_counter()
     ro, v_rmse = evaluate(model, demos, rollout_settings)
     info = {
@@ -165,7 +196,8 @@ def fit_model(
         "epochs": epochs,
         "lr": lr,
         "seed": seed,
-        "fit": "joint",
+        "fit": fit,
+        **energy_step,
         "rollout": rollout_settings.resolve(demos),
         "evaluate_seconds": time.perf_counter() - start,
     }

@@ -54,6 +54,7 @@ def fit_joint(
     lr: float = 0.01,
     progress: bool = True,
     callback: Callable[[int, float], None] | None = None,
+    train_energy: bool = True,
 ) -> FitResult:
     """Train ``model`` (energy and ``o`` together) on samples ``(positions, velocities)``.
 
@@ -64,6 +65,8 @@ def fit_joint(
         epochs, lr: full-batch Adam epochs and learning rate.
         progress: show a progress line on stderr.
         callback: called as ``callback(epoch, loss)`` after every epoch.
+        train_energy: if False, ``V`` is frozen and only ``o`` is trained (the second step of
+            the two-step route, after :func:`lyapcert.fit_energy.fit_energy_alignment`).
 
     Raises:
         TrainingDivergedError: the loss became NaN or inf (the model is left as it was at
@@ -78,7 +81,8 @@ def fit_joint(
     keep_freed_memory()
     flat, _ = model.energy._validate(x)
     model.energy._validate(v)
-    optimiser = make_adam(model.parameters(), lr)
+    params = list(model.parameters()) if train_energy else list(model.net.parameters())
+    optimiser = make_adam(params, lr)
     history: list[float] = []
     start = time.perf_counter()
     bar = Progress(epochs, label="fit", enabled=progress)
@@ -86,7 +90,7 @@ def fit_joint(
     try:
         for epoch in range(epochs):
             optimiser.zero_grad(set_to_none=True)
-            f = model._terms_flat(flat, create_graph=True, with_vdot=False)["f"]
+            f = model._terms_flat(flat, create_graph=train_energy, with_vdot=False, track_nominal=True)["f"]
             loss = torch.mean((f - v) ** 2)
             value = float(loss.detach())
             if not math.isfinite(value):

@@ -75,6 +75,10 @@ class Energy(torch.nn.Module, ABC):
     #: closed form is differentiable by autograd at first order, which makes training through
     #: ``gradV`` cheaper than autograd's double backward. Tests hold it equal to autograd.
     has_closed_form_grad: ClassVar[bool] = False
+    #: How the family can be learned: ``"joint"`` (with ``o``, Eq. 2), ``"energy-first"``
+    #: (alignment, then ``o``), ``"convex"`` (an SDP; families in Gram form
+    #: ``V = phi(x)^T G phi(x)`` that implement ``gram_features`` and ``set_gram_matrix``).
+    fit_methods: ClassVar[tuple[str, ...]] = ("joint", "energy-first")
 
     def __init__(self, dim: int, dtype: torch.dtype = torch.float64) -> None:
         super().__init__()
@@ -231,6 +235,14 @@ class Energy(torch.nn.Module, ABC):
     @abstractmethod
     def _casadi(self, x: Any) -> Any:
         """``V`` as a CasADi expression of a validated ``(n, 1)`` symbol."""
+
+    def gram_features(self, x: torch.Tensor) -> torch.Tensor:
+        """``phi(x)`` of shape ``(N, k)`` for families in Gram form ``V = phi^T G phi``."""
+        raise UnknownNameError(f"{type(self).__name__} is not in Gram form; fit methods: {self.fit_methods}")
+
+    def set_gram_matrix(self, G: np.ndarray) -> None:
+        """Set the weights so that ``V = phi^T G phi`` (Gram-form families only)."""
+        raise UnknownNameError(f"{type(self).__name__} is not in Gram form; fit methods: {self.fit_methods}")
 
     def _energy_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(V, gradV)`` in closed form; only for families with ``has_closed_form_grad``."""

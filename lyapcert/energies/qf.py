@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import torch
 
+from ..errors import DimensionError, InvalidInputError
 from .base import Energy, EnergyProperties, numpy_weights
 from .registry import register
 
@@ -31,6 +33,7 @@ class QuadraticEnergy(Energy):
         convex=True,
     )
     has_closed_form_grad = True
+    fit_methods = ("joint", "energy-first", "convex")
 
     def __init__(self, dim: int, *, eps: float = 1e-3, dtype: torch.dtype = torch.float64) -> None:
         super().__init__(dim, dtype)
@@ -44,6 +47,24 @@ class QuadraticEnergy(Energy):
     def P(self) -> torch.Tensor:
         L = torch.tril(self.L)
         return L @ L.T + self.eps * torch.eye(self.dim, dtype=self.L.dtype)
+
+    def gram_features(self, x: torch.Tensor) -> torch.Tensor:
+        """``phi(x) = x``: QF is the Gram form ``V = x^T P x``."""
+        return x
+
+    def set_gram_matrix(self, G: np.ndarray) -> None:
+        """``P := G``; requires ``G - eps I`` positive definite (``L = chol(G - eps I)``)."""
+        G = np.asarray(G, dtype=np.float64)
+        if G.shape != (self.dim, self.dim):
+            raise DimensionError(f"expected a ({self.dim}, {self.dim}) matrix, got {G.shape}")
+        shifted = 0.5 * (G + G.T) - self.eps * np.eye(self.dim)
+        try:
+            L = np.linalg.cholesky(shifted)
+        except np.linalg.LinAlgError:
+            low = float(np.linalg.eigvalsh(0.5 * (G + G.T)).min())
+            raise InvalidInputError(f"P must have eigenvalues > eps = {self.eps}; smallest is {low:.3g}") from None
+        with torch.no_grad():
+            self.L.copy_(torch.as_tensor(L, dtype=self.L.dtype))
 
     def _energy(self, x: torch.Tensor) -> torch.Tensor:
         return torch.einsum("ni,ij,nj->n", x, self.P, x)

@@ -1,0 +1,80 @@
+"""Energy-first (alignment) and convex (SDP) fitting, and the fit-method checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+import torch
+
+from lyapcert.cli import main
+from lyapcert.convex_fit import fit_convex
+from lyapcert.data import from_arrays, load_lasa
+from lyapcert.energies import make
+from lyapcert.errors import InvalidInputError, UnknownNameError
+from lyapcert.experiment import check_fit_method, fit_model
+from lyapcert.fit_energy import alignment_objective, fit_energy_alignment
+
+
+def linear_demos(A: np.ndarray, starts: np.ndarray, T: float = 6.0, steps: int = 150):
+    t = np.linspace(0, T, steps)
+    paths = [np.stack([scipy.linalg.expm(A * ti) @ s for ti in t]) for s in starts]
+    vels = [p @ A.T for p in paths]
+    return from_arrays(paths, vels, times=t, target=np.zeros(A.shape[0]), target_tol=None)
+
+
+def test_energy_first_improves_alignment_and_step_two_keeps_V_frozen():
+    demos = load_lasa("Angle", downsample=10)
+    X, Xdot = demos.stacked()
+    V = make("qf", 2)
+    x, v = torch.as_tensor(X), torch.as_tensor(Xdot)
+    before = float(alignment_objective(V, x, v, beta=10.0, create_graph=False))
+    res = fit_energy_alignment(V, X, Xdot, iterations=150, lr=0.05, progress=False)
+    assert res.e2 < 1 + before - 0.1 and res.e2 == pytest.approx(1 + res.objective_history[-1])
+    run = fit_model(demos, "qf", fit="energy-first", energy_iterations=50, epochs=20,
+                    field_options={"hidden": [32, 32]}, progress=False)
+    trained_P = run.model.energy.P.detach().clone()
+    assert run.info["fit"] == "energy-first" and run.info["energy_fit_e2"] < 1.0
+    from lyapcert.experiment import build_model
+    from lyapcert.train import fit_joint
+
+    model = build_model(2, "qf", field_options={"hidden": [32, 32]})
+    P0 = model.energy.P.detach().clone()
+    fit_joint(model, X, Xdot, epochs=5, progress=False, train_energy=False)
+    assert torch.equal(model.energy.P, P0)
+    assert not torch.equal(trained_P, P0)
+
+
+def test_convex_qf_recovers_a_lyapunov_certificate_of_a_linear_system():
+    A = np.array([[-1.0, 3.0], [-0.3, -1.0]])
+    starts = np.array([[1.0, 0.0], [0.0, 1.0], [-0.7, 0.7], [0.5, -0.9]])
+    demos = linear_demos(A, starts)
+    X, Xdot = demos.stacked()
+    V = make("qf", 2)
+    res = fit_convex(V, X, Xdot, gamma=1e-3)
+    assert res.status == "optimal" and res.total_slack < 1e-6
+    assert res.min_eigenvalue > V.eps
+    g = V.grad(torch.as_tensor(X))
+    assert torch.all((g * torch.as_tensor(Xdot)).sum(-1) < 0)  # decrease on every sample
+    # The identity fails on this rotation-dominated system (it is what the SDP had to fix).
+    assert np.any(np.sum(X * Xdot, axis=1) > 0)
+
+
+def test_convex_fit_reports_slack_when_no_quadratic_fits():
+    X, Xdot = load_lasa("Snake").stacked()
+    res = fit_convex(make("qf", 2), X, Xdot)
+    assert res.total_slack > 1.0 and 0.0 < res.violated_share < 1.0
+
+
+def test_convex_fit_requires_a_gram_form_family():
+    with pytest.raises(InvalidInputError, match="fit methods"):
+        fit_convex(make("ref", 2), np.ones((4, 2)), np.ones((4, 2)))
+    with pytest.raises(InvalidInputError, match="eigenvalues"):
+        make("qf", 2).set_gram_matrix(np.diag([1.0, 1e-5]))
+
+
+def test_unsupported_fit_method_lists_the_supported_ones(tmp_path, capsys):
+    with pytest.raises(UnknownNameError, match=r"supports \['joint', 'energy-first'\]"):
+        check_fit_method("ref", "convex")
+    assert main(["fit", "--energy", "ref", "--fit", "convex", "--out", str(tmp_path)]) == 2
+    assert "supports ['joint', 'energy-first']" in capsys.readouterr().err
