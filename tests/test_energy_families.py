@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import scipy.optimize
 import torch
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from lyapcert.energies import family, load_energy, make, names
@@ -153,33 +153,36 @@ def test_declared_radially_increasing(name, dim, seed, scale):
     assert torch.all(slope > 0)
 
 
-def _min_gradient_ratio(V, dim: int, seed: int, starts: int = 6) -> float:
-    """Smallest ``|gradV(x)| / |x|`` found by L-BFGS from random starts in 0.05 <= |x| <= 2."""
+def _min_gradient_ratio(V, dim: int, seed: int, starts: int = 8) -> float:
+    """Smallest ``|gradV(x)| / |x|`` found by L-BFGS from random starts in 0.05 <= |x| <= 2.
+
+    All starts are optimised together: the objective is the sum of the per-start ratios,
+    which is separable, so one L-BFGS run on the stacked variables searches from each start.
+    """
     rng = np.random.default_rng(seed)
 
-    def point(u):
-        u = torch.as_tensor(u, dtype=torch.float64)
-        r = 0.05 + 1.95 * torch.sigmoid(u[0])
-        return r * u[1:] / u[1:].norm().clamp_min(1e-12), r
+    def ratios(u):
+        r = 0.05 + 1.95 * torch.sigmoid(u[:, 0])
+        x = r[:, None] * u[:, 1:] / u[:, 1:].norm(dim=1, keepdim=True).clamp_min(1e-12)
+        g = V.grad(x, create_graph=True)
+        return (g * g).sum(-1) / r**2
 
-    def objective(u):
-        ut = torch.as_tensor(u, dtype=torch.float64).requires_grad_(True)
-        x, r = point(ut)
-        g = V.grad(x[None], create_graph=True)[0]
-        h = (g * g).sum() / r**2
-        (dh,) = torch.autograd.grad(h, ut)
-        return float(h.detach()), dh.numpy()
+    def objective(flat):
+        u = torch.as_tensor(flat, dtype=torch.float64).reshape(starts, dim + 1).requires_grad_(True)
+        h = ratios(u).sum()
+        (dh,) = torch.autograd.grad(h, u)
+        return float(h.detach()), dh.numpy().ravel()
 
-    best = np.inf
-    for _ in range(starts):
-        u0 = np.concatenate([[rng.normal()], rng.normal(size=dim)])
-        res = scipy.optimize.minimize(objective, u0, jac=True, method="L-BFGS-B", options={"maxiter": 200})
-        best = min(best, float(res.fun))
-    return float(np.sqrt(best))
+    u0 = np.concatenate([rng.normal(size=(starts, 1)), rng.normal(size=(starts, dim))], axis=1).ravel()
+    res = scipy.optimize.minimize(objective, u0, jac=True, method="L-BFGS-B", options={"maxiter": 300})
+    with torch.no_grad():
+        best = ratios(torch.as_tensor(res.x).reshape(starts, dim + 1)).min()
+    return float(np.sqrt(float(best)))
 
 
 @pytest.mark.parametrize("name", [n for n in FAMILIES if family(n).properties.unique_minimum])
 @pytest.mark.parametrize("dim", DIMS)
+@settings(max_examples=max(4, settings.default.max_examples // 3))  # each example is a local search
 @given(seed=seeds, scale=scales)
 def test_declared_unique_minimum_has_no_critical_point(name, dim, seed, scale):
     V = random_energy(name, dim, seed, scale)

@@ -10,11 +10,19 @@ from .registry import family, from_file_dict, load_energy, make, names, options,
 
 # Importing a family module registers it.
 from .qf import QuadraticEnergy
+from .wsaqf import WSAQFEnergy
+from .sos import SOSEnergy
+from .icnn import ICNNEnergy
+from .neum import NEUMEnergy
 from .ref import PaperReshapedEnergy, ReshapedEnergy
 
 __all__ = [
     "Energy",
     "EnergyProperties",
+    "ICNNEnergy",
+    "NEUMEnergy",
+    "SOSEnergy",
+    "WSAQFEnergy",
     "PaperReshapedEnergy",
     "QuadraticEnergy",
     "ReshapedEnergy",

@@ -258,6 +258,23 @@ def numpy_weights(t: torch.Tensor) -> np.ndarray:
     return t.detach().cpu().to(torch.float64).numpy().copy()
 
 
+def gram_factor(G: np.ndarray, eps: float, size: int) -> np.ndarray:
+    """``L`` with ``L L^T + eps I = G``: the weights that realise a Gram matrix ``G``.
+
+    Raises :class:`InvalidInputError` unless ``G`` is ``(size, size)`` with eigenvalues above
+    ``eps`` (the family's floor).
+    """
+    G = np.asarray(G, dtype=np.float64)
+    if G.shape != (size, size):
+        raise DimensionError(f"expected a ({size}, {size}) Gram matrix, got {G.shape}")
+    sym = 0.5 * (G + G.T)
+    try:
+        return np.linalg.cholesky(sym - eps * np.eye(size))
+    except np.linalg.LinAlgError:
+        low = float(np.linalg.eigvalsh(sym).min())
+        raise InvalidInputError(f"the Gram matrix must have eigenvalues > eps = {eps}; its smallest is {low:.3g}") from None
+
+
 def check_file_dict(obj: Any, path: Path | str) -> dict[str, Any]:
     """Validate the dict read from an energy file, raising :class:`ModelFileError`."""
     if not isinstance(obj, dict) or obj.get("format") != FILE_FORMAT:

@@ -7,8 +7,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..errors import DimensionError, InvalidInputError
-from .base import Energy, EnergyProperties, numpy_weights
+from .base import Energy, EnergyProperties, gram_factor, numpy_weights
 from .registry import register
 
 
@@ -53,18 +52,9 @@ class QuadraticEnergy(Energy):
         return x
 
     def set_gram_matrix(self, G: np.ndarray) -> None:
-        """``P := G``; requires ``G - eps I`` positive definite (``L = chol(G - eps I)``)."""
-        G = np.asarray(G, dtype=np.float64)
-        if G.shape != (self.dim, self.dim):
-            raise DimensionError(f"expected a ({self.dim}, {self.dim}) matrix, got {G.shape}")
-        shifted = 0.5 * (G + G.T) - self.eps * np.eye(self.dim)
-        try:
-            L = np.linalg.cholesky(shifted)
-        except np.linalg.LinAlgError:
-            low = float(np.linalg.eigvalsh(0.5 * (G + G.T)).min())
-            raise InvalidInputError(f"P must have eigenvalues > eps = {self.eps}; smallest is {low:.3g}") from None
+        """``P := G``; requires the eigenvalues of ``G`` above ``eps``."""
         with torch.no_grad():
-            self.L.copy_(torch.as_tensor(L, dtype=self.L.dtype))
+            self.L.copy_(torch.as_tensor(gram_factor(G, self.eps, self.dim), dtype=self.L.dtype))
 
     def _energy(self, x: torch.Tensor) -> torch.Tensor:
         return torch.einsum("ni,ij,nj->n", x, self.P, x)

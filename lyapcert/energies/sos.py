@@ -1,0 +1,180 @@
+"""SOS: a sum-of-squares polynomial energy ``V(x) = m(x)^T Q m(x)``.
+
+``m(x)`` lists every monomial of ``x`` of degree ``1..d`` (see :func:`monomial_exponents`),
+``Q = L L^T + eps I`` with ``L`` lower triangular and learned, so ``V`` is a polynomial of
+degree ``2d`` that is a sum of squares by construction. For ``n = 2, d = 2``,
+``m = [x1, x2, x1^2, x1 x2, x2^2]``; in general ``m`` has ``C(n + d, d) - 1`` entries.
+
+**Gradient.** ``gradV = 2 J(x)^T Q m(x)`` with ``J = dm/dx``, whose entries are
+``d x^alpha / d x_j = alpha_j x^(alpha - e_j)``: again monomials of ``m`` (or the constant 1),
+so the closed form only gathers from ``[1, m(x)]``. Monomials are built as exact products
+(each degree-``k`` monomial is a degree-``k-1`` one times one coordinate), never with
+``pow``, so ``V`` and every derivative are finite at ``x = 0`` (no ``0 ** 0`` or ``0 ** -1``).
+
+**What holds for every weight**:
+
+* *Positive definite*: ``m(x)`` contains ``x`` itself, so ``m(x) != 0`` for ``x != 0`` and
+  ``V >= eps |m(x)|^2 >= eps |x|^2 > 0``.
+* *Radially unbounded*: by the same bound.
+* *Not* unique-minimum, radially increasing or convex in general: along ``x_1`` with
+  ``Q`` coupling ``x1`` and ``x1^2`` the restriction is ``a t^2 - b t^3 + c t^4``, which is a
+  sum of squares for ``b^2 < 4ac`` yet has a second local minimum at ``t > 0`` whenever
+  ``b^2 > 32 a c / 9`` (the tests plant one). Smooth (C-infinity) everywhere.
+
+**Initialisation**: ``L`` diagonal with ``1`` on the linear monomials and ``0.1`` on the
+higher ones, so a fresh ``V ~ |x|^2`` on the unit ball (lyapcert's scaled coordinates).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+import torch
+
+from .base import Energy, EnergyProperties, gram_factor, numpy_weights
+from .registry import register
+
+
+def _index_tuples(dim: int, degree: int) -> list[tuple[int, ...]]:
+    """Monomials as sorted tuples of variable indices (``x1^2 x2`` -> ``(0, 0, 1)``), in order."""
+    return [c for k in range(1, degree + 1) for c in itertools.combinations_with_replacement(range(dim), k)]
+
+
+def monomial_exponents(dim: int, degree: int) -> np.ndarray:
+    """Exponent vectors of all monomials of degree ``1..degree`` in ``dim`` variables.
+
+    Returns an integer array of shape ``(C(dim + degree, degree) - 1, dim)``. Order: by degree,
+    then graded-lexicographic with ``x1 > x2 > ...``, largest first (``x1^2, x1 x2, x2^2``).
+
+    Example:
+        >>> monomial_exponents(2, 2).tolist()
+        [[1, 0], [0, 1], [2, 0], [1, 1], [0, 2]]
+    """
+    if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
+        raise ValueError(f"dim must be an integer >= 1, got {dim!r}")
+    if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 1:
+        raise ValueError(f"degree must be an integer >= 1, got {degree!r}")
+    tuples = _index_tuples(int(dim), int(degree))
+    exps = np.zeros((len(tuples), int(dim)), dtype=np.int64)
+    for row, t in enumerate(tuples):
+        for i in t:
+            exps[row, i] += 1
+    return exps
+
+
+@register("sos")
+class SOSEnergy(Energy):
+    """``V(x) = m(x)^T Q m(x)``, ``m`` = monomials of degree ``1..degree``, ``Q = L L^T + eps I``.
+
+    Positive definite and radially unbounded for every weight; may have spurious local
+    minima and saddles (see the module docstring).
+
+    Args:
+        dim: state dimension.
+        degree: ``d``, the highest monomial degree in ``m`` (``V`` has degree ``2d``).
+        eps: the floor on the eigenvalues of ``Q`` (``> 0``).
+    """
+
+    properties = EnergyProperties(
+        positive_definite=True,
+        radially_unbounded=True,
+        unique_minimum=False,
+        radially_increasing=False,
+        convex=False,
+        smoothness="Cinf",
+    )
+    has_closed_form_grad = True
+    fit_methods = ("joint", "energy-first", "convex")
+
+    def __init__(
+        self, dim: int, *, degree: int = 2, eps: float = 1e-3, dtype: torch.dtype = torch.float64
+    ) -> None:
+        super().__init__(dim, dtype)
+        if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 1:
+            raise ValueError(f"degree must be an integer >= 1, got {degree!r}")
+        if not eps > 0:
+            raise ValueError(f"eps must be > 0, got {eps}")
+        self._record_config(degree=int(degree), eps=float(eps))
+        self.degree = int(degree)
+        self.eps = float(eps)
+        tuples = _index_tuples(self.dim, self.degree)
+        where = {t: i for i, t in enumerate(tuples)}
+        self.size = len(tuples)
+        # Monomial k >= n is monomial parent[k] times x[var[k]].
+        parent = [where[t[:-1]] for t in tuples[self.dim :]]
+        var = [t[-1] for t in tuples[self.dim :]]
+        self._parent, self._var = parent, var
+        # Rows of parent/var for degree k = 2..d: monomials of one degree are built at once.
+        counts = [math.comb(self.dim + k - 1, k) for k in range(2, self.degree + 1)]
+        bounds = np.concatenate([[0], np.cumsum(counts)]).astype(int).tolist()
+        self._levels = list(zip(bounds[:-1], bounds[1:]))
+        self.register_buffer("_parent_idx", torch.tensor(parent, dtype=torch.long), persistent=False)
+        self.register_buffer("_var_idx", torch.tensor(var, dtype=torch.long), persistent=False)
+        # d m_k / d x_j = coef[k, j] * [1, m][deriv[k, j]]  (index 0 is the constant 1).
+        exps = monomial_exponents(self.dim, self.degree)
+        deriv = np.zeros((self.size, self.dim), dtype=np.int64)
+        for k, t in enumerate(tuples):
+            for j in set(t):
+                rest = list(t)
+                rest.remove(j)
+                deriv[k, j] = 0 if not rest else where[tuple(rest)] + 1
+        self.register_buffer("_deriv_idx", torch.as_tensor(deriv), persistent=False)
+        self.register_buffer("_deriv_coef", torch.as_tensor(exps, dtype=dtype), persistent=False)
+        self._exponents = exps
+        diag = torch.tensor([1.0 if len(t) == 1 else 0.1 for t in tuples], dtype=dtype)
+        self.L = torch.nn.Parameter(torch.diag(diag))
+
+    @property
+    def exponents(self) -> np.ndarray:
+        """The exponent vectors of ``m``, shape ``(M, n)`` (see :func:`monomial_exponents`)."""
+        return self._exponents.copy()
+
+    @property
+    def Q(self) -> torch.Tensor:
+        """``Q = L L^T + eps I``, shape ``(M, M)``."""
+        L = torch.tril(self.L)
+        return L @ L.T + self.eps * torch.eye(self.size, dtype=L.dtype)
+
+    def monomials(self, x: Any) -> torch.Tensor:
+        """``m(x)`` for ``x`` of shape ``(..., n)``; returns ``(..., M)``."""
+        flat, batch = self._validate(x)
+        return self._monomials(flat).reshape(*batch, self.size)
+
+    def _monomials(self, x: torch.Tensor) -> torch.Tensor:
+        m = x
+        for lo, hi in self._levels:
+            new = m[:, self._parent_idx[lo:hi]] * x[:, self._var_idx[lo:hi]]
+            m = torch.cat([m, new], dim=-1)
+        return m
+
+    def gram_features(self, x: torch.Tensor) -> torch.Tensor:
+        """``phi(x) = m(x)``: SOS is the Gram form ``V = m^T Q m`` (for the convex fit)."""
+        return self._monomials(x)
+
+    def set_gram_matrix(self, G: np.ndarray) -> None:
+        """``Q := G``; requires the eigenvalues of ``G`` above ``eps``."""
+        with torch.no_grad():
+            self.L.copy_(torch.as_tensor(gram_factor(G, self.eps, self.size), dtype=self.L.dtype))
+
+    def _energy(self, x: torch.Tensor) -> torch.Tensor:
+        m = self._monomials(x)
+        return ((m @ self.Q) * m).sum(-1)
+
+    def _energy_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        m = self._monomials(x)
+        qm = m @ self.Q
+        ext = torch.cat([torch.ones_like(x[:, :1]), m], dim=-1)
+        jac = self._deriv_coef * ext[:, self._deriv_idx]  # (N, M, n)
+        return (qm * m).sum(-1), 2 * torch.einsum("nm,nmj->nj", qm, jac)
+
+    def _casadi(self, x: Any) -> Any:
+        import casadi as ca
+
+        cols = [x[i] for i in range(self.dim)]
+        for p, j in zip(self._parent, self._var):
+            cols.append(cols[p] * x[j])
+        m = ca.vertcat(*cols)
+        return ca.bilin(ca.DM(numpy_weights(self.Q)), m, m)

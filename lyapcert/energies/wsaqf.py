@@ -1,0 +1,127 @@
+"""WSAQF: the weighted sum of asymmetric quadratic functions of CLF-DM (Khansari-Zadeh & Billard 2014).
+
+    V(x) = x^T P_0 x + sum_{l=1..L} [max(0, a_l(x))]^2,    a_l(x) = x^T P_l (x - mu_l),
+
+with every ``P_l = L_l L_l^T + eps I`` (``L_l`` lower triangular, learned) and learned centres
+``mu_l``. A term is switched on only on the side ``a_l > 0`` of the quadric ``a_l = 0``,
+which passes through the target; "asymmetric" refers to ``V(x) != V(-x)``.
+
+**Gradient.** With ``P_l`` symmetric,
+
+    gradV(x) = 2 P_0 x + sum_l 2 max(0, a_l) (2 P_l x - P_l mu_l).
+
+**Smoothness.** ``max(0, a)^2`` has a continuous first derivative ``2 max(0, a)`` but a
+jumping second one (``2`` for ``a > 0``, ``0`` for ``a < 0``), so ``V`` is C1 and not C2: its
+Hessian jumps by ``2 grad a_l grad a_l^T`` across every switching surface ``a_l = 0``
+(including at the target, where every surface passes).
+
+**What holds for every weight** (``P_l`` positive definite):
+
+* *Positive definite and radially unbounded*: ``V >= x^T P_0 x >= eps |x|^2``.
+* *Radially increasing, hence unique minimum*: ``x . grad a_l = 2 x^T P_l x - x^T P_l mu_l
+  = a_l + x^T P_l x``, which is ``> 0`` wherever the term is on (``a_l > 0``). Hence
+  ``x . gradV >= 2 x^T P_0 x > 0`` for ``x != 0``: ``V`` strictly increases along every ray
+  and ``|gradV(x)| >= 2 eps |x|`` -- no spurious critical point for any ``mu_l``, however far
+  from the target and however small ``P_0``.
+* *Convex*: ``a_l`` is a convex quadratic (Hessian ``2 P_l``), ``max(0, a_l)`` is convex and
+  ``>= 0``, and ``t -> t^2`` is convex and non-decreasing on ``t >= 0``, so every term is
+  convex and ``V`` is strictly convex. This needs ``P_l`` positive semidefinite; a variant
+  with indefinite ``P_l`` would lose convexity (and the ray argument above).
+
+**Initialisation**: ``L_0 = I`` (``P_0 ~ I``), ``L_l = I / 2`` and ``mu_l ~ 0.3 N(0, I)``
+(lyapcert trains in scaled coordinates with ``max |x| = 1``), so a fresh ``V`` is close to
+``|x|^2`` on the unit ball with mild asymmetric corrections.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from .base import Energy, EnergyProperties, numpy_weights
+from .registry import register
+
+
+@register("wsaqf")
+class WSAQFEnergy(Energy):
+    """``V(x) = x^T P_0 x + sum_l max(0, x^T P_l (x - mu_l))^2`` (CLF-DM), ``P_l = L_l L_l^T + eps I``.
+
+    See the module docstring for the gradient and for why ``V`` is positive definite,
+    radially increasing and convex for every weight, and C1 but not C2.
+
+    Args:
+        dim: state dimension.
+        terms: ``L``, the number of asymmetric terms (at least 1).
+        eps: the floor on the eigenvalues of every ``P_l`` (``> 0``).
+    """
+
+    properties = EnergyProperties(
+        positive_definite=True,
+        radially_unbounded=True,
+        unique_minimum=True,
+        radially_increasing=True,
+        convex=True,
+        smoothness="C1",
+    )
+    has_closed_form_grad = True
+
+    def __init__(
+        self, dim: int, *, terms: int = 2, eps: float = 1e-3, dtype: torch.dtype = torch.float64
+    ) -> None:
+        super().__init__(dim, dtype)
+        if isinstance(terms, bool) or not isinstance(terms, (int, np.integer)) or terms < 1:
+            raise ValueError(f"terms must be an integer >= 1, got {terms!r}")
+        if not eps > 0:
+            raise ValueError(f"eps must be > 0, got {eps}")
+        self._record_config(terms=int(terms), eps=float(eps))
+        self.terms = int(terms)
+        self.eps = float(eps)
+        eye = torch.eye(dim, dtype=dtype)
+        self.L0 = torch.nn.Parameter(eye.clone())
+        self.L = torch.nn.Parameter(0.5 * eye.repeat(self.terms, 1, 1))
+        self.mu = torch.nn.Parameter(0.3 * torch.randn(self.terms, dim, dtype=dtype))
+
+    @property
+    def P0(self) -> torch.Tensor:
+        """``P_0 = L_0 L_0^T + eps I``, shape ``(n, n)``."""
+        L = torch.tril(self.L0)
+        return L @ L.T + self.eps * torch.eye(self.dim, dtype=L.dtype)
+
+    @property
+    def P(self) -> torch.Tensor:
+        """``P_l = L_l L_l^T + eps I`` stacked, shape ``(terms, n, n)``."""
+        L = torch.tril(self.L)
+        return L @ L.transpose(-1, -2) + self.eps * torch.eye(self.dim, dtype=L.dtype)
+
+    def _parts(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(P_0 x, P_l x, P_l (x - mu_l), a_l)`` of shapes ``(N, n), (N, L, n), (N, L, n), (N, L)``."""
+        P = self.P
+        p0x = x @ self.P0
+        px = torch.einsum("lij,nj->nli", P, x)
+        pd = torch.einsum("lij,nlj->nli", P, x[:, None, :] - self.mu[None])
+        a = (x[:, None, :] * pd).sum(-1)
+        return p0x, px, pd, a
+
+    def _energy(self, x: torch.Tensor) -> torch.Tensor:
+        p0x, _, _, a = self._parts(x)
+        return (p0x * x).sum(-1) + torch.relu(a).square().sum(-1)
+
+    def _energy_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        p0x, px, pd, a = self._parts(x)
+        on = torch.relu(a)
+        v = (p0x * x).sum(-1) + on.square().sum(-1)
+        # 2 P_l x - P_l mu_l = P_l x + P_l (x - mu_l)
+        g = 2 * p0x + 2 * (on.unsqueeze(-1) * (px + pd)).sum(1)
+        return v, g
+
+    def _casadi(self, x: Any) -> Any:
+        import casadi as ca
+
+        P, mu = numpy_weights(self.P), numpy_weights(self.mu)
+        v = ca.bilin(ca.DM(numpy_weights(self.P0)), x, x)
+        for l in range(self.terms):
+            a = ca.dot(x, ca.mtimes(ca.DM(P[l]), x - ca.DM(mu[l])))
+            v = v + ca.fmax(0, a) ** 2
+        return v
