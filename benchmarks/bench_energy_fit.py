@@ -6,8 +6,8 @@
 Reference (the issue): a public NEUM implementation (scipy trust-constr, a Python loop over
 samples; 7 demos, 1:5 downsampling, 10 hidden units, beta = 10) reaches E2 = 0.0175 on Snake
 in 93 s for 500 iterations and E2 = 0.0975 on Leaf_1 in 95 s. Here every family is fitted by
-full-batch Adam on the same objective, ``mean tanh(10 cos(gradV, xdot))``; E2 is one plus
-its final value. Each cell runs in a fresh process and reports wall time (model build
+full-batch L-BFGS (strong Wolfe line search; ``--optimizer adam`` for Adam) on the same
+objective, ``mean tanh(10 cos(gradV, xdot))``; E2 is one plus its final value. Each cell runs in a fresh process and reports wall time (model build
 excluded, data loading excluded).
 """
 
@@ -27,12 +27,12 @@ from lyapcert.fit_energy import fit_energy_alignment
 REFERENCE = {"Snake": (0.0175, 93.0), "Leaf_1": (0.0975, 95.0)}
 
 
-def worker(energy: str, shape: str, iterations: int, lr: float, seed: int) -> None:
+def worker(energy: str, shape: str, iterations: int, lr: float | None, seed: int, optimizer: str) -> None:
     X, V = load_lasa(shape, downsample=5).stacked()
     torch.manual_seed(seed)
     options = {"units": 10} if energy == "neum" else {}
     E = make(energy, 2, **options)
-    res = fit_energy_alignment(E, X, V, iterations=iterations, lr=lr, progress=False)
+    res = fit_energy_alignment(E, X, V, iterations=iterations, lr=lr, optimizer=optimizer, progress=False)
     print(json.dumps({"e2": res.e2, "seconds": res.seconds}))
 
 
@@ -42,14 +42,15 @@ def main() -> None:
     parser.add_argument("--energies", default=default)
     parser.add_argument("--shapes", default="Snake,Leaf_1")
     parser.add_argument("--iterations", type=int, default=500)
-    parser.add_argument("--lr", type=float, default=0.02)
+    parser.add_argument("--lr", type=float, default=None, help="initial step (L-BFGS, default 1) or Adam lr (default 0.02)")
+    parser.add_argument("--optimizer", default="lbfgs", choices=["lbfgs", "adam"])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--worker", nargs=2, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
-        worker(args.worker[0], args.worker[1], args.iterations, args.lr, args.seed)
+        worker(args.worker[0], args.worker[1], args.iterations, args.lr, args.seed, args.optimizer)
         return
-    print(f"energy-only fit, {args.iterations} Adam iterations, lr {args.lr}, beta 10, float64, seed {args.seed}\n")
+    print(f"energy-only fit, {args.iterations} {args.optimizer} iterations, beta 10, float64, seed {args.seed}\n")
     print("| energy | " + " | ".join(f"{s} E2 | {s} s" for s in args.shapes.split(",")) + " |")
     print("|---|" + "---|---|" * len(args.shapes.split(",")))
     ref_row = " | ".join(f"{REFERENCE[s][0]} | {REFERENCE[s][1]:.0f}" if s in REFERENCE else "- | -" for s in args.shapes.split(","))
@@ -58,7 +59,7 @@ def main() -> None:
         cells = []
         for shape in args.shapes.split(","):
             cmd = [sys.executable, __file__, "--worker", energy, shape, "--iterations", str(args.iterations),
-                   "--lr", str(args.lr), "--seed", str(args.seed)]
+                   "--seed", str(args.seed), "--optimizer", args.optimizer] + (["--lr", str(args.lr)] if args.lr else [])
             out = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.strip().splitlines()[-1])
             cells.append(f"{out['e2']:.4f} | {out['seconds']:.1f}")
         print(f"| {energy} | " + " | ".join(cells) + " |", flush=True)

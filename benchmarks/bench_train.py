@@ -14,6 +14,7 @@ Variants:
 * ``closed``    -- gradV in closed form (``grad_method="auto"``), plain Adam.
 * ``lyapcert``  -- what ``fit_joint`` does by default: closed-form gradV, fused Adam,
                    denormals flushed to zero and freed memory kept for reuse.
+* ``lyapcert-relu`` -- the same with a ReLU (instead of tanh) hidden activation in ``o``.
 """
 
 from __future__ import annotations
@@ -49,9 +50,10 @@ def plain_fit(model, X, V, epochs):
 def run(variant: str, X, V, epochs: int, energy: str, seed: int = 0) -> tuple[float, float]:
     torch.manual_seed(seed)
     grad_method = "autograd" if variant == "plain" else "auto"
-    model = StableDynamics(make(energy, X.shape[1]), grad_method=grad_method)
+    activation = "relu" if variant.endswith("-relu") else "tanh"
+    model = StableDynamics(make(energy, X.shape[1]), grad_method=grad_method, activation=activation)
     start = time.perf_counter()
-    if variant == "lyapcert":
+    if variant.startswith("lyapcert"):
         loss = fit_joint(model, X, V, epochs=epochs, progress=False).final_loss
     else:
         loss = plain_fit(model, X, V, epochs)

@@ -56,16 +56,20 @@ def fit_energy_alignment(
     velocities: np.ndarray | torch.Tensor,
     *,
     iterations: int = 500,
-    lr: float = 0.02,
+    lr: float | None = None,
     beta: float = 10.0,
+    optimizer: str = "lbfgs",
     progress: bool = True,
 ) -> EnergyFitResult:
     """Fit ``energy`` in place so that ``-gradV`` points along the demonstrated velocities.
 
-    Full-batch Adam on the objective above. Samples with a zero velocity carry no direction
-    and are excluded (their count is returned). Raises :class:`TrainingDivergedError` on a
-    non-finite objective.
+    Full batch. ``optimizer="lbfgs"`` (default): PyTorch's L-BFGS with a strong-Wolfe line
+    search, ``iterations`` iterations (``lr`` = initial step, default 1); ``"adam"``: Adam
+    (``lr`` default 0.02). Samples with a zero velocity carry no direction and are excluded
+    (their count is returned). Raises :class:`TrainingDivergedError` on a non-finite objective.
     """
+    if optimizer not in ("lbfgs", "adam"):
+        raise InvalidInputError(f"optimizer must be 'lbfgs' or 'adam', got {optimizer!r}")
     x = torch.as_tensor(np.asarray(positions), dtype=energy.dtype)
     v = torch.as_tensor(np.asarray(velocities), dtype=energy.dtype)
     if x.shape != v.shape or x.ndim != 2 or x.shape[1] != energy.dim:
@@ -79,21 +83,43 @@ def fit_energy_alignment(
         raise InvalidInputError("every demonstrated velocity is zero: there is no direction to align with")
     x, v = x[moving], v[moving]
     keep_freed_memory()
-    optimiser = make_adam(energy.parameters(), lr)
+    params = list(energy.parameters())
     history: list[float] = []
     start = time.perf_counter()
     bar = Progress(iterations, label="fit V", enabled=progress)
+
+    def evaluate() -> torch.Tensor:
+        objective = alignment_objective(energy, x, v, beta)
+        value = float(objective.detach())
+        if not math.isfinite(value):
+            raise TrainingDivergedError(f"alignment objective became {value} after {len(history)} evaluations")
+        return objective
+
     try:
-        for it in range(iterations):
-            optimiser.zero_grad(set_to_none=True)
-            objective = alignment_objective(energy, x, v, beta)
-            value = float(objective.detach())
-            if not math.isfinite(value):
-                raise TrainingDivergedError(f"alignment objective became {value} at iteration {it}")
-            objective.backward()
-            optimiser.step()
-            history.append(value)
-            bar.update(1, postfix=f"E2 {1 + value:.4f}")
+        if optimizer == "adam":
+            adam = make_adam(params, 0.02 if lr is None else lr)
+            for _ in range(iterations):
+                adam.zero_grad(set_to_none=True)
+                objective = evaluate()
+                objective.backward()
+                adam.step()
+                history.append(float(objective.detach()))
+                bar.update(1, postfix=f"E2 {1 + history[-1]:.4f}")
+        else:
+            lbfgs = torch.optim.LBFGS(
+                params, lr=1.0 if lr is None else lr, max_iter=iterations, max_eval=int(1.25 * iterations) + 10,
+                history_size=50, tolerance_grad=1e-12, tolerance_change=1e-14, line_search_fn="strong_wolfe",
+            )
+
+            def closure() -> torch.Tensor:
+                lbfgs.zero_grad(set_to_none=True)
+                objective = evaluate()
+                objective.backward()
+                history.append(float(objective.detach()))
+                bar.update(1, postfix=f"E2 {1 + min(history):.4f}")
+                return objective
+
+            lbfgs.step(closure)
     finally:
         bar.close()
     with torch.no_grad():

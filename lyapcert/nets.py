@@ -99,18 +99,25 @@ class MLP(torch.nn.Module):
             x = self._act(layer(x))
         return self.layers[-1](x)
 
-    def forward_with_tangent(self, x: torch.Tensor, dx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(N(x), J_N(x) dx)``: the output and its forward-mode directional derivative.
+    def forward_with_derivative(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(N(x), dN/dx)`` for a network of one input, ``x`` of shape ``(N, 1)``.
 
-        ``dx`` has the shape of ``x``; used for the one-input rotation-angle networks, whose
-        derivative ``theta'(r_s)`` costs one extra pass of the same size.
+        Forward-mode differentiation written out: on the first layer the tangent is the
+        weight column itself (no product needed), so the derivative costs one extra matrix
+        product per further layer. Used for the rotation-angle networks ``theta_i(r_s)``.
         """
+        if self.layers[0].in_features != 1:
+            raise ValueError(f"forward_with_derivative needs a one-input network, got {self.layers[0].in_features} inputs")
         act = self.activation
+        dx = None
         for layer in self.layers[:-1]:
             z = layer(x)
             x = self._act(z)
-            dx = (dx @ layer.weight.T) * _torch_activation_derivative(act, z, x)
+            tangent = layer.weight.T if dx is None else dx @ layer.weight.T
+            dx = tangent * _torch_activation_derivative(act, z, x)
         last = self.layers[-1]
+        if dx is None:  # no hidden layer: an affine map
+            return last(x), last.weight.T.expand(x.shape[0], -1)
         return last(x), dx @ last.weight.T
 
     def casadi(self, x: Any) -> Any:

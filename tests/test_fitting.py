@@ -23,14 +23,21 @@ def linear_demos(A: np.ndarray, starts: np.ndarray, T: float = 6.0, steps: int =
     return from_arrays(paths, vels, times=t, target=np.zeros(A.shape[0]), target_tol=None)
 
 
-def test_energy_first_improves_alignment_and_step_two_keeps_V_frozen():
+@pytest.mark.parametrize("optimizer", ["lbfgs", "adam"])
+def test_energy_first_improves_alignment(optimizer):
     demos = load_lasa("Angle", downsample=10)
     X, Xdot = demos.stacked()
-    V = make("qf", 2)
+    V = make("neum", 2)
     x, v = torch.as_tensor(X), torch.as_tensor(Xdot)
     before = float(alignment_objective(V, x, v, beta=10.0, create_graph=False))
-    res = fit_energy_alignment(V, X, Xdot, iterations=150, lr=0.05, progress=False)
-    assert res.e2 < 1 + before - 0.1 and res.e2 == pytest.approx(1 + res.objective_history[-1])
+    res = fit_energy_alignment(V, X, Xdot, iterations=150, optimizer=optimizer, progress=False)
+    after = float(alignment_objective(V, x, v, beta=10.0, create_graph=False))
+    assert res.e2 == pytest.approx(1 + after) and after < before - 0.1
+
+
+def test_energy_first_step_two_keeps_V_frozen():
+    demos = load_lasa("Angle", downsample=10)
+    X, Xdot = demos.stacked()
     run = fit_model(demos, "qf", fit="energy-first", energy_iterations=50, epochs=20,
                     field_options={"hidden": [32, 32]}, progress=False)
     trained_P = run.model.energy.P.detach().clone()

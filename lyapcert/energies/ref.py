@@ -194,7 +194,7 @@ class ReshapedEnergy(Energy):
         for i in range(self.dim - 1):
             s1, s2 = cols[i], cols[i + 1]
             rs = (s1 * s1 + s2 * s2).unsqueeze(-1)
-            theta, dtheta = self.rotation_nets[i].forward_with_tangent(rs, torch.ones_like(rs))
+            theta, dtheta = self.rotation_nets[i].forward_with_derivative(rs)
             theta, dtheta = theta.squeeze(-1), dtheta.squeeze(-1)
             c, s = torch.cos(theta), torch.sin(theta)
             t1, t2 = c * s1 + s * s2, c * s2 - s * s1
@@ -205,12 +205,12 @@ class ReshapedEnergy(Energy):
         raw, vjp = self.direction_nets.forward_with_vjp(d)
         omega, alpha = torch.exp(raw[0]), torch.exp(raw[1])
         rr = r.unsqueeze(-1)
-        th = torch.tanh(alpha * rr + self._beta(raw[2]))
-        sech2 = 1 - th * th
-        w = omega * sech2
-        lam = (omega * th).sum(-1)
-        lam_r = (w * alpha).sum(-1)
-        g_d = vjp(torch.stack([omega * th, w * alpha * rr, w * self._beta_derivative(raw[2])]))
+        th = torch.tanh(torch.addcmul(self._beta(raw[2]), alpha, rr))
+        w = omega * (1 - th * th)
+        omega_th, w_alpha = omega * th, w * alpha
+        lam = omega_th.sum(-1)
+        lam_r = w_alpha.sum(-1)
+        g_d = vjp(torch.stack([omega_th, w_alpha * rr, w * self._beta_derivative(raw[2])]))
         radial = (r * lam_r).unsqueeze(-1) * d + g_d - (g_d * d).sum(-1, keepdim=True) * d
         lam1 = lam.unsqueeze(-1)
         gy = 2 * lam1 * rr * radial + 2 * lam1 * lam1 * y
