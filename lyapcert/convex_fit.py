@@ -3,12 +3,13 @@
 For a family with ``V(x) = phi(x)^T G phi(x)`` (QF: ``phi = x``; SOS: ``phi`` = monomials),
 ``gradV(x) . xdot = 2 phi(x)^T G (J_phi(x) xdot)`` is *linear* in ``G``. lyapcert solves
 
-    minimise    sum_i s_i
+    minimise    (1/N) sum_i s_i + mu |G - I|_F^2 / k
     subject to  2 phi_i^T G psi_i <= -gamma |x_i| + s_i,   s_i >= 0,       (every sample)
                 G >= 2 eps I,   trace(G) = k,
 
 with ``psi_i = J_phi(x_i) xdot_i / |xdot_i|`` (velocity *directions*, so that every sample
-weighs alike whatever its speed), ``k = dim(phi)``. The trace fixes the scale that the
+weighs alike whatever its speed), ``k = dim(phi)``, ``mu = regularisation`` (default 1e-6: it
+only picks one optimum where the data leave several, e.g. samples on a line). The trace fixes the scale that the
 decrease constraints leave free (doubling ``G`` would halve every violation). The solver's
 status is checked (anything but optimal is an error that says which status); since interior
 point tolerances can leave eigenvalues slightly below a bound, the SDP asks for ``2 eps`` and
@@ -64,6 +65,7 @@ def fit_convex(
     velocities: np.ndarray,
     *,
     gamma: float = 1e-2,
+    regularisation: float = 1e-6,
     solver: str = "CLARABEL",
 ) -> ConvexFitResult:
     """Fit a Gram-form ``energy`` in place by the SDP above; see the module docstring."""
@@ -89,7 +91,10 @@ def fit_convex(
     # 2 phi^T G psi = sum_jk G_jk (phi_j psi_k + psi_j phi_k) for symmetric G.
     lhs = cp.sum(cp.multiply(phi @ G, psi), axis=1) * 2
     constraints = [lhs <= -gamma * x.norm(dim=-1).numpy() + s, G >> 2 * eps * np.eye(k), cp.trace(G) == k]
-    problem = cp.Problem(cp.Minimize(cp.sum(s)), constraints)
+    # A small pull towards the identity makes the optimum unique: data that leave directions of
+    # G unconstrained (samples on a line, say) otherwise make the SDP degenerate.
+    objective = cp.sum(s) / phi.shape[0] + regularisation * cp.sum_squares(G - np.eye(k)) / k
+    problem = cp.Problem(cp.Minimize(objective), constraints)
     try:
         problem.solve(solver=solver)
     except cp.error.SolverError as exc:

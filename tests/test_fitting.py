@@ -10,7 +10,7 @@ import torch
 from lyapcert.cli import main
 from lyapcert.convex_fit import fit_convex
 from lyapcert.data import from_arrays, load_lasa
-from lyapcert.energies import make
+from lyapcert.energies import family, make, names
 from lyapcert.errors import InvalidInputError, UnknownNameError
 from lyapcert.experiment import check_fit_method, fit_model
 from lyapcert.fit_energy import alignment_objective, fit_energy_alignment
@@ -85,3 +85,15 @@ def test_unsupported_fit_method_lists_the_supported_ones(tmp_path, capsys):
         check_fit_method("ref", "convex")
     assert main(["fit", "--energy", "ref", "--fit", "convex", "--out", str(tmp_path)]) == 2
     assert "supports ['joint', 'energy-first']" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", [n for n in names() if n != "ref_paper"])
+def test_every_family_learns_with_every_method_it_supports(name):
+    demos = load_lasa("Line", downsample=25)
+    X, Xdot = demos.stacked()
+    for method in family(name).fit_methods:
+        run = fit_model(demos, name, fit=method, energy_iterations=30, epochs=25,
+                        field_options={"hidden": [16, 16]}, progress=False)
+        history = run.fit.loss_history
+        assert np.isfinite(history).all() and history[-1] < history[0], (name, method)
+        assert np.isfinite(run.v_rmse) and len(run.rollouts.paths) == demos.n_demos
