@@ -113,16 +113,26 @@ def fit_energy_alignment(
 
             def closure() -> torch.Tensor:
                 lbfgs.zero_grad(set_to_none=True)
-                objective = evaluate()
+                objective = alignment_objective(energy, x, v, beta)
+                if not bool(torch.isfinite(objective)):
+                    # A line-search trial step too long for the network (exp overflow, ...):
+                    # report the worst possible value, 1, so that the search backs off.
+                    for p in params:
+                        p.grad = torch.zeros_like(p)
+                    rejected[0] += 1
+                    return torch.ones((), dtype=energy.dtype)
                 objective.backward()
                 history.append(float(objective.detach()))
                 bar.update(1, postfix=f"E2 {1 + min(history):.4f}")
                 return objective
 
+            rejected = [0]
             lbfgs.step(closure)
     finally:
         bar.close()
     with torch.no_grad():
         final = float(alignment_objective(energy, x, v, beta, create_graph=False))
+    if not math.isfinite(final):
+        raise TrainingDivergedError(f"the fitted energy gives a non-finite alignment objective ({final})")
     history.append(final)
     return EnergyFitResult(history, time.perf_counter() - start, beta, int((~moving).sum()))

@@ -1,5 +1,35 @@
-"""Analysis of learned motions: trajectory and velocity metrics."""
+"""Analysis of demonstrations and learned motions.
 
-from .metrics import velocity_rmse
+* :mod:`.radial` -- radial-contradiction diagnostics (the paper's Figs. 2-3);
+* :mod:`.alignment` -- energy alignment E1 / E2 (Eqs. 25-26) and the alignment map;
+* :mod:`.metrics` -- V_rmse, SEA, DTW, final distance.
+"""
 
-__all__ = ["velocity_rmse"]
+from .alignment import Alignment, energy_alignment
+from .metrics import dtw_distance, final_distance, resample_by_arc_length, swept_error_area, velocity_rmse
+from .radial import (
+    DemoContradictions,
+    RadialContradictions,
+    WitnessPair,
+    demo_contradictions,
+    is_radially_increasing,
+    radial_contradictions,
+    resolves,
+)
+
+__all__ = [
+    "Alignment",
+    "DemoContradictions",
+    "RadialContradictions",
+    "WitnessPair",
+    "demo_contradictions",
+    "dtw_distance",
+    "energy_alignment",
+    "final_distance",
+    "is_radially_increasing",
+    "radial_contradictions",
+    "resample_by_arc_length",
+    "resolves",
+    "swept_error_area",
+    "velocity_rmse",
+]
