@@ -20,7 +20,7 @@ import time
 import numpy as np
 import torch
 
-from ._perf import keep_freed_memory
+from ._perf import training_loop
 from .energies import Energy
 from .errors import DimensionError, InvalidInputError, TrainingDivergedError
 from .progress import Progress
@@ -82,7 +82,6 @@ def fit_energy_alignment(
     if int(moving.sum()) == 0:
         raise InvalidInputError("every demonstrated velocity is zero: there is no direction to align with")
     x, v = x[moving], v[moving]
-    keep_freed_memory()
     params = list(energy.parameters())
     history: list[float] = []
     start = time.perf_counter()
@@ -95,41 +94,42 @@ def fit_energy_alignment(
             raise TrainingDivergedError(f"alignment objective became {value} after {len(history)} evaluations")
         return objective
 
-    try:
-        if optimizer == "adam":
-            adam = make_adam(params, 0.02 if lr is None else lr)
-            for _ in range(iterations):
-                adam.zero_grad(set_to_none=True)
-                objective = evaluate()
-                objective.backward()
-                adam.step()
-                history.append(float(objective.detach()))
-                bar.update(1, postfix=f"E2 {1 + history[-1]:.4f}")
-        else:
-            lbfgs = torch.optim.LBFGS(
-                params, lr=1.0 if lr is None else lr, max_iter=iterations, max_eval=int(1.25 * iterations) + 10,
-                history_size=50, tolerance_grad=1e-12, tolerance_change=1e-14, line_search_fn="strong_wolfe",
-            )
+    with training_loop():
+        try:
+            if optimizer == "adam":
+                adam = make_adam(params, 0.02 if lr is None else lr)
+                for _ in range(iterations):
+                    adam.zero_grad(set_to_none=True)
+                    objective = evaluate()
+                    objective.backward()
+                    adam.step()
+                    history.append(float(objective.detach()))
+                    bar.update(1, postfix=f"E2 {1 + history[-1]:.4f}")
+            else:
+                lbfgs = torch.optim.LBFGS(
+                    params, lr=1.0 if lr is None else lr, max_iter=iterations, max_eval=int(1.25 * iterations) + 10,
+                    history_size=50, tolerance_grad=1e-12, tolerance_change=1e-14, line_search_fn="strong_wolfe",
+                )
 
-            def closure() -> torch.Tensor:
-                lbfgs.zero_grad(set_to_none=True)
-                objective = alignment_objective(energy, x, v, beta)
-                if not bool(torch.isfinite(objective)):
-                    # A line-search trial step too long for the network (exp overflow, ...):
-                    # report the worst possible value, 1, so that the search backs off.
-                    for p in params:
-                        p.grad = torch.zeros_like(p)
-                    rejected[0] += 1
-                    return torch.ones((), dtype=energy.dtype)
-                objective.backward()
-                history.append(float(objective.detach()))
-                bar.update(1, postfix=f"E2 {1 + min(history):.4f}")
-                return objective
+                def closure() -> torch.Tensor:
+                    lbfgs.zero_grad(set_to_none=True)
+                    objective = alignment_objective(energy, x, v, beta)
+                    if not bool(torch.isfinite(objective)):
+                        # A line-search trial step too long for the network (exp overflow, ...):
+                        # report the worst possible value, 1, so that the search backs off.
+                        for p in params:
+                            p.grad = torch.zeros_like(p)
+                        rejected[0] += 1
+                        return torch.ones((), dtype=energy.dtype)
+                    objective.backward()
+                    history.append(float(objective.detach()))
+                    bar.update(1, postfix=f"E2 {1 + min(history):.4f}")
+                    return objective
 
-            rejected = [0]
-            lbfgs.step(closure)
-    finally:
-        bar.close()
+                rejected = [0]
+                lbfgs.step(closure)
+        finally:
+            bar.close()
     with torch.no_grad():
         final = float(alignment_objective(energy, x, v, beta, create_graph=False))
     if not math.isfinite(final):

@@ -176,7 +176,7 @@ class ParallelMLP(torch.nn.Module):
 
     def forward_with_vjp(self, x: torch.Tensor, need_vjp: bool = True):
         """``(out, vjp)``: ``out = forward(x)`` of shape ``(k, N, n_out)`` and
-        ``vjp(c) = sum_j J_j(x)^T c[j]`` for ``c`` shaped like ``out``.
+        ``vjp(c) = sum_j J_j(x)^T c[j]`` for a sequence ``c`` of ``k`` cotangents ``(N, n_out)``.
 
         The ``k`` networks run as one network with block-diagonal weights (the same numbers,
         one matrix product a layer). The backward pass is written out, not autograd, so that
@@ -197,8 +197,8 @@ class ParallelMLP(torch.nn.Module):
         n_out = self.weights[-1].shape[-1]
         out = h.reshape(x.shape[0], self.k, n_out).permute(1, 0, 2)
 
-        def vjp(c: torch.Tensor) -> torch.Tensor:
-            g = c.permute(1, 0, 2).reshape(x.shape[0], self.k * n_out)
+        def vjp(c: Sequence[torch.Tensor]) -> torch.Tensor:
+            g = torch.cat(list(c), dim=-1)  # (N, k * n_out), the stacked networks' output layout
             for i in range(last, -1, -1):
                 g = g @ layers[i][0].T
                 if i > 0:

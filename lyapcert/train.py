@@ -20,7 +20,7 @@ import torch
 
 from .dynamics import StableDynamics
 from .errors import DimensionError, TrainingDivergedError
-from ._perf import keep_freed_memory
+from ._perf import training_loop
 from .progress import Progress
 
 
@@ -78,7 +78,6 @@ def fit_joint(
         raise DimensionError(
             f"positions and velocities must both have shape (N, {model.dim}), got {tuple(x.shape)} and {tuple(v.shape)}"
         )
-    keep_freed_memory()
     flat, _ = model.energy._validate(x)
     model.energy._validate(v)
     params = list(model.parameters()) if train_energy else list(model.net.parameters())
@@ -86,26 +85,24 @@ def fit_joint(
     history: list[float] = []
     start = time.perf_counter()
     bar = Progress(epochs, label="fit", enabled=progress)
-    flushed = torch.set_flush_denormal(True)  # subnormals in saturated tanh layers are ~100x slower
-    try:
-        for epoch in range(epochs):
-            optimiser.zero_grad(set_to_none=True)
-            f = model._terms_flat(flat, create_graph=train_energy, with_vdot=False, track_nominal=True)["f"]
-            loss = torch.mean((f - v) ** 2)
-            value = float(loss.detach())
-            if not math.isfinite(value):
-                raise TrainingDivergedError(
-                    f"training loss became {value} at epoch {epoch} (last finite loss "
-                    f"{history[-1] if history else 'none'}); try a smaller lr (got {lr}) or check the data scale"
-                )
-            loss.backward()
-            optimiser.step()
-            history.append(value)
-            if callback is not None:
-                callback(epoch, value)
-            bar.update(1, postfix=f"loss {value:.4g}")
-    finally:
-        if flushed:
-            torch.set_flush_denormal(False)
-        bar.close()
+    with training_loop():
+        try:
+            for epoch in range(epochs):
+                optimiser.zero_grad(set_to_none=True)
+                f = model._terms_flat(flat, create_graph=train_energy, with_vdot=False, track_nominal=True)["f"]
+                loss = torch.mean((f - v) ** 2)
+                value = float(loss.detach())
+                if not math.isfinite(value):
+                    raise TrainingDivergedError(
+                        f"training loss became {value} at epoch {epoch} (last finite loss "
+                        f"{history[-1] if history else 'none'}); try a smaller lr (got {lr}) or check the data scale"
+                    )
+                loss.backward()
+                optimiser.step()
+                history.append(value)
+                if callback is not None:
+                    callback(epoch, value)
+                bar.update(1, postfix=f"loss {value:.4g}")
+        finally:
+            bar.close()
     return FitResult(history, time.perf_counter() - start)

@@ -203,14 +203,14 @@ class ReshapedEnergy(Energy):
         y = torch.stack(cols, dim=-1)
         r2, r, d = self._polar(y)
         raw, vjp = self.direction_nets.forward_with_vjp(d)
-        omega, alpha = torch.exp(raw[0]), torch.exp(raw[1])
+        omega, alpha = torch.exp(raw[:2]).unbind(0)
         rr = r.unsqueeze(-1)
         th = torch.tanh(torch.addcmul(self._beta(raw[2]), alpha, rr))
         w = omega * (1 - th * th)
         omega_th, w_alpha = omega * th, w * alpha
         lam = omega_th.sum(-1)
         lam_r = w_alpha.sum(-1)
-        g_d = vjp(torch.stack([omega_th, w_alpha * rr, w * self._beta_derivative(raw[2])]))
+        g_d = vjp((omega_th, w_alpha * rr, w * self._beta_derivative(raw[2])))
         radial = (r * lam_r).unsqueeze(-1) * d + g_d - (g_d * d).sum(-1, keepdim=True) * d
         lam1 = lam.unsqueeze(-1)
         gy = 2 * lam1 * rr * radial + 2 * lam1 * lam1 * y
