@@ -78,6 +78,21 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--no-figure", action="store_true", help="do not write field.png")
     fit.add_argument("--quiet", action="store_true", help="no progress bar")
     fit.set_defaults(handler=_cmd_fit)
+
+    diag = sub.add_parser(
+        "diagnose",
+        help="radial-contradiction and alignment summary of demonstrations",
+        description="Find radial contradictions (pairs of times on one ray from the target, the later "
+        "point farther out) and the alignment of V = x^T x with the demonstrations; write the figures.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    dsrc = diag.add_mutually_exclusive_group()
+    dsrc.add_argument("--shape", default="Leaf_1", help="LASA shape name")
+    dsrc.add_argument("--data", type=Path, default=None, help="a .npz or .csv file of demonstrations")
+    diag.add_argument("--downsample", type=int, default=5, help="keep every k-th sample")
+    diag.add_argument("--rel-tol", type=float, default=1e-2, help="a pair counts if r2 > (1 + rel_tol) r1")
+    diag.add_argument("--out", type=Path, default=Path("runs/diagnose"), help="output directory for figures")
+    diag.set_defaults(handler=_cmd_diagnose)
     return parser
 
 
@@ -132,6 +147,33 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     for kind, path in paths.items():
         print(f"wrote {kind}: {path}")
     return 0 if run.rollouts.all_converged else 1
+
+
+def _cmd_diagnose(args: argparse.Namespace) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from .analysis import demo_contradictions, energy_alignment
+    from .plotting import plot_alignment_map, plot_radial_contradiction, save_figure
+
+    demos = _load_demos(args)
+    found = demo_contradictions(demos, rel_tol=args.rel_tol)
+    print(f"{demos.name}: {demos.n_demos} demonstrations, dim {demos.dim}")
+    print(f"radial contradictions: {found.n_affected}/{demos.n_demos} demonstrations, worst ratio {found.worst_ratio:.3f}")
+    for i, r in enumerate(found.results):
+        detail = f"worst ratio {r.worst_ratio:.3f}, {len(r.witnesses)} rays affected" if r.found else "none"
+        print(f"  demo {i}: {detail}")
+    X, Xdot = demos.stacked(scaled=True)
+    al = energy_alignment(None, X, Xdot)
+    print(f"alignment with V = x^T x: E1 = {al.e1:.4f}, E2 = {al.e2:.4f}, violating share {al.violating_share:.3f} "
+          f"({al.n_excluded} samples with zero velocity excluded)")
+    if found.n_affected:
+        print("no radially increasing energy (QF, WSAQF, ICNN, NEUM) can decrease along the affected demonstrations")
+    args.out.mkdir(parents=True, exist_ok=True)
+    if demos.dim == 2:
+        print(f"wrote {save_figure(plot_radial_contradiction(demos), args.out / 'radial_contradiction.png')}")
+    print(f"wrote {save_figure(plot_alignment_map(demos), args.out / 'alignment_map.png')}")
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

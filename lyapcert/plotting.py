@@ -133,3 +133,52 @@ def save_figure(ax: Any, path: str | Path, dpi: int = 130) -> Path:
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
+
+
+def plot_alignment_map(demos: "Demonstrations", energy=None, *, ax: Any = None, title: str | None = None) -> Any:
+    """Each demonstration sample marked aligned (``gradV . xi_dot < 0``, green) or violating
+    (red), as in the paper's Figs. 1 and 9; ``energy=None`` is the fixed ``V = xi^T xi``.
+
+    Samples are drawn in data units; the energy is evaluated in training coordinates.
+    """
+    from .analysis.alignment import energy_alignment
+
+    ax = _axes(ax)
+    X, Xdot = demos.stacked(scaled=True)
+    al = energy_alignment(energy, X, Xdot)
+    P = demos.from_scaled(X)
+    ax.scatter(*P[al.aligned].T[:2], s=4, color="tab:green", label=f"aligned ({100 * (1 - al.violating_share):.1f}%)")
+    bad = al.used & ~al.aligned
+    ax.scatter(*P[bad].T[:2], s=4, color="tab:red", label=f"violating ({100 * al.violating_share:.1f}%)")
+    ax.plot(*demos.target[:2], marker="x", color="black", ms=9, mew=2)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(loc="best", fontsize=8)
+    name = "V = x^T x" if energy is None else type(energy).__name__
+    ax.set_title(title or f"{demos.name}: alignment with {name} (E1 {al.e1:.3f}, E2 {al.e2:.3f})")
+    return ax
+
+
+def plot_radial_contradiction(demos: "Demonstrations", demo: int | None = None, *, ax: Any = None) -> Any:
+    """A demonstration with its worst radial-contradiction witness pair and the ray through it (Fig. 2)."""
+    from .analysis.radial import demo_contradictions
+
+    ax = _axes(ax)
+    found = demo_contradictions(demos)
+    if demo is None:
+        demo = int(np.argmax([r.worst_ratio for r in found.results]))
+    path = demos.positions[demo]
+    ax.plot(path[:, 0], path[:, 1], color="0.3", lw=1.5, label=f"demo {demo}")
+    result = found.results[demo]
+    if result.found:
+        w = result.witnesses[0]
+        p1, p2 = w.point1 + demos.target[:2], w.point2 + demos.target[:2]
+        far = demos.target[:2] + 1.3 * (p2 - demos.target[:2])
+        ax.plot([demos.target[0], far[0]], [demos.target[1], far[1]], "--", color="tab:blue", lw=1, label="ray")
+        ax.plot(*p1, "o", color="tab:green", ms=8, label=f"P_A, t = {w.t1:.2f}")
+        ax.plot(*p2, "o", color="tab:red", ms=8, label=f"P_B, t = {w.t2:.2f} (ratio {w.ratio:.3f})")
+    ax.plot(*demos.target[:2], marker="x", color="black", ms=9, mew=2)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(loc="best", fontsize=8)
+    status = "radial contradiction" if result.found else "no radial contradiction"
+    ax.set_title(f"{demos.name}, demo {demo}: {status}")
+    return ax

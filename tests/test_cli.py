@@ -43,3 +43,11 @@ def test_a_typo_in_the_shape_lists_the_valid_names(tmp_path, capsys):
 def test_console_script_runs_without_the_lasa_banner():
     res = subprocess.run([sys.executable, "-m", "lyapcert.cli", "--help"], capture_output=True, text=True)
     assert res.returncode == 0 and "fit" in res.stdout and "Using LASA" not in res.stdout
+
+
+def test_diagnose_prints_the_summary_and_writes_figures(tmp_path, capsys):
+    assert main(["diagnose", "--shape", "Leaf_1", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "radial contradictions: 5/7" in out and "E1 = " in out and "E2 = " in out
+    assert (tmp_path / "radial_contradiction.png").stat().st_size > 10_000
+    assert (tmp_path / "alignment_map.png").stat().st_size > 10_000
