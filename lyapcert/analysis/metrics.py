@@ -50,13 +50,16 @@ def _triangle_area(a, b, c) -> np.ndarray:
 def swept_error_area(reproduction: np.ndarray, demonstration: np.ndarray, method: str = "arc_length") -> float:
     """SEA: the area swept between a reproduction and its demonstration (2-D only).
 
-    ``method="arc_length"`` (default, as in common LASA benchmarking code, e.g. the evaluation
-    scripts accompanying CLF-DM and NEUM): the reproduction is resampled by arc length to the
-    demonstration's number of samples, and the areas of the quadrilaterals
-    ``(d_i, d_{i+1}, r_{i+1}, r_i)`` between consecutive corresponding points are summed.
-    ``method="time"``: the same with the reproduction taken sample by sample as given (it must
-    have as many samples as the demonstration, e.g. a rollout with the demonstration's time
-    stamps). Each quadrilateral is split into the triangles ``(d_i, d_{i+1}, r_{i+1})`` and
+    The measure sums the areas of the quadrilaterals ``(d_i, d_{i+1}, r_{i+1}, r_i)`` between
+    consecutive corresponding points of the demonstration ``d`` and the reproduction ``r``, the
+    definition used for LASA since Khansari-Zadeh & Billard (CLF-DM, 2014). Implementations
+    differ in how ``r_i`` is put in correspondence with ``d_i``:
+    ``method="arc_length"`` (default) resamples the reproduction by arc length to the
+    demonstration's number of samples, which makes SEA a measure of the path's shape;
+    ``method="time"`` takes the reproduction sample by sample as given (it must have as many
+    samples as the demonstration, e.g. a rollout at the demonstration's time stamps), which
+    also penalises timing. Areas are in squared data units (mm^2 for LASA); metric details
+    may differ from the paper's tables. Each quadrilateral is split into the triangles ``(d_i, d_{i+1}, r_{i+1})`` and
     ``(d_i, r_{i+1}, r_i)``, whose absolute areas are added, so a quadrilateral that crosses
     itself (the curves cross) counts both lobes instead of their difference.
     """
