@@ -9,7 +9,7 @@ The public API, re-exported here:
 * training and evaluation: :func:`fit_joint`, :func:`fit_model`, :func:`rollout`.
 """
 
-from . import energies
+from . import analysis, energies, verify
 from .data import Demonstrations, from_arrays, load_csv, load_lasa, load_npz
 from .dynamics import StableDynamics, load_model
 from .experiment import FittedModel, build_model, fit_model
@@ -25,7 +25,9 @@ __all__ = [
     "Rollouts",
     "StableDynamics",
     "build_model",
+    "analysis",
     "energies",
+    "verify",
     "fit_joint",
     "fit_model",
     "from_arrays",

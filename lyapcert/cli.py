@@ -93,6 +93,10 @@ def build_parser() -> argparse.ArgumentParser:
     diag.add_argument("--rel-tol", type=float, default=1e-2, help="a pair counts if r2 > (1 + rel_tol) r1")
     diag.add_argument("--out", type=Path, default=Path("runs/diagnose"), help="output directory for figures")
     diag.set_defaults(handler=_cmd_diagnose)
+
+    from .verify.cli import add_audit_parser
+
+    add_audit_parser(sub)
     return parser
 
 

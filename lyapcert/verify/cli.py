@@ -1,0 +1,151 @@
+"""``lyapcert audit RUN_DIR``: falsification audit of a saved model.
+
+Loads ``RUN_DIR/model.pt`` (:func:`lyapcert.dynamics.load_model`), takes the audit box from
+
+1. ``--box lo1,...,lon,hi1,...,hin`` if given (model coordinates: scaled, target at 0; with
+   ``--data-units`` in the data's units, converted with the run's ``scale`` and ``target``);
+2. else the LASA shape named in the run's ``info["data"]``: the bounding box of its
+   demonstrations (``--margin``, default 0.1) in data units, converted with the run's own
+   ``scale`` and ``target``;
+3. else a box saved in the run's info (``"domain"`` or ``"bounding_box"``: ``{"lo": [...],
+   "hi": [...]}`` or ``[lo, hi]``, model coordinates);
+4. else it stops and asks for ``--box``.
+
+Prints the text report and writes ``audit.json`` and (2-D) ``audit.png`` into ``RUN_DIR``
+(or ``--out``). Exit status: 0 when no counterexample was found, 1 when some were, 2 on an
+error.
+
+Wire it into ``lyapcert/cli.py`` with::
+
+    from .verify.cli import add_audit_parser
+    add_audit_parser(sub)          # sub = parser.add_subparsers(...)
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..errors import InvalidInputError, LyapcertError
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        vals = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers lo1,...,lon,hi1,...,hin, got {text!r}") from None
+    if not vals or len(vals) % 2:
+        raise argparse.ArgumentTypeError(f"--box needs 2n numbers (n lower bounds, then n upper bounds), got {len(vals)}")
+    return vals
+
+
+def add_audit_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``audit`` subcommand to an ``argparse`` subparsers object; returns its parser."""
+    p = subparsers.add_parser(
+        "audit",
+        help="search for counterexamples to a saved model's Lyapunov certificate (falsification, not a proof)",
+        description="Grid search plus IPOPT local searches for points where V is not positive, does not "
+        "decrease along the field, has a spurious critical point, or where Eq. 5's guard is active; every "
+        "counterexample is re-checked in float64 with the saved model. Finding none is not a proof.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    configure_parser(p)
+    return p
+
+
+def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="directory holding model.pt (as written by lyapcert fit)")
+    p.add_argument("--box", type=_floats, default=None, metavar="LO1,...,HI1,...",
+                   help="audit box: n lower bounds then n upper bounds (model coordinates unless --data-units)")
+    p.add_argument("--data-units", action="store_true", help="--box is in the data's units (converted with the run's scale and target)")
+    p.add_argument("--margin", type=float, default=0.1, help="margin of the demonstrations' bounding box (fraction of its width)")
+    p.add_argument("--budget", type=int, default=100_000, help="grid points")
+    p.add_argument("--top-k", type=int, default=10, help="IPOPT starts from the worst grid points, per condition")
+    p.add_argument("--random-starts", type=int, default=20, help="random IPOPT starts per condition")
+    p.add_argument("--max-iter", type=int, default=100, help="IPOPT iterations per start")
+    p.add_argument("--r-min", type=float, default=None, help="radius of the excluded ball around the target (default 0.01 x box diameter)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random starts")
+    p.add_argument("--out", type=Path, default=None, help="where to write audit.json / audit.png (default RUN_DIR)")
+    p.add_argument("--no-figure", action="store_true", help="do not write audit.png")
+    p.set_defaults(handler=run_audit_command)
+    return p
+
+
+def domain_for_run(info: dict[str, Any], dim: int, box: Sequence[float] | None = None,
+                   data_units: bool = False, margin: float = 0.1) -> tuple[np.ndarray, np.ndarray, str]:
+    """The audit box of a saved run (see the module docstring for the order of the sources)."""
+    scale = float(info.get("scale", 1.0) or 1.0)
+    target = np.asarray(info.get("target", np.zeros(dim)), dtype=float).reshape(-1)
+    if target.size != dim:
+        target = np.zeros(dim)
+    if box is not None:
+        vals = np.asarray(box, dtype=float)
+        if vals.size != 2 * dim:
+            raise InvalidInputError(f"--box needs {2 * dim} numbers for a {dim}-D model (lo1..lo{dim}, hi1..hi{dim}); got {vals.size}")
+        lo, hi = vals[:dim], vals[dim:]
+        if data_units:
+            return (lo - target) / scale, (hi - target) / scale, "--box (data units, converted with the run's scale and target)"
+        return lo, hi, "--box"
+    name = info.get("data")
+    from ..data import LASA_NAMES, load_lasa
+
+    if isinstance(name, str) and name in LASA_NAMES:
+        demos = load_lasa(name, downsample=1)
+        lo, hi = demos.bounding_box(scaled=False, margin=margin)
+        return (lo - target) / scale, (hi - target) / scale, f"bounding box of LASA {name!r} (margin {margin:g})"
+    for key in ("domain", "bounding_box", "box"):
+        saved = info.get(key)
+        if saved is None:
+            continue
+        if isinstance(saved, dict) and "lo" in saved and "hi" in saved:
+            lo, hi = saved["lo"], saved["hi"]
+        else:
+            lo, hi = saved
+        return np.asarray(lo, dtype=float), np.asarray(hi, dtype=float), f"box saved in the run ({key!r})"
+    raise InvalidInputError(
+        f"the run's data ({name!r}) is not a LASA shape and the run holds no bounding box; "
+        f"give the audit box with --box lo1,...,lo{dim},hi1,...,hi{dim}"
+    )
+
+
+def run_audit_command(args: argparse.Namespace) -> int:
+    """Handler of ``lyapcert audit``; returns the exit status."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from ..dynamics import load_model
+    from .audit import audit
+
+    model, info = load_model(args.run_dir)
+    lo, hi, rule = domain_for_run(info, model.dim, args.box, args.data_units, args.margin)
+    print(f"audit box: {rule}")
+    report = audit(
+        model.energy, model, domain=(lo, hi), budget=args.budget, top_k=args.top_k,
+        random_starts=args.random_starts, max_iter=args.max_iter, r_min=args.r_min, seed=args.seed,
+    )
+    report.notes.append(f"domain: {rule}")
+    print(report.to_text())
+    out = args.out if args.out is not None else (args.run_dir if args.run_dir.is_dir() else args.run_dir.parent)
+    paths = report.save(out, figure=not args.no_figure)
+    for kind, path in paths.items():
+        print(f"wrote {kind}: {path}")
+    return 1 if report.found else 0
+
+
+def main_audit(argv: Sequence[str] | None = None) -> int:
+    """``lyapcert audit`` as a standalone entry point: ``main_audit(["runs/snake"])``."""
+    parser = configure_parser(argparse.ArgumentParser(prog="lyapcert audit", formatter_class=argparse.ArgumentDefaultsHelpFormatter))
+    args = parser.parse_args(argv)
+    try:
+        return args.handler(args)
+    except LyapcertError as exc:
+        print(f"lyapcert audit: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main_audit())
