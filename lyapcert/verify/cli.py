@@ -30,7 +30,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..errors import InvalidInputError, LyapcertError
+from ..errors import InvalidInputError
 
 
 def _floats(text: str) -> list[float]:
@@ -137,14 +137,10 @@ def run_audit_command(args: argparse.Namespace) -> int:
 
 
 def main_audit(argv: Sequence[str] | None = None) -> int:
-    """``lyapcert audit`` as a standalone entry point: ``main_audit(["runs/snake"])``."""
-    parser = configure_parser(argparse.ArgumentParser(prog="lyapcert audit", formatter_class=argparse.ArgumentDefaultsHelpFormatter))
-    args = parser.parse_args(argv)
-    try:
-        return args.handler(args)
-    except LyapcertError as exc:
-        print(f"lyapcert audit: error: {exc}", file=sys.stderr)
-        return 2
+    """``lyapcert audit`` as a function: ``main_audit(["runs/snake"])`` is ``lyapcert audit runs/snake``."""
+    from ..cli import main
+
+    return main(["audit", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":  # pragma: no cover
