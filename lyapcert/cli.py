@@ -94,9 +94,11 @@ def build_parser() -> argparse.ArgumentParser:
     diag.add_argument("--out", type=Path, default=Path("runs/diagnose"), help="output directory for figures")
     diag.set_defaults(handler=_cmd_diagnose)
 
+    from .sweep import add_bench_parser
     from .verify.cli import add_audit_parser
 
     add_audit_parser(sub)
+    add_bench_parser(sub)
     return parser
 
 
