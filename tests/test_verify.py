@@ -327,3 +327,19 @@ def test_cli_audit_writes_json_and_png(trained_ref, tmp_path, capsys):
     assert lo.tolist() == [-1, -2] and hi.tolist() == [1, 2]
     lo, hi, _ = domain_for_run(dict(info, scale=2.0, target=[1.0, 1.0]), 2, box=[-1, -1, 3, 3], data_units=True)
     assert lo.tolist() == [-1, -1] and hi.tolist() == [1, 1]
+
+
+def test_growth_shell_moves_out_for_a_slowly_growing_energy():
+    """V = 10 |x|^2 exp(-|x|^2) + 1e-4 |x|^2 is radially unbounded, but its far values exceed the box
+    maximum (10/e at |x| = 1) only beyond ~270: the adaptive shell finds that; capping the shell at
+    10x the farthest corner reports the growth proxy."""
+    x = ca.SX.sym("x", 2)
+    r2 = ca.dot(x, x)
+    V = ca.Function("V", [x], [10 * r2 * ca.exp(-r2) + 1e-4 * r2])
+    f = ca.Function("f", [x], [-x])
+    box = (np.array([-1.0, -1.0]), np.array([1.0, 1.0]))
+    rep = audit(V, f, domain=box, budget=2000, top_k=2, random_starts=2)
+    g = rep.results["growth"]
+    assert g.n_counterexamples == 0 and g.extra["far_factor_used"] == pytest.approx(1000.0)
+    capped = audit(V, f, domain=box, budget=2000, top_k=2, random_starts=2, far_factor_max=10.0)
+    assert capped.results["growth"].n_counterexamples > 0

@@ -39,6 +39,7 @@ DEFAULTS: dict[str, Any] = {
     "nlp_symbol": "auto",
     "sphere_samples": 2000,
     "far_factor": 10.0,
+    "far_factor_max": 1e6,
     "far_directions": 2000,
     "max_report": 10,
     "dedup_rtol": 1e-3,
@@ -158,12 +159,16 @@ def _check_options(options: dict[str, Any]) -> dict[str, Any]:
         raise InvalidInputError(f"audit option budget must be >= 4 grid points, got {opt['budget']}")
     if opt["max_iter"] < 1:
         raise InvalidInputError(f"audit option max_iter must be >= 1, got {opt['max_iter']}")
-    for key in ("far_factor", "dedup_rtol", "pos_rtol", "dec_rtol", "crit_rtol", "zero_rtol"):
+    for key in ("far_factor", "far_factor_max", "dedup_rtol", "pos_rtol", "dec_rtol", "crit_rtol", "zero_rtol"):
         v = opt[key]
         if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
             raise InvalidInputError(f"audit option {key} must be a finite number >= 0, got {v!r}")
     if opt["far_factor"] <= 1:
         raise InvalidInputError(f"audit option far_factor must be > 1, got {opt['far_factor']}")
+    if opt["far_factor_max"] < opt["far_factor"]:
+        raise InvalidInputError(
+            f"audit option far_factor_max must be >= far_factor ({opt['far_factor']}), got {opt['far_factor_max']}"
+        )
     if opt["r_min"] is not None and not (isinstance(opt["r_min"], (int, float)) and opt["r_min"] > 0):
         raise InvalidInputError(f"audit option r_min must be a number > 0, got {opt['r_min']!r}")
     if opt["local_mode"] not in ("loop", "thread"):
@@ -200,8 +205,10 @@ def audit(energy: Any, field: Any = None, domain: Any = None, **options: Any) ->
         grid_backend ("auto" | "torch" | "casadi"): how the stages run (see the modules).
         conditions: names to search (default every applicable one of
             :data:`~lyapcert.verify.CONDITIONS`).
-        sphere_samples (2000), far_factor (10), far_directions (2000): local positivity and
-            growth checks; seed (0): random starts and directions.
+        sphere_samples (2000), far_factor (10), far_factor_max (1e6), far_directions (2000):
+            local positivity and growth checks (the far shell starts at far_factor x the
+            farthest box corner and moves out by factors of 10, up to far_factor_max, until V
+            on it exceeds twice the box maximum); seed (0): random starts and directions.
         max_report (10): counterexamples listed per condition (all are counted);
         dedup_rtol (1e-3), pos_rtol, dec_rtol (1e-9), crit_rtol (1e-6), zero_rtol (1e-9):
             tolerances, see :mod:`lyapcert.verify.conditions`.
@@ -327,9 +334,19 @@ def audit(energy: Any, field: Any = None, domain: Any = None, **options: Any) ->
         with np.errstate(divide="ignore", invalid="ignore"):
             results["local_positivity"].extra["c_sampled"] = float(np.nanmin(t_s["V"] / np.einsum("ij,ij->i", P, P)))
     if "growth" in results:
+        # The shell starts at far_factor x the farthest corner and is pushed out by factors of 10
+        # (up to far_factor_max) until V on it clearly exceeds the box maximum: a radially
+        # unbounded V that grows slowly (eps |x|^2 with a small eps) passes, a bounded V does not.
         D = _directions(n, max(opt["far_directions"], 2), rng)
-        P = far_radius * D
-        t_s = prob.grid_terms(P, opt["grid_backend"])[0]
+        corner = far_radius / opt["far_factor"]
+        while True:
+            P = far_radius * D
+            t_s = prob.grid_terms(P, opt["grid_backend"])[0]
+            vmin = float(np.nanmin(t_s["V"])) if np.isfinite(t_s["V"]).any() else -np.inf
+            if vmin > 2 * sc.Vmax or far_radius * 10 > opt["far_factor_max"] * corner * (1 + 1e-12):
+                break
+            far_radius *= 10
+        results["growth"].extra["far_factor_used"] = far_radius / corner
         samples["growth"] = (P, t_s["V"])  # scored once Vmax is final
     timings["samples"] = time.perf_counter() - t0
 

@@ -112,7 +112,7 @@ def describe(name: str, tol: Tolerances, r_min: float, far_factor: float, guard:
             "V/|x|^2",
         ),
         "growth": (
-            f"V on the far shell |x| = {far_factor:g} x (farthest box corner) exceeds max V on the box (proxy for radial unboundedness)",
+            f"V on a far shell |x| >= {far_factor:g} x (farthest box corner), pushed out x10 at a time up to the limit, exceeds max V on the box (proxy for radial unboundedness)",
             "(Vmax - V) / |Vmax|",
             "V(far shell) <= Vmax",
             "V",
