@@ -149,8 +149,10 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         print(f"energy {args.energy}: fitted by {args.fit} in {run.info['energy_fit_seconds']:.1f} s")
     print(f"energy {args.energy} ({args.fit}): trained {args.epochs} epochs in {run.fit.seconds:.1f} s, final loss {run.fit.final_loss:.4g}")
     print(f"V_rmse = {run.v_rmse:.4f} (data units per second)")
+    ratios = run.reach_time_ratio
     for i, (ok, dist) in enumerate(zip(run.rollouts.converged, run.rollouts.final_distance * demos.scale)):
-        print(f"  demo {i}: rollout {'converged' if ok else 'DID NOT converge'} (final distance {dist:.3g})")
+        when = f", in {ratios[i]:.2f}x the demonstration's time" if ok else ""
+        print(f"  demo {i}: rollout {'converged' if ok else 'DID NOT converge'} (final distance {dist:.3g}{when})")
     print(f"all rollouts converged: {run.rollouts.all_converged}")
     for kind, path in paths.items():
         print(f"wrote {kind}: {path}")

@@ -38,10 +38,15 @@ class RolloutSettings:
     ``dt = None`` uses the demonstrations' mean sampling interval; the horizon is
     ``horizon_factor`` times the longest demonstration; ``tol`` is relative to the data
     scale (the distance of the farthest sample from the target).
+
+    The default horizon is generous (20x): near the target the learned fields can be slow
+    (the guaranteed decrease is only ``Vdot <= -rho = -0.1 V``), and a reproduction that
+    takes 10x the demonstration's time to settle still converges; how long each one took is
+    reported separately (``Rollouts.time_to_target``, ``reach_time_ratio`` in summaries).
     """
 
     dt: float | None = None
-    horizon_factor: float = 3.0
+    horizon_factor: float = 20.0
     tol: float = 1e-2
 
     def resolve(self, demos: Demonstrations) -> dict[str, float]:
@@ -66,6 +71,12 @@ class FittedModel:
         xs = torch.as_tensor(self.demos.to_scaled(x), dtype=self.model.dtype)
         return self.demos.velocity_from_scaled(self.model(xs).numpy())
 
+    @property
+    def reach_time_ratio(self) -> np.ndarray:
+        """``(L,)`` time each reproduction took to reach the target over its demonstration's
+        duration (NaN where it did not converge); rollouts start at the demonstrations' starts."""
+        return self.rollouts.time_to_target / np.asarray(self.demos.durations, dtype=float)
+
     def summary(self) -> dict[str, Any]:
         """JSON-ready metrics and settings."""
         return {
@@ -73,6 +84,7 @@ class FittedModel:
             "v_rmse": self.v_rmse,
             "all_converged": self.rollouts.all_converged,
             "converged": self.rollouts.converged.tolist(),
+            "reach_time_ratio": [None if not np.isfinite(v) else float(v) for v in self.reach_time_ratio],
             "final_distance_data_units": (self.rollouts.final_distance * self.demos.scale).tolist(),
             "final_loss": self.fit.final_loss if self.fit else None,
             "train_seconds": self.fit.seconds if self.fit else None,

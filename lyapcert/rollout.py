@@ -3,7 +3,8 @@
 Each rollout integrates ``x' = f(x)`` with the classical fourth-order Runge-Kutta scheme and
 step ``dt`` until it comes within ``tol`` of the target (the origin of the field's
 coordinates) or the horizon ``t_max`` is reached; a rollout that stopped early is frozen at
-its last state while the others go on. A rollout *converged* when it ended within ``tol``.
+its last state while the others go on. A rollout *converged* when it ended within ``tol``;
+its ``time_to_target`` is the time it took (NaN when it did not converge).
 """
 
 from __future__ import annotations
@@ -42,6 +43,11 @@ class Rollouts:
     @property
     def all_converged(self) -> bool:
         return bool(self.converged.all())
+
+    @property
+    def time_to_target(self) -> np.ndarray:
+        """``(L,)`` time each rollout took to come within ``tol`` (NaN where it did not)."""
+        return np.array([t[-1] if ok else np.nan for t, ok in zip(self.times, self.converged)], dtype=float)
 
     def map(self, fn: Callable[[np.ndarray], np.ndarray]) -> "Rollouts":
         """The same rollouts with every path passed through ``fn`` (e.g. back to data units)."""

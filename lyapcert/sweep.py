@@ -62,7 +62,7 @@ COLUMNS: tuple[str, ...] = (
     "energy", "shape", "seed", "fit", "epochs", "status", "error",
     "dim", "n_demos",
     "sea_mean", "v_rmse", "dtw_mean", "final_distance_max", "all_converged", "n_converged",
-    "e1", "e2", "radial_witnesses", "radial_resolved_share",
+    "reach_time_ratio_max", "e1", "e2", "radial_witnesses", "radial_resolved_share",
     "audit_verdict", "audit_found",
     *(f"audit_{c}" for c in AUDIT_CONDITIONS),
     "train_s", "eval_s", "audit_s", "total_s",
@@ -70,7 +70,7 @@ COLUMNS: tuple[str, ...] = (
 
 #: Metric columns that hold floats (NaN when not computed).
 FLOAT_COLUMNS: tuple[str, ...] = (
-    "sea_mean", "v_rmse", "dtw_mean", "final_distance_max", "e1", "e2", "radial_resolved_share",
+    "sea_mean", "v_rmse", "dtw_mean", "final_distance_max", "reach_time_ratio_max", "e1", "e2", "radial_resolved_share",
     "train_s", "eval_s", "audit_s", "total_s",
 )
 
@@ -144,7 +144,7 @@ class SweepSettings:
     curated_downsample: int = 1
     hidden: list[int] = dataclasses.field(default_factory=lambda: [200, 200])
     energy_options: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)  # per energy name
-    horizon_factor: float = 3.0
+    horizon_factor: float = 20.0
     audit: bool = True
     audit_budget: int = 20_000
     audit_top_k: int = 3
@@ -253,6 +253,7 @@ def _evaluate_cell(spec: dict[str, Any], row: dict[str, Any], details: dict[str,
         final_distance_max=float(np.max(fd)),
         all_converged=bool(conv.all()),
         n_converged=int(conv.sum()),
+        reach_time_ratio_max=float(np.max(run.reach_time_ratio)) if conv.all() else _nan(),
         e1=_finite_or_nan(al.e1), e2=_finite_or_nan(al.e2),
         radial_witnesses=len(witnesses),
         radial_resolved_share=float(np.mean(res)) if len(witnesses) else _nan(),
