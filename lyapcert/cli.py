@@ -13,6 +13,8 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
+from ._argparse import HelpFormatter
+
 
 def _key_value(text: str) -> tuple[str, Any]:
     if "=" not in text:
@@ -57,7 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="train a stable field on demonstrations and save it",
         description="Train energy V and network o jointly (paper Eq. 2) on LASA or your own data; "
         "save the model, print V_rmse and rollout convergence, and write the figure.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     _add_data_source(fit, default_shape="Snake")
     fit.add_argument("--energy", default="ref", choices=names(), help="energy family")
@@ -89,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="radial-contradiction and alignment summary of demonstrations",
         description="Find radial contradictions (pairs of times on one ray from the target, the later "
         "point farther out) and the alignment of V = x^T x with the demonstrations; write the figures.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     _add_data_source(diag, default_shape="Leaf_1")
     diag.add_argument("--rel-tol", type=float, default=1e-2, help="a pair counts if r2 > (1 + rel_tol) r1")

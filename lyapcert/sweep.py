@@ -25,7 +25,8 @@ Output directory layout (``out``):
   shared file system). A rerun skips every cell whose file exists (``retry_errors=True``
   reruns the cells that failed);
 * ``cells.csv`` / ``cells.json`` -- the tidy table, one row per cell (:data:`COLUMNS`);
-* ``sweep.json`` -- the command and settings of the last run;
+* ``sweep.json`` -- the command and settings of the last run, and ``runs``: one record per
+  run (command, start time, wall seconds, cells run and already done, errors, executor);
 * ``summary.md`` -- :func:`summarise`: Table II (shapes x energies, SEA and V_rmse, mean (std)
   over seeds) and Table III (per energy, mean [min-max] over shapes).
 
@@ -50,6 +51,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from ._argparse import HelpFormatter
 from .errors import LyapcertError, UnknownNameError
 
 #: The audit's conditions (kept literal so that the column list needs no casadi import).
@@ -423,9 +425,14 @@ def run_sweep(
             command = json.loads((out / "sweep.json").read_text()).get("command")
         except (OSError, ValueError, AttributeError):
             command = None
-    atomic_write_text(out / "sweep.json", json.dumps(_jsonable({
-        "command": command, "energies": energy_list, "shapes": shape_list, "seeds": seed_list, "settings": sdict,
-    }), indent=1))
+    try:
+        history = list(json.loads((out / "sweep.json").read_text()).get("runs", []))
+    except (OSError, ValueError, AttributeError):
+        history = []
+    sweep_record = {"command": command, "energies": energy_list, "shapes": shape_list, "seeds": seed_list,
+                    "settings": sdict, "runs": history}
+    atomic_write_text(out / "sweep.json", json.dumps(_jsonable(sweep_record), indent=1))
+    started, t_start = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), time.perf_counter()
 
     specs, done = [], 0
     for e in energy_list:
@@ -481,6 +488,14 @@ def run_sweep(
             finally:
                 if own:
                     executor.shutdown(wait=True)
+
+    history.append({
+        "command": command, "started": started, "wall_s": round(time.perf_counter() - t_start, 1),
+        "cells_run": len(specs), "cells_already_done": done, "errors": n_err,
+        "executor": type(executor).__name__ if executor is not None else "inline", "workers": workers,
+        "cpu_count": os.cpu_count(),
+    })
+    atomic_write_text(out / "sweep.json", json.dumps(_jsonable(sweep_record), indent=1))
 
     wanted = {(e, sh, sd) for e in energy_list for sh in shape_list for sd in seed_list}
     all_rows = load_rows(out)
@@ -620,7 +635,7 @@ def add_bench_parser(subparsers: Any) -> argparse.ArgumentParser:
         description="Train and evaluate every (energy, shape, seed) cell, write one JSON file per cell as it "
         "finishes (a rerun skips finished cells), the tidy tables cells.csv/cells.json and summary.md "
         "(Tables II and III of the paper). Shape groups: hardest6, all26, multi, curated.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     return configure_parser(p)
 
@@ -634,7 +649,7 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--fit", default="joint", choices=["joint", "energy-first", "convex"], help="fit method")
     p.add_argument("--epochs", type=int, default=None, help="training epochs (default 1000; 30 with --small)")
     p.add_argument("--lr", type=float, default=0.01, help="Adam learning rate")
-    p.add_argument("--energy-iterations", type=int, default=None, help="iterations of the energy-first step")
+    p.add_argument("--energy-iterations", type=int, default=None, help="iterations of the energy-first step (default 500; 30 with --small)")
     p.add_argument("--downsample", type=int, default=None, help="keep every k-th LASA sample (default 5; 20 with --small)")
     p.add_argument("--hidden", type=_int_list, default=None, help="hidden widths of o (default 200,200; 32,32 with --small)")
     p.add_argument("--audit-budget", type=int, default=None, help="audit grid points (default 20000; 400 with --small)")
@@ -683,7 +698,7 @@ def run_bench_command(args: argparse.Namespace, argv: Sequence[str] | None = Non
 
 def main_bench(argv: Sequence[str] | None = None) -> int:
     """``lyapcert bench`` as a standalone entry point."""
-    parser = configure_parser(argparse.ArgumentParser(prog="lyapcert bench", formatter_class=argparse.ArgumentDefaultsHelpFormatter))
+    parser = configure_parser(argparse.ArgumentParser(prog="lyapcert bench", formatter_class=HelpFormatter))
     args = parser.parse_args(argv)
     try:
         return run_bench_command(args, argv=list(argv) if argv is not None else sys.argv[1:])

@@ -88,6 +88,10 @@ def test_rerun_skips_done_cells(inline_run, monkeypatch):
     assert [p.stat().st_mtime_ns for p in files] == mtimes
     for a, b in zip(rows, again):
         _same(a, b)
+    runs = json.loads((out / "sweep.json").read_text())["runs"]
+    assert [r["cells_run"] for r in runs[-2:]] == [2, 0] and [r["cells_already_done"] for r in runs[-2:]] == [0, 2]
+    assert runs[-2]["wall_s"] > runs[-1]["wall_s"] >= 0 and runs[-2]["executor"] == "inline"
+    assert runs[-2]["command"] == runs[-1]["command"] == "lyapcert bench --small (test)"
 
 
 def test_failing_cells_recorded_and_sweep_continues(tmp_path, monkeypatch):

@@ -30,6 +30,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .._argparse import HelpFormatter
 from ..errors import InvalidInputError
 
 
@@ -51,7 +52,7 @@ def add_audit_parser(subparsers: Any) -> argparse.ArgumentParser:
         description="Grid search plus IPOPT local searches for points where V is not positive, does not "
         "decrease along the field, has a spurious critical point, or where Eq. 5's guard is active; every "
         "counterexample is re-checked in float64 with the saved model. Finding none is not a proof.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     configure_parser(p)
     return p

@@ -1,0 +1,80 @@
+"""Table I measured from sweep rows (:mod:`lyapcert.table_one`), on synthetic rows."""
+
+from __future__ import annotations
+
+import math
+
+from hypothesis import given, settings, strategies as st
+
+from lyapcert.sweep import COLUMNS
+from lyapcert.table_one import PAPER_TABLE_ONE, RESOLVED_TICK, main, measure, table_one_markdown
+
+
+def row(energy, shape, seed=0, **kw):
+    r = {c: None for c in COLUMNS}
+    r.update(energy=energy, shape=shape, seed=seed, fit="joint", epochs=10, status="ok", error="",
+             all_converged=True, sea_mean=1.0, e1=0.5, radial_witnesses=0, radial_resolved_share=math.nan,
+             audit_verdict="no counterexample found", audit_critical_point=0, audit_positivity=0)
+    r.update(kw)
+    return r
+
+
+def test_columns_follow_the_rows():
+    rows = [
+        row("qf", "Snake"), row("qf", "Multi_Models_1"), row("qf", "loop_out", radial_witnesses=10, radial_resolved_share=0.0),
+        row("sos", "Snake", audit_critical_point=2), row("sos", "Multi_Models_1", all_converged=False),
+        row("ref", "Snake"), row("ref", "Multi_Models_1"), row("ref", "loop_out", radial_witnesses=10, radial_resolved_share=1.0),
+        row("ref", "hook", radial_witnesses=4, radial_resolved_share=0.9, e1=0.3),
+        row("neum", "Snake", status="error", error="boom"),
+    ]
+    t = measure(rows)
+    assert t["qf"]["Unique minimum"]["tick"] == "✓"
+    assert t["sos"]["Unique minimum"]["tick"] == "—" and t["sos"]["Unique minimum"]["bad"] == 1
+    assert t["sos"]["Multiple motions"]["tick"] == "—"
+    assert t["qf"]["Non-radially-increasing trajectories"]["tick"] == "—"
+    ref_nr = t["ref"]["Non-radially-increasing trajectories"]
+    assert ref_nr["tick"] == "✓" and math.isclose(ref_nr["share"], 0.95) and math.isclose(ref_nr["e1"], 0.4)
+    assert t["sos"]["Non-radially-increasing trajectories"]["tick"] == "n/a"  # no curated cell: no verdict
+    assert t["neum"]["Single-step learning"]["tick"] == "—"  # the only joint cell failed
+    md = table_one_markdown(rows)
+    assert "| QF | ✓ / ✓ | ✓ / ✓ | ✓ / — | — / — |" in md
+    assert "QF, Single-step learning: measured ✓, paper —" in md
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(0, 1), min_size=1, max_size=6))
+def test_resolved_share_tick_threshold(shares):
+    rows = [row("ref", "loop_out", seed=k, radial_witnesses=5, radial_resolved_share=s) for k, s in enumerate(shares)]
+    got = measure(rows)["ref"]["Non-radially-increasing trajectories"]
+    mean = sum(shares) / len(shares)
+    assert math.isclose(got["share"], mean, rel_tol=1e-12, abs_tol=1e-12)
+    assert got["tick"] == ("✓" if mean >= RESOLVED_TICK else "partly" if mean > 0 else "—")
+
+
+def test_paper_table_has_every_family():
+    from lyapcert.energies import names
+
+    assert set(PAPER_TABLE_ONE) <= set(names())
+    assert PAPER_TABLE_ONE["ref"] == (True, True, True, True)
+
+
+def test_main_rejects_a_directory_without_cells(tmp_path, capsys):
+    assert main([str(tmp_path)]) == 2
+    assert "no cells/ directory" in capsys.readouterr().err
+
+
+def test_paper_comparisons_follow_the_rows():
+    from lyapcert.paper_tables import PAPER_TABLE_TWO, sea_ordering, table_three_comparison, table_two_comparison
+
+    rows = []
+    for k, shape in enumerate(PAPER_TABLE_TWO):
+        for e, sea in (("ref", 10.0 + k), ("neum", 20.0 + k), ("wsaqf", 5.0 if shape == "Snake" else 30.0)):
+            rows += [row(e, shape, seed=s, sea_mean=sea + s, v_rmse=1.0 + s) for s in (0, 1)]
+    md = table_two_comparison(rows)
+    assert "| Snake | 15.50 (0.71) / 125.61 (51.82) |" in md
+    assert md.splitlines()[-1].endswith("| WSAQF / NEUM |")  # Snake: wsaqf lowest here, neum in the paper
+    assert "| BendedLine |" in md and md.count("| REF / ") == 5
+    order = sea_ordering(rows, ["ref", "neum", "wsaqf"])
+    assert [e for e, _, _ in order] == ["ref", "neum", "wsaqf"] and [w for *_, w in order] == [5, 0, 1]
+    t3 = table_three_comparison(rows)
+    assert "| REF | 13.00 [10.50-15.50] | 71.3 [13.9-507.5] | 1.50 [1.50-1.50] |" in t3
