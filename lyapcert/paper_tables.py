@@ -119,3 +119,37 @@ def sea_ordering(rows: Sequence[dict[str, Any]], energies: Sequence[str]) -> lis
         wins[min(energies, key=lambda e: means[e][i])] += 1
     out = [(e, float(means[e].mean()) if len(common) else math.nan, wins[e]) for e in energies]
     return sorted(out, key=lambda t: t[1])
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m lyapcert.paper_tables DIR [DIR ...]``: Tables II and III of the cells in the
+    given ``lyapcert bench`` directories beside the paper's, and the SEA ordering."""
+    import sys
+    from pathlib import Path
+
+    from .sweep import load_rows
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or any(a in ("-h", "--help") for a in args):
+        print("usage: python -m lyapcert.paper_tables RESULTS_DIR [RESULTS_DIR ...]\n\n" + (main.__doc__ or "").strip())
+        return 0 if args else 2
+    rows: list[dict[str, Any]] = []
+    for d in args:
+        if not (Path(d) / "cells").is_dir():
+            print(f"error: {d} has no cells/ directory (expected a lyapcert bench output directory)", file=sys.stderr)
+            return 2
+        rows += load_rows(d)
+    energies = [e for e in ("ref", "neum", "wsaqf") if any(r["energy"] == e for r in rows)]
+    print("## Table II (the paper's six shapes), lyapcert / paper\n")
+    print(table_two_comparison(rows, energies) + "\n")
+    print("## Table III (every shape in the cells), lyapcert / paper\n")
+    print(table_three_comparison(rows, energies) + "\n")
+    fams = list(dict.fromkeys(r["energy"] for r in rows))
+    print("## Mean SEA over the shapes every family has, best first (shapes won)\n")
+    for e, m, w in sea_ordering(rows, fams):
+        print(f"- {NAMES.get(e, e)}: {m:.2f} ({w})")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
