@@ -5,6 +5,11 @@ dense grid, refines the worst points with IPOPT, re-checks every counterexample 
 with the original model and returns an :class:`AuditReport`. It is a search, not a proof:
 when nothing is found the verdict says exactly that.
 
+``certify(energy, field, domain, r_min)`` is the proof: interval branch and bound over the
+CasADi graph (:class:`IntervalFunction`, outward rounded), box by box over the domain minus
+the ball ``|x| < r_min``; it returns a :class:`CertificateReport` whose verdict is
+"certified on D minus B(r_min)" only when every box was proved.
+
 ::
 
     import casadi as ca, numpy as np
@@ -17,17 +22,27 @@ when nothing is found the verdict says exactly that.
 """
 
 from .audit import DEFAULTS, audit, domain_from_demos
+from .certificate_report import VERDICT_CERTIFIED, CertificateReport
+from .certify import certify
 from .conditions import CONDITIONS
+from .interval import COVERED_OPS, IntervalFunction, UnsupportedOpError, interval_eval
 from .report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
 
 __all__ = [
     "AuditReport",
     "CONDITIONS",
+    "COVERED_OPS",
+    "CertificateReport",
     "ConditionResult",
     "Counterexample",
     "DEFAULTS",
+    "IntervalFunction",
+    "UnsupportedOpError",
+    "VERDICT_CERTIFIED",
     "VERDICT_FOUND",
     "VERDICT_NONE",
     "audit",
+    "certify",
     "domain_from_demos",
+    "interval_eval",
 ]

@@ -15,6 +15,11 @@ Prints the text report and writes ``audit.json`` and (2-D) ``audit.png`` into ``
 (or ``--out``). Exit status: 0 when no counterexample was found, 1 when some were, 2 on an
 error.
 
+``--certify`` then runs the interval branch-and-bound proof (:func:`lyapcert.verify.certify`)
+on the same box minus a ball of radius ``--certify-r-min`` (a fraction of the box diameter,
+default 0.01), prints its report and writes ``certificate.json`` (and, in 2-D,
+``certificate.png``); its counterexamples also make the exit status 1.
+
 Wire it into ``lyapcert/cli.py`` with::
 
     from .verify.cli import add_audit_parser
@@ -71,7 +76,13 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--r-min", type=float, default=None, help="radius of the excluded ball around the target (default 0.01 x box diameter)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random starts")
     p.add_argument("--out", type=Path, default=None, help="where to write audit.json / audit.png (default RUN_DIR)")
-    p.add_argument("--no-figure", action="store_true", help="do not write audit.png")
+    p.add_argument("--no-figure", action="store_true", help="do not write audit.png (nor certificate.png)")
+    p.add_argument("--certify", action="store_true",
+                   help="after the search, try to prove the certificate by interval branch and bound (lyapcert.verify.certify)")
+    p.add_argument("--certify-r-min", type=float, default=0.01, metavar="FRACTION",
+                   help="radius of the ball excluded by --certify, as a fraction of the box diameter")
+    p.add_argument("--certify-max-boxes", type=int, default=200_000, help="box evaluations allowed to --certify")
+    p.add_argument("--certify-time", type=float, default=120.0, metavar="SECONDS", help="time allowed to --certify")
     p.set_defaults(handler=run_audit_command)
     return p
 
@@ -121,6 +132,8 @@ def run_audit_command(args: argparse.Namespace) -> int:
     from ..dynamics import load_model
     from .audit import audit
 
+    if args.certify and not args.certify_r_min > 0:
+        raise InvalidInputError(f"--certify-r-min must be > 0 (a fraction of the box diameter), got {args.certify_r_min}")
     model, info = load_model(args.run_dir)
     lo, hi, rule = domain_for_run(info, model.dim, args.box, args.data_units, args.margin)
     print(f"audit box: {rule}")
@@ -134,7 +147,20 @@ def run_audit_command(args: argparse.Namespace) -> int:
     paths = report.save(out, figure=not args.no_figure)
     for kind, path in paths.items():
         print(f"wrote {kind}: {path}")
-    return 1 if report.found else 0
+    found = report.found
+    if args.certify:
+        from .certify import certify
+
+        r_min = args.certify_r_min * float(np.linalg.norm(np.asarray(hi) - np.asarray(lo)))
+        cert = certify(model.energy, model, domain=(lo, hi), r_min=r_min, max_boxes=args.certify_max_boxes,
+                       time_limit=args.certify_time)
+        cert.notes.append(f"domain: {rule}; r_min = {args.certify_r_min:g} x box diameter")
+        print()
+        print(cert.to_text())
+        for kind, path in cert.save(out, figure=not args.no_figure).items():
+            print(f"wrote certificate {kind}: {path}")
+        found = found or cert.n_counterexamples > 0
+    return 1 if found else 0
 
 
 def main_audit(argv: Sequence[str] | None = None) -> int:

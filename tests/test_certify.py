@@ -1,0 +1,303 @@
+"""lyapcert.verify.certify: sound (no box holding a planted violation is ever proved) and
+complete where it should be (a stable linear system, a trained REF model), plus the report,
+its JSON and figure, the options and the CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+import torch
+from scipy.linalg import solve_continuous_lyapunov
+
+from lyapcert.dynamics import StableDynamics
+from lyapcert.energies import make
+from lyapcert.errors import InvalidInputError, UnknownNameError
+from lyapcert.verify import VERDICT_CERTIFIED, CertificateReport, certify, domain_from_demos
+from lyapcert.verify.cli import main_audit
+
+BOX = ([-1.0, -1.0], [1.0, 1.0])
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_torch_thread():
+    """As tests/test_verify.py: one torch thread keeps the time predictable on 2 busy cores."""
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
+def sx(n=2):
+    return ca.SX.sym("x", n)
+
+
+def quadratic_V(n=2):
+    x = sx(n)
+    return ca.Function("V", [x], [ca.dot(x, x)])
+
+
+def grid(lo, hi, m=201):
+    axes = [np.linspace(a, b, m) for a, b in zip(lo, hi)]
+    return np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+
+
+def values(fn, P):
+    return np.array(fn.map(P.shape[0])(P.T), dtype=float).ravel()
+
+
+def assert_sound(rep, fn, condition, lo, hi, margin):
+    """No leaf proved for ``condition`` holds a grid point where ``fn`` violates it by more
+    than ``margin`` (a violation in real arithmetic, far beyond float64 rounding)."""
+    P = grid(lo, hi)
+    v = values(fn, P)
+    bad = P[(v <= -margin) if condition == "positivity" else (v >= margin)]
+    bad = bad[np.linalg.norm(bad, axis=1) >= rep.r_min]
+    assert bad.shape[0] > 0, "the planted violation is not on the grid"
+    hits = rep.proved_boxes_containing(bad, condition)
+    assert hits.size == 0, f"{hits.size} proved boxes hold a planted violation of {condition}"
+    return bad
+
+
+# =============================================================== planted violations
+def test_energy_with_a_negative_dip_is_refuted_never_proved():
+    x = sx()
+    c = ca.DM([0.45, -0.3])
+    d = x - c
+    expr = ca.dot(x, x) - 0.5 * ca.exp(-ca.dot(d, d) / 0.01)  # V < 0 on a small disc around c
+    V = ca.Function("V", [x], [expr])
+    rep = certify(V, None, domain=BOX, max_boxes=20000, time_limit=30)
+    assert not rep.certified and rep.verdict.startswith("not certified") and rep.conditions == ["positivity"]
+    bad = assert_sound(rep, V, "positivity", *BOX, margin=1e-9)
+    assert rep.n_counterexamples > 0
+    for cex in rep.counterexamples:
+        assert cex.condition == "positivity" and cex.V <= 0
+        assert float(values(V, np.array([cex.point]))[0]) <= 0
+    # the counterexamples lie in the dip, and most of the domain is still proved
+    P = np.array([cex.point for cex in rep.counterexamples])
+    assert np.all(np.linalg.norm(P - np.array([0.45, -0.3]), axis=1) < 0.2)
+    assert rep.proved_fraction["positivity"] > 0.9 and rep.fractions["refuted"] > 0
+    assert bad.shape[0] > 10
+
+
+def test_wedge_field_decrease_is_refuted_inside_the_wedge_only():
+    """V = |x|^2, f = -x + 20 w(x) x (tests/test_verify.py): Vdot > 0 in a wedge around u."""
+    x = sx()
+    phi = 0.7
+    u = ca.DM([math.cos(phi), math.sin(phi)])
+    w = ca.fmax(0, ca.dot(x, u) / ca.norm_2(x) - math.cos(math.radians(30)))
+    f = ca.Function("f", [x], [-x + 20 * w * x])
+    rep = certify(quadratic_V(), f, domain=BOX, max_boxes=30000, time_limit=40)
+    assert rep.verdict.startswith("not certified") and rep.routes["decrease"].startswith("Vdot < 0")
+    vdot = ca.Function("vd", [x], [ca.dot(2 * x, -x + 20 * w * x)])
+    assert_sound(rep, vdot, "decrease", *BOX, margin=1e-9)
+    half = math.degrees(math.acos(math.cos(math.radians(30)) + 1 / 20))
+    for cex in rep.counterexamples:
+        assert cex.condition == "decrease" and cex.Vdot >= 0
+        ang = math.degrees(abs(math.atan2(cex.point[1], cex.point[0]) - phi))
+        assert ang < half + 1e-6 and np.linalg.norm(cex.point) >= rep.r_min
+    assert rep.proved_fraction["positivity"] > 0.99
+    assert 0.6 < rep.proved_fraction["decrease"] < 0.95
+
+
+def test_needle_violation_is_never_proved():
+    """The falsifier's needle (Vdot > 0 only within 0.02 of c, 0.7% of the box diameter)."""
+    x = sx()
+    c = np.array([0.55, 0.35])
+    d = x - ca.DM(c)
+    fx = -x + 1.04 * ca.exp(-ca.dot(d, d) / 0.1**2) * x
+    f = ca.Function("f", [x], [fx])
+    rep = certify(quadratic_V(), f, domain=BOX, max_boxes=20000, time_limit=30)
+    assert not rep.certified
+    vdot = ca.Function("vd", [x], [ca.dot(2 * x, fx)])
+    assert_sound(rep, vdot, "decrease", *BOX, margin=1e-12)
+    assert all(np.linalg.norm(np.array(k.point) - c) < 0.0198 for k in rep.counterexamples)
+    # whatever is open or refuted sits at the needle
+    for ob in rep.open_boxes:
+        assert np.all(np.array(ob.lo) <= c + 0.05) and np.all(np.array(ob.hi) >= c - 0.05)
+
+
+SPURIOUS_B = 1.95  # the planted SOS of tests/test_wsaqf_sos.py (and test_verify.py)
+
+
+def test_sos_spurious_minimum_breaks_decrease_between_saddle_and_minimum():
+    V = make("sos", 2)
+    Q = np.eye(V.size)
+    Q[0, 2] = Q[2, 0] = -SPURIOUS_B / 2
+    with torch.no_grad():
+        V.L.copy_(torch.as_tensor(np.linalg.cholesky(Q - V.eps * np.eye(V.size))))
+    x = sx()
+    f = ca.Function("f", [x], [-x])  # Vdot = -x . gradV > 0 where V falls outward
+    rep = certify(V, f, domain=([-1.5, -1.5], [1.5, 1.5]), max_boxes=20000, time_limit=30)
+    disc = math.sqrt(9 * SPURIOUS_B**2 - 32)
+    t_min, t_saddle = (3 * SPURIOUS_B + disc) / 8, (3 * SPURIOUS_B - disc) / 8
+    inner = np.stack([np.linspace(t_saddle + 1e-3, t_min - 1e-3, 50), np.zeros(50)], axis=1)
+    assert rep.proved_boxes_containing(inner, "decrease").size == 0
+    assert rep.verdict.startswith("not certified")
+    assert any(c.condition == "decrease" and t_saddle - 0.05 < c.point[0] < t_min + 0.05 for c in rep.counterexamples)
+    assert rep.proved_fraction["positivity"] > 0.99  # V itself is positive definite
+
+
+def test_paper_ref_with_vanishing_lambda_is_not_certified_across_its_sphere():
+    """omega = alpha = 1, beta = -0.5: lambda = 5 tanh(r - 0.5) vanishes on |x| = 0.5, where
+    V = 0 and gradV = 0 (so the guard of Eq. 5 is active)."""
+    radius = 0.5
+    torch.manual_seed(0)
+    V = make("ref_paper", 2)
+    with torch.no_grad():
+        w, b = V.direction_nets.weights[-1], V.direction_nets.biases[-1]
+        w.zero_()
+        b.zero_()
+        b[2].fill_(-radius)
+    model = StableDynamics(V, hidden=[16, 16])
+    rep = certify(V, model, domain=BOX, max_boxes=6000, time_limit=20)
+    assert not rep.certified and rep.routes["decrease"].startswith("Eq. 9")
+    t = np.linspace(0, 2 * np.pi, 400)
+    sphere = radius * np.stack([np.cos(t), np.sin(t)], axis=1)
+    assert rep.proved_boxes_containing(sphere, "positivity").size == 0
+    assert rep.proved_boxes_containing(sphere, "decrease").size == 0
+    # what stays open is where V or gradV nearly vanish: the sphere, and the ring inside it
+    # where d(lambda r)/dr = 0 (lambda < 0 there: the paper's V has a spurious critical circle)
+    C = np.array([0.5 * (np.array(o.lo) + np.array(o.hi)) for o in rep.open_boxes])
+    v, g = V.value_and_grad(torch.as_tensor(C))
+    assert np.all((v.numpy() < 1e-2) | (g.norm(dim=1).numpy() < 0.1))
+
+
+# =============================================================== completeness
+def linear_system(n=2):
+    A = np.array([[-1.0, 2.0], [-3.0, -1.5]]) if n == 2 else np.array([[-1.0, 2.0, 0.0], [-3.0, -1.5, 1.0], [0.0, -1.0, -2.0]])
+    P = solve_continuous_lyapunov(A.T, -np.eye(n))
+    x = sx(n)
+    return ca.Function("V", [x], [ca.bilin(ca.DM(P), x, x)]), ca.Function("f", [x], [ca.mtimes(ca.DM(A), x)])
+
+
+@pytest.mark.parametrize("n, affine", [(2, True), (2, False), (3, True)])
+def test_linear_system_with_lyapunov_equation_V_is_certified(n, affine):
+    V, f = linear_system(n)
+    lo, hi = -np.ones(n), np.ones(n)
+    rep = certify(V, f, domain=(lo, hi), r_min=0.02, time_limit=30, affine=affine)
+    assert rep.certified and rep.verdict == VERDICT_CERTIFIED, rep.to_text()
+    assert rep.n_open == 0 and rep.n_counterexamples == 0
+    assert rep.fractions["proved"] + rep.fractions["excluded"] == pytest.approx(1.0)
+    assert rep.fractions["excluded"] < 0.001
+    assert rep.routes["decrease"].startswith("Vdot < 0")
+    if not affine:  # plain intervals: the mean-value form proves the decrease near the ball
+        assert rep.route_counts["decrease"].get("mean_value", 0) > 0
+    # the leaves tile the domain
+    vols = np.prod(rep.leaves["hi"] - rep.leaves["lo"], axis=1).sum()
+    assert vols == pytest.approx(np.prod(hi - lo))
+    # an unstable A is not certified
+    x = sx(n)
+    A_bad = -np.eye(n)
+    A_bad[0, 0] = 0.3
+    bad = certify(V, ca.Function("f", [x], [ca.mtimes(ca.DM(A_bad), x)]), domain=(lo, hi), r_min=0.02, time_limit=30,
+                  affine=affine)
+    assert bad.verdict.startswith("not certified")
+
+
+def test_budget_leaves_boxes_undecided_never_proved():
+    V, f = linear_system()
+    rep = certify(V, f, domain=BOX, r_min=1e-3, max_boxes=300, initial_boxes=64)
+    assert rep.verdict.startswith("undecided:") and "boxes open (volume fraction" in rep.verdict
+    assert not rep.certified and rep.n_open > 0 and rep.boxes["evaluated"] <= 300
+    total = sum(rep.fractions.values())
+    assert total == pytest.approx(1.0) and rep.fractions["undecided"] > 0
+    assert rep.proved_fraction["decrease"] <= 1 - rep.fractions["undecided"] + 1e-12
+    ob = rep.open_boxes[0]
+    assert ob.reason == "boxes" and ob.failed and all(np.array(ob.lo) <= np.array(ob.hi))
+    deep = certify(V, f, domain=BOX, r_min=1e-3, max_depth=6, initial_boxes=1)
+    assert deep.verdict.startswith("undecided:") and all(o.reason == "depth" for o in deep.open_boxes)
+    assert any("Vdot <=" in o.bounds or "V >=" in o.bounds for o in deep.open_boxes)
+
+
+@pytest.fixture(scope="module")
+def trained_ref():
+    from lyapcert.data import load_lasa
+    from lyapcert.experiment import fit_model
+
+    demos = load_lasa("Angle", downsample=10)
+    return fit_model(demos, "ref", field_options={"hidden": [64, 64]}, epochs=150, progress=False)
+
+
+def test_trained_ref_model_is_certified_or_names_its_open_boxes(trained_ref):
+    run = trained_ref
+    rep = certify(run.model.energy, run.model, domain=domain_from_demos(run.demos), time_limit=45)
+    assert rep.routes["decrease"].startswith("Eq. 9") and rep.settings["route_used"] == "eq9"
+    assert rep.n_counterexamples == 0, rep.to_text()
+    if rep.certified:
+        assert rep.fractions["proved"] + rep.fractions["excluded"] == pytest.approx(1.0)
+        assert rep.route_counts["decrease"].get("eq9", 0) == rep.boxes["proved"]
+    else:  # the report says which boxes stay open and what their bounds were
+        assert rep.verdict.startswith("undecided") and rep.open_boxes
+        text = rep.to_text()
+        assert "open boxes" in text and all(o.failed and o.bounds for o in rep.open_boxes)
+    # a FittedModel carries its data: the domain defaults to its demonstrations' box
+    rep2 = certify(run, max_boxes=50, initial_boxes=16)
+    np.testing.assert_allclose(rep2.lo, domain_from_demos(run.demos)[0])
+    assert not rep2.certified  # 50 boxes are not enough, and nothing is claimed
+
+
+def test_energy_only_and_other_energy_fields_use_the_direct_route():
+    torch.manual_seed(0)
+    V = make("qf", 2)
+    rep = certify(V, None, domain=BOX, time_limit=20)
+    assert rep.certified and rep.conditions == ["positivity"] and "decrease" not in rep.proved_fraction
+    # a StableDynamics around another energy: Eq. 9 does not apply to this V
+    W = make("qf", 2)
+    model = StableDynamics(W, hidden=[8, 8])
+    rep2 = certify(V, model, domain=BOX, max_boxes=2000, time_limit=20)
+    assert rep2.settings["route_used"] == "direct" and any("Eq. 9 does not apply" in n for n in rep2.notes)
+    with pytest.raises(InvalidInputError, match="eq9"):
+        certify(V, model, domain=BOX, route="eq9")
+
+
+# =============================================================== report, options, CLI
+def test_report_json_text_and_plot(tmp_path):
+    x = sx()
+    f = ca.Function("f", [x], [-x + 3 * ca.fmax(0, x[0] - 0.5) * x])  # unstable for x0 > 0.83
+    rep = certify(quadratic_V(), f, domain=BOX, max_boxes=4000, time_limit=20)
+    assert rep.n_counterexamples > 0 and rep.verdict == f"not certified: {rep.n_counterexamples} counterexamples"
+    text = rep.to_text()
+    assert "counterexamples" in text and rep.verdict in text and "verified" not in text.lower()
+    data = json.loads(json.dumps(rep.to_json()))
+    again = CertificateReport.from_json(data)
+    assert again.to_json() == rep.to_json() and again.verdict == rep.verdict
+    np.testing.assert_array_equal(again.leaves["proved"], rep.leaves["proved"])
+    paths = rep.save(tmp_path)
+    assert paths["json"].name == "certificate.json" and paths["figure"].stat().st_size > 1000
+    ax = CertificateReport.from_json(paths["json"].read_text()).plot()
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert any(t.startswith("proved") for t in labels) and any(t.startswith("counterexamples") for t in labels)
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+
+
+def test_options_are_checked():
+    V = quadratic_V()
+    with pytest.raises(UnknownNameError, match="unknown certify option"):
+        certify(V, None, domain=BOX, max_boxs=10)
+    with pytest.raises(UnknownNameError, match="route"):
+        certify(V, None, domain=BOX, route="fast")
+    with pytest.raises(InvalidInputError, match="r_min"):
+        certify(V, None, domain=BOX, r_min=-1.0)
+    with pytest.raises(InvalidInputError, match="needs a domain"):
+        certify(V, None)
+    with pytest.raises(InvalidInputError, match="time_limit"):
+        certify(V, None, domain=BOX, time_limit=0)
+
+
+def test_cli_audit_certify_writes_certificate(trained_ref, tmp_path, capsys):
+    run = trained_ref
+    run.save(tmp_path, figure=False)
+    code = main_audit([str(tmp_path), "--budget", "2000", "--top-k", "2", "--random-starts", "2", "--certify",
+                       "--certify-time", "40", "--no-figure"])
+    out = capsys.readouterr().out
+    assert "lyapcert certify" in out and "verdict:" in out
+    data = json.loads((tmp_path / "certificate.json").read_text())
+    assert data["format"] == "lyapcert-certificate/1" and data["r_min"] > 0
+    assert not (tmp_path / "certificate.png").exists()  # --no-figure
+    assert code == (1 if data["n_counterexamples"] else 0)
