@@ -91,9 +91,11 @@ def table_two_comparison(rows: Sequence[dict[str, Any]], energies: Sequence[str]
 
 def table_three_comparison(rows: Sequence[dict[str, Any]], energies: Sequence[str] = ("ref", "neum", "wsaqf")) -> str:
     """Markdown: per energy, mean [min-max] over shapes of the per-shape seed means of SEA and
-    V_rmse, lyapcert beside the paper's Table III, with the number of shapes."""
+    V_rmse, lyapcert beside the paper's Table III, the median SEA over shapes (the mean is
+    dominated by single failed reproductions), and the number of shapes."""
     by = _ok_by(rows)
-    lines = ["| Energy | SEA lyapcert | SEA paper | V_rmse lyapcert | V_rmse paper | shapes |", "|---|---:|---:|---:|---:|---:|"]
+    lines = ["| Energy | SEA lyapcert | SEA paper | SEA median lyapcert | V_rmse lyapcert | V_rmse paper | shapes |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
     for e in energies:
         shapes = sorted({sh for (en, sh) in by if en == e})
         cells = [NAMES[e]]
@@ -102,6 +104,8 @@ def table_three_comparison(rows: Sequence[dict[str, Any]], energies: Sequence[st
             cells.append(f"{per.mean():.2f} [{per.min():.2f}-{per.max():.2f}]" if per.size else "–")
             p = PAPER_TABLE_THREE.get(e)
             cells.append(f"{p[k][0]} [{p[k][1]}-{p[k][2]}]" if p else "–")
+            if key == "sea_mean":
+                cells.append(f"{np.median(per):.2f}" if per.size else "–")
         cells.append(str(len(shapes)))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -15,8 +15,9 @@ from the cell rows of one or more sweep directories (:func:`lyapcert.sweep.load_
 * **Non-radially-increasing trajectories** -- on the curated sets that contain radial
   contradictions by construction (:func:`lyapcert.analysis.curated.label`), the mean share of
   radial-contradiction witness pairs the learned energy resolves (``V`` lower at the later
-  point) and the mean E1 (Eq. 25; 0 is perfect alignment). A radially increasing energy
-  resolves none by construction. Tick at share >= :data:`RESOLVED_TICK`, "partly" above 0.
+  point) and the mean E1 (Eq. 25; 0 is perfect alignment), per fit method; the tick follows
+  the fit method with the highest share. A radially increasing energy resolves none by
+  construction. Tick at share >= :data:`RESOLVED_TICK`, "partly" above 0.
 
 ::
 
@@ -112,13 +113,18 @@ def measure(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
 
         cur = [r for r in ok if r["shape"] in contradictory and (r.get("radial_witnesses") or 0) > 0]
         if cur:
-            share = _mean(r["radial_resolved_share"] for r in cur)
-            e1 = _mean(r["e1"] for r in cur)
+            per_fit = {}
+            for fit in dict.fromkeys(str(r.get("fit")) for r in cur):
+                rs = [r for r in cur if str(r.get("fit")) == fit]
+                per_fit[fit] = (_mean(r["radial_resolved_share"] for r in rs), _mean(r["e1"] for r in rs), rs)
+            best = max(per_fit, key=lambda k: per_fit[k][0])
+            share, e1, _ = per_fit[best]
             tick = TICK if share >= RESOLVED_TICK else ("partly" if share > 0 else CROSS)
             cols["Non-radially-increasing trajectories"] = {
-                "tick": tick, "share": share, "e1": e1, "n": len(cur),
-                "evidence": f"resolved share {share:.2f}, E1 {e1:.3f} over {len(cur)} cells "
-                            f"({', '.join(sorted({r['shape'] for r in cur}))})",
+                "tick": tick, "share": share, "e1": e1, "n": len(cur), "fit": best,
+                "evidence": "; ".join(
+                    f"{fit}: resolved share {sh:.2f}, E1 {e:.3f} over {len(rs)} cells "
+                    f"({', '.join(sorted({r['shape'] for r in rs}))})" for fit, (sh, e, rs) in per_fit.items()),
             }
         else:
             cols["Non-radially-increasing trajectories"] = {"tick": NO_DATA, "evidence": "no curated contradictory cell"}

@@ -36,6 +36,10 @@ def test_columns_follow_the_rows():
     assert ref_nr["tick"] == "✓" and math.isclose(ref_nr["share"], 0.95) and math.isclose(ref_nr["e1"], 0.4)
     assert t["sos"]["Non-radially-increasing trajectories"]["tick"] == "n/a"  # no curated cell: no verdict
     assert t["neum"]["Single-step learning"]["tick"] == "—"  # the only joint cell failed
+    # the tick follows the fit method that resolves most
+    more = rows + [row("qf", "hook", fit="energy-first", radial_witnesses=3, radial_resolved_share=0.5)]
+    q = measure(more)["qf"]["Non-radially-increasing trajectories"]
+    assert q["tick"] == "partly" and q["fit"] == "energy-first" and "joint: resolved share 0.00" in q["evidence"]
     md = table_one_markdown(rows)
     assert "| QF | ✓ / ✓ | ✓ / ✓ | ✓ / — | — / — |" in md
     assert "QF, Single-step learning: measured ✓, paper —" in md
@@ -77,4 +81,4 @@ def test_paper_comparisons_follow_the_rows():
     order = sea_ordering(rows, ["ref", "neum", "wsaqf"])
     assert [e for e, _, _ in order] == ["ref", "neum", "wsaqf"] and [w for *_, w in order] == [5, 0, 1]
     t3 = table_three_comparison(rows)
-    assert "| REF | 13.00 [10.50-15.50] | 71.3 [13.9-507.5] | 1.50 [1.50-1.50] |" in t3
+    assert "| REF | 13.00 [10.50-15.50] | 71.3 [13.9-507.5] | 13.00 | 1.50 [1.50-1.50] |" in t3
