@@ -129,20 +129,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m lyapcert.paper_tables DIR [DIR ...]``: Tables II and III of the cells in the
     given ``lyapcert bench`` directories beside the paper's, and the SEA ordering."""
     import sys
-    from pathlib import Path
 
-    from .sweep import load_rows
+    from .errors import InvalidInputError
+    from .sweep import load_result_dirs
 
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or any(a in ("-h", "--help") for a in args):
         print("usage: python -m lyapcert.paper_tables RESULTS_DIR [RESULTS_DIR ...]\n\n" + (main.__doc__ or "").strip())
         return 0 if args else 2
-    rows: list[dict[str, Any]] = []
-    for d in args:
-        if not (Path(d) / "cells").is_dir():
-            print(f"error: {d} has no cells/ directory (expected a lyapcert bench output directory)", file=sys.stderr)
-            return 2
-        rows += load_rows(d)
+    try:
+        rows = load_result_dirs(args)
+    except InvalidInputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     energies = [e for e in ("ref", "neum", "wsaqf") if any(r["energy"] == e for r in rows)]
     print("## Table II (the paper's six shapes), lyapcert / paper\n")
     print(table_two_comparison(rows, energies) + "\n")

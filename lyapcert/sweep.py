@@ -52,7 +52,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from ._argparse import HelpFormatter
-from .errors import LyapcertError, UnknownNameError
+from .errors import InvalidInputError, LyapcertError, UnknownNameError
 
 #: The audit's conditions (kept literal so that the column list needs no casadi import).
 AUDIT_CONDITIONS: tuple[str, ...] = (
@@ -366,6 +366,20 @@ def load_rows(out: str | Path) -> list[dict[str, Any]]:
         except (OSError, ValueError, KeyError):
             continue  # a foreign or damaged file: ignored (its cell is rerun)
     return sorted(rows, key=lambda r: (str(r["energy"]), str(r["shape"]), int(r["seed"])))
+
+
+def load_result_dirs(dirs: Sequence[str | Path]) -> list[dict[str, Any]]:
+    """The rows of several ``lyapcert bench`` output directories, concatenated.
+
+    Raises:
+        InvalidInputError: a directory has no ``cells/`` (it is not a bench output).
+    """
+    rows: list[dict[str, Any]] = []
+    for d in dirs:
+        if not (Path(d) / "cells").is_dir():
+            raise InvalidInputError(f"{d} has no cells/ directory (expected a lyapcert bench output directory)")
+        rows += load_rows(d)
+    return rows
 
 
 def write_tables(out: str | Path, rows: list[dict[str, Any]]) -> dict[str, Path]:

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 import sys
-from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
@@ -163,18 +162,18 @@ def table_one_markdown(rows: Sequence[dict[str, Any]], sources: Sequence[str] = 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m lyapcert.table_one DIR [DIR ...]``: print the measured Table I (Markdown)."""
-    from .sweep import load_rows
+    from .errors import InvalidInputError
+    from .sweep import load_result_dirs
 
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or any(a in ("-h", "--help") for a in args):
         print("usage: python -m lyapcert.table_one RESULTS_DIR [RESULTS_DIR ...]\n\n" + (__doc__ or "").strip())
         return 0 if args else 2
-    rows: list[dict[str, Any]] = []
-    for d in args:
-        if not (Path(d) / "cells").is_dir():
-            print(f"error: {d} has no cells/ directory (expected a lyapcert bench output directory)", file=sys.stderr)
-            return 2
-        rows += load_rows(d)
+    try:
+        rows = load_result_dirs(args)
+    except InvalidInputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(table_one_markdown(rows, sources=args))
     return 0
 

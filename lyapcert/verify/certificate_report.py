@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DimensionError
-from .report import _jsonable, _unjson
+from .report import _jsonable, _unjson, text_footer
 
 VERDICT_CERTIFIED = "certified on D minus B(r_min)"
 #: Leaf status codes of :attr:`CertificateReport.leaves` ``["status"]``.
@@ -183,13 +183,7 @@ class CertificateReport:
                 lines.append(f"  {bx}  depth {ob.depth}  open: {', '.join(ob.failed)}  ({bd})  [{ob.reason}]")
             if self.n_open > len(self.open_boxes):
                 lines.append(f"  ... {self.n_open - len(self.open_boxes)} more")
-        if self.notes:
-            lines.append("")
-            lines.append("notes:")
-            lines.extend(f"  - {n}" for n in self.notes)
-        lines.append("")
-        lines.append(f"wall time: {self.seconds:.2f} s ({', '.join(f'{k} {v:.2f} s' for k, v in self.timings.items())})")
-        lines.append(f"verdict: {self.verdict}")
+        lines += text_footer(self.notes, self.seconds, self.timings, self.verdict)
         return "\n".join(lines)
 
     def __str__(self) -> str:  # pragma: no cover - convenience

@@ -224,13 +224,7 @@ class AuditReport:
                     lines.append(f"  {name:<{w}}  x = ({pt})  {r.value} = {c.value:.6g}  score = {c.score:.4g}  [{c.source}]")
                 if r.n_counterexamples > len(r.counterexamples):
                     lines.append(f"  {name:<{w}}  ... {r.n_counterexamples - len(r.counterexamples)} more distinct points")
-        if self.notes:
-            lines.append("")
-            lines.append("notes:")
-            lines.extend(f"  - {n}" for n in self.notes)
-        lines.append("")
-        lines.append(f"wall time: {self.seconds:.2f} s ({', '.join(f'{k} {v:.2f} s' for k, v in self.timings.items())})")
-        lines.append(f"verdict: {self.verdict}")
+        lines += text_footer(self.notes, self.seconds, self.timings, self.verdict)
         return "\n".join(lines)
 
     def __str__(self) -> str:  # pragma: no cover - convenience
@@ -311,6 +305,16 @@ class AuditReport:
 
 
 # ---------------------------------------------------------------------- json helpers
+def text_footer(notes: list[str], seconds: float, timings: dict[str, float], verdict: str) -> list[str]:
+    """The last lines of a report's text: notes, wall time with its parts, and the verdict."""
+    lines: list[str] = []
+    if notes:
+        lines += ["", "notes:"] + [f"  - {n}" for n in notes]
+    lines += ["", f"wall time: {seconds:.2f} s ({', '.join(f'{k} {v:.2f} s' for k, v in timings.items())})",
+              f"verdict: {verdict}"]
+    return lines
+
+
 def _num(v: Any) -> Any:
     """A float for JSON: non-finite values as strings ("inf", "-inf", "nan")."""
     v = float(v)
