@@ -130,3 +130,39 @@ def test_default_direction_at_the_target_gives_zero_value_and_gradient():
         x = torch.full((1, 3), eps, dtype=torch.float64)
         v, g = V.value_and_grad(x)
         assert v.item() <= 1e-200 and torch.all(g.abs() <= 1e-99)
+
+
+@pytest.mark.parametrize("name", ["ref", "ref_paper"])
+@pytest.mark.parametrize("dim", DIMS)
+@given(seed=seeds, scale=scales, floor=st.floats(1e-3, 2.0))
+def test_lambda_floor_bounds_V_below_and_keeps_the_twins_equal(name, dim, seed, scale, floor):
+    """``lambda_min`` adds a constant to ``lambda``: for the default REF, ``V >= lambda_min^2 |x|^2``
+    for every weight (the paper variant's ``lambda`` can still be negative); the closed-form
+    gradient, autograd and the CasADi twin still agree, and the option survives save/load."""
+    import casadi as ca
+
+    from lyapcert.energies.registry import from_file_dict
+
+    V = random_energy(name, dim, seed, weight_scale=scale, lambda_min=floor)
+    x = random_points(dim, 64, seed)
+    v, g = V.value_and_grad(x, method="closed_form")
+    v_auto, g_auto = V.value_and_grad(x, method="autograd")
+    assert torch.allclose(v, v_auto, rtol=1e-10, atol=1e-12) and torch.allclose(g, g_auto, rtol=1e-9, atol=1e-10)
+    lam_plain = V.scale_factor(x) - floor
+    if name == "ref":
+        assert bool(torch.all(v >= floor**2 * (x * x).sum(-1) * (1 - 1e-12)))
+    xs = ca.SX.sym("x", dim)
+    fn = ca.Function("V", [xs], [V.to_casadi(xs)])
+    v_ca = np.array(fn.map(x.shape[0])(x.numpy().T)).ravel()
+    assert np.allclose(v_ca, v.detach().numpy(), rtol=1e-9, atol=1e-12)
+    g_ca = np.array(ca.Function("g", [xs], [ca.gradient(V.to_casadi(xs), xs)]).map(x.shape[0])(x.numpy().T)).T
+    assert np.allclose(g_ca, g.detach().numpy(), rtol=1e-8, atol=1e-10)
+    W = from_file_dict(V.to_file_dict())
+    assert W.lambda_min == floor and torch.equal(W(x), V(x).detach())
+    assert lam_plain.shape == v.shape
+
+
+def test_lambda_floor_must_be_a_nonnegative_number():
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="lambda_min must be a finite number >= 0"):
+            make("ref", 2, lambda_min=bad)

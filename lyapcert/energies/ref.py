@@ -49,6 +49,8 @@ does not say).
 
 from __future__ import annotations
 
+import math
+
 from typing import Any, Sequence
 
 import torch
@@ -68,6 +70,11 @@ class ReshapedEnergy(Energy):
         rotation_hidden: hidden widths of each rotation-angle network ``f_theta_i``.
         activation: hidden activation of every network.
         tiny: radius below which the direction is defined as ``e_1`` (see module docstring).
+        lambda_min: a floor added to ``lambda`` (default 0: Eq. 14 as printed). With
+            ``lambda_min > 0``, ``V >= lambda_min^2 |xi|^2`` for every weight, which bounds how
+            flat the learned energy can become in any direction (``f_R`` keeps the norm). A
+            trained default REF on Multi_Models_1 had ``lambda ~ 4e-4`` on one side of the
+            target and ``~ 100`` elsewhere, so ``|gradV|^2`` fell below Eq. 5's guard there.
     """
 
     properties = EnergyProperties(
@@ -89,9 +96,12 @@ class ReshapedEnergy(Energy):
         rotation_hidden: Sequence[int] = (10, 10),
         activation: str = "tanh",
         tiny: float = 1e-100,
+        lambda_min: float = 0.0,
         dtype: torch.dtype = torch.float64,
     ) -> None:
         super().__init__(dim, dtype)
+        if not (math.isfinite(float(lambda_min)) and float(lambda_min) >= 0):
+            raise ValueError(f"lambda_min must be a finite number >= 0, got {lambda_min}")
         if int(terms) < 1:
             raise ValueError(f"terms must be >= 1, got {terms}")
         if not (0 < tiny < 1e-10):
@@ -99,8 +109,10 @@ class ReshapedEnergy(Energy):
         hidden, rotation_hidden = [int(h) for h in hidden], [int(h) for h in rotation_hidden]
         check_activation(activation)
         self._record_config(
-            hidden=hidden, terms=int(terms), rotation_hidden=rotation_hidden, activation=activation, tiny=float(tiny)
+            hidden=hidden, terms=int(terms), rotation_hidden=rotation_hidden, activation=activation, tiny=float(tiny),
+            lambda_min=float(lambda_min),
         )
+        self.lambda_min = float(lambda_min)
         self.terms = int(terms)
         self.tiny = float(tiny)
         self.rotation_nets = torch.nn.ModuleList(
@@ -160,7 +172,7 @@ class ReshapedEnergy(Energy):
     def _lambda(self, r: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
         raw = self.direction_nets(d)
         omega, alpha, beta = torch.exp(raw[0]), torch.exp(raw[1]), self._beta(raw[2])
-        return (omega * torch.tanh(alpha * r.unsqueeze(-1) + beta)).sum(-1)
+        return (omega * torch.tanh(alpha * r.unsqueeze(-1) + beta)).sum(-1) + self.lambda_min
 
     def energy_of_y(self, y: torch.Tensor) -> torch.Tensor:
         """``V`` as a function of ``y = f_R(xi)``: ``lambda(y)^2 |y|^2`` (Eq. 23), shape ``(...)``."""
@@ -208,7 +220,7 @@ class ReshapedEnergy(Energy):
         th = torch.tanh(torch.addcmul(self._beta(raw[2]), alpha, rr))
         w = omega * (1 - th * th)
         omega_th, w_alpha = omega * th, w * alpha
-        lam = omega_th.sum(-1)
+        lam = omega_th.sum(-1) + self.lambda_min
         lam_r = w_alpha.sum(-1)
         g_d = vjp((omega_th, w_alpha * rr, w * self._beta_derivative(raw[2])))
         radial = (r * lam_r).unsqueeze(-1) * d + g_d - (g_d * d).sum(-1, keepdim=True) * d
@@ -242,7 +254,7 @@ class ReshapedEnergy(Energy):
         d = ca.if_else(away, y / ca.sqrt(r2_safe), e1)
         raw_omega, raw_alpha, raw_beta = self.direction_nets.casadi(d)
         beta = self._casadi_beta(raw_beta)
-        lam = ca.dot(ca.exp(raw_omega), ca.tanh(ca.exp(raw_alpha) * r + beta))
+        lam = ca.dot(ca.exp(raw_omega), ca.tanh(ca.exp(raw_alpha) * r + beta)) + self.lambda_min
         return lam * lam * r2
 
     def _casadi_beta(self, raw: Any) -> Any:
