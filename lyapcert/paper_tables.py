@@ -13,6 +13,8 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from .sweep import finite_mean, finite_values
+
 #: Table I: (unique minimum, multiple motions, single-step learning, learning energy
 #: non-radially increasing trajectories) per family. The paper writes "WASQF" for WSAQF.
 PAPER_TABLE_ONE: dict[str, tuple[bool, bool, bool, bool]] = {
@@ -51,8 +53,7 @@ NAMES = {"qf": "QF", "wsaqf": "WSAQF", "sos": "SOS", "icnn": "ICNN", "neum": "NE
 
 
 def _vals(rows: Iterable[dict[str, Any]], key: str) -> np.ndarray:
-    a = np.array([float(r[key]) for r in rows if r.get(key) is not None], dtype=float)
-    return a[np.isfinite(a)]
+    return finite_values(r.get(key) for r in rows)
 
 
 def _ms(a: np.ndarray) -> str:
@@ -100,7 +101,7 @@ def table_three_comparison(rows: Sequence[dict[str, Any]], energies: Sequence[st
         shapes = sorted({sh for (en, sh) in by if en == e})
         cells = [NAMES[e]]
         for k, key in enumerate(("sea_mean", "v_rmse")):
-            per = np.array([_vals(by[(e, sh)], key).mean() for sh in shapes if _vals(by[(e, sh)], key).size])
+            per = finite_values(finite_mean(r[key] for r in by[(e, sh)]) for sh in shapes)
             cells.append(f"{per.mean():.2f} [{per.min():.2f}-{per.max():.2f}]" if per.size else "–")
             p = PAPER_TABLE_THREE.get(e)
             cells.append(f"{p[k][0]} [{p[k][1]}-{p[k][2]}]" if p else "–")

@@ -529,18 +529,20 @@ def _fmt(v: float) -> str:
     return f"{v:.3g}" if a >= 100 else f"{v:.2f}" if a >= 1 else f"{v:.3f}"
 
 
-def _finite(vals: Iterable[Any]) -> np.ndarray:
+def finite_values(vals: Iterable[Any]) -> np.ndarray:
+    """The finite numbers among ``vals`` (``None``, NaN and inf dropped), as an array."""
     a = np.array([float(v) for v in vals if v is not None], dtype=float)
     return a[np.isfinite(a)]
 
 
-def _seed_mean(vals: Iterable[Any]) -> float:
-    a = _finite(vals)
+def finite_mean(vals: Iterable[Any]) -> float:
+    """Mean of :func:`finite_values` (NaN when there are none)."""
+    a = finite_values(vals)
     return float(a.mean()) if a.size else float("nan")
 
 
 def _mean_std(vals: Iterable[Any]) -> str:
-    a = _finite(vals)
+    a = finite_values(vals)
     if not a.size:
         return "–"
     if a.size == 1:
@@ -584,7 +586,7 @@ def summary_markdown(rows: list[dict[str, Any]], command: str | None = None) -> 
     for e in energies:
         stats = []
         for key in ("sea_mean", "v_rmse"):
-            per_shape = _finite(_seed_mean(r[key] for r in by[(e, sh)]) for sh in shapes if (e, sh) in by)
+            per_shape = finite_values(finite_mean(r[key] for r in by[(e, sh)]) for sh in shapes if (e, sh) in by)
             stats.append(f"{_fmt(float(per_shape.mean()))} [{_fmt(float(per_shape.min()))}-{_fmt(float(per_shape.max()))}]"
                          if per_shape.size else "–")
         er = [r for r in ok if r["energy"] == e]

@@ -30,9 +30,8 @@ import math
 import sys
 from typing import Any, Iterable, Sequence
 
-import numpy as np
-
 from .paper_tables import NAMES, PAPER_TABLE_ONE
+from .sweep import finite_mean
 
 COLUMNS = ("Unique minimum", "Multiple motions", "Single-step learning", "Non-radially-increasing trajectories")
 
@@ -44,12 +43,6 @@ TICK, CROSS, NO_DATA = "✓", "—", "n/a"
 
 def _ok(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     return [r for r in rows if r.get("status") == "ok"]
-
-
-def _mean(vals: Iterable[Any]) -> float:
-    a = np.array([float(v) for v in vals if v is not None], dtype=float)
-    a = a[np.isfinite(a)]
-    return float(a.mean()) if a.size else float("nan")
 
 
 def _count(r: dict[str, Any], key: str) -> int:
@@ -95,7 +88,7 @@ def measure(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             cols["Multiple motions"] = {
                 "tick": TICK if good else CROSS, "n": len(multi_all), "converged": conv,
                 "evidence": f"{conv}/{len(multi_all)} Multi_Models cells with every rollout converged, "
-                            f"mean SEA {_mean(r['sea_mean'] for r in multi):.3g}",
+                            f"mean SEA {finite_mean(r['sea_mean'] for r in multi):.3g}",
             }
         else:
             cols["Multiple motions"] = {"tick": NO_DATA, "evidence": "no Multi_Models cell"}
@@ -115,7 +108,7 @@ def measure(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             per_fit = {}
             for fit in dict.fromkeys(str(r.get("fit")) for r in cur):
                 rs = [r for r in cur if str(r.get("fit")) == fit]
-                per_fit[fit] = (_mean(r["radial_resolved_share"] for r in rs), _mean(r["e1"] for r in rs), rs)
+                per_fit[fit] = (finite_mean(r["radial_resolved_share"] for r in rs), finite_mean(r["e1"] for r in rs), rs)
             best = max(per_fit, key=lambda k: per_fit[k][0])
             share, e1, _ = per_fit[best]
             tick = TICK if share >= RESOLVED_TICK else ("partly" if share > 0 else CROSS)

@@ -531,16 +531,23 @@ def _mean_value(fc_lo, fc_hi, G_lo, G_hi, blo, bhi, c):
     return i_add(fc_lo, fc_hi, sl, sh)
 
 
+def _evaluate(F: IntervalFunction, blo, bhi, mean_value: bool):
+    """One interval pass of ``F`` over the boxes ``(B, n)`` -- followed, with the mean-value
+    form, by their centres as degenerate boxes (columns ``B:``); returns the result and the
+    centres (``None`` without the mean-value form)."""
+    if mean_value:
+        Xl, Xh, c = _with_centres(blo, bhi)
+    else:
+        Xl, Xh, c = blo.T, bhi.T, None
+    return F(Xl, Xh), c
+
+
 def _energy_bounds(EF: IntervalFunction, blo, bhi, mean_value: bool):
     """Lower bounds of ``V`` and of ``|gradV|^2`` on the boxes, the route of ``V``'s, and
     whether ``gradV`` is defined on each box (one pass over the boxes, and their centres
     when the mean-value form is on)."""
     B = blo.shape[0]
-    if mean_value:
-        Xl, Xh, c = _with_centres(blo, bhi)
-    else:
-        Xl, Xh, c = blo.T, bhi.T, None
-    r = EF(Xl, Xh)
+    r, c = _evaluate(EF, blo, bhi, mean_value)
     v_lo = r.lo[0][0, :B]
     v_def = r.defined[0][0, :B]
     G_lo, G_hi = r.lo[1][:, :B], r.hi[1][:, :B]
@@ -568,11 +575,7 @@ def _grad_sq_lower(G_lo, G_hi):
 def _vdot_bounds(DF: IntervalFunction, blo, bhi, mean_value: bool):
     """Upper bounds of ``Vdot`` on the boxes and their route."""
     B = blo.shape[0]
-    if mean_value:
-        Xl, Xh, c = _with_centres(blo, bhi)
-    else:
-        Xl, Xh, c = blo.T, bhi.T, None
-    r = DF(Xl, Xh)
+    r, c = _evaluate(DF, blo, bhi, mean_value)
     d_hi = r.hi[0][0, :B]
     d_def = r.defined[0][0, :B]
     route = np.full(B, _R_NAIVE, dtype=np.int8)
