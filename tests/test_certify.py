@@ -141,6 +141,25 @@ def test_sos_spurious_minimum_breaks_decrease_between_saddle_and_minimum():
     assert rep.proved_fraction["positivity"] > 0.99  # V itself is positive definite
 
 
+def test_eq9_route_never_proves_decrease_at_a_critical_point_of_V():
+    """The projected field on the planted SOS: V > 0 at its spurious minimum and saddle, but
+    gradV = 0 there, so Eq. 9 gives no decrease; the route must need |gradV|^2 > guard, and no
+    box holding either critical point may be proved for the decrease."""
+    V = make("sos", 2)
+    Q = np.eye(V.size)
+    Q[0, 2] = Q[2, 0] = -SPURIOUS_B / 2
+    with torch.no_grad():
+        V.L.copy_(torch.as_tensor(np.linalg.cholesky(Q - V.eps * np.eye(V.size))))
+    torch.manual_seed(0)
+    field = StableDynamics(V, hidden=[8, 8])
+    rep = certify(V, field, domain=([-1.5, -1.5], [1.5, 1.5]), max_boxes=20000, time_limit=30)
+    disc = math.sqrt(9 * SPURIOUS_B**2 - 32)
+    critical = np.array([[(3 * SPURIOUS_B + disc) / 8, 0.0], [(3 * SPURIOUS_B - disc) / 8, 0.0]])
+    assert rep.route_counts["decrease"].get("eq9", 0) > 0  # the route was taken elsewhere
+    assert rep.proved_boxes_containing(critical, "decrease").size == 0
+    assert not rep.certified
+
+
 def test_paper_ref_with_vanishing_lambda_is_not_certified_across_its_sphere():
     """omega = alpha = 1, beta = -0.5: lambda = 5 tanh(r - 0.5) vanishes on |x| = 0.5, where
     V = 0 and gradV = 0 (so the guard of Eq. 5 is active)."""
