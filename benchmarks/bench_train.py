@@ -15,6 +15,10 @@ Variants:
 * ``lyapcert``  -- what ``fit_joint`` does by default: closed-form gradV, fused Adam,
                    denormals flushed to zero and freed memory kept for reuse.
 * ``lyapcert-relu`` -- the same with a ReLU (instead of tanh) hidden activation in ``o``.
+* ``frozen-energy`` -- a lower bound, not a way to train: ``V`` and ``gradV`` are still
+                   computed every epoch, but without a graph, and only ``o`` is trained
+                   (``fit_joint(train_energy=False)``). No implementation of the joint
+                   epoch can be faster than this one plus the cost of REF's backward.
 """
 
 from __future__ import annotations
@@ -55,6 +59,8 @@ def run(variant: str, X, V, epochs: int, energy: str, seed: int = 0) -> tuple[fl
     start = time.perf_counter()
     if variant.startswith("lyapcert"):
         loss = fit_joint(model, X, V, epochs=epochs, progress=False).final_loss
+    elif variant == "frozen-energy":
+        loss = fit_joint(model, X, V, epochs=epochs, progress=False, train_energy=False).final_loss
     else:
         loss = plain_fit(model, X, V, epochs)
     return time.perf_counter() - start, loss
@@ -92,7 +98,7 @@ def main() -> None:
             out = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.strip().splitlines()[-1])
             times[v].append(out["seconds"])
             losses[v] = out["loss"]
-            print(f"  repeat {rep}: {v:9s} {out['seconds']:7.2f} s  ({out['points']} points, {out['threads']} threads, "
+            print(f"  repeat {rep}: {v:13s} {out['seconds']:7.2f} s  ({out['points']} points, {out['threads']} threads, "
                   f"final loss {out['loss']:.6g})", flush=True)
     print(f"\n| variant | min s | median s | s per 1000 epochs (min) | final loss |\n|---|---|---|---|---|")
     for v in variants:

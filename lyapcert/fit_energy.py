@@ -24,7 +24,7 @@ from ._perf import training_loop
 from .energies import Energy
 from .errors import DimensionError, InvalidInputError, TrainingDivergedError
 from .progress import Progress
-from .train import make_adam
+from .adam import make_adam
 
 
 @dataclasses.dataclass

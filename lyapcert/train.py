@@ -21,6 +21,7 @@ import torch
 from .dynamics import StableDynamics
 from .errors import DimensionError, TrainingDivergedError
 from ._perf import training_loop
+from .adam import make_adam
 from .progress import Progress
 
 
@@ -34,15 +35,6 @@ class FitResult:
     @property
     def final_loss(self) -> float:
         return self.loss_history[-1]
-
-
-def make_adam(params, lr: float) -> torch.optim.Adam:
-    """Adam with the fused CPU kernel where this torch has it (same update, fewer launches)."""
-    params = list(params)
-    try:
-        return torch.optim.Adam(params, lr=lr, fused=True)
-    except (RuntimeError, TypeError, ValueError):  # older torch without fused CPU Adam
-        return torch.optim.Adam(params, lr=lr)
 
 
 def fit_joint(
