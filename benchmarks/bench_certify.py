@@ -10,8 +10,12 @@ LASA at 1:5). The certificate is proved on the model's LASA domain (the demonstr
 bounding box with a 10% margin, in model coordinates) minus the ball of radius 1% of the box
 diameter, by the Eq. 9 route (``V > 0`` and ``|gradV|^2 > guard``).
 
-Rows: the default (interval and affine forms), then the same with plain intervals plus the
-mean-value form (``affine=False``), to show what the affine forms buy. Each row reports wall
+Rows: the default (REF's structural lower bound of ``|gradV|`` for the guard, with plain
+intervals: ``affine="auto"``), the same with affine forms (``affine=True``), then without the
+structural bound (``structural_grad_bound=False``), with affine forms and with plain intervals
+plus the mean-value form, to show what each buys. Without the structural bound the 3-D model
+runs to its budget, so those rows are on the 2-D model only unless ``--compare-3d`` is given.
+Each row reports wall
 time, box evaluations, leaves, the deepest bisection, the proved volume fraction and the
 verdict. The issue's target is <= 60 s for the 2-D REF model (anchor: dReal via LyZNet needs
 about 970 s for a 2 x 30 tanh network on Van der Pol). This machine has 2 shared cores: the
@@ -52,6 +56,7 @@ def main() -> None:
     ap.add_argument("--no-3d", action="store_true", help="skip the 3-D model")
     ap.add_argument("--time-limit", type=float, default=None, help="certify time budget per row (default 120 s, 3-D 600 s)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (training and re-checks)")
+    ap.add_argument("--compare-3d", action="store_true", help="also run the 3-D model without the structural bound")
     args = ap.parse_args()
     epochs = args.epochs if args.epochs is not None else (200 if args.quick else 1000)
     torch.set_num_threads(args.threads)
@@ -69,9 +74,15 @@ def main() -> None:
         dom = domain_from_demos(run.demos)
         three = demos.dim == 3
         limit = args.time_limit or (600.0 if three else (60.0 if args.quick else 120.0))
-        variants = [("default (interval + affine)", {})]
-        if not three:
-            variants.append(("plain interval + mean value", {"affine": False}))
+        variants = [
+            ("default: structural bound, plain intervals", {}),
+            ("structural bound, affine forms", {"affine": True}),
+        ]
+        if not three or args.compare_3d:
+            variants += [
+                ("no structural bound, affine forms", {"structural_grad_bound": False}),
+                ("no structural bound, plain intervals + mean value", {"structural_grad_bound": False, "affine": False}),
+            ]
         for vname, opts in variants:
             rep = certify(run.model.energy, run.model, domain=dom, time_limit=limit, max_boxes=2_000_000, **opts)
             print(row(f"{label}, {epochs} ep, {vname}", rep), flush=True)

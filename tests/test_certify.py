@@ -160,7 +160,8 @@ def test_eq9_route_never_proves_decrease_at_a_critical_point_of_V():
     assert not rep.certified
 
 
-def test_paper_ref_with_vanishing_lambda_is_not_certified_across_its_sphere():
+@pytest.mark.parametrize("affine", [True, False])
+def test_paper_ref_with_vanishing_lambda_is_not_certified_across_its_sphere(affine):
     """omega = alpha = 1, beta = -0.5: lambda = 5 tanh(r - 0.5) vanishes on |x| = 0.5, where
     V = 0 and gradV = 0 (so the guard of Eq. 5 is active)."""
     radius = 0.5
@@ -172,17 +173,26 @@ def test_paper_ref_with_vanishing_lambda_is_not_certified_across_its_sphere():
         b.zero_()
         b[2].fill_(-radius)
     model = StableDynamics(V, hidden=[16, 16])
-    rep = certify(V, model, domain=BOX, max_boxes=6000, time_limit=20)
+    rep = certify(V, model, domain=BOX, max_boxes=6000, time_limit=20, affine=affine)
     assert not rep.certified and rep.routes["decrease"].startswith("Eq. 9")
     t = np.linspace(0, 2 * np.pi, 400)
     sphere = radius * np.stack([np.cos(t), np.sin(t)], axis=1)
     assert rep.proved_boxes_containing(sphere, "positivity").size == 0
     assert rep.proved_boxes_containing(sphere, "decrease").size == 0
+    # inside the sphere lambda < 0, and gradV = 0 on the ring where lambda' r + lambda = 0:
+    # no decrease proof may reach it (REF's structural bound needs lambda >= 0 on the box)
+    from scipy.optimize import brentq
+
+    ring_r = brentq(lambda r: r / np.cosh(r - radius) ** 2 + np.tanh(r - radius), 1e-6, radius)
+    ring = ring_r * np.stack([np.cos(t), np.sin(t)], axis=1)
+    assert np.all(V.grad(torch.as_tensor(ring)).norm(dim=1).numpy() < 1e-9)
+    assert rep.proved_boxes_containing(ring, "decrease").size == 0
     # what stays open is where V or gradV nearly vanish: the sphere, and the ring inside it
-    # where d(lambda r)/dr = 0 (lambda < 0 there: the paper's V has a spurious critical circle)
+    # where d(lambda r)/dr = 0 (lambda < 0 there: the paper's V has a spurious critical circle).
+    # V reaches ~35 on the box; V < 0.1 is within ~0.13 of the sphere.
     C = np.array([0.5 * (np.array(o.lo) + np.array(o.hi)) for o in rep.open_boxes])
     v, g = V.value_and_grad(torch.as_tensor(C))
-    assert np.all((v.numpy() < 1e-2) | (g.norm(dim=1).numpy() < 0.1))
+    assert np.all((v.numpy() < (1e-2 if affine else 0.1)) | (g.norm(dim=1).numpy() < 0.1))
 
 
 # =============================================================== completeness
@@ -254,9 +264,29 @@ def test_trained_ref_model_is_certified_or_names_its_open_boxes(trained_ref):
         text = rep.to_text()
         assert "open boxes" in text and all(o.failed and o.bounds for o in rep.open_boxes)
     # a FittedModel carries its data: the domain defaults to its demonstrations' box
-    rep2 = certify(run, max_boxes=50, initial_boxes=16)
+    rep2 = certify(run, max_boxes=5, initial_boxes=16)
     np.testing.assert_allclose(rep2.lo, domain_from_demos(run.demos)[0])
-    assert not rep2.certified  # 50 boxes are not enough, and nothing is claimed
+    assert not rep2.certified  # 5 of the 16 initial boxes are evaluated, and nothing is claimed
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_structural_gradient_bound_only_adds_proofs_and_certifies_a_random_ref(dim):
+    """A default REF with any projected field is a certificate by construction (V > 0,
+    gradV != 0 away from the target, then Eq. 9). With REF's structural bound of |gradV| the
+    branch and bound proves it; without, under the same budget, it evaluates at least as many
+    boxes (the bound only adds proofs), and neither run finds a counterexample."""
+    torch.manual_seed(dim)
+    V = make("ref", dim)
+    field = StableDynamics(V, hidden=[16, 16])
+    box = (-np.ones(dim), np.ones(dim))
+    kw = dict(domain=box, r_min=0.1, max_boxes=12000, time_limit=60)
+    with_bound = certify(V, field, **kw)
+    without = certify(V, field, structural_grad_bound=False, **kw)
+    assert with_bound.certified, with_bound.to_text()
+    assert "structural bound" in with_bound.routes["decrease"]
+    assert "structural bound" not in without.routes["decrease"]
+    assert with_bound.boxes["evaluated"] <= without.boxes["evaluated"]
+    assert with_bound.n_counterexamples == without.n_counterexamples == 0
 
 
 def test_energy_only_and_other_energy_fields_use_the_direct_route():

@@ -166,3 +166,24 @@ def test_lambda_floor_must_be_a_nonnegative_number():
     for bad in (-0.1, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="lambda_min must be a finite number >= 0"):
             make("ref", 2, lambda_min=bad)
+
+
+@pytest.mark.parametrize("name", ["ref", "ref_paper"])
+@pytest.mark.parametrize("dim", DIMS)
+@given(seed=seeds, scale=scales)
+def test_structural_gradient_norm_bound_holds(name, dim, seed, scale):
+    """``|gradV| >= lb`` wherever ``cond >= 0`` (the certifier's Eq. 24 bound), and the
+    default REF has ``cond = lambda > 0`` everywhere, so the bound always applies there."""
+    import casadi as ca
+
+    V = random_energy(name, dim, seed, scale)
+    x = ca.SX.sym("x", dim, 1)
+    F = ca.Function("lb", [x], V.gradient_norm_lower_bound_casadi(x))
+    P = torch.cat([random_points(dim, 300, seed, radius=3.0), random_points(dim, 50, seed + 1, radius=1e-3)])
+    lb, cond = (np.array(a).ravel() for a in F(P.numpy().T))
+    gnorm = V.grad(P).norm(dim=-1).numpy()
+    applies = cond >= 0
+    assert np.all(lb[applies] <= gnorm[applies] * (1 + 1e-9) + 1e-300)
+    assert np.all(lb >= 0)
+    if name == "ref":
+        assert np.all(cond > 0) and np.all(lb > 0)

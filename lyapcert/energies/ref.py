@@ -257,6 +257,48 @@ class ReshapedEnergy(Energy):
         lam = ca.dot(ca.exp(raw_omega), ca.tanh(ca.exp(raw_alpha) * r + beta)) + self.lambda_min
         return lam * lam * r2
 
+    def gradient_norm_lower_bound_casadi(self, x: Any) -> tuple[Any, Any]:
+        """``(lb, cond)``: CasADi expressions of the column ``x`` with ``|gradV(x)| >= lb(x)``
+        wherever ``cond(x) >= 0``, for the certifier's ``|gradV|^2 > guard`` test.
+
+            lb = 2 lambda^2 |x| / prod_i (1 + 2 |theta_i'(r_s,i)| r_s,i),   cond = lambda.
+
+        *Derivation.* Let ``y = f_R(x)``, ``r = |y| = |x|`` (every rotation step keeps the norm),
+        and ``w = J_R(x)^{-1} y``, the velocity at ``t = 1`` of the curve ``t -> f_R^{-1}(t y)``
+        that ``f_R`` maps onto the ray through ``y``. Then ``gradV . w = grad_y V . y =
+        r dV/dr = 2 lambda^2 r^2 + 2 lambda lambda_r r^3`` (Eq. 24), and ``lambda_r = sum omega
+        alpha sech^2(u) >= 0`` for every weight, so where ``lambda >= 0`` Cauchy-Schwarz gives
+        ``|gradV| >= 2 lambda^2 r^2 / |w|``. ``f_R^{-1}`` is the chain of the inverse steps,
+        each rotating one pair ``s`` by ``-theta_i(|s|^2)``; the Jacobian of such a step has
+        norm at most ``1 + 2 |theta_i'| r_s`` (its pair block is ``k(-theta) - 2 theta'
+        k'(-theta) s s^T``), and ``r_s`` is the squared norm of the pair that forward step
+        ``i`` rotates, so ``|w| <= r prod_i (1 + 2 |theta_i'| r_s,i)``. For the default
+        family ``lambda > 0`` everywhere; for ``ref_paper`` ``cond`` must be checked.
+
+        Unlike ``casadi.gradient(V)``, this holds no reverse-mode graph through the networks,
+        so its interval enclosure on a box stays tight where the gradient's does not.
+        """
+        import casadi as ca
+
+        kind = ca.MX if isinstance(x, ca.MX) else ca.SX
+        cols = [x[i] for i in range(self.dim)]
+        denominator = 1
+        for i in range(self.dim - 1):
+            s1, s2 = cols[i], cols[i + 1]
+            rs = s1 * s1 + s2 * s2
+            u = kind.sym("rs")
+            theta_u = self.rotation_nets[i].casadi(u)
+            dtheta = ca.Function("dtheta", [u], [ca.jacobian(theta_u, u)])(rs)
+            denominator = denominator * (1 + 2 * ca.fabs(dtheta) * rs)
+            theta = self.rotation_nets[i].casadi(rs)
+            c, s = ca.cos(theta), ca.sin(theta)
+            cols[i], cols[i + 1] = c * s1 + s * s2, c * s2 - s * s1
+        y = ca.vertcat(*cols)
+        r = ca.sqrt(ca.dot(x, x))
+        raw_omega, raw_alpha, raw_beta = self.direction_nets.casadi(y / r)
+        lam = ca.dot(ca.exp(raw_omega), ca.tanh(ca.exp(raw_alpha) * r + self._casadi_beta(raw_beta))) + self.lambda_min
+        return 2 * lam * lam * r / denominator, lam
+
     def _casadi_beta(self, raw: Any) -> Any:
         from ..nets import casadi_activation
 

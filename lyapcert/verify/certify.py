@@ -49,18 +49,30 @@ exactly, in real arithmetic: ``Vdot = a <= -rho`` where the projection is inacti
 ``rho = rho_scale |x|^2`` where the box excludes the origin. So proving ``V > 0`` and
 ``|gradV|^2 > guard`` on a box -- both depend on the energy alone, whose graph is small and
 whose intervals are much tighter than those of the full ``Vdot`` graph through the network
-``o`` -- proves ``Vdot < 0`` on it (route ``"eq9"``). ``|gradV|^2`` is bounded below by
-``sum_i mig(gradV_i)^2`` (``mig``: the smallest ``|.|`` over the interval), i.e. by the
-per-component sign test. (``x . gradV > sqrt(guard) |x|`` would also do for radially
-increasing energies, but REF increases along rays of ``f_R(x)``, not of ``x``; a directional
-test along ``gradV(c)`` through the affine forms gained nothing measurable.) This is where
-the boxes go: the guard is tiny (1e-12), but the enclosure of CasADi's reverse-mode gradient
-graph loosens much faster with the box width than that of ``V`` (its affine remainders
-compound through the networks), so on the same Snake model ``V > 0`` alone took 330 box
-evaluations and ``V > 0`` plus the guard 17000. The identity is about the real-arithmetic
+``o`` -- proves ``Vdot < 0`` on it (route ``"eq9"``). The identity is about the real-arithmetic
 field; the float64 torch field computes it up to rounding (``Vdot = -rho`` becomes ``-rho +
 O(1e-16 |a|)``). For an energy that is not C1 it holds where the gradient exists (lyapcert's
 families are all C1 away from the target).
+
+**The guard test.** ``|gradV|^2`` is bounded below in two ways, and either suffices:
+
+* by ``sum_i mig(gradV_i)^2`` (``mig``: the smallest ``|.|`` over the interval) from the
+  enclosure of ``casadi.gradient(V)``, i.e. by the per-component sign test. The guard is tiny
+  (1e-12), but this enclosure loosens much faster with the box width than that of ``V`` (the
+  reverse-mode graph's affine remainders compound through the networks): on a 1000-epoch
+  Snake REF model ``V > 0`` alone took 330 box evaluations and ``V > 0`` plus the guard 66,088
+  this way, and a lifted 3-D Snake model stayed undecided after 2e6;
+* by the energy's own *structural* bound where it has one (``structural_grad_bound``):
+  ``gradient_norm_lower_bound_casadi(x)`` returns ``(lb, cond)`` with ``|gradV| >= lb``
+  wherever ``cond >= 0``, proved for the family (REF: ``lb = 2 lambda^2 |x| / prod_i (1 + 2
+  |theta_i'| r_s,i)``, ``cond = lambda``, from Eq. 24 and Cauchy-Schwarz, see
+  :meth:`~lyapcert.energies.ReshapedEnergy.gradient_norm_lower_bound_casadi`). Its
+  intervals hold no reverse-mode graph and stay tight: the same 2-D model is certified in
+  286 boxes, the 3-D one in 306.
+
+(``x . gradV > sqrt(guard) |x|`` would also do for radially increasing energies, but REF
+increases along rays of ``f_R(x)``, not of ``x``; a directional test along ``gradV(c)``
+through the affine forms gained nothing measurable.)
 
 **Other fields** (a ``casadi.Function``, an object with ``to_casadi``, a StableDynamics on
 another energy, or ``route="direct"``): ``Vdot < 0`` is proved from the enclosure of the
@@ -95,12 +107,13 @@ DEFAULTS: dict[str, Any] = {
     "batch": 1024,
     "route": "auto",
     "mean_value": "auto",
-    "affine": True,
+    "affine": "auto",
     "initial_boxes": 256,
     "smooth_softplus": True,
     "split": "widest",
     "max_report": 20,
     "keep_leaves": True,
+    "structural_grad_bound": True,
 }
 
 ROUTES = ("auto", "eq9", "direct")
@@ -155,8 +168,9 @@ def _check_options(opt: dict[str, Any]) -> dict[str, Any]:
         raise InvalidInputError(f"certify option time_limit must be a number of seconds > 0, got {t!r}")
     if o["route"] not in ROUTES:
         raise UnknownNameError(f"unknown certify route {o['route']!r}; expected one of {ROUTES}")
-    if o["mean_value"] == "auto":
-        o["mean_value"] = not o["affine"]
+    for key in ("affine", "mean_value"):
+        if o[key] not in (True, False, "auto"):
+            raise InvalidInputError(f"certify option {key} must be True, False or 'auto', got {o[key]!r}")
     if not isinstance(o["initial_boxes"], (int, np.integer)) or o["initial_boxes"] < 1:
         raise InvalidInputError(f"certify option initial_boxes must be an integer >= 1, got {o['initial_boxes']!r}")
     if o["split"] not in SPLITS:
@@ -220,9 +234,11 @@ def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | N
         batch (1024): boxes evaluated together (one vectorised interval pass).
         route ("auto" | "eq9" | "direct"): how ``Vdot < 0`` is proved (module docstring);
             ``auto`` takes ``eq9`` for lyapcert's projected fields, ``direct`` otherwise.
-        affine (True): propagate first-order affine forms besides the intervals
-            (:class:`~lyapcert.verify.IntervalFunction`): ~3x the cost of a plain interval
-            pass for 5-20x tighter bounds of ``V`` and ``gradV`` on a REF model.
+        affine ("auto" | True | False): propagate first-order affine forms besides the
+            intervals (:class:`~lyapcert.verify.IntervalFunction`): ~3x the cost of a plain
+            interval pass for 5-20x tighter bounds of ``V`` and ``gradV`` on a REF model.
+            ``auto``: on, unless the energy's structural bound of ``|gradV|`` is used (then
+            the gradient's enclosure is not needed, and plain intervals are faster).
         mean_value ("auto" = not affine): also use the centred form (module docstring);
             with affine forms it proved no box more on the REF models measured.
         initial_boxes (256): the domain is first cut into a uniform grid of about this many
@@ -234,6 +250,9 @@ def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | N
             to the domain's sides.
         max_report (20): open boxes and counterexamples listed in the report (all are counted).
         keep_leaves (True): keep every leaf box in the report (for plots and JSON).
+        structural_grad_bound (True): on the Eq. 9 route, where the enclosure of ``gradV``
+            does not prove ``|gradV|^2 > guard``, also try the energy's own lower bound of
+            ``|gradV|`` (``gradient_norm_lower_bound_casadi``, e.g. REF's from Eq. 24).
 
     Returns:
         a :class:`~lyapcert.verify.CertificateReport`.
@@ -270,6 +289,16 @@ def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | N
         raise InvalidInputError(f"route='eq9' needs a lyapcert StableDynamics field on the certified energy: {eq9_why}")
     if route == "auto":
         route = "eq9" if eq9_ok else "direct"
+    structural = None
+    if prob.has_field and route == "eq9" and opt["structural_grad_bound"] and prob.torch_energy:
+        structural = getattr(prob.energy, "gradient_norm_lower_bound_casadi", None)
+    if opt["affine"] == "auto":
+        # Affine forms tighten the enclosure of gradV, which the guard test needs -- unless the
+        # energy bounds |gradV| itself; then plain intervals prove the same boxes, faster
+        # (lifted Snake, 3-D: 1110 boxes in 2.9 s with affine forms, 306 in 0.7 s without).
+        opt["affine"] = structural is None
+    if opt["mean_value"] == "auto":
+        opt["mean_value"] = not opt["affine"]
     routes = {"positivity": "V > 0 from the interval of V" + (" and its mean-value form" if opt["mean_value"] else "")}
     guard = prob.guard if eq9_ok else None
     rho_quadratic = bool(eq9_ok and prob.field.rho_mode == "quadratic")
@@ -293,6 +322,18 @@ def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | N
             grad_expr = ca.gradient(V_expr, x)
             notes.append(f"bounds use V with its {n_sp} softplus term(s) written as log1p(exp(z)) (the same function; its CasADi derivative is smooth)")
     EF = IntervalFunction(ca.Function("certify_V", [x], [V_expr, grad_expr]), affine=opt["affine"])
+    GF = None
+    if structural is not None:
+        lb_expr, cond_expr = structural(x)
+        # Plain intervals: the bound is a product of sums (lambda, the rotation factors), and in
+        # the affine evaluator a sum's interval is its affine form's range, which on the wide
+        # boxes that matter here is much wider than the interval sum (lambda's lower bound
+        # -194 against 1.2 on 0.1-wide boxes of a random 3-D REF).
+        GF = IntervalFunction(ca.Function("certify_grad_lb", [x], [lb_expr, cond_expr]), affine=False)
+        routes["decrease"] += (
+            "; |gradV| is also bounded below by the energy's structural bound "
+            f"({type(prob.energy).__name__}.gradient_norm_lower_bound_casadi)"
+        )
     DF = None
     if prob.has_field and route == "direct":
         outs = [prob.Vdot] + ([ca.gradient(prob.Vdot, x)] if opt["mean_value"] else [])
@@ -358,6 +399,13 @@ def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | N
             bounds[idx, 0] = v_lo
             if K > 1 and route == "eq9":
                 bounds[idx, 1] = g2_lo
+                if GF is not None:  # the structural bound, where the gradient's enclosure fell short
+                    short = proved[idx, k_pos] & ~(g_ok & (g2_lo > guard))
+                    if np.any(short):
+                        s2_lo, s_ok = _structural_grad_sq_lower(GF, blo[idx[short]], bhi[idx[short]])
+                        g2_lo[short] = np.where(s_ok, np.maximum(np.where(g_ok[short], g2_lo[short], 0.0), s2_lo), g2_lo[short])
+                        g_ok[short] |= s_ok
+                        bounds[idx, 1] = g2_lo
                 rho_pos = ~has_origin[idx] if rho_quadratic else proved[idx, k_pos]
                 dec = proved[idx, k_pos] & g_ok & (g2_lo > guard) & rho_pos
                 newly = dec & ~proved[idx, k_dec]
@@ -570,6 +618,16 @@ def _grad_sq_lower(G_lo, G_hi):
         sq_lo, _ = i_sq(G_lo[i], G_hi[i])
         g2 = _dn_sum(g2 + sq_lo)
     return g2
+
+
+def _structural_grad_sq_lower(GF: IntervalFunction, blo, bhi):
+    """``|gradV|^2 >= lb^2`` from an energy's ``(lb, cond)`` (``|gradV| >= lb`` where
+    ``cond >= 0``): the lower bound, rounded down, and where it applies on the whole box."""
+    r = GF(blo.T, bhi.T)
+    lb_lo, cond_lo = r.lo[0][0], r.lo[1][0]
+    ok = r.defined[0][0] & r.defined[1][0] & (cond_lo >= 0) & (lb_lo > 0)
+    sq_lo, _ = i_sq(np.where(ok, lb_lo, 0.0), np.where(ok, lb_lo, 0.0))
+    return np.where(ok, sq_lo, 0.0), ok
 
 
 def _vdot_bounds(DF: IntervalFunction, blo, bhi, mean_value: bool):
