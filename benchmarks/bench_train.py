@@ -100,7 +100,7 @@ def main() -> None:
             losses[v] = out["loss"]
             print(f"  repeat {rep}: {v:13s} {out['seconds']:7.2f} s  ({out['points']} points, {out['threads']} threads, "
                   f"final loss {out['loss']:.6g})", flush=True)
-    print(f"\n| variant | min s | median s | s per 1000 epochs (min) | final loss |\n|---|---|---|---|---|")
+    print("\n| variant | min s | median s | s per 1000 epochs (min) | final loss |\n|---|---|---|---|---|")
     for v in variants:
         mn, md = min(times[v]), statistics.median(times[v])
         print(f"| {v} | {mn:.2f} | {md:.2f} | {mn * 1000 / args.epochs:.2f} | {losses[v]:.6g} |")

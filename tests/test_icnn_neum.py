@@ -15,8 +15,6 @@ import torch
 from hypothesis import given
 from hypothesis import strategies as st
 
-import lyapcert.energies.icnn  # noqa: F401  (registers "icnn")
-import lyapcert.energies.neum  # noqa: F401  (registers "neum")
 from lyapcert.energies import load_energy, make
 from lyapcert.energies.icnn import ICNNEnergy, smoothed_relu, smoothed_relu_derivative, softplus
 from lyapcert.energies.neum import NEUMEnergy

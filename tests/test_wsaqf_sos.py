@@ -12,8 +12,6 @@ import torch
 from hypothesis import given
 from hypothesis import strategies as st
 
-import lyapcert.energies.sos  # noqa: F401  (registers "sos")
-import lyapcert.energies.wsaqf  # noqa: F401  (registers "wsaqf")
 from lyapcert.energies import family, load_energy, make
 from lyapcert.energies.sos import SOSEnergy, monomial_exponents
 from lyapcert.energies.wsaqf import WSAQFEnergy
