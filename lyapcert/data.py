@@ -181,6 +181,23 @@ def _readonly(arr: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------
 
 
+def pad_box(lo: Any, hi: Any, margin: float, flat_width: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The box ``[lo, hi]`` pushed out by ``margin`` times its width along each axis.
+
+    An axis narrower than ``1e-2`` times the widest is padded as if it were that wide, so that
+    a flat axis still gets a (small) margin; ``flat_width`` stands in for the widest axis when
+    the box is a single point. :meth:`Demonstrations.bounding_box` is this applied to the
+    samples' extent; ``lyapcert audit`` applies it to the extent a run saved.
+    """
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    width = hi - lo
+    widest = float(width.max())
+    if widest <= 0:  # every sample on the target (only possible with an explicit scale)
+        widest = flat_width
+    width = np.maximum(width, _MIN_RELATIVE_WIDTH * widest)
+    return lo - margin * width, hi + margin * width
+
+
 @dataclass(frozen=True, eq=False, repr=False)
 class Demonstrations:
     """Demonstrated trajectories converging to a common target, in data units.
@@ -315,13 +332,7 @@ class Demonstrations:
         X, _ = self.stacked(scaled=scaled)
         tgt = np.zeros(self.dim) if scaled else self.target
         P = np.vstack([X, tgt[None, :]])
-        lo, hi = P.min(axis=0), P.max(axis=0)
-        width = hi - lo
-        widest = float(width.max())
-        if widest <= 0:  # every sample on the target (only possible with an explicit scale)
-            widest = 1.0 if scaled else self.scale
-        width = np.maximum(width, _MIN_RELATIVE_WIDTH * widest)
-        return lo - margin * width, hi + margin * width
+        return pad_box(P.min(axis=0), P.max(axis=0), margin, 1.0 if scaled else self.scale)
 
     # -- new containers -------------------------------------------------------------------
 

@@ -116,6 +116,8 @@ def data_info(demos: Demonstrations) -> dict[str, Any]:
         "n_samples": demos.n_samples,
         "scale": float(demos.scale),
         "target": demos.target.tolist(),
+        # the samples' extent in model coordinates, so that a run on any data can be audited
+        "data_box": {k: v.tolist() for k, v in zip(("lo", "hi"), demos.bounding_box(scaled=True, margin=0.0))},
     }
 
 

@@ -319,8 +319,17 @@ def test_cli_audit_writes_json_and_png(trained_ref, tmp_path, capsys):
     lo, hi, _ = domain_for_run(run.info, 2)
     X, _ = run.demos.stacked(scaled=True)
     assert np.all(X >= lo) and np.all(X <= hi)
-    # non-LASA data and no saved box: --box is required
+    # non-LASA data: the run's saved extent of its demonstrations, padded by the margin, is the
+    # same box as the demonstrations' own bounding box
     info = dict(run.info, data="my_paths")
+    for margin in (0.1, 0.25):
+        lo, hi, rule = domain_for_run(info, 2, margin=margin)
+        want_lo, want_hi = run.demos.bounding_box(scaled=True, margin=margin)
+        np.testing.assert_array_equal(lo, want_lo)
+        np.testing.assert_array_equal(hi, want_hi)
+        assert "run's demonstrations" in rule
+    # ... and a run that saved no box (older files): --box is required
+    info = {k: v for k, v in info.items() if k != "data_box"}
     with pytest.raises(InvalidInputError, match="--box"):
         domain_for_run(info, 2)
     lo, hi, _ = domain_for_run(info, 2, box=[-1, -2, 1, 2])

@@ -7,9 +7,11 @@ Loads ``RUN_DIR/model.pt`` (:func:`lyapcert.dynamics.load_model`), takes the aud
 2. else the LASA shape named in the run's ``info["data"]``: the bounding box of its
    demonstrations (``--margin``, default 0.1) in data units, converted with the run's own
    ``scale`` and ``target``;
-3. else a box saved in the run's info (``"domain"`` or ``"bounding_box"``: ``{"lo": [...],
+3. else the extent of the demonstrations saved in the run's info (``"data_box"``, model
+   coordinates; every ``lyapcert fit`` run saves it), padded by ``--margin`` as in 2;
+4. else a box saved in the run's info (``"domain"`` or ``"bounding_box"``: ``{"lo": [...],
    "hi": [...]}`` or ``[lo, hi]``, model coordinates);
-4. else it stops and asks for ``--box``.
+5. else it stops and asks for ``--box``.
 
 Prints the text report and writes ``audit.json`` and (2-D) ``audit.png`` into ``RUN_DIR``
 (or ``--out``). Exit status: 0 when no counterexample was found, 1 when some were, 2 on an
@@ -109,6 +111,13 @@ def domain_for_run(info: dict[str, Any], dim: int, box: Sequence[float] | None =
         demos = load_lasa(name, downsample=1)
         lo, hi = demos.bounding_box(scaled=False, margin=margin)
         return (lo - target) / scale, (hi - target) / scale, f"bounding box of LASA {name!r} (margin {margin:g})"
+    extent = info.get("data_box")
+    if isinstance(extent, dict) and "lo" in extent and "hi" in extent:
+        from ..data import pad_box
+
+        lo, hi = pad_box(extent["lo"], extent["hi"], margin)
+        if lo.size == dim and hi.size == dim:
+            return lo, hi, f"bounding box of the run's demonstrations {name!r} (margin {margin:g})"
     for key in ("domain", "bounding_box", "box"):
         saved = info.get(key)
         if saved is None:
