@@ -67,14 +67,18 @@ COLUMNS: tuple[str, ...] = (
     "reach_time_ratio_max", "e1", "e2", "radial_witnesses", "radial_resolved_share",
     "audit_verdict", "audit_found",
     *(f"audit_{c}" for c in AUDIT_CONDITIONS),
-    "train_s", "eval_s", "audit_s", "total_s",
+    "cert_verdict", "cert_proved", "cert_boxes",
+    "train_s", "eval_s", "audit_s", "cert_s", "total_s",
 )
 
 #: Metric columns that hold floats (NaN when not computed).
 FLOAT_COLUMNS: tuple[str, ...] = (
     "sea_mean", "v_rmse", "dtw_mean", "final_distance_max", "reach_time_ratio_max", "e1", "e2", "radial_resolved_share",
-    "train_s", "eval_s", "audit_s", "total_s",
+    "cert_proved", "train_s", "eval_s", "audit_s", "cert_s", "total_s",
 )
+
+#: ``cert_verdict`` values: every box proved; a counterexample found; budget spent first.
+CERT_VERDICTS: tuple[str, ...] = ("certified", "refuted", "undecided")
 
 
 # ----------------------------------------------------------------------------- shapes
@@ -152,6 +156,9 @@ class SweepSettings:
     audit_top_k: int = 3
     audit_random_starts: int = 3
     audit_max_iter: int = 50
+    certify: bool = False
+    certify_time_limit: float = 30.0
+    certify_max_boxes: int = 200_000
     threads: int | None = None  # torch threads inside the cell (None: leave as is)
 
     @classmethod
@@ -276,6 +283,19 @@ def _evaluate_cell(spec: dict[str, Any], row: dict[str, Any], details: dict[str,
         row["audit_found"] = bool(getattr(rep, "found", any(r.n_counterexamples for r in rep.results.values())))
         for c in AUDIT_CONDITIONS:
             row[f"audit_{c}"] = int(rep.results[c].n_counterexamples) if c in rep.results else None
+
+    # ---------------------------------------------------------------- certify
+    if s.get("certify"):
+        from .verify import certify
+
+        t4 = time.perf_counter()
+        cert = certify(run.model.energy, run.model, domain=demos, time_limit=float(s["certify_time_limit"]),
+                       max_boxes=int(s["certify_max_boxes"]), seed=seed, keep_leaves=False)
+        row["cert_s"] = time.perf_counter() - t4
+        row["cert_verdict"] = "certified" if cert.certified else ("refuted" if cert.n_counterexamples else "undecided")
+        row["cert_proved"] = float(cert.proved_fraction.get("decrease", cert.proved_fraction["positivity"]))
+        row["cert_boxes"] = int(cert.boxes["evaluated"])
+        details["certificate"] = cert.to_text()
 
 
 def run_cell(spec: dict[str, Any]) -> dict[str, Any]:
@@ -582,7 +602,9 @@ def summary_markdown(rows: list[dict[str, Any]], command: str | None = None) -> 
     lines.append("")
 
     lines += ["## Table III: per energy, mean [min-max] over shapes", ""]
-    lines += ["| Energy | SEA | V_rmse | shapes | all converged |", "|---|---:|---:|---:|---:|"]
+    certified = any(r.get("cert_verdict") for r in ok)
+    lines += ["| Energy | SEA | V_rmse | shapes | all converged |" + (" certified / refuted / undecided |" if certified else ""),
+              "|---|---:|---:|---:|---:|" + ("---:|" if certified else "")]
     for e in energies:
         stats = []
         for key in ("sea_mean", "v_rmse"):
@@ -591,7 +613,10 @@ def summary_markdown(rows: list[dict[str, Any]], command: str | None = None) -> 
                          if per_shape.size else "–")
         er = [r for r in ok if r["energy"] == e]
         conv = sum(bool(r["all_converged"]) for r in er)
-        lines.append(f"| {e} | {stats[0]} | {stats[1]} | {len({r['shape'] for r in er})} | {conv}/{len(er)} |")
+        cert = ""
+        if certified:
+            cert = " " + " / ".join(str(sum(r.get("cert_verdict") == v for r in er)) for v in CERT_VERDICTS) + " |"
+        lines.append(f"| {e} | {stats[0]} | {stats[1]} | {len({r['shape'] for r in er})} | {conv}/{len(er)} |" + cert)
     lines.append("")
 
     bad = [r for r in rows if r["status"] != "ok"]
@@ -670,6 +695,9 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--hidden", type=_int_list, default=None, help="hidden widths of o (default 200,200; 32,32 with --small)")
     p.add_argument("--audit-budget", type=int, default=None, help="audit grid points (default 20000; 400 with --small)")
     p.add_argument("--no-audit", action="store_true", help="skip the falsification audit")
+    p.add_argument("--certify", action="store_true",
+                   help="also try to prove each model (lyapcert.verify.certify on the audit box minus a 1%% ball)")
+    p.add_argument("--certify-time-limit", type=float, default=None, help="seconds per cell for --certify (default 30)")
     p.add_argument("--small", action="store_true", help="CI-sized settings (30 epochs, o = [32, 32], downsample 20, tiny audit)")
     p.add_argument("--workers", type=int, default=1, help="local worker processes (1: inline)")
     p.add_argument("--dask", default=None, metavar="ADDRESS", help="run the cells on a Dask scheduler, e.g. tcp://host:8786")
@@ -681,7 +709,11 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 def settings_from_args(args: argparse.Namespace) -> SweepSettings:
     s = SweepSettings.small() if args.small else SweepSettings()
-    s.fit, s.lr, s.audit = args.fit, args.lr, not args.no_audit
+    s.fit, s.lr, s.audit, s.certify = args.fit, args.lr, not args.no_audit, bool(args.certify)
+    if args.certify_time_limit is not None:
+        if not args.certify_time_limit > 0:
+            raise InvalidInputError(f"--certify-time-limit must be > 0 seconds, got {args.certify_time_limit}")
+        s.certify_time_limit = float(args.certify_time_limit)
     for attr in ("epochs", "energy_iterations", "downsample", "hidden", "audit_budget"):
         v = getattr(args, attr)
         if v is not None:

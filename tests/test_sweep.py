@@ -182,3 +182,24 @@ def test_cli_small(tmp_path, capsys):
     args = parser.parse_args(["bench", "--small", "--epochs", "7", "--seeds", "0,4", "--hidden", "8,8"])
     s = sweep.settings_from_args(args)
     assert (s.epochs, s.hidden, s.downsample, args.seeds) == (7, [8, 8], 20, [0, 4])
+
+
+def test_certify_columns_and_summary(tmp_path):
+    """``--certify``: each cell records whether its model was proved (and how much of the box),
+    and Table III counts certified / refuted / undecided models per energy."""
+    rows = run_sweep(["ref", "qf"], SHAPES, 1, tmp_path, settings=tiny(certify=True, certify_time_limit=10.0),
+                     progress=False, command="test")
+    for r in rows:
+        assert r["status"] == "ok", r["error"]
+        assert r["cert_verdict"] in sweep.CERT_VERDICTS
+        assert 0.0 <= r["cert_proved"] <= 1.0 and r["cert_boxes"] > 0 and math.isfinite(r["cert_s"])
+        if r["cert_verdict"] == "certified":
+            assert r["cert_proved"] > 0.99  # all but the ball around the target
+    ref = next(r for r in rows if r["energy"] == "ref")
+    assert ref["cert_verdict"] == "certified"  # REF with a projected field is a certificate by construction
+    detail = json.loads((tmp_path / "cells" / "ref__Line__0.json").read_text())["details"]
+    assert "verdict: certified" in detail["certificate"]
+    text = summarise(tmp_path)
+    assert "certified / refuted / undecided" in text
+    with open(tmp_path / "cells.csv") as fh:
+        assert {"cert_verdict", "cert_proved", "cert_boxes", "cert_s"} <= set(next(csv.reader(fh)))
