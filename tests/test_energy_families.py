@@ -226,3 +226,24 @@ def test_to_casadi_rejects_a_wrong_symbol():
     V = make("qf", 3)
     with pytest.raises(DimensionError, match=r"\(3, 1\)"):
         V.to_casadi(ca.SX.sym("x", 2, 1))
+
+
+@pytest.mark.parametrize("name", FAMILIES)
+@pytest.mark.parametrize("dim", DIMS)
+@given(seed=seeds, scale=scales)
+def test_structural_gradient_norm_bound_holds_where_a_family_has_one(name, dim, seed, scale):
+    """``gradient_norm_lower_bound_casadi``, which certify uses for Eq. 9's guard: where a
+    family returns ``(lb, cond)``, ``|gradV| >= lb`` wherever ``cond >= 0``. Convex positive
+    definite families have ``lb = V / |x|``; REF its Eq. 24 bound; the rest have none."""
+    V = random_energy(name, dim, seed, scale)
+    x = ca.SX.sym("x", dim, 1)
+    bound = V.gradient_norm_lower_bound_casadi(x)
+    expected = V.properties.convex and V.properties.positive_definite or name.startswith("ref")
+    assert (bound is not None) == expected
+    if bound is None:
+        return
+    P = torch.cat([random_points(dim, 200, seed, radius=3.0), 1e-6 * unit_directions(dim, 20, seed + 1)])
+    lb, cond = (np.broadcast_to(np.array(a, dtype=float).ravel(), (P.shape[0],)) for a in ca.Function("b", [x], list(bound))(P.numpy().T))
+    g = V.grad(P).norm(dim=-1).numpy()
+    applies = cond >= 0
+    assert np.all(lb[applies] <= g[applies] * (1 + 1e-9) + 1e-300)

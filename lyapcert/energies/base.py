@@ -244,6 +244,23 @@ class Energy(torch.nn.Module, ABC):
         """Set the weights so that ``V = phi^T G phi`` (Gram-form families only)."""
         raise UnknownNameError(f"{type(self).__name__} is not in Gram form; fit methods: {self.fit_methods}")
 
+    def gradient_norm_lower_bound_casadi(self, x: Any) -> tuple[Any, Any] | None:
+        """``(lb, cond)``: CasADi expressions of the column ``x`` with ``|gradV(x)| >= lb(x)``
+        wherever ``cond(x) >= 0``, or ``None``; used by :func:`lyapcert.verify.certify` for
+        the ``|gradV|^2 > guard`` test of Eq. 9, in place of the looser enclosure of the
+        gradient graph.
+
+        Default: for a family declared convex and positive definite (so ``V(0) = 0``),
+        convexity gives ``V(0) >= V(x) + gradV(x) . (0 - x)``, i.e. ``gradV(x) . x >= V(x)``,
+        so ``|gradV(x)| >= V(x) / |x|`` everywhere (``cond = 1``). Other families return
+        ``None`` unless they override this (REF does, from Eq. 24).
+        """
+        if not (self.properties.convex and self.properties.positive_definite):
+            return None
+        import casadi as ca
+
+        return self.to_casadi(x) / ca.sqrt(ca.dot(x, x)), ca.DM(1.0)
+
     def _energy_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(V, gradV)`` in closed form; only for families with ``has_closed_form_grad``."""
         raise UnknownNameError(f"{type(self).__name__} has no closed-form gradient")

@@ -64,11 +64,14 @@ families are all C1 away from the target).
   this way, and a lifted 3-D Snake model stayed undecided after 2e6;
 * by the energy's own *structural* bound where it has one (``structural_grad_bound``):
   ``gradient_norm_lower_bound_casadi(x)`` returns ``(lb, cond)`` with ``|gradV| >= lb``
-  wherever ``cond >= 0``, proved for the family (REF: ``lb = 2 lambda^2 |x| / prod_i (1 + 2
-  |theta_i'| r_s,i)``, ``cond = lambda``, from Eq. 24 and Cauchy-Schwarz, see
-  :meth:`~lyapcert.energies.ReshapedEnergy.gradient_norm_lower_bound_casadi`). Its
-  intervals hold no reverse-mode graph and stay tight: the same 2-D model is certified in
-  286 boxes, the 3-D one in 306.
+  wherever ``cond >= 0``, proved for the family. REF: ``lb = 2 lambda^2 |x| / prod_i (1 + 2
+  |theta_i'| r_s,i)``, ``cond = lambda``, from Eq. 24 and Cauchy-Schwarz (see
+  :meth:`~lyapcert.energies.ReshapedEnergy.gradient_norm_lower_bound_casadi`); families
+  declared convex and positive definite (QF, WSAQF, ICNN): ``lb = V / |x|``, since convexity
+  and ``V(0) = 0`` give ``gradV . x >= V`` (:meth:`~lyapcert.energies.Energy.
+  gradient_norm_lower_bound_casadi`). These intervals hold no reverse-mode graph and stay
+  tight: the same 2-D REF model is certified in 286 boxes, its 3-D lift in 306, and ICNN
+  models that stayed undecided after 30 s and 35k boxes in under 300 boxes.
 
 (``x . gradV > sqrt(guard) |x|`` would also do for radially increasing energies, but REF
 increases along rays of ``f_R(x)``, not of ``x``; a directional test along ``gradV(c)``
@@ -289,9 +292,10 @@ def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | N
         raise InvalidInputError(f"route='eq9' needs a lyapcert StableDynamics field on the certified energy: {eq9_why}")
     if route == "auto":
         route = "eq9" if eq9_ok else "direct"
-    structural = None
+    structural = None  # (lb, cond) expressions of prob.x: |gradV| >= lb where cond >= 0
     if prob.has_field and route == "eq9" and opt["structural_grad_bound"] and prob.torch_energy:
-        structural = getattr(prob.energy, "gradient_norm_lower_bound_casadi", None)
+        bound = getattr(prob.energy, "gradient_norm_lower_bound_casadi", None)
+        structural = bound(prob.x) if bound is not None else None
     if opt["affine"] == "auto":
         # Affine forms tighten the enclosure of gradV, which the guard test needs -- unless the
         # energy bounds |gradV| itself; then plain intervals prove the same boxes, faster
@@ -324,7 +328,7 @@ def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | N
     EF = IntervalFunction(ca.Function("certify_V", [x], [V_expr, grad_expr]), affine=opt["affine"])
     GF = None
     if structural is not None:
-        lb_expr, cond_expr = structural(x)
+        lb_expr, cond_expr = structural
         # Plain intervals: the bound is a product of sums (lambda, the rotation factors), and in
         # the affine evaluator a sum's interval is its affine form's range, which on the wide
         # boxes that matter here is much wider than the interval sum (lambda's lower bound
