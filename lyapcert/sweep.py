@@ -468,12 +468,18 @@ def run_sweep(
     atomic_write_text(out / "sweep.json", json.dumps(_jsonable(sweep_record), indent=1))
     started, t_start = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), time.perf_counter()
 
-    specs, done = [], 0
+    specs, done, uncertified = [], 0, 0
     for e in energy_list:
         for sh in shape_list:
             for sd in seed_list:
                 p = cell_path(out, e, sh, sd)
                 if p.exists():
+                    if sdict.get("certify"):
+                        try:
+                            row = read_cell(p)["row"]
+                            uncertified += row["status"] == "ok" and not row.get("cert_verdict")
+                        except (OSError, ValueError, KeyError):
+                            pass
                     if not retry_errors:
                         done += 1
                         continue
@@ -485,6 +491,10 @@ def run_sweep(
                         pass
                 specs.append({"energy": e, "shape": sh, "seed": sd, "settings": sdict})
 
+    if uncertified:
+        print(f"lyapcert bench: note: {uncertified} finished cell(s) in {out} were run without --certify and are "
+              "skipped, so they stay uncertified; use a new --out (or delete their files in cells/) to certify them",
+              file=sys.stderr)
     from .progress import Progress
 
     total = done + len(specs)

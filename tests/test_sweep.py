@@ -203,3 +203,11 @@ def test_certify_columns_and_summary(tmp_path):
     assert "certified / refuted / undecided" in text
     with open(tmp_path / "cells.csv") as fh:
         assert {"cert_verdict", "cert_proved", "cert_boxes", "cert_s"} <= set(next(csv.reader(fh)))
+
+
+def test_certify_rerun_over_uncertified_cells_says_so(inline_run, capsys):
+    """Finished cells are skipped on a rerun; with --certify, the ones run without it are named."""
+    out, rows = inline_run
+    run_sweep(ENERGIES, SHAPES, 1, out, settings=tiny(certify=True), progress=False)
+    err = capsys.readouterr().err
+    assert f"{len(rows)} finished cell(s)" in err and "without --certify" in err
