@@ -712,11 +712,23 @@ def _affine_linear(ins, kind, A, R, L, ns, B):
         else:
             Z = A[a] + A[b] if f is i_add else A[a] - A[b]
             r = _rad(R[a] + R[b] + _G1 * _asum(Z))
+    return _store_affine(o, Z, r, A, R)
+
+
+def _store_affine(o, Z, r, A, R, L=None, H=None) -> bool:
+    """Store the affine form ``(Z, r)`` of register ``o``; with ``L, H``, also intersect its
+    interval with the form's range. Where ``r`` is not finite (overflow or an unbounded
+    interval) the form carries no information: it becomes ``0 +- inf`` there, and the
+    result is False."""
     bad = ~np.isfinite(r)
     anybad = bool(bad.any())
     if anybad:
         Z = np.where(bad, 0.0, Z)
         r = np.where(bad, _INF, r)
+    if L is not None:
+        lo_a, hi_a = _aff_range(Z, r)
+        L[o] = np.maximum(L[o], lo_a)
+        H[o] = np.minimum(H[o], hi_a)
     A[o], R[o] = Z, r
     return not anybad
 
@@ -738,16 +750,7 @@ def _affine_select(o, data, L, H, A, R, ns, B):
     nzb, zb = np.broadcast_to(nz, (B,)), np.broadcast_to(z, (B,))
     Z = np.where(nzb, Za, np.where(zb, Zb, Zm))
     r = np.where(nzb, ra, np.where(zb, rb, rm))
-    bad = ~np.isfinite(r)
-    anybad = bool(bad.any())
-    if anybad:
-        Z = np.where(bad, 0.0, Z)
-        r = np.where(bad, _INF, r)
-    lo_a, hi_a = _aff_range(Z, r)
-    L[o] = np.maximum(L[o], lo_a)
-    H[o] = np.minimum(H[o], hi_a)
-    A[o], R[o] = Z, r
-    return not anybad
+    return _store_affine(o, Z, r, A, R, L, H)
 
 
 def _affine_step(ins, kind, pre, L, H, A, R, ns, B):
@@ -871,16 +874,7 @@ def _affine_step(ins, kind, pre, L, H, A, R, ns, B):
         Z, r = _aff_from_interval(L[o], H[o], ns, B)
     else:  # pragma: no cover
         raise AssertionError(kind)
-    bad = ~np.isfinite(r)
-    anybad = bool(bad.any())
-    if anybad:  # overflow or an unbounded interval: this form carries no information there
-        Z = np.where(bad, 0.0, Z)
-        r = np.where(bad, _INF, r)
-    lo_a, hi_a = _aff_range(Z, r)
-    L[o] = np.maximum(L[o], lo_a)
-    H[o] = np.minimum(H[o], hi_a)
-    A[o], R[o] = Z, r
-    return not anybad
+    return _store_affine(o, Z, r, A, R, L, H)
 
 
 # ---------------------------------------------------------------------------- op tables
