@@ -12,7 +12,8 @@ is noisy.
 Variants:
 * ``plain``     -- gradV by autograd with ``create_graph=True`` (double backward), plain Adam.
 * ``closed``    -- gradV in closed form (``grad_method="auto"``), plain Adam.
-* ``lyapcert``  -- what ``fit_joint`` does by default: closed-form gradV, fused Adam,
+* ``lyapcert``  -- what ``fit_joint`` does by default: closed-form gradV, lyapcert.adam.Adam
+                   (PyTorch's fused Adam kernel without torch.optim's ~1 s import),
                    denormals flushed to zero and freed memory kept for reuse.
 * ``lyapcert-relu`` -- the same with a ReLU (instead of tanh) hidden activation in ``o``.
 * ``frozen-energy`` -- a lower bound, not a way to train: ``V`` and ``gradV`` are still

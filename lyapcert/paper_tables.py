@@ -129,20 +129,11 @@ def sea_ordering(rows: Sequence[dict[str, Any]], energies: Sequence[str]) -> lis
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m lyapcert.paper_tables DIR [DIR ...]``: Tables II and III of the cells in the
     given ``lyapcert bench`` directories beside the paper's, and the SEA ordering."""
-    import sys
+    from .sweep import result_rows_from_argv
 
-    from .errors import InvalidInputError
-    from .sweep import load_result_dirs
-
-    args = list(sys.argv[1:] if argv is None else argv)
-    if not args or any(a in ("-h", "--help") for a in args):
-        print("usage: python -m lyapcert.paper_tables RESULTS_DIR [RESULTS_DIR ...]\n\n" + (main.__doc__ or "").strip())
-        return 0 if args else 2
-    try:
-        rows = load_result_dirs(args)
-    except InvalidInputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    rows, status = result_rows_from_argv(argv, "lyapcert.paper_tables", main.__doc__ or "")
+    if rows is None:
+        return status
     energies = [e for e in ("ref", "neum", "wsaqf") if any(r["energy"] == e for r in rows)]
     print("## Table II (the paper's six shapes), lyapcert / paper\n")
     print(table_two_comparison(rows, energies) + "\n")

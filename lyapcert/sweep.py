@@ -402,6 +402,21 @@ def load_result_dirs(dirs: Sequence[str | Path]) -> list[dict[str, Any]]:
     return rows
 
 
+def result_rows_from_argv(argv: Sequence[str] | None, prog: str, doc: str) -> tuple[list[dict[str, Any]] | None, int]:
+    """The front end of ``python -m PROG RESULTS_DIR [RESULTS_DIR ...]`` (the table modules):
+    ``(rows, 0)``, or ``(None, status)`` after printing the usage (``-h``: 0, no argument: 2)
+    or the error (a directory that is not a bench output: 2)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or any(a in ("-h", "--help") for a in args):
+        print(f"usage: python -m {prog} RESULTS_DIR [RESULTS_DIR ...]\n\n" + (doc or "").strip())
+        return None, 0 if args else 2
+    try:
+        return load_result_dirs(args), 0
+    except InvalidInputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return None, 2
+
+
 def write_tables(out: str | Path, rows: list[dict[str, Any]]) -> dict[str, Path]:
     """``cells.csv`` and ``cells.json`` (one row per cell, :data:`COLUMNS`)."""
     import io

@@ -155,19 +155,12 @@ def table_one_markdown(rows: Sequence[dict[str, Any]], sources: Sequence[str] = 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m lyapcert.table_one DIR [DIR ...]``: print the measured Table I (Markdown)."""
-    from .errors import InvalidInputError
-    from .sweep import load_result_dirs
+    from .sweep import result_rows_from_argv
 
-    args = list(sys.argv[1:] if argv is None else argv)
-    if not args or any(a in ("-h", "--help") for a in args):
-        print("usage: python -m lyapcert.table_one RESULTS_DIR [RESULTS_DIR ...]\n\n" + (__doc__ or "").strip())
-        return 0 if args else 2
-    try:
-        rows = load_result_dirs(args)
-    except InvalidInputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(table_one_markdown(rows, sources=args))
+    rows, status = result_rows_from_argv(argv, "lyapcert.table_one", __doc__ or "")
+    if rows is None:
+        return status
+    print(table_one_markdown(rows, sources=list(sys.argv[1:] if argv is None else argv)))
     return 0
 
 
