@@ -288,9 +288,8 @@ class ReshapedEnergy(Energy):
             rs = s1 * s1 + s2 * s2
             u = kind.sym("rs")
             theta_u = self.rotation_nets[i].casadi(u)
-            dtheta = ca.Function("dtheta", [u], [ca.jacobian(theta_u, u)])(rs)
+            theta, dtheta = ca.Function("theta", [u], [theta_u, ca.jacobian(theta_u, u)])(rs)
             denominator = denominator * (1 + 2 * ca.fabs(dtheta) * rs)
-            theta = self.rotation_nets[i].casadi(rs)
             c, s = ca.cos(theta), ca.sin(theta)
             cols[i], cols[i + 1] = c * s1 + s * s2, c * s2 - s * s1
         y = ca.vertcat(*cols)
