@@ -32,7 +32,7 @@ import torch
 
 from lyapcert.analysis.curated import lifted_lasa
 from lyapcert.data import load_lasa
-from lyapcert.experiment import fit_model
+from lyapcert.fit.pipeline import fit_model
 from lyapcert.verify import certify, domain_from_demos
 
 

@@ -22,7 +22,7 @@ import torch
 
 from lyapcert.data import load_lasa
 from lyapcert.energies import make, names
-from lyapcert.fit_energy import fit_energy_alignment
+from lyapcert.fit.alignment import fit_energy_alignment
 
 REFERENCE = {"Snake": (0.0175, 93.0), "Leaf_1": (0.0975, 95.0)}
 

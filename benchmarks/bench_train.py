@@ -12,7 +12,7 @@ is noisy.
 Variants:
 * ``plain``     -- gradV by autograd with ``create_graph=True`` (double backward), plain Adam.
 * ``closed``    -- gradV in closed form (``grad_method="auto"``), plain Adam.
-* ``lyapcert``  -- what ``fit_joint`` does by default: closed-form gradV, lyapcert.adam.Adam
+* ``lyapcert``  -- what ``fit_joint`` does by default: closed-form gradV, lyapcert.fit.adam.Adam
                    (PyTorch's fused Adam kernel without torch.optim's ~1 s import),
                    denormals flushed to zero and freed memory kept for reuse.
 * ``lyapcert-relu`` -- the same with a ReLU (instead of tanh) hidden activation in ``o``.
@@ -36,7 +36,7 @@ import torch
 from lyapcert.data import load_lasa
 from lyapcert.energies import make
 from lyapcert.dynamics import StableDynamics
-from lyapcert.train import fit_joint
+from lyapcert.fit.joint import fit_joint
 
 
 def plain_fit(model, X, V, epochs):

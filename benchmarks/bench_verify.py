@@ -39,7 +39,7 @@ import numpy as np
 import torch
 
 from lyapcert.data import load_lasa
-from lyapcert.experiment import build_model, fit_model
+from lyapcert.fit.pipeline import build_model, fit_model
 from lyapcert.verify import audit, domain_from_demos
 from lyapcert.verify.local import LocalSearch, ipopt_options
 from lyapcert.verify.problem import Problem

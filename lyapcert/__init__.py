@@ -9,12 +9,11 @@ The public API, re-exported here:
 * training and evaluation: :func:`fit_joint`, :func:`fit_model`, :func:`rollout`.
 """
 
-from . import analysis, energies, verify
+from . import analysis, energies, fit, verify
 from .data import Demonstrations, from_arrays, load_csv, load_lasa, load_npz
 from .dynamics import StableDynamics, load_model
-from .experiment import FittedModel, build_model, fit_model
+from .fit import FitResult, FittedModel, build_model, fit_joint, fit_model
 from .rollout import Rollouts, rollout
-from .train import FitResult, fit_joint
 
 __version__ = "0.1.0"
 
@@ -27,6 +26,7 @@ __all__ = [
     "build_model",
     "analysis",
     "energies",
+    "fit",
     "verify",
     "fit_joint",
     "fit_model",

@@ -118,11 +118,11 @@ class StableDynamics(torch.nn.Module):
         Args:
             create_graph: keep the graph through ``gradV`` (needed to train on ``f``).
         """
-        flat, batch = self.energy._validate(x)
-        out = self._terms_flat(flat, create_graph)
+        flat, batch = self.energy.as_points(x)
+        out = self.terms_points(flat, create_graph)
         return {k: t.reshape(*batch, -1) if t.ndim == 2 else t.reshape(batch) for k, t in out.items()}
 
-    def _terms_flat(
+    def terms_points(
         self, flat: torch.Tensor, create_graph: bool, with_vdot: bool = True, track_nominal: bool = False
     ) -> dict[str, torch.Tensor]:
         """:meth:`terms` on validated ``(N, n)`` input (the training loop calls this directly).
@@ -130,7 +130,7 @@ class StableDynamics(torch.nn.Module):
         ``create_graph`` keeps the graph through ``V`` and ``gradV``; ``track_nominal`` keeps
         it through ``o`` only (training ``o`` against a frozen ``V``).
         """
-        v, g = self.energy._value_and_grad_flat(flat, create_graph=create_graph, method=self.grad_method)
+        v, g = self.energy.value_and_grad_points(flat, create_graph=create_graph, method=self.grad_method)
         with torch.set_grad_enabled(create_graph or track_nominal):
             o = self.nominal(flat)
             rho = self.rho(flat, v)

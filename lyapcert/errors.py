@@ -35,3 +35,9 @@ class TrainingDivergedError(LyapcertError, RuntimeError):
 
 class ModelFileError(LyapcertError, ValueError):
     """A saved model file cannot be read or does not hold what lyapcert wrote."""
+
+
+class MissingCapabilityError(LyapcertError, TypeError):
+    """An object lacks a declared capability that the call needs (a closed-form gradient,
+    a structural gradient bound, Gram form, a fit method): the message names the capability,
+    the object and what it does support."""

@@ -7,7 +7,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from lyapcert.adam import Adam, fused_kernel_available, make_adam
+from lyapcert.fit.adam import Adam, fused_kernel_available, make_adam
 
 pytestmark = pytest.mark.skipif(not fused_kernel_available(), reason="this torch has no fused Adam kernel")
 

@@ -17,7 +17,7 @@ from lyapcert.dynamics import StableDynamics
 from lyapcert.energies import make
 from lyapcert.errors import InvalidInputError, UnknownNameError
 from lyapcert.verify import VERDICT_CERTIFIED, CertificateReport, certify, domain_from_demos
-from lyapcert.verify.cli import main_audit
+from lyapcert.cli.audit import main_audit
 
 BOX = ([-1.0, -1.0], [1.0, 1.0])
 
@@ -245,7 +245,7 @@ def test_budget_leaves_boxes_undecided_never_proved():
 @pytest.fixture(scope="module")
 def trained_ref():
     from lyapcert.data import load_lasa
-    from lyapcert.experiment import fit_model
+    from lyapcert.fit.pipeline import fit_model
 
     demos = load_lasa("Angle", downsample=10)
     return fit_model(demos, "ref", field_options={"hidden": [64, 64]}, epochs=150, progress=False)

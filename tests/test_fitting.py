@@ -8,12 +8,12 @@ import scipy.linalg
 import torch
 
 from lyapcert.cli import main
-from lyapcert.convex_fit import fit_convex
+from lyapcert.fit.convex import fit_convex
 from lyapcert.data import from_arrays, load_lasa
 from lyapcert.energies import family, make, names
 from lyapcert.errors import InvalidInputError, UnknownNameError
-from lyapcert.experiment import check_fit_method, fit_model
-from lyapcert.fit_energy import alignment_objective, fit_energy_alignment
+from lyapcert.fit.pipeline import check_fit_method, fit_model
+from lyapcert.fit.alignment import alignment_objective, fit_energy_alignment
 
 
 def linear_demos(A: np.ndarray, starts: np.ndarray, T: float = 6.0, steps: int = 150):
@@ -42,8 +42,8 @@ def test_energy_first_step_two_keeps_V_frozen():
                     field_options={"hidden": [32, 32]}, progress=False)
     trained_P = run.model.energy.P.detach().clone()
     assert run.info["fit"] == "energy-first" and run.info["energy_fit_e2"] < 1.0
-    from lyapcert.experiment import build_model
-    from lyapcert.train import fit_joint
+    from lyapcert.fit.pipeline import build_model
+    from lyapcert.fit.joint import fit_joint
 
     model = build_model(2, "qf", field_options={"hidden": [32, 32]})
     P0 = model.energy.P.detach().clone()

@@ -1,4 +1,4 @@
-"""``lyapcert bench`` / :mod:`lyapcert.sweep`: CI-sized sweeps (inline, process pool, Dask)."""
+"""``lyapcert bench`` / :mod:`lyapcert.bench.sweep`: CI-sized sweeps (inline, process pool, Dask)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from lyapcert import sweep
-from lyapcert.sweep import COLUMNS, SweepSettings, resolve_shapes, run_sweep, summarise
+from lyapcert.bench import sweep
+from lyapcert.bench.sweep import COLUMNS, SweepSettings, resolve_shapes, run_sweep, summarise
 
 ENERGIES = ["qf", "ref"]
 SHAPES = ["Line"]
@@ -82,7 +82,7 @@ def test_rerun_skips_done_cells(inline_run, monkeypatch):
         calls.append(1)
         raise AssertionError("must not retrain a finished cell")
 
-    monkeypatch.setattr("lyapcert.experiment.fit_model", counting_fit)
+    monkeypatch.setattr("lyapcert.fit.pipeline.fit_model", counting_fit)
     again = run_sweep(ENERGIES, SHAPES, 1, out, settings=tiny(), progress=False)
     assert calls == []
     assert [p.stat().st_mtime_ns for p in files] == mtimes
@@ -98,7 +98,7 @@ def test_failing_cells_recorded_and_sweep_continues(tmp_path, monkeypatch):
     def broken_fit(*a, **k):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr("lyapcert.experiment.fit_model", broken_fit)
+    monkeypatch.setattr("lyapcert.fit.pipeline.fit_model", broken_fit)
     rows = run_sweep(["qf", "nosuchenergy", "wsaqf"], ["Line", "NoSuchShape"], 1, tmp_path, progress=False,
                      settings=tiny(fit="convex"))
     by = {(r["energy"], r["shape"]): r for r in rows}
@@ -111,7 +111,7 @@ def test_failing_cells_recorded_and_sweep_continues(tmp_path, monkeypatch):
     details = json.loads((tmp_path / "cells" / "qf__Line__0.json").read_text())["details"]
     assert "RuntimeError: boom" in details["traceback"]
     # a rerun keeps the failures; retry_errors reruns only them
-    monkeypatch.setattr("lyapcert.experiment.fit_model", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("again")))
+    monkeypatch.setattr("lyapcert.fit.pipeline.fit_model", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("again")))
     rows2 = run_sweep(["qf"], ["Line"], 1, tmp_path, progress=False, settings=tiny(fit="convex"))
     assert "boom" in rows2[0]["error"]
     rows3 = run_sweep(["qf"], ["Line"], 1, tmp_path, progress=False, settings=tiny(fit="convex"), retry_errors=True)

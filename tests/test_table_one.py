@@ -1,4 +1,4 @@
-"""Table I measured from sweep rows (:mod:`lyapcert.table_one`), on synthetic rows."""
+"""Table I measured from sweep rows (:mod:`lyapcert.bench.table_one`), on synthetic rows."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import math
 
 from hypothesis import given, settings, strategies as st
 
-from lyapcert.sweep import COLUMNS
-from lyapcert.table_one import PAPER_TABLE_ONE, RESOLVED_TICK, main, measure, table_one_markdown
+from lyapcert.bench.sweep import COLUMNS
+from lyapcert.bench.table_one import PAPER_TABLE_ONE, RESOLVED_TICK, main, measure, table_one_markdown
 
 
 def row(energy, shape, seed=0, **kw):
@@ -68,7 +68,7 @@ def test_main_rejects_a_directory_without_cells(tmp_path, capsys):
 
 
 def test_paper_comparisons_follow_the_rows():
-    from lyapcert.paper_tables import PAPER_TABLE_TWO, sea_ordering, table_three_comparison, table_two_comparison
+    from lyapcert.bench.paper_tables import PAPER_TABLE_TWO, sea_ordering, table_three_comparison, table_two_comparison
 
     rows = []
     for k, shape in enumerate(PAPER_TABLE_TWO):

@@ -7,9 +7,9 @@ import pytest
 import torch
 
 from lyapcert.data import from_arrays, load_lasa
-from lyapcert.experiment import RolloutSettings, build_model, fit_model
+from lyapcert.fit.pipeline import RolloutSettings, build_model, fit_model
 from lyapcert.errors import DimensionError, TrainingDivergedError
-from lyapcert.train import fit_joint
+from lyapcert.fit.joint import fit_joint
 
 SMALL_FIELD = {"hidden": [64, 64]}
 

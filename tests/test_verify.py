@@ -16,7 +16,7 @@ from lyapcert.dynamics import StableDynamics
 from lyapcert.energies import Energy, EnergyProperties, make
 from lyapcert.errors import DimensionError, InvalidInputError, UnknownNameError
 from lyapcert.verify import VERDICT_FOUND, VERDICT_NONE, AuditReport, audit, domain_from_demos
-from lyapcert.verify.cli import domain_for_run, main_audit
+from lyapcert.cli.audit import domain_for_run, main_audit
 
 # small budgets: the whole file must stay well under a minute
 SMALL = dict(budget=4000, top_k=3, random_starts=3, sphere_samples=400, far_directions=400)
@@ -202,7 +202,7 @@ def test_linear_system_with_lyapunov_equation_certificate_passes_casadi_only():
 @pytest.fixture(scope="module")
 def trained_ref():
     from lyapcert.data import load_lasa
-    from lyapcert.experiment import fit_model
+    from lyapcert.fit.pipeline import fit_model
 
     demos = load_lasa("Angle", downsample=10)
     run = fit_model(demos, "ref", field_options={"hidden": [64, 64]}, epochs=150, progress=False)

@@ -79,6 +79,9 @@ class Energy(torch.nn.Module, ABC):
     #: (alignment, then ``o``), ``"convex"`` (an SDP; families in Gram form
     #: ``V = phi(x)^T G phi(x)`` that implement ``gram_features`` and ``set_gram_matrix``).
     fit_methods: ClassVar[tuple[str, ...]] = ("joint", "energy-first")
+    #: Whether the family bounds ``|gradV|`` from below in closed form
+    #: (:meth:`gradient_norm_lower_bound_casadi`), for the guard test of Eq. 9.
+    has_gradient_norm_bound: ClassVar[bool] = False
 
     def __init__(self, dim: int, dtype: torch.dtype = torch.float64) -> None:
         super().__init__()
@@ -126,7 +129,7 @@ class Energy(torch.nn.Module, ABC):
         return path
 
     # ------------------------------------------------------------------ validation
-    def _validate(self, x: Any) -> tuple[torch.Tensor, tuple[int, ...]]:
+    def as_points(self, x: Any) -> tuple[torch.Tensor, tuple[int, ...]]:
         """Check ``x`` once: returns it flattened to ``(N, n)`` plus the batch shape."""
         if isinstance(x, torch.Tensor):
             if not torch.is_floating_point(x):
@@ -157,7 +160,7 @@ class Energy(torch.nn.Module, ABC):
     # ------------------------------------------------------------------ public maths
     def forward(self, x: Any) -> torch.Tensor:
         """``V(x)`` for ``x`` of shape ``(..., n)``; returns shape ``(...)``."""
-        flat, batch = self._validate(x)
+        flat, batch = self.as_points(x)
         return self._energy(flat).reshape(batch)
 
     def grad(self, x: Any, create_graph: bool = False, method: str = "autograd") -> torch.Tensor:
@@ -175,10 +178,10 @@ class Energy(torch.nn.Module, ABC):
         self, x: Any, create_graph: bool = False, method: str = "autograd"
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """``(V(x), dV/dx)`` computed with one forward pass (see :meth:`grad`)."""
-        flat, batch = self._validate(x)
-        return self._value_and_grad_flat(flat, create_graph=create_graph, batch=batch, method=method)
+        flat, batch = self.as_points(x)
+        return self.value_and_grad_points(flat, create_graph=create_graph, batch=batch, method=method)
 
-    def _value_and_grad_flat(
+    def value_and_grad_points(
         self,
         flat: torch.Tensor,
         create_graph: bool,

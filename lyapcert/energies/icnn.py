@@ -148,6 +148,7 @@ class ICNNEnergy(Energy):
         smoothness="C1",
     )
     has_closed_form_grad = True
+    has_gradient_norm_bound = True
 
     def __init__(
         self,
@@ -207,7 +208,7 @@ class ICNNEnergy(Energy):
 
     def convex_part(self, x: Any) -> torch.Tensor:
         """``g(x)``, the input-convex network itself (not shifted by ``g(0)``), shape ``(...)``."""
-        flat, batch = self._validate(x)
+        flat, batch = self.as_points(x)
         return self._g(flat, self.U).reshape(batch)
 
     def _shifted(self, x: torch.Tensor, need_grad: bool):

@@ -168,7 +168,7 @@ class NEUMEnergy(Energy):
 
     def features(self, x: Any) -> torch.Tensor:
         """``z(x) = [r^(1+e), r^e x] / s``, shape ``(..., n+1)``."""
-        flat, batch = self._validate(x)
+        flat, batch = self.as_points(x)
         _, r, p, _, _ = self._polar(flat)
         z = torch.cat([(p * r).unsqueeze(-1), p.unsqueeze(-1) * flat], dim=-1) / self.scale
         return z.reshape(*batch, self.dim + 1)

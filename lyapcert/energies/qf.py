@@ -32,6 +32,7 @@ class QuadraticEnergy(Energy):
         convex=True,
     )
     has_closed_form_grad = True
+    has_gradient_norm_bound = True
     fit_methods = ("joint", "energy-first", "convex")
 
     def __init__(self, dim: int, *, eps: float = 1e-3, dtype: torch.dtype = torch.float64) -> None:

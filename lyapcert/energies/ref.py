@@ -86,6 +86,7 @@ class ReshapedEnergy(Energy):
         smoothness="Cinf",
     )
     has_closed_form_grad = True
+    has_gradient_norm_bound = True
 
     def __init__(
         self,
@@ -127,12 +128,12 @@ class ReshapedEnergy(Energy):
     # ----------------------------------------------------------------- rotation f_R
     def rotation(self, x: torch.Tensor) -> torch.Tensor:
         """``y = f_R(x)`` (Algorithm 1) for ``x`` of shape ``(..., n)``."""
-        flat, batch = self._validate(x)
+        flat, batch = self.as_points(x)
         return self._rotate(flat, inverse=False).reshape(*batch, self.dim)
 
     def inverse_rotation(self, y: torch.Tensor) -> torch.Tensor:
         """``x = f_R^{-1}(y)``: the steps of Algorithm 1 undone in reverse order."""
-        flat, batch = self._validate(y)
+        flat, batch = self.as_points(y)
         return self._rotate(flat, inverse=True).reshape(*batch, self.dim)
 
     def _rotate(self, x: torch.Tensor, inverse: bool) -> torch.Tensor:
@@ -165,7 +166,7 @@ class ReshapedEnergy(Energy):
 
     def scale_factor(self, y: torch.Tensor) -> torch.Tensor:
         """``lambda(y) = omega(d)^T tanh(alpha(d) r + beta(d))`` (Eq. 14), shape ``(...)``."""
-        flat, batch = self._validate(y)
+        flat, batch = self.as_points(y)
         _, r, d = self._polar(flat)
         return self._lambda(r, d).reshape(batch)
 
@@ -176,7 +177,7 @@ class ReshapedEnergy(Energy):
 
     def energy_of_y(self, y: torch.Tensor) -> torch.Tensor:
         """``V`` as a function of ``y = f_R(xi)``: ``lambda(y)^2 |y|^2`` (Eq. 23), shape ``(...)``."""
-        flat, batch = self._validate(y)
+        flat, batch = self.as_points(y)
         return self._energy_of_y(flat).reshape(batch)
 
     def _energy_of_y(self, y: torch.Tensor) -> torch.Tensor:

@@ -140,7 +140,7 @@ class SOSEnergy(Energy):
 
     def monomials(self, x: Any) -> torch.Tensor:
         """``m(x)`` for ``x`` of shape ``(..., n)``; returns ``(..., M)``."""
-        flat, batch = self._validate(x)
+        flat, batch = self.as_points(x)
         return self._monomials(flat).reshape(*batch, self.size)
 
     def _monomials(self, x: torch.Tensor) -> torch.Tensor:

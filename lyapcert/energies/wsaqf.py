@@ -66,6 +66,7 @@ class WSAQFEnergy(Energy):
         smoothness="C1",
     )
     has_closed_form_grad = True
+    has_gradient_norm_bound = True
 
     def __init__(
         self, dim: int, *, terms: int = 2, eps: float = 1e-3, dtype: torch.dtype = torch.float64

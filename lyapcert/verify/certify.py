@@ -98,7 +98,7 @@ import numpy as np
 from ..errors import InvalidInputError, UnknownNameError
 from .audit import _resolve_domain
 from .certificate_report import STATUS, VERDICT_CERTIFIED, BoxCounterexample, CertificateReport, OpenBox
-from .interval import IntervalFunction, _dn_sum, i_add, i_dot, i_sq, i_sub, smooth_softplus
+from .interval import IntervalFunction, round_down_sum, i_add, i_dot, i_sq, i_sub, smooth_softplus
 from .problem import Problem
 
 DEFAULTS: dict[str, Any] = {
@@ -147,7 +147,7 @@ def projected_field_check(prob: Problem) -> tuple[bool, str]:
     f = prob.field
     if f.energy is not prob.energy:
         return False, "the field projects onto a different energy than the one certified"
-    for meth in ("forward", "terms", "_terms_flat", "to_casadi", "rho"):
+    for meth in ("forward", "terms", "terms_points", "to_casadi", "rho"):
         if getattr(type(f), meth) is not getattr(StableDynamics, meth):
             return False, f"{type(f).__name__} overrides StableDynamics.{meth}, so Eq. 5 may not be what it computes"
     if not (f.rho_scale > 0 and f.guard > 0 and f.rho_mode in RHO_MODES):
@@ -620,7 +620,7 @@ def _grad_sq_lower(G_lo, G_hi):
     g2 = np.zeros(G_lo.shape[1])
     for i in range(G_lo.shape[0]):
         sq_lo, _ = i_sq(G_lo[i], G_hi[i])
-        g2 = _dn_sum(g2 + sq_lo)
+        g2 = round_down_sum(g2 + sq_lo)
     return g2
 
 

@@ -127,11 +127,11 @@ def sea_ordering(rows: Sequence[dict[str, Any]], energies: Sequence[str]) -> lis
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m lyapcert.paper_tables DIR [DIR ...]``: Tables II and III of the cells in the
+    """``python -m lyapcert.bench.paper_tables DIR [DIR ...]``: Tables II and III of the cells in the
     given ``lyapcert bench`` directories beside the paper's, and the SEA ordering."""
     from .sweep import result_rows_from_argv
 
-    rows, status = result_rows_from_argv(argv, "lyapcert.paper_tables", main.__doc__ or "")
+    rows, status = result_rows_from_argv(argv, "lyapcert.bench.paper_tables", main.__doc__ or "")
     if rows is None:
         return status
     energies = [e for e in ("ref", "neum", "wsaqf") if any(r["energy"] == e for r in rows)]

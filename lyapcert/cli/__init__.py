@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-from ._argparse import HelpFormatter
+from .formatting import HelpFormatter
 
 
 def _key_value(text: str) -> tuple[str, Any]:
@@ -46,7 +46,7 @@ def _add_data_source(parser: argparse.ArgumentParser, default_shape: str) -> Non
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .energies import names
+    from ..energies import names
 
     parser = argparse.ArgumentParser(
         prog="lyapcert",
@@ -98,8 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
     diag.add_argument("--out", type=Path, default=Path("runs/diagnose"), help="output directory for figures")
     diag.set_defaults(handler=_cmd_diagnose)
 
-    from .sweep import add_bench_parser
-    from .verify.cli import add_audit_parser
+    from ..bench.sweep import add_bench_parser
+    from .audit import add_audit_parser
 
     add_audit_parser(sub)
     add_bench_parser(sub)
@@ -107,7 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _load_demos(args: argparse.Namespace):
-    from . import data
+    from .. import data
 
     if args.data is not None:
         suffix = args.data.suffix.lower()
@@ -127,7 +127,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     import torch
 
-    from .experiment import check_fit_method, fit_model
+    from ..fit.pipeline import check_fit_method, fit_model
 
     check_fit_method(args.energy, args.fit)  # before any work: an unsupported pair is an error
     if args.threads:
@@ -165,8 +165,8 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
-    from .analysis import demo_contradictions, energy_alignment
-    from .plotting import plot_alignment_map, plot_radial_contradiction, save_figure
+    from ..analysis import demo_contradictions, energy_alignment
+    from ..plotting import plot_alignment_map, plot_radial_contradiction, save_figure
 
     demos = _load_demos(args)
     found = demo_contradictions(demos, rel_tol=args.rel_tol)
@@ -189,7 +189,7 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from .errors import LyapcertError
+    from ..errors import LyapcertError
 
     parser = build_parser()
     args = parser.parse_args(argv)

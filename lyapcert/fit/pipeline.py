@@ -20,15 +20,15 @@ from typing import Any
 import numpy as np
 import torch
 
-from .analysis.metrics import velocity_rmse
-from .data import Demonstrations
-from .dynamics import StableDynamics, load_model
-from .convex_fit import fit_convex
-from .energies import family, make
-from .errors import UnknownNameError
-from .fit_energy import fit_energy_alignment
-from .rollout import Rollouts, rollout
-from .train import FitResult, fit_joint
+from ..analysis.metrics import velocity_rmse
+from ..data import Demonstrations
+from ..dynamics import StableDynamics, load_model
+from .convex import fit_convex
+from ..energies import family, make
+from ..errors import UnknownNameError
+from .alignment import fit_energy_alignment
+from ..rollout import Rollouts, rollout
+from .joint import FitResult, fit_joint
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,7 +101,7 @@ class FittedModel:
             (out / "loss.json").write_text(json.dumps(self.fit.loss_history))
             paths["loss"] = out / "loss.json"
         if figure:
-            from .plotting import plot_energy_and_field, save_figure
+            from ..plotting import plot_energy_and_field, save_figure
 
             ax = plot_energy_and_field(self.model, self.demos, self.rollouts)
             paths["figure"] = save_figure(ax, out / "field.png")

@@ -24,8 +24,8 @@ import time
 import numpy as np
 import torch
 
-from .energies import Energy
-from .errors import DimensionError, InvalidInputError, LyapcertError
+from ..energies import Energy
+from ..errors import DimensionError, InvalidInputError, LyapcertError
 
 
 class ConvexFitError(LyapcertError, RuntimeError):

@@ -7,7 +7,7 @@ energy's descent direction with the demonstrated velocity,
 
 (the NEUM objective; the optimum is -1, every sample moving straight downhill), over samples
 with ``xdot_i != 0``. The value reached, plus one, is the paper's ``E2`` (Eq. 26 with the
-cosine). Step 2 trains ``o`` with ``V`` frozen (:func:`lyapcert.train.fit_joint` with
+cosine). Step 2 trains ``o`` with ``V`` frozen (:func:`lyapcert.fit.joint.fit_joint` with
 ``train_energy=False``).
 """
 
@@ -21,9 +21,9 @@ import numpy as np
 import torch
 
 from ._perf import training_loop
-from .energies import Energy
-from .errors import DimensionError, InvalidInputError, TrainingDivergedError
-from .progress import Progress
+from ..energies import Energy
+from ..errors import DimensionError, InvalidInputError, TrainingDivergedError
+from ..progress import Progress
 from .adam import make_adam
 
 
@@ -45,7 +45,7 @@ def alignment_objective(
     energy: Energy, x: torch.Tensor, v: torch.Tensor, beta: float, create_graph: bool = True
 ) -> torch.Tensor:
     """``mean tanh(beta cos(gradV, v))`` over the rows of ``x``, ``v`` (all ``v != 0``)."""
-    _, g = energy._value_and_grad_flat(x, create_graph=create_graph, method="auto")
+    _, g = energy.value_and_grad_points(x, create_graph=create_graph, method="auto")
     cos = (g * v).sum(-1) / (g.norm(dim=-1).clamp_min(1e-300) * v.norm(dim=-1))
     return torch.tanh(beta * cos).mean()
 
@@ -76,8 +76,8 @@ def fit_energy_alignment(
         raise DimensionError(
             f"positions and velocities must both have shape (N, {energy.dim}), got {tuple(x.shape)} and {tuple(v.shape)}"
         )
-    energy._validate(x)
-    energy._validate(v)
+    energy.as_points(x)
+    energy.as_points(v)
     moving = v.norm(dim=-1) > 0
     if int(moving.sum()) == 0:
         raise InvalidInputError("every demonstrated velocity is zero: there is no direction to align with")

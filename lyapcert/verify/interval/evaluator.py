@@ -78,7 +78,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..errors import DimensionError, InvalidInputError
+from ...errors import DimensionError, InvalidInputError
 
 # ---------------------------------------------------------------------------- rounding
 _INF = np.inf
@@ -117,14 +117,14 @@ def _up(x):
     return np.maximum(np.maximum(x * (1.0 - _EPS), x * (1.0 + _EPS)) + _TINY, -_MAX)
 
 
-def _dn_sum(s):
+def round_down_sum(s):
     """Lower bound of a computed sum or difference: as :func:`_dn`, but a result in the
     subnormal range (and 0) is left alone, because IEEE 754 sums there are exact; so sums of
     nonnegative terms stay >= 0."""
     return np.minimum(np.minimum(s * (1.0 - _EPS), s * (1.0 + _EPS)), _MAX)
 
 
-def _up_sum(s):
+def round_up_sum(s):
     return np.maximum(np.maximum(s * (1.0 - _EPS), s * (1.0 + _EPS)), -_MAX)
 
 
@@ -172,11 +172,11 @@ def _land(a, b):
 # ---------------------------------------------------------------------------- binary ops
 def i_add(al, ah, bl, bh):
     """``[a] + [b]``, rounded outward."""
-    return _dn_sum(al + bl), _up_sum(ah + bh)
+    return round_down_sum(al + bl), round_up_sum(ah + bh)
 
 
 def i_sub(al, ah, bl, bh):
-    return _dn_sum(al - bh), _up_sum(ah - bl)
+    return round_down_sum(al - bh), round_up_sum(ah - bl)
 
 
 def i_mul(al, ah, bl, bh):
@@ -513,7 +513,7 @@ def _asum(Z):
 
 def _aff_range(Z, r):
     S = _rad(_asum(Z[1:]) + r)
-    return _dn_sum(Z[0] - S), _up_sum(Z[0] + S)
+    return round_down_sum(Z[0] - S), round_up_sum(Z[0] + S)
 
 
 def _aff_from_interval(lo, hi, ns, B):
@@ -522,7 +522,7 @@ def _aff_from_interval(lo, hi, ns, B):
     hi = np.broadcast_to(hi, (B,))
     fin = np.isfinite(lo) & np.isfinite(hi)
     mid = np.where(fin, 0.5 * lo + 0.5 * hi, 0.0)
-    rad = np.where(fin, _rad(np.maximum(_up_sum(hi - mid), _up_sum(mid - lo))), _INF)
+    rad = np.where(fin, _rad(np.maximum(round_up_sum(hi - mid), round_up_sum(mid - lo))), _INF)
     Z = np.zeros((ns + 1, B))
     Z[0] = mid
     return Z, rad
@@ -552,9 +552,9 @@ def _aff_taylor(Zx, rx, a, b, fI, dI):
     alpha = 0.5 * ml + 0.5 * mh
     fl, fh = fI(t, t)[:2]
     f0 = 0.5 * fl + 0.5 * fh
-    frad = np.maximum(_up_sum(fh - f0), _up_sum(f0 - fl))
-    dm = np.maximum(_up_sum(mh - alpha), _up_sum(alpha - ml))
-    dt = np.maximum(_up_sum(b - t), _up_sum(t - a))
+    frad = np.maximum(round_up_sum(fh - f0), round_up_sum(f0 - fl))
+    dm = np.maximum(round_up_sum(mh - alpha), round_up_sum(alpha - ml))
+    dt = np.maximum(round_up_sum(b - t), round_up_sum(t - a))
     shift = Zx[0] - t
     Z = alpha * Zx
     Z[0] = f0 + alpha * shift
@@ -645,7 +645,7 @@ def _aff_relu(Zd, rd, a, b):
     lam = np.where(a >= 0, 1.0, np.where(b <= 0, 0.0, np.clip(b / (b - a), 0.0, 1.0)))
     straddle = (a < 0) & (b > 0)
     k1 = _up(-lam * a)
-    k2 = _up(_up_sum(1.0 - lam) * b)
+    k2 = _up(round_up_sum(1.0 - lam) * b)
     kappa = np.where(straddle, np.maximum(np.maximum(k1, k2), 0.0), 0.0)
     return _aff_lin(Zd, rd, lam, 0.5 * kappa, 0.5 * kappa)
 
@@ -653,8 +653,8 @@ def _aff_relu(Zd, rd, a, b):
 def _aff_abs(Zx, rx, a, b):
     straddle = (a < 0) & (b > 0)
     lam = np.where(a >= 0, 1.0, np.where(b <= 0, -1.0, np.clip((b + a) / (b - a), -1.0, 1.0)))
-    k1 = _up_sum(b - _dn(lam * b))
-    k2 = _up_sum(-a - _dn(lam * a))
+    k1 = round_up_sum(b - _dn(lam * b))
+    k2 = round_up_sum(-a - _dn(lam * a))
     kappa = np.where(straddle, np.maximum(np.maximum(k1, k2), 0.0), 0.0)
     return _aff_lin(Zx, rx, lam, 0.5 * kappa, 0.5 * kappa)
 
@@ -1331,7 +1331,7 @@ class IntervalFunction:
                         Z = np.zeros((ns + 1, B))
                         cen = 0.5 * L[o] + 0.5 * H[o]
                         Z[0] = cen
-                        Z[1 + offsets[k] + in_pos[k][nz]] = _up_sum(np.maximum(H[o] - cen, cen - L[o]))
+                        Z[1 + offsets[k] + in_pos[k][nz]] = round_up_sum(np.maximum(H[o] - cen, cen - L[o]))
                         A[o], R[o] = Z, np.zeros(B)
                     else:
                         F[o] = _affine_step(ins, kind, pre, L, H, A, R, ns, B)

@@ -1,7 +1,7 @@
 """Table I of the paper, measured from ``lyapcert bench`` results rather than asserted.
 
 The paper's Table I ticks four properties per energy family. Each column is measured here
-from the cell rows of one or more sweep directories (:func:`lyapcert.sweep.load_rows`):
+from the cell rows of one or more sweep directories (:func:`lyapcert.bench.sweep.load_rows`):
 
 * **Unique minimum** -- no cell of the family whose audit found a spurious critical point
   (``audit_critical_point``: a point with ``gradV = 0`` away from the target) or a point with
@@ -21,7 +21,7 @@ from the cell rows of one or more sweep directories (:func:`lyapcert.sweep.load_
 
 ::
 
-    python -m lyapcert.table_one results/hardest6 results/all26 results/multi results/curated
+    python -m lyapcert.bench.table_one results/hardest6 results/all26 results/multi results/curated
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ def _count(r: dict[str, Any], key: str) -> int:
 
 
 def _contradictory_sets() -> set[str]:
-    from .analysis.curated import SETS, label
+    from ..analysis.curated import SETS, label
 
     return {name for name in SETS if label(name)}
 
@@ -154,10 +154,10 @@ def table_one_markdown(rows: Sequence[dict[str, Any]], sources: Sequence[str] = 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m lyapcert.table_one DIR [DIR ...]``: print the measured Table I (Markdown)."""
+    """``python -m lyapcert.bench.table_one DIR [DIR ...]``: print the measured Table I (Markdown)."""
     from .sweep import result_rows_from_argv
 
-    rows, status = result_rows_from_argv(argv, "lyapcert.table_one", __doc__ or "")
+    rows, status = result_rows_from_argv(argv, "lyapcert.bench.table_one", __doc__ or "")
     if rows is None:
         return status
     print(table_one_markdown(rows, sources=list(sys.argv[1:] if argv is None else argv)))

@@ -6,11 +6,11 @@
 
 Python::
 
-    from lyapcert.sweep import SweepSettings, run_sweep, summarise
+    from lyapcert.bench.sweep import SweepSettings, run_sweep, summarise
     rows = run_sweep(["qf", "ref"], ["Line"], 1, "results/demo", settings=SweepSettings.small())
     print(summarise("results/demo"))
 
-A *cell* is one (energy, shape, seed): train with :func:`~lyapcert.experiment.fit_model`,
+A *cell* is one (energy, shape, seed): train with :func:`~lyapcert.fit.pipeline.fit_model`,
 roll out from every demonstration start, measure (SEA in 2-D, DTW, final distance,
 convergence, V_rmse, E1/E2, share of radial-contradiction witness pairs resolved by the
 energy), run a small falsification audit and record wall times. :func:`run_cell` does it for
@@ -51,8 +51,8 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from ._argparse import HelpFormatter
-from .errors import InvalidInputError, LyapcertError, UnknownNameError
+from ..cli.formatting import HelpFormatter
+from ..errors import InvalidInputError, LyapcertError, UnknownNameError
 
 #: The audit's conditions (kept literal so that the column list needs no casadi import).
 AUDIT_CONDITIONS: tuple[str, ...] = (
@@ -84,15 +84,15 @@ CERT_VERDICTS: tuple[str, ...] = ("certified", "refuted", "undecided")
 # ----------------------------------------------------------------------------- shapes
 
 def lasa_single() -> tuple[str, ...]:
-    from .data import LASA_NAMES
+    from ..data import LASA_NAMES
 
     return tuple(n for n in LASA_NAMES if not n.startswith("Multi_Models"))
 
 
 def shape_groups() -> dict[str, tuple[str, ...]]:
     """The named shape groups of ``--shapes``."""
-    from .analysis.curated import SETS
-    from .data import LASA_HARDEST6, LASA_NAMES
+    from ..analysis.curated import SETS
+    from ..data import LASA_HARDEST6, LASA_NAMES
 
     return {
         "hardest6": tuple(LASA_HARDEST6),
@@ -127,8 +127,8 @@ def resolve_seeds(seeds: int | Iterable[int]) -> list[int]:
 
 def load_shape(name: str, downsample: int = 5, curated_downsample: int = 1):
     """Demonstrations of a LASA shape or a curated set (:mod:`lyapcert.analysis.curated`)."""
-    from .analysis.curated import SETS, curated
-    from .data import load_lasa
+    from ..analysis.curated import SETS, curated
+    from ..data import load_lasa
 
     if name in SETS:
         demos = curated(name)
@@ -210,9 +210,9 @@ def _finite_or_nan(x: Any) -> float:
 
 
 def _evaluate_cell(spec: dict[str, Any], row: dict[str, Any], details: dict[str, Any]) -> None:
-    from .analysis import demo_contradictions, dtw_distance, energy_alignment, final_distance, resolves, swept_error_area
-    from .energies import family, names
-    from .experiment import FIT_METHODS, RolloutSettings, fit_model
+    from ..analysis import demo_contradictions, dtw_distance, energy_alignment, final_distance, resolves, swept_error_area
+    from ..energies import family, names
+    from ..fit.pipeline import FIT_METHODS, RolloutSettings, fit_model
 
     s = spec["settings"]
     energy, shape, seed, fit = spec["energy"], spec["shape"], int(spec["seed"]), s["fit"]
@@ -273,7 +273,7 @@ def _evaluate_cell(spec: dict[str, Any], row: dict[str, Any], details: dict[str,
 
     # ---------------------------------------------------------------- audit
     if s["audit"]:
-        from .verify import audit
+        from ..verify import audit
 
         t3 = time.perf_counter()
         rep = audit(run.model.energy, run.model, domain=demos, budget=int(s["audit_budget"]), top_k=int(s["audit_top_k"]),
@@ -286,7 +286,7 @@ def _evaluate_cell(spec: dict[str, Any], row: dict[str, Any], details: dict[str,
 
     # ---------------------------------------------------------------- certify
     if s.get("certify"):
-        from .verify import certify
+        from ..verify import certify
 
         t4 = time.perf_counter()
         cert = certify(run.model.energy, run.model, domain=demos, time_limit=float(s["certify_time_limit"]),
@@ -510,7 +510,7 @@ def run_sweep(
         print(f"lyapcert bench: note: {uncertified} finished cell(s) in {out} were run without --certify and are "
               "skipped, so they stay uncertified; use a new --out (or delete their files in cells/) to certify them",
               file=sys.stderr)
-    from .progress import Progress
+    from ..progress import Progress
 
     total = done + len(specs)
     n_err = 0

@@ -24,7 +24,7 @@ default 0.01), prints its report and writes ``certificate.json`` (and, in 2-D,
 
 Wire it into ``lyapcert/cli.py`` with::
 
-    from .verify.cli import add_audit_parser
+    from .audit import add_audit_parser
     add_audit_parser(sub)          # sub = parser.add_subparsers(...)
 """
 
@@ -37,7 +37,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .._argparse import HelpFormatter
+from .formatting import HelpFormatter
 from ..errors import InvalidInputError
 
 
@@ -139,7 +139,7 @@ def run_audit_command(args: argparse.Namespace) -> int:
 
     matplotlib.use("Agg")
     from ..dynamics import load_model
-    from .audit import audit
+    from ..verify.audit import audit
 
     if args.certify and not args.certify_r_min > 0:
         raise InvalidInputError(f"--certify-r-min must be > 0 (a fraction of the box diameter), got {args.certify_r_min}")
@@ -158,7 +158,7 @@ def run_audit_command(args: argparse.Namespace) -> int:
         print(f"wrote {kind}: {path}")
     found = report.found
     if args.certify:
-        from .certify import certify
+        from ..verify.certify import certify
 
         r_min = args.certify_r_min * float(np.linalg.norm(np.asarray(hi) - np.asarray(lo)))
         cert = certify(model.energy, model, domain=(lo, hi), r_min=r_min, max_boxes=args.certify_max_boxes,
@@ -174,7 +174,7 @@ def run_audit_command(args: argparse.Namespace) -> int:
 
 def main_audit(argv: Sequence[str] | None = None) -> int:
     """``lyapcert audit`` as a function: ``main_audit(["runs/snake"])`` is ``lyapcert audit runs/snake``."""
-    from ..cli import main
+    from . import main
 
     return main(["audit", *(sys.argv[1:] if argv is None else argv)])
 

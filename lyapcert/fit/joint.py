@@ -18,11 +18,11 @@ from typing import Callable
 import numpy as np
 import torch
 
-from .dynamics import StableDynamics
-from .errors import DimensionError, TrainingDivergedError
+from ..dynamics import StableDynamics
+from ..errors import DimensionError, TrainingDivergedError
 from ._perf import training_loop
 from .adam import make_adam
-from .progress import Progress
+from ..progress import Progress
 
 
 @dataclasses.dataclass
@@ -58,7 +58,7 @@ def fit_joint(
         progress: show a progress line on stderr.
         callback: called as ``callback(epoch, loss)`` after every epoch.
         train_energy: if False, ``V`` is frozen and only ``o`` is trained (the second step of
-            the two-step route, after :func:`lyapcert.fit_energy.fit_energy_alignment`).
+            the two-step route, after :func:`lyapcert.fit.alignment.fit_energy_alignment`).
 
     Raises:
         TrainingDivergedError: the loss became NaN or inf (the model is left as it was at
@@ -70,8 +70,8 @@ def fit_joint(
         raise DimensionError(
             f"positions and velocities must both have shape (N, {model.dim}), got {tuple(x.shape)} and {tuple(v.shape)}"
         )
-    flat, _ = model.energy._validate(x)
-    model.energy._validate(v)
+    flat, _ = model.energy.as_points(x)
+    model.energy.as_points(v)
     params = list(model.parameters()) if train_energy else list(model.net.parameters())
     optimiser = make_adam(params, lr)
     history: list[float] = []
@@ -81,7 +81,7 @@ def fit_joint(
         try:
             for epoch in range(epochs):
                 optimiser.zero_grad(set_to_none=True)
-                f = model._terms_flat(flat, create_graph=train_energy, with_vdot=False, track_nominal=True)["f"]
+                f = model.terms_points(flat, create_graph=train_energy, with_vdot=False, track_nominal=True)["f"]
                 loss = torch.mean((f - v) ** 2)
                 value = float(loss.detach())
                 if not math.isfinite(value):

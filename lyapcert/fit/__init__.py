@@ -1,0 +1,30 @@
+"""Fitting a stable field to demonstrations.
+
+* :mod:`.pipeline` -- :func:`fit_model`: build, fit, reproduce, measure, save;
+* :mod:`.joint` -- single-step training of ``V`` and ``o`` together (Eq. 2);
+* :mod:`.alignment` -- energy-first fitting of ``V`` by the gradient-alignment objective;
+* :mod:`.convex` -- SDP fitting of Gram-form energies (cvxpy + Clarabel);
+* :mod:`.adam` -- Adam through PyTorch's fused CPU kernel.
+"""
+
+from .alignment import EnergyFitResult, fit_energy_alignment
+from .convex import ConvexFitError, ConvexFitResult, fit_convex
+from .joint import FitResult, fit_joint
+from .pipeline import FIT_METHODS, FittedModel, RolloutSettings, build_model, check_fit_method, fit_model, load_run
+
+__all__ = [
+    "ConvexFitError",
+    "ConvexFitResult",
+    "EnergyFitResult",
+    "FIT_METHODS",
+    "FitResult",
+    "FittedModel",
+    "RolloutSettings",
+    "build_model",
+    "check_fit_method",
+    "fit_convex",
+    "fit_energy_alignment",
+    "fit_joint",
+    "fit_model",
+    "load_run",
+]
