@@ -21,7 +21,8 @@ the ball ``|x| < r_min``; it returns a :class:`CertificateReport` whose verdict 
     print(report.to_text())
 """
 
-from .audit import DEFAULTS, audit, domain_from_demos
+from .audit import DEFAULTS, audit
+from .domain import domain_from_demos
 from .certificate_report import VERDICT_CERTIFIED, CertificateReport
 from .certify import certify
 from .conditions import CONDITIONS

@@ -20,9 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import DimensionError, InvalidInputError, UnknownNameError
+from ..errors import InvalidInputError, UnknownNameError
 from . import conditions as C
 from .local import LocalRun, LocalSearch, empty_run, ipopt_options, newton_polish
+from .domain import resolve_domain
 from .problem import Problem
 from .report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
 
@@ -53,40 +54,6 @@ DEFAULTS: dict[str, Any] = {
 
 #: Most violating grid points re-checked per condition (all violating ones are counted).
 GRID_RECHECK = 200
-
-
-def domain_from_demos(demos: Any, margin: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
-    """The audit box of a model trained on ``demos``: their bounding box in the scaled
-    (training) coordinates, pushed out by ``margin`` times its width on each side."""
-    return demos.bounding_box(scaled=True, margin=margin)
-
-
-def _resolve_domain(domain: Any, n: int, energy: Any, field: Any) -> tuple[np.ndarray, np.ndarray, str]:
-    if domain is None:
-        for obj in (field, energy):
-            demos = getattr(obj, "demos", None)
-            if demos is not None and hasattr(demos, "bounding_box"):
-                lo, hi = domain_from_demos(demos)
-                return lo, hi, f"bounding box of the demonstrations {getattr(demos, 'name', '')!r} (margin 0.1)"
-        raise InvalidInputError(
-            "audit needs a domain: pass domain=(lo, hi), a box of the state space in the model's coordinates, "
-            "or domain=lyapcert.verify.domain_from_demos(demos) for a model trained on demos "
-            "(neither the energy nor the field carries data to take it from)"
-        )
-    if hasattr(domain, "bounding_box"):
-        lo, hi = domain_from_demos(domain)
-        return lo, hi, f"bounding box of the demonstrations {getattr(domain, 'name', '')!r} (margin 0.1)"
-    try:
-        lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in domain)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"domain must be a box (lo, hi) of two arrays of length {n}; got {domain!r}") from None
-    if lo.shape != (n,) or hi.shape != (n,):
-        raise DimensionError(f"domain (lo, hi) must hold two arrays of length {n}; got shapes {lo.shape} and {hi.shape}")
-    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-        raise InvalidInputError("domain bounds must be finite")
-    if np.any(hi <= lo):
-        raise InvalidInputError(f"domain needs lo < hi on every axis; got lo = {lo.tolist()}, hi = {hi.tolist()}")
-    return lo, hi, "given"
 
 
 def _grid(lo: np.ndarray, hi: np.ndarray, budget: int) -> tuple[np.ndarray, list[int], float]:
@@ -226,7 +193,7 @@ def audit(energy: Any, field: Any = None, domain: Any = None, **options: Any) ->
     orig_energy, orig_field = energy, field
     prob = Problem(energy, field)
     n = prob.n
-    lo, hi, domain_rule = _resolve_domain(domain, n, orig_energy, orig_field)
+    lo, hi, domain_rule = resolve_domain(domain, n, orig_energy, orig_field)
     diameter = float(np.linalg.norm(hi - lo))
     if opt["r_min"] is None:
         r_min, r_rule = 0.01 * diameter, "default: 0.01 x box diameter"

@@ -96,7 +96,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InvalidInputError, UnknownNameError
-from .audit import _resolve_domain
+from .domain import resolve_domain
 from .certificate_report import STATUS, VERDICT_CERTIFIED, BoxCounterexample, CertificateReport, OpenBox
 from .interval import IntervalFunction, round_down_sum, i_add, i_dot, i_sq, i_sub, smooth_softplus
 from .problem import Problem
@@ -269,7 +269,7 @@ def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | N
 
     prob = Problem(energy, field)
     n = prob.n
-    lo, hi, domain_rule = _resolve_domain(domain, n, energy, field)
+    lo, hi, domain_rule = resolve_domain(domain, n, energy, field)
     diameter = float(np.linalg.norm(hi - lo))
     if r_min is None:
         r_min, r_rule = 0.01 * diameter, "default: 0.01 x box diameter"
