@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from lyapcert import data as D
+from lyapcert.data.lasa import lasa_dir
 from lyapcert.errors import DataError, DimensionError, InvalidInputError, UnknownNameError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -441,7 +442,7 @@ def test_csv_errors(tmp_path):
 
 
 def test_lasa_names_match_the_dataset_files():
-    files = sorted(p.stem for p in D._lasa_dir().glob("*.mat"))
+    files = sorted(p.stem for p in lasa_dir().glob("*.mat"))
     assert len(D.LASA_NAMES) == 30 == len(set(D.LASA_NAMES))
     assert sorted(D.LASA_NAMES) == files
     assert set(D.LASA_HARDEST6) <= set(D.LASA_NAMES)
