@@ -7,6 +7,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from lyapcert.errors import InvalidInputError
 from lyapcert.fit.adam import Adam, fused_kernel_available, make_adam
 
 pytestmark = pytest.mark.skipif(not fused_kernel_available(), reason="this torch has no fused Adam kernel")
@@ -59,13 +60,13 @@ def test_mixed_dtypes_are_stepped_per_dtype():
 
 def test_bad_arguments_are_rejected():
     p = _params([(2,)], torch.float64, 0)
-    with pytest.raises(ValueError, match="empty"):
+    with pytest.raises(InvalidInputError, match="empty"):
         Adam([], 0.01)
     for lr in (0.0, -1.0, float("nan")):
-        with pytest.raises(ValueError, match="lr"):
+        with pytest.raises(InvalidInputError, match="lr"):
             Adam(p, lr)
-    with pytest.raises(ValueError, match="betas"):
+    with pytest.raises(InvalidInputError, match="betas"):
         Adam(p, 0.01, betas=(0.9, 1.0))
-    with pytest.raises(ValueError, match="floating CPU"):
+    with pytest.raises(InvalidInputError, match="floating CPU"):
         Adam([torch.nn.Parameter(torch.zeros(2, dtype=torch.complex128))], 0.01)
     assert isinstance(make_adam(p, 0.01), Adam)

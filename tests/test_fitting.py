@@ -11,7 +11,7 @@ from lyapcert.cli import main
 from lyapcert.fit.convex import fit_convex
 from lyapcert.data import from_arrays, load_lasa
 from lyapcert.energies import family, make, names
-from lyapcert.errors import InvalidInputError, UnknownNameError
+from lyapcert.errors import InvalidInputError, MissingCapabilityError, UnknownNameError
 from lyapcert.fit.pipeline import check_fit_method, fit_model
 from lyapcert.fit.alignment import alignment_objective, fit_energy_alignment
 
@@ -74,15 +74,17 @@ def test_convex_fit_reports_slack_when_no_quadratic_fits():
 
 
 def test_convex_fit_requires_a_gram_form_family():
-    with pytest.raises(InvalidInputError, match="fit methods"):
+    with pytest.raises(MissingCapabilityError, match="not in Gram form.*fit methods"):
         fit_convex(make("ref", 2), np.ones((4, 2)), np.ones((4, 2)))
     with pytest.raises(InvalidInputError, match="eigenvalues"):
         make("qf", 2).set_gram_matrix(np.diag([1.0, 1e-5]))
 
 
 def test_unsupported_fit_method_lists_the_supported_ones(tmp_path, capsys):
-    with pytest.raises(UnknownNameError, match=r"supports \['joint', 'energy-first'\]"):
+    with pytest.raises(MissingCapabilityError, match=r"supports \['joint', 'energy-first'\]"):
         check_fit_method("ref", "convex")
+    with pytest.raises(UnknownNameError, match=r"unknown fit method 'sdp'; expected one of \['joint', 'energy-first', 'convex'\]"):
+        check_fit_method("qf", "sdp")
     assert main(["fit", "--energy", "ref", "--fit", "convex", "--out", str(tmp_path)]) == 2
     assert "supports ['joint', 'energy-first']" in capsys.readouterr().err
 

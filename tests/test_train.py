@@ -8,7 +8,8 @@ import torch
 
 from lyapcert.data import from_arrays, load_lasa
 from lyapcert.fit.pipeline import RolloutSettings, build_model, fit_model
-from lyapcert.errors import DimensionError, TrainingDivergedError
+from lyapcert.analysis.metrics import velocity_rmse
+from lyapcert.errors import DimensionError, InvalidInputError, TrainingDivergedError
 from lyapcert.fit.joint import fit_joint
 
 SMALL_FIELD = {"hidden": [64, 64]}
@@ -41,6 +42,25 @@ def test_shape_mismatch_is_reported():
     model = build_model(2, "qf", field_options=SMALL_FIELD)
     with pytest.raises(DimensionError, match=r"\(N, 2\)"):
         fit_joint(model, np.zeros((10, 2)), np.zeros((9, 2)), epochs=1, progress=False)
+
+
+def test_non_finite_samples_are_reported():
+    model = build_model(2, "qf", field_options=SMALL_FIELD)
+    x = np.zeros((10, 2))
+    x[3, 1] = np.nan
+    with pytest.raises(InvalidInputError, match=r"positions contain 1 non-finite entry"):
+        fit_joint(model, x, np.zeros((10, 2)), epochs=1, progress=False)
+    v = np.zeros((10, 2))
+    v[0] = [np.inf, -np.inf]
+    with pytest.raises(InvalidInputError, match=r"velocities contain 2 non-finite entries"):
+        fit_joint(model, np.zeros((10, 2)), v, epochs=1, progress=False)
+
+
+def test_field_in_data_units_reproduces_v_rmse():
+    demos = load_lasa("Sine", downsample=20)
+    run = fit_model(demos, "qf", field_options=SMALL_FIELD, epochs=5, progress=False)
+    X, Xdot = demos.stacked(scaled=False)
+    assert velocity_rmse(Xdot, run.field_data_units(X)) == pytest.approx(run.v_rmse, rel=1e-12)
 
 
 @pytest.mark.parametrize("energy", ["ref", "qf"])

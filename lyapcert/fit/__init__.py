@@ -1,10 +1,13 @@
 """Fitting a stable field to demonstrations.
 
 * :mod:`.pipeline` -- :func:`fit_model`: build, fit, reproduce, measure, save;
+  :data:`FIT_METHODS`, the ways ``V`` can be learned;
 * :mod:`.joint` -- single-step training of ``V`` and ``o`` together (Eq. 2);
-* :mod:`.alignment` -- energy-first fitting of ``V`` by the gradient-alignment objective;
+* :mod:`.alignment` -- energy-first fitting of ``V`` by the gradient-alignment objective (Eq. 26);
 * :mod:`.convex` -- SDP fitting of Gram-form energies (cvxpy + Clarabel);
-* :mod:`.adam` -- Adam through PyTorch's fused CPU kernel.
+* :mod:`.samples` -- the demonstrated samples as checked tensors;
+* :mod:`.adam` -- Adam through PyTorch's fused CPU kernel;
+* :mod:`._perf` -- process settings for tight training loops (malloc, denormals, gc).
 """
 
 from .alignment import EnergyFitResult, fit_energy_alignment

@@ -2,11 +2,10 @@
 
 PyTorch's CPU allocator hands every tensor to ``malloc``. With glibc's defaults, blocks of a
 few MB (a 1400 x 200 float64 activation is 2.2 MB) are ``mmap``-ed and returned to the
-kernel on ``free``, so every epoch faults fresh zeroed pages in again: on this project's
-2-core machine that was ~2900 page faults and ~5 ms of kernel time per REF training epoch,
-a third of the epoch. :func:`keep_freed_memory` asks glibc to serve such blocks from the heap
-and to keep freed memory for reuse (``mallopt(M_MMAP_THRESHOLD)``, ``mallopt(M_TRIM_THRESHOLD)``).
-It changes no result, only where memory comes from; it is a no-op off glibc.
+kernel on ``free``, so every epoch spends kernel time faulting fresh zeroed pages in again.
+:func:`keep_freed_memory` asks glibc to serve such blocks from the heap and to keep freed
+memory for reuse (``mallopt(M_MMAP_THRESHOLD)``, ``mallopt(M_TRIM_THRESHOLD)``). It changes
+no result, only where memory comes from; it is a no-op off glibc.
 """
 
 from __future__ import annotations
@@ -15,6 +14,9 @@ import contextlib
 import ctypes
 import ctypes.util
 import functools
+import gc
+
+import torch
 
 _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
@@ -40,16 +42,12 @@ def training_loop():
 
     * :func:`keep_freed_memory` (process-wide, once);
     * denormals flushed to zero (``torch.set_flush_denormal``): saturated ``tanh`` layers
-      produce subnormal gradients, whose arithmetic is ~100x slower on x86;
+      produce subnormal gradients, whose arithmetic is far slower on x86;
     * Python's cyclic garbage collector paused: tensors and autograd graphs are freed by
-      reference counting, and the collector's periodic passes over the many short-lived
-      objects of each epoch cost a few percent (measured: mean epoch 9.5 vs 9.8 ms). It is
-      re-enabled (if it was enabled) when the loop ends, and a collection is run then.
+      reference counting, so the collector's periodic passes over the many short-lived
+      objects of each epoch only cost time. It is re-enabled (if it was enabled) when the
+      loop ends, and a collection is run then.
     """
-    import gc
-
-    import torch
-
     keep_freed_memory()
     flushed = torch.set_flush_denormal(True)
     was_enabled = gc.isenabled()

@@ -9,9 +9,9 @@ The update is Adam's (Kingma & Ba 2015), with PyTorch's defaults ``betas = (0.9,
 :class:`Adam` runs it through the same kernel as ``torch.optim.Adam(fused=True)``
 (``torch._fused_adam_``), so the numbers are the same bit for bit (tested). Why not use
 ``torch.optim.Adam`` itself: constructing any ``torch.optim`` optimiser imports
-``torch._dynamo`` (its methods are wrapped to disable the compiler), which takes about 1 s on
-this project's machine -- an eighth of a whole 1000-epoch REF training run. Where the fused
-kernel does not exist (older torch), :func:`make_adam` falls back to ``torch.optim.Adam``.
+``torch._dynamo`` (its methods are wrapped to disable the compiler), a slow import that
+calling the kernel directly avoids. Where the fused kernel does not exist (older torch),
+:func:`make_adam` falls back to ``torch.optim.Adam``.
 """
 
 from __future__ import annotations
@@ -20,6 +20,8 @@ import math
 from typing import Iterable
 
 import torch
+
+from ..errors import InvalidInputError
 
 
 def fused_kernel_available() -> bool:
@@ -44,18 +46,18 @@ class Adam:
     ) -> None:
         self.params = list(params)
         if not self.params:
-            raise ValueError("Adam got an empty parameter list")
+            raise InvalidInputError("Adam got an empty parameter list")
         if not (math.isfinite(lr) and lr > 0):
-            raise ValueError(f"lr must be a finite number > 0, got {lr}")
+            raise InvalidInputError(f"lr must be a finite number > 0, got {lr}")
         if not all(0 <= b < 1 for b in betas):
-            raise ValueError(f"betas must lie in [0, 1), got {betas}")
+            raise InvalidInputError(f"betas must lie in [0, 1), got {betas}")
         if not eps > 0:
-            raise ValueError(f"eps must be > 0, got {eps}")
+            raise InvalidInputError(f"eps must be > 0, got {eps}")
         if not fused_kernel_available():
             raise RuntimeError("this torch has no fused Adam kernel; use torch.optim.Adam")
         for p in self.params:
             if p.device.type != "cpu" or not torch.is_floating_point(p):
-                raise ValueError(f"Adam here takes floating CPU parameters, got {p.dtype} on {p.device}")
+                raise InvalidInputError(f"Adam here takes floating CPU parameters, got {p.dtype} on {p.device}")
         self.lr, self.betas, self.eps = float(lr), (float(betas[0]), float(betas[1])), float(eps)
         self.exp_avgs = [torch.zeros_like(p, memory_format=torch.preserve_format) for p in self.params]
         self.exp_avg_sqs = [torch.zeros_like(p, memory_format=torch.preserve_format) for p in self.params]

@@ -16,20 +16,27 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from typing import Callable
 
 import numpy as np
 import torch
 
-from ._perf import training_loop
 from ..energies import Energy
-from ..errors import DimensionError, InvalidInputError, TrainingDivergedError
+from ..errors import InvalidInputError, TrainingDivergedError
 from ..progress import Progress
+from ._perf import training_loop
 from .adam import make_adam
+from .samples import training_samples
 
 
 @dataclasses.dataclass
 class EnergyFitResult:
-    """Objective per iteration (``mean tanh(beta cos)``), final ``E2 = 1 + objective``, time."""
+    """What an energy-first fit returns.
+
+    ``objective_history`` holds ``mean tanh(beta cos)`` at every Adam step or L-BFGS
+    evaluation, then at the fitted energy; ``e2 = 1 + `` that last value. ``excluded`` counts
+    the samples dropped for a zero velocity; ``seconds`` is the wall time.
+    """
 
     objective_history: list[float]
     seconds: float
@@ -48,6 +55,67 @@ def alignment_objective(
     _, g = energy.value_and_grad_points(x, create_graph=create_graph, method="auto")
     cos = (g * v).sum(-1) / (g.norm(dim=-1).clamp_min(1e-300) * v.norm(dim=-1))
     return torch.tanh(beta * cos).mean()
+
+
+def _moving_samples(
+    energy: Energy, positions: np.ndarray | torch.Tensor, velocities: np.ndarray | torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, int]:
+    """The samples with ``xdot_i != 0`` (the others carry no direction) and how many were dropped."""
+    x, v = training_samples(positions, velocities, energy.dim, energy.dtype)
+    moving = v.norm(dim=-1) > 0
+    if int(moving.sum()) == 0:
+        raise InvalidInputError("every demonstrated velocity is zero: there is no direction to align with")
+    return x[moving], v[moving], int((~moving).sum())
+
+
+def _adam_steps(
+    objective: Callable[[], torch.Tensor], params: list[torch.nn.Parameter], iterations: int, lr: float, bar: Progress
+) -> list[float]:
+    """``iterations`` Adam steps on ``objective``; its value before each step."""
+    adam = make_adam(params, lr)
+    history: list[float] = []
+    for _ in range(iterations):
+        adam.zero_grad(set_to_none=True)
+        value = objective()
+        current = float(value.detach())
+        if not math.isfinite(current):
+            raise TrainingDivergedError(f"alignment objective became {current} after {len(history)} evaluations")
+        value.backward()
+        adam.step()
+        history.append(current)
+        bar.update(1, postfix=f"E2 {1 + history[-1]:.4f}")
+    return history
+
+
+def _lbfgs_steps(
+    objective: Callable[[], torch.Tensor], params: list[torch.nn.Parameter], iterations: int, lr: float, bar: Progress
+) -> list[float]:
+    """L-BFGS with a strong-Wolfe line search on ``objective``; the finite values it evaluated.
+
+    A line-search trial step too long for the network (exp overflow, ...) gives a non-finite
+    objective: it is reported as the worst possible value, 1, with a zero gradient, so that
+    the search backs off.
+    """
+    lbfgs = torch.optim.LBFGS(
+        params, lr=lr, max_iter=iterations, max_eval=int(1.25 * iterations) + 10,
+        history_size=50, tolerance_grad=1e-12, tolerance_change=1e-14, line_search_fn="strong_wolfe",
+    )
+    history: list[float] = []
+
+    def closure() -> torch.Tensor:
+        lbfgs.zero_grad(set_to_none=True)
+        value = objective()
+        if not bool(torch.isfinite(value)):
+            for p in params:
+                p.grad = torch.zeros_like(p)
+            return torch.ones((), dtype=value.dtype)
+        value.backward()
+        history.append(float(value.detach()))
+        bar.update(1, postfix=f"E2 {1 + min(history):.4f}")
+        return value
+
+    lbfgs.step(closure)
+    return history
 
 
 def fit_energy_alignment(
@@ -70,69 +138,21 @@ def fit_energy_alignment(
     """
     if optimizer not in ("lbfgs", "adam"):
         raise InvalidInputError(f"optimizer must be 'lbfgs' or 'adam', got {optimizer!r}")
-    x = torch.as_tensor(np.asarray(positions), dtype=energy.dtype)
-    v = torch.as_tensor(np.asarray(velocities), dtype=energy.dtype)
-    if x.shape != v.shape or x.ndim != 2 or x.shape[1] != energy.dim:
-        raise DimensionError(
-            f"positions and velocities must both have shape (N, {energy.dim}), got {tuple(x.shape)} and {tuple(v.shape)}"
-        )
-    energy.as_points(x)
-    energy.as_points(v)
-    moving = v.norm(dim=-1) > 0
-    if int(moving.sum()) == 0:
-        raise InvalidInputError("every demonstrated velocity is zero: there is no direction to align with")
-    x, v = x[moving], v[moving]
+    x, v, excluded = _moving_samples(energy, positions, velocities)
     params = list(energy.parameters())
-    history: list[float] = []
     start = time.perf_counter()
-    bar = Progress(iterations, label="fit V", enabled=progress)
 
-    def evaluate() -> torch.Tensor:
-        objective = alignment_objective(energy, x, v, beta)
-        value = float(objective.detach())
-        if not math.isfinite(value):
-            raise TrainingDivergedError(f"alignment objective became {value} after {len(history)} evaluations")
-        return objective
+    def objective() -> torch.Tensor:
+        return alignment_objective(energy, x, v, beta)
 
-    with training_loop():
-        try:
-            if optimizer == "adam":
-                adam = make_adam(params, 0.02 if lr is None else lr)
-                for _ in range(iterations):
-                    adam.zero_grad(set_to_none=True)
-                    objective = evaluate()
-                    objective.backward()
-                    adam.step()
-                    history.append(float(objective.detach()))
-                    bar.update(1, postfix=f"E2 {1 + history[-1]:.4f}")
-            else:
-                lbfgs = torch.optim.LBFGS(
-                    params, lr=1.0 if lr is None else lr, max_iter=iterations, max_eval=int(1.25 * iterations) + 10,
-                    history_size=50, tolerance_grad=1e-12, tolerance_change=1e-14, line_search_fn="strong_wolfe",
-                )
-
-                def closure() -> torch.Tensor:
-                    lbfgs.zero_grad(set_to_none=True)
-                    objective = alignment_objective(energy, x, v, beta)
-                    if not bool(torch.isfinite(objective)):
-                        # A line-search trial step too long for the network (exp overflow, ...):
-                        # report the worst possible value, 1, so that the search backs off.
-                        for p in params:
-                            p.grad = torch.zeros_like(p)
-                        rejected[0] += 1
-                        return torch.ones((), dtype=energy.dtype)
-                    objective.backward()
-                    history.append(float(objective.detach()))
-                    bar.update(1, postfix=f"E2 {1 + min(history):.4f}")
-                    return objective
-
-                rejected = [0]
-                lbfgs.step(closure)
-        finally:
-            bar.close()
+    with training_loop(), Progress(iterations, label="fit V", enabled=progress) as bar:
+        if optimizer == "adam":
+            history = _adam_steps(objective, params, iterations, 0.02 if lr is None else lr, bar)
+        else:
+            history = _lbfgs_steps(objective, params, iterations, 1.0 if lr is None else lr, bar)
     with torch.no_grad():
         final = float(alignment_objective(energy, x, v, beta, create_graph=False))
     if not math.isfinite(final):
         raise TrainingDivergedError(f"the fitted energy gives a non-finite alignment objective ({final})")
     history.append(final)
-    return EnergyFitResult(history, time.perf_counter() - start, beta, int((~moving).sum()))
+    return EnergyFitResult(history, time.perf_counter() - start, beta, excluded)

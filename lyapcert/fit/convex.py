@@ -25,7 +25,8 @@ import numpy as np
 import torch
 
 from ..energies import Energy
-from ..errors import DimensionError, InvalidInputError, LyapcertError
+from ..errors import LyapcertError, MissingCapabilityError
+from .samples import training_samples
 
 
 class ConvexFitError(LyapcertError, RuntimeError):
@@ -72,13 +73,11 @@ def fit_convex(
     import cvxpy as cp
 
     if "convex" not in type(energy).fit_methods:
-        raise InvalidInputError(
-            f"{type(energy).__name__} cannot be fitted by convex optimisation; its fit methods are {type(energy).fit_methods}"
+        raise MissingCapabilityError(
+            f"{type(energy).__name__} is not in Gram form, so it cannot be fitted by convex optimisation; "
+            f"its fit methods are {type(energy).fit_methods}"
         )
-    x = torch.as_tensor(np.asarray(positions), dtype=torch.float64)
-    v = torch.as_tensor(np.asarray(velocities), dtype=torch.float64)
-    if x.shape != v.shape or x.ndim != 2 or x.shape[1] != energy.dim:
-        raise DimensionError(f"positions and velocities must both be (N, {energy.dim}), got {tuple(x.shape)}, {tuple(v.shape)}")
+    x, v = training_samples(positions, velocities, energy.dim, torch.float64)  # the SDP is solved in float64
     speed = v.norm(dim=-1)
     moving = speed > 0
     x, v = x[moving], v[moving] / speed[moving, None]

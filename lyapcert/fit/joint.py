@@ -19,10 +19,11 @@ import numpy as np
 import torch
 
 from ..dynamics import StableDynamics
-from ..errors import DimensionError, TrainingDivergedError
+from ..errors import TrainingDivergedError
+from ..progress import Progress
 from ._perf import training_loop
 from .adam import make_adam
-from ..progress import Progress
+from .samples import training_samples
 
 
 @dataclasses.dataclass
@@ -61,40 +62,31 @@ def fit_joint(
             the two-step route, after :func:`lyapcert.fit.alignment.fit_energy_alignment`).
 
     Raises:
+        DimensionError, InvalidInputError: the samples are not finite ``(N, n)`` arrays of
+            the model's dimension.
         TrainingDivergedError: the loss became NaN or inf (the model is left as it was at
             the failing epoch; nothing silently continues).
     """
-    x = torch.as_tensor(np.asarray(positions), dtype=model.dtype)
-    v = torch.as_tensor(np.asarray(velocities), dtype=model.dtype)
-    if x.shape != v.shape or x.ndim != 2 or x.shape[1] != model.dim:
-        raise DimensionError(
-            f"positions and velocities must both have shape (N, {model.dim}), got {tuple(x.shape)} and {tuple(v.shape)}"
-        )
-    flat, _ = model.energy.as_points(x)
-    model.energy.as_points(v)
+    x, v = training_samples(positions, velocities, model.dim, model.dtype)
     params = list(model.parameters()) if train_energy else list(model.net.parameters())
     optimiser = make_adam(params, lr)
     history: list[float] = []
     start = time.perf_counter()
-    bar = Progress(epochs, label="fit", enabled=progress)
-    with training_loop():
-        try:
-            for epoch in range(epochs):
-                optimiser.zero_grad(set_to_none=True)
-                f = model.terms_points(flat, create_graph=train_energy, with_vdot=False, track_nominal=True)["f"]
-                loss = torch.mean((f - v) ** 2)
-                value = float(loss.detach())
-                if not math.isfinite(value):
-                    raise TrainingDivergedError(
-                        f"training loss became {value} at epoch {epoch} (last finite loss "
-                        f"{history[-1] if history else 'none'}); try a smaller lr (got {lr}) or check the data scale"
-                    )
-                loss.backward()
-                optimiser.step()
-                history.append(value)
-                if callback is not None:
-                    callback(epoch, value)
-                bar.update(1, postfix=f"loss {value:.4g}")
-        finally:
-            bar.close()
+    with training_loop(), Progress(epochs, label="fit", enabled=progress) as bar:
+        for epoch in range(epochs):
+            optimiser.zero_grad(set_to_none=True)
+            f = model.terms_points(x, create_graph=train_energy, with_vdot=False, track_nominal=True)["f"]
+            loss = torch.mean((f - v) ** 2)
+            value = float(loss.detach())
+            if not math.isfinite(value):
+                raise TrainingDivergedError(
+                    f"training loss became {value} at epoch {epoch} (last finite loss "
+                    f"{history[-1] if history else 'none'}); try a smaller lr (got {lr}) or check the data scale"
+                )
+            loss.backward()
+            optimiser.step()
+            history.append(value)
+            if callback is not None:
+                callback(epoch, value)
+            bar.update(1, postfix=f"loss {value:.4g}")
     return FitResult(history, time.perf_counter() - start)

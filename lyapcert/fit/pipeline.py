@@ -23,11 +23,11 @@ import torch
 from ..analysis.metrics import velocity_rmse
 from ..data import Demonstrations
 from ..dynamics import StableDynamics, load_model
-from .convex import fit_convex
 from ..energies import family, make
-from ..errors import UnknownNameError
-from .alignment import fit_energy_alignment
+from ..errors import MissingCapabilityError, UnknownNameError
 from ..rollout import Rollouts, rollout
+from .alignment import fit_energy_alignment
+from .convex import fit_convex
 from .joint import FitResult, fit_joint
 
 
@@ -155,16 +155,36 @@ def evaluate(
     return ro, v_rmse
 
 
+#: Every way :func:`fit_model` can learn ``V``; each family declares the ones it supports
+#: (``Energy.fit_methods``).
 FIT_METHODS = ("joint", "energy-first", "convex")
 
 
 def check_fit_method(energy: str, fit: str) -> None:
-    """Raise :class:`UnknownNameError` listing what ``energy`` supports if it cannot use ``fit``."""
+    """Check that the family ``energy`` can be learned with the fit method ``fit``.
+
+    Raises :class:`UnknownNameError` if ``energy`` or ``fit`` is not a known name, and
+    :class:`MissingCapabilityError`, listing the methods the family supports, if the family
+    does not declare ``fit``.
+    """
     supported = family(energy).fit_methods
     if fit not in FIT_METHODS:
-        raise UnknownNameError(f"unknown fit method {fit!r}; expected one of {FIT_METHODS}")
+        raise UnknownNameError(f"unknown fit method {fit!r}; expected one of {list(FIT_METHODS)}")
     if fit not in supported:
-        raise UnknownNameError(f"energy {energy!r} cannot be learned with --fit {fit}; it supports {list(supported)}")
+        raise MissingCapabilityError(f"energy {energy!r} cannot be learned with fit {fit!r}; it supports {list(supported)}")
+
+
+def _fit_energy_alone(model: StableDynamics, X: np.ndarray, Xdot: np.ndarray, fit: str, iterations: int,
+                      progress: bool) -> dict[str, Any]:
+    """Step 1 of the two-step routes (``V`` alone); what it reports. Nothing for ``"joint"``."""
+    if fit == "energy-first":
+        res = fit_energy_alignment(model.energy, X, Xdot, iterations=iterations, progress=progress)
+        return {"energy_fit_seconds": res.seconds, "energy_fit_e2": res.e2}
+    if fit == "convex":
+        res = fit_convex(model.energy, X, Xdot)
+        return {"energy_fit_seconds": res.seconds, "sdp_total_slack": res.total_slack,
+                "sdp_min_eigenvalue": res.min_eigenvalue}
+    return {}
 
 
 def fit_model(
@@ -190,15 +210,8 @@ def fit_model(
     check_fit_method(energy, fit)
     model = build_model(demos.dim, energy, energy_options=energy_options, field_options=field_options, seed=seed)
     X, Xdot = demos.stacked(scaled=True)
-    energy_step: dict[str, Any] = {}
     with seeded(seed):
-        if fit == "energy-first":
-            res = fit_energy_alignment(model.energy, X, Xdot, iterations=energy_iterations, progress=progress)
-            energy_step = {"energy_fit_seconds": res.seconds, "energy_fit_e2": res.e2}
-        elif fit == "convex":
-            res = fit_convex(model.energy, X, Xdot)
-            energy_step = {"energy_fit_seconds": res.seconds, "sdp_total_slack": res.total_slack,
-                           "sdp_min_eigenvalue": res.min_eigenvalue}
+        energy_step = _fit_energy_alone(model, X, Xdot, fit, energy_iterations, progress)
         result = fit_joint(model, X, Xdot, epochs=epochs, lr=lr, progress=progress, train_energy=fit == "joint")
     start = time.perf_counter()
     ro, v_rmse = evaluate(model, demos, rollout_settings)
