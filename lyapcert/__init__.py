@@ -2,14 +2,20 @@
 
 The public API, re-exported here:
 
-* energies: ``lyapcert.energies.make(name, dim, **options)``, ``lyapcert.energies.names()``;
-* the projected stable field of Eq. 5: :class:`StableDynamics`, :func:`load_model`;
-* data: :func:`load_lasa`, :func:`from_arrays`, :func:`load_npz`, :func:`load_csv`,
-  :class:`Demonstrations`;
-* training and evaluation: :func:`fit_joint`, :func:`fit_model`, :func:`rollout`.
+* data (:mod:`lyapcert.data`): :class:`Demonstrations`, :func:`from_arrays`,
+  :func:`load_lasa`, :func:`load_npz`, :func:`load_csv`;
+* the projected stable field of Eq. 5 (:mod:`lyapcert.dynamics`): :class:`StableDynamics`,
+  :func:`load_model`;
+* fitting (:mod:`lyapcert.fit`): :func:`fit_model` (build, fit, reproduce, measure; returns a
+  :class:`FittedModel`), :func:`build_model`, :func:`fit_joint` (Eq. 2; returns a
+  :class:`FitResult`);
+* reproduction (:mod:`lyapcert.rollout`): :func:`rollout`, returning :class:`Rollouts`;
+* the subpackages :mod:`~lyapcert.data`, :mod:`~lyapcert.energies` (``make(name, dim,
+  **options)``, ``names()``), :mod:`~lyapcert.fit`, :mod:`~lyapcert.analysis` and
+  :mod:`~lyapcert.verify`.
 """
 
-from . import analysis, energies, fit, verify
+from . import analysis, data, energies, fit, verify
 from .data import Demonstrations, from_arrays, load_csv, load_lasa, load_npz
 from .dynamics import StableDynamics, load_model
 from .fit import FitResult, FittedModel, build_model, fit_joint, fit_model
@@ -25,6 +31,7 @@ __all__ = [
     "StableDynamics",
     "build_model",
     "analysis",
+    "data",
     "energies",
     "fit",
     "verify",

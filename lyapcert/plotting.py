@@ -7,28 +7,30 @@ in notebooks and scripts alike; :func:`save_figure` writes a file without a disp
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import Any, Sequence
 
+import matplotlib.colors as mcolors
+import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .data import Demonstrations
-    from .dynamics import StableDynamics
-    from .rollout import Rollouts
+from .analysis.alignment import energy_alignment
+from .analysis.radial import demo_contradictions
+from .data import Demonstrations
+from .dynamics import StableDynamics
+from .rollout import Rollouts
 
 
 def _axes(ax: Any = None, projection: str | None = None) -> Any:
+    """``ax``, or the axes of a new figure."""
     if ax is not None:
         return ax
-    import matplotlib.pyplot as plt
-
     fig = plt.figure(figsize=(6.4, 5.2))
     return fig.add_subplot(111, projection=projection)
 
 
 def evaluate_on_grid(
-    model: "StableDynamics", lo: np.ndarray, hi: np.ndarray, resolution: int = 120
+    model: StableDynamics, lo: np.ndarray, hi: np.ndarray, resolution: int = 120
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(X, Y, V, F)`` of a 2-D model on a ``resolution^2`` grid of the box ``[lo, hi]``.
 
@@ -45,9 +47,9 @@ def evaluate_on_grid(
 
 
 def plot_energy_and_field(
-    model: "StableDynamics",
-    demos: "Demonstrations",
-    rollouts: "Rollouts | None" = None,
+    model: StableDynamics,
+    demos: Demonstrations,
+    rollouts: Rollouts | None = None,
     *,
     ax: Any = None,
     resolution: int = 120,
@@ -65,15 +67,14 @@ def plot_energy_and_field(
     ax = _axes(ax)
     lo, hi = demos.bounding_box(scaled=True, margin=margin)
     X, Y, V, F = evaluate_on_grid(model, lo, hi, resolution)
-    Xd, Yd = demos.from_scaled(np.stack([X, Y], -1))[..., 0], demos.from_scaled(np.stack([X, Y], -1))[..., 1]
+    grid = demos.from_scaled(np.stack([X, Y], -1))
+    Xd, Yd = grid[..., 0], grid[..., 1]
     Fd = F * demos.scale
     # Levels at quantiles of V over the plotted box: every band covers the same area, so the
     # shading stays informative near the target, where V is small, and far out alike.
     levels = np.unique(np.quantile(V, np.linspace(0.0, 1.0, 26)))
     if levels.size < 2:
         levels = np.array([V.min(), V.min() + 1.0])
-    import matplotlib.colors as mcolors
-
     norm = mcolors.BoundaryNorm(levels, ncolors=256)
     cs = ax.contourf(Xd, Yd, V, levels=levels, cmap="viridis", norm=norm)
     ax.contour(Xd, Yd, V, levels=levels[::2], colors="k", linewidths=0.3, alpha=0.5)
@@ -81,9 +82,8 @@ def plot_energy_and_field(
     for i, p in enumerate(demos.positions):
         ax.plot(p[:, 0], p[:, 1], color="white", lw=2.0, label="demonstrations" if i == 0 else None)
     if rollouts is not None:
-        for i, p in enumerate(rollouts.paths):
-            pd = demos.from_scaled(p)
-            ax.plot(pd[:, 0], pd[:, 1], color="red", lw=1.4, label="rollouts" if i == 0 else None)
+        for i, p in enumerate(rollouts.map(demos.from_scaled).paths):
+            ax.plot(p[:, 0], p[:, 1], color="red", lw=1.4, label="rollouts" if i == 0 else None)
     ax.plot(*demos.target, marker="x", color="black", ms=10, mew=2.5, label="target")
     ax.set_xlim(Xd.min(), Xd.max())
     ax.set_ylim(Yd.min(), Yd.max())
@@ -96,16 +96,15 @@ def plot_energy_and_field(
 
 
 def plot_paths_3d(
-    demos: "Demonstrations", rollouts: "Rollouts | None" = None, *, ax: Any = None, title: str | None = None
+    demos: Demonstrations, rollouts: Rollouts | None = None, *, ax: Any = None, title: str | None = None
 ) -> Any:
     """Demonstrations (black) and rollouts (red) of a 3-D (or first three coordinates) motion."""
     ax = _axes(ax, projection="3d")
     for i, p in enumerate(demos.positions):
         ax.plot(*p[:, :3].T, color="black", lw=1.5, label="demonstrations" if i == 0 else None)
     if rollouts is not None:
-        for i, p in enumerate(rollouts.paths):
-            pd = demos.from_scaled(p)
-            ax.plot(*pd[:, :3].T, color="red", lw=1.2, label="rollouts" if i == 0 else None)
+        for i, p in enumerate(rollouts.map(demos.from_scaled).paths):
+            ax.plot(*p[:, :3].T, color="red", lw=1.2, label="rollouts" if i == 0 else None)
     ax.scatter(*demos.target[:3], marker="x", color="black", s=60)
     ax.legend(loc="best", fontsize=8)
     ax.set_title(title or f"{demos.name}: demonstrations and rollouts")
@@ -124,8 +123,6 @@ def plot_loss(history: Sequence[float], ax: Any = None) -> Any:
 
 def save_figure(ax: Any, path: str | Path, dpi: int = 130) -> Path:
     """Save the figure of ``ax`` to ``path`` and close it."""
-    import matplotlib.pyplot as plt
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig = ax.figure
@@ -135,14 +132,12 @@ def save_figure(ax: Any, path: str | Path, dpi: int = 130) -> Path:
     return path
 
 
-def plot_alignment_map(demos: "Demonstrations", energy=None, *, ax: Any = None, title: str | None = None) -> Any:
+def plot_alignment_map(demos: Demonstrations, energy=None, *, ax: Any = None, title: str | None = None) -> Any:
     """Each demonstration sample marked aligned (``gradV . xi_dot < 0``, green) or violating
     (red), as in the paper's Figs. 1 and 9; ``energy=None`` is the fixed ``V = xi^T xi``.
 
     Samples are drawn in data units; the energy is evaluated in training coordinates.
     """
-    from .analysis.alignment import energy_alignment
-
     ax = _axes(ax)
     X, Xdot = demos.stacked(scaled=True)
     al = energy_alignment(energy, X, Xdot)
@@ -158,10 +153,8 @@ def plot_alignment_map(demos: "Demonstrations", energy=None, *, ax: Any = None, 
     return ax
 
 
-def plot_radial_contradiction(demos: "Demonstrations", demo: int | None = None, *, ax: Any = None) -> Any:
+def plot_radial_contradiction(demos: Demonstrations, demo: int | None = None, *, ax: Any = None) -> Any:
     """A demonstration with its worst radial-contradiction witness pair and the ray through it (Fig. 2)."""
-    from .analysis.radial import demo_contradictions
-
     ax = _axes(ax)
     found = demo_contradictions(demos)
     if demo is None:

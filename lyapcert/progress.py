@@ -12,6 +12,9 @@ from typing import TextIO
 
 
 class Progress:
+    """A progress line over ``total`` steps; :meth:`update` after each, :meth:`close` at the end
+    (or use it as a context manager)."""
+
     def __init__(
         self,
         total: int,

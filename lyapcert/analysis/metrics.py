@@ -59,9 +59,10 @@ def swept_error_area(reproduction: np.ndarray, demonstration: np.ndarray, method
     ``method="time"`` takes the reproduction sample by sample as given (it must have as many
     samples as the demonstration, e.g. a rollout at the demonstration's time stamps), which
     also penalises timing. Areas are in squared data units (mm^2 for LASA); metric details
-    may differ from the paper's tables. Each quadrilateral is split into the triangles ``(d_i, d_{i+1}, r_{i+1})`` and
-    ``(d_i, r_{i+1}, r_i)``, whose absolute areas are added, so a quadrilateral that crosses
-    itself (the curves cross) counts both lobes instead of their difference.
+    may differ from the paper's tables. Each quadrilateral is split into the triangles
+    ``(d_i, d_{i+1}, r_{i+1})`` and ``(d_i, r_{i+1}, r_i)``, whose absolute areas are added,
+    so a quadrilateral that crosses itself (the curves cross) counts both lobes instead of
+    their difference.
     """
     d = _curve(demonstration, "demonstration")
     r = _curve(reproduction, "reproduction")

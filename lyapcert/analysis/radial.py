@@ -115,6 +115,7 @@ def radial_contradictions(
 
 
 def _planar(x, t, r, keep, rel_tol, n_rays):
+    """2-D: the worst witness pair on each ray examined, and the share of the even rays affected."""
     phi = np.unwrap(np.arctan2(x[:, 1], x[:, 0]))
     rays = np.concatenate([np.linspace(-np.pi, np.pi, n_rays, endpoint=False), np.mod(phi[keep] + np.pi, 2 * np.pi) - np.pi])
     # Segments between consecutive kept samples.
@@ -154,6 +155,8 @@ def _planar(x, t, r, keep, rel_tol, n_rays):
 
 
 def _nd(x, t, r, keep, rel_tol, angle_tol):
+    """n-D: for each kept sample, the pair with the farthest later sample within ``angle_tol`` of
+    its ray (if one is farther out), and the share of kept samples that are such inner points."""
     ids = np.flatnonzero(keep)
     d = x[ids] / r[ids, None]
     cos_tol = np.cos(angle_tol)
@@ -191,9 +194,6 @@ class DemoContradictions:
     @property
     def worst_ratio(self) -> float:
         return max(r.worst_ratio for r in self.results)
-
-    def row(self) -> dict[str, Any]:
-        return {"name": self.name, "demos": len(self.results), "affected": self.n_affected, "worst_ratio": self.worst_ratio}
 
 
 def demo_contradictions(demos, **options) -> DemoContradictions:
