@@ -29,6 +29,7 @@ import json
 from pathlib import Path
 from typing import Any, Sequence
 
+import casadi as ca
 import torch
 
 from .energies import Energy, from_file_dict
@@ -53,7 +54,8 @@ class StableDynamics(torch.nn.Module):
         center: use ``o(xi) = N(xi) - N(0)`` so that ``f(0) = 0``.
         grad_method: how ``gradV`` is computed: ``"auto"`` (the energy's closed form where it
             has one, else autograd) or ``"autograd"``. Both give the same numbers (tested);
-            the closed form makes training about twice as fast for REF.
+            the closed form is first-order differentiable, so training through ``gradV``
+            avoids autograd's double backward.
     """
 
     def __init__(
@@ -149,8 +151,6 @@ class StableDynamics(torch.nn.Module):
     # ------------------------------------------------------------------ CasADi twin
     def to_casadi(self, x: Any) -> Any:
         """``f`` as a CasADi expression of the column symbol ``x`` (ReLU as ``fmax``)."""
-        import casadi as ca
-
         v = self.energy.to_casadi(x)
         g = ca.gradient(v, x)
         o = self.net.casadi(x)
@@ -163,8 +163,6 @@ class StableDynamics(torch.nn.Module):
 
     def casadi_function(self, symbol: str = "SX") -> Any:
         """``casadi.Function('f', [x], [f, V, gradV, Vdot])``."""
-        import casadi as ca
-
         x = getattr(ca, symbol).sym("x", self.dim, 1)
         v = self.energy.to_casadi(x)
         g = ca.gradient(v, x)

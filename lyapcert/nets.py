@@ -2,10 +2,9 @@
 
 :class:`MLP` is an ordinary fully connected network. :class:`ParallelMLP` holds ``k``
 *independent* networks of identical shape (the paper's three direction networks
-``omega, alpha, beta`` of Eq. 15) and evaluates them with one batched matrix product per
-layer, which is mathematically the same as running them one after another but issues a
-third of the kernel launches -- this matters because REF training is dominated by the
-per-operation overhead of many tiny layers, not by arithmetic.
+``omega, alpha, beta`` of Eq. 15) and evaluates them with one matrix product per layer (the
+``k`` networks as one block-diagonal network): mathematically the same as running them one
+after another, in one operation a layer instead of ``k``.
 """
 
 from __future__ import annotations
@@ -13,10 +12,11 @@ from __future__ import annotations
 import math
 from typing import Any, Sequence
 
+import casadi as ca
 import numpy as np
 import torch
 
-from .errors import UnknownNameError
+from .errors import DimensionError, UnknownNameError
 
 ACTIVATIONS = ("tanh", "softplus", "relu", "sigmoid", "silu")
 
@@ -47,8 +47,6 @@ def _torch_activation_derivative(name: str, z: torch.Tensor, h: torch.Tensor) ->
 
 def casadi_activation(name: str, z: Any) -> Any:
     """The CasADi twin of :func:`_torch_activation` applied elementwise to ``z``."""
-    import casadi as ca
-
     if name == "tanh":
         return ca.tanh(z)
     if name == "softplus":  # numerically stable log(1 + exp(z)), as torch's softplus
@@ -63,6 +61,7 @@ def casadi_activation(name: str, z: Any) -> Any:
 
 
 def check_activation(name: str) -> str:
+    """``name`` if it is one of :data:`ACTIVATIONS`, else :class:`UnknownNameError`."""
     if name not in ACTIVATIONS:
         raise UnknownNameError(f"unknown activation {name!r}; expected one of {ACTIVATIONS}")
     return name
@@ -72,27 +71,33 @@ def _as_np(t: torch.Tensor) -> np.ndarray:
     return t.detach().cpu().to(torch.float64).numpy()
 
 
-class MLP(torch.nn.Module):
+def layer_shapes(n_in: int, hidden: Sequence[int], n_out: int) -> list[tuple[int, int]]:
+    """``(fan_in, fan_out)`` of every layer of a network ``n_in -> *hidden -> n_out``, input first."""
+    sizes = [n_in, *hidden, n_out]
+    return list(zip(sizes[:-1], sizes[1:]))
+
+
+class _Activated(torch.nn.Module):
+    """What :class:`MLP` and :class:`ParallelMLP` share: the checked hidden activation."""
+
+    def __init__(self, activation: str) -> None:
+        super().__init__()
+        self.activation = check_activation(activation)
+        self._act = _torch_activation(activation)
+
+
+class MLP(_Activated):
     """``x -> W_L act(... act(W_1 x + b_1)) + b_L``, no activation on the output layer.
 
     Initialisation is PyTorch's default for ``nn.Linear`` (uniform in +-1/sqrt(fan_in)).
     """
 
     def __init__(
-        self,
-        n_in: int,
-        hidden: Sequence[int],
-        n_out: int,
-        activation: str = "tanh",
-        dtype: torch.dtype = torch.float64,
+        self, n_in: int, hidden: Sequence[int], n_out: int, activation: str = "tanh", dtype: torch.dtype = torch.float64
     ) -> None:
-        super().__init__()
-        self.activation = check_activation(activation)
-        self._act = _torch_activation(activation)
-        sizes = [n_in, *hidden, n_out]
-        self.layers = torch.nn.ModuleList(
-            torch.nn.Linear(a, b, dtype=dtype) for a, b in zip(sizes[:-1], sizes[1:])
-        )
+        super().__init__(activation)
+        shapes = layer_shapes(n_in, hidden, n_out)
+        self.layers = torch.nn.ModuleList(torch.nn.Linear(a, b, dtype=dtype) for a, b in shapes)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         for layer in self.layers[:-1]:
@@ -107,7 +112,7 @@ class MLP(torch.nn.Module):
         product per further layer. Used for the rotation-angle networks ``theta_i(r_s)``.
         """
         if self.layers[0].in_features != 1:
-            raise ValueError(f"forward_with_derivative needs a one-input network, got {self.layers[0].in_features} inputs")
+            raise DimensionError(f"forward_with_derivative needs a one-input network, got {self.layers[0].in_features} inputs")
         act = self.activation
         dx = None
         for layer in self.layers[:-1]:
@@ -122,8 +127,6 @@ class MLP(torch.nn.Module):
 
     def casadi(self, x: Any) -> Any:
         """The same network on a CasADi column ``x`` of shape ``(n_in, 1)``."""
-        import casadi as ca
-
         for i, layer in enumerate(self.layers):
             x = ca.mtimes(ca.DM(_as_np(layer.weight)), x) + ca.DM(_as_np(layer.bias))
             if i < len(self.layers) - 1:
@@ -131,7 +134,7 @@ class MLP(torch.nn.Module):
         return x
 
 
-class ParallelMLP(torch.nn.Module):
+class ParallelMLP(_Activated):
     """``k`` independent MLPs of the same shape, evaluated together.
 
     ``forward(x)`` maps ``(N, n_in)`` to ``(k, N, n_out)``; network ``j`` has its own weights
@@ -147,14 +150,11 @@ class ParallelMLP(torch.nn.Module):
         activation: str = "tanh",
         dtype: torch.dtype = torch.float64,
     ) -> None:
-        super().__init__()
+        super().__init__(activation)
         self.k = k
-        self.activation = check_activation(activation)
-        self._act = _torch_activation(activation)
-        sizes = [n_in, *hidden, n_out]
         self.weights = torch.nn.ParameterList()
         self.biases = torch.nn.ParameterList()
-        for a, b in zip(sizes[:-1], sizes[1:]):
+        for a, b in layer_shapes(n_in, hidden, n_out):
             bound = 1.0 / math.sqrt(a)
             self.weights.append(torch.nn.Parameter(torch.empty(k, a, b, dtype=dtype).uniform_(-bound, bound)))
             self.biases.append(torch.nn.Parameter(torch.empty(k, 1, b, dtype=dtype).uniform_(-bound, bound)))
@@ -209,8 +209,6 @@ class ParallelMLP(torch.nn.Module):
 
     def casadi(self, x: Any) -> list[Any]:
         """The ``k`` networks on a CasADi column ``x``; a list of ``(n_out, 1)`` expressions."""
-        import casadi as ca
-
         outs = []
         last = len(self.weights) - 1
         for j in range(self.k):

@@ -6,6 +6,8 @@ A family is covered here the moment it is registered. Claims a family declares i
 
 from __future__ import annotations
 
+import json
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -14,8 +16,10 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from lyapcert.energies import family, load_energy, make, names
-from lyapcert.errors import DimensionError, InvalidInputError, UnknownNameError
+from lyapcert.energies import Energy, ICNNEnergy, NEUMEnergy, QuadraticEnergy, family, from_file_dict, load_energy
+from lyapcert.energies import make, names, options, register
+from lyapcert.energies.option_spec import Real
+from lyapcert.errors import DimensionError, InvalidInputError, MissingCapabilityError, ModelFileError, UnknownNameError
 
 from helpers import random_energy, random_points, unit_directions
 
@@ -222,6 +226,94 @@ def test_registry_errors_are_helpful():
     assert {"qf", "ref", "ref_paper"} <= set(names())
 
 
+@pytest.mark.parametrize("name", FAMILIES)
+def test_options_are_declared_once_for_defaults_config_and_validation(name):
+    """``options(name)`` is the default ``config``, in declaration order and JSON; every
+    declared option rejects a value of the wrong type with a message naming the family, the
+    option, what it accepts and the value received."""
+    defaults = options(name)
+    assert list(defaults) == [opt.name for opt in family(name).option_spec]
+    assert make(name, 2).config == defaults == make(name, 2, **defaults).config
+    assert json.loads(json.dumps(defaults)) == defaults
+    for opt in family(name).option_spec:
+        with pytest.raises(InvalidInputError) as err:
+            make(name, 2, **{opt.name: "abc"})
+        assert str(err.value) == f"option {opt.name!r} of {name!r} expects {opt.expects}, got 'abc'"
+
+
+def test_option_errors_say_what_is_allowed():
+    with pytest.raises(InvalidInputError, match=r"^option 'terms' of 'ref' expects an integer >= 1, got 'abc'$"):
+        make("ref", 2, terms="abc")
+    with pytest.raises(InvalidInputError, match=r"^option 'tiny' of 'ref' expects a number in \(0, 1e-10\), got 0.1$"):
+        make("ref", 2, tiny=0.1)
+    with pytest.raises(InvalidInputError, match=r"^option 'e' of 'neum' expects a number in \(0, 1\], got 2$"):
+        make("neum", 2, e=2)
+    with pytest.raises(InvalidInputError, match=r"'activation' of 'ref_paper' expects one of 'tanh', .*'silu', got 'gelu'$"):
+        make("ref_paper", 2, activation="gelu")
+    with pytest.raises(InvalidInputError, match=r"'hidden' of 'icnn' expects a non-empty list of integers >= 1"):
+        make("icnn", 2, hidden=[])
+    with pytest.raises(InvalidInputError, match=r"'eps' of 'qf' expects a finite number > 0, got inf$"):
+        make("qf", 2, eps=float("inf"))
+    assert make("ref", 2, hidden=(), rotation_hidden=[3]).config["hidden"] == []
+
+
+def test_a_file_from_an_edited_family_is_reported_as_inconsistent():
+    obj = make("qf", 2).to_file_dict()
+    obj["config_json"] = json.dumps({"eps": 1e-3, "rank": 2})
+    with pytest.raises(ModelFileError, match=r"v.pt is inconsistent with energy family 'qf'.*\['rank'\].*changed"):
+        from_file_dict(obj, "v.pt")
+    obj["config_json"] = json.dumps({"eps": -1.0})
+    with pytest.raises(ModelFileError, match="v.pt is inconsistent with energy family 'qf': option 'eps' of 'qf'"):
+        from_file_dict(obj, "v.pt")
+
+
+def test_a_missing_capability_raises_missing_capability_error():
+    icnn = make("icnn", 2)
+    with pytest.raises(MissingCapabilityError, match="not in Gram form"):
+        icnn.gram_features(torch.zeros(3, 2, dtype=torch.float64))
+    with pytest.raises(MissingCapabilityError, match="not in Gram form"):
+        icnn.set_gram_matrix(np.eye(2))
+    with pytest.raises(MissingCapabilityError, match="has_gradient_norm_bound is False"):
+        make("neum", 2).gradient_norm_lower_bound_casadi(ca.SX.sym("x", 2, 1))
+
+    class AutogradOnlyQF(QuadraticEnergy):
+        has_closed_form_grad = False
+
+    V, x = AutogradOnlyQF(2), random_points(2, 10, seed=0)
+    with pytest.raises(MissingCapabilityError, match="has no closed-form gradient"):
+        V.grad(x, method="closed_form")
+    assert torch.equal(V.grad(x, method="auto"), V.grad(x))
+    assert issubclass(MissingCapabilityError, TypeError)
+
+
+def test_registration_rejects_flags_that_disagree_with_the_implementation():
+    class ClaimsABound(NEUMEnergy):  # not convex, and no bound of its own
+        has_gradient_norm_bound = True
+
+    class HidesItsBound(QuadraticEnergy):  # convex and positive definite: the bound holds
+        has_gradient_norm_bound = False
+
+    class ClaimsGramForm(ICNNEnergy):
+        fit_methods = ("joint", "energy-first", "convex")
+
+    class ClaimsAClosedForm(QuadraticEnergy):
+        _energy_and_grad = Energy._energy_and_grad
+
+    class ShadowsAnAttribute(QuadraticEnergy):
+        option_spec = (Real("dim", 1.0),)
+
+    for cls, flag in [
+        (ClaimsABound, "has_gradient_norm_bound is True"),
+        (HidesItsBound, "has_gradient_norm_bound is False"),
+        (ClaimsGramForm, "'convex' in fit_methods is True"),
+        (ClaimsAClosedForm, "has_closed_form_grad is True"),
+        (ShadowsAnAttribute, r"option\(s\) \['dim'\]"),
+    ]:
+        with pytest.raises(TypeError, match=flag):
+            register(f"never_{cls.__name__}")(cls)
+    assert not any(n.startswith("never_") for n in names())
+
+
 def test_to_casadi_rejects_a_wrong_symbol():
     V = make("qf", 3)
     with pytest.raises(DimensionError, match=r"\(3, 1\)"):
@@ -233,15 +325,16 @@ def test_to_casadi_rejects_a_wrong_symbol():
 @given(seed=seeds, scale=scales)
 def test_structural_gradient_norm_bound_holds_where_a_family_has_one(name, dim, seed, scale):
     """``gradient_norm_lower_bound_casadi``, which certify uses for Eq. 9's guard: where a
-    family returns ``(lb, cond)``, ``|gradV| >= lb`` wherever ``cond >= 0``. Convex positive
-    definite families have ``lb = V / |x|``; REF its Eq. 24 bound; the rest have none."""
+    family declares ``has_gradient_norm_bound``, its ``(lb, cond)`` has ``|gradV| >= lb``
+    wherever ``cond >= 0`` (convex positive definite families ``lb = V / |x|``, REF its Eq. 24
+    bound); the others raise MissingCapabilityError."""
     V = random_energy(name, dim, seed, scale)
     x = ca.SX.sym("x", dim, 1)
-    bound = V.gradient_norm_lower_bound_casadi(x)
-    expected = V.properties.convex and V.properties.positive_definite or name.startswith("ref")
-    assert (bound is not None) == expected
-    if bound is None:
+    if not family(name).has_gradient_norm_bound:
+        with pytest.raises(MissingCapabilityError, match="has_gradient_norm_bound is False"):
+            V.gradient_norm_lower_bound_casadi(x)
         return
+    bound = V.gradient_norm_lower_bound_casadi(x)
     P = torch.cat([random_points(dim, 200, seed, radius=3.0), 1e-6 * unit_directions(dim, 20, seed + 1)])
     lb, cond = (np.broadcast_to(np.array(a, dtype=float).ravel(), (P.shape[0],)) for a in ca.Function("b", [x], list(bound))(P.numpy().T))
     g = V.grad(P).norm(dim=-1).numpy()

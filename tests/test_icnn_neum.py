@@ -8,6 +8,8 @@ broken subclasses) show that the checks can fail.
 
 from __future__ import annotations
 
+import re
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -18,6 +20,7 @@ from hypothesis import strategies as st
 from lyapcert.energies import load_energy, make
 from lyapcert.energies.icnn import ICNNEnergy, smoothed_relu, smoothed_relu_derivative, softplus
 from lyapcert.energies.neum import NEUMEnergy
+from lyapcert.errors import InvalidInputError
 
 from helpers import random_points, unit_directions
 
@@ -215,7 +218,8 @@ def test_icnn_options_are_validated_and_recorded():
     assert V.config == {"hidden": [5, 6], "eps": 1e-2, "smoothing": 0.5}
     assert type(V).properties.convex and type(V).properties.smoothness == "C1"
     for bad in ({"hidden": ()}, {"hidden": (4, 0)}, {"hidden": (2.5,)}, {"eps": 0.0}, {"smoothing": -1.0}):
-        with pytest.raises(ValueError, match="got"):
+        ((key, value),) = bad.items()
+        with pytest.raises(InvalidInputError, match=rf"option '{key}' of 'icnn' expects .*, got {re.escape(repr(value))}$"):
             make("icnn", 2, **bad)
 
 
@@ -336,7 +340,8 @@ def test_neum_options_are_validated_and_recorded(tmp_path):
     x = random_points(3, 20, 0)
     assert type(W) is NEUMEnergy and torch.equal(W(x), V(x))
     for bad in ({"units": 0}, {"e": 0.0}, {"e": 1.5}, {"alpha": 0.0}, {"scale": -1.0}):
-        with pytest.raises(ValueError, match="got"):
+        ((key, value),) = bad.items()
+        with pytest.raises(InvalidInputError, match=rf"option '{key}' of 'neum' expects .*, got {re.escape(repr(value))}$"):
             make("neum", 2, **bad)
     sym = ca.SX.sym("x", 3, 1)
     assert isinstance(V.to_casadi(sym), ca.SX)

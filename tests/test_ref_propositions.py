@@ -13,6 +13,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from lyapcert.energies import make
+from lyapcert.errors import InvalidInputError
 
 from helpers import random_energy, random_points, unit_directions
 
@@ -164,7 +165,7 @@ def test_lambda_floor_bounds_V_below_and_keeps_the_twins_equal(name, dim, seed, 
 
 def test_lambda_floor_must_be_a_nonnegative_number():
     for bad in (-0.1, float("nan"), float("inf")):
-        with pytest.raises(ValueError, match="lambda_min must be a finite number >= 0"):
+        with pytest.raises(InvalidInputError, match="option 'lambda_min' of 'ref' expects a finite number >= 0, got"):
             make("ref", 2, lambda_min=bad)
 
 

@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from lyapcert.energies import family, load_energy, make
 from lyapcert.energies.sos import SOSEnergy, monomial_exponents
 from lyapcert.energies.wsaqf import WSAQFEnergy
+from lyapcert.errors import InvalidInputError
 
 from helpers import random_energy, random_points, unit_directions
 
@@ -227,9 +228,9 @@ def test_wsaqf_options_init_and_errors(tmp_path):
     ratio = make("wsaqf", 3)(x).detach() / (x * x).sum(-1)
     assert torch.all(ratio >= 1.0) and torch.all(ratio <= 2.0), "a fresh WSAQF should be ~|x|^2 on the unit ball"
     for bad in (0, -1, 1.5, True):
-        with pytest.raises(ValueError, match="terms must be an integer >= 1"):
+        with pytest.raises(InvalidInputError, match="option 'terms' of 'wsaqf' expects an integer >= 1, got"):
             make("wsaqf", 2, terms=bad)
-    with pytest.raises(ValueError, match="eps must be > 0, got 0"):
+    with pytest.raises(InvalidInputError, match="option 'eps' of 'wsaqf' expects a finite number > 0, got 0$"):
         make("wsaqf", 2, eps=0)
     V32 = make("wsaqf", 2, dtype=torch.float32)
     assert V32.grad(torch.ones(4, 2), method="closed_form").dtype == torch.float32
@@ -245,7 +246,7 @@ def test_monomial_lists_for_small_cases():
         [2, 0, 0], [1, 1, 0], [1, 0, 1], [0, 2, 0], [0, 1, 1], [0, 0, 2],
     ]  # fmt: skip
     assert monomial_exponents(2, 3)[5:].tolist() == [[3, 0], [2, 1], [1, 2], [0, 3]]
-    with pytest.raises(ValueError, match="degree must be an integer >= 1, got 0"):
+    with pytest.raises(InvalidInputError, match="degree must be an integer >= 1, got 0"):
         monomial_exponents(2, 0)
 
 
@@ -356,9 +357,9 @@ def test_sos_options_init_and_errors():
     d = unit_directions(3, 20, seed=0)
     assert torch.all(V(1e3 * d) >= V.eps * 1e6)  # V >= eps |x|^2
     for bad in (0, 2.0, False):
-        with pytest.raises(ValueError, match="degree must be an integer >= 1"):
+        with pytest.raises(InvalidInputError, match="option 'degree' of 'sos' expects an integer >= 1, got"):
             make("sos", 2, degree=bad)
-    with pytest.raises(ValueError, match="eps must be > 0, got -1"):
+    with pytest.raises(InvalidInputError, match="option 'eps' of 'sos' expects a finite number > 0, got -1$"):
         make("sos", 2, eps=-1)
     V32 = make("sos", 2, degree=3, dtype=torch.float32)
     assert V32.grad(torch.ones(4, 2), method="closed_form").dtype == torch.float32

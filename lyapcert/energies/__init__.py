@@ -1,8 +1,10 @@
 """Energy families behind one certificate interface.
 
-``make(name, dim, **options)`` builds a registered family; ``names()`` lists them. Each
-family lives in its own module and declares what holds for it by construction
-(:class:`EnergyProperties`).
+``make(name, dim, **options)`` builds a registered family; ``names()`` lists them and
+``options(name)`` gives a family's options with their defaults. Each family lives in its own
+module and declares what holds for it by construction (:class:`EnergyProperties`), its
+options (:mod:`lyapcert.energies.option_spec`) and its capabilities (``has_closed_form_grad``,
+``has_gradient_norm_bound``, ``fit_methods``).
 """
 
 from .base import Energy, EnergyProperties

@@ -10,7 +10,11 @@ exposes the CasADi twin. A family implements only its maths:
 * ``_casadi(x)``   -- the same function rebuilt from the current weights as a CasADi
   expression of a column symbol ``x`` (SX or MX) of shape ``(n, 1)``;
 * ``properties``   -- a class-level :class:`EnergyProperties` stating what holds *by
-  construction* for every value of the weights (tests check every claim).
+  construction* for every value of the weights (tests check every claim);
+* ``option_spec``  -- its keyword options, declared once (:mod:`lyapcert.energies.option_spec`);
+* capability flags -- ``has_closed_form_grad``, ``has_gradient_norm_bound`` and
+  ``fit_methods``, read directly by callers; a call that needs a capability the family does
+  not declare raises :class:`~lyapcert.errors.MissingCapabilityError`.
 """
 
 from __future__ import annotations
@@ -21,10 +25,12 @@ from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import Any, ClassVar
 
+import casadi as ca
 import numpy as np
 import torch
 
-from ..errors import DimensionError, InvalidInputError, ModelFileError, UnknownNameError
+from ..errors import DimensionError, InvalidInputError, MissingCapabilityError, ModelFileError, UnknownNameError
+from .option_spec import Option, resolve
 
 FILE_FORMAT = "lyapcert-energy/1"
 GRAD_METHODS = ("autograd", "closed_form", "auto")
@@ -52,6 +58,24 @@ class EnergyProperties:
     convex: bool = False
     smoothness: str = "Cinf"
 
+    @classmethod
+    def convex_positive_definite(cls, smoothness: str = "Cinf") -> EnergyProperties:
+        """The properties of a convex ``V`` with ``V(0) = 0 < V(x)`` for ``x != 0``.
+
+        Convexity and ``V(0) = 0`` give ``gradV(x) . x >= V(x) > 0`` for ``x != 0``, so the
+        target is the only critical point and ``t -> V(t d)`` strictly increases on ``t > 0``;
+        convexity along rays gives ``V(x) >= |x| min_{|d|=1} V(d)`` for ``|x| >= 1``, a
+        positive minimum over the compact sphere, so ``V`` is radially unbounded.
+        """
+        return cls(
+            positive_definite=True,
+            radially_unbounded=True,
+            unique_minimum=True,
+            radially_increasing=True,
+            convex=True,
+            smoothness=smoothness,
+        )
+
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
@@ -62,9 +86,11 @@ class Energy(torch.nn.Module, ABC):
     Args:
         dim: state dimension ``n`` (at least 2).
         dtype: parameter dtype; float64 by default, as certificates need it.
+        **options: the family's keyword options (``option_spec``). They are validated here,
+            recorded as :attr:`config` and set as attributes of the same name (a list of
+            widths as a tuple).
 
-    Subclasses call ``super().__init__(dim, dtype)`` first, then ``self._record_config(...)``
-    with their keyword options (which must be JSON-serialisable), then build parameters.
+    Subclasses call ``super().__init__(dim, **options)`` first, then build parameters.
     """
 
     #: Registry name of the family, set by :func:`lyapcert.energies.register`.
@@ -82,8 +108,10 @@ class Energy(torch.nn.Module, ABC):
     #: Whether the family bounds ``|gradV|`` from below in closed form
     #: (:meth:`gradient_norm_lower_bound_casadi`), for the guard test of Eq. 9.
     has_gradient_norm_bound: ClassVar[bool] = False
+    #: The family's keyword options, declared once (see :mod:`lyapcert.energies.option_spec`).
+    option_spec: ClassVar[tuple[Option, ...]] = ()
 
-    def __init__(self, dim: int, dtype: torch.dtype = torch.float64) -> None:
+    def __init__(self, dim: int, *, dtype: torch.dtype = torch.float64, **options: Any) -> None:
         super().__init__()
         if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 2:
             raise DimensionError(f"dim must be an integer >= 2, got {dim!r}")
@@ -91,16 +119,11 @@ class Energy(torch.nn.Module, ABC):
             raise InvalidInputError(f"dtype must be torch.float64 or torch.float32, got {dtype}")
         self.dim = int(dim)
         self._dtype = dtype
-        self._config: dict[str, Any] = {}
+        self._config = resolve(self.option_spec, self.family or type(self).__name__, options)
+        for name, value in self._config.items():
+            setattr(self, name, tuple(value) if isinstance(value, list) else value)
 
     # ------------------------------------------------------------------ config / io
-    def _record_config(self, **options: Any) -> None:
-        try:
-            json.dumps(options)
-        except TypeError as exc:
-            raise InvalidInputError(f"energy options must be JSON-serialisable, got {options!r}") from exc
-        self._config = dict(options)
-
     @property
     def config(self) -> dict[str, Any]:
         """The keyword options that rebuild this energy with ``make(family, dim, **config)``."""
@@ -192,8 +215,9 @@ class Energy(torch.nn.Module, ABC):
         if method not in GRAD_METHODS:
             raise UnknownNameError(f"unknown gradient method {method!r}; expected one of {GRAD_METHODS}")
         if method == "closed_form" and not self.has_closed_form_grad:
-            raise UnknownNameError(
-                f"{type(self).__name__} has no closed-form gradient; use method='autograd' or 'auto'"
+            raise MissingCapabilityError(
+                f"{type(self).__name__} has no closed-form gradient (has_closed_form_grad is False); "
+                "use method='autograd' or 'auto'"
             )
         if method != "autograd" and self.has_closed_form_grad:
             with torch.set_grad_enabled(create_graph):
@@ -224,8 +248,6 @@ class Energy(torch.nn.Module, ABC):
 
     def casadi_function(self, symbol: str = "SX") -> Any:
         """A ``casadi.Function('V', [x], [V, gradV])`` built from :meth:`to_casadi`."""
-        import casadi as ca
-
         x = getattr(ca, symbol).sym("x", self.dim, 1)
         v = self.to_casadi(x)
         return ca.Function("V", [x], [v, ca.gradient(v, x)], ["x"], ["V", "gradV"])
@@ -240,37 +262,82 @@ class Energy(torch.nn.Module, ABC):
         """``V`` as a CasADi expression of a validated ``(n, 1)`` symbol."""
 
     def gram_features(self, x: torch.Tensor) -> torch.Tensor:
-        """``phi(x)`` of shape ``(N, k)`` for families in Gram form ``V = phi^T G phi``."""
-        raise UnknownNameError(f"{type(self).__name__} is not in Gram form; fit methods: {self.fit_methods}")
+        """``phi(x)`` of shape ``(N, k)`` for families in Gram form ``V = phi^T G phi``
+        (those with ``"convex"`` in ``fit_methods``)."""
+        raise MissingCapabilityError(self._not_gram_form())
 
     def set_gram_matrix(self, G: np.ndarray) -> None:
         """Set the weights so that ``V = phi^T G phi`` (Gram-form families only)."""
-        raise UnknownNameError(f"{type(self).__name__} is not in Gram form; fit methods: {self.fit_methods}")
+        raise MissingCapabilityError(self._not_gram_form())
 
-    def gradient_norm_lower_bound_casadi(self, x: Any) -> tuple[Any, Any] | None:
+    def _not_gram_form(self) -> str:
+        return f"{type(self).__name__} is not in Gram form ('convex' is not in its fit methods {self.fit_methods})"
+
+    def gradient_norm_lower_bound_casadi(self, x: Any) -> tuple[Any, Any]:
         """``(lb, cond)``: CasADi expressions of the column ``x`` with ``|gradV(x)| >= lb(x)``
-        wherever ``cond(x) >= 0``, or ``None``; used by :func:`lyapcert.verify.certify` for
-        the ``|gradV|^2 > guard`` test of Eq. 9, in place of the looser enclosure of the
-        gradient graph.
-
-        Default: for a family declared convex and positive definite (so ``V(0) = 0``),
-        convexity gives ``V(0) >= V(x) + gradV(x) . (0 - x)``, i.e. ``gradV(x) . x >= V(x)``,
-        so ``|gradV(x)| >= V(x) / |x|`` everywhere (``cond = 1``). Other families return
-        ``None`` unless they override this (REF does, from Eq. 24).
+        wherever ``cond(x) >= 0``, used by :func:`lyapcert.verify.certify` for the
+        ``|gradV|^2 > guard`` test of Eq. 9 in place of the looser enclosure of the gradient
+        graph. Only for families with ``has_gradient_norm_bound``; the others raise
+        :class:`~lyapcert.errors.MissingCapabilityError`.
         """
-        if not (self.properties.convex and self.properties.positive_definite):
-            return None
-        import casadi as ca
+        if not self.has_gradient_norm_bound:
+            raise MissingCapabilityError(
+                f"{type(self).__name__} declares no structural lower bound on |gradV| "
+                "(has_gradient_norm_bound is False); bound the gradient's enclosure instead"
+            )
+        return self._gradient_norm_lower_bound(x)
 
+    def _gradient_norm_lower_bound(self, x: Any) -> tuple[Any, Any]:
+        """The bound of :meth:`gradient_norm_lower_bound_casadi`; by default the convex one.
+
+        For a convex ``V`` with ``V(0) = 0``, convexity gives ``V(0) >= V(x) + gradV(x) . (0 - x)``,
+        i.e. ``gradV(x) . x >= V(x)``, so ``|gradV(x)| >= V(x) / |x|`` everywhere (``cond = 1``).
+        :func:`check_declarations` admits this default only for families declared convex and
+        positive definite; others with the flag override it (REF, from Eq. 24).
+        """
         return self.to_casadi(x) / ca.sqrt(ca.dot(x, x)), ca.DM(1.0)
 
     def _energy_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(V, gradV)`` in closed form; only for families with ``has_closed_form_grad``."""
-        raise UnknownNameError(f"{type(self).__name__} has no closed-form gradient")
+        raise MissingCapabilityError(f"{type(self).__name__} has no closed-form gradient")
 
     def extra_repr(self) -> str:
         opts = ", ".join(f"{k}={v!r}" for k, v in self._config.items())
         return f"dim={self.dim}" + (f", {opts}" if opts else "")
+
+
+def check_declarations(cls: type[Energy]) -> None:
+    """Raise ``TypeError`` unless a family's declarations agree with what it implements.
+
+    It must declare ``properties``; its options must not shadow an attribute of
+    :class:`Energy`; ``has_closed_form_grad`` must hold exactly when it writes
+    ``_energy_and_grad``, ``"convex"`` must be in ``fit_methods`` exactly when it writes the
+    Gram-form pair ``gram_features`` / ``set_gram_matrix``; and ``has_gradient_norm_bound``
+    must hold exactly when it writes its own bound or is convex and positive definite (where
+    the default bound holds).
+    """
+    if not isinstance(getattr(cls, "properties", None), EnergyProperties):
+        raise TypeError(f"{cls.__name__} must declare class-level `properties`")
+    names = [opt.name for opt in cls.option_spec]
+    clash = sorted(n for n in names if hasattr(Energy, n) or n in ("dim", "dtype") or names.count(n) > 1)
+    if clash:
+        raise TypeError(f"{cls.__name__} declares option(s) {clash} twice or over an attribute of Energy")
+
+    def writes(*hooks: str) -> bool:
+        return all(getattr(cls, h) is not getattr(Energy, h) for h in hooks)
+
+    convex_pd = cls.properties.convex and cls.properties.positive_definite
+    checks = {
+        "has_closed_form_grad": (cls.has_closed_form_grad, writes("_energy_and_grad")),
+        "'convex' in fit_methods": ("convex" in cls.fit_methods, writes("gram_features", "set_gram_matrix")),
+        "has_gradient_norm_bound": (cls.has_gradient_norm_bound, writes("_gradient_norm_lower_bound") or convex_pd),
+    }
+    for flag, (declared, implemented) in checks.items():
+        if declared != implemented:
+            raise TypeError(
+                f"{cls.__name__}: {flag} is {declared}, but the family "
+                f"{'does not implement' if declared else 'implements'} that capability"
+            )
 
 
 def numpy_weights(t: torch.Tensor) -> np.ndarray:

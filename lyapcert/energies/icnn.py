@@ -74,11 +74,14 @@ unit starts near the mean of the previous layer, so ``g`` does not blow up with 
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import Any
 
+import casadi as ca
 import torch
 
+from ..nets import casadi_activation
 from .base import Energy, EnergyProperties, numpy_weights
+from .option_spec import Real, Widths
 from .registry import register
 
 
@@ -139,43 +142,18 @@ class ICNNEnergy(Energy):
     ``U_raw`` (raw hidden-path weights; the network uses ``U = softplus(U_raw) >= 0``).
     """
 
-    properties = EnergyProperties(
-        positive_definite=True,
-        radially_unbounded=True,
-        unique_minimum=True,
-        radially_increasing=True,
-        convex=True,
-        smoothness="C1",
+    properties = EnergyProperties.convex_positive_definite(smoothness="C1")
+    option_spec = (
+        Widths("hidden", (64, 64), non_empty=True),
+        Real("eps", 1e-3, above=0),
+        Real("smoothing", 0.1, above=0),
     )
     has_closed_form_grad = True
     has_gradient_norm_bound = True
 
-    def __init__(
-        self,
-        dim: int,
-        *,
-        hidden: Sequence[int] = (64, 64),
-        eps: float = 1e-3,
-        smoothing: float = 0.1,
-        dtype: torch.dtype = torch.float64,
-    ) -> None:
-        super().__init__(dim, dtype)
-        try:
-            widths = [int(h) for h in hidden]
-            ok = bool(widths) and all(w >= 1 and w == h for w, h in zip(widths, hidden))
-        except (TypeError, ValueError):
-            ok = False
-        if not ok:
-            raise ValueError(f"hidden must be a non-empty sequence of positive integers, got {hidden!r}")
-        if not (math.isfinite(eps) and eps > 0):
-            raise ValueError(f"eps must be a finite number > 0, got {eps!r}")
-        if not (math.isfinite(smoothing) and smoothing > 0):
-            raise ValueError(f"smoothing must be a finite number > 0, got {smoothing!r}")
-        self._record_config(hidden=widths, eps=float(eps), smoothing=float(smoothing))
-        self.hidden = tuple(widths)
-        self.eps = float(eps)
-        self.smoothing = float(smoothing)
-
+    def __init__(self, dim: int, **options: Any) -> None:
+        super().__init__(dim, **options)
+        dim, dtype, widths = self.dim, self.dtype, self.hidden
         outs = [*widths, 1]
         self.W = torch.nn.ParameterList()
         self.b = torch.nn.ParameterList()
@@ -251,10 +229,6 @@ class ICNNEnergy(Energy):
 
     # ----------------------------------------------------------------- CasADi twin
     def _casadi(self, x: Any) -> Any:
-        import casadi as ca
-
-        from ..nets import casadi_activation
-
         U = [ca.DM(numpy_weights(u)) for u in self.U]
         W = [ca.DM(numpy_weights(w)) for w in self.W]
         K = len(self.hidden)

@@ -66,9 +66,12 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import casadi as ca
+import numpy as np
 import torch
 
 from .base import Energy, EnergyProperties, numpy_weights
+from .option_spec import Integer, Real
 from .registry import register
 
 #: Added to ``softplus`` so that ``w`` and ``c`` stay strictly positive in floating point.
@@ -103,32 +106,17 @@ class NEUMEnergy(Energy):
         convex=False,
         smoothness="Cinf",
     )
+    option_spec = (
+        Integer("units", 10, minimum=1),
+        Real("e", 0.1, above=0, at_most=1),
+        Real("alpha", 1e-3, above=0),
+        Real("scale", 1.0, above=0),
+    )
     has_closed_form_grad = True
 
-    def __init__(
-        self,
-        dim: int,
-        *,
-        units: int = 10,
-        e: float = 0.1,
-        alpha: float = 1e-3,
-        scale: float = 1.0,
-        dtype: torch.dtype = torch.float64,
-    ) -> None:
-        super().__init__(dim, dtype)
-        if isinstance(units, bool) or int(units) != units or int(units) < 1:
-            raise ValueError(f"units must be an integer >= 1, got {units!r}")
-        if not (math.isfinite(e) and 0 < e <= 1):
-            raise ValueError(f"e must be in (0, 1], got {e!r}")
-        if not (math.isfinite(alpha) and alpha > 0):
-            raise ValueError(f"alpha must be a finite number > 0, got {alpha!r}")
-        if not (math.isfinite(scale) and scale > 0):
-            raise ValueError(f"scale must be a finite number > 0, got {scale!r}")
-        self._record_config(units=int(units), e=float(e), alpha=float(alpha), scale=float(scale))
-        self.units = m = int(units)
-        self.e = float(e)
-        self.alpha = float(alpha)
-        self.scale = float(scale)
+    def __init__(self, dim: int, **options: Any) -> None:
+        super().__init__(dim, **options)
+        dim, dtype, m = self.dim, self.dtype, self.units
         bound = 1.0 / math.sqrt(dim)
         self.w_raw = torch.nn.Parameter(torch.full((m,), math.log(math.expm1(1.0 / m)), dtype=dtype))
         self.c_raw = torch.nn.Parameter(torch.full((m,), math.log(math.expm1(1.0)), dtype=dtype))
@@ -156,8 +144,9 @@ class NEUMEnergy(Energy):
         return torch.cat([self.A0.unsqueeze(-1), self.A1], dim=-1)
 
     # ----------------------------------------------------------------- maths
-    def _polar(self, x: torch.Tensor):
-        """``(r^2, r, r^e, away)`` with ``r := 0`` and ``r^e := 0`` for ``r <= TINY``."""
+    def _polar(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """``(r^2, r, r^e, away, r^2_safe)``: ``away`` is ``r > TINY``; there ``r^2_safe = r^2``,
+        elsewhere ``r := 0``, ``r^e := 0`` and ``r^2_safe := 1`` (a radius safe to divide by)."""
         r2 = (x * x).sum(-1)
         away = r2 > TINY * TINY
         r2s = torch.where(away, r2, torch.ones_like(r2))
@@ -207,9 +196,6 @@ class NEUMEnergy(Energy):
 
     # ----------------------------------------------------------------- CasADi twin
     def _casadi(self, x: Any) -> Any:
-        import casadi as ca
-        import numpy as np
-
         A0 = ca.DM(numpy_weights(self.A0))
         A1 = ca.DM(numpy_weights(self.A1))
         w = ca.DM(numpy_weights(self.w))

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 from typing import Any
 
+import casadi as ca
 import numpy as np
 import torch
 
 from .base import Energy, EnergyProperties, gram_factor, numpy_weights
+from .option_spec import Real
 from .registry import register
 
 
@@ -24,24 +26,15 @@ class QuadraticEnergy(Energy):
         eps: the floor on the eigenvalues of ``P``.
     """
 
-    properties = EnergyProperties(
-        positive_definite=True,
-        radially_unbounded=True,
-        unique_minimum=True,
-        radially_increasing=True,
-        convex=True,
-    )
+    properties = EnergyProperties.convex_positive_definite()
+    option_spec = (Real("eps", 1e-3, above=0),)
     has_closed_form_grad = True
     has_gradient_norm_bound = True
     fit_methods = ("joint", "energy-first", "convex")
 
-    def __init__(self, dim: int, *, eps: float = 1e-3, dtype: torch.dtype = torch.float64) -> None:
-        super().__init__(dim, dtype)
-        if not eps > 0:
-            raise ValueError(f"eps must be > 0, got {eps}")
-        self._record_config(eps=float(eps))
-        self.eps = float(eps)
-        self.L = torch.nn.Parameter(torch.eye(dim, dtype=dtype))
+    def __init__(self, dim: int, **options: Any) -> None:
+        super().__init__(dim, **options)
+        self.L = torch.nn.Parameter(torch.eye(self.dim, dtype=self.dtype))
 
     @property
     def P(self) -> torch.Tensor:
@@ -65,6 +58,4 @@ class QuadraticEnergy(Energy):
         return (px * x).sum(-1), 2 * px
 
     def _casadi(self, x: Any) -> Any:
-        import casadi as ca
-
         return ca.bilin(ca.DM(numpy_weights(self.P)), x, x)

@@ -27,11 +27,15 @@ paper writes ``f_R(f_lambda(xi))``, but a rotation preserves the norm, so in tha
 near the target, so ``lambda`` can vanish or turn negative at ``r > 0``. Where ``lambda = 0``
 both ``V`` and ``gradV`` vanish away from the target (Propositions 1 and 3 fail, and the
 projection of Eq. 5 divides by ~0); where ``lambda < 0`` along a ray, ``V`` can decrease
-outward. The default family ``"ref"`` uses ``beta = softplus(N_3(d))``, which makes ``beta > 0``, hence ``alpha r + beta > 0``,
+outward. The default family ``"ref"`` (:class:`ReshapedEnergy`) uses
+``beta = softplus(N_3(d))``, which makes ``beta > 0``, hence ``alpha r + beta > 0``,
 ``tanh(.) > 0`` and ``lambda > 0`` for every ``r >= 0``, and ``d lambda / d r > 0``. Then
 ``dV/dr = 2 lambda lambda' r^2 + 2 lambda^2 r > 0`` (Eq. 24) for ``r > 0``, which gives
 Propositions 1-3. The paper-faithful variant is registered as ``"ref_paper"``
-(:class:`PaperReshapedEnergy`) and declares none of these properties.
+(:class:`PaperReshapedEnergy`) and declares none of these properties. Both are final classes
+over the abstract :class:`ReshapedEnergyBase`; they differ only in the declared
+:class:`BetaMap` (``beta`` from ``N_3``, its derivative and its CasADi twin, kept together)
+and in their ``properties``.
 
 **Direction at the target.** ``d = y / |y|`` is undefined at ``y = 0``. lyapcert defines
 ``d := e_1`` and ``r := 0`` for ``|y| <= tiny`` (default ``1e-100``), through ``where`` on
@@ -49,19 +53,76 @@ does not say).
 
 from __future__ import annotations
 
-import math
+import dataclasses
+from abc import abstractmethod
+from typing import Any, Callable, NamedTuple, final
 
-from typing import Any, Sequence
-
+import casadi as ca
 import torch
 
-from ..nets import MLP, ParallelMLP, check_activation
+from ..nets import ACTIVATIONS, MLP, ParallelMLP, casadi_activation
 from .base import Energy, EnergyProperties
+from .option_spec import Choice, Integer, Real, Widths
 from .registry import register
 
-@register("ref")
-class ReshapedEnergy(Energy):
-    """Reshaped energy ``V = |lambda(f_R(xi)) f_R(xi)|^2`` with ``lambda > 0`` by construction.
+
+@dataclasses.dataclass(frozen=True)
+class BetaMap:
+    """``beta = b(N_3(d))`` in Eq. 15: the map ``b`` in torch, its derivative ``b'`` (for the
+    closed-form gradient) and its CasADi twin, declared together so that they stay in step."""
+
+    value: Callable[[torch.Tensor], torch.Tensor]
+    derivative: Callable[[torch.Tensor], torch.Tensor]
+    casadi: Callable[[Any], Any]
+
+
+#: ``beta = softplus(N_3) > 0``: the default REF (``lambda > 0`` for every weight).
+SOFTPLUS_BETA = BetaMap(torch.nn.functional.softplus, torch.sigmoid, lambda raw: casadi_activation("softplus", raw))
+#: ``beta = N_3``, unconstrained: Eq. 15 as printed.
+FREE_BETA = BetaMap(lambda raw: raw, torch.ones_like, lambda raw: raw)
+
+
+class PairStep(NamedTuple):
+    """One step of Algorithm 1: the pair ``s`` before it, ``r_s = |s|^2``, ``cos`` and ``sin``
+    of the angle applied, ``theta'(r_s)`` (when the angle function gives it) and the pair
+    ``t`` after it."""
+
+    s1: Any
+    s2: Any
+    rs: Any
+    c: Any
+    s: Any
+    dtheta: Any
+    t1: Any
+    t2: Any
+
+
+def rotate_pairs(cols: list[Any], angle: Callable[[int, Any], tuple[Any, Any]], trig: Any, inverse: bool = False) -> list[PairStep]:
+    """Algorithm 1 on the coordinates ``cols``, replaced in place; returns the steps in order.
+
+    For ``i = 1, ..., n-1`` the pair ``s = (cols_i, cols_{i+1})`` becomes
+    ``k(theta_i, s) = [[c, s], [-s, c]] s`` with ``(theta_i, theta_i') = angle(i, r_s)``;
+    ``inverse`` undoes the steps in reverse order, rotating by ``-theta_i``. ``trig`` is the
+    namespace of ``cos`` and ``sin`` (``torch`` or ``casadi``), so the same loop serves the
+    torch form, the closed-form gradient, the CasADi twin and the gradient bound.
+    """
+    order = range(len(cols) - 2, -1, -1) if inverse else range(len(cols) - 1)
+    steps = []
+    for i in order:
+        s1, s2 = cols[i], cols[i + 1]
+        rs = s1 * s1 + s2 * s2
+        theta, dtheta = angle(i, rs)
+        c, s = trig.cos(theta), trig.sin(theta)
+        if inverse:
+            s = -s
+        cols[i], cols[i + 1] = c * s1 + s * s2, c * s2 - s * s1
+        steps.append(PairStep(s1, s2, rs, c, s, dtheta, cols[i], cols[i + 1]))
+    return steps
+
+
+class ReshapedEnergyBase(Energy):
+    """Reshaped energy ``V = |lambda(f_R(xi)) f_R(xi)|^2`` (Eqs. 12-17); :attr:`beta` is left
+    to the two final families.
 
     Args:
         dim: state dimension ``n >= 2`` (``n - 1`` rotation networks).
@@ -71,56 +132,36 @@ class ReshapedEnergy(Energy):
         activation: hidden activation of every network.
         tiny: radius below which the direction is defined as ``e_1`` (see module docstring).
         lambda_min: a floor added to ``lambda`` (default 0: Eq. 14 as printed). With
-            ``lambda_min > 0``, ``V >= lambda_min^2 |xi|^2`` for every weight, which bounds how
-            flat the learned energy can become in any direction (``f_R`` keeps the norm). A
-            trained default REF on Multi_Models_1 had ``lambda ~ 4e-4`` on one side of the
-            target and ``~ 100`` elsewhere, so ``|gradV|^2`` fell below Eq. 5's guard there.
+            ``lambda_min > 0`` and ``beta > 0``, ``V >= lambda_min^2 |xi|^2`` for every weight,
+            which bounds how flat the learned energy can become in any direction (``f_R``
+            keeps the norm), and so keeps ``|gradV|^2`` above Eq. 5's guard away from the
+            target.
     """
 
-    properties = EnergyProperties(
-        positive_definite=True,
-        radially_unbounded=True,
-        unique_minimum=True,
-        radially_increasing=False,  # increasing along rays of y = f_R(xi), not of xi
-        convex=False,
-        smoothness="Cinf",
+    option_spec = (
+        Widths("hidden", (10, 10)),
+        Integer("terms", 5, minimum=1),
+        Widths("rotation_hidden", (10, 10)),
+        Choice("activation", "tanh", choices=ACTIVATIONS),
+        Real("tiny", 1e-100, above=0, below=1e-10),
+        Real("lambda_min", 0.0, at_least=0),
     )
     has_closed_form_grad = True
     has_gradient_norm_bound = True
 
-    def __init__(
-        self,
-        dim: int,
-        *,
-        hidden: Sequence[int] = (10, 10),
-        terms: int = 5,
-        rotation_hidden: Sequence[int] = (10, 10),
-        activation: str = "tanh",
-        tiny: float = 1e-100,
-        lambda_min: float = 0.0,
-        dtype: torch.dtype = torch.float64,
-    ) -> None:
-        super().__init__(dim, dtype)
-        if not (math.isfinite(float(lambda_min)) and float(lambda_min) >= 0):
-            raise ValueError(f"lambda_min must be a finite number >= 0, got {lambda_min}")
-        if int(terms) < 1:
-            raise ValueError(f"terms must be >= 1, got {terms}")
-        if not (0 < tiny < 1e-10):
-            raise ValueError(f"tiny must be in (0, 1e-10), got {tiny}")
-        hidden, rotation_hidden = [int(h) for h in hidden], [int(h) for h in rotation_hidden]
-        check_activation(activation)
-        self._record_config(
-            hidden=hidden, terms=int(terms), rotation_hidden=rotation_hidden, activation=activation, tiny=float(tiny),
-            lambda_min=float(lambda_min),
-        )
-        self.lambda_min = float(lambda_min)
-        self.terms = int(terms)
-        self.tiny = float(tiny)
+    @property
+    @abstractmethod
+    def beta(self) -> BetaMap:
+        """How ``beta`` is obtained from the raw output ``N_3(d)`` (Eq. 15)."""
+
+    def __init__(self, dim: int, **options: Any) -> None:
+        super().__init__(dim, **options)
+        dim, dtype = self.dim, self.dtype
         self.rotation_nets = torch.nn.ModuleList(
-            MLP(1, rotation_hidden, 1, activation, dtype) for _ in range(dim - 1)
+            MLP(1, self.rotation_hidden, 1, self.activation, dtype) for _ in range(dim - 1)
         )
         # Three independent networks omega, alpha, beta of the direction (Eq. 15).
-        self.direction_nets = ParallelMLP(3, dim, hidden, self.terms, activation, dtype)
+        self.direction_nets = ParallelMLP(3, dim, self.hidden, self.terms, self.activation, dtype)
         e1 = torch.zeros(dim, dtype=dtype)
         e1[0] = 1.0
         self.register_buffer("_e1", e1, persistent=False)
@@ -138,15 +179,17 @@ class ReshapedEnergy(Energy):
 
     def _rotate(self, x: torch.Tensor, inverse: bool) -> torch.Tensor:
         cols = list(x.unbind(-1))
-        order = range(self.dim - 2, -1, -1) if inverse else range(self.dim - 1)
-        for i in order:
-            s1, s2 = cols[i], cols[i + 1]
-            theta = self.rotation_nets[i]((s1 * s1 + s2 * s2).unsqueeze(-1)).squeeze(-1)
-            c, s = torch.cos(theta), torch.sin(theta)
-            if inverse:
-                s = -s
-            cols[i], cols[i + 1] = c * s1 + s * s2, c * s2 - s * s1
+        rotate_pairs(cols, self._angle, torch, inverse)
         return torch.stack(cols, dim=-1)
+
+    def _angle(self, i: int, rs: torch.Tensor) -> tuple[torch.Tensor, None]:
+        """``theta_i(r_s)`` in torch, for :func:`rotate_pairs`."""
+        return self.rotation_nets[i](rs.unsqueeze(-1)).squeeze(-1), None
+
+    def _angle_and_derivative(self, i: int, rs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(theta_i(r_s), theta_i'(r_s))`` in torch, by forward-mode differentiation."""
+        theta, dtheta = self.rotation_nets[i].forward_with_derivative(rs.unsqueeze(-1))
+        return theta.squeeze(-1), dtheta.squeeze(-1)
 
     # ----------------------------------------------------------------- scaling f_lambda
     def _polar(self, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -158,12 +201,6 @@ class ReshapedEnergy(Energy):
         d = torch.where(away.unsqueeze(-1), y * inv_r.unsqueeze(-1), self._e1)
         return r2, r, d
 
-    def _beta(self, raw: torch.Tensor) -> torch.Tensor:
-        return torch.nn.functional.softplus(raw)
-
-    def _beta_derivative(self, raw: torch.Tensor) -> torch.Tensor:
-        return torch.sigmoid(raw)
-
     def scale_factor(self, y: torch.Tensor) -> torch.Tensor:
         """``lambda(y) = omega(d)^T tanh(alpha(d) r + beta(d))`` (Eq. 14), shape ``(...)``."""
         flat, batch = self.as_points(y)
@@ -172,7 +209,7 @@ class ReshapedEnergy(Energy):
 
     def _lambda(self, r: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
         raw = self.direction_nets(d)
-        omega, alpha, beta = torch.exp(raw[0]), torch.exp(raw[1]), self._beta(raw[2])
+        omega, alpha, beta = torch.exp(raw[0]), torch.exp(raw[1]), self.beta.value(raw[2])
         return (omega * torch.tanh(alpha * r.unsqueeze(-1) + beta)).sum(-1) + self.lambda_min
 
     def energy_of_y(self, y: torch.Tensor) -> torch.Tensor:
@@ -203,48 +240,40 @@ class ReshapedEnergy(Energy):
             J^T p = [[c, -s], [s, c]] p + 2 theta'(r_s) (p_1 t_2 - p_2 t_1) s.
         """
         cols = list(x.unbind(-1))
-        saved = []
-        for i in range(self.dim - 1):
-            s1, s2 = cols[i], cols[i + 1]
-            rs = (s1 * s1 + s2 * s2).unsqueeze(-1)
-            theta, dtheta = self.rotation_nets[i].forward_with_derivative(rs)
-            theta, dtheta = theta.squeeze(-1), dtheta.squeeze(-1)
-            c, s = torch.cos(theta), torch.sin(theta)
-            t1, t2 = c * s1 + s * s2, c * s2 - s * s1
-            saved.append((s1, s2, c, s, dtheta, t1, t2))
-            cols[i], cols[i + 1] = t1, t2
+        steps = rotate_pairs(cols, self._angle_and_derivative, torch)
         y = torch.stack(cols, dim=-1)
         r2, r, d = self._polar(y)
         raw, vjp = self.direction_nets.forward_with_vjp(d)
         omega, alpha = torch.exp(raw[:2]).unbind(0)
         rr = r.unsqueeze(-1)
-        th = torch.tanh(torch.addcmul(self._beta(raw[2]), alpha, rr))
+        th = torch.tanh(torch.addcmul(self.beta.value(raw[2]), alpha, rr))
         w = omega * (1 - th * th)
         omega_th, w_alpha = omega * th, w * alpha
         lam = omega_th.sum(-1) + self.lambda_min
         lam_r = w_alpha.sum(-1)
-        g_d = vjp((omega_th, w_alpha * rr, w * self._beta_derivative(raw[2])))
+        g_d = vjp((omega_th, w_alpha * rr, w * self.beta.derivative(raw[2])))
         radial = (r * lam_r).unsqueeze(-1) * d + g_d - (g_d * d).sum(-1, keepdim=True) * d
         lam1 = lam.unsqueeze(-1)
         gy = 2 * lam1 * rr * radial + 2 * lam1 * lam1 * y
         p = list(gy.unbind(-1))
         for i in range(self.dim - 2, -1, -1):
-            s1, s2, c, s, dtheta, t1, t2 = saved[i]
+            step = steps[i]
             p1, p2 = p[i], p[i + 1]
-            w2 = 2 * dtheta * (p1 * t2 - p2 * t1)
-            p[i], p[i + 1] = c * p1 - s * p2 + w2 * s1, s * p1 + c * p2 + w2 * s2
+            w2 = 2 * step.dtheta * (p1 * step.t2 - p2 * step.t1)
+            p[i] = step.c * p1 - step.s * p2 + w2 * step.s1
+            p[i + 1] = step.s * p1 + step.c * p2 + w2 * step.s2
         return lam * lam * r2, torch.stack(p, dim=-1)
 
     # ----------------------------------------------------------------- CasADi twin
-    def _casadi(self, x: Any) -> Any:
-        import casadi as ca
+    def _casadi_lambda(self, r: Any, d: Any) -> Any:
+        """``lambda`` of Eq. 14 as a CasADi expression of the radius ``r`` and direction ``d``."""
+        raw_omega, raw_alpha, raw_beta = self.direction_nets.casadi(d)
+        beta = self.beta.casadi(raw_beta)
+        return ca.dot(ca.exp(raw_omega), ca.tanh(ca.exp(raw_alpha) * r + beta)) + self.lambda_min
 
+    def _casadi(self, x: Any) -> Any:
         cols = [x[i] for i in range(self.dim)]
-        for i in range(self.dim - 1):
-            s1, s2 = cols[i], cols[i + 1]
-            theta = self.rotation_nets[i].casadi(s1 * s1 + s2 * s2)
-            c, s = ca.cos(theta), ca.sin(theta)
-            cols[i], cols[i + 1] = c * s1 + s * s2, c * s2 - s * s1
+        rotate_pairs(cols, lambda i, rs: (self.rotation_nets[i].casadi(rs), None), ca)
         y = ca.vertcat(*cols)
         r2 = ca.dot(y, y)
         away = r2 > self.tiny**2
@@ -253,14 +282,11 @@ class ReshapedEnergy(Energy):
         e1 = ca.DM.zeros(self.dim, 1)
         e1[0] = 1.0
         d = ca.if_else(away, y / ca.sqrt(r2_safe), e1)
-        raw_omega, raw_alpha, raw_beta = self.direction_nets.casadi(d)
-        beta = self._casadi_beta(raw_beta)
-        lam = ca.dot(ca.exp(raw_omega), ca.tanh(ca.exp(raw_alpha) * r + beta)) + self.lambda_min
+        lam = self._casadi_lambda(r, d)
         return lam * lam * r2
 
-    def gradient_norm_lower_bound_casadi(self, x: Any) -> tuple[Any, Any]:
-        """``(lb, cond)``: CasADi expressions of the column ``x`` with ``|gradV(x)| >= lb(x)``
-        wherever ``cond(x) >= 0``, for the certifier's ``|gradV|^2 > guard`` test.
+    def _gradient_norm_lower_bound(self, x: Any) -> tuple[Any, Any]:
+        """``(lb, cond)`` with ``|gradV(x)| >= lb(x)`` wherever ``cond(x) >= 0``:
 
             lb = 2 lambda^2 |x| / prod_i (1 + 2 |theta_i'(r_s,i)| r_s,i),   cond = lambda.
 
@@ -279,34 +305,44 @@ class ReshapedEnergy(Energy):
         Unlike ``casadi.gradient(V)``, this holds no reverse-mode graph through the networks,
         so its interval enclosure on a box stays tight where the gradient's does not.
         """
-        import casadi as ca
-
         kind = ca.MX if isinstance(x, ca.MX) else ca.SX
-        cols = [x[i] for i in range(self.dim)]
-        denominator = 1
-        for i in range(self.dim - 1):
-            s1, s2 = cols[i], cols[i + 1]
-            rs = s1 * s1 + s2 * s2
+
+        def angle(i: int, rs: Any) -> tuple[Any, Any]:
             u = kind.sym("rs")
             theta_u = self.rotation_nets[i].casadi(u)
             theta, dtheta = ca.Function("theta", [u], [theta_u, ca.jacobian(theta_u, u)])(rs)
-            denominator = denominator * (1 + 2 * ca.fabs(dtheta) * rs)
-            c, s = ca.cos(theta), ca.sin(theta)
-            cols[i], cols[i + 1] = c * s1 + s * s2, c * s2 - s * s1
-        y = ca.vertcat(*cols)
+            return theta, dtheta
+
+        cols = [x[i] for i in range(self.dim)]
+        denominator = 1
+        for step in rotate_pairs(cols, angle, ca):
+            denominator = denominator * (1 + 2 * ca.fabs(step.dtheta) * step.rs)
         r = ca.sqrt(ca.dot(x, x))
-        raw_omega, raw_alpha, raw_beta = self.direction_nets.casadi(y / r)
-        lam = ca.dot(ca.exp(raw_omega), ca.tanh(ca.exp(raw_alpha) * r + self._casadi_beta(raw_beta))) + self.lambda_min
+        lam = self._casadi_lambda(r, ca.vertcat(*cols) / r)
         return 2 * lam * lam * r / denominator, lam
 
-    def _casadi_beta(self, raw: Any) -> Any:
-        from ..nets import casadi_activation
 
-        return casadi_activation("softplus", raw)
+@final
+@register("ref")
+class ReshapedEnergy(ReshapedEnergyBase):
+    """REF with ``beta = softplus(N_3(d)) > 0``, hence ``lambda > 0`` by construction
+    (Propositions 1-3 for every weight; see the module docstring). Options: see
+    :class:`ReshapedEnergyBase`."""
+
+    properties = EnergyProperties(
+        positive_definite=True,
+        radially_unbounded=True,
+        unique_minimum=True,
+        radially_increasing=False,  # increasing along rays of y = f_R(xi), not of xi
+        convex=False,
+        smoothness="Cinf",
+    )
+    beta = SOFTPLUS_BETA
 
 
+@final
 @register("ref_paper")
-class PaperReshapedEnergy(ReshapedEnergy):
+class PaperReshapedEnergy(ReshapedEnergyBase):
     """The paper-faithful REF: ``beta = N_3(d)`` unconstrained (Eq. 15).
 
     ``lambda`` can be zero or negative at ``r > 0``; there ``V = 0`` and ``gradV = 0`` away
@@ -323,12 +359,4 @@ class PaperReshapedEnergy(ReshapedEnergy):
         convex=False,
         smoothness="Cinf",
     )
-
-    def _beta(self, raw: torch.Tensor) -> torch.Tensor:
-        return raw
-
-    def _beta_derivative(self, raw: torch.Tensor) -> torch.Tensor:
-        return torch.ones_like(raw)
-
-    def _casadi_beta(self, raw: Any) -> Any:
-        return raw
+    beta = FREE_BETA

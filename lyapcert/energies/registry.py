@@ -2,20 +2,22 @@
 
 A family registers itself with the :func:`register` decorator in its own module; the shared
 test suite parametrises over :func:`names`, so a family is tested everywhere the moment it
-is registered.
+is registered. Options, their defaults and their validation come from the family's declared
+``option_spec`` (:mod:`lyapcert.energies.option_spec`).
 """
 
 from __future__ import annotations
 
 import difflib
-import inspect
+import json
 from pathlib import Path
 from typing import Any, Callable, TypeVar
 
 import torch
 
-from ..errors import ModelFileError, UnknownNameError
-from .base import Energy, check_file_dict
+from ..errors import DimensionError, InvalidInputError, ModelFileError, UnknownNameError
+from .base import Energy, check_declarations, check_file_dict
+from .option_spec import defaults
 
 _FAMILIES: dict[str, type[Energy]] = {}
 E = TypeVar("E", bound=type[Energy])
@@ -27,8 +29,7 @@ def register(name: str) -> Callable[[E], E]:
     def decorate(cls: E) -> E:
         if name in _FAMILIES and _FAMILIES[name] is not cls:
             raise ValueError(f"energy family {name!r} is already registered to {_FAMILIES[name].__name__}")
-        if not hasattr(cls, "properties"):
-            raise TypeError(f"{cls.__name__} must declare class-level `properties`")
+        check_declarations(cls)
         cls.family = name
         _FAMILIES[name] = cls
         return cls
@@ -54,42 +55,46 @@ def family(name: str) -> type[Energy]:
 
 
 def options(name: str) -> dict[str, Any]:
-    """The keyword options of family ``name`` with their defaults."""
-    sig = inspect.signature(family(name).__init__)
-    return {
-        p.name: p.default
-        for p in sig.parameters.values()
-        if p.kind is inspect.Parameter.KEYWORD_ONLY
-    }
+    """The keyword options of family ``name`` with their defaults, as ``config`` records them
+    (``make(name, dim, **options(name)).config == options(name)``)."""
+    return defaults(family(name).option_spec)
 
 
 def make(name: str, dim: int, **kwargs: Any) -> Energy:
-    """Build energy family ``name`` in dimension ``dim`` with keyword ``options``.
+    """Build energy family ``name`` in dimension ``dim`` with keyword ``options`` (and ``dtype``).
 
     Example:
         >>> V = make("ref", 2, hidden=(10, 10), terms=5)
     """
-    cls = family(name)
-    valid = options(name)
-    unknown = sorted(set(kwargs) - set(valid) - {"dtype"})
-    if unknown:
-        raise UnknownNameError(
-            f"energy {name!r} has no option(s) {unknown}; valid options are {sorted(valid)} (and dtype)"
-        )
-    return cls(dim, **kwargs)
+    return family(name)(dim, **kwargs)
 
 
 def from_file_dict(obj: dict[str, Any], path: str | Path = "<dict>") -> Energy:
-    """Rebuild an energy from the dict written by :meth:`Energy.to_file_dict`."""
-    import json
+    """Rebuild an energy from the dict written by :meth:`Energy.to_file_dict`.
 
+    Raises :class:`ModelFileError` if the file does not fit the family as it is now: an option
+    it does not declare, an option value it does not accept, or weights of other shapes.
+    """
     obj = check_file_dict(obj, path)
-    dtype = getattr(torch, obj["dtype"])
-    energy = make(obj["family"], obj["dim"], dtype=dtype, **json.loads(obj["config_json"]))
+    name = obj["family"]
+    cls = family(name)
+    config = json.loads(obj["config_json"])
+    unknown = sorted(set(config) - set(defaults(cls.option_spec)))
+    if unknown:
+        raise ModelFileError(
+            f"{path} is inconsistent with energy family {name!r}: its config sets option(s) {unknown}, which "
+            f"{name!r} does not declare (its options are {sorted(defaults(cls.option_spec))}); the family was "
+            "changed after the file was written"
+        )
+    dtype = getattr(torch, str(obj["dtype"]), None)
+    try:
+        energy = cls(obj["dim"], dtype=dtype, **config)
+    except (DimensionError, InvalidInputError) as exc:
+        raise ModelFileError(f"{path} is inconsistent with energy family {name!r}: {exc}") from exc
     try:
         energy.load_state_dict(obj["state_dict"])
     except RuntimeError as exc:
-        raise ModelFileError(f"weights in {path} do not fit energy {obj['family']!r}: {exc}") from exc
+        raise ModelFileError(f"weights in {path} do not fit energy {name!r}: {exc}") from exc
     return energy
 
 

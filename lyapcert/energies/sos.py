@@ -31,10 +31,13 @@ import itertools
 import math
 from typing import Any
 
+import casadi as ca
 import numpy as np
 import torch
 
+from ..errors import DimensionError, InvalidInputError
 from .base import Energy, EnergyProperties, gram_factor, numpy_weights
+from .option_spec import Integer, Real
 from .registry import register
 
 
@@ -54,9 +57,9 @@ def monomial_exponents(dim: int, degree: int) -> np.ndarray:
         [[1, 0], [0, 1], [2, 0], [1, 1], [0, 2]]
     """
     if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
-        raise ValueError(f"dim must be an integer >= 1, got {dim!r}")
+        raise DimensionError(f"dim must be an integer >= 1, got {dim!r}")
     if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 1:
-        raise ValueError(f"degree must be an integer >= 1, got {degree!r}")
+        raise InvalidInputError(f"degree must be an integer >= 1, got {degree!r}")
     tuples = _index_tuples(int(dim), int(degree))
     exps = np.zeros((len(tuples), int(dim)), dtype=np.int64)
     for row, t in enumerate(tuples):
@@ -86,20 +89,12 @@ class SOSEnergy(Energy):
         convex=False,
         smoothness="Cinf",
     )
+    option_spec = (Integer("degree", 2, minimum=1), Real("eps", 1e-3, above=0))
     has_closed_form_grad = True
     fit_methods = ("joint", "energy-first", "convex")
 
-    def __init__(
-        self, dim: int, *, degree: int = 2, eps: float = 1e-3, dtype: torch.dtype = torch.float64
-    ) -> None:
-        super().__init__(dim, dtype)
-        if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 1:
-            raise ValueError(f"degree must be an integer >= 1, got {degree!r}")
-        if not eps > 0:
-            raise ValueError(f"eps must be > 0, got {eps}")
-        self._record_config(degree=int(degree), eps=float(eps))
-        self.degree = int(degree)
-        self.eps = float(eps)
+    def __init__(self, dim: int, **options: Any) -> None:
+        super().__init__(dim, **options)
         tuples = _index_tuples(self.dim, self.degree)
         where = {t: i for i, t in enumerate(tuples)}
         self.size = len(tuples)
@@ -122,9 +117,9 @@ class SOSEnergy(Energy):
                 rest.remove(j)
                 deriv[k, j] = 0 if not rest else where[tuple(rest)] + 1
         self.register_buffer("_deriv_idx", torch.as_tensor(deriv), persistent=False)
-        self.register_buffer("_deriv_coef", torch.as_tensor(exps, dtype=dtype), persistent=False)
+        self.register_buffer("_deriv_coef", torch.as_tensor(exps, dtype=self.dtype), persistent=False)
         self._exponents = exps
-        diag = torch.tensor([1.0 if len(t) == 1 else 0.1 for t in tuples], dtype=dtype)
+        diag = torch.tensor([1.0 if len(t) == 1 else 0.1 for t in tuples], dtype=self.dtype)
         self.L = torch.nn.Parameter(torch.diag(diag))
 
     @property
@@ -171,8 +166,6 @@ class SOSEnergy(Energy):
         return (qm * m).sum(-1), 2 * torch.einsum("nm,nmj->nj", qm, jac)
 
     def _casadi(self, x: Any) -> Any:
-        import casadi as ca
-
         cols = [x[i] for i in range(self.dim)]
         for p, j in zip(self._parent, self._var):
             cols.append(cols[p] * x[j])

@@ -37,10 +37,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
+import casadi as ca
 import torch
 
 from .base import Energy, EnergyProperties, numpy_weights
+from .option_spec import Integer, Real
 from .registry import register
 
 
@@ -57,32 +58,17 @@ class WSAQFEnergy(Energy):
         eps: the floor on the eigenvalues of every ``P_l`` (``> 0``).
     """
 
-    properties = EnergyProperties(
-        positive_definite=True,
-        radially_unbounded=True,
-        unique_minimum=True,
-        radially_increasing=True,
-        convex=True,
-        smoothness="C1",
-    )
+    properties = EnergyProperties.convex_positive_definite(smoothness="C1")
+    option_spec = (Integer("terms", 2, minimum=1), Real("eps", 1e-3, above=0))
     has_closed_form_grad = True
     has_gradient_norm_bound = True
 
-    def __init__(
-        self, dim: int, *, terms: int = 2, eps: float = 1e-3, dtype: torch.dtype = torch.float64
-    ) -> None:
-        super().__init__(dim, dtype)
-        if isinstance(terms, bool) or not isinstance(terms, (int, np.integer)) or terms < 1:
-            raise ValueError(f"terms must be an integer >= 1, got {terms!r}")
-        if not eps > 0:
-            raise ValueError(f"eps must be > 0, got {eps}")
-        self._record_config(terms=int(terms), eps=float(eps))
-        self.terms = int(terms)
-        self.eps = float(eps)
-        eye = torch.eye(dim, dtype=dtype)
+    def __init__(self, dim: int, **options: Any) -> None:
+        super().__init__(dim, **options)
+        eye = torch.eye(self.dim, dtype=self.dtype)
         self.L0 = torch.nn.Parameter(eye.clone())
         self.L = torch.nn.Parameter(0.5 * eye.repeat(self.terms, 1, 1))
-        self.mu = torch.nn.Parameter(0.3 * torch.randn(self.terms, dim, dtype=dtype))
+        self.mu = torch.nn.Parameter(0.3 * torch.randn(self.terms, self.dim, dtype=self.dtype))
 
     @property
     def P0(self) -> torch.Tensor:
@@ -118,8 +104,6 @@ class WSAQFEnergy(Energy):
         return v, g
 
     def _casadi(self, x: Any) -> Any:
-        import casadi as ca
-
         P, mu = numpy_weights(self.P), numpy_weights(self.mu)
         v = ca.bilin(ca.DM(numpy_weights(self.P0)), x, x)
         for l in range(self.terms):
