@@ -131,11 +131,10 @@ class ReshapedEnergyBase(Energy):
         rotation_hidden: hidden widths of each rotation-angle network ``f_theta_i``.
         activation: hidden activation of every network.
         tiny: radius below which the direction is defined as ``e_1`` (see module docstring).
-        lambda_min: a floor added to ``lambda`` (default 0: Eq. 14 as printed). With
-            ``lambda_min > 0`` and ``beta > 0``, ``V >= lambda_min^2 |xi|^2`` for every weight,
-            which bounds how flat the learned energy can become in any direction (``f_R``
-            keeps the norm), and so keeps ``|gradV|^2`` above Eq. 5's guard away from the
-            target.
+        lambda_min: a floor added to ``lambda`` (default 0: Eq. 14 as printed). For the
+            default REF (``beta > 0``, so ``lambda >= lambda_min``), ``V >= lambda_min^2 |xi|^2``
+            for every weight, which bounds how flat the learned energy can become in any
+            direction (``f_R`` keeps the norm).
     """
 
     option_spec = (
