@@ -6,6 +6,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from lyapcert.cli import build_parser, main
 
 
@@ -49,3 +51,34 @@ def test_diagnose_prints_the_summary_and_writes_figures(tmp_path, capsys):
     assert "radial contradictions: 5/7" in out and "E1 = " in out and "E2 = " in out
     assert (tmp_path / "radial_contradiction.png").stat().st_size > 10_000
     assert (tmp_path / "alignment_map.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("argv", [
+    ["fit", "--shape", "NoSuchShape", "--epochs", "1"],                        # UnknownNameError
+    ["fit", "--data", "demos.txt", "--epochs", "1"],                           # InvalidInputError (was SystemExit)
+    ["diagnose", "--data", "missing.npz"],                                     # InvalidInputError
+    ["audit", "RUN", "--box", "0,1,2,3,4,5"],                                  # InvalidInputError: 6 numbers in 2-D
+    ["audit", "nowhere"],                                                      # ModelFileError
+    ["audit", "RUN", "--certify", "--certify-r-min", "0"],                     # InvalidInputError
+    ["bench", "--certify-time-limit", "0", "--quiet"],                         # InvalidInputError
+    ["tables", "paper", "nowhere"],                                            # InvalidInputError: no cells/
+])
+def test_a_lyapcert_error_is_one_line_on_stderr_and_exit_2(argv, tmp_path, monkeypatch, capsys):
+    from lyapcert.dynamics import StableDynamics
+    from lyapcert.energies import make
+
+    monkeypatch.chdir(tmp_path)
+    StableDynamics(make("qf", 2), hidden=(4,)).save(tmp_path / "RUN" / "model.pt", extra={"data": "Line"})
+    code = main([*argv, "--out", str(tmp_path / "out")] if argv[0] not in ("audit", "tables") else argv)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.endswith("\n") and err.count("\n") == 1, err
+    assert err.startswith(f"lyapcert {argv[0]}: error: "), err
+    assert not (tmp_path / "out").exists()  # the error came before any output was written
+
+
+def test_the_console_command_exits_2_with_one_line(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "lyapcert.cli", "tables", "table-one", str(tmp_path)],
+                         capture_output=True, text=True)
+    assert res.returncode == 2 and res.stdout == ""
+    assert res.stderr == f"lyapcert tables: error: {tmp_path} has no cells/ directory (expected a lyapcert bench output directory)\n"

@@ -1,4 +1,4 @@
-"""``lyapcert bench`` / :mod:`lyapcert.bench.sweep`: CI-sized sweeps (inline, process pool, Dask)."""
+"""``lyapcert bench`` / :mod:`lyapcert.bench`: CI-sized sweeps (inline, process pool, Dask)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,13 @@ import math
 import numpy as np
 import pytest
 
-from lyapcert.bench import sweep
-from lyapcert.bench.sweep import COLUMNS, SweepSettings, resolve_shapes, run_sweep, summarise
+from lyapcert.bench.cells import CERT_VERDICTS, COLUMNS, SweepSettings
+from lyapcert.bench.shapes import resolve_shapes
+from lyapcert.bench.store import summarise
+from lyapcert.bench.sweep import run_sweep
+from lyapcert.bench.tables import summary_markdown
+from lyapcert.cli import build_parser, main
+from lyapcert.cli.bench import settings_from_args
 
 ENERGIES = ["qf", "ref"]
 SHAPES = ["Line"]
@@ -82,7 +87,7 @@ def test_rerun_skips_done_cells(inline_run, monkeypatch):
         calls.append(1)
         raise AssertionError("must not retrain a finished cell")
 
-    monkeypatch.setattr("lyapcert.fit.pipeline.fit_model", counting_fit)
+    monkeypatch.setattr("lyapcert.bench.cells.fit_model", counting_fit)
     again = run_sweep(ENERGIES, SHAPES, 1, out, settings=tiny(), progress=False)
     assert calls == []
     assert [p.stat().st_mtime_ns for p in files] == mtimes
@@ -98,7 +103,7 @@ def test_failing_cells_recorded_and_sweep_continues(tmp_path, monkeypatch):
     def broken_fit(*a, **k):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr("lyapcert.fit.pipeline.fit_model", broken_fit)
+    monkeypatch.setattr("lyapcert.bench.cells.fit_model", broken_fit)
     rows = run_sweep(["qf", "nosuchenergy", "wsaqf"], ["Line", "NoSuchShape"], 1, tmp_path, progress=False,
                      settings=tiny(fit="convex"))
     by = {(r["energy"], r["shape"]): r for r in rows}
@@ -111,7 +116,7 @@ def test_failing_cells_recorded_and_sweep_continues(tmp_path, monkeypatch):
     details = json.loads((tmp_path / "cells" / "qf__Line__0.json").read_text())["details"]
     assert "RuntimeError: boom" in details["traceback"]
     # a rerun keeps the failures; retry_errors reruns only them
-    monkeypatch.setattr("lyapcert.fit.pipeline.fit_model", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("again")))
+    monkeypatch.setattr("lyapcert.bench.cells.fit_model", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("again")))
     rows2 = run_sweep(["qf"], ["Line"], 1, tmp_path, progress=False, settings=tiny(fit="convex"))
     assert "boom" in rows2[0]["error"]
     rows3 = run_sweep(["qf"], ["Line"], 1, tmp_path, progress=False, settings=tiny(fit="convex"), retry_errors=True)
@@ -142,7 +147,7 @@ def test_summary_mean_std_over_seeds():
         r.update(energy="qf", shape="Line", seed=seed, fit="joint", epochs=1, status="ok", error="",
                  sea_mean=sea, v_rmse=v, all_converged=True)
         rows.append(r)
-    text = sweep.summary_markdown(rows, "cmd")
+    text = summary_markdown(rows, "cmd")
     assert "| Line | 2.00 (1.41) | 3.00 (1.41) |" in text
     assert "| qf | 2.00 [2.00-2.00] | 3.00 [3.00-3.00] | 1 | 2/2 |" in text
 
@@ -169,18 +174,13 @@ def test_dask_executor_same_rows(inline_run, tmp_path):
 
 
 def test_cli_small(tmp_path, capsys):
-    code = sweep.main_bench(["--energies", "qf", "--shapes", "NoSuchShape", "--seeds", "1", "--small", "--quiet",
-                             "--out", str(tmp_path)])
+    code = main(["bench", "--energies", "qf", "--shapes", "NoSuchShape", "--seeds", "1", "--small", "--quiet",
+                 "--out", str(tmp_path)])
     assert code == 1  # the cell errored, the command still wrote its tables
     assert (tmp_path / "cells.csv").is_file() and (tmp_path / "summary.md").is_file()
     assert "lyapcert bench --energies qf" in (tmp_path / "summary.md").read_text()
-    import argparse
-
-    parser = argparse.ArgumentParser()
-    sub = parser.add_subparsers(dest="command")
-    sweep.add_bench_parser(sub)
-    args = parser.parse_args(["bench", "--small", "--epochs", "7", "--seeds", "0,4", "--hidden", "8,8"])
-    s = sweep.settings_from_args(args)
+    args = build_parser().parse_args(["bench", "--small", "--epochs", "7", "--seeds", "0,4", "--hidden", "8,8"])
+    s = settings_from_args(args)
     assert (s.epochs, s.hidden, s.downsample, args.seeds) == (7, [8, 8], 20, [0, 4])
 
 
@@ -191,7 +191,7 @@ def test_certify_columns_and_summary(tmp_path):
                      progress=False, command="test")
     for r in rows:
         assert r["status"] == "ok", r["error"]
-        assert r["cert_verdict"] in sweep.CERT_VERDICTS
+        assert r["cert_verdict"] in CERT_VERDICTS
         assert 0.0 <= r["cert_proved"] <= 1.0 and r["cert_boxes"] > 0 and math.isfinite(r["cert_s"])
         if r["cert_verdict"] == "certified":
             assert r["cert_proved"] > 0.99  # all but the ball around the target

@@ -1,4 +1,4 @@
-"""Table I measured from sweep rows (:mod:`lyapcert.bench.table_one`), on synthetic rows."""
+"""The paper's tables measured from sweep rows (:mod:`lyapcert.bench.tables`), on synthetic rows."""
 
 from __future__ import annotations
 
@@ -6,8 +6,10 @@ import math
 
 from hypothesis import given, settings, strategies as st
 
-from lyapcert.bench.sweep import COLUMNS
-from lyapcert.bench.table_one import PAPER_TABLE_ONE, RESOLVED_TICK, main, measure, table_one_markdown
+from lyapcert.bench.cells import COLUMNS
+from lyapcert.bench.paper import PAPER_TABLE_ONE
+from lyapcert.bench.tables import RESOLVED_TICK, measure_table_one, table_one_markdown
+from lyapcert.cli import main
 
 
 def row(energy, shape, seed=0, **kw):
@@ -27,7 +29,7 @@ def test_columns_follow_the_rows():
         row("ref", "hook", radial_witnesses=4, radial_resolved_share=0.9, e1=0.3),
         row("neum", "Snake", status="error", error="boom"),
     ]
-    t = measure(rows)
+    t = measure_table_one(rows)
     assert t["qf"]["Unique minimum"]["tick"] == "✓"
     assert t["sos"]["Unique minimum"]["tick"] == "—" and t["sos"]["Unique minimum"]["bad"] == 1
     assert t["sos"]["Multiple motions"]["tick"] == "—"
@@ -38,7 +40,7 @@ def test_columns_follow_the_rows():
     assert t["neum"]["Single-step learning"]["tick"] == "—"  # the only joint cell failed
     # the tick follows the fit method that resolves most
     more = rows + [row("qf", "hook", fit="energy-first", radial_witnesses=3, radial_resolved_share=0.5)]
-    q = measure(more)["qf"]["Non-radially-increasing trajectories"]
+    q = measure_table_one(more)["qf"]["Non-radially-increasing trajectories"]
     assert q["tick"] == "partly" and q["fit"] == "energy-first" and "joint: resolved share 0.00" in q["evidence"]
     md = table_one_markdown(rows)
     assert "| QF | ✓ / ✓ | ✓ / ✓ | ✓ / — | — / — |" in md
@@ -49,7 +51,7 @@ def test_columns_follow_the_rows():
 @given(st.lists(st.floats(0, 1), min_size=1, max_size=6))
 def test_resolved_share_tick_threshold(shares):
     rows = [row("ref", "loop_out", seed=k, radial_witnesses=5, radial_resolved_share=s) for k, s in enumerate(shares)]
-    got = measure(rows)["ref"]["Non-radially-increasing trajectories"]
+    got = measure_table_one(rows)["ref"]["Non-radially-increasing trajectories"]
     mean = sum(shares) / len(shares)
     assert math.isclose(got["share"], mean, rel_tol=1e-12, abs_tol=1e-12)
     assert got["tick"] == ("✓" if mean >= RESOLVED_TICK else "partly" if mean > 0 else "—")
@@ -63,12 +65,13 @@ def test_paper_table_has_every_family():
 
 
 def test_main_rejects_a_directory_without_cells(tmp_path, capsys):
-    assert main([str(tmp_path)]) == 2
+    assert main(["tables", "table-one", str(tmp_path)]) == 2
     assert "no cells/ directory" in capsys.readouterr().err
 
 
 def test_paper_comparisons_follow_the_rows():
-    from lyapcert.bench.paper_tables import PAPER_TABLE_TWO, sea_ordering, table_three_comparison, table_two_comparison
+    from lyapcert.bench.paper import PAPER_TABLE_TWO
+    from lyapcert.bench.tables import sea_ordering, table_three_comparison, table_two_comparison
 
     rows = []
     for k, shape in enumerate(PAPER_TABLE_TWO):
@@ -82,3 +85,21 @@ def test_paper_comparisons_follow_the_rows():
     assert [e for e, _, _ in order] == ["ref", "neum", "wsaqf"] and [w for *_, w in order] == [5, 0, 1]
     t3 = table_three_comparison(rows)
     assert "| REF | 13.00 [10.50-15.50] | 71.3 [13.9-507.5] | 13.00 | 1.50 [1.50-1.50] |" in t3
+
+
+def test_tables_command_prints_the_tables_of_the_directories(tmp_path, capsys):
+    from lyapcert.bench.store import load_result_dirs, write_cell
+    from lyapcert.bench.tables import paper_tables_markdown
+
+    dirs = [str(tmp_path / "a"), str(tmp_path / "b")]
+    for d, energies in zip(dirs, (("ref", "neum"), ("wsaqf", "qf"))):
+        for k, e in enumerate(energies):
+            for shape in ("Snake", "Multi_Models_1"):
+                write_cell(d, {"row": row(e, shape, sea_mean=10.0 + k, v_rmse=2.0 + k), "details": {}})
+    rows = load_result_dirs(dirs)
+    assert len(rows) == 8
+    assert main(["tables", "paper", *dirs]) == 0
+    assert capsys.readouterr().out == paper_tables_markdown(rows) + "\n"
+    assert main(["tables", "table-one", *dirs]) == 0
+    text = capsys.readouterr().out
+    assert text == table_one_markdown(rows, sources=dirs) + "\n" and f"`{dirs[0]}`, `{dirs[1]}`" in text

@@ -9,7 +9,7 @@ Loads ``RUN_DIR/model.pt`` (:func:`lyapcert.dynamics.load_model`), takes the aud
    ``scale`` and ``target``;
 3. else the extent of the demonstrations saved in the run's info (``"data_box"``, model
    coordinates; every ``lyapcert fit`` run saves it), padded by ``--margin`` as in 2;
-4. else a box saved in the run's info (``"domain"`` or ``"bounding_box"``: ``{"lo": [...],
+4. else a box saved in the run's info (``"domain"``, ``"bounding_box"`` or ``"box"``: ``{"lo": [...],
    "hi": [...]}`` or ``[lo, hi]``, model coordinates);
 5. else it stops and asks for ``--box``.
 
@@ -21,53 +21,33 @@ error.
 on the same box minus a ball of radius ``--certify-r-min`` (a fraction of the box diameter,
 default 0.01), prints its report and writes ``certificate.json`` (and, in 2-D,
 ``certificate.png``); its counterexamples also make the exit status 1.
-
-Wire it into ``lyapcert/cli.py`` with::
-
-    from .audit import add_audit_parser
-    add_audit_parser(sub)          # sub = parser.add_subparsers(...)
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any, Sequence
 
+import matplotlib
 import numpy as np
 
-from .formatting import HelpFormatter
+from ..data import LASA_NAMES, load_lasa, pad_box
+from ..dynamics import load_model
 from ..errors import InvalidInputError
+from ..verify.audit import audit
+from ..verify.certify import certify
+from .common import HelpFormatter, box_bounds, run_command
+
+HELP = "search for counterexamples to a saved model's Lyapunov certificate (falsification, not a proof)"
+DESCRIPTION = ("Grid search plus IPOPT local searches for points where V is not positive, does not "
+               "decrease along the field, has a spurious critical point, or where Eq. 5's guard is active; every "
+               "counterexample is re-checked in float64 with the saved model. Finding none is not a proof.")
 
 
-def _floats(text: str) -> list[float]:
-    try:
-        vals = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers lo1,...,lon,hi1,...,hin, got {text!r}") from None
-    if not vals or len(vals) % 2:
-        raise argparse.ArgumentTypeError(f"--box needs 2n numbers (n lower bounds, then n upper bounds), got {len(vals)}")
-    return vals
-
-
-def add_audit_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Add the ``audit`` subcommand to an ``argparse`` subparsers object; returns its parser."""
-    p = subparsers.add_parser(
-        "audit",
-        help="search for counterexamples to a saved model's Lyapunov certificate (falsification, not a proof)",
-        description="Grid search plus IPOPT local searches for points where V is not positive, does not "
-        "decrease along the field, has a spurious critical point, or where Eq. 5's guard is active; every "
-        "counterexample is re-checked in float64 with the saved model. Finding none is not a proof.",
-        formatter_class=HelpFormatter,
-    )
-    configure_parser(p)
-    return p
-
-
-def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="directory holding model.pt (as written by lyapcert fit)")
-    p.add_argument("--box", type=_floats, default=None, metavar="LO1,...,HI1,...",
+    p.add_argument("--box", type=box_bounds, default=None, metavar="LO1,...,HI1,...",
                    help="audit box: n lower bounds then n upper bounds (model coordinates unless --data-units)")
     p.add_argument("--data-units", action="store_true", help="--box is in the data's units (converted with the run's scale and target)")
     p.add_argument("--margin", type=float, default=0.1, help="margin of the demonstrations' bounding box (fraction of its width)")
@@ -85,8 +65,6 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help="radius of the ball excluded by --certify, as a fraction of the box diameter")
     p.add_argument("--certify-max-boxes", type=int, default=200_000, help="box evaluations allowed to --certify")
     p.add_argument("--certify-time", type=float, default=120.0, metavar="SECONDS", help="time allowed to --certify")
-    p.set_defaults(handler=run_audit_command)
-    return p
 
 
 def domain_for_run(info: dict[str, Any], dim: int, box: Sequence[float] | None = None,
@@ -105,16 +83,12 @@ def domain_for_run(info: dict[str, Any], dim: int, box: Sequence[float] | None =
             return (lo - target) / scale, (hi - target) / scale, "--box (data units, converted with the run's scale and target)"
         return lo, hi, "--box"
     name = info.get("data")
-    from ..data import LASA_NAMES, load_lasa
-
     if isinstance(name, str) and name in LASA_NAMES:
         demos = load_lasa(name, downsample=1)
         lo, hi = demos.bounding_box(scaled=False, margin=margin)
         return (lo - target) / scale, (hi - target) / scale, f"bounding box of LASA {name!r} (margin {margin:g})"
     extent = info.get("data_box")
     if isinstance(extent, dict) and "lo" in extent and "hi" in extent:
-        from ..data import pad_box
-
         lo, hi = pad_box(extent["lo"], extent["hi"], margin)
         if lo.size == dim and hi.size == dim:
             return lo, hi, f"bounding box of the run's demonstrations {name!r} (margin {margin:g})"
@@ -122,25 +96,21 @@ def domain_for_run(info: dict[str, Any], dim: int, box: Sequence[float] | None =
         saved = info.get(key)
         if saved is None:
             continue
-        if isinstance(saved, dict) and "lo" in saved and "hi" in saved:
-            lo, hi = saved["lo"], saved["hi"]
-        else:
-            lo, hi = saved
-        return np.asarray(lo, dtype=float), np.asarray(hi, dtype=float), f"box saved in the run ({key!r})"
+        try:
+            lo, hi = (saved["lo"], saved["hi"]) if isinstance(saved, dict) else saved
+            lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+        except (KeyError, TypeError, ValueError):
+            raise InvalidInputError(f"the run's {key!r} is not a box {{'lo': [...], 'hi': [...]}} or [lo, hi]; got {saved!r}") from None
+        return lo, hi, f"box saved in the run ({key!r})"
     raise InvalidInputError(
         f"the run's data ({name!r}) is not a LASA shape and the run holds no bounding box; "
         f"give the audit box with --box lo1,...,lo{dim},hi1,...,hi{dim}"
     )
 
 
-def run_audit_command(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     """Handler of ``lyapcert audit``; returns the exit status."""
-    import matplotlib
-
     matplotlib.use("Agg")
-    from ..dynamics import load_model
-    from ..verify.audit import audit
-
     if args.certify and not args.certify_r_min > 0:
         raise InvalidInputError(f"--certify-r-min must be > 0 (a fraction of the box diameter), got {args.certify_r_min}")
     model, info = load_model(args.run_dir)
@@ -158,8 +128,6 @@ def run_audit_command(args: argparse.Namespace) -> int:
         print(f"wrote {kind}: {path}")
     found = report.found
     if args.certify:
-        from ..verify.certify import certify
-
         r_min = args.certify_r_min * float(np.linalg.norm(np.asarray(hi) - np.asarray(lo)))
         cert = certify(model.energy, model, domain=(lo, hi), r_min=r_min, max_boxes=args.certify_max_boxes,
                        time_limit=args.certify_time)
@@ -174,10 +142,6 @@ def run_audit_command(args: argparse.Namespace) -> int:
 
 def main_audit(argv: Sequence[str] | None = None) -> int:
     """``lyapcert audit`` as a function: ``main_audit(["runs/snake"])`` is ``lyapcert audit runs/snake``."""
-    from . import main
-
-    return main(["audit", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main_audit())
+    parser = argparse.ArgumentParser(prog="lyapcert audit", description=DESCRIPTION, formatter_class=HelpFormatter)
+    configure(parser)
+    return run_command("audit", run, parser.parse_args(argv))

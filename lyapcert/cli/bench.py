@@ -1,0 +1,91 @@
+"""``lyapcert bench``: a sweep over (energy, shape, seed) cells, resumable and parallel.
+
+::
+
+    lyapcert bench --energies ref,neum,wsaqf,qf,sos,icnn --shapes hardest6 --seeds 3 --out results/hardest6
+
+Runs :func:`lyapcert.bench.sweep.run_sweep` inline, on ``--workers`` local processes or on a
+Dask scheduler (``--dask ADDRESS``) and prints where it wrote the tables. Exit status 0 when
+every cell is ok or skipped, 1 when some cell failed (its error is in ``summary.md``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from ..bench.cells import SweepSettings
+from ..bench.shapes import shape_groups
+from ..bench.sweep import run_sweep
+from ..errors import InvalidInputError, LyapcertError
+from ..fit import FIT_METHODS
+from .common import seeds, widths
+
+HELP = "sweep energies x shapes x seeds: train, measure, audit; resumable, parallel"
+DESCRIPTION = ("Train and evaluate every (energy, shape, seed) cell, write one JSON file per cell as it "
+               "finishes (a rerun skips finished cells), the tidy tables cells.csv/cells.json and summary.md "
+               f"(Tables II and III of the paper). Shape groups: {', '.join(shape_groups())}.")
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--energies", default="ref,neum,wsaqf,qf,sos,icnn", help="comma-separated energy families")
+    p.add_argument("--shapes", default="hardest6",
+                   help=f"comma-separated shape names and/or groups ({', '.join(shape_groups())})")
+    p.add_argument("--seeds", type=seeds, default=3, help="number of seeds (0..N-1) or a comma-separated list")
+    p.add_argument("--out", type=Path, default=Path("results/bench"), help="output directory")
+    p.add_argument("--fit", default="joint", choices=FIT_METHODS, help="fit method")
+    p.add_argument("--epochs", type=int, default=None, help="training epochs (default 1000; 30 with --small)")
+    p.add_argument("--lr", type=float, default=0.01, help="Adam learning rate")
+    p.add_argument("--energy-iterations", type=int, default=None, help="iterations of the energy-first step (default 500; 30 with --small)")
+    p.add_argument("--downsample", type=int, default=None, help="keep every k-th LASA sample (default 5; 20 with --small)")
+    p.add_argument("--hidden", type=widths, default=None, help="hidden widths of o (default 200,200; 32,32 with --small)")
+    p.add_argument("--audit-budget", type=int, default=None, help="audit grid points (default 20000; 400 with --small)")
+    p.add_argument("--no-audit", action="store_true", help="skip the falsification audit")
+    p.add_argument("--certify", action="store_true",
+                   help="also try to prove each model (lyapcert.verify.certify on the audit box minus a 1%% ball)")
+    p.add_argument("--certify-time-limit", type=float, default=None, help="seconds per cell for --certify (default 30)")
+    p.add_argument("--small", action="store_true", help="CI-sized settings (30 epochs, o = [32, 32], downsample 20, tiny audit)")
+    p.add_argument("--workers", type=int, default=1, help="local worker processes (1: inline)")
+    p.add_argument("--dask", default=None, metavar="ADDRESS", help="run the cells on a Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--retry-errors", action="store_true", help="rerun cells whose recorded status is error")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+
+
+def settings_from_args(args: argparse.Namespace) -> SweepSettings:
+    """The cells' settings: :meth:`SweepSettings.small` or the defaults, then every option given.
+
+    Raises:
+        InvalidInputError: ``--certify-time-limit`` is not positive.
+    """
+    if args.certify_time_limit is not None and not args.certify_time_limit > 0:
+        raise InvalidInputError(f"--certify-time-limit must be > 0 seconds, got {args.certify_time_limit}")
+    given = {"epochs": args.epochs, "energy_iterations": args.energy_iterations, "downsample": args.downsample,
+             "hidden": args.hidden, "audit_budget": args.audit_budget,
+             "certify_time_limit": None if args.certify_time_limit is None else float(args.certify_time_limit)}
+    base = SweepSettings.small() if args.small else SweepSettings()
+    return dataclasses.replace(base, fit=args.fit, lr=args.lr, audit=not args.no_audit, certify=bool(args.certify),
+                               **{k: v for k, v in given.items() if v is not None})
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handler of ``lyapcert bench``; ``args.command_line`` is recorded in ``sweep.json``."""
+    settings = settings_from_args(args)
+    client = executor = None
+    try:
+        if args.dask:
+            try:
+                from distributed import Client
+            except ImportError:
+                raise LyapcertError('--dask needs dask.distributed: pip install "dask[distributed]"') from None
+            client = Client(args.dask)
+            executor = client.get_executor()
+        rows = run_sweep(args.energies, args.shapes, args.seeds, args.out, executor=executor, settings=settings,
+                         workers=args.workers, retry_errors=args.retry_errors, progress=not args.quiet,
+                         command=args.command_line)
+    finally:
+        if client is not None:
+            client.close()
+    n_err = sum(r["status"] == "error" for r in rows)
+    print(f"{len(rows)} cells ({n_err} errors); wrote {args.out / 'cells.csv'}, {args.out / 'cells.json'}, {args.out / 'summary.md'}")
+    return 1 if n_err else 0

@@ -1,0 +1,83 @@
+"""``lyapcert fit``: train a stable field on demonstrations, save it and report how it reproduces them.
+
+Trains on a LASA shape (``--shape``) or on your own demonstrations (``--data file.npz|file.csv``)
+with :func:`lyapcert.fit.fit_model`, saves the model, prints V_rmse and whether every
+demonstration's rollout converged, and writes the figure. Exit status 0 when every rollout
+converged, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import matplotlib
+import torch
+
+from ..energies import family, names
+from ..fit import FIT_METHODS, check_fit_method, fit_model
+from .common import add_data_source, key_value, load_demos, widths
+
+HELP = "train a stable field on demonstrations and save it"
+DESCRIPTION = ("Train energy V and network o jointly (paper Eq. 2) on LASA or your own data; "
+               "save the model, print V_rmse and rollout convergence, and write the figure.")
+
+
+def _fit_methods_help() -> str:
+    convex = ", ".join(n for n in names() if "convex" in family(n).fit_methods)
+    return ("joint: V and o together (Eq. 2); energy-first: V by gradient alignment, then o; "
+            f"convex: V by an SDP ({convex}), then o")
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    add_data_source(p, default_shape="Snake")
+    p.add_argument("--energy", default="ref", choices=names(), help="energy family")
+    p.add_argument("--fit", default="joint", choices=FIT_METHODS, help=_fit_methods_help())
+    p.add_argument("--energy-iterations", type=int, default=500, help="iterations of the energy-first step")
+    p.add_argument("--energy-option", action="append", type=key_value, default=[], metavar="KEY=VALUE",
+                   help="an energy option (repeatable), VALUE in JSON, e.g. --energy-option terms=5")
+    p.add_argument("--hidden", type=widths, default=[200, 200], help="hidden widths of o, comma-separated")
+    p.add_argument("--activation", default="tanh", help="hidden activation of o")
+    p.add_argument("--rho", default="energy", choices=["energy", "quadratic"], help="rho = s*V or rho = s*|x|^2")
+    p.add_argument("--rho-scale", type=float, default=0.1, help="the factor s of rho")
+    p.add_argument("--epochs", type=int, default=1000, help="full-batch Adam epochs")
+    p.add_argument("--lr", type=float, default=0.01, help="Adam learning rate")
+    p.add_argument("--seed", type=int, default=0, help="random seed (weights are initialised from it)")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    p.add_argument("--out", type=Path, default=Path("runs/lyapcert"), help="output directory")
+    p.add_argument("--no-figure", action="store_true", help="do not write field.png")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    matplotlib.use("Agg")
+    check_fit_method(args.energy, args.fit)  # before any work: an unsupported pair is an error
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    demos = load_demos(args)
+    print(f"data: {demos.name}: {demos.n_demos} demonstrations, {demos.n_samples} samples, dim {demos.dim}, scale {demos.scale:.4g}")
+    fitted = fit_model(
+        demos,
+        args.energy,
+        fit=args.fit,
+        energy_iterations=args.energy_iterations,
+        energy_options=dict(args.energy_option),
+        field_options={"hidden": args.hidden, "activation": args.activation, "rho": args.rho, "rho_scale": args.rho_scale},
+        epochs=args.epochs,
+        lr=args.lr,
+        seed=args.seed,
+        progress=not args.quiet,
+    )
+    paths = fitted.save(args.out, figure=not args.no_figure)
+    if "energy_fit_seconds" in fitted.info:
+        print(f"energy {args.energy}: fitted by {args.fit} in {fitted.info['energy_fit_seconds']:.1f} s")
+    print(f"energy {args.energy} ({args.fit}): trained {args.epochs} epochs in {fitted.fit.seconds:.1f} s, final loss {fitted.fit.final_loss:.4g}")
+    print(f"V_rmse = {fitted.v_rmse:.4f} (data units per second)")
+    ratios = fitted.reach_time_ratio
+    for i, (ok, dist) in enumerate(zip(fitted.rollouts.converged, fitted.rollouts.final_distance * demos.scale)):
+        when = f", in {ratios[i]:.2f}x the demonstration's time" if ok else ""
+        print(f"  demo {i}: rollout {'converged' if ok else 'DID NOT converge'} (final distance {dist:.3g}{when})")
+    print(f"all rollouts converged: {fitted.rollouts.all_converged}")
+    for kind, path in paths.items():
+        print(f"wrote {kind}: {path}")
+    return 0 if fitted.rollouts.all_converged else 1
