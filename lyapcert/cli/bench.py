@@ -6,7 +6,8 @@
 
 Runs :func:`lyapcert.bench.sweep.run_sweep` inline, on ``--workers`` local processes or on a
 Dask scheduler (``--dask ADDRESS``) and prints where it wrote the tables. Exit status 0 when
-every cell is ok or skipped, 1 when some cell failed (its error is in ``summary.md``).
+every cell is ok or skipped, 1 when some cell failed (its error is in ``summary.md``), 2 when
+the options are not acceptable.
 """
 
 from __future__ import annotations
@@ -78,7 +79,10 @@ def run(args: argparse.Namespace) -> int:
                 from distributed import Client
             except ImportError:
                 raise LyapcertError('--dask needs dask.distributed: pip install "dask[distributed]"') from None
-            client = Client(args.dask)
+            try:
+                client = Client(args.dask)
+            except OSError as exc:
+                raise InvalidInputError(f"--dask {args.dask}: cannot reach the scheduler ({exc})") from None
             executor = client.get_executor()
         rows = run_sweep(args.energies, args.shapes, args.seeds, args.out, executor=executor, settings=settings,
                          workers=args.workers, retry_errors=args.retry_errors, progress=not args.quiet,
