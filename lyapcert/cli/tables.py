@@ -22,7 +22,6 @@ DESCRIPTION = ("paper: Tables II and III of the cells beside the paper's, and th
                "the paper's. Markdown on stdout.")
 
 
-
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("table", choices=("paper", "table-one"), help="which table")
     p.add_argument("dirs", nargs="+", metavar="RESULTS_DIR", help="lyapcert bench output directories (holding cells/)")
