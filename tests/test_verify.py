@@ -25,8 +25,8 @@ BOX = ([-1.0, -1.0], [1.0, 1.0])
 
 @pytest.fixture(scope="module", autouse=True)
 def one_torch_thread():
-    """torch's two threads slow down ~20x when another process holds a core of this 2-core
-    machine (measured: a 2.5 s fit took 50 s); one thread keeps the file's time predictable."""
+    """One torch thread: torch's two threads slow down badly when another process holds a
+    core of a 2-core machine, and one thread keeps the file's time predictable."""
     old = torch.get_num_threads()
     torch.set_num_threads(1)
     yield

@@ -21,13 +21,14 @@ the ball ``|x| < r_min``; it returns a :class:`CertificateReport` whose verdict 
     print(report.to_text())
 """
 
-from .audit import DEFAULTS, audit
-from .domain import domain_from_demos
+from .audit import audit
+from .audit_options import DEFAULTS
+from .audit_report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
 from .certificate_report import VERDICT_CERTIFIED, CertificateReport
 from .certify import certify
 from .conditions import CONDITIONS
+from .domain import domain_from_demos
 from .interval import COVERED_OPS, IntervalFunction, UnsupportedOpError, interval_eval
-from .report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
 
 __all__ = [
     "AuditReport",

@@ -1,13 +1,20 @@
 """``audit(energy, field, domain)``: search hard for counterexamples to a Lyapunov certificate.
 
-Stage 1 evaluates ``V``, ``gradV``, ``f`` and ``Vdot`` on a dense grid of the box (a point
-budget, default 1e5: 316^2 in 2-D, 46^3 in 3-D) and ranks the points of every condition by
-its normalised score (:mod:`lyapcert.verify.conditions`). Stage 2 starts IPOPT from the
-``top_k`` worst grid points of each condition (spread out: no two within three grid
-spacings) plus ``random_starts`` uniform random points, maximising the score under
-``lo <= x <= hi`` and ``|x|^2 >= r_min^2``. Every candidate -- violating grid points and
-every final iterate -- is then re-checked in float64 with the original model, deduplicated
-(points closer than ``dedup_rtol`` times the box diameter are one) and reported.
+The audit is a pipeline of stages over one :class:`_AuditState`:
+
+1. *grid* -- ``V``, ``gradV``, ``f`` and ``Vdot`` on a dense grid of the box (a point budget,
+   default 1e5: 316^2 in 2-D, 46^3 in 3-D); the normalising scales of
+   :mod:`lyapcert.verify.conditions` are measured there;
+2. *exact* -- ``V(0) = 0``, ``f(0) = 0`` and finiteness on the grid;
+3. *samples* -- the shell ``r_min/100 <= |x| <= r_min`` (local positivity) and the far shell
+   of the growth condition, pushed out until ``V`` on it exceeds twice the box maximum;
+4. *local* -- IPOPT from the ``top_k`` worst grid (or shell) points of each condition
+   (spread out: no two within three grid spacings) plus ``random_starts`` random points,
+   maximising the score under ``lo <= x <= hi`` and ``|x|^2 >= r_min^2``;
+5. *re-check* -- every candidate (the worst violating grid points and every final iterate)
+   re-evaluated in float64 with the original model, deduplicated (points closer than
+   ``dedup_rtol`` times the box diameter are one) and counted;
+6. *report* -- an :class:`~lyapcert.verify.AuditReport`.
 
 This is falsification: a counterexample is a point where a condition fails; finding none is
 not a proof.
@@ -15,134 +22,24 @@ not a proof.
 
 from __future__ import annotations
 
+import dataclasses
 import time
-from typing import Any
+from typing import Any, Callable
 
+import casadi as ca
 import numpy as np
 
 from ..errors import InvalidInputError, UnknownNameError
 from . import conditions as C
-from .local import LocalRun, LocalSearch, empty_run, ipopt_options, newton_polish
+from .audit_options import check_options
+from .audit_report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
 from .domain import resolve_domain
+from .local import LocalRun, LocalSearch, empty_run, ipopt_options, newton_polish
+from .points import dedup, directions, grid_points, random_in_box, spread_top
 from .problem import Problem
-from .report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
-
-DEFAULTS: dict[str, Any] = {
-    "budget": 100_000,
-    "r_min": None,
-    "top_k": 10,
-    "random_starts": 20,
-    "max_iter": 100,
-    "seed": 0,
-    "conditions": None,
-    "grid_backend": "auto",
-    "local_mode": "thread",
-    "nlp_symbol": "auto",
-    "sphere_samples": 2000,
-    "far_factor": 10.0,
-    "far_factor_max": 1e6,
-    "far_directions": 2000,
-    "max_report": 10,
-    "dedup_rtol": 1e-3,
-    "pos_rtol": 1e-9,
-    "dec_rtol": 1e-9,
-    "crit_rtol": 1e-6,
-    "zero_rtol": 1e-9,
-    "ipopt_options": None,
-    "local": True,
-}
 
 #: Most violating grid points re-checked per condition (all violating ones are counted).
 GRID_RECHECK = 200
-
-
-def _grid(lo: np.ndarray, hi: np.ndarray, budget: int) -> tuple[np.ndarray, list[int], float]:
-    n = lo.size
-    m = max(2, int(np.floor(budget ** (1.0 / n) + 1e-9)))
-    axes = [np.linspace(lo[i], hi[i], m) for i in range(n)]
-    mesh = np.meshgrid(*axes, indexing="ij")
-    X = np.stack([a.ravel() for a in mesh], axis=1)
-    spacing = float(np.max((hi - lo) / (m - 1)))
-    return X, [m] * n, spacing
-
-
-def _directions(n: int, count: int, rng: np.random.Generator) -> np.ndarray:
-    if n == 1:
-        return np.array([[1.0], [-1.0]])
-    if n == 2:
-        t = (np.arange(count) + rng.uniform()) * 2 * np.pi / count
-        return np.stack([np.cos(t), np.sin(t)], axis=1)
-    d = rng.normal(size=(count, n))
-    d = np.vstack([d / np.linalg.norm(d, axis=1, keepdims=True), np.eye(n), -np.eye(n)])
-    return d
-
-
-def _spread_top(X: np.ndarray, s: np.ndarray, k: int, min_dist: float) -> np.ndarray:
-    """Indices of up to ``k`` highest-scoring rows, no two closer than ``min_dist``."""
-    if k <= 0 or X.shape[0] == 0:
-        return np.zeros(0, dtype=int)
-    s = np.where(np.isfinite(s), s, -np.inf)
-    order = np.argsort(-s, kind="stable")[: max(50 * k, 5000)]
-    chosen: list[int] = []
-    for i in order:
-        if not np.isfinite(s[i]):
-            break
-        if all(np.linalg.norm(X[i] - X[j]) >= min_dist for j in chosen):
-            chosen.append(int(i))
-            if len(chosen) >= k:
-                break
-    return np.array(chosen, dtype=int)
-
-
-def _random_in_box(lo, hi, r_min, count, rng) -> np.ndarray:
-    pts = []
-    tries = 0
-    while len(pts) < count and tries < 100:
-        P = rng.uniform(lo, hi, size=(max(count, 8), lo.size))
-        pts.extend(P[np.linalg.norm(P, axis=1) >= r_min])
-        tries += 1
-    return np.array(pts[:count]).reshape(-1, lo.size)
-
-
-def _dedup(points: np.ndarray, s: np.ndarray, tol: float) -> list[int]:
-    order = np.argsort(-s, kind="stable")
-    kept: list[int] = []
-    for i in order:
-        if all(np.linalg.norm(points[i] - points[j]) > tol for j in kept):
-            kept.append(int(i))
-    return kept
-
-
-def _check_options(options: dict[str, Any]) -> dict[str, Any]:
-    unknown = sorted(set(options) - set(DEFAULTS))
-    if unknown:
-        raise UnknownNameError(f"unknown audit option(s) {unknown}; valid options: {sorted(DEFAULTS)}")
-    opt = {**DEFAULTS, **options}
-    for key in ("budget", "top_k", "random_starts", "max_iter", "sphere_samples", "far_directions", "max_report"):
-        v = opt[key]
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-            raise InvalidInputError(f"audit option {key} must be an integer >= 0, got {v!r}")
-    if opt["budget"] < 4:
-        raise InvalidInputError(f"audit option budget must be >= 4 grid points, got {opt['budget']}")
-    if opt["max_iter"] < 1:
-        raise InvalidInputError(f"audit option max_iter must be >= 1, got {opt['max_iter']}")
-    for key in ("far_factor", "far_factor_max", "dedup_rtol", "pos_rtol", "dec_rtol", "crit_rtol", "zero_rtol"):
-        v = opt[key]
-        if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
-            raise InvalidInputError(f"audit option {key} must be a finite number >= 0, got {v!r}")
-    if opt["far_factor"] <= 1:
-        raise InvalidInputError(f"audit option far_factor must be > 1, got {opt['far_factor']}")
-    if opt["far_factor_max"] < opt["far_factor"]:
-        raise InvalidInputError(
-            f"audit option far_factor_max must be >= far_factor ({opt['far_factor']}), got {opt['far_factor_max']}"
-        )
-    if opt["r_min"] is not None and not (isinstance(opt["r_min"], (int, float)) and opt["r_min"] > 0):
-        raise InvalidInputError(f"audit option r_min must be a number > 0, got {opt['r_min']!r}")
-    if opt["local_mode"] not in ("loop", "thread"):
-        raise InvalidInputError(f"audit option local_mode must be 'loop' or 'thread', got {opt['local_mode']!r}")
-    if opt["nlp_symbol"] not in ("auto", "SX", "MX"):
-        raise InvalidInputError(f"audit option nlp_symbol must be 'auto', 'SX' or 'MX', got {opt['nlp_symbol']!r}")
-    return opt
 
 
 def audit(energy: Any, field: Any = None, domain: Any = None, **options: Any) -> AuditReport:
@@ -184,21 +81,76 @@ def audit(energy: Any, field: Any = None, domain: Any = None, **options: Any) ->
         an :class:`~lyapcert.verify.AuditReport`.
     """
     t_start = time.perf_counter()
-    opt = _check_options(options)
-    timings: dict[str, float] = {}
-    notes: list[str] = []
+    st = _prepare(energy, field, domain, check_options(options))
+    st.timings["setup"] = time.perf_counter() - t_start
+    _evaluate_grid(st)
+    for stage, run in (("exact", _exact_checks), ("samples", _sample_shells), ("local", _local_searches),
+                       ("recheck", _recheck)):
+        t0 = time.perf_counter()
+        run(st)
+        st.timings[stage] = time.perf_counter() - t0
+    return _report(st, time.perf_counter() - t_start)
+
+
+# =============================================================== state and setup
+@dataclasses.dataclass
+class _Grid:
+    """The grid stage's points and terms (``V``, ``gradV``, ``f``, ``Vdot`` by row)."""
+
+    X: np.ndarray
+    terms: dict[str, np.ndarray]
+    outside: np.ndarray  # |x| >= r_min
+    finite: np.ndarray  # every term finite
+    spacing: float
+
+
+@dataclasses.dataclass
+class _AuditState:
+    """What the stages of one audit share: the checked options, the problem and its box, and
+    what the stages add -- the grid and its scales, the shell samples, the grid scores and each
+    condition's final IPOPT iterates."""
+
+    opt: dict[str, Any]
+    tol: C.Tolerances
+    rng: np.random.Generator
+    prob: Problem
+    lo: np.ndarray
+    hi: np.ndarray
+    domain_rule: str
+    r_min: float
+    r_min_rule: str
+    far_radius: float
+    results: dict[str, ConditionResult]
+    notes: list[str]
+    timings: dict[str, float] = dataclasses.field(default_factory=dict)
+    grid: _Grid | None = None
+    grid_info: dict[str, Any] = dataclasses.field(default_factory=dict)
+    sc: C.Scales | None = None
+    #: the points of a shell condition and their scores
+    samples: dict[str, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
+    #: the far shell's points and V there (scored once Vmax is final)
+    far_shell: tuple[np.ndarray, np.ndarray] | None = None
+    grid_scores: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    finals: dict[str, LocalRun] = dataclasses.field(default_factory=dict)
+    do_local: bool = False
+    ipopts: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    @property
+    def diameter(self) -> float:
+        return float(np.linalg.norm(self.hi - self.lo))
+
+
+def _prepare(energy: Any, field: Any, domain: Any, opt: dict[str, Any]) -> _AuditState:
+    """The problem, the box, ``r_min``, the far radius and an empty result per condition."""
     tol = C.Tolerances(opt["pos_rtol"], opt["dec_rtol"], opt["crit_rtol"], opt["zero_rtol"])
     rng = np.random.default_rng(opt["seed"])
-
-    orig_energy, orig_field = energy, field
     prob = Problem(energy, field)
-    n = prob.n
-    lo, hi, domain_rule = resolve_domain(domain, n, orig_energy, orig_field)
-    diameter = float(np.linalg.norm(hi - lo))
+    lo, hi, domain_rule = resolve_domain(domain, prob.n, energy, field)
     if opt["r_min"] is None:
-        r_min, r_rule = 0.01 * diameter, "default: 0.01 x box diameter"
+        r_min, r_rule = 0.01 * float(np.linalg.norm(hi - lo)), "default: 0.01 x box diameter"
     else:
         r_min, r_rule = float(opt["r_min"]), "given"
+    notes = []
     if np.any(lo > 0) or np.any(hi < 0):
         notes.append("the box does not contain the target (origin); the audit still treats the origin as the target")
     if prob.torch_energy and str(prob.energy.dtype) != "torch.float64":
@@ -206,325 +158,423 @@ def audit(energy: Any, field: Any = None, domain: Any = None, **options: Any) ->
     if domain_rule != "given":
         notes.append(f"domain: {domain_rule}")
     far_radius = opt["far_factor"] * float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))))  # farthest corner
+    results = {c: ConditionResult(name=c, **C.describe(c, tol, r_min, opt["far_factor"], prob.guard))
+               for c in _select_conditions(opt["conditions"], prob)}
+    return _AuditState(opt, tol, rng, prob, lo, hi, domain_rule, r_min, r_rule, far_radius, results, notes)
 
-    # --------------------------------------------------------------- conditions
+
+def _select_conditions(requested: Any, prob: Problem) -> list[str]:
+    """The conditions to search, in :data:`~lyapcert.verify.conditions.CONDITIONS` order."""
     applicable = [c for c in C.CONDITIONS if (c not in C.NEEDS_FIELD or prob.has_field) and (c != "guard" or prob.guard is not None)]
-    if opt["conditions"] is None:
-        conds = applicable
-    else:
-        req = [opt["conditions"]] if isinstance(opt["conditions"], str) else list(opt["conditions"])
-        for c in req:
-            if c not in C.CONDITIONS:
-                raise UnknownNameError(f"unknown condition {c!r}; expected some of {C.CONDITIONS}")
-            if c not in applicable:
-                why = "a field exposing .guard (StableDynamics)" if c == "guard" else "a field"
-                raise InvalidInputError(f"condition {c!r} needs {why}")
-        conds = [c for c in C.CONDITIONS if c in req]
-    guard = prob.guard
-    results = {c: ConditionResult(name=c, **C.describe(c, tol, r_min, opt["far_factor"], guard)) for c in conds}
-    timings["setup"] = time.perf_counter() - t_start
+    if requested is None:
+        return applicable
+    req = [requested] if isinstance(requested, str) else list(requested)
+    for c in req:
+        if c not in C.CONDITIONS:
+            raise UnknownNameError(f"unknown condition {c!r}; expected some of {C.CONDITIONS}")
+        if c not in applicable:
+            why = "a field exposing .guard (StableDynamics)" if c == "guard" else "a field"
+            raise InvalidInputError(f"condition {c!r} needs {why}")
+    return [c for c in C.CONDITIONS if c in req]
 
-    # --------------------------------------------------------------- stage 1: grid
-    t0 = time.perf_counter()
-    X, resolution, spacing = _grid(lo, hi, opt["budget"])
-    terms, backend = prob.grid_terms(X, opt["grid_backend"])
-    timings["grid"] = time.perf_counter() - t0
-    r = np.linalg.norm(X, axis=1)
-    outside = r >= r_min
+
+def _all_finite(terms: dict[str, np.ndarray], has_field: bool) -> np.ndarray:
+    """Rows where ``V``, ``gradV`` (and ``f``, ``Vdot``) are all finite."""
     finite = np.isfinite(terms["V"]) & np.all(np.isfinite(terms["gradV"]), axis=1)
-    if prob.has_field:
+    if has_field:
         finite &= np.all(np.isfinite(terms["f"]), axis=1) & np.isfinite(terms["Vdot"])
-    sc = C.measure_scales(X[finite], {k: v[finite] for k, v in terms.items()}, outside[finite])
-    vfin = terms["V"][finite]
-    sc.Vmax = float(vfin.max()) if vfin.size else 1.0
-    grid_info = {"points": int(X.shape[0]), "resolution": resolution, "spacing": spacing, "backend": backend,
-                 "seconds": timings["grid"], "points_per_second": X.shape[0] / max(timings["grid"], 1e-12),
-                 "outside_ball": int(outside.sum())}
+    return finite
 
-    if backend == "torch":  # how far the CasADi twin (searched by IPOPT) is from the torch model
-        idx = rng.choice(X.shape[0], size=min(64, X.shape[0]), replace=False)
-        twin = prob.casadi_terms(X[idx], chunk=len(idx), mode="serial")
-        diffs = []
-        for k in ("V", "Vdot") if prob.has_field else ("V",):
-            a, b = terms[k][idx], twin[k]
-            ok = np.isfinite(a) & np.isfinite(b)
-            if ok.any():
-                diffs.append(float(np.max(np.abs(a[ok] - b[ok]) / (np.abs(a[ok]) + np.median(np.abs(a[ok])) + 1e-300))))
-        twin_diff = max(diffs) if diffs else 0.0
-        grid_info["twin_max_rel_diff"] = twin_diff
-        if twin_diff > 1e-8:
-            notes.append(f"the CasADi twin differs from the torch model by up to {twin_diff:.2g} (relative); IPOPT searches the twin, every reported point is re-checked with the torch model")
 
-    # --------------------------------------------------------------- exact checks at 0
+# =============================================================== stage 1: grid
+def _evaluate_grid(st: _AuditState) -> None:
+    """The grid, its terms, the scales measured on it and (torch) the twin's deviation."""
+    prob = st.prob
     t0 = time.perf_counter()
-    zero = np.zeros((1, n))
-    at0 = prob.recheck(zero)
-    V0 = float(at0["V"][0])
-    if "positivity" in results:
-        res = results["positivity"]
-        res.extra["V(0)"] = V0
+    X, resolution, spacing = grid_points(st.lo, st.hi, st.opt["budget"])
+    terms, backend = prob.grid_terms(X, st.opt["grid_backend"])
+    seconds = st.timings["grid"] = time.perf_counter() - t0
+    outside = np.linalg.norm(X, axis=1) >= st.r_min
+    finite = _all_finite(terms, prob.has_field)
+    st.grid = _Grid(X, terms, outside, finite, spacing)
+    st.sc = C.measure_scales(X[finite], {k: v[finite] for k, v in terms.items()}, outside[finite])
+    st.grid_info = {"points": int(X.shape[0]), "resolution": resolution, "spacing": spacing, "backend": backend,
+                    "seconds": seconds, "points_per_second": X.shape[0] / max(seconds, 1e-12),
+                    "outside_ball": int(outside.sum())}
+    if backend == "torch":
+        twin_diff = _twin_difference(st)
+        st.grid_info["twin_max_rel_diff"] = twin_diff
+        if twin_diff > 1e-8:
+            st.notes.append(f"the CasADi twin differs from the torch model by up to {twin_diff:.2g} (relative); IPOPT searches the twin, every reported point is re-checked with the torch model")
+
+
+def _twin_difference(st: _AuditState) -> float:
+    """Largest relative difference of ``V`` (and ``Vdot``) between the CasADi twin, which
+    IPOPT searches, and the torch model, at up to 64 random grid points."""
+    X, terms = st.grid.X, st.grid.terms
+    idx = st.rng.choice(X.shape[0], size=min(64, X.shape[0]), replace=False)
+    twin = st.prob.casadi_terms(X[idx], chunk=len(idx), mode="serial")
+    diffs = []
+    for k in ("V", "Vdot") if st.prob.has_field else ("V",):
+        a, b = terms[k][idx], twin[k]
+        ok = np.isfinite(a) & np.isfinite(b)
+        if ok.any():
+            diffs.append(float(np.max(np.abs(a[ok] - b[ok]) / (np.abs(a[ok]) + np.median(np.abs(a[ok])) + 1e-300))))
+    return max(diffs) if diffs else 0.0
+
+
+# =============================================================== stage 2: exact checks
+def _exact_checks(st: _AuditState) -> None:
+    """``|V(0)| <= zero_rtol Vtyp``, ``|f(0)| <= zero_rtol F`` and finiteness on the grid."""
+    n, sc, res = st.prob.n, st.sc, st.results
+    at0 = st.prob.recheck(np.zeros((1, n)))
+    if "positivity" in res:
+        V0 = float(at0["V"][0])
+        res["positivity"].extra["V(0)"] = V0
         s0 = abs(V0) / sc.Vtyp if np.isfinite(V0) else np.inf
-        if not s0 <= tol.zero_rtol:
-            res.counterexamples.append(Counterexample("positivity", [0.0] * n, V0, float(s0), "exact"))
-    if "equilibrium" in results:
-        res = results["equilibrium"]
+        if not s0 <= st.tol.zero_rtol:
+            res["positivity"].counterexamples.append(Counterexample("positivity", [0.0] * n, V0, float(s0), "exact"))
+    if "equilibrium" in res:
         f0 = float(np.linalg.norm(at0["f"][0]))
         s0 = f0 / sc.F if np.isfinite(f0) else np.inf
-        res.margin, res.margin_point = float(s0), [0.0] * n
-        res.extra["|f(0)|"] = f0
-        if not s0 <= tol.zero_rtol:
-            res.counterexamples.append(Counterexample("equilibrium", [0.0] * n, f0, float(s0), "exact"))
-    if "finite" in results:
-        res = results["finite"]
-        res.grid_points = int(X.shape[0])
-        bad = np.flatnonzero(~finite)
-        res.grid_violations = int(bad.size)
-        res.margin = float(bad.size / X.shape[0])
-        if bad.size:
-            chk = prob.recheck(X[bad[:GRID_RECHECK]])
-            still = ~np.isfinite(chk["V"]) | ~np.all(np.isfinite(chk["gradV"]), axis=1)
-            if prob.has_field:
-                still |= ~np.all(np.isfinite(chk["f"]), axis=1) | ~np.isfinite(chk["Vdot"])
-            for i in np.flatnonzero(still):
-                res.counterexamples.append(Counterexample("finite", X[bad[i]].tolist(), float("nan"), 1.0, "grid"))
-    timings["exact"] = time.perf_counter() - t0
+        res["equilibrium"].margin, res["equilibrium"].margin_point = float(s0), [0.0] * n
+        res["equilibrium"].extra["|f(0)|"] = f0
+        if not s0 <= st.tol.zero_rtol:
+            res["equilibrium"].counterexamples.append(Counterexample("equilibrium", [0.0] * n, f0, float(s0), "exact"))
+    if "finite" in res:
+        _check_finite(st, res["finite"])
 
-    # --------------------------------------------------------------- sphere samples
-    t0 = time.perf_counter()
-    samples: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    if "local_positivity" in results:
-        D = _directions(n, max(opt["sphere_samples"], 2), rng)
-        radii = r_min * np.array([1.0, 0.1, 0.01])
-        P = np.vstack([rho * D for rho in radii])
-        t_s = prob.grid_terms(P, opt["grid_backend"])[0]
-        samples["local_positivity"] = (P, C.scores("local_positivity", P, t_s, sc, guard))
+
+def _check_finite(st: _AuditState, res: ConditionResult) -> None:
+    """Count the grid points with a non-finite term; those still non-finite when re-checked
+    (at most ``GRID_RECHECK``) are counterexamples."""
+    X = st.grid.X
+    res.grid_points = int(X.shape[0])
+    bad = np.flatnonzero(~st.grid.finite)
+    res.grid_violations = int(bad.size)
+    res.margin = float(bad.size / X.shape[0])
+    if bad.size:
+        still = ~_all_finite(st.prob.recheck(X[bad[:GRID_RECHECK]]), st.prob.has_field)
+        for i in np.flatnonzero(still):
+            res.counterexamples.append(Counterexample("finite", X[bad[i]].tolist(), float("nan"), 1.0, "grid"))
+
+
+# =============================================================== stage 3: shells
+def _sample_shells(st: _AuditState) -> None:
+    """Points on the spheres ``|x| = r_min, r_min/10, r_min/100`` (local positivity) and on
+    the far shell (growth; scored in the local stage, once ``Vmax`` is final)."""
+    opt, n = st.opt, st.prob.n
+    if "local_positivity" in st.results:
+        D = directions(n, max(opt["sphere_samples"], 2), st.rng)
+        P = np.vstack([rho * D for rho in st.r_min * np.array([1.0, 0.1, 0.01])])
+        t_s = st.prob.grid_terms(P, opt["grid_backend"])[0]
+        st.samples["local_positivity"] = (P, C.scores("local_positivity", P, t_s, st.sc, st.prob.guard))
         with np.errstate(divide="ignore", invalid="ignore"):
-            results["local_positivity"].extra["c_sampled"] = float(np.nanmin(t_s["V"] / np.einsum("ij,ij->i", P, P)))
-    if "growth" in results:
-        # The shell starts at far_factor x the farthest corner and is pushed out by factors of 10
-        # (up to far_factor_max) until V on it clearly exceeds the box maximum: a radially
-        # unbounded V that grows slowly (eps |x|^2 with a small eps) passes, a bounded V does not.
-        D = _directions(n, max(opt["far_directions"], 2), rng)
-        corner = far_radius / opt["far_factor"]
-        while True:
-            P = far_radius * D
-            t_s = prob.grid_terms(P, opt["grid_backend"])[0]
-            vmin = float(np.nanmin(t_s["V"])) if np.isfinite(t_s["V"]).any() else -np.inf
-            if vmin > 2 * sc.Vmax or far_radius * 10 > opt["far_factor_max"] * corner * (1 + 1e-12):
-                break
-            far_radius *= 10
-        results["growth"].extra["far_factor_used"] = far_radius / corner
-        samples["growth"] = (P, t_s["V"])  # scored once Vmax is final
-    timings["samples"] = time.perf_counter() - t0
+            st.results["local_positivity"].extra["c_sampled"] = float(np.nanmin(t_s["V"] / np.einsum("ij,ij->i", P, P)))
+    if "growth" in st.results:
+        st.far_shell = _push_far_shell(st)
 
-    # --------------------------------------------------------------- stage 2: local
-    t0 = time.perf_counter()
-    do_local = opt["local"] and (opt["top_k"] + opt["random_starts"]) > 0
-    ipopts = ipopt_options(opt["max_iter"], opt["ipopt_options"])
-    finals: dict[str, LocalRun] = {c: empty_run(n) for c in conds}
-    min_dist = 3 * spacing
-    rand = _random_in_box(lo, hi, r_min, opt["random_starts"], rng)
-    x = prob.x
-    r2 = _ca().dot(x, x)
-    ball = [(r2, r_min**2, np.inf)]
-    inf = np.full(n, np.inf)
 
-    def run(name, objective, constraints, starts, lbx, ubx, xsym=None):
-        t = time.perf_counter()
-        search = LocalSearch(xsym if xsym is not None else x, objective, constraints, ipopts, f"audit_{name}")
-        out = search.run(starts, lbx, ubx, opt["local_mode"])
-        finals[name] = finals[name].merge(out)
-        results[name].seconds += time.perf_counter() - t
+def _push_far_shell(st: _AuditState) -> tuple[np.ndarray, np.ndarray]:
+    """The far shell, from ``far_factor`` x the farthest corner out by factors of 10 (up to
+    ``far_factor_max``) until ``min V`` on it exceeds ``2 Vmax``: a radially unbounded ``V``
+    that grows slowly (``eps |x|^2`` with a small ``eps``) passes, a bounded ``V`` does not.
+    Returns the shell's points and ``V`` there; sets ``st.far_radius``."""
+    opt = st.opt
+    D = directions(st.prob.n, max(opt["far_directions"], 2), st.rng)
+    corner = st.far_radius / opt["far_factor"]
+    while True:
+        P = st.far_radius * D
+        t_s = st.prob.grid_terms(P, opt["grid_backend"])[0]
+        vmin = float(np.nanmin(t_s["V"])) if np.isfinite(t_s["V"]).any() else -np.inf
+        if vmin > 2 * st.sc.Vmax or st.far_radius * 10 > opt["far_factor_max"] * corner * (1 + 1e-12):
+            break
+        st.far_radius *= 10
+    st.results["growth"].extra["far_factor_used"] = st.far_radius / corner
+    return P, t_s["V"]
 
-    grid_scores: dict[str, np.ndarray] = {}
+
+# =============================================================== stage 4: local searches
+def _local_searches(st: _AuditState) -> None:
+    """IPOPT from the worst points of each condition (see the module docstring)."""
+    opt, prob, grid = st.opt, st.prob, st.grid
+    st.do_local = opt["local"] and (opt["top_k"] + opt["random_starts"]) > 0
+    st.ipopts = ipopt_options(opt["max_iter"], opt["ipopt_options"])
+    st.finals = {c: empty_run(prob.n) for c in st.results}
+    rand = random_in_box(st.lo, st.hi, st.r_min, opt["random_starts"], st.rng)
+    r2 = ca.dot(prob.x, prob.x)
+    _score_grid(st)
+    if st.do_local:
+        for name, s in st.grid_scores.items():
+            starts = np.vstack([grid.X[spread_top(grid.X, s, opt["top_k"], 3 * grid.spacing)], rand])
+            st.results[name].starts = starts.shape[0]
+            if name == "decrease":
+                _search_decrease(st, starts, r2)
+            else:
+                _search(st, name, _box_objective(st, name, r2), [(r2, st.r_min**2, np.inf)], starts, st.lo, st.hi)
+        if "critical_point" in st.results and st.finals["critical_point"].points.size:
+            _polish_critical_points(st)
+        if "local_positivity" in st.results:
+            _search_small_shell(st, r2)
+        if "growth" in st.results:
+            _sharpen_vmax(st)
+    if "growth" in st.results:
+        _search_far_shell(st, r2)
+
+
+def _score_grid(st: _AuditState) -> None:
+    """Scores of the box conditions on the grid (NaN inside the ball and where not finite)."""
+    grid = st.grid
     for name in ("positivity", "decrease", "critical_point", "guard"):
-        if name in results:
-            s = C.scores(name, X, terms, sc, guard)
-            s[~outside | ~finite] = np.nan
-            grid_scores[name] = s
-            results[name].grid_points = int((outside & finite).sum())
-            results[name].grid_violations = int(C.violates(name, s[outside & finite], tol).sum())
+        if name in st.results:
+            s = C.scores(name, grid.X, grid.terms, st.sc, st.prob.guard)
+            s[~grid.outside | ~grid.finite] = np.nan
+            st.grid_scores[name] = s
+            st.results[name].grid_points = int((grid.outside & grid.finite).sum())
+            st.results[name].grid_violations = int(C.violates(name, s[grid.outside & grid.finite], st.tol).sum())
 
-    ca = _ca()
-    if do_local:
-        kappa, nu = sc.kappa, sc.nu
-        for name, s in grid_scores.items():
-            starts = np.vstack([X[_spread_top(X, s, opt["top_k"], min_dist)], rand])
-            results[name].starts = starts.shape[0]
-            if name == "positivity":
-                run(name, prob.V / (kappa * r2), ball, starts, lo, hi)
-            elif name == "critical_point":
-                run(name, ca.dot(prob.gradV, prob.gradV) / (kappa**2 * r2), ball, starts, lo, hi)
-            elif name == "guard":
-                run(name, ca.dot(prob.gradV, prob.gradV) / sc.G**2, ball, starts, lo, hi)
-            elif name == "decrease":
-                symbol = "MX" if opt["nlp_symbol"] in ("auto", "MX") else "SX"
-                pieces = prob.stable_dynamics_pieces(symbol)
-                if pieces is None:
-                    run(name, -prob.Vdot / (nu * r2), ball, starts, lo, hi)
-                    if prob.torch_field:
-                        notes.append("decrease: the StableDynamics structure could not be rebuilt; searched Vdot directly (kinked at the projection switch)")
-                else:
-                    # each start searches the piece it lies in (the pieces share their boundary)
-                    xp = pieces["x"]
-                    r2p = ca.dot(xp, xp)
-                    cons = [(r2p, r_min**2, np.inf)]
-                    sw = ca.Function("switch", [xp], [pieces["switch"]])
-                    active = np.array(sw.map(starts.shape[0])(np.clip(starts, lo, hi).T), dtype=float).ravel() >= 0
-                    run(name, -pieces["inactive"] / (nu * r2p), cons + [(pieces["switch"], -np.inf, 0.0)], starts[~active], lo, hi, xp)
-                    run(name, -pieces["active"] / (nu * r2p), cons + [(pieces["switch"], 0.0, np.inf)], starts[active], lo, hi, xp)
-                    results[name].extra["search"] = (
-                        f"the smooth piece of Eq. 5 each start lies in (projection active: {int(active.sum())}, "
-                        f"inactive: {int((~active).sum())} starts), {symbol} NLP"
-                    )
-        if "critical_point" in results and finals["critical_point"].points.size:
-            # Newton polish of near-critical iterates, so that |gradV| really reaches ~0
-            P = finals["critical_point"].points
-            tP = prob.casadi_terms(P, chunk=max(1, P.shape[0]), mode="serial")
-            near = C.scores("critical_point", P, tP, sc, guard) >= -1e-3
-            if near.any():
-                H, _ = ca.hessian(prob.V, x)
-                gh = ca.Function("gh", [x], [prob.gradV, H])
-                pol = newton_polish(gh, P[near])
-                finals["critical_point"].points = np.vstack([P, pol])
-        if "local_positivity" in results:
-            P, s = samples["local_positivity"]
-            k = opt["random_starts"]
-            shell = _directions(n, max(k, 2), rng)[:k] * rng.uniform(0.01 * r_min, r_min, size=(k, 1))
-            starts = np.vstack([P[_spread_top(P, s, opt["top_k"], 0.3 * r_min)], shell])
-            results["local_positivity"].starts = starts.shape[0]
-            run("local_positivity", prob.V / (kappa * r2), [(r2, (0.01 * r_min) ** 2, r_min**2)], starts, -inf, inf)
-        if "growth" in results:
-            # sharpen Vmax (largest V on the box) from the highest grid points first
-            top = np.argsort(-np.where(finite, terms["V"], -np.inf))[:3]
-            t = time.perf_counter()
-            s_max = LocalSearch(x, -prob.V / max(abs(sc.Vmax), 1e-300), [], ipopts, "audit_growth_vmax")
-            run_max = s_max.run(X[top], lo, hi, opt["local_mode"])
-            if run_max.points.size:
-                vm = prob.recheck(np.clip(run_max.points, lo, hi))["V"]
-                vm = vm[np.isfinite(vm)]
-                if vm.size and vm.max() > sc.Vmax:
-                    sc.Vmax = float(vm.max())
-            finals["growth"] = finals["growth"].merge(LocalRun(np.zeros((0, n)), run_max.successes, run_max.failures, run_max.statuses))
-            results["growth"].seconds += time.perf_counter() - t
-    if "growth" in results:
-        P, vs = samples["growth"]
-        s = C.scores("growth", P, {"V": vs}, sc, guard)
-        samples["growth"] = (P, s)
-        if do_local:
-            starts = np.vstack([P[_spread_top(P, s, opt["top_k"], 0.05 * far_radius)],
-                                far_radius * _directions(n, max(opt["random_starts"], 1), rng)[: opt["random_starts"]]])
-            results["growth"].starts = starts.shape[0]
-            run("growth", prob.V / max(abs(sc.Vmax), 1e-300), [(r2, far_radius**2, far_radius**2)], starts, -inf, inf)
-    timings["local"] = time.perf_counter() - t0
 
-    # --------------------------------------------------------------- re-check
-    t0 = time.perf_counter()
-    for name in conds:
-        if name in ("equilibrium", "finite"):
-            continue
-        res = results[name]
-        run_ = finals[name]
-        res.solver_successes, res.solver_failures, res.statuses = run_.successes, run_.failures, dict(run_.statuses)
-        cand, src = [], []
-        if name in grid_scores:
-            s = grid_scores[name]
-            ok = np.flatnonzero(np.isfinite(s))
-            if ok.size:
-                best = ok[np.argsort(-s[ok], kind="stable")]
-                viol = best[C.violates(name, s[best], tol)][:GRID_RECHECK]
-                pick = np.unique(np.concatenate([best[:1], viol]))
-                cand.append(X[pick])
-                src += ["grid"] * pick.size
-        elif name in samples:
-            P, s = samples[name]
-            ok = np.flatnonzero(np.isfinite(s))
-            if ok.size:
-                best = ok[np.argsort(-s[ok], kind="stable")]
-                viol = best[C.violates(name, s[best], tol)][:GRID_RECHECK]
-                pick = np.unique(np.concatenate([best[:1], viol]))
-                cand.append(P[pick])
-                src += ["sphere"] * pick.size
-            res.grid_points = int(P.shape[0])
-            res.grid_violations = int(C.violates(name, s[ok], tol).sum())
-        if run_.points.size:
-            cand.append(_project(name, run_.points, lo, hi, r_min, far_radius))
-            src += ["local"] * run_.points.shape[0]
-        if not cand:
-            continue
-        P = np.vstack(cand)
-        chk = prob.recheck(P)
-        s = C.scores(name, P, chk, sc, guard)
-        if name == "growth":
-            res.extra.update({"far_radius": far_radius, "Vmax_on_box": sc.Vmax})
-        valid = np.isfinite(s)
-        if valid.any():
-            i = int(np.flatnonzero(valid)[np.argmax(s[valid])])
-            res.margin, res.margin_point = float(s[i]), P[i].tolist()
-            if name == "local_positivity":
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    c_all = chk["V"][valid] / np.einsum("ij,ij->i", P[valid], P[valid])
-                res.extra["c"] = float(np.min(c_all))
-            if name == "growth":
-                res.extra["min_V_far"] = float(np.min(chk["V"][valid]))
-            if name == "guard":
-                g2 = np.einsum("ij,ij->i", chk["gradV"], chk["gradV"])[valid]
-                res.extra["min_|gradV|^2"] = float(np.min(g2))
-        bad = np.flatnonzero(valid & C.violates(name, s, tol))
-        if bad.size:
-            scale = {"growth": 2 * far_radius, "local_positivity": 2 * r_min}.get(name, diameter)
-            keep = [bad[j] for j in _dedup(P[bad], s[bad], opt["dedup_rtol"] * scale)]
-            vals = C.values(name, P, chk)
-            res.counterexamples.extend(
-                Counterexample(name, P[i].tolist(), float(vals[i]), float(s[i]), src[i]) for i in keep
-            )
-    for res in results.values():
+def _box_objective(st: _AuditState, name: str, r2: Any) -> Any:
+    """What IPOPT minimises for a box condition other than decrease: minus its score, up to
+    a monotone change (squares, where the score has a norm)."""
+    prob, sc = st.prob, st.sc
+    if name == "positivity":
+        return prob.V / (sc.kappa * r2)
+    if name == "critical_point":
+        return ca.dot(prob.gradV, prob.gradV) / (sc.kappa**2 * r2)
+    return ca.dot(prob.gradV, prob.gradV) / sc.G**2  # guard
+
+
+def _search(st: _AuditState, name: str, objective: Any, constraints: list[tuple[Any, float, float]],
+            starts: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, x: Any = None) -> None:
+    """One NLP in ``x`` (default the problem's symbol) from ``starts``; its final iterates
+    join the condition's."""
+    t = time.perf_counter()
+    search = LocalSearch(st.prob.x if x is None else x, objective, constraints, st.ipopts, f"audit_{name}")
+    out = search.run(starts, lbx, ubx, st.opt["local_mode"])
+    st.finals[name] = st.finals[name].merge(out)
+    st.results[name].seconds += time.perf_counter() - t
+
+
+def _search_decrease(st: _AuditState, starts: np.ndarray, r2: Any) -> None:
+    """Maximise ``Vdot / (nu |x|^2)``: for a StableDynamics field on the smooth piece of Eq. 5
+    each start lies in (the pieces share their boundary), else ``Vdot`` itself."""
+    prob, nu, r_min, lo, hi = st.prob, st.sc.nu, st.r_min, st.lo, st.hi
+    symbol = "MX" if st.opt["nlp_symbol"] in ("auto", "MX") else "SX"
+    pieces = prob.stable_dynamics_pieces(symbol)
+    if pieces is None:
+        _search(st, "decrease", -prob.Vdot / (nu * r2), [(r2, r_min**2, np.inf)], starts, lo, hi)
+        if prob.torch_field:
+            st.notes.append("decrease: the StableDynamics structure could not be rebuilt; searched Vdot directly (kinked at the projection switch)")
+        return
+    xp = pieces["x"]
+    r2p = ca.dot(xp, xp)
+    ball = [(r2p, r_min**2, np.inf)]
+    sw = ca.Function("switch", [xp], [pieces["switch"]])
+    active = np.array(sw.map(starts.shape[0])(np.clip(starts, lo, hi).T), dtype=float).ravel() >= 0
+    _search(st, "decrease", -pieces["inactive"] / (nu * r2p), ball + [(pieces["switch"], -np.inf, 0.0)], starts[~active], lo, hi, xp)
+    _search(st, "decrease", -pieces["active"] / (nu * r2p), ball + [(pieces["switch"], 0.0, np.inf)], starts[active], lo, hi, xp)
+    st.results["decrease"].extra["search"] = (
+        f"the smooth piece of Eq. 5 each start lies in (projection active: {int(active.sum())}, "
+        f"inactive: {int((~active).sum())} starts), {symbol} NLP"
+    )
+
+
+def _polish_critical_points(st: _AuditState) -> None:
+    """Newton steps on ``gradV = 0`` from the near-critical iterates, so that ``|gradV|``
+    really reaches ~0; the polished points join the iterates."""
+    prob, run = st.prob, st.finals["critical_point"]
+    P = run.points
+    tP = prob.casadi_terms(P, chunk=max(1, P.shape[0]), mode="serial")
+    near = C.scores("critical_point", P, tP, st.sc, prob.guard) >= -1e-3
+    if near.any():
+        H, _ = ca.hessian(prob.V, prob.x)
+        gh = ca.Function("gh", [prob.x], [prob.gradV, H])
+        run.points = np.vstack([P, newton_polish(gh, P[near])])
+
+
+def _search_small_shell(st: _AuditState, r2: Any) -> None:
+    """Minimise ``V / (kappa |x|^2)`` on the shell ``r_min/100 <= |x| <= r_min``."""
+    opt, r_min, n = st.opt, st.r_min, st.prob.n
+    P, s = st.samples["local_positivity"]
+    k = opt["random_starts"]
+    shell = directions(n, max(k, 2), st.rng)[:k] * st.rng.uniform(0.01 * r_min, r_min, size=(k, 1))
+    starts = np.vstack([P[spread_top(P, s, opt["top_k"], 0.3 * r_min)], shell])
+    st.results["local_positivity"].starts = starts.shape[0]
+    inf = np.full(n, np.inf)
+    _search(st, "local_positivity", st.prob.V / (st.sc.kappa * r2), [(r2, (0.01 * r_min) ** 2, r_min**2)], starts, -inf, inf)
+
+
+def _sharpen_vmax(st: _AuditState) -> None:
+    """Raise ``Vmax`` (the largest ``V`` on the box) by maximising ``V`` from the three
+    highest grid points; the solves count to the growth condition."""
+    grid, prob, lo, hi = st.grid, st.prob, st.lo, st.hi
+    top = np.argsort(-np.where(grid.finite, grid.terms["V"], -np.inf))[:3]
+    t = time.perf_counter()
+    s_max = LocalSearch(prob.x, -prob.V / max(abs(st.sc.Vmax), 1e-300), [], st.ipopts, "audit_growth_vmax")
+    run_max = s_max.run(grid.X[top], lo, hi, st.opt["local_mode"])
+    if run_max.points.size:
+        vm = prob.recheck(np.clip(run_max.points, lo, hi))["V"]
+        vm = vm[np.isfinite(vm)]
+        if vm.size and vm.max() > st.sc.Vmax:
+            st.sc.Vmax = float(vm.max())
+    solves = LocalRun(np.zeros((0, prob.n)), run_max.successes, run_max.failures, run_max.statuses)
+    st.finals["growth"] = st.finals["growth"].merge(solves)
+    st.results["growth"].seconds += time.perf_counter() - t
+
+
+def _search_far_shell(st: _AuditState, r2: Any) -> None:
+    """Score the far shell against the final ``Vmax`` and minimise ``V`` on it."""
+    opt, n, R = st.opt, st.prob.n, st.far_radius
+    P, V = st.far_shell
+    s = C.scores("growth", P, {"V": V}, st.sc, st.prob.guard)
+    st.samples["growth"] = (P, s)
+    if st.do_local:
+        starts = np.vstack([P[spread_top(P, s, opt["top_k"], 0.05 * R)],
+                            R * directions(n, max(opt["random_starts"], 1), st.rng)[: opt["random_starts"]]])
+        st.results["growth"].starts = starts.shape[0]
+        inf = np.full(n, np.inf)
+        _search(st, "growth", st.prob.V / max(abs(st.sc.Vmax), 1e-300), [(r2, R**2, R**2)], starts, -inf, inf)
+
+
+# =============================================================== stage 5: re-check
+def _recheck(st: _AuditState) -> None:
+    """Re-check every candidate with the original model, record margins and counterexamples,
+    then keep the ``max_report`` worst of each condition (all are counted)."""
+    for name, res in st.results.items():
+        if name not in ("equilibrium", "finite"):
+            _recheck_condition(st, name, res)
+    for res in st.results.values():
         res.counterexamples.sort(key=lambda c: -c.score if np.isfinite(c.score) else -np.inf)
         res.n_counterexamples = len(res.counterexamples)
-        res.counterexamples = res.counterexamples[: opt["max_report"]] if opt["max_report"] else []
-    timings["recheck"] = time.perf_counter() - t0
+        res.counterexamples = res.counterexamples[: st.opt["max_report"]] if st.opt["max_report"] else []
 
-    # --------------------------------------------------------------- report
+
+def _worst_and_violating(name: str, s: np.ndarray, tol: C.Tolerances) -> np.ndarray:
+    """Sorted indices of the best finite score and of the ``GRID_RECHECK`` worst violating ones."""
+    ok = np.flatnonzero(np.isfinite(s))
+    if not ok.size:
+        return ok
+    best = ok[np.argsort(-s[ok], kind="stable")]
+    viol = best[C.violates(name, s[best], tol)][:GRID_RECHECK]
+    return np.unique(np.concatenate([best[:1], viol]))
+
+
+def _candidates(st: _AuditState, name: str, res: ConditionResult) -> tuple[list[np.ndarray], list[str]]:
+    """The points to re-check for ``name`` (grid or shell, then final iterates) and their sources."""
+    cand: list[np.ndarray] = []
+    src: list[str] = []
+    if name in st.grid_scores:
+        points, s, source = st.grid.X, st.grid_scores[name], "grid"
+    elif name in st.samples:
+        (points, s), source = st.samples[name], "sphere"
+        res.grid_points = int(points.shape[0])
+        res.grid_violations = int(C.violates(name, s[np.isfinite(s)], st.tol).sum())
+    else:
+        points = None
+    if points is not None:
+        pick = _worst_and_violating(name, s, st.tol)
+        if pick.size:
+            cand.append(points[pick])
+            src += [source] * pick.size
+    run = st.finals[name]
+    if run.points.size:
+        cand.append(_project(name, run.points, st.lo, st.hi, st.r_min, st.far_radius))
+        src += ["local"] * run.points.shape[0]
+    return cand, src
+
+
+def _recheck_condition(st: _AuditState, name: str, res: ConditionResult) -> None:
+    run = st.finals[name]
+    res.solver_successes, res.solver_failures, res.statuses = run.successes, run.failures, dict(run.statuses)
+    cand, src = _candidates(st, name, res)
+    if not cand:
+        return
+    P = np.vstack(cand)
+    chk = st.prob.recheck(P)
+    s = C.scores(name, P, chk, st.sc, st.prob.guard)
+    if name == "growth":
+        res.extra.update({"far_radius": st.far_radius, "Vmax_on_box": st.sc.Vmax})
+    valid = np.isfinite(s)
+    if valid.any():
+        _record_margin(name, res, P, s, chk, valid)
+    bad = np.flatnonzero(valid & C.violates(name, s, st.tol))
+    if bad.size:
+        scale = {"growth": 2 * st.far_radius, "local_positivity": 2 * st.r_min}.get(name, st.diameter)
+        keep = [bad[j] for j in dedup(P[bad], s[bad], st.opt["dedup_rtol"] * scale)]
+        vals = C.values(name, P, chk)
+        res.counterexamples.extend(
+            Counterexample(name, P[i].tolist(), float(vals[i]), float(s[i]), src[i]) for i in keep
+        )
+
+
+def _record_margin(name: str, res: ConditionResult, P: np.ndarray, s: np.ndarray, chk: dict[str, np.ndarray],
+                   valid: np.ndarray) -> None:
+    """The largest valid score, where it is, and the condition's extra numbers."""
+    i = int(np.flatnonzero(valid)[np.argmax(s[valid])])
+    res.margin, res.margin_point = float(s[i]), P[i].tolist()
+    if name == "local_positivity":
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c_all = chk["V"][valid] / np.einsum("ij,ij->i", P[valid], P[valid])
+        res.extra["c"] = float(np.min(c_all))
+    if name == "growth":
+        res.extra["min_V_far"] = float(np.min(chk["V"][valid]))
+    if name == "guard":
+        g2 = np.einsum("ij,ij->i", chk["gradV"], chk["gradV"])[valid]
+        res.extra["min_|gradV|^2"] = float(np.min(g2))
+
+
+# =============================================================== stage 6: report
+def _report(st: _AuditState, seconds: float) -> AuditReport:
+    opt, prob, results = st.opt, st.prob, st.results
     found = any(r.n_counterexamples for r in results.values())
-    solves = sum(r.solver_successes + r.solver_failures for r in results.values())
-    statuses: dict[str, int] = {}
-    for r_ in results.values():
-        for k, v in r_.statuses.items():
-            statuses[k] = statuses.get(k, 0) + v
-    local_info = {
-        "enabled": bool(do_local), "top_k": opt["top_k"] if do_local else 0,
-        "random_starts": opt["random_starts"] if do_local else 0, "max_iter": opt["max_iter"],
-        "mode": opt["local_mode"], "nlp_symbol": opt["nlp_symbol"], "solves": solves,
-        "successes": sum(r.solver_successes for r in results.values()),
-        "failures": sum(r.solver_failures for r in results.values()), "statuses": statuses,
-        "seconds": timings["local"], "solves_per_second": solves / max(timings["local"], 1e-12),
-    }
     settings = {k: v for k, v in opt.items() if k != "ipopt_options"}
-    settings["ipopt_options"] = {k: v for k, v in ipopts.items()}
-    settings["domain_rule"] = domain_rule
-    total = time.perf_counter() - t_start
-    plot_backend = opt["grid_backend"]
+    settings["ipopt_options"] = dict(st.ipopts)
+    settings["domain_rule"] = st.domain_rule
+    sc = st.sc
     return AuditReport(
         verdict=VERDICT_FOUND if found else VERDICT_NONE,
-        conditions=list(conds),
+        conditions=list(results),
         results=results,
-        dim=n,
-        lo=lo.tolist(),
-        hi=hi.tolist(),
-        r_min=r_min,
-        r_min_rule=r_rule,
-        far_radius=far_radius if "growth" in results else None,
-        grid=grid_info,
-        local=local_info,
+        dim=prob.n,
+        lo=st.lo.tolist(),
+        hi=st.hi.tolist(),
+        r_min=st.r_min,
+        r_min_rule=st.r_min_rule,
+        far_radius=st.far_radius if "growth" in results else None,
+        grid=st.grid_info,
+        local=_local_info(st),
         scales={"kappa": sc.kappa, "nu": sc.nu, "G": sc.G, "F": sc.F, "Vtyp": sc.Vtyp, "Vmax": sc.Vmax},
         energy=prob.energy_description,
         field=prob.field_description,
-        seconds=total,
-        timings=timings,
+        seconds=seconds,
+        timings=st.timings,
         settings=settings,
-        notes=notes,
-        _plot_terms=lambda P: prob.grid_terms(P, plot_backend)[0],
+        notes=st.notes,
+        model_terms=_terms_at(prob, opt["grid_backend"]),
     )
+
+
+def _terms_at(prob: Problem, backend: str) -> Callable[[np.ndarray], dict[str, np.ndarray]]:
+    return lambda P: prob.grid_terms(P, backend)[0]
+
+
+def _local_info(st: _AuditState) -> dict[str, Any]:
+    """The local stage's settings and its solver outcomes summed over the conditions."""
+    opt, results = st.opt, st.results.values()
+    solves = sum(r.solver_successes + r.solver_failures for r in results)
+    statuses: dict[str, int] = {}
+    for r in results:
+        for k, v in r.statuses.items():
+            statuses[k] = statuses.get(k, 0) + v
+    return {
+        "enabled": bool(st.do_local), "top_k": opt["top_k"] if st.do_local else 0,
+        "random_starts": opt["random_starts"] if st.do_local else 0, "max_iter": opt["max_iter"],
+        "mode": opt["local_mode"], "nlp_symbol": opt["nlp_symbol"], "solves": solves,
+        "successes": sum(r.solver_successes for r in results),
+        "failures": sum(r.solver_failures for r in results), "statuses": statuses,
+        "seconds": st.timings["local"], "solves_per_second": solves / max(st.timings["local"], 1e-12),
+    }
 
 
 def _project(name: str, P: np.ndarray, lo, hi, r_min: float, far_radius: float) -> np.ndarray:
@@ -540,9 +590,3 @@ def _project(name: str, P: np.ndarray, lo, hi, r_min: float, far_radius: float) 
     small = (r < r_min)[:, 0] & (r[:, 0] > 0)
     P[small] *= r_min / r[small]
     return np.clip(P, lo, hi)
-
-
-def _ca():
-    import casadi as ca
-
-    return ca

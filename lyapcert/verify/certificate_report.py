@@ -13,25 +13,24 @@ The verdict is exactly one of
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..errors import DimensionError
-from .report import _jsonable, _unjson, text_footer
+from ..errors import InvalidInputError, UnknownNameError
+from .plot import plot_certificate
+from .report_base import Record, Report, box_text, not_stored, numbers, records
 
 VERDICT_CERTIFIED = "certified on D minus B(r_min)"
 #: Leaf status codes of :attr:`CertificateReport.leaves` ``["status"]``.
 STATUS = ("proved", "excluded", "undecided", "refuted")
-FORMAT = "lyapcert-certificate/1"
 #: Leaf boxes written to JSON by default at most (see :meth:`CertificateReport.save_json`).
 MAX_JSON_LEAVES = 200_000
 
 
 @dataclasses.dataclass
-class OpenBox:
+class OpenBox(Record):
     """A box left undecided.
 
     Attributes:
@@ -45,23 +44,16 @@ class OpenBox:
             out while it waited).
     """
 
-    lo: list[float]
-    hi: list[float]
+    lo: list[float] = numbers()
+    hi: list[float] = numbers()
     depth: int
     failed: list[str]
-    bounds: dict[str, float]
+    bounds: dict[str, float] = numbers()
     reason: str
-
-    def as_dict(self) -> dict[str, Any]:
-        return _jsonable(dataclasses.asdict(self))
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> OpenBox:
-        return cls(**_unjson(d))
 
 
 @dataclasses.dataclass
-class BoxCounterexample:
+class BoxCounterexample(Record):
     """A sampled point outside the ball where a condition fails (float64, original model).
 
     Attributes:
@@ -73,23 +65,16 @@ class BoxCounterexample:
     """
 
     condition: str
-    point: list[float]
-    V: float
-    Vdot: float | None
-    box_lo: list[float]
-    box_hi: list[float]
+    point: list[float] = numbers()
+    V: float = numbers()
+    Vdot: float | None = numbers()
+    box_lo: list[float] = numbers()
+    box_hi: list[float] = numbers()
     depth: int
-
-    def as_dict(self) -> dict[str, Any]:
-        return _jsonable(dataclasses.asdict(self))
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> BoxCounterexample:
-        return cls(**_unjson(d))
 
 
 @dataclasses.dataclass
-class CertificateReport:
+class CertificateReport(Report):
     """The result of :func:`lyapcert.verify.certify`.
 
     Attributes:
@@ -117,6 +102,10 @@ class CertificateReport:
             were proved on it), for plots; ``None`` when not kept.
     """
 
+    FORMAT = "lyapcert-certificate/1"
+    FILE_STEM = "certificate"
+    TITLE = "lyapcert certify: interval branch-and-bound over the CasADi graph (a proof where it succeeds)"
+
     verdict: str
     certified: bool
     conditions: list[str]
@@ -126,138 +115,88 @@ class CertificateReport:
     hi: list[float]
     r_min: float
     r_min_rule: str
-    fractions: dict[str, float]
-    proved_fraction: dict[str, float]
-    boxes: dict[str, int]
-    route_counts: dict[str, dict[str, int]]
-    open_boxes: list[OpenBox]
+    fractions: dict[str, float] = numbers()
+    proved_fraction: dict[str, float] = numbers()
+    boxes: dict[str, int] = numbers()
+    route_counts: dict[str, dict[str, int]] = numbers()
+    open_boxes: list[OpenBox] = records(OpenBox)
     n_open: int
-    counterexamples: list[BoxCounterexample]
+    counterexamples: list[BoxCounterexample] = records(BoxCounterexample)
     n_counterexamples: int
-    energy: str
-    field: str
-    seconds: float
-    timings: dict[str, float]
-    settings: dict[str, Any]
-    notes: list[str] = dataclasses.field(default_factory=list)
-    leaves: dict[str, np.ndarray] | None = dataclasses.field(default=None, repr=False)
+    leaves: dict[str, np.ndarray] | None = not_stored(default=None, repr=False)
 
     # ------------------------------------------------------------------ text
-    def to_text(self) -> str:
-        lines = ["lyapcert certify: interval branch-and-bound over the CasADi graph (a proof where it succeeds)"]
-        lines.append(f"energy: {self.energy}")
-        lines.append(f"field:  {self.field}")
-        box = " x ".join(f"[{a:.4g}, {b:.4g}]" for a, b in zip(self.lo, self.hi))
-        lines.append(f"domain: D = box {box} (dim {self.dim}) minus the open ball |x| < r_min = {self.r_min:.4g} ({self.r_min_rule})")
-        for c in self.conditions:
-            lines.append(f"  {c}: {self.routes.get(c, '')}")
+    def text_body(self) -> list[str]:
+        lines = [f"domain: D = box {box_text(self.lo, self.hi)} (dim {self.dim}) minus the open ball |x| < r_min = {self.r_min:.4g} ({self.r_min_rule})"]
+        lines += [f"  {c}: {self.routes.get(c, '')}" for c in self.conditions]
         b = self.boxes
         lines.append(
             f"boxes:  {b.get('evaluated', 0)} evaluated, {b.get('leaves', 0)} leaves: {b.get('proved', 0)} proved, "
             f"{b.get('excluded', 0)} inside the ball, {b.get('undecided', 0)} undecided, {b.get('refuted', 0)} with a "
             f"counterexample; depth up to {b.get('max_depth', 0)}; {b.get('samples', 0)} points re-checked"
         )
-        fr = self.fractions
-        lines.append(
-            "volume of D: " + ", ".join(f"{k} {fr.get(k, 0.0):.6g}" for k in STATUS)
-        )
+        lines.append("volume of D: " + ", ".join(f"{k} {self.fractions.get(k, 0.0):.6g}" for k in STATUS))
         lines.append("proved volume fraction per condition: " + ", ".join(f"{k} {v:.6g}" for k, v in self.proved_fraction.items()))
         rc = "; ".join(f"{c}: " + ", ".join(f"{r} {n}" for r, n in d.items()) for c, d in self.route_counts.items() if d)
         if rc:
             lines.append(f"leaves proved by route: {rc}")
-        if self.counterexamples:
-            lines.append("")
-            lines.append(f"counterexamples ({self.n_counterexamples}, one per box, re-checked in float64 with the original model):")
-            for c in self.counterexamples:
-                pt = ", ".join(f"{p:.6g}" for p in c.point)
-                vd = "" if c.Vdot is None else f"  Vdot = {c.Vdot:.6g}"
-                lines.append(f"  {c.condition:<10}  x = ({pt})  V = {c.V:.6g}{vd}  (box depth {c.depth})")
-            if self.n_counterexamples > len(self.counterexamples):
-                lines.append(f"  ... {self.n_counterexamples - len(self.counterexamples)} more")
-        if self.open_boxes:
-            lines.append("")
-            lines.append(f"open boxes ({self.n_open}; not proved, not refuted):")
-            for ob in self.open_boxes:
-                bx = " x ".join(f"[{a:.5g}, {c:.5g}]" for a, c in zip(ob.lo, ob.hi))
-                bd = ", ".join(f"{k} {v:.4g}" for k, v in ob.bounds.items())
-                lines.append(f"  {bx}  depth {ob.depth}  open: {', '.join(ob.failed)}  ({bd})  [{ob.reason}]")
-            if self.n_open > len(self.open_boxes):
-                lines.append(f"  ... {self.n_open - len(self.open_boxes)} more")
-        lines += text_footer(self.notes, self.seconds, self.timings, self.verdict)
-        return "\n".join(lines)
+        return lines + self._counterexample_lines() + self._open_box_lines()
 
-    def __str__(self) -> str:  # pragma: no cover - convenience
-        return self.to_text()
+    def _counterexample_lines(self) -> list[str]:
+        if not self.counterexamples:
+            return []
+        lines = ["", f"counterexamples ({self.n_counterexamples}, one per box, re-checked in float64 with the original model):"]
+        for c in self.counterexamples:
+            pt = ", ".join(f"{p:.6g}" for p in c.point)
+            vd = "" if c.Vdot is None else f"  Vdot = {c.Vdot:.6g}"
+            lines.append(f"  {c.condition:<10}  x = ({pt})  V = {c.V:.6g}{vd}  (box depth {c.depth})")
+        if self.n_counterexamples > len(self.counterexamples):
+            lines.append(f"  ... {self.n_counterexamples - len(self.counterexamples)} more")
+        return lines
+
+    def _open_box_lines(self) -> list[str]:
+        if not self.open_boxes:
+            return []
+        lines = ["", f"open boxes ({self.n_open}; not proved, not refuted):"]
+        for ob in self.open_boxes:
+            bd = ", ".join(f"{k} {v:.4g}" for k, v in ob.bounds.items())
+            lines.append(f"  {box_text(ob.lo, ob.hi, '.5g')}  depth {ob.depth}  open: {', '.join(ob.failed)}  ({bd})  [{ob.reason}]")
+        if self.n_open > len(self.open_boxes):
+            lines.append(f"  ... {self.n_open - len(self.open_boxes)} more")
+        return lines
 
     # ------------------------------------------------------------------ json
     def to_json(self, leaves: bool = True) -> dict[str, Any]:
         """A JSON-serialisable dict; ``leaves=False`` leaves out the leaf boxes (large)."""
-        d = {
-            "format": FORMAT,
-            "verdict": self.verdict,
-            "certified": bool(self.certified),
-            "conditions": list(self.conditions),
-            "routes": dict(self.routes),
-            "dim": int(self.dim),
-            "lo": [float(v) for v in self.lo],
-            "hi": [float(v) for v in self.hi],
-            "r_min": float(self.r_min),
-            "r_min_rule": self.r_min_rule,
-            "fractions": _jsonable(self.fractions),
-            "proved_fraction": _jsonable(self.proved_fraction),
-            "boxes": _jsonable(self.boxes),
-            "route_counts": _jsonable(self.route_counts),
-            "open_boxes": [b.as_dict() for b in self.open_boxes],
-            "n_open": int(self.n_open),
-            "counterexamples": [c.as_dict() for c in self.counterexamples],
-            "n_counterexamples": int(self.n_counterexamples),
-            "energy": self.energy,
-            "field": self.field,
-            "seconds": float(self.seconds),
-            "timings": _jsonable(self.timings),
-            "settings": _jsonable(self.settings),
-            "notes": list(self.notes),
-        }
+        d = super().to_json()
         if leaves and self.leaves is not None:
             d["leaves"] = {
                 "lo": np.asarray(self.leaves["lo"]).tolist(),
                 "hi": np.asarray(self.leaves["hi"]).tolist(),
-                "status": np.asarray(self.leaves["status"]).astype(int).tolist(),
-                "depth": np.asarray(self.leaves["depth"]).astype(int).tolist(),
-                "proved": np.asarray(self.leaves["proved"]).astype(int).tolist(),
+                **{k: np.asarray(self.leaves[k]).astype(int).tolist() for k in ("status", "depth", "proved")},
             }
         return d
 
     @classmethod
-    def from_json(cls, d: dict[str, Any] | str) -> CertificateReport:
-        """Rebuild a report from :meth:`to_json` output (a dict or its JSON text)."""
-        if isinstance(d, str):
-            d = json.loads(d)
-        kw = {k: v for k, v in d.items() if k not in ("format", "leaves")}
-        for key in ("fractions", "proved_fraction", "boxes", "route_counts", "timings", "settings"):
-            kw[key] = _unjson(d[key])
-        kw["open_boxes"] = [OpenBox.from_dict(b) for b in d.get("open_boxes", [])]
-        kw["counterexamples"] = [BoxCounterexample.from_dict(c) for c in d.get("counterexamples", [])]
+    def from_dict(cls, d: dict[str, Any]) -> CertificateReport:
+        report = super().from_dict({k: v for k, v in d.items() if k != "leaves"})
         if "leaves" in d:
-            n = int(d["dim"])
-            kw["leaves"] = {
-                "lo": np.asarray(d["leaves"]["lo"], dtype=float).reshape(-1, n),
-                "hi": np.asarray(d["leaves"]["hi"], dtype=float).reshape(-1, n),
-                "status": np.asarray(d["leaves"]["status"], dtype=np.int8),
-                "depth": np.asarray(d["leaves"]["depth"], dtype=np.int16),
-                "proved": np.asarray(d["leaves"]["proved"], dtype=bool).reshape(-1, len(d["conditions"])),
+            n, L = report.dim, d["leaves"]
+            report.leaves = {
+                "lo": np.asarray(L["lo"], dtype=float).reshape(-1, n),
+                "hi": np.asarray(L["hi"], dtype=float).reshape(-1, n),
+                "status": np.asarray(L["status"], dtype=np.int8),
+                "depth": np.asarray(L["depth"], dtype=np.int16),
+                "proved": np.asarray(L["proved"], dtype=bool).reshape(-1, len(report.conditions)),
             }
-        return cls(**kw)
+        return report
 
     def save_json(self, path: str | Path, leaves: bool | None = None) -> Path:
         """Write :meth:`to_json`; ``leaves=None`` includes the leaf boxes when there are at most
         :data:`MAX_JSON_LEAVES` of them (a 3-D certificate can have millions)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         if leaves is None:
             leaves = self.leaves is not None and len(self.leaves["status"]) <= MAX_JSON_LEAVES
-        path.write_text(json.dumps(self.to_json(leaves=leaves)))
-        return path
+        return super().save_json(path, leaves=leaves)
 
     # ------------------------------------------------------------------ queries
     def proved_boxes_containing(self, points: Any, condition: str | None = None) -> np.ndarray:
@@ -265,14 +204,14 @@ class CertificateReport:
         ``points`` (``(m, n)``; closed boxes). A sound certificate returns none for a point
         where the condition fails."""
         if self.leaves is None:
-            raise ValueError("this report kept no leaves (certify(..., keep_leaves=False))")
+            raise InvalidInputError("this report kept no leaves (certify(..., keep_leaves=False))")
         P = np.atleast_2d(np.asarray(points, dtype=float))
         proved = np.asarray(self.leaves["proved"], dtype=bool)
         if condition is None:
             sel = np.asarray(self.leaves["status"]) == STATUS.index("proved")
         else:
             if condition not in self.conditions:
-                raise ValueError(f"unknown condition {condition!r}; this report has {self.conditions}")
+                raise UnknownNameError(f"unknown condition {condition!r}; this report has {self.conditions}")
             sel = proved[:, self.conditions.index(condition)]
         L, H = np.asarray(self.leaves["lo"])[sel], np.asarray(self.leaves["hi"])[sel]
         idx = np.flatnonzero(sel)
@@ -285,53 +224,4 @@ class CertificateReport:
     def plot(self, ax: Any = None) -> Any:
         """2-D figure of the leaves: proved (green), undecided (orange), with a
         counterexample (red), inside the ball (grey); counterexamples as crosses."""
-        if self.dim != 2:
-            raise DimensionError(f"CertificateReport.plot draws 2-D certificates only; this one has dimension {self.dim}")
-        import matplotlib.patches as mpatches
-        import matplotlib.pyplot as plt
-        from matplotlib.collections import PatchCollection
-
-        if ax is None:
-            fig = plt.figure(figsize=(6.4, 5.4))
-            ax = fig.add_subplot(111)
-        lo, hi = np.asarray(self.lo, dtype=float), np.asarray(self.hi, dtype=float)
-        colours = {"proved": "#2ca02c", "excluded": "#bbbbbb", "undecided": "#ff9f1c", "refuted": "#d62728"}
-        if self.leaves is not None:
-            L, H, S = self.leaves["lo"], self.leaves["hi"], np.asarray(self.leaves["status"])
-            for code, name in enumerate(STATUS):
-                sel = np.flatnonzero(S == code)
-                if not sel.size:
-                    continue
-                rects = [mpatches.Rectangle(L[i], *(H[i] - L[i])) for i in sel]
-                ax.add_collection(PatchCollection(rects, facecolor=colours[name], edgecolor="k", linewidth=0.15, alpha=0.8))
-                ax.plot([], [], "s", color=colours[name], label=f"{name} ({sel.size} boxes)")
-        else:
-            for ob in self.open_boxes:
-                ax.add_patch(mpatches.Rectangle(ob.lo, ob.hi[0] - ob.lo[0], ob.hi[1] - ob.lo[1], fc=colours["undecided"], ec="k", lw=0.2))
-        ax.add_patch(mpatches.Rectangle(lo, *(hi - lo), fill=False, ec="k", lw=0.8))
-        ax.add_patch(mpatches.Circle((0.0, 0.0), self.r_min, fill=False, ec="k", ls="--", lw=0.8))
-        ax.plot([], [], ls="--", color="k", label=f"excluded ball r_min = {self.r_min:.3g}")
-        if self.counterexamples:
-            P = np.array([c.point for c in self.counterexamples])
-            ax.scatter(P[:, 0], P[:, 1], marker="x", c="k", s=30, zorder=5, label=f"counterexamples ({self.n_counterexamples})")
-        pad = 0.02 * (hi - lo)
-        ax.set_xlim(lo[0] - pad[0], hi[0] + pad[0])
-        ax.set_ylim(lo[1] - pad[1], hi[1] + pad[1])
-        ax.set_aspect("equal", adjustable="box")
-        ax.legend(loc="best", fontsize=7, framealpha=0.75)
-        ax.set_title(f"certify: {self.verdict}", fontsize=9)
-        return ax
-
-    def save_plot(self, path: str | Path, dpi: int = 130) -> Path:
-        from ..plotting import save_figure
-
-        return save_figure(self.plot(), path, dpi=dpi)
-
-    def save(self, out_dir: str | Path, figure: bool = True, leaves: bool | None = None) -> dict[str, Path]:
-        """Write ``certificate.json`` (and ``certificate.png`` in 2-D) into ``out_dir``
-        (``leaves``: see :meth:`save_json`)."""
-        out = Path(out_dir)
-        paths = {"json": self.save_json(out / "certificate.json", leaves=leaves)}
-        if figure and self.dim == 2:
-            paths["figure"] = self.save_plot(out / "certificate.png")
-        return paths
+        return plot_certificate(self, STATUS, ax=ax)

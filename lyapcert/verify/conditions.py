@@ -65,10 +65,12 @@ NEEDS_FIELD = ("decrease", "guard", "equilibrium")
 
 @dataclasses.dataclass(frozen=True)
 class Tolerances:
-    pos_rtol: float = 1e-9
-    dec_rtol: float = 1e-9
-    crit_rtol: float = 1e-6
-    zero_rtol: float = 1e-9
+    """The relative tolerances of the criteria (the audit options of the same names)."""
+
+    pos_rtol: float
+    dec_rtol: float
+    crit_rtol: float
+    zero_rtol: float
 
 
 def describe(name: str, tol: Tolerances, r_min: float, far_factor: float, guard: float | None) -> dict[str, str]:
@@ -130,17 +132,20 @@ def describe(name: str, tol: Tolerances, r_min: float, far_factor: float, guard:
 
 @dataclasses.dataclass
 class Scales:
-    """Normalising constants measured on the grid (fallback 1 where degenerate)."""
+    """The normalising constants (see the module docstring), measured over the grid points
+    outside the ball; 1 where degenerate, and ``nu``, ``F`` are 1 without a field.
+    ``Vmax``: the largest ``V`` on the box (of the grid, raised by the audit's local search)."""
 
-    kappa: float = 1.0
-    nu: float = 1.0
-    G: float = 1.0
-    F: float = 1.0
-    Vtyp: float = 1.0
-    Vmax: float = 1.0
+    kappa: float
+    nu: float
+    G: float
+    F: float
+    Vtyp: float
+    Vmax: float
 
 
 def _median_positive(a: np.ndarray) -> float:
+    """The median of the finite entries; if it is not positive, that of the positive ones; else 1."""
     a = a[np.isfinite(a)]
     if a.size == 0:
         return 1.0
@@ -152,16 +157,18 @@ def _median_positive(a: np.ndarray) -> float:
 
 
 def measure_scales(X: np.ndarray, terms: dict[str, np.ndarray], outside: np.ndarray) -> Scales:
+    """The scales of the rows of ``X`` (whose terms are finite); ``outside``: ``|x| >= r_min``."""
     r2 = np.einsum("ij,ij->i", X, X)
     o = outside & (r2 > 0)
-    sc = Scales()
-    sc.kappa = _median_positive(np.abs(terms["V"][o]) / r2[o])
-    sc.Vtyp = _median_positive(np.abs(terms["V"][o]))
-    sc.G = _median_positive(np.linalg.norm(terms["gradV"][o], axis=1))
-    if "f" in terms:
-        sc.nu = _median_positive(np.abs(terms["Vdot"][o]) / r2[o])
-        sc.F = _median_positive(np.linalg.norm(terms["f"][o], axis=1))
-    return sc
+    has_field = "f" in terms
+    return Scales(
+        kappa=_median_positive(np.abs(terms["V"][o]) / r2[o]),
+        nu=_median_positive(np.abs(terms["Vdot"][o]) / r2[o]) if has_field else 1.0,
+        G=_median_positive(np.linalg.norm(terms["gradV"][o], axis=1)),
+        F=_median_positive(np.linalg.norm(terms["f"][o], axis=1)) if has_field else 1.0,
+        Vtyp=_median_positive(np.abs(terms["V"][o])),
+        Vmax=float(terms["V"].max()) if terms["V"].size else 1.0,
+    )
 
 
 def scores(name: str, X: np.ndarray, terms: dict[str, np.ndarray], sc: Scales, guard: float | None) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Stage 2: local searches with IPOPT through CasADi.
+"""The audit's local searches: IPOPT through CasADi.
 
 Each search is an NLP in the state ``x`` only::
 
@@ -15,11 +15,9 @@ every start. Two ways of running the starts are implemented:
   residual ``|grad f + J_g^T lam_g + lam_x|_inf`` is below ``1e-6 max(1, |grad f|_inf)`` and
   its constraints hold to ``1e-6``.
 
-``benchmarks/bench_verify.py`` measures both: the mapped solver ran 1.2-2.3x as many
-solves per second as the loop on this 2-core machine (e.g. 457 vs 256/s for REF's
-critical-point search), with the same converged counts, so ``"thread"`` is the audit's
-default; ``local_mode="loop"`` gives the exact IPOPT statuses. A single start always runs
-in the loop. An IPOPT failure -- any status but ``Solve_Succeeded`` or
+``"thread"`` is the audit's default (``benchmarks/bench_verify.py`` compares the two);
+``local_mode="loop"`` gives the exact IPOPT statuses. A single start always runs in the
+loop. An IPOPT failure -- any status but ``Solve_Succeeded`` or
 ``Solved_To_Acceptable_Level``, or an exception -- is counted, never raised; the last iterate
 of a failed start is still re-checked, since a counterexample is a counterexample however
 it was reached.
@@ -30,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -60,8 +59,6 @@ class LocalSearch:
     """One NLP (objective to minimise, constraints) and its IPOPT solver."""
 
     def __init__(self, x: Any, objective: Any, constraints: list[tuple[Any, float, float]], options: dict[str, Any], name: str) -> None:
-        import casadi as ca
-
         self.n = int(x.numel())
         g = ca.vertcat(*[c for c, _, _ in constraints]) if constraints else ca.DM.zeros(0, 1)
         if not isinstance(g, type(x)):
@@ -102,8 +99,6 @@ class LocalSearch:
         return LocalRun(np.array(pts).reshape(-1, self.n), ok, bad, statuses)
 
     def _run_map(self, starts: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> LocalRun:
-        import casadi as ca
-
         N = starts.shape[0]
         try:
             res = self.solver.map(N, "thread", 2)(

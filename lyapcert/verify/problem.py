@@ -12,9 +12,8 @@ Three evaluators come out of a :class:`Problem`:
 
 * :meth:`Problem.grid_terms` -- batched float64 evaluation of ``V, gradV, f, Vdot`` for the
   grid stage, with torch (``model.terms``) when the inputs are lyapcert torch models, else a
-  ``casadi.Function.map(N, 'thread', 2)`` of the SX expressions (torch was 20-40x faster
-  on REF + DS models: 4.7e5-1.2e6 against 1.1e4-5.4e4 points/s, see
-  ``benchmarks/bench_verify.py``; the thread map beat the serial one by 1.6-1.8x);
+  ``casadi.Function.map(N, 'thread', 2)`` of the SX expressions (``benchmarks/bench_verify.py``
+  compares the two);
 * the SX expressions themselves, from which the local stage builds its IPOPT problems;
 * :meth:`Problem.recheck` -- the *original* model in float64 (torch for lyapcert objects, the
   user's ``casadi.Function`` or ``to_casadi`` otherwise), used on every reported point.
@@ -24,40 +23,30 @@ from __future__ import annotations
 
 from typing import Any
 
+import casadi as ca
 import numpy as np
+import torch
 
+from ..dynamics import StableDynamics
+from ..energies import Energy
+from ..energies.base import numpy_weights
 from ..errors import DimensionError, InvalidInputError
 
-#: Points per batch of the CasADi grid evaluator (``Function.map``); 1000-2000 measured best.
+#: Points per batch of the CasADi grid evaluator (``Function.map``).
 CASADI_CHUNK = 2000
 #: Points per batch of the torch grid evaluator.
 TORCH_CHUNK = 20000
 
 
-def _ca():
-    import casadi as ca
-
-    return ca
-
-
 def _is_casadi_function(obj: Any) -> bool:
-    ca = _ca()
     return isinstance(obj, ca.Function)
 
 
 def _is_torch_energy(obj: Any) -> bool:
-    try:
-        from ..energies import Energy
-    except Exception:  # pragma: no cover - torch missing
-        return False
     return isinstance(obj, Energy)
 
 
 def _is_stable_dynamics(obj: Any) -> bool:
-    try:
-        from ..dynamics import StableDynamics
-    except Exception:  # pragma: no cover
-        return False
     return isinstance(obj, StableDynamics)
 
 
@@ -83,10 +72,29 @@ def _function_dim(fn: Any, what: str) -> int:
 
 def _call_function(fn: Any, x: Any) -> Any:
     """``fn(x)[0]`` with ``x`` reshaped to the function's input shape."""
-    ca = _ca()
-    arg = ca.reshape(x, fn.size1_in(0), fn.size2_in(0))
-    out = fn.call([arg])[0]
-    return out
+    return fn.call([ca.reshape(x, fn.size1_in(0), fn.size2_in(0))])[0]
+
+
+def _output_expr(obj: Any, x: Any, rows: int, what: str, kinds: str, mapping: str) -> Any:
+    """The output of ``obj`` (a ``casadi.Function`` or an object with ``to_casadi``) at the
+    symbol ``x`` as an SX column of ``rows`` entries.
+
+    ``what``, ``kinds``, ``mapping``: the input's name, the accepted kinds besides those two
+    and the map it must be, for the error messages.
+    """
+    if _is_casadi_function(obj):
+        out = _call_function(obj, x)
+    elif hasattr(obj, "to_casadi"):
+        out = obj.to_casadi(x)
+    else:
+        raise InvalidInputError(
+            f"the {what} must be {kinds}, an object with to_casadi(x) or a casadi.Function; got {type(obj).__name__}"
+        )
+    if not isinstance(out, ca.SX):
+        out = ca.SX(out)
+    if out.numel() != rows:
+        raise DimensionError(f"the {what} must {mapping}; its output has shape {out.shape}")
+    return ca.reshape(out, rows, 1)
 
 
 class Problem:
@@ -101,7 +109,6 @@ class Problem:
     """
 
     def __init__(self, energy: Any, field: Any = None) -> None:
-        ca = _ca()
         if field is None and (_is_stable_dynamics(energy) or (hasattr(energy, "model") and hasattr(energy, "demos"))):
             energy, field = None, energy
         if hasattr(field, "model") and hasattr(field, "demos") and not _is_casadi_function(field):
@@ -116,19 +123,19 @@ class Problem:
                 )
         self.energy, self.field = energy, field
         self.energy_description, self.field_description = _describe(energy), _describe(field)
-        self.n = self._dimension()
-        x = ca.SX.sym("x", self.n, 1)
-        self.x = x
-        self.V = self._energy_expr(x)
+        self.n = n = self._dimension()
+        self.x = x = ca.SX.sym("x", n, 1)
+        self.V = _output_expr(energy, x, 1, "energy", "a lyapcert Energy", "be scalar (R^n -> R)")
         self.gradV = ca.gradient(self.V, x)
-        self.f = self._field_expr(x) if field is not None else None
+        self.f = _output_expr(field, x, n, "field", "a StableDynamics", f"map R^{n} -> R^{n}") if field is not None else None
         self.Vdot = ca.dot(self.gradV, self.f) if self.f is not None else None
         guard = getattr(field, "guard", None) if field is not None and not _is_casadi_function(field) else None
         self.guard = float(guard) if isinstance(guard, (int, float)) and guard > 0 else None
         outs = [self.V, self.gradV] + ([self.f, self.Vdot] if self.f is not None else [])
         self.terms_function = ca.Function("audit_terms", [x], outs)
-        self._maps: dict[int, Any] = {}
+        self._maps: dict[tuple[int, str], Any] = {}
         self._recheck_fns: dict[str, Any] = {}
+        self._v_fn: Any = None
 
     # ------------------------------------------------------------------ normalisation
     def _dimension(self) -> int:
@@ -151,42 +158,6 @@ class Problem:
         if n < 1:
             raise DimensionError(f"state dimension must be >= 1, got {n}")
         return n
-
-    def _energy_expr(self, x: Any) -> Any:
-        ca = _ca()
-        obj = self.energy
-        if _is_casadi_function(obj):
-            v = _call_function(obj, x)
-        elif hasattr(obj, "to_casadi"):
-            v = obj.to_casadi(x)
-        else:
-            raise InvalidInputError(
-                f"the energy must be a lyapcert Energy, an object with to_casadi(x) or a casadi.Function; "
-                f"got {type(obj).__name__}"
-            )
-        if not isinstance(v, ca.SX):
-            v = ca.SX(v)
-        if v.numel() != 1:
-            raise DimensionError(f"the energy must be scalar (R^n -> R); its output has shape {v.shape}")
-        return ca.reshape(v, 1, 1)
-
-    def _field_expr(self, x: Any) -> Any:
-        ca = _ca()
-        obj = self.field
-        if _is_casadi_function(obj):
-            f = _call_function(obj, x)
-        elif hasattr(obj, "to_casadi"):
-            f = obj.to_casadi(x)
-        else:
-            raise InvalidInputError(
-                f"the field must be a StableDynamics, an object with to_casadi(x) or a casadi.Function; "
-                f"got {type(obj).__name__}"
-            )
-        if not isinstance(f, ca.SX):
-            f = ca.SX(f)
-        if f.numel() != self.n:
-            raise DimensionError(f"the field must map R^{self.n} -> R^{self.n}; its output has shape {f.shape}")
-        return ca.reshape(f, self.n, 1)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -249,8 +220,6 @@ class Problem:
         return out
 
     def _torch_terms(self, X: np.ndarray, chunk: int) -> dict[str, np.ndarray]:
-        import torch
-
         dtype = self.energy.dtype
         out: dict[str, list[np.ndarray]] = {"V": [], "gradV": [], "f": [], "Vdot": []}
         with torch.no_grad():
@@ -266,8 +235,7 @@ class Problem:
                         vd = (f * g).sum(-1)
                 for key, val in (("V", v), ("gradV", g)) + ((("f", f), ("Vdot", vd)) if self.field is not None else ()):
                     out[key].append(val.detach().to(torch.float64).numpy())
-        res = {k: np.concatenate(v) for k, v in out.items() if v}
-        return res
+        return {k: np.concatenate(v) for k, v in out.items() if v}
 
     # ------------------------------------------------------------------ re-check
     def recheck(self, X: np.ndarray) -> dict[str, np.ndarray]:
@@ -284,13 +252,10 @@ class Problem:
                 empty.update(f=np.zeros((0, self.n)), Vdot=np.zeros(0))
             return empty
         if self.torch_energy:
-            import torch
-
             xt = torch.as_tensor(X, dtype=self.energy.dtype)
             if self.torch_field and self.field.energy is self.energy:
                 t = self.field.terms(xt)
-                t = {k: t[k].detach().to(torch.float64).numpy() for k in ("V", "gradV", "f", "Vdot")}
-                return t
+                return {k: t[k].detach().to(torch.float64).numpy() for k in ("V", "gradV", "f", "Vdot")}
             v, g = self.energy.value_and_grad(xt)
             out = {"V": v.detach().to(torch.float64).numpy(), "gradV": g.detach().to(torch.float64).numpy()}
         else:
@@ -298,8 +263,6 @@ class Problem:
             out = {"V": v[:, 0], "gradV": g}
         if self.has_field:
             if self.torch_field:
-                import torch
-
                 with torch.no_grad():
                     f = self.field(torch.as_tensor(X, dtype=self.field.dtype)).to(torch.float64).numpy()
             else:
@@ -309,7 +272,6 @@ class Problem:
         return out
 
     def _recheck_casadi(self, which: str, X: np.ndarray) -> tuple[np.ndarray, ...]:
-        ca = _ca()
         if which not in self._recheck_fns:
             obj = self.energy if which == "energy" else self.field
             if _is_casadi_function(obj):
@@ -343,8 +305,8 @@ class Problem:
         at random points; on any mismatch ``None`` is returned (the generic search is used).
 
         ``symbol="MX"`` builds the network ``o`` with dense MX matrix products (the energy
-        stays an SX function called on the MX symbol), which IPOPT evaluates 2-3x faster
-        for a DS of 64-200 units per layer.
+        stays an SX function called on the MX symbol); ``"SX"`` expands it to scalar
+        operations.
         """
         field = self.field
         if not self.torch_field or not self.torch_energy:
@@ -352,11 +314,6 @@ class Problem:
         needed = ("net", "center", "rho_mode", "rho_scale", "guard", "energy")
         if not all(hasattr(field, k) for k in needed):
             return None
-        ca = _ca()
-        import torch
-
-        from ..energies.base import numpy_weights
-
         xs = ca.SX.sym("x", self.n, 1)
         va = self.V_function_sx()
         if field.energy is self.energy:
@@ -395,7 +352,6 @@ class Problem:
 
     def V_function_sx(self) -> Any:
         """``casadi.Function('V', [x], [V, gradV])`` of the normalised SX expressions."""
-        ca = _ca()
-        if not hasattr(self, "_v_fn"):
+        if self._v_fn is None:
             self._v_fn = ca.Function("V", [self.x], [self.V, self.gradV])
         return self._v_fn

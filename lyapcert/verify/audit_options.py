@@ -1,0 +1,68 @@
+"""The options of :func:`lyapcert.verify.audit`: their defaults and their checks (see the
+``audit`` docstring for what each one does)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..errors import InvalidInputError, UnknownNameError
+
+DEFAULTS: dict[str, Any] = {
+    "budget": 100_000,
+    "r_min": None,
+    "top_k": 10,
+    "random_starts": 20,
+    "max_iter": 100,
+    "seed": 0,
+    "conditions": None,
+    "grid_backend": "auto",
+    "local_mode": "thread",
+    "nlp_symbol": "auto",
+    "sphere_samples": 2000,
+    "far_factor": 10.0,
+    "far_factor_max": 1e6,
+    "far_directions": 2000,
+    "max_report": 10,
+    "dedup_rtol": 1e-3,
+    "pos_rtol": 1e-9,
+    "dec_rtol": 1e-9,
+    "crit_rtol": 1e-6,
+    "zero_rtol": 1e-9,
+    "ipopt_options": None,
+    "local": True,
+}
+
+
+def check_options(options: dict[str, Any]) -> dict[str, Any]:
+    """``DEFAULTS`` updated with ``options``, each checked (type, range, allowed values)."""
+    unknown = sorted(set(options) - set(DEFAULTS))
+    if unknown:
+        raise UnknownNameError(f"unknown audit option(s) {unknown}; valid options: {sorted(DEFAULTS)}")
+    opt = {**DEFAULTS, **options}
+    for key in ("budget", "top_k", "random_starts", "max_iter", "sphere_samples", "far_directions", "max_report"):
+        v = opt[key]
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise InvalidInputError(f"audit option {key} must be an integer >= 0, got {v!r}")
+    if opt["budget"] < 4:
+        raise InvalidInputError(f"audit option budget must be >= 4 grid points, got {opt['budget']}")
+    if opt["max_iter"] < 1:
+        raise InvalidInputError(f"audit option max_iter must be >= 1, got {opt['max_iter']}")
+    for key in ("far_factor", "far_factor_max", "dedup_rtol", "pos_rtol", "dec_rtol", "crit_rtol", "zero_rtol"):
+        v = opt[key]
+        if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+            raise InvalidInputError(f"audit option {key} must be a finite number >= 0, got {v!r}")
+    if opt["far_factor"] <= 1:
+        raise InvalidInputError(f"audit option far_factor must be > 1, got {opt['far_factor']}")
+    if opt["far_factor_max"] < opt["far_factor"]:
+        raise InvalidInputError(
+            f"audit option far_factor_max must be >= far_factor ({opt['far_factor']}), got {opt['far_factor_max']}"
+        )
+    if opt["r_min"] is not None and not (isinstance(opt["r_min"], (int, float)) and opt["r_min"] > 0):
+        raise InvalidInputError(f"audit option r_min must be a number > 0, got {opt['r_min']!r}")
+    if opt["local_mode"] not in ("loop", "thread"):
+        raise InvalidInputError(f"audit option local_mode must be 'loop' or 'thread', got {opt['local_mode']!r}")
+    if opt["nlp_symbol"] not in ("auto", "SX", "MX"):
+        raise InvalidInputError(f"audit option nlp_symbol must be 'auto', 'SX' or 'MX', got {opt['nlp_symbol']!r}")
+    return opt

@@ -1,0 +1,70 @@
+"""The point sets of the audit: the grid, directions on the sphere, random starts, and the
+choice of spread-out or distinct points among scored ones."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def grid_points(lo: np.ndarray, hi: np.ndarray, budget: int) -> tuple[np.ndarray, list[int], float]:
+    """The regular grid of the box with ``m = max(2, floor(budget^(1/n)))`` points per axis:
+    ``(points (m^n, n), [m] * n, largest spacing)``."""
+    n = lo.size
+    m = max(2, int(np.floor(budget ** (1.0 / n) + 1e-9)))
+    axes = [np.linspace(lo[i], hi[i], m) for i in range(n)]
+    mesh = np.meshgrid(*axes, indexing="ij")
+    X = np.stack([a.ravel() for a in mesh], axis=1)
+    spacing = float(np.max((hi - lo) / (m - 1)))
+    return X, [m] * n, spacing
+
+
+def directions(n: int, count: int, rng: np.random.Generator) -> np.ndarray:
+    """Unit vectors of ``R^n``: ``+-1`` in 1-D; ``count`` equally spaced angles with a random
+    offset in 2-D; else ``count`` uniform random ones plus the ``2n`` axis directions."""
+    if n == 1:
+        return np.array([[1.0], [-1.0]])
+    if n == 2:
+        t = (np.arange(count) + rng.uniform()) * 2 * np.pi / count
+        return np.stack([np.cos(t), np.sin(t)], axis=1)
+    d = rng.normal(size=(count, n))
+    return np.vstack([d / np.linalg.norm(d, axis=1, keepdims=True), np.eye(n), -np.eye(n)])
+
+
+def random_in_box(lo: np.ndarray, hi: np.ndarray, r_min: float, count: int, rng: np.random.Generator) -> np.ndarray:
+    """Up to ``count`` uniform random points of the box with ``|x| >= r_min`` (rejection
+    sampling, at most 100 rounds)."""
+    pts: list[np.ndarray] = []
+    tries = 0
+    while len(pts) < count and tries < 100:
+        P = rng.uniform(lo, hi, size=(max(count, 8), lo.size))
+        pts.extend(P[np.linalg.norm(P, axis=1) >= r_min])
+        tries += 1
+    return np.array(pts[:count]).reshape(-1, lo.size)
+
+
+def spread_top(X: np.ndarray, s: np.ndarray, k: int, min_dist: float) -> np.ndarray:
+    """Indices of up to ``k`` highest-scoring rows (finite scores, among the
+    ``max(50 k, 5000)`` best), no two closer than ``min_dist``."""
+    if k <= 0 or X.shape[0] == 0:
+        return np.zeros(0, dtype=int)
+    s = np.where(np.isfinite(s), s, -np.inf)
+    order = np.argsort(-s, kind="stable")[: max(50 * k, 5000)]
+    chosen: list[int] = []
+    for i in order:
+        if not np.isfinite(s[i]):
+            break
+        if all(np.linalg.norm(X[i] - X[j]) >= min_dist for j in chosen):
+            chosen.append(int(i))
+            if len(chosen) >= k:
+                break
+    return np.array(chosen, dtype=int)
+
+
+def dedup(points: np.ndarray, s: np.ndarray, tol: float) -> list[int]:
+    """Indices of the points kept, best score first, dropping any within ``tol`` of a kept one."""
+    order = np.argsort(-s, kind="stable")
+    kept: list[int] = []
+    for i in order:
+        if all(np.linalg.norm(points[i] - points[j]) > tol for j in kept):
+            kept.append(int(i))
+    return kept
