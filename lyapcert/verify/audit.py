@@ -35,7 +35,7 @@ from .audit_options import check_options
 from .audit_report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
 from .domain import resolve_domain
 from .local import LocalRun, LocalSearch, empty_run, ipopt_options, newton_polish
-from .points import dedup, directions, grid_points, random_in_box, spread_top
+from .points import dedup, directions, grid_points, into_box_outside_ball, onto_shell, random_in_box, spread_top
 from .problem import Problem
 
 #: Most violating grid points re-checked per condition (all violating ones are counted).
@@ -460,6 +460,15 @@ def _worst_and_violating(name: str, s: np.ndarray, tol: C.Tolerances) -> np.ndar
     return np.unique(np.concatenate([best[:1], viol]))
 
 
+def _project(st: _AuditState, name: str, P: np.ndarray) -> np.ndarray:
+    """Put final iterates exactly into their region (IPOPT satisfies bounds to ~1e-8)."""
+    if name == "growth":
+        return onto_shell(P, st.far_radius, st.far_radius)
+    if name == "local_positivity":
+        return onto_shell(P, 0.01 * st.r_min, st.r_min)
+    return into_box_outside_ball(P, st.lo, st.hi, st.r_min)
+
+
 def _candidates(st: _AuditState, name: str, res: ConditionResult) -> tuple[list[np.ndarray], list[str]]:
     """The points to re-check for ``name`` (grid or shell, then final iterates) and their sources."""
     cand: list[np.ndarray] = []
@@ -479,12 +488,13 @@ def _candidates(st: _AuditState, name: str, res: ConditionResult) -> tuple[list[
             src += [source] * pick.size
     run = st.finals[name]
     if run.points.size:
-        cand.append(_project(name, run.points, st.lo, st.hi, st.r_min, st.far_radius))
+        cand.append(_project(st, name, run.points))
         src += ["local"] * run.points.shape[0]
     return cand, src
 
 
 def _recheck_condition(st: _AuditState, name: str, res: ConditionResult) -> None:
+    """Solver outcomes, margin and the distinct re-checked counterexamples of ``name``."""
     run = st.finals[name]
     res.solver_successes, res.solver_failures, res.statuses = run.successes, run.failures, dict(run.statuses)
     cand, src = _candidates(st, name, res)
@@ -526,6 +536,7 @@ def _record_margin(name: str, res: ConditionResult, P: np.ndarray, s: np.ndarray
 
 # =============================================================== stage 6: report
 def _report(st: _AuditState, seconds: float) -> AuditReport:
+    """The report of the finished stages; ``seconds``: the audit's wall time."""
     opt, prob, results = st.opt, st.prob, st.results
     found = any(r.n_counterexamples for r in results.values())
     settings = {k: v for k, v in opt.items() if k != "ipopt_options"}
@@ -556,6 +567,7 @@ def _report(st: _AuditState, seconds: float) -> AuditReport:
 
 
 def _terms_at(prob: Problem, backend: str) -> Callable[[np.ndarray], dict[str, np.ndarray]]:
+    """The audited model's terms at the rows of an array, for the report's figure."""
     return lambda P: prob.grid_terms(P, backend)[0]
 
 
@@ -575,18 +587,3 @@ def _local_info(st: _AuditState) -> dict[str, Any]:
         "failures": sum(r.solver_failures for r in results), "statuses": statuses,
         "seconds": st.timings["local"], "solves_per_second": solves / max(st.timings["local"], 1e-12),
     }
-
-
-def _project(name: str, P: np.ndarray, lo, hi, r_min: float, far_radius: float) -> np.ndarray:
-    """Put final iterates exactly into their region (IPOPT satisfies bounds to ~1e-8)."""
-    P = np.array(P, dtype=float)
-    r = np.linalg.norm(P, axis=1, keepdims=True)
-    if name == "growth":
-        return P * (far_radius / np.maximum(r, 1e-300))
-    if name == "local_positivity":
-        return P * (np.clip(r, 0.01 * r_min, r_min) / np.maximum(r, 1e-300))
-    P = np.clip(P, lo, hi)
-    r = np.linalg.norm(P, axis=1, keepdims=True)
-    small = (r < r_min)[:, 0] & (r[:, 0] > 0)
-    P[small] *= r_min / r[small]
-    return np.clip(P, lo, hi)

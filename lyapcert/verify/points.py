@@ -1,5 +1,6 @@
-"""The point sets of the audit: the grid, directions on the sphere, random starts, and the
-choice of spread-out or distinct points among scored ones."""
+"""The point sets of the audit: the grid, directions on the sphere, random starts, the
+choice of spread-out or distinct points among scored ones, and the projection of points into
+the regions searched."""
 
 from __future__ import annotations
 
@@ -68,3 +69,20 @@ def dedup(points: np.ndarray, s: np.ndarray, tol: float) -> list[int]:
         if all(np.linalg.norm(points[i] - points[j]) > tol for j in kept):
             kept.append(int(i))
     return kept
+
+
+def onto_shell(P: np.ndarray, r_in: float, r_out: float) -> np.ndarray:
+    """Each row scaled along its ray into the shell ``r_in <= |x| <= r_out``."""
+    P = np.array(P, dtype=float)
+    r = np.linalg.norm(P, axis=1, keepdims=True)
+    return P * (np.clip(r, r_in, r_out) / np.maximum(r, 1e-300))
+
+
+def into_box_outside_ball(P: np.ndarray, lo: np.ndarray, hi: np.ndarray, r_min: float) -> np.ndarray:
+    """Each row clipped to the box and, if then inside the ball ``|x| < r_min`` (and not 0),
+    scaled out to its sphere and clipped again."""
+    P = np.clip(np.array(P, dtype=float), lo, hi)
+    r = np.linalg.norm(P, axis=1, keepdims=True)
+    small = (r < r_min)[:, 0] & (r[:, 0] > 0)
+    P[small] *= r_min / r[small]
+    return np.clip(P, lo, hi)

@@ -128,7 +128,8 @@ def write_text(path: str | Path, text: str) -> Path:
 
 @dataclasses.dataclass(kw_only=True)
 class Report(Record):
-    """Base of the verification reports: the fields every report ends with.
+    """Base of the verification reports: the fields they share and their JSON, text and
+    file scaffolding.
 
     Attributes:
         energy, field: what was verified.
@@ -158,6 +159,7 @@ class Report(Record):
     notes: list[str] = dataclasses.field(default_factory=list)
 
     def stored_fields(self) -> list[dataclasses.Field]:
+        """The subclass's own stored fields, then the shared ones above."""
         shared = {f.name for f in dataclasses.fields(Report)}
         fields = super().stored_fields()
         return [f for f in fields if f.name not in shared] + [f for f in fields if f.name in shared]
