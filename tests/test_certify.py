@@ -11,6 +11,8 @@ import casadi as ca
 import numpy as np
 import pytest
 import torch
+from hypothesis import given
+from hypothesis import strategies as st
 from scipy.linalg import solve_continuous_lyapunov
 
 from lyapcert.dynamics import StableDynamics
@@ -18,6 +20,7 @@ from lyapcert.energies import make
 from lyapcert.errors import InvalidInputError, UnknownNameError
 from lyapcert.verify import VERDICT_CERTIFIED, CertificateReport, certify, domain_from_demos
 from lyapcert.cli.audit import main_audit
+from lyapcert.verify.boxes import Boxes, BoxQueue, Leaves
 
 BOX = ([-1.0, -1.0], [1.0, 1.0])
 
@@ -350,3 +353,120 @@ def test_cli_audit_certify_writes_certificate(trained_ref, tmp_path, capsys):
     assert data["format"] == "lyapcert-certificate/1" and data["r_min"] > 0
     assert not (tmp_path / "certificate.png").exists()  # --no-figure
     assert code == (1 if data["n_counterexamples"] else 0)
+
+
+# =============================================================== the box store
+@st.composite
+def box_sets(draw, max_boxes=8):
+    """Random boxes: dimension 1-4, 1-``max_boxes`` rows, corners in [-10, 10], widths > 0;
+    every field of row ``i`` encodes ``i`` (see :func:`row_ids`)."""
+    n = draw(st.integers(1, 4))
+    B = draw(st.integers(1, max_boxes))
+    seed = draw(st.integers(0, 2**16))
+    rng = np.random.default_rng(seed)
+    lo = rng.uniform(-10, 10, (B, n))
+    hi = lo + rng.uniform(1e-3, 5, (B, n)) * rng.choice([1e-6, 1.0, 1e3], (B, n))
+    ids = np.arange(B)
+    return Boxes(lo=lo, hi=hi, depth=ids.astype(np.int16), proved=(ids[:, None] >> np.arange(2)) & 1 == 1,
+                 routes=(ids[:, None] % 4 + np.zeros(2, int)).astype(np.int8), v_lo=ids + 0.5, grad_sq_lo=ids + 0.25,
+                 vdot_hi=-(ids + 0.75))
+
+
+def row_ids(boxes):
+    """The row id each field of ``boxes`` carries (as built by :func:`box_sets`), one array per field."""
+    return {
+        "depth": boxes.depth.astype(int),
+        "proved": (boxes.proved.astype(int) * (1 << np.arange(2))).sum(axis=1),
+        "routes": boxes.routes[:, 1].astype(int),
+        "v_lo": boxes.v_lo - 0.5,
+        "grad_sq_lo": boxes.grad_sq_lo - 0.25,
+        "vdot_hi": -boxes.vdot_hi - 0.75,
+    }
+
+
+def assert_rows_are(boxes, parent, ids):
+    """``boxes`` holds the rows ``ids`` of ``parent`` in every field (corners included)."""
+    ids = np.asarray(ids, dtype=int)
+    np.testing.assert_array_equal(boxes.lo, parent.lo[ids])
+    np.testing.assert_array_equal(boxes.hi, parent.hi[ids])
+    got = row_ids(boxes)
+    for name, v in got.items():
+        want = ids if name not in ("proved", "routes") else row_ids(parent)[name][ids]
+        np.testing.assert_array_equal(v, want, err_msg=name)
+
+
+@given(boxes=box_sets(), seed=st.integers(0, 2**16), widest=st.booleans())
+def test_bisect_preserves_the_union_and_volume_of_each_box(boxes, seed, widest):
+    rng = np.random.default_rng(seed)
+    B, n = boxes.lo.shape
+    axes = boxes.widest_axes() if widest else rng.integers(0, n, B)
+    halves = boxes.bisect(axes)
+    assert len(halves) == 2 * B
+    lower, upper = halves.take(slice(0, B)), halves.take(slice(B, None))
+    rows = np.arange(B)
+    for part in (lower, upper):  # both halves inherit the parent's row, one level deeper
+        np.testing.assert_array_equal(part.depth, boxes.depth + 1)
+        for name in ("proved", "routes", "v_lo", "grad_sq_lo", "vdot_hi"):
+            np.testing.assert_array_equal(getattr(part, name), getattr(boxes, name))
+    # the halves share the cut and lie in the parent: lower = [lo, hi with mid], upper = [lo with mid, hi]
+    np.testing.assert_array_equal(lower.lo, boxes.lo)
+    np.testing.assert_array_equal(upper.hi, boxes.hi)
+    np.testing.assert_array_equal(lower.hi[rows, axes], upper.lo[rows, axes])
+    off = np.ones((B, n), dtype=bool)
+    off[rows, axes] = False
+    np.testing.assert_array_equal(lower.hi[off], boxes.hi[off])
+    np.testing.assert_array_equal(upper.lo[off], boxes.lo[off])
+    mid = lower.hi[rows, axes]
+    assert np.all((boxes.lo[rows, axes] <= mid) & (mid <= boxes.hi[rows, axes]))
+    # union: every point of the parent lies in a half; volume: the halves' volumes add up to it
+    P = rng.uniform(boxes.lo[:, None, :], boxes.hi[:, None, :], (B, 50, n))
+    in_lower = np.all((P >= lower.lo[:, None]) & (P <= lower.hi[:, None]), axis=2)
+    in_upper = np.all((P >= upper.lo[:, None]) & (P <= upper.hi[:, None]), axis=2)
+    assert np.all(in_lower | in_upper)
+    np.testing.assert_allclose(lower.volumes() + upper.volumes(), boxes.volumes(), rtol=1e-12)
+
+
+@given(boxes=box_sets(max_boxes=1), count=st.integers(1, 300), relative=st.booleans())
+def test_initial_grid_tiles_the_domain(boxes, count, relative):
+    lo, hi = boxes.lo[0], boxes.hi[0]
+    grid = Boxes.grid(lo, hi, count, 2, scale=(hi - lo) if relative else None)
+    k = len(grid)
+    assert k <= count < 2 * k and k & (k - 1) == 0  # the largest power of two <= count
+    assert np.all(grid.depth == int(np.log2(k))) and not grid.proved.any() and np.isnan(grid.v_lo).all()
+    assert np.all((grid.lo >= lo) & (grid.hi <= hi))
+    np.testing.assert_allclose(grid.volumes().sum(), np.prod(hi - lo), rtol=1e-12)
+
+
+@given(boxes=box_sets(max_boxes=12), seed=st.integers(0, 2**16))
+def test_take_concat_and_the_queue_keep_rows_aligned(boxes, seed):
+    rng = np.random.default_rng(seed)
+    B = len(boxes)
+    mask = rng.random(B) < 0.5
+    assert_rows_are(boxes.take(mask), boxes, np.flatnonzero(mask))
+    idx = rng.integers(0, B, rng.integers(0, 2 * B))
+    assert_rows_are(boxes.take(idx), boxes, idx)
+    assert_rows_are(Boxes.concat([boxes.take(mask), boxes.take(~mask)]), boxes,
+                    np.concatenate([np.flatnonzero(mask), np.flatnonzero(~mask)]))
+    # the queue: first in, first out, whatever the chunks and batch sizes
+    cuts = np.sort(rng.integers(0, B + 1, 3))
+    queue = BoxQueue()
+    for a, b in zip([0, *cuts], [*cuts, B]):
+        queue.push(boxes.take(slice(a, b)))
+    assert queue.size == B
+    popped = []
+    while queue.size:
+        m = int(rng.integers(1, B + 1))
+        got = queue.pop(m)
+        assert len(got) == min(m, len(got) + queue.size)
+        popped.append(got)
+    assert_rows_are(Boxes.concat(popped), boxes, np.arange(B))
+    # the leaves: status and reasons stay with their boxes
+    leaves = Leaves()
+    leaves.add(boxes.take(mask), 2, "depth")
+    leaves.add(boxes.take(np.zeros(B, dtype=bool)), 0)
+    leaves.add(boxes.take(~mask), 1)
+    got, status, reasons = leaves.collect()
+    order = np.concatenate([np.flatnonzero(mask), np.flatnonzero(~mask)])
+    assert_rows_are(got, boxes, order)
+    np.testing.assert_array_equal(status, np.where(mask[order], 2, 1))
+    assert reasons == ["depth" if m else "" for m in mask[order]]
