@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import math
+import sys
 from fractions import Fraction
 
 import casadi as ca
@@ -116,6 +117,17 @@ def _samples(lo, hi, rng, m=24):
     return np.stack(pts, axis=2)
 
 
+def _overflows(fn, X):
+    """Where some intermediate value of ``fn`` at the points ``X`` (columns) overflows: its
+    interval at the point box reaches beyond ``1e300`` (or is unbounded). Every instruction's
+    value but the inputs and outputs becomes an output of one function, bounded at once."""
+    nodes = fn.instructions_sx()
+    skip = (ca.OP_INPUT, ca.OP_OUTPUT)
+    inner = [nodes[k] for k in range(fn.n_instructions()) if fn.instruction_id(k) not in skip]
+    res = IntervalFunction(ca.Function("nodes", fn.sx_in(), [ca.vertcat(*inner) if inner else ca.SX(0, 1)]))(X, X)
+    return (~(np.abs(res.lo[0]) < 1e300) | ~(np.abs(res.hi[0]) < 1e300)).any(axis=0)
+
+
 def _check_enclosure(fn, res, lo, hi, rng, what):
     """Every sample where the function is defined (its point box is flagged defined) has its
     float64 value inside the box's bounds; a NaN in a box flagged defined is an error."""
@@ -123,13 +135,9 @@ def _check_enclosure(fn, res, lo, hi, rng, what):
     n, B, m = P.shape
     flat = P.reshape(n, -1)
     vals = np.array(fn.map(B * m)(flat), dtype=float).reshape(-1, B, m)
-    trace: list = []
-    at_points = IntervalFunction(fn)(flat, flat, _trace=trace)
+    at_points = IntervalFunction(fn)(flat, flat)
     # float64 overflows somewhere on the way (1/x^2 at x = 1e-160): a NaN there is no domain error
-    big = np.zeros(flat.shape[1], dtype=bool)
-    for _, tl, th in trace:
-        big |= ~(np.abs(tl) < 1e300) | ~(np.abs(th) < 1e300)
-    big = big.reshape(B, m)
+    big = _overflows(fn, flat).reshape(B, m)
     for k in range(vals.shape[0]):
         l, h = res.lo[0][k][:, None], res.hi[0][k][:, None]
         v = vals[k]
@@ -246,6 +254,37 @@ def test_libm_functions_are_rounded_outward(a):
         lo, hi = _one(lambda x: f(x[0]), a)
         assert mp.mpf(lo) <= exact <= mp.mpf(hi), (f, a, lo, hi, exact)
         assert lo < hi or lo == hi == float(exact)  # widened, unless exact
+
+
+def _ulps_from(x, n, toward):
+    for _ in range(n):
+        x = np.nextafter(x, toward)
+    return x
+
+
+@settings(max_examples=MANY)
+@given(x=st.floats(allow_nan=False))
+def test_rounding_helpers_move_bounds_outward(x):
+    """The rounding contract on its own, for every float (subnormals, 0, +-MAX, +-inf): at least
+    1 ulp outward (7 for libm results); a sum is not pushed past 0; never NaN, never +inf as a
+    lower bound nor -inf as an upper one."""
+    from lyapcert.verify.interval.rounding import (
+        round_down, round_down_libm, round_down_sum, round_up, round_up_libm, round_up_sum,
+    )
+
+    a = np.array([x])
+    for down, up, ulps in ((round_down, round_up, 1), (round_down_libm, round_up_libm, 7), (round_down_sum, round_up_sum, 1)):
+        with np.errstate(over="ignore"):  # near +-MAX the widening overflows to +-inf, soundly
+            lo, hi = float(down(a)[0]), float(up(a)[0])
+            ulps_down, ulps_up = _ulps_from(x, ulps, -math.inf), _ulps_from(x, ulps, math.inf)
+        assert not (math.isnan(lo) or math.isnan(hi)) and lo < math.inf and hi > -math.inf
+        assert lo <= x <= hi or not math.isfinite(x)
+        if down is round_down_sum and abs(x) < 2.0**-1022:  # subnormal or 0: exact, never past 0
+            assert (lo >= 0) == (x >= 0) and (hi <= 0) == (x <= 0) and (x != 0 or lo == hi == 0)
+        elif math.isfinite(x):
+            assert lo <= ulps_down and hi >= ulps_up
+        else:
+            assert (lo, hi) == ((-math.inf, -sys.float_info.max) if x < 0 else (sys.float_info.max, math.inf))
 
 
 def test_widening_is_a_few_ulps():

@@ -1,0 +1,572 @@
+"""The register machine that runs a compiled SX function over ``B`` boxes at once.
+
+:class:`Registers` holds, for each CasADi work register, the interval ``[lo, hi]`` (arrays of
+shape ``(B,)``, or floats for a constant), the *defined* and *continuous* flags (``None`` for
+"everywhere", else boolean arrays: the IEEE 1788 decorations of the same names) and, with
+affine forms, the form ``(Z, r)`` and whether it is bounded on every box. Each instruction
+class says what one kind of SX instruction does to them: :meth:`Instruction.interval` in plain
+interval arithmetic, :meth:`Instruction.affine` with affine forms too (it computes the
+interval, then the form, then keeps their intersection). A *linear* instruction (``+ -``,
+negation, doubling, scaling by a constant: :class:`LinearUnary`, :class:`AddSub`) on bounded
+forms keeps only the form; its interval is the form's range, taken by
+:meth:`Registers.materialise` when a nonlinear instruction needs it.
+
+Flags: an operation that may leave its domain clears *defined* on the boxes where it may; a
+discontinuous one (comparisons, ``sign``, ``floor``, an undecided ``if_else_zero``) clears
+*continuous*. ``c ? y : 0`` is defined where ``c`` is and ``y`` is wherever it may be taken
+(a branch that is provably not taken does not count).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+from . import affine as af
+from .ops import (
+    false_where,
+    flag_and,
+    flag_or_mask,
+    i_add,
+    i_constpow,
+    i_div,
+    i_divc,
+    i_fabs,
+    i_fmax,
+    i_fmin,
+    i_if_else_zero,
+    i_mul,
+    i_mulc,
+    i_sq,
+    i_sub,
+    surely_nonzero,
+    surely_zero,
+)
+
+
+class Registers:
+    """The state of one evaluation: one entry per work register in each of ``lo`` ...
+    ``bounded``, the inputs' bounds, and the outputs' buffers.
+
+    ``lo``/``hi`` are None for a register whose interval is not computed yet (a linear
+    instruction's, with affine forms); ``form`` is None for a constant; ``stash`` keeps the
+    branches of selections (see :class:`IfElseZero`). The outputs (``out_lo``, ``out_hi``,
+    ``out_defined``, ``out_continuous``: one ``(numel, B)`` array per output; ``out_forms``:
+    ``(Z, r)`` per output, or None without affine forms) are as
+    :class:`~lyapcert.verify.interval.evaluator.IntervalResult` describes.
+    """
+
+    __slots__ = ("lo", "hi", "defined", "continuous", "form", "radius", "bounded", "stash", "inputs_lo", "inputs_hi",
+                 "out_lo", "out_hi", "out_defined", "out_continuous", "out_forms", "boxes", "n_sym")
+
+    def __init__(self, n_work: int, n_slots: int, inputs_lo: list, inputs_hi: list, boxes: int, out_numel: list[int],
+                 n_sym: int, affine: bool) -> None:
+        self.lo: list = [0.0] * n_work
+        self.hi: list = [0.0] * n_work
+        self.defined: list = [None] * n_work
+        self.continuous: list = [None] * n_work
+        self.form: list = [None] * n_work  # Z of shape (1 + n_sym, B)
+        self.radius: list = [0.0] * n_work  # r of shape (B,)
+        self.bounded: list = [True] * n_work  # the form is bounded on every box
+        self.stash: list = [None] * n_slots
+        self.inputs_lo, self.inputs_hi = inputs_lo, inputs_hi
+        self.out_lo = [np.zeros((m, boxes)) for m in out_numel]
+        self.out_hi = [np.zeros((m, boxes)) for m in out_numel]
+        self.out_defined = [np.ones((m, boxes), dtype=bool) for m in out_numel]
+        self.out_continuous = [np.ones((m, boxes), dtype=bool) for m in out_numel]
+        self.out_forms = None
+        if affine:
+            self.out_forms = [(np.zeros((m, n_sym + 1, boxes)), np.zeros((m, boxes))) for m in out_numel]
+        self.boxes, self.n_sym = boxes, n_sym
+
+    def materialise(self, regs: tuple) -> None:
+        """Give the registers ``regs`` that only hold a form their interval (the form's range)."""
+        for j in regs:
+            if self.lo[j] is None:
+                self.lo[j], self.hi[j] = af.form_range(self.form[j], self.radius[j])
+
+    def operand_intervals(self, regs: tuple) -> tuple:
+        """``(lo_a, hi_a, lo_b, hi_b, ...)`` of the registers ``regs`` (materialised)."""
+        self.materialise(regs)
+        return tuple(v for j in regs for v in (self.lo[j], self.hi[j]))
+
+    def form_or_constant(self, j: int, value) -> tuple:
+        """``(Z, r)`` of register ``j``; a constant (``value``) becomes a form with no noise terms."""
+        if self.form[j] is not None:
+            return self.form[j], self.radius[j]
+        return af.constant_form(value, self.n_sym, self.boxes)
+
+    def set_constant(self, o: int) -> None:
+        """Register ``o`` holds a constant: no form."""
+        self.form[o], self.radius[o], self.bounded[o] = None, 0.0, True
+
+    def set_form(self, o: int, Z, r, intersect: bool = True) -> None:
+        """Store the form ``(Z, r)`` of register ``o``; with ``intersect``, also narrow its
+        interval to the form's range. Where ``r`` is not finite (overflow or an unbounded
+        interval) the form carries no information: it becomes ``0 +- inf`` there, and the
+        register is not ``bounded``."""
+        bad = ~np.isfinite(r)
+        if bad.any():
+            Z, r = np.where(bad, 0.0, Z), np.where(bad, np.inf, r)
+            self.bounded[o] = False
+        else:
+            self.bounded[o] = True
+        if intersect:
+            lo_a, hi_a = af.form_range(Z, r)
+            self.lo[o] = np.maximum(self.lo[o], lo_a)
+            self.hi[o] = np.minimum(self.hi[o], hi_a)
+        self.form[o], self.radius[o] = Z, r
+
+    def set_interval_form(self, o: int) -> None:
+        """The form of register ``o`` is its interval (no noise terms)."""
+        self.set_form(o, *af.interval_form(self.lo[o], self.hi[o], self.n_sym, self.boxes))
+
+    def broadcast(self, v) -> np.ndarray:
+        return np.broadcast_to(v, (self.boxes,))
+
+
+class Instruction:
+    """One SX instruction writing register ``out`` from the registers ``inputs``."""
+
+    __slots__ = ("out", "inputs")
+
+    def interval(self, regs: Registers) -> None:
+        """Write the interval and the flags of ``out``."""
+        raise NotImplementedError
+
+    def affine(self, regs: Registers) -> None:
+        """The interval, then the affine form (intersected with it)."""
+        pre = regs.operand_intervals(self.inputs)  # before: out may be one of the inputs
+        self.interval(regs)
+        self.form(regs, pre)
+
+    def form(self, regs: Registers, pre: tuple) -> None:
+        """Store the affine form of ``out`` after :meth:`interval`; ``pre`` holds the inputs'
+        intervals ``(lo_a, hi_a[, lo_b, hi_b])`` from before. Default: the interval itself."""
+        regs.set_interval_form(self.out)
+
+
+# ---------------------------------------------------------------------------- leaves
+class Input(Instruction):
+    """Entry ``p`` of input ``k``; its noise symbol is row ``symbol`` of a form."""
+
+    __slots__ = ("k", "p", "symbol")
+
+    def __init__(self, out: int, k: int, p: int, symbol: int) -> None:
+        self.out, self.inputs, self.k, self.p, self.symbol = out, (), k, p, symbol
+
+    def interval(self, regs: Registers) -> None:
+        o = self.out
+        regs.lo[o], regs.hi[o] = regs.inputs_lo[self.k][self.p], regs.inputs_hi[self.k][self.p]
+        regs.defined[o] = regs.continuous[o] = None
+
+    def form(self, regs: Registers, pre: tuple) -> None:
+        o = self.out
+        regs.form[o], regs.radius[o] = af.input_form(regs.lo[o], regs.hi[o], self.symbol, regs.n_sym, regs.boxes)
+        regs.bounded[o] = True
+
+
+class Constant(Instruction):
+    __slots__ = ("value",)
+
+    def __init__(self, out: int, value: float) -> None:
+        self.out, self.inputs, self.value = out, (), value
+
+    def interval(self, regs: Registers) -> None:
+        o = self.out
+        v = self.value
+        regs.lo[o] = v
+        regs.hi[o] = v
+        regs.defined[o] = None
+        regs.continuous[o] = None
+
+    def form(self, regs: Registers, pre: tuple) -> None:
+        regs.set_constant(self.out)
+
+
+class NonFiniteConstant(Instruction):
+    """A constant that is not a real number (e.g. ``1/0`` folded by CasADi): the interval
+    ``[lo, hi]`` around it, and no box is defined."""
+
+    __slots__ = ("lo", "hi")
+
+    def __init__(self, out: int, lo: float, hi: float) -> None:
+        self.out, self.inputs, self.lo, self.hi = out, (), lo, hi
+
+    def interval(self, regs: Registers) -> None:
+        o, B = self.out, regs.boxes
+        regs.lo[o], regs.hi[o] = np.full(B, self.lo), np.full(B, self.hi)
+        regs.defined[o], regs.continuous[o] = np.zeros(B, dtype=bool), None
+
+    def form(self, regs: Registers, pre: tuple) -> None:
+        o = self.out
+        regs.form[o], regs.radius[o] = af.interval_form(regs.lo[o], regs.hi[o], regs.n_sym, regs.boxes)
+        regs.bounded[o] = False
+
+
+class Copy(Instruction):
+    __slots__ = ()
+
+    def __init__(self, out: int, a: int) -> None:
+        self.out, self.inputs = out, (a,)
+
+    def interval(self, regs: Registers) -> None:
+        o, a = self.out, self.inputs[0]
+        regs.lo[o], regs.hi[o] = regs.lo[a], regs.hi[a]
+        regs.defined[o], regs.continuous[o] = regs.defined[a], regs.continuous[a]
+
+    def affine(self, regs: Registers) -> None:
+        regs.materialise(self.inputs)
+        self.interval(regs)
+        o, a = self.out, self.inputs[0]
+        regs.form[o], regs.radius[o] = regs.form[a], regs.radius[a]
+        regs.bounded[o] = bool(np.all(np.isfinite(regs.radius[o])))
+
+
+class Output(Instruction):
+    """Entry ``p`` of output ``k`` is register ``inputs[0]``."""
+
+    __slots__ = ("k", "p")
+
+    def __init__(self, a: int, k: int, p: int) -> None:
+        self.out, self.inputs, self.k, self.p = None, (a,), k, p
+
+    def interval(self, regs: Registers) -> None:
+        a, k, p = self.inputs[0], self.k, self.p
+        regs.out_lo[k][p], regs.out_hi[k][p] = regs.lo[a], regs.hi[a]
+        if regs.defined[a] is not None:
+            regs.out_defined[k][p] = regs.defined[a]
+        if regs.continuous[a] is not None:
+            regs.out_continuous[k][p] = regs.continuous[a]
+
+    def affine(self, regs: Registers) -> None:
+        regs.materialise(self.inputs)
+        self.interval(regs)
+        a, (Z, r) = self.inputs[0], regs.out_forms[self.k]
+        if regs.form[a] is None:
+            Z[self.p, 0] = regs.lo[a]
+        else:
+            Z[self.p], r[self.p] = regs.form[a], regs.radius[a]
+
+
+# ---------------------------------------------------------------------------- arithmetic
+class Arithmetic(Instruction):
+    """An operation whose result is a constant (no form) when its operands are."""
+
+    __slots__ = ()
+
+    def affine(self, regs: Registers) -> None:
+        pre = regs.operand_intervals(self.inputs)  # before: out may be one of the inputs
+        self.interval(regs)
+        if all(regs.form[j] is None for j in self.inputs):
+            regs.set_constant(self.out)
+        else:
+            self.form(regs, pre)
+
+
+class Unary(Arithmetic):
+    """``f(a)`` for an interval operation ``f``; ``has_flag``: ``f`` returns a flag, of
+    definedness, or of continuity if ``discontinuous``. Its form: the square's, the chord
+    relaxation of ``|t|``, the mean-value form of a smooth ``f`` (one of
+    :data:`~lyapcert.verify.interval.affine.DERIVATIVES`), else (``sign``, ``floor``, ``ceil``,
+    ``not``) its interval."""
+
+    __slots__ = ("a", "f", "has_flag", "discontinuous")
+
+    def __init__(self, out: int, a: int, f: Callable, has_flag: bool, discontinuous: bool) -> None:
+        self.out, self.inputs, self.a = out, (a,), a
+        self.f, self.has_flag, self.discontinuous = f, has_flag, discontinuous
+
+    def interval(self, regs: Registers) -> None:
+        o, a, L, H = self.out, self.a, regs.lo, regs.hi
+        D, C = regs.defined, regs.continuous
+        if self.has_flag:
+            lo, hi, d = self.f(L[a], H[a])
+            if self.discontinuous:
+                D[o], C[o] = D[a], flag_and(C[a], d)
+            else:
+                D[o], C[o] = flag_and(D[a], d), C[a]
+        else:
+            lo, hi = self.f(L[a], H[a])
+            D[o] = D[a]
+            C[o] = flag_and(C[a], false_where(lo != hi)) if self.discontinuous else C[a]
+        L[o], H[o] = lo, hi
+
+    def form(self, regs: Registers, pre: tuple) -> None:
+        f, Z, r = self.f, regs.form[self.a], regs.radius[self.a]
+        if f is i_sq:
+            regs.set_form(self.out, *af.square_form(Z, r))
+        elif f is i_fabs:
+            regs.set_form(self.out, *af.abs_form(Z, r, regs.broadcast(pre[0]), regs.broadcast(pre[1])))
+        elif f in af.DERIVATIVES:
+            regs.set_form(self.out, *af.smooth_form(f, Z, r, regs.broadcast(pre[0]), regs.broadcast(pre[1])))
+        else:
+            regs.set_interval_form(self.out)
+
+
+class LinearUnary(Unary):
+    """A linear map of one operand: its form alone is kept while the operand's is bounded
+    (its interval is the form's range, taken by :meth:`Registers.materialise` when needed)."""
+
+    __slots__ = ()
+
+    def affine(self, regs: Registers) -> None:
+        o, a = self.out, self.a
+        if regs.form[a] is None or not regs.bounded[a]:
+            super().affine(regs)
+            return
+        regs.set_form(o, *self.linear_map(regs.form[a], regs.radius[a]), intersect=False)
+        regs.lo[o] = regs.hi[o] = None
+        regs.defined[o], regs.continuous[o] = regs.defined[a], regs.continuous[a]
+
+    def form(self, regs: Registers, pre: tuple) -> None:
+        a = self.a
+        regs.set_form(self.out, *self.linear_map(regs.form[a], regs.radius[a]))
+
+    def linear_map(self, Z, r) -> tuple:
+        raise NotImplementedError
+
+
+class Scale(LinearUnary):
+    """``c a`` (or ``a / c`` with ``divide``) for a constant ``c``."""
+
+    __slots__ = ("c", "divide")
+
+    def __init__(self, out: int, a: int, c: float, divide: bool) -> None:
+        self.out, self.inputs, self.a, self.c, self.divide = out, (a,), a, c, divide
+        self.f, self.has_flag, self.discontinuous = i_divc if divide else i_mulc, False, False
+
+    def interval(self, regs: Registers) -> None:
+        o = self.out
+        a = self.a
+        L = regs.lo
+        H = regs.hi
+        L[o], H[o] = self.f(L[a], H[a], self.c)
+        D = regs.defined
+        D[o] = D[a]
+        C = regs.continuous
+        C[o] = C[a]
+
+    def linear_map(self, Z, r) -> tuple:
+        return af.divided_form(Z, r, self.c) if self.divide else af.scaled_form(Z, r, self.c)
+
+
+class Negate(LinearUnary):
+    """``-a`` (or ``2 a`` with ``double``)."""
+
+    __slots__ = ("double",)
+
+    def __init__(self, out: int, a: int, f: Callable, double: bool) -> None:
+        super().__init__(out, a, f, False, False)
+        self.double = double
+
+    def linear_map(self, Z, r) -> tuple:
+        return (2.0 * Z, 2.0 * r) if self.double else (-Z, r)
+
+
+class Power(Unary):
+    """``a ** c`` for a constant exponent ``c``."""
+
+    __slots__ = ("c",)
+
+    def __init__(self, out: int, a: int, c: float) -> None:
+        super().__init__(out, a, i_constpow, True, False)
+        self.c = c
+
+    def interval(self, regs: Registers) -> None:
+        o, a = self.out, self.a
+        lo, hi, d = i_constpow(regs.lo[a], regs.hi[a], self.c)
+        regs.lo[o], regs.hi[o] = lo, hi
+        regs.defined[o], regs.continuous[o] = flag_and(regs.defined[a], d), regs.continuous[a]
+
+    def form(self, regs: Registers, pre: tuple) -> None:
+        a = self.a
+        Z, r = af.power_form(regs.form[a], regs.radius[a], regs.broadcast(pre[0]), regs.broadcast(pre[1]), self.c)
+        regs.set_form(self.out, Z, r)
+
+
+class Binary(Arithmetic):
+    """``f(a, b)`` for an interval operation ``f`` (flags as :class:`Unary`). Its form: the
+    product's, the quotient's (``a (1 / b)``), ``fmax`` / ``fmin`` through ``max(a - b, 0)``,
+    else (comparisons, ``pow``, ``hypot``, ``and``, ``or``) its interval."""
+
+    __slots__ = ("a", "b", "f", "has_flag", "discontinuous")
+
+    def __init__(self, out: int, a: int, b: int, f: Callable, has_flag: bool, discontinuous: bool) -> None:
+        self.out, self.inputs, self.a, self.b = out, (a, b), a, b
+        self.f, self.has_flag, self.discontinuous = f, has_flag, discontinuous
+
+    def interval(self, regs: Registers) -> None:
+        o = self.out
+        a = self.a
+        b = self.b
+        L = regs.lo
+        H = regs.hi
+        D = regs.defined
+        C = regs.continuous
+        if self.has_flag:
+            lo, hi, d = self.f(L[a], H[a], L[b], H[b])
+            if self.discontinuous:
+                D[o] = flag_and(D[a], D[b])
+                C[o] = flag_and(flag_and(C[a], C[b]), d)
+            else:
+                D[o] = flag_and(flag_and(D[a], D[b]), d)
+                C[o] = flag_and(C[a], C[b])
+            L[o], H[o] = lo, hi
+            return
+        # the hot path (+ - * fmax fmin): flag_and written out, as a call costs more than the test
+        L[o], H[o] = self.f(L[a], H[a], L[b], H[b])
+        u, v = D[a], D[b]
+        D[o] = v if u is None else u if v is None else u & v
+        u, v = C[a], C[b]
+        C[o] = v if u is None else u if v is None else u & v
+
+    def operands(self, regs: Registers, pre: tuple) -> tuple:
+        """``(Za, ra, Zb, rb)``; a constant operand as a form with no noise terms."""
+        return (*regs.form_or_constant(self.a, pre[0]), *regs.form_or_constant(self.b, pre[2]))
+
+    def form(self, regs: Registers, pre: tuple) -> None:
+        f = self.f
+        if f is i_mul:
+            regs.set_form(self.out, *af.product_form(*self.operands(regs, pre)))
+        elif f is i_div:
+            Z, r = af.quotient_form(*self.operands(regs, pre), regs.broadcast(pre[2]), regs.broadcast(pre[3]))
+            regs.set_form(self.out, Z, r)
+        elif f is i_fmax or f is i_fmin:
+            dl, dh = i_sub(*pre)
+            regs.set_form(self.out, *af.extremum_form(*self.operands(regs, pre), dl, dh, maximum=f is i_fmax))
+        else:
+            regs.set_interval_form(self.out)
+
+
+class AddSub(Binary):
+    """``a + b`` (or ``a - b`` if ``f`` is ``i_sub``): while the operands' forms are bounded
+    (one may be a constant) only the form is kept, as for :class:`LinearUnary`."""
+
+    __slots__ = ("subtract",)
+
+    def __init__(self, out: int, a: int, b: int, f: Callable, has_flag: bool, discontinuous: bool) -> None:
+        self.out, self.inputs, self.a, self.b = out, (a, b), a, b
+        self.f, self.has_flag, self.discontinuous, self.subtract = f, has_flag, discontinuous, f is i_sub
+
+    def affine(self, regs: Registers) -> None:
+        o, a, b, A = self.out, self.a, self.b, regs.form
+        if (A[a] is None and A[b] is None) or not (regs.bounded[a] and regs.bounded[b]):
+            super().affine(regs)
+            return
+        R = regs.radius
+        if A[a] is None:
+            Z, r = af.shifted_form(A[b], R[b], regs.lo[a], self.subtract, constant_first=True)
+        elif A[b] is None:
+            Z, r = af.shifted_form(A[a], R[a], regs.lo[b], self.subtract, constant_first=False)
+        else:
+            Z, r = af.sum_form(A[a], R[a], A[b], R[b], self.subtract)
+        regs.set_form(o, Z, r, intersect=False)
+        regs.lo[o] = regs.hi[o] = None
+        D, C = regs.defined, regs.continuous
+        D[o], C[o] = flag_and(D[a], D[b]), flag_and(C[a], C[b])
+
+    def form(self, regs: Registers, pre: tuple) -> None:
+        regs.set_form(self.out, *af.sum_form(*self.operands(regs, pre), self.subtract))
+
+
+class LePair(Instruction):
+    """``(a <= b) + (b <= a)``, which CasADi writes in the derivative of ``fmax`` / ``fmin``:
+    one of the two always holds, so the sum lies in ``[1, 2]``. Its form is its interval."""
+
+    __slots__ = ()
+
+    def __init__(self, out: int, a: int, b: int) -> None:
+        self.out, self.inputs = out, (a, b)
+
+    def interval(self, regs: Registers) -> None:
+        o, (a, b) = self.out, self.inputs
+        lo, hi = i_add(regs.lo[a], regs.hi[a], regs.lo[b], regs.hi[b])
+        regs.lo[o], regs.hi[o] = np.maximum(lo, 1.0), np.minimum(hi, 2.0)
+        D, C = regs.defined, regs.continuous
+        D[o], C[o] = flag_and(D[a], D[b]), flag_and(C[a], C[b])
+
+
+# ---------------------------------------------------------------------------- selections
+class Branch(NamedTuple):
+    """What a selection needs of one ``c ? y : 0``: the condition's and ``y``'s state."""
+
+    cond_lo: object
+    cond_hi: object
+    cond_defined: object
+    cond_continuous: object
+    lo: object
+    hi: object
+    defined: object
+    continuous: object
+    form: object
+    radius: object
+
+
+class IfElseZero(Instruction):
+    """``c ? y : 0``; a branch of a :class:`Select` when ``slot`` is set (it then stashes
+    what the selection needs)."""
+
+    __slots__ = ("slot",)
+
+    def __init__(self, out: int, c: int, y: int) -> None:
+        self.out, self.inputs, self.slot = out, (c, y), None
+
+    def interval(self, regs: Registers) -> None:
+        o, (c, y) = self.out, self.inputs
+        L, H, D, C = regs.lo, regs.hi, regs.defined, regs.continuous
+        if self.slot is not None:
+            regs.stash[self.slot] = Branch(L[c], H[c], D[c], C[c], L[y], H[y], D[y], C[y], regs.form[y], regs.radius[y])
+        lo, hi, nz, z = i_if_else_zero(L[c], H[c], L[y], H[y])
+        dy, cy = D[y], C[y]
+        # defined: the condition is, and y is wherever it may be taken
+        dd = None if dy is None else (dy | z)
+        # continuous: the condition is decided, and y is where it is taken
+        decided = nz | z
+        cc = flag_and(false_where(~decided), None if cy is None else (cy | z))
+        D[o] = flag_and(D[c], dd)
+        C[o] = flag_and(C[c], cc)
+        L[o], H[o] = lo, hi
+
+    def form(self, regs: Registers, pre: tuple) -> None:
+        o, y = self.out, self.inputs[1]
+        nz = surely_nonzero(pre[0], pre[1])
+        Zf, rf = af.interval_form(regs.lo[o], regs.hi[o], regs.n_sym, regs.boxes)
+        if regs.form[y] is None:
+            regs.set_form(o, Zf, rf)
+        else:
+            nzb = regs.broadcast(nz)
+            regs.set_form(o, np.where(nzb, regs.form[y], Zf), np.where(nzb, regs.radius[y], rf))
+
+
+class Select(Instruction):
+    """``c ? p : q``, which CasADi writes as ``(c ? p : 0) + (!c ? q : 0)``: ``p`` or ``q``
+    where ``c`` is decided, their hull where not (the branches are stashed in the slots
+    ``taken`` and ``not_taken`` by their :class:`IfElseZero`)."""
+
+    __slots__ = ("taken", "not_taken")
+
+    def __init__(self, out: int, taken: int, not_taken: int) -> None:
+        self.out, self.inputs, self.taken, self.not_taken = out, (), taken, not_taken
+
+    def _select(self, regs: Registers) -> tuple:
+        o, p, q = self.out, regs.stash[self.taken], regs.stash[self.not_taken]
+        nz, z = surely_nonzero(p.cond_lo, p.cond_hi), surely_zero(p.cond_lo, p.cond_hi)
+        regs.lo[o] = np.where(nz, p.lo, np.where(z, q.lo, np.minimum(p.lo, q.lo)))
+        regs.hi[o] = np.where(nz, p.hi, np.where(z, q.hi, np.maximum(p.hi, q.hi)))
+        regs.defined[o] = flag_and(p.cond_defined, flag_and(flag_or_mask(p.defined, z), flag_or_mask(q.defined, nz)))
+        regs.continuous[o] = flag_and(
+            flag_and(p.cond_continuous, false_where(~(nz | z))),
+            flag_and(flag_or_mask(p.continuous, z), flag_or_mask(q.continuous, nz)),
+        )
+        return nz, z, p, q
+
+    def interval(self, regs: Registers) -> None:
+        self._select(regs)
+
+    def affine(self, regs: Registers) -> None:
+        nz, z, p, q = self._select(regs)
+        Zp, rp = (p.form, p.radius) if p.form is not None else af.constant_form(p.lo, regs.n_sym, regs.boxes)
+        Zq, rq = (q.form, q.radius) if q.form is not None else af.constant_form(q.lo, regs.n_sym, regs.boxes)
+        regs.set_form(self.out, *af.select_form(nz, z, Zp, rp, Zq, rq, regs.boxes))
