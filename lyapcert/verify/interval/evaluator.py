@@ -175,13 +175,15 @@ class Program:
 
     def __init__(self, instructions: list[Instruction], n_work: int, n_slots: int, op_counts: dict[str, int]) -> None:
         self.instructions, self.n_work, self.n_slots, self.op_counts = instructions, n_work, n_slots, op_counts
-        self._steps: dict[bool, list] = {}
 
-    def steps(self, affine: bool) -> list[Callable[[Registers], None]]:
-        """The instructions' bound methods for one mode (made once)."""
-        if affine not in self._steps:
-            self._steps[affine] = [ins.affine if affine else ins.interval for ins in self.instructions]
-        return self._steps[affine]
+    def run(self, regs: Registers, affine: bool) -> None:
+        """Every instruction in turn, with affine forms or without."""
+        if affine:
+            for ins in self.instructions:
+                ins.affine(regs)
+        else:
+            for ins in self.instructions:
+                ins.interval(regs)
 
 
 class _Compiler:
@@ -193,6 +195,7 @@ class _Compiler:
         self.fn, self.in_pos, self.out_pos = fn, in_pos, out_pos
         self.offsets = np.cumsum([0] + in_numel)[:-1]
         self.prog: list[Instruction] = []
+        self.held: dict[int, float] = {}  # register -> constant written to it and not yet read
         self.const_of: dict[int, float] = {}  # register -> constant it currently holds
         self.vid_of: dict[int, int] = {}  # register -> value id of its current content
         self.origin: dict[int, tuple] = {}  # value id -> (op name, input value ids)
@@ -210,7 +213,7 @@ class _Compiler:
             counts[name] = counts.get(name, 0) + 1
             ins, outs = op_inputs(k), op_outputs(k)
             if name == "OP_OUTPUT":
-                self.prog.append(Output(ins[0], outs[0], int(self.out_pos[outs[0]][outs[1]])))
+                self._append(Output(ins[0], outs[0], int(self.out_pos[outs[0]][outs[1]])))
                 continue
             in_vids = tuple([vid_of.get(i, -1) for i in ins]) if name != "OP_INPUT" else ()
             value = float(fn.instruction_constant(k)) if name == "OP_CONST" else None
@@ -242,56 +245,71 @@ class _Compiler:
         new_const = None
         if name == "OP_INPUT":
             p = int(self.in_pos[ins[0]][ins[1]])
-            self.prog.append(Input(o, ins[0], p, int(1 + self.offsets[ins[0]] + p)))
+            self._append(Input(o, ins[0], p, int(1 + self.offsets[ins[0]] + p)))
         elif name == "OP_CONST":
             if math.isfinite(c):
-                self.prog.append(Constant(o, c))
+                self._hold(o, c)
                 new_const = c
             else:  # e.g. 1/0 folded by casadi: not a real number; the box is flagged undefined
-                self.prog.append(NonFiniteConstant(o, *_non_finite_bounds(c)))
+                self._append(NonFiniteConstant(o, *_non_finite_bounds(c)))
         elif name == "OP_ASSIGN":
-            self.prog.append(Copy(o, ins[0]))
+            self._append(Copy(o, ins[0]))
             new_const = self.const_of.get(ins[0])
         elif name == "OP_IF_ELSE_ZERO":
-            self.prog.append(IfElseZero(o, ins[0], ins[1]))
+            self._append(IfElseZero(o, ins[0], ins[1]))
         elif name == "OP_CONSTPOW":
             if ins[1] in self.const_of:
-                self.prog.append(Power(o, ins[0], self.const_of[ins[1]]))
+                self._append(Power(o, ins[0], self.const_of[ins[1]]))
             else:
-                self.prog.append(Binary(o, ins[0], ins[1], i_pow, True, False))
+                self._append(Binary(o, ins[0], ins[1], i_pow, True, False))
         elif name in _OPS:
             arity, f, has_flag, disc = _OPS[name]
             if arity == 1 and (f is i_neg or f is i_twice):
-                self.prog.append(Negate(o, ins[0], f, double=f is i_twice))
+                self._append(Negate(o, ins[0], f, double=f is i_twice))
             elif arity == 1:
-                self.prog.append(Unary(o, ins[0], f, has_flag, disc))
+                self._append(Unary(o, ins[0], f, has_flag, disc))
             else:
-                self.prog.append(self._binary_op(name, o, ins[0], ins[1], in_vids))
+                self._binary_op(name, o, ins[0], ins[1], in_vids)
         else:
             self.unsupported[name] = self.unsupported.get(name, 0) + 1
         return new_const
 
-    def _binary_op(self, name: str, o: int, a: int, b: int, in_vids: tuple) -> Instruction:
-        """A two-operand op, with the refinements of the module docstring."""
+    def _binary_op(self, name: str, o: int, a: int, b: int, in_vids: tuple) -> None:
+        """Append a two-operand op, with the refinements of the module docstring."""
         ca_, cb = self.const_of.get(a), self.const_of.get(b)
         if name == "OP_MUL" and a == b:
-            return Unary(o, a, i_sq, False, False)
-        if name == "OP_ADD" and a == b:
-            return Negate(o, a, i_twice, double=True)
-        if name == "OP_SUB" and a == b:
-            return Constant(o, 0.0)
-        if name == "OP_MUL" and (ca_ is not None) != (cb is not None):
+            self._append(Unary(o, a, i_sq, False, False))
+        elif name == "OP_ADD" and a == b:
+            self._append(Negate(o, a, i_twice, double=True))
+        elif name == "OP_SUB" and a == b:
+            self._hold(o, 0.0)
+        elif name == "OP_MUL" and (ca_ is not None) != (cb is not None):
             c, x = (ca_, b) if ca_ is not None else (cb, a)
-            return Scale(o, x, c, divide=False)
-        if name == "OP_DIV" and cb is not None and ca_ is None and cb != 0.0:
-            return Scale(o, a, cb, divide=True)
-        if name == "OP_ADD" and _is_le_pair(self.origin, in_vids):
-            return LePair(o, a, b)
-        branches = _select_branches(self.origin, in_vids) if name == "OP_ADD" else None
-        if branches is not None:
-            return Select(o, *(self._slot(v) for v in branches))
-        _, f, has_flag, disc = _OPS[name]
-        return (AddSub if f is i_add or f is i_sub else Binary)(o, a, b, f, has_flag, disc)
+            self._append(Scale(o, x, c, divide=False))
+        elif name == "OP_DIV" and cb is not None and ca_ is None and cb != 0.0:
+            self._append(Scale(o, a, cb, divide=True))
+        elif name == "OP_ADD" and _is_le_pair(self.origin, in_vids):
+            self._append(LePair(o, a, b))
+        elif name == "OP_ADD" and (branches := _select_branches(self.origin, in_vids)) is not None:
+            self._append(Select(o, *(self._slot(v) for v in branches)))
+        else:
+            _, f, has_flag, disc = _OPS[name]
+            self._append((AddSub if f is i_add or f is i_sub else Binary)(o, a, b, f, has_flag, disc))
+
+    def _hold(self, o: int, c: float) -> None:
+        """Register ``o`` now holds the constant ``c``: its :class:`Constant` instruction is
+        written when an instruction reads ``o``, and never if ``o`` is written first (most
+        constants are folded into a :class:`Scale` or :class:`Power`, never read as registers)."""
+        self.held[o] = c
+
+    def _append(self, ins: Instruction) -> None:
+        """Append ``ins`` to the program, after the held constants it reads."""
+        held = self.held
+        for j in ins.inputs:
+            if j in held:
+                self.prog.append(Constant(j, held.pop(j)))
+        held.pop(ins.out, None)
+        self.prog.append(ins)
 
     def _slot(self, vid: int) -> int:
         """The stash slot of the if_else_zero with value id ``vid`` (given one if needed)."""
@@ -326,11 +344,6 @@ class IntervalResult:
     defined: list[np.ndarray]
     continuous: list[np.ndarray]
     forms: list[tuple[np.ndarray, np.ndarray]] | None = None
-
-
-def _run(steps: list[Callable[[Registers], None]], regs: Registers) -> None:
-    for step in steps:
-        step(regs)
 
 
 class IntervalFunction:
@@ -424,7 +437,7 @@ class IntervalFunction:
         prog = self._program
         regs = Registers(prog.n_work, prog.n_slots, Lin, Hin, B, self._out_numel, self._n_sym, aff)
         with np.errstate(all="ignore"):
-            _run(prog.steps(aff), regs)
+            prog.run(regs, aff)
         return IntervalResult(regs.out_lo, regs.out_hi, regs.out_defined, regs.out_continuous, regs.out_forms)
 
     def point(self, X: np.ndarray) -> IntervalResult:

@@ -15,6 +15,11 @@ themselves are finite).
 ``sin`` and ``cos`` return ``[-1, 1]`` on inputs wider than ``2 pi`` or beyond ``|x| > 1e6``;
 otherwise an extremum of the function is included whenever one lies within ``1e-9`` periods
 of the input interval (over-inclusion is sound).
+
+Bounds may overflow to ``+-inf`` or meet ``log(0)`` on the way, which is sound; the
+operations are meant to run under ``np.errstate(all="ignore")``, as
+:class:`~lyapcert.verify.interval.IntervalFunction` runs them (:func:`i_constpow`, which
+callers use on its own, sets it itself).
 """
 
 from __future__ import annotations
@@ -176,8 +181,7 @@ def i_pow(al, ah, bl, bh):
     b`` with ``b < 0`` is a pole)."""
     neg = al < 0
     xl = np.maximum(al, 0.0)
-    with np.errstate(all="ignore"):
-        c = [np.power(u, v) for u in (xl, ah) for v in (bl, bh)]
+    c = [np.power(u, v) for u in (xl, ah) for v in (bl, bh)]
     lo = np.fmin(np.fmin(c[0], c[1]), np.fmin(c[2], c[3]))
     hi = np.fmax(np.fmax(c[0], c[1]), np.fmax(c[2], c[3]))
     lo, hi = np.maximum(round_down_libm(lo), 0.0), round_up_libm(hi)
@@ -291,8 +295,7 @@ def _monotone(f, lo_clip=None, hi_clip=None):
     """An increasing libm function defined everywhere, clipped to its range ``[lo_clip, hi_clip]``."""
 
     def op(al, ah):
-        with np.errstate(all="ignore"):
-            lo, hi = round_down_libm(f(al)), round_up_libm(f(ah))
+        lo, hi = round_down_libm(f(al)), round_up_libm(f(ah))
         if lo_clip is not None:
             lo = np.maximum(lo, lo_clip)
         if hi_clip is not None:
@@ -320,8 +323,7 @@ def _domain_monotone(f, a_min, a_max, open_min, open_max, increasing=True, f_at_
         empty = (ah < a_min) | (al > a_max) | ((ah <= a_min) if open_min else False) | ((al >= a_max) if open_max else False)
         xl = np.clip(al, a_min, a_max)
         xh = np.clip(ah, a_min, a_max)
-        with np.errstate(all="ignore"):
-            fl, fh = f(xl), f(xh)
+        fl, fh = f(xl), f(xh)
         if f_at_min is not None:  # limits at an open end (log(0) = -inf, ...)
             fl = np.where(xl <= a_min, f_at_min, fl) if increasing else fl
             fh = np.where(xh <= a_min, f_at_min, fh) if not increasing else fh
@@ -351,9 +353,8 @@ def i_cosh(al, ah):
     """``cosh([a])``: even, increasing in ``|a|``, at least 1."""
     straddle = (al < 0) & (ah > 0)
     aa, ab = np.abs(al), np.abs(ah)
-    with np.errstate(all="ignore"):
-        lo = np.where(straddle, 1.0, round_down_libm(np.cosh(np.minimum(aa, ab))))
-        hi = round_up_libm(np.cosh(np.maximum(aa, ab)))
+    lo = np.where(straddle, 1.0, round_down_libm(np.cosh(np.minimum(aa, ab))))
+    hi = round_up_libm(np.cosh(np.maximum(aa, ab)))
     return np.maximum(lo, 1.0), hi
 
 
@@ -368,8 +369,7 @@ def _trig(f, max_phase, min_phase):
     """``sin`` or ``cos`` (maxima at ``max_phase + 2 pi k``, minima at ``min_phase + 2 pi k``)."""
 
     def op(al, ah):
-        with np.errstate(all="ignore"):
-            fl, fh = f(al), f(ah)
+        fl, fh = f(al), f(ah)
         lo, hi = round_down_libm(np.minimum(fl, fh)), round_up_libm(np.maximum(fl, fh))
         wide = ((ah - al) >= _TWO_PI) | (np.maximum(np.abs(al), np.abs(ah)) > _TRIG_MAX)
         has_max = wide | _contains_point(al, ah, max_phase)
