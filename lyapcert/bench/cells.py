@@ -26,9 +26,8 @@ import torch
 
 from ..analysis import demo_contradictions, dtw_distance, energy_alignment, final_distance, resolves, swept_error_area
 from ..data import Demonstrations
-from ..energies import family
-from ..errors import UnknownNameError
-from ..fit import FIT_METHODS, FittedModel, RolloutSettings, fit_model
+from ..errors import MissingCapabilityError
+from ..fit import FittedModel, RolloutSettings, check_fit_method, fit_model
 from ..verify.audit import audit
 from ..verify.certify import certify
 from ..verify.conditions import CONDITIONS
@@ -157,14 +156,13 @@ def _fit_supported(energy: str, fit: str, row: dict[str, Any]) -> bool:
     Raises:
         UnknownNameError: an unknown energy family or fit method.
     """
-    supported = family(energy).fit_methods
-    if fit not in FIT_METHODS:
-        raise UnknownNameError(f"unknown fit method {fit!r}; expected one of {list(FIT_METHODS)}")
-    if fit in supported:
-        return True
-    row["status"] = "skipped"
-    row["error"] = f"energy {energy!r} cannot be learned with fit {fit!r}; it supports {list(supported)}"
-    return False
+    try:
+        check_fit_method(energy, fit)
+    except MissingCapabilityError as exc:
+        row["status"] = "skipped"
+        row["error"] = str(exc)
+        return False
+    return True
 
 
 def _train(demos: Demonstrations, spec: dict[str, Any]) -> tuple[FittedModel, float]:

@@ -1,0 +1,190 @@
+"""The package's layout rules, checked on the source tree (issue #12).
+
+* no file over 600 lines and no function over 80 lines in ``lyapcert/``;
+* no import cycle between modules (package ``__init__`` re-exports excluded: they only
+  gather names);
+* no module imports a private (``_name``) of another module, and no code reaches another
+  object's private attribute (``obj._name`` with ``obj`` not ``self``/``cls``), except
+  PyTorch's own fused-kernel entry points.
+
+Each rule is also run on a small planted tree, so that a checker that never fires fails.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "lyapcert"
+MAX_FILE_LINES = 600
+MAX_FUNCTION_LINES = 80
+#: ``torch._fused_adam_`` / ``torch._foreach_add_``: PyTorch's kernels behind ``torch.optim``,
+#: called directly by ``lyapcert.fit.adam`` (see its docstring).
+ALLOWED_PRIVATE_ATTRIBUTES = {("torch", "_fused_adam_"), ("torch", "_foreach_add_")}
+
+
+def modules(root: Path) -> dict[str, Path]:
+    """Dotted module name -> file, for every ``.py`` file under the package ``root``."""
+    out = {}
+    for path in sorted(root.rglob("*.py")):
+        parts = list(path.relative_to(root.parent).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = path
+    return out
+
+
+def imported_modules(name: str, path: Path, known: dict[str, Path]) -> tuple[set[str], list[str]]:
+    """The package modules ``name`` imports, and the private names it imports from others."""
+    tree = ast.parse(path.read_text())
+    package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+    root = next(iter(known)).split(".")[0]
+    deps: set[str] = set()
+    private: list[str] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            base = package[: len(package) - node.level + 1] if node.level else []
+            source = ".".join(base + ([node.module] if node.module else []))
+            if not source.split(".")[0] == root:
+                continue
+            for alias in node.names:
+                full = f"{source}.{alias.name}"
+                deps.add(full if full in known else source)
+                if full not in known and alias.name.startswith("_"):
+                    private.append(f"{name} imports {alias.name} from {source}")
+        elif isinstance(node, ast.Import):
+            deps.update(a.name for a in node.names if a.name.split(".")[0] == root)
+    deps.discard(name)
+    return {d for d in deps if d in known}, private
+
+
+def import_cycles(root: Path) -> list[list[str]]:
+    """Strongly connected components (size > 1) of the import graph between non-package modules."""
+    known = modules(root)
+    files = {m for m, p in known.items() if p.name != "__init__.py"}
+    graph = {m: imported_modules(m, known[m], known)[0] & files for m in files}
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    cycles: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                cycles.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return cycles
+
+
+def private_imports(root: Path) -> list[str]:
+    known = modules(root)
+    return [p for m, path in known.items() for p in imported_modules(m, path, known)[1]]
+
+
+def private_attribute_uses(root: Path) -> list[str]:
+    out = []
+    for path in sorted(root.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not (isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__")):
+                continue
+            owner = node.value
+            if isinstance(owner, ast.Name) and owner.id in ("self", "cls"):
+                continue
+            if isinstance(owner, ast.Call) and isinstance(owner.func, ast.Name) and owner.func.id == "super":
+                continue
+            if isinstance(owner, ast.Name) and (owner.id, node.attr) in ALLOWED_PRIVATE_ATTRIBUTES:
+                continue
+            out.append(f"{path.relative_to(root.parent)}:{node.lineno}: {ast.unparse(node)}")
+    return out
+
+
+def long_functions(root: Path, limit: int = MAX_FUNCTION_LINES) -> list[str]:
+    out = []
+    for path in sorted(root.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                length = node.end_lineno - node.lineno + 1
+                if length > limit:
+                    out.append(f"{path.relative_to(root.parent)}:{node.lineno} {node.name}: {length} lines")
+    return out
+
+
+def long_files(root: Path, limit: int = MAX_FILE_LINES) -> list[str]:
+    return [
+        f"{p.relative_to(root.parent)}: {n} lines"
+        for p in sorted(root.rglob("*.py"))
+        if (n := len(p.read_text().splitlines())) > limit
+    ]
+
+
+# ----------------------------------------------------------------------------- the package
+
+
+def test_no_file_over_600_lines():
+    assert long_files(PACKAGE) == []
+
+
+def test_no_function_over_80_lines():
+    assert long_functions(PACKAGE) == []
+
+
+def test_no_import_cycle_between_modules():
+    assert import_cycles(PACKAGE) == []
+
+
+def test_no_module_imports_a_private_name_of_another():
+    assert private_imports(PACKAGE) == []
+
+
+def test_no_code_reaches_another_objects_private_attribute():
+    assert private_attribute_uses(PACKAGE) == []
+
+
+# ----------------------------------------------------------------------------- the checkers fire
+
+
+@pytest.fixture
+def planted(tmp_path: Path) -> Path:
+    root = tmp_path / "pkg"
+    (root / "sub").mkdir(parents=True)
+    (root / "__init__.py").write_text("from .a import f\n")
+    (root / "a.py").write_text("from .b import g\n\ndef f():\n    return g()\n")
+    (root / "b.py").write_text("from . import a\nfrom .sub.c import _hidden\n\ndef g():\n    return a\n")
+    (root / "sub" / "__init__.py").write_text("")
+    body = "\n".join(f"    x{i} = {i}" for i in range(85))
+    (root / "sub" / "c.py").write_text(
+        f"_hidden = 1\n\ndef long():\n{body}\n    return x0\n\ndef peek(obj):\n    return obj._secret, super().__init__\n"
+        + "# pad\n" * 600
+    )
+    return root
+
+
+def test_the_checkers_find_what_is_planted(planted: Path):
+    assert import_cycles(planted) == [["pkg.a", "pkg.b"]]
+    assert private_imports(planted) == ["pkg.b imports _hidden from pkg.sub.c"]
+    uses = private_attribute_uses(planted)
+    assert len(uses) == 1 and uses[0].endswith("obj._secret")
+    assert [s.split(" ")[1] for s in long_functions(planted)] == ["long:"]
+    assert long_files(planted) == [f"pkg/sub/c.py: {len((planted / 'sub' / 'c.py').read_text().splitlines())} lines"]
