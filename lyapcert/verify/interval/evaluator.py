@@ -205,111 +205,110 @@ class _Compiler:
         self.unsupported: dict[str, int] = {}
 
     def compile(self) -> Program:
-        fn, vid_of, origin, const_of, counts = self.fn, self.vid_of, self.origin, self.const_of, self.op_counts
-        op_id, op_inputs, op_outputs = fn.instruction_id, fn.instruction_input, fn.instruction_output
+        fn, prog, held, vid_of, origin, const_of = self.fn, self.prog, self.held, self.vid_of, self.origin, self.const_of
+        op_id, op_inputs, op_outputs, counts = fn.instruction_id, fn.instruction_input, fn.instruction_output, self.op_counts
         for k in range(fn.n_instructions()):
             op = op_id(k)
             name = OP_NAMES.get(op) or f"OP_<{op}>"
             counts[name] = counts.get(name, 0) + 1
             ins, outs = op_inputs(k), op_outputs(k)
             if name == "OP_OUTPUT":
-                self._append(Output(ins[0], outs[0], int(self.out_pos[outs[0]][outs[1]])))
+                instr, o, in_vids, value = Output(ins[0], outs[0], int(self.out_pos[outs[0]][outs[1]])), None, (), None
+            else:
+                o = outs[0]
+                in_vids = tuple([vid_of.get(i, -1) for i in ins]) if name != "OP_INPUT" else ()
+                value = float(fn.instruction_constant(k)) if name == "OP_CONST" else None
+                instr = self._emit(name, o, ins, in_vids, value)
+            if instr is not None:  # after the held constants it reads (see _hold)
+                for j in instr.inputs:
+                    if j in held:
+                        prog.append(Constant(j, held.pop(j)))
+                held.pop(o, None)
+                prog.append(instr)
+            if o is None:
                 continue
-            in_vids = tuple([vid_of.get(i, -1) for i in ins]) if name != "OP_INPUT" else ()
-            value = float(fn.instruction_constant(k)) if name == "OP_CONST" else None
-            new_const = self._emit(name, outs[0], ins, in_vids, value)
-            # the value now in the output register: its value id, origin and constant
+            # the value now in register o: its value id, origin and constant
+            if name == "OP_ASSIGN":
+                new_const = const_of.get(ins[0])
+            else:
+                new_const = value if name == "OP_CONST" and math.isfinite(value) else None
             vid = k
             if name == "OP_ASSIGN" and in_vids and in_vids[0] in origin:
                 vid = in_vids[0]  # a copy is the same value
             else:
                 origin[vid] = (name, (value,) if name == "OP_CONST" else in_vids)
                 if name == "OP_IF_ELSE_ZERO":
-                    self.ifz_of[vid] = self.prog[-1]
-            vid_of[outs[0]] = vid
+                    self.ifz_of[vid] = instr
+            vid_of[o] = vid
             if new_const is None:
-                const_of.pop(outs[0], None)
+                const_of.pop(o, None)
             else:
-                const_of[outs[0]] = new_const
+                const_of[o] = new_const
         if self.unsupported:
             listed = ", ".join(f"{n} (x{c})" for n, c in sorted(self.unsupported.items()))
             raise UnsupportedOpError(
                 f"the interval evaluator does not cover {listed} used by {fn.name()!r}; "
                 f"covered operations: {', '.join(COVERED_OPS)}"
             )
-        return Program(self.prog, int(fn.sz_w()), self.n_slots, self.op_counts)
+        return Program(prog, int(fn.sz_w()), self.n_slots, counts)
 
-    def _emit(self, name: str, o: int, ins: list[int], in_vids: tuple, c: float | None) -> float | None:
-        """Append the instruction ``name`` writing register ``o`` (``c``: the value of a
-        constant); returns the constant it leaves in ``o`` (None if not a known constant)."""
-        new_const = None
+    def _emit(self, name: str, o: int, ins: list[int], in_vids: tuple, c: float | None) -> Instruction | None:
+        """The instruction ``name`` writing register ``o`` (``c``: the value of a constant);
+        None for a constant, which is held (:meth:`_hold`), and for an uncovered op."""
         if name == "OP_INPUT":
             p = int(self.in_pos[ins[0]][ins[1]])
-            self._append(Input(o, ins[0], p, int(1 + self.offsets[ins[0]] + p)))
-        elif name == "OP_CONST":
+            return Input(o, ins[0], p, int(1 + self.offsets[ins[0]] + p))
+        if name == "OP_CONST":
             if math.isfinite(c):
-                self._hold(o, c)
-                new_const = c
-            else:  # e.g. 1/0 folded by casadi: not a real number; the box is flagged undefined
-                self._append(NonFiniteConstant(o, *_non_finite_bounds(c)))
-        elif name == "OP_ASSIGN":
-            self._append(Copy(o, ins[0]))
-            new_const = self.const_of.get(ins[0])
-        elif name == "OP_IF_ELSE_ZERO":
-            self._append(IfElseZero(o, ins[0], ins[1]))
-        elif name == "OP_CONSTPOW":
+                return self._hold(o, c)
+            # e.g. 1/0 folded by casadi: not a real number; the box is flagged undefined
+            return NonFiniteConstant(o, *_non_finite_bounds(c))
+        if name == "OP_ASSIGN":
+            return Copy(o, ins[0])
+        if name == "OP_IF_ELSE_ZERO":
+            return IfElseZero(o, ins[0], ins[1])
+        if name == "OP_CONSTPOW":
             if ins[1] in self.const_of:
-                self._append(Power(o, ins[0], self.const_of[ins[1]]))
-            else:
-                self._append(Binary(o, ins[0], ins[1], i_pow, True, False))
-        elif name in _OPS:
+                return Power(o, ins[0], self.const_of[ins[1]])
+            return Binary(o, ins[0], ins[1], i_pow, True, False)
+        if name in _OPS:
             arity, f, has_flag, disc = _OPS[name]
             if arity == 1 and (f is i_neg or f is i_twice):
-                self._append(Negate(o, ins[0], f, double=f is i_twice))
-            elif arity == 1:
-                self._append(Unary(o, ins[0], f, has_flag, disc))
-            else:
-                self._binary_op(name, o, ins[0], ins[1], in_vids)
-        else:
-            self.unsupported[name] = self.unsupported.get(name, 0) + 1
-        return new_const
+                return Negate(o, ins[0], f, double=f is i_twice)
+            if arity == 1:
+                return Unary(o, ins[0], f, has_flag, disc)
+            return self._binary_op(name, o, ins[0], ins[1], in_vids)
+        self.unsupported[name] = self.unsupported.get(name, 0) + 1
+        return None
 
-    def _binary_op(self, name: str, o: int, a: int, b: int, in_vids: tuple) -> None:
-        """Append a two-operand op, with the refinements of the module docstring."""
+    def _binary_op(self, name: str, o: int, a: int, b: int, in_vids: tuple) -> Instruction | None:
+        """A two-operand op, with the refinements of the module docstring."""
         ca_, cb = self.const_of.get(a), self.const_of.get(b)
         if name == "OP_MUL" and a == b:
-            self._append(Unary(o, a, i_sq, False, False))
-        elif name == "OP_ADD" and a == b:
-            self._append(Negate(o, a, i_twice, double=True))
-        elif name == "OP_SUB" and a == b:
-            self._hold(o, 0.0)
-        elif name == "OP_MUL" and (ca_ is not None) != (cb is not None):
+            return Unary(o, a, i_sq, False, False)
+        if name == "OP_ADD" and a == b:
+            return Negate(o, a, i_twice, double=True)
+        if name == "OP_SUB" and a == b:
+            return self._hold(o, 0.0)
+        if name == "OP_MUL" and (ca_ is not None) != (cb is not None):
             c, x = (ca_, b) if ca_ is not None else (cb, a)
-            self._append(Scale(o, x, c, divide=False))
-        elif name == "OP_DIV" and cb is not None and ca_ is None and cb != 0.0:
-            self._append(Scale(o, a, cb, divide=True))
-        elif name == "OP_ADD" and _is_le_pair(self.origin, in_vids):
-            self._append(LePair(o, a, b))
-        elif name == "OP_ADD" and (branches := _select_branches(self.origin, in_vids)) is not None:
-            self._append(Select(o, *(self._slot(v) for v in branches)))
-        else:
-            _, f, has_flag, disc = _OPS[name]
-            self._append((AddSub if f is i_add or f is i_sub else Binary)(o, a, b, f, has_flag, disc))
+            return Scale(o, x, c, divide=False)
+        if name == "OP_DIV" and cb is not None and ca_ is None and cb != 0.0:
+            return Scale(o, a, cb, divide=True)
+        if name == "OP_ADD" and _is_le_pair(self.origin, in_vids):
+            return LePair(o, a, b)
+        branches = _select_branches(self.origin, in_vids) if name == "OP_ADD" else None
+        if branches is not None:
+            return Select(o, *(self._slot(v) for v in branches))
+        _, f, has_flag, disc = _OPS[name]
+        return (AddSub if f is i_add or f is i_sub else Binary)(o, a, b, f, has_flag, disc)
 
     def _hold(self, o: int, c: float) -> None:
-        """Register ``o`` now holds the constant ``c``: its :class:`Constant` instruction is
-        written when an instruction reads ``o``, and never if ``o`` is written first (most
-        constants are folded into a :class:`Scale` or :class:`Power`, never read as registers)."""
+        """Register ``o`` now holds the constant ``c``. Its :class:`Constant` instruction is
+        written just before the first instruction that reads ``o``, and never if ``o`` is
+        written first: most constants are folded into a :class:`Scale` or :class:`Power` and
+        never read as registers."""
         self.held[o] = c
-
-    def _append(self, ins: Instruction) -> None:
-        """Append ``ins`` to the program, after the held constants it reads."""
-        held = self.held
-        for j in ins.inputs:
-            if j in held:
-                self.prog.append(Constant(j, held.pop(j)))
-        held.pop(ins.out, None)
-        self.prog.append(ins)
 
     def _slot(self, vid: int) -> int:
         """The stash slot of the if_else_zero with value id ``vid`` (given one if needed)."""

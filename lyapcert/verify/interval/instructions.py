@@ -275,8 +275,12 @@ class Unary(Arithmetic):
     __slots__ = ("a", "f", "has_flag", "discontinuous")
 
     def __init__(self, out: int, a: int, f: Callable, has_flag: bool, discontinuous: bool) -> None:
-        self.out, self.inputs, self.a = out, (a,), a
-        self.f, self.has_flag, self.discontinuous = f, has_flag, discontinuous
+        self.out = out
+        self.inputs = (a,)
+        self.a = a
+        self.f = f
+        self.has_flag = has_flag
+        self.discontinuous = discontinuous
 
     def interval(self, regs: Registers) -> None:
         o, a, L, H = self.out, self.a, regs.lo, regs.hi
@@ -334,14 +338,12 @@ class Scale(LinearUnary):
     __slots__ = ("c", "divide")
 
     def __init__(self, out: int, a: int, c: float, divide: bool) -> None:
-        self.out, self.inputs, self.a, self.c, self.divide = out, (a,), a, c, divide
-        self.f, self.has_flag, self.discontinuous = i_divc if divide else i_mulc, False, False
+        Unary.__init__(self, out, a, i_divc if divide else i_mulc, False, False)
+        self.c = c
+        self.divide = divide
 
     def interval(self, regs: Registers) -> None:
-        o = self.out
-        a = self.a
-        L = regs.lo
-        H = regs.hi
+        o, a, L, H = self.out, self.a, regs.lo, regs.hi
         L[o], H[o] = self.f(L[a], H[a], self.c)
         D = regs.defined
         D[o] = D[a]
@@ -394,8 +396,13 @@ class Binary(Arithmetic):
     __slots__ = ("a", "b", "f", "has_flag", "discontinuous")
 
     def __init__(self, out: int, a: int, b: int, f: Callable, has_flag: bool, discontinuous: bool) -> None:
-        self.out, self.inputs, self.a, self.b = out, (a, b), a, b
-        self.f, self.has_flag, self.discontinuous = f, has_flag, discontinuous
+        self.out = out
+        self.inputs = (a, b)
+        self.a = a
+        self.b = b
+        self.f = f
+        self.has_flag = has_flag
+        self.discontinuous = discontinuous
 
     def interval(self, regs: Registers) -> None:
         o = self.out
@@ -444,31 +451,27 @@ class AddSub(Binary):
     """``a + b`` (or ``a - b`` if ``f`` is ``i_sub``): while the operands' forms are bounded
     (one may be a constant) only the form is kept, as for :class:`LinearUnary`."""
 
-    __slots__ = ("subtract",)
-
-    def __init__(self, out: int, a: int, b: int, f: Callable, has_flag: bool, discontinuous: bool) -> None:
-        self.out, self.inputs, self.a, self.b = out, (a, b), a, b
-        self.f, self.has_flag, self.discontinuous, self.subtract = f, has_flag, discontinuous, f is i_sub
+    __slots__ = ()
 
     def affine(self, regs: Registers) -> None:
         o, a, b, A = self.out, self.a, self.b, regs.form
         if (A[a] is None and A[b] is None) or not (regs.bounded[a] and regs.bounded[b]):
             super().affine(regs)
             return
-        R = regs.radius
+        R, subtract = regs.radius, self.f is i_sub
         if A[a] is None:
-            Z, r = af.shifted_form(A[b], R[b], regs.lo[a], self.subtract, constant_first=True)
+            Z, r = af.shifted_form(A[b], R[b], regs.lo[a], subtract, constant_first=True)
         elif A[b] is None:
-            Z, r = af.shifted_form(A[a], R[a], regs.lo[b], self.subtract, constant_first=False)
+            Z, r = af.shifted_form(A[a], R[a], regs.lo[b], subtract, constant_first=False)
         else:
-            Z, r = af.sum_form(A[a], R[a], A[b], R[b], self.subtract)
+            Z, r = af.sum_form(A[a], R[a], A[b], R[b], subtract)
         regs.set_form(o, Z, r, intersect=False)
         regs.lo[o] = regs.hi[o] = None
         D, C = regs.defined, regs.continuous
         D[o], C[o] = flag_and(D[a], D[b]), flag_and(C[a], C[b])
 
     def form(self, regs: Registers, pre: tuple) -> None:
-        regs.set_form(self.out, *af.sum_form(*self.operands(regs, pre), self.subtract))
+        regs.set_form(self.out, *af.sum_form(*self.operands(regs, pre), self.f is i_sub))
 
 
 class LePair(Instruction):
