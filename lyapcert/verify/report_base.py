@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import Any, Callable, ClassVar
 
@@ -127,7 +128,7 @@ def write_text(path: str | Path, text: str) -> Path:
 
 
 @dataclasses.dataclass(kw_only=True)
-class Report(Record):
+class Report(Record, ABC):
     """Base of the verification reports: the fields they share and their JSON, text and
     file scaffolding.
 
@@ -177,9 +178,9 @@ class Report(Record):
         return cls.from_dict({k: v for k, v in d.items() if k != "format"})
 
     # ------------------------------------------------------------------ text
+    @abstractmethod
     def text_body(self) -> list[str]:
         """The lines of :meth:`to_text` between the energy and field and the footer."""
-        raise NotImplementedError
 
     def to_text(self) -> str:
         lines = [self.TITLE, f"energy: {self.energy}", f"field:  {self.field}", *self.text_body()]
@@ -190,9 +191,9 @@ class Report(Record):
         return self.to_text()
 
     # ------------------------------------------------------------------ figure
+    @abstractmethod
     def plot(self, ax: Any = None) -> Any:
         """The 2-D figure of the report on ``ax`` (a new figure by default); returns the axes."""
-        raise NotImplementedError
 
     # ------------------------------------------------------------------ files
     def save_json(self, path: str | Path, **json_options: Any) -> Path:

@@ -19,6 +19,7 @@ discontinuous one (comparisons, ``sign``, ``floor``, an undecided ``if_else_zero
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from typing import Callable, NamedTuple
 
 import numpy as np
@@ -126,14 +127,14 @@ class Registers:
         return np.broadcast_to(v, (self.boxes,))
 
 
-class Instruction:
+class Instruction(ABC):
     """One SX instruction writing register ``out`` from the registers ``inputs``."""
 
     __slots__ = ("out", "inputs")
 
+    @abstractmethod
     def interval(self, regs: Registers) -> None:
         """Write the interval and the flags of ``out``."""
-        raise NotImplementedError
 
     def affine(self, regs: Registers) -> None:
         """The interval, then the affine form (intersected with it)."""
@@ -328,8 +329,9 @@ class LinearUnary(Unary):
         a = self.a
         regs.set_form(self.out, *self.linear_map(regs.form[a], regs.radius[a]))
 
+    @abstractmethod
     def linear_map(self, Z, r) -> tuple:
-        raise NotImplementedError
+        """The operand's affine form ``(Z, r)`` mapped by this instruction's linear function."""
 
 
 class Scale(LinearUnary):
