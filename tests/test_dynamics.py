@@ -44,7 +44,7 @@ def test_decrease_condition_eq10_where_the_guard_is_inactive(name, rho, seed, sc
 
 def test_guard_region_is_where_the_guarantee_lapses():
     """Below the guard only part of the correction is applied; that is the documented lapse."""
-    model = StableDynamics(make("qf", 2), hidden=(8,), guard=1.0, center=False)
+    model = StableDynamics(make("qf", 2), hidden=(8,), guard=1.0, guard_mode="absolute", center=False)
     with torch.no_grad():  # o = (1, 1): uphill at x = (0.05, 0.05)
         model.net.layers[-1].weight.zero_()
         model.net.layers[-1].bias.fill_(1.0)

@@ -342,7 +342,9 @@ def _box_objective(st: _AuditState, name: str, r2: Any) -> Any:
         return prob.V / (sc.kappa * r2)
     if name == "critical_point":
         return ca.dot(prob.gradV, prob.gradV) / (sc.kappa**2 * r2)
-    return ca.dot(prob.gradV, prob.gradV) / sc.G**2  # guard
+    if prob.guard.mode == "relative":  # guard: |gradV|^2 / G, up to the constant gamma
+        return ca.dot(prob.gradV, prob.gradV) * r2 / (prob.V * prob.V + 1e-300)
+    return ca.dot(prob.gradV, prob.gradV) / sc.G**2
 
 
 def _search(st: _AuditState, name: str, objective: Any, constraints: list[tuple[Any, float, float]],

@@ -17,6 +17,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .norms import box_far_norm, midpoints
+
 
 @dataclasses.dataclass
 class Boxes:
@@ -87,7 +89,7 @@ class Boxes:
         then the upper halves (rows ``B + i``), one level deeper. Both halves inherit the
         parent's proofs, routes and bounds; their union is the parent."""
         rows = np.arange(len(self))
-        mid = 0.5 * (self.lo[rows, axes] + self.hi[rows, axes])
+        mid = midpoints(self.lo[rows, axes], self.hi[rows, axes])
         halves = Boxes.concat([self, self])
         halves.hi[rows, axes] = mid
         halves.lo[len(self) + rows, axes] = mid
@@ -95,16 +97,16 @@ class Boxes:
         return halves
 
     def centres(self) -> np.ndarray:
-        return 0.5 * (self.lo + self.hi)
+        return midpoints(self.lo, self.hi)
 
     def volumes(self) -> np.ndarray:
         return np.prod(self.hi - self.lo, axis=1)
 
     def inside_ball(self, r: float) -> np.ndarray:
         """Boxes entirely inside the open ball ``|x| < r``: their farthest corner is closer than
-        ``r``, with a relative margin of 1e-9 against the rounding of that distance."""
-        far = np.sqrt(np.sum(np.maximum(self.lo * self.lo, self.hi * self.hi), axis=1))
-        return far * (1.0 + 1e-9) < r
+        ``r``, by a scaled norm (:mod:`lyapcert.verify.norms`: no underflow below 1e-162) with a
+        relative margin of 1e-9 against its rounding."""
+        return box_far_norm(self.lo, self.hi) < r
 
     def contain_origin(self) -> np.ndarray:
         return np.all((self.lo <= 0) & (self.hi >= 0), axis=1)

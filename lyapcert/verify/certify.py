@@ -43,7 +43,8 @@ first cut into a grid of ``initial_boxes`` boxes, so that the first passes are n
 
 **Decrease for lyapcert's projected fields, by Eq. 9.** For a
 :class:`~lyapcert.dynamics.StableDynamics` field built on the certified energy, write
-``a = o . gradV`` and ``rho > 0``. Where ``|gradV|^2 >= guard`` the field of Eq. 5 is
+``a = o . gradV`` and ``rho > 0``. Where ``|gradV|^2 >= G`` (the field's guard,
+``gamma V^2 / |x|^2`` or a constant; :mod:`lyapcert.dynamics`) the field of Eq. 5 is
 ``f = o - ReLU(a + rho) / |gradV|^2 gradV``, so
 
     Vdot = gradV . f = a - ReLU(a + rho) <= -rho < 0
@@ -51,7 +52,8 @@ first cut into a grid of ``initial_boxes`` boxes, so that the first passes are n
 exactly, in real arithmetic: ``Vdot = a <= -rho`` where the projection is inactive and
 ``Vdot = -rho`` (Eq. 9) where it is active. ``rho = rho_scale V`` is positive where ``V > 0``;
 ``rho = rho_scale |x|^2`` where the box excludes the origin. So proving ``V > 0`` and
-``|gradV|^2 > guard`` on a box -- both depend on the energy alone, whose graph is small and
+``|gradV|^2 > G`` on a box (with ``G`` bounded above on the box from the upper bound of ``V``
+and the box's distance to the target) -- both depend on the energy alone, whose graph is small and
 whose intervals are much tighter than those of the full ``Vdot`` graph through the network
 ``o`` -- proves ``Vdot < 0`` on it (route ``"eq9"``). The identity is about the real-arithmetic
 field; the float64 torch field computes it up to rounding (``Vdot = -rho`` becomes ``-rho +
@@ -108,7 +110,8 @@ from .certificate_report import STATUS, VERDICT_CERTIFIED, CertificateReport, Op
 from .certify_bounds import ROUTE_NAMES, Bounders
 from .certify_search import EXCLUDED, UNDECIDED, BranchAndBound, SearchResult, SearchSpec
 from .domain import resolve_domain
-from .problem import Problem
+from .norms import half_diameter
+from .problem import Guard, Problem
 
 DEFAULTS: dict[str, Any] = {
     "max_boxes": 200_000,
@@ -211,7 +214,9 @@ def _resolve_inputs(energy: Any, field: Any, domain: Any, r_min: float | None, o
     prob = Problem(energy, field)
     lo, hi, domain_rule = resolve_domain(domain, prob.n, energy, field)
     if r_min is None:
-        r_min, r_rule = 0.01 * float(np.linalg.norm(hi - lo)), "default: 0.01 x box diameter"
+        r_min, r_rule = 0.02 * half_diameter(lo, hi), "default: 0.01 x box diameter"
+        if not r_min > 0:
+            raise InvalidInputError(f"the default r_min (0.01 x the box diameter) underflows to 0 for the box {lo.tolist()} .. {hi.tolist()}; give r_min")
     else:
         if not (isinstance(r_min, (int, float, np.floating)) and r_min > 0 and np.isfinite(r_min)):
             raise InvalidInputError(f"r_min must be a number > 0, got {r_min!r}")
@@ -262,7 +267,7 @@ class _Plan:
     conditions: list[str]
     route: str
     routes: dict[str, str]
-    guard: float | None
+    guard: Guard | None
     rho_quadratic: bool
     structural: tuple[Any, Any] | None
 
@@ -321,7 +326,7 @@ def _structural_grad_bound(prob: Problem) -> tuple[Any, Any] | None:
     return None
 
 
-def _route_texts(prob: Problem, route: str, guard: float | None, rho_quadratic: bool, structural: bool,
+def _route_texts(prob: Problem, route: str, guard: Guard | None, rho_quadratic: bool, structural: bool,
                  mean_value: bool) -> dict[str, str]:
     """How each condition is proved, for the report."""
     with_mv = " and its mean-value form" if mean_value else ""
@@ -330,7 +335,7 @@ def _route_texts(prob: Problem, route: str, guard: float | None, rho_quadratic: 
         return routes
     if route == "eq9":
         routes["decrease"] = (
-            f"Eq. 9: V > 0 and |gradV|^2 > guard = {guard:g} give Vdot = a - ReLU(a + rho) <= -rho < 0 "
+            f"Eq. 9: V > 0 and |gradV|^2 > G ({guard.describe()}) give Vdot = a - ReLU(a + rho) <= -rho < 0 "
             f"(rho = {prob.field.rho_scale:g} {'|x|^2' if rho_quadratic else 'V'})"
         )
     else:
@@ -383,7 +388,7 @@ def _report(inputs: _Inputs, plan: _Plan, res: SearchResult, t_start: float, tim
     if res.stop_reason:
         notes.append(f"the {'box' if res.stop_reason == 'boxes' else 'time'} budget ran out ({opt['max_boxes']} boxes, {opt['time_limit']:g} s)")
     settings = dict(opt)
-    settings.update(route_used=plan.route, domain_rule=inputs.domain_rule, guard=plan.guard, libm_ulps=8)
+    settings.update(route_used=plan.route, domain_rule=inputs.domain_rule, guard=None if plan.guard is None else plan.guard.describe(), libm_ulps=8)
     leaves = res.leaves
     return CertificateReport(
         verdict=verdict,
@@ -448,7 +453,8 @@ def _open_box(res: SearchResult, i: int, plan: _Plan) -> OpenBox:
     if "decrease" in failed:
         if plan.route == "eq9" and not np.isnan(b.grad_sq_lo[i]):
             bounds["|gradV|^2 >="] = float(b.grad_sq_lo[i])
-            bounds["guard"] = float(plan.guard)
+            if plan.guard.mode == "absolute":
+                bounds["guard"] = float(plan.guard.value)
         elif plan.route == "direct" and not np.isnan(b.vdot_hi[i]):
             bounds["Vdot <="] = float(b.vdot_hi[i])
     return OpenBox(lo=b.lo[i].tolist(), hi=b.hi[i].tolist(), depth=int(b.depth[i]), failed=failed, bounds=bounds,

@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from .interval import IntervalFunction, i_add, i_dot, i_sq, i_sub, round_down_sum, smooth_softplus
+from .norms import midpoints
 from .problem import Problem
 
 #: Codes of the bound that proved a condition on a box (:attr:`Boxes.routes`; 0: not proved).
@@ -74,10 +75,11 @@ class Bounders:
             vdot = IntervalFunction(ca.Function("certify_Vdot", [x], outs), affine=affine)
         return cls(energy, grad_norm, vdot, mean_value), n_softplus
 
-    def energy_bounds(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def energy_bounds(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, ...]:
         """On the boxes ``(B, n)``: a lower bound of ``V`` (``-inf`` where not defined), its
-        route code, a lower bound of ``|gradV|^2`` from the gradient's enclosure, and whether
-        ``gradV`` is defined on each box."""
+        route code, a lower bound of ``|gradV|^2`` from the gradient's enclosure, whether
+        ``gradV`` is defined on each box, and an upper bound of ``V`` (``inf`` where not
+        defined)."""
         B = lo.shape[0]
         r, c = self._evaluate(self.energy, lo, hi)
         v_lo = r.lo[0][0, :B]
@@ -91,8 +93,9 @@ class Bounders:
             better = mv_ok & (ml > v_lo)
             v_lo = np.where(better, ml, v_lo)
             route[better] = ROUTE_MEAN_VALUE
+        v_hi = np.where(v_def, r.hi[0][0, :B], np.inf)
         v_lo = np.where(v_def, v_lo, -np.inf)
-        return v_lo, route, _grad_sq_lower(G_lo, G_hi), g_def
+        return v_lo, route, _grad_sq_lower(G_lo, G_hi), g_def, v_hi
 
     def structural_grad_sq_lower(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``|gradV|^2 >= lb^2`` from the energy's ``(lb, cond)``: the lower bound, rounded
@@ -125,7 +128,7 @@ class Bounders:
         centres (``None`` without the mean-value form)."""
         if not self.mean_value:
             return F(lo.T, hi.T), None
-        c = np.clip(0.5 * (lo + hi), lo, hi)
+        c = midpoints(lo, hi)
         return F(np.concatenate([lo, c]).T, np.concatenate([hi, c]).T), c
 
 

@@ -24,7 +24,8 @@ import numpy as np
 from .boxes import Boxes, BoxQueue, Leaves
 from .certificate_report import STATUS, BoxCounterexample
 from .certify_bounds import ROUTE_EQ9, Bounders
-from .problem import Problem
+from .norms import box_near_norm, outside_ball
+from .problem import Guard, Problem
 
 #: Leaf status codes, indices into :data:`~lyapcert.verify.certificate_report.STATUS`.
 PROVED, EXCLUDED, UNDECIDED, REFUTED = (STATUS.index(s) for s in ("proved", "excluded", "undecided", "refuted"))
@@ -40,7 +41,7 @@ class SearchSpec:
         problem: the energy and field, for the float64 re-checks of samples.
         bounders: the interval functions.
         decrease: how ``Vdot < 0`` is proved: ``"eq9"``, ``"direct"``, or ``None`` without a field.
-        guard: the field's guard (Eq. 9 route), else ``None``.
+        guard: the field's :class:`~lyapcert.verify.problem.Guard` (Eq. 9 route), else ``None``.
         rho_quadratic: ``rho = rho_scale |x|^2`` (positive on boxes that exclude the origin)
             rather than ``rho_scale V`` (positive where ``V > 0`` is proved).
         r_min: radius of the excluded open ball.
@@ -52,7 +53,7 @@ class SearchSpec:
     problem: Problem
     bounders: Bounders
     decrease: str | None
-    guard: float | None
+    guard: Guard | None
     rho_quadratic: bool
     r_min: float
     split_scale: np.ndarray | None
@@ -78,6 +79,21 @@ class SearchResult:
     samples: int
     max_depth: int
     stop_reason: str | None
+
+
+def guard_upper_bound(guard: Guard, lo: np.ndarray, hi: np.ndarray, v_hi: np.ndarray) -> np.ndarray:
+    """An upper bound of the guard ``G`` on each box, given an upper bound ``v_hi`` of ``V``:
+    the constant, or ``gamma v_hi^2 / min |x|^2`` for the relative guard (``inf`` on boxes
+    that hold the origin or where ``V`` is unbounded), inflated by ``1e-12`` relative
+    against the rounding of its four operations."""
+    if guard.mode == "absolute":
+        return np.full(lo.shape[0], guard.value)
+    near = box_near_norm(lo, hi)
+    vpos = np.maximum(v_hi, 0.0)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        q = vpos / near
+        g = guard.value * q * q * (1.0 + 1e-12)
+    return np.where((near > 0) & np.isfinite(g), g, np.inf)
 
 
 class BranchAndBound:
@@ -159,17 +175,19 @@ class BranchAndBound:
     def _prove_from_energy(self, boxes: Boxes, rows: np.ndarray) -> None:
         """``V > 0`` from the bounds of ``V``; on the Eq. 9 route also ``Vdot < 0``, from
         ``V > 0``, ``|gradV|^2 > guard`` and ``rho > 0`` on the box."""
-        v_lo, v_route, g2_lo, g_ok = self.spec.bounders.energy_bounds(boxes.lo[rows], boxes.hi[rows])
+        lo, hi = boxes.lo[rows], boxes.hi[rows]
+        v_lo, v_route, g2_lo, g_ok, v_hi = self.spec.bounders.energy_bounds(lo, hi)
         boxes.mark_proved(POSITIVITY, rows, v_lo > 0, v_route)
         boxes.v_lo[rows] = v_lo
         if self.spec.decrease != "eq9":
             return
         positive = boxes.proved[rows, POSITIVITY]
+        guard_hi = guard_upper_bound(self.spec.guard, lo, hi, v_hi)
         if self.spec.bounders.grad_norm is not None:
-            self._add_structural_bound(boxes, rows, positive & ~(g_ok & (g2_lo > self.spec.guard)), g2_lo, g_ok)
+            self._add_structural_bound(boxes, rows, positive & ~(g_ok & (g2_lo > guard_hi)), g2_lo, g_ok)
         boxes.grad_sq_lo[rows] = g2_lo
         rho_positive = ~boxes.contain_origin()[rows] if self.spec.rho_quadratic else positive
-        boxes.mark_proved(DECREASE, rows, positive & g_ok & (g2_lo > self.spec.guard) & rho_positive, ROUTE_EQ9)
+        boxes.mark_proved(DECREASE, rows, positive & g_ok & (g2_lo > guard_hi) & rho_positive, ROUTE_EQ9)
 
     def _add_structural_bound(self, boxes: Boxes, rows: np.ndarray, short: np.ndarray, g2_lo: np.ndarray,
                               g_ok: np.ndarray) -> None:
@@ -224,5 +242,5 @@ class BranchAndBound:
         pts = [boxes.centres()] + [self.rng.uniform(boxes.lo, boxes.hi) for _ in range(m - 1)]
         P = np.stack(pts, axis=1).reshape(-1, boxes.lo.shape[1])  # box-major: (B * m, n)
         owner = np.repeat(np.arange(len(boxes)), m)
-        outside = np.einsum("ij,ij->i", P, P) >= self.spec.r_min * self.spec.r_min
+        outside = outside_ball(P, self.spec.r_min)
         return P[outside], owner[outside]

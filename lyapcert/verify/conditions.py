@@ -20,7 +20,7 @@ decrease           ``Vdot / (nu |x|^2)``          ``score >= -dec_rtol`` (``Vdot
 critical_point     ``-|gradV| / (kappa |x|)``     ``score >= -crit_rtol`` (``|gradV|`` below
                                                   ``1e-6`` of what the typical quadratic has
                                                   at that radius)
-guard              ``log10(guard / |gradV|^2)``   ``score > 0`` (``|gradV|^2 < guard``: Eq. 5's
+guard              ``log10(G / |gradV|^2)``       ``score > 0`` (``|gradV|^2 < G``: Eq. 5's
                                                   projection no longer guarantees decrease)
 equilibrium        ``|f(0)| / F``                 ``score > zero_rtol`` (exact check at 0)
 local_positivity   ``-V / (kappa |x|^2)`` on the  ``score >= -pos_rtol``; reports
@@ -43,6 +43,8 @@ REF's sphere, where ``|gradV|^2 / V`` would be ``0 / 0``).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import dataclasses
 
@@ -73,7 +75,7 @@ class Tolerances:
     zero_rtol: float
 
 
-def describe(name: str, tol: Tolerances, r_min: float, far_factor: float, guard: float | None) -> dict[str, str]:
+def describe(name: str, tol: Tolerances, r_min: float, far_factor: float, guard: Any) -> dict[str, str]:
     """Human-readable description, score, criterion and value of a condition."""
     table = {
         "positivity": (
@@ -95,10 +97,10 @@ def describe(name: str, tol: Tolerances, r_min: float, far_factor: float, guard:
             "|gradV|",
         ),
         "guard": (
-            f"|gradV|^2 >= guard = {guard:g} on the box outside the ball (Eq. 5's decrease guarantee holds)"
-            if guard is not None else "|gradV|^2 >= guard",
-            "log10(guard / |gradV|^2)",
-            "|gradV|^2 < guard at |x| >= r_min",
+            f"|gradV|^2 >= G ({guard.describe()}) on the box outside the ball (Eq. 5's decrease guarantee holds)"
+            if guard is not None else "|gradV|^2 >= G",
+            "log10(G / |gradV|^2)",
+            "|gradV|^2 < G at |x| >= r_min",
             "|gradV|^2",
         ),
         "equilibrium": (
@@ -171,7 +173,7 @@ def measure_scales(X: np.ndarray, terms: dict[str, np.ndarray], outside: np.ndar
     )
 
 
-def scores(name: str, X: np.ndarray, terms: dict[str, np.ndarray], sc: Scales, guard: float | None) -> np.ndarray:
+def scores(name: str, X: np.ndarray, terms: dict[str, np.ndarray], sc: Scales, guard: Any) -> np.ndarray:
     """The normalised score of condition ``name`` at the rows of ``X`` (NaN where undefined)."""
     r2 = np.einsum("ij,ij->i", X, X)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
@@ -183,7 +185,7 @@ def scores(name: str, X: np.ndarray, terms: dict[str, np.ndarray], sc: Scales, g
             return -np.linalg.norm(terms["gradV"], axis=1) / (sc.kappa * np.sqrt(r2))
         if name == "guard":
             g2 = np.einsum("ij,ij->i", terms["gradV"], terms["gradV"])
-            return np.log10(guard / np.maximum(g2, 1e-300))
+            return np.log10(guard.term(X, terms["V"]) / np.maximum(g2, 1e-300))
         if name == "growth":
             return (sc.Vmax - terms["V"]) / abs(sc.Vmax)
     raise KeyError(name)

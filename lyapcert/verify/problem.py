@@ -21,13 +21,14 @@ Three evaluators come out of a :class:`Problem`:
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import casadi as ca
 import numpy as np
 import torch
 
-from ..dynamics import StableDynamics
+from ..dynamics import RADIUS_SQ_FLOOR, StableDynamics
 from ..energies import Energy
 from ..energies.base import numpy_weights
 from ..errors import DimensionError, InvalidInputError
@@ -36,6 +37,40 @@ from ..errors import DimensionError, InvalidInputError
 CASADI_CHUNK = 2000
 #: Points per batch of the torch grid evaluator.
 TORCH_CHUNK = 20000
+
+
+@dataclasses.dataclass(frozen=True)
+class Guard:
+    """The guard ``G`` of a StableDynamics field (Eq. 5 divides by ``max(|gradV|^2, G)``).
+
+    ``mode``: ``"absolute"`` (``G = value``) or ``"relative"`` (``G = value V^2 / |x|^2``,
+    ``value = gamma``); see :mod:`lyapcert.dynamics`. The guarantee ``Vdot <= -rho`` holds
+    where ``|gradV|^2 >= G``.
+    """
+
+    mode: str
+    value: float
+
+    @classmethod
+    def of(cls, field: Any) -> Guard | None:
+        """The guard of a StableDynamics-like field, or ``None``."""
+        mode = getattr(field, "guard_mode", "absolute")
+        value = getattr(field, "gamma" if mode == "relative" else "guard", None)
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0:
+            return cls(mode, float(value))
+        return None
+
+    def term(self, X: np.ndarray, V: np.ndarray) -> np.ndarray:
+        """``G`` at the rows of ``X`` given ``V`` there (numpy, float64)."""
+        if self.mode == "absolute":
+            return np.full(np.shape(V), self.value)
+        q = np.asarray(V) / np.sqrt(np.maximum(np.einsum("ij,ij->i", X, X), RADIUS_SQ_FLOOR))
+        return self.value * q * q
+
+    def describe(self) -> str:
+        if self.mode == "absolute":
+            return f"guard = {self.value:g}"
+        return f"G = gamma V^2 / |x|^2, gamma = {self.value:g}"
 
 
 def _is_casadi_function(obj: Any) -> bool:
@@ -105,7 +140,7 @@ class Problem:
         x: the SX column symbol ``(n, 1)``.
         V, gradV: SX expressions of the energy and its gradient.
         f, Vdot: SX expressions of the field and of ``gradV . f`` (``None`` without a field).
-        guard: the field's division guard (``StableDynamics.guard``) or ``None``.
+        guard: the field's division guard (a :class:`Guard`) or ``None``.
     """
 
     def __init__(self, energy: Any, field: Any = None) -> None:
@@ -129,8 +164,7 @@ class Problem:
         self.gradV = ca.gradient(self.V, x)
         self.f = _output_expr(field, x, n, "field", "a StableDynamics", f"map R^{n} -> R^{n}") if field is not None else None
         self.Vdot = ca.dot(self.gradV, self.f) if self.f is not None else None
-        guard = getattr(field, "guard", None) if field is not None and not _is_casadi_function(field) else None
-        self.guard = float(guard) if isinstance(guard, (int, float)) and guard > 0 else None
+        self.guard = Guard.of(field) if field is not None and not _is_casadi_function(field) else None
         outs = [self.V, self.gradV] + ([self.f, self.Vdot] if self.f is not None else [])
         self.terms_function = ca.Function("audit_terms", [x], outs)
         self._maps: dict[tuple[int, str], Any] = {}
@@ -311,7 +345,7 @@ class Problem:
         field = self.field
         if not self.torch_field or not self.torch_energy:
             return None
-        needed = ("net", "center", "rho_mode", "rho_scale", "guard", "energy")
+        needed = ("net", "center", "rho_mode", "rho_scale", "denominator_casadi", "energy")
         if not all(hasattr(field, k) for k in needed):
             return None
         xs = ca.SX.sym("x", self.n, 1)
@@ -332,7 +366,7 @@ class Problem:
         rho = field.rho_scale * (Vf if field.rho_mode == "energy" else ca.dot(x, x))
         a = ca.dot(o, gf)
         g2 = ca.dot(gf, gf)
-        denom = ca.fmax(g2, field.guard)
+        denom = field.denominator_casadi(x, Vf, g2)
         f_rebuilt = o - ca.fmax(a + rho, 0) / denom * gf
         # check the rebuilt field against the original expression before trusting it
         check = ca.Function("check", [x], [f_rebuilt])
