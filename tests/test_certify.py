@@ -141,7 +141,8 @@ def test_sos_spurious_minimum_breaks_decrease_between_saddle_and_minimum():
     assert rep.proved_boxes_containing(inner, "decrease").size == 0
     assert rep.verdict.startswith("not certified")
     assert any(c.condition == "decrease" and t_saddle - 0.05 < c.point[0] < t_min + 0.05 for c in rep.counterexamples)
-    assert rep.proved_fraction["positivity"] > 0.99  # V itself is positive definite
+    # V itself is positive definite: without the field, positivity is proved on the whole box
+    assert certify(V, None, domain=([-1.5, -1.5], [1.5, 1.5]), max_boxes=20000, time_limit=30).certified
 
 
 def test_eq9_route_never_proves_decrease_at_a_critical_point_of_V():

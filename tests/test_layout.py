@@ -22,7 +22,13 @@ MAX_FILE_LINES = 600
 MAX_FUNCTION_LINES = 80
 #: ``torch._fused_adam_`` / ``torch._foreach_add_``: PyTorch's kernels behind ``torch.optim``,
 #: called directly by ``lyapcert.fit.adam`` (see its docstring).
-ALLOWED_PRIVATE_ATTRIBUTES = {("torch", "_fused_adam_"), ("torch", "_foreach_add_")}
+#: ``m._forward_hooks`` and friends: torch has no public way to see which hooks a module holds,
+#: and :mod:`lyapcert.verify.binding` must see them (a hook changes what the model computes).
+ALLOWED_PRIVATE_ATTRIBUTES = {
+    ("torch", "_fused_adam_"), ("torch", "_foreach_add_"),
+    ("m", "_forward_hooks"), ("m", "_forward_pre_hooks"),
+    ("torch_module", "_global_forward_hooks"), ("torch_module", "_global_forward_pre_hooks"),
+}
 
 
 def modules(root: Path) -> dict[str, Path]:

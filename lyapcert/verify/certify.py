@@ -108,10 +108,11 @@ from ..errors import InvalidInputError, UnknownNameError
 from .boxes import Boxes
 from .certificate_report import STATUS, VERDICT_CERTIFIED, CertificateReport, OpenBox
 from .certify_bounds import ROUTE_NAMES, Bounders
-from .certify_search import EXCLUDED, UNDECIDED, BranchAndBound, SearchResult, SearchSpec
+from .certify_search import EXCLUDED, PROVED, UNDECIDED, BranchAndBound, SearchResult, SearchSpec
 from .domain import resolve_domain
-from .norms import half_diameter
-from .problem import Guard, Problem
+from .norms import half_diameter, outside_ball
+from .binding import field_modifications, float64_margin, nonfinite_tensors, twin_mismatch
+from .problem import Guard, Problem, faithful_sx
 
 DEFAULTS: dict[str, Any] = {
     "max_boxes": 200_000,
@@ -132,6 +133,11 @@ DEFAULTS: dict[str, Any] = {
 }
 
 ROUTES = ("auto", "eq9", "direct")
+#: Below this ``rho_scale`` Eq. 9 is not used: the float64 field's ``Vdot = -rho + O(u (|o||gradV| + rho))``
+#: leaves ``rho`` under a million ulps of the terms it is computed from (see :func:`float64_margin`).
+RHO_SCALE_MIN = 1e-10
+#: Points at which the model is held equal to its twin after a search (proved leaves, then the domain).
+BINDING_SAMPLES = 4096
 SPLITS = ("widest", "relative")
 
 
@@ -190,7 +196,29 @@ def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | N
     timings["setup"] = time.perf_counter() - t_start
     spec, grid = _search_setup(inputs, plan, bounders)
     result = BranchAndBound(spec, timings).run(grid, t_start)
+    t0 = time.perf_counter()
+    _bind(inputs, plan, result)
+    timings["binding"] = time.perf_counter() - t0
     return _report(inputs, plan, result, t_start, timings)
+
+
+def _bind(inputs: _Inputs, plan: _Plan, res: SearchResult) -> None:
+    """Hold the model equal to its twin on samples of the proved leaves and of the domain;
+    on Eq. 9 also measure the float64 margin. A mismatch becomes the verdict."""
+    rng = np.random.default_rng(inputs.opt["seed"] + 7)
+    leaves = res.leaves
+    proved = np.flatnonzero(res.status == PROVED)
+    if proved.size > BINDING_SAMPLES:
+        proved = rng.choice(proved, BINDING_SAMPLES, replace=False)
+    pts = [rng.uniform(leaves.lo[proved], leaves.hi[proved])] if proved.size else []
+    pts.append(rng.uniform(inputs.lo, inputs.hi, size=(BINDING_SAMPLES // 4, inputs.prob.n)))
+    X = np.concatenate(pts)
+    X = X[outside_ball(X, inputs.r_min)]
+    inputs.binding = twin_mismatch(inputs.prob, X)
+    inputs.notes.append(f"binding: the model as called and its CasADi twin were compared at {X.shape[0]} points "
+                        f"({proved.size} in proved leaves){'' if inputs.binding is None else ': they differ'}")
+    if plan.route == "eq9" and inputs.binding is None:
+        inputs.notes.append(float64_margin(inputs.prob, X))
 
 
 # ------------------------------------------------------------------ 1. inputs and options
@@ -207,11 +235,13 @@ class _Inputs:
     r_min: float
     r_rule: str
     notes: list[str]
+    binding: Any = None
 
 
 def _resolve_inputs(energy: Any, field: Any, domain: Any, r_min: float | None, options: dict[str, Any]) -> _Inputs:
     opt = _check_options(options)
     prob = Problem(energy, field)
+    refuse_nonfinite_weights(prob)
     lo, hi, domain_rule = resolve_domain(domain, prob.n, energy, field)
     if r_min is None:
         r_min, r_rule = 0.02 * half_diameter(lo, hi), "default: 0.01 x box diameter"
@@ -229,6 +259,15 @@ def _resolve_inputs(energy: Any, field: Any, domain: Any, r_min: float | None, o
     if prob.torch_energy and str(prob.energy.dtype) != "torch.float64":
         notes.append(f"the energy's dtype is {prob.energy.dtype}: samples are re-checked in that precision; the proof is of the CasADi twin (float64 weights)")
     return _Inputs(prob, opt, lo, hi, domain_rule, r_min, r_rule, notes)
+
+
+def refuse_nonfinite_weights(prob: Problem) -> None:
+    """Raise if any weight of the energy or the field is NaN or inf (a diverged training)."""
+    bad = nonfinite_tensors(prob.energy, prob.field)
+    if bad:
+        shown = ", ".join(bad[:5]) + (f" and {len(bad) - 5} more" if len(bad) > 5 else "")
+        raise InvalidInputError(f"the model has non-finite weights ({shown}); a certificate of it would be about "
+                                "numbers it does not compute")
 
 
 def _check_options(opt: dict[str, Any]) -> dict[str, Any]:
@@ -284,11 +323,17 @@ def projected_field_check(prob: Problem) -> tuple[bool, str]:
     f = prob.field
     if f.energy is not prob.energy:
         return False, "the field projects onto a different energy than the one certified"
-    for meth in ("forward", "terms", "terms_points", "to_casadi", "rho"):
+    for meth in ("forward", "terms", "terms_points", "to_casadi", "rho", "nominal", "denominator", "guard_term"):
         if getattr(type(f), meth) is not getattr(StableDynamics, meth):
             return False, f"{type(f).__name__} overrides StableDynamics.{meth}, so Eq. 5 may not be what it computes"
+    changed = field_modifications(f)
+    if changed:
+        return False, "the field is modified (" + "; ".join(changed) + "), so Eq. 5 may not be what it computes"
     if not (f.rho_scale > 0 and f.guard > 0 and f.rho_mode in RHO_MODES):
         return False, "rho_scale and guard must be > 0"
+    if f.rho_scale < RHO_SCALE_MIN:
+        return False, (f"rho_scale = {f.rho_scale:g} < {RHO_SCALE_MIN:g}: float64 rounding of Eq. 5 can exceed rho, so "
+                       "Eq. 9's real-arithmetic identity says little about the float64 field")
     return True, ""
 
 
@@ -322,7 +367,8 @@ def _structural_grad_bound(prob: Problem) -> tuple[Any, Any] | None:
     ``prob.x``: only for a lyapcert Energy that declares it (``has_gradient_norm_bound``)."""
     energy = prob.energy
     if isinstance(energy, Energy) and energy.has_gradient_norm_bound:
-        return energy.gradient_norm_lower_bound_casadi(prob.x)
+        with faithful_sx():
+            return energy.gradient_norm_lower_bound_casadi(prob.x)
     return None
 
 
@@ -384,6 +430,8 @@ def _report(inputs: _Inputs, plan: _Plan, res: SearchResult, t_start: float, tim
         open_idx = open_idx[np.argsort(-vols[open_idx], kind="stable")]
     open_boxes = [_open_box(res, i, plan) for i in open_idx[: opt["max_report"]]]
     verdict = _verdict(len(res.counterexamples), open_idx.size, fractions["undecided"])
+    if inputs.binding is not None:
+        verdict = f"not certified: {inputs.binding.describe()}"
     notes = inputs.notes
     if res.stop_reason:
         notes.append(f"the {'box' if res.stop_reason == 'boxes' else 'time'} budget ran out ({opt['max_boxes']} boxes, {opt['time_limit']:g} s)")

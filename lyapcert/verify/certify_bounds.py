@@ -20,7 +20,7 @@ import numpy as np
 
 from .interval import IntervalFunction, i_add, i_dot, i_sq, i_sub, round_down_sum, smooth_softplus
 from .norms import midpoints
-from .problem import Problem
+from .problem import Problem, faithful_sx
 
 #: Codes of the bound that proved a condition on a box (:attr:`Boxes.routes`; 0: not proved).
 ROUTE_ENCLOSURE, ROUTE_MEAN_VALUE, ROUTE_EQ9 = 1, 2, 3
@@ -56,6 +56,12 @@ class Bounders:
         of a sum is its affine form's range, much wider on wide boxes than the interval
         sum). ``direct``: also bound ``Vdot``.
         """
+        with faithful_sx():
+            return cls._build(prob, structural, direct, affine, mean_value, smooth)
+
+    @classmethod
+    def _build(cls, prob: Problem, structural: tuple[Any, Any] | None, direct: bool, affine: bool, mean_value: bool,
+               smooth: bool) -> tuple[Bounders, int]:
         x = prob.x
         V_expr, grad_expr = prob.V, prob.gradV
         n_softplus = 0

@@ -21,8 +21,9 @@ Three evaluators come out of a :class:`Problem`:
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-from typing import Any
+from typing import Any, Iterator
 
 import casadi as ca
 import numpy as np
@@ -37,6 +38,23 @@ from ..errors import DimensionError, InvalidInputError
 CASADI_CHUNK = 2000
 #: Points per batch of the torch grid evaluator.
 TORCH_CHUNK = 20000
+
+
+@contextlib.contextmanager
+def faithful_sx() -> Iterator[None]:
+    """Build SX expressions with CasADi's on-the-fly simplification off.
+
+    With it on, SX rewrites ``log(x) - log(x)`` to 0, ``sqrt(x) * sqrt(x)`` to ``x`` and
+    ``(x y) / (x y)`` to 1 as the graph is built, which enlarges the function's domain of
+    definition: a user function that is NaN on half the box would be proved through its
+    simplified twin. The verifiers build every graph they bound inside this context.
+    """
+    previous = ca.GlobalOptions.getSimplificationOnTheFly()
+    ca.GlobalOptions.setSimplificationOnTheFly(False)
+    try:
+        yield
+    finally:
+        ca.GlobalOptions.setSimplificationOnTheFly(previous)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,10 +178,11 @@ class Problem:
         self.energy_description, self.field_description = _describe(energy), _describe(field)
         self.n = n = self._dimension()
         self.x = x = ca.SX.sym("x", n, 1)
-        self.V = _output_expr(energy, x, 1, "energy", "a lyapcert Energy", "be scalar (R^n -> R)")
-        self.gradV = ca.gradient(self.V, x)
-        self.f = _output_expr(field, x, n, "field", "a StableDynamics", f"map R^{n} -> R^{n}") if field is not None else None
-        self.Vdot = ca.dot(self.gradV, self.f) if self.f is not None else None
+        with faithful_sx():
+            self.V = _output_expr(energy, x, 1, "energy", "a lyapcert Energy", "be scalar (R^n -> R)")
+            self.gradV = ca.gradient(self.V, x)
+            self.f = _output_expr(field, x, n, "field", "a StableDynamics", f"map R^{n} -> R^{n}") if field is not None else None
+            self.Vdot = ca.dot(self.gradV, self.f) if self.f is not None else None
         self.guard = Guard.of(field) if field is not None and not _is_casadi_function(field) else None
         outs = [self.V, self.gradV] + ([self.f, self.Vdot] if self.f is not None else [])
         self.terms_function = ca.Function("audit_terms", [x], outs)
