@@ -30,6 +30,7 @@ from ..errors import MissingCapabilityError
 from ..fit import FittedModel, RolloutSettings, check_fit_method, fit_model
 from ..verify.audit import audit
 from ..verify.certify import certify
+from ..verify.certify_global import certify_global
 from ..verify.conditions import CONDITIONS
 from .shapes import load_shape
 
@@ -41,14 +42,14 @@ COLUMNS: tuple[str, ...] = (
     "reach_time_ratio_max", "e1", "e2", "radial_witnesses", "radial_resolved_share",
     "audit_verdict", "audit_found",
     *(f"audit_{c}" for c in CONDITIONS),
-    "cert_verdict", "cert_proved", "cert_boxes",
-    "train_s", "eval_s", "audit_s", "cert_s", "total_s",
+    "cert_verdict", "cert_proved", "cert_boxes", "global_verdict",
+    "train_s", "eval_s", "audit_s", "cert_s", "global_s", "total_s",
 )
 
 #: Columns that hold floats (NaN when not computed).
 FLOAT_COLUMNS: tuple[str, ...] = (
     "sea_mean", "v_rmse", "dtw_mean", "final_distance_max", "reach_time_ratio_max", "e1", "e2", "radial_resolved_share",
-    "cert_proved", "train_s", "eval_s", "audit_s", "cert_s", "total_s",
+    "cert_proved", "train_s", "eval_s", "audit_s", "cert_s", "global_s", "total_s",
 )
 
 #: ``cert_verdict`` values: every box proved; a counterexample found; budget spent first.
@@ -74,6 +75,7 @@ class SweepSettings:
     audit_random_starts: int = 3
     audit_max_iter: int = 50
     certify: bool = False
+    certify_global: bool = False  # also prove global asymptotic stability (certify_global)
     certify_time_limit: float = 30.0
     certify_max_boxes: int = 200_000
     threads: int | None = None  # torch threads inside the cell (None: leave as is)
@@ -148,6 +150,8 @@ def _evaluate_cell(spec: dict[str, Any], row: dict[str, Any], details: dict[str,
         _audit(run, demos, int(spec["seed"]), s, row)
     if s["certify"]:
         _certify(run, demos, int(spec["seed"]), s, row, details)
+    if s.get("certify_global"):
+        _certify_global(run, int(spec["seed"]), s, row, details)
 
 
 def _fit_supported(energy: str, fit: str, row: dict[str, Any]) -> bool:
@@ -246,3 +250,13 @@ def _certify(run: FittedModel, demos: Demonstrations, seed: int, s: dict[str, An
     row["cert_proved"] = float(cert.proved_fraction.get("decrease", cert.proved_fraction["positivity"]))
     row["cert_boxes"] = int(cert.boxes["evaluated"])
     details["certificate"] = cert.to_text()
+
+
+def _certify_global(run: FittedModel, seed: int, s: dict[str, Any], row: dict[str, Any], details: dict[str, Any]) -> None:
+    """``global_verdict``: ``proved``, ``refuted`` or ``open`` (the worst obligation), its seconds."""
+    t0 = time.perf_counter()
+    cert = certify_global(run.model, time_limit=float(s["certify_time_limit"]), seed=seed)
+    row["global_s"] = time.perf_counter() - t0
+    statuses = [o.status for o in cert.obligations]
+    row["global_verdict"] = "proved" if cert.proved else ("refuted" if "refuted" in statuses else "open")
+    details["global_certificate"] = cert.to_text()

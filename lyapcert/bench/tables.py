@@ -107,8 +107,10 @@ def summary_markdown(rows: list[Row], command: str | None = None) -> str:
 def _summary_table_three(ok: list[Row], by: dict[tuple[str, str], list[Row]], energies: list[str],
                          shapes: list[str]) -> list[str]:
     certified = any(r.get("cert_verdict") for r in ok)
-    lines = ["| Energy | SEA | V_rmse | shapes | all converged |" + (" certified / refuted / undecided |" if certified else ""),
-             "|---|---:|---:|---:|---:|" + ("---:|" if certified else "")]
+    globally = any(r.get("global_verdict") for r in ok)
+    lines = ["| Energy | SEA | V_rmse | shapes | all converged |" + (" certified / refuted / undecided |" if certified else "")
+             + (" global: proved / refuted / open | box s, median | global s, median (max) |" if globally else ""),
+             "|---|---:|---:|---:|---:|" + ("---:|" if certified else "") + ("---:|---:|---:|" if globally else "")]
     for e in energies:
         stats = []
         for key in ("sea_mean", "v_rmse"):
@@ -120,6 +122,11 @@ def _summary_table_three(ok: list[Row], by: dict[tuple[str, str], list[Row]], en
         cert = ""
         if certified:
             cert = " " + " / ".join(str(sum(r.get("cert_verdict") == v for r in er)) for v in CERT_VERDICTS) + " |"
+        if globally:
+            cert += " " + " / ".join(str(sum(r.get("global_verdict") == v for r in er)) for v in ("proved", "refuted", "open")) + " |"
+            box_s, glob_s = finite_values(r.get("cert_s") for r in er), finite_values(r.get("global_s") for r in er)
+            cert += f" {_fmt(float(np.median(box_s))) if box_s.size else '–'} |"
+            cert += f" {_fmt(float(np.median(glob_s)))} ({_fmt(float(glob_s.max()))}) |" if glob_s.size else " – |"
         lines.append(f"| {e} | {stats[0]} | {stats[1]} | {len({r['shape'] for r in er})} | {conv}/{len(er)} |" + cert)
     lines.append("")
     return lines

@@ -43,8 +43,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hidden", type=widths, default=None, help="hidden widths of o (default 200,200; 32,32 with --small)")
     p.add_argument("--audit-budget", type=int, default=None, help="audit grid points (default 20000; 400 with --small)")
     p.add_argument("--no-audit", action="store_true", help="skip the falsification audit")
-    p.add_argument("--certify", action="store_true",
-                   help="also try to prove each model (lyapcert.verify.certify on the audit box minus a 1%% ball)")
+    p.add_argument("--certify", nargs="?", const="box", default=None, choices=("box", "global"),
+                   help="also try to prove each model: 'box' (the default) runs lyapcert.verify.certify on the audit box "
+                        "minus a 1%% ball; 'global' also runs lyapcert.verify.certify_global (all of R^n)")
     p.add_argument("--certify-time-limit", type=float, default=None, help="seconds per cell for --certify (default 30)")
     p.add_argument("--small", action="store_true", help="CI-sized settings (30 epochs, o = [32, 32], downsample 20, tiny audit)")
     p.add_argument("--workers", type=int, default=1, help="local worker processes (1: inline)")
@@ -65,7 +66,8 @@ def settings_from_args(args: argparse.Namespace) -> SweepSettings:
              "hidden": args.hidden, "audit_budget": args.audit_budget,
              "certify_time_limit": None if args.certify_time_limit is None else float(args.certify_time_limit)}
     base = SweepSettings.small() if args.small else SweepSettings()
-    return dataclasses.replace(base, fit=args.fit, lr=args.lr, audit=not args.no_audit, certify=bool(args.certify),
+    return dataclasses.replace(base, fit=args.fit, lr=args.lr, audit=not args.no_audit, certify=args.certify is not None,
+                               certify_global=args.certify == "global",
                                **{k: v for k, v in given.items() if v is not None})
 
 
