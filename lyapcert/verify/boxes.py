@@ -17,7 +17,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .norms import box_far_norm, midpoints
+from .norms import box_far_norm, half_widths, midpoints
 
 
 @dataclasses.dataclass
@@ -81,7 +81,7 @@ class Boxes:
 
     def widest_axes(self, scale: np.ndarray | None = None) -> np.ndarray:
         """Per box, the axis of its widest side (widths divided by ``scale`` when given)."""
-        w = self.hi - self.lo
+        w = half_widths(self.lo, self.hi)
         return np.argmax(w if scale is None else w / scale, axis=1)
 
     def bisect(self, axes: np.ndarray) -> Boxes:
@@ -99,8 +99,13 @@ class Boxes:
     def centres(self) -> np.ndarray:
         return midpoints(self.lo, self.hi)
 
-    def volumes(self) -> np.ndarray:
-        return np.prod(self.hi - self.lo, axis=1)
+    def volumes(self, relative_to: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """Box volumes; with ``relative_to = (lo, hi)``, as fractions of that box's volume
+        (computed side by side, so that it neither overflows nor underflows)."""
+        w = half_widths(self.lo, self.hi)
+        if relative_to is not None:
+            w = w / half_widths(*relative_to)
+        return np.prod(w if relative_to is not None else 2 * w, axis=1)
 
     def inside_ball(self, r: float) -> np.ndarray:
         """Boxes entirely inside the open ball ``|x| < r``: their farthest corner is closer than

@@ -110,7 +110,7 @@ from .certificate_report import STATUS, VERDICT_CERTIFIED, CertificateReport, Op
 from .certify_bounds import ROUTE_NAMES, Bounders
 from .certify_search import EXCLUDED, PROVED, UNDECIDED, BranchAndBound, SearchResult, SearchSpec
 from .domain import resolve_domain
-from .norms import half_diameter, outside_ball
+from .norms import outside_ball, scaled_diameter, uniform_in_boxes
 from .binding import field_modifications, float64_margin, nonfinite_tensors, twin_mismatch
 from .problem import Guard, Problem, faithful_sx
 
@@ -210,8 +210,8 @@ def _bind(inputs: _Inputs, plan: _Plan, res: SearchResult) -> None:
     proved = np.flatnonzero(res.status == PROVED)
     if proved.size > BINDING_SAMPLES:
         proved = rng.choice(proved, BINDING_SAMPLES, replace=False)
-    pts = [rng.uniform(leaves.lo[proved], leaves.hi[proved])] if proved.size else []
-    pts.append(rng.uniform(inputs.lo, inputs.hi, size=(BINDING_SAMPLES // 4, inputs.prob.n)))
+    pts = [uniform_in_boxes(rng, leaves.lo[proved], leaves.hi[proved])] if proved.size else []
+    pts.append(uniform_in_boxes(rng, inputs.lo, inputs.hi, size=(BINDING_SAMPLES // 4, inputs.prob.n)))
     X = np.concatenate(pts)
     X = X[outside_ball(X, inputs.r_min)]
     inputs.binding = twin_mismatch(inputs.prob, X)
@@ -244,7 +244,7 @@ def _resolve_inputs(energy: Any, field: Any, domain: Any, r_min: float | None, o
     refuse_nonfinite_weights(prob)
     lo, hi, domain_rule = resolve_domain(domain, prob.n, energy, field)
     if r_min is None:
-        r_min, r_rule = 0.02 * half_diameter(lo, hi), "default: 0.01 x box diameter"
+        r_min, r_rule = scaled_diameter(lo, hi, 0.01), "default: 0.01 x box diameter"
         if not r_min > 0:
             raise InvalidInputError(f"the default r_min (0.01 x the box diameter) underflows to 0 for the box {lo.tolist()} .. {hi.tolist()}; give r_min")
     else:
@@ -421,7 +421,7 @@ def _search_setup(inputs: _Inputs, plan: _Plan, bounders: Bounders) -> tuple[Sea
 # ------------------------------------------------------------------ 5. the report
 def _report(inputs: _Inputs, plan: _Plan, res: SearchResult, t_start: float, timings: dict[str, float]) -> CertificateReport:
     opt, lo, hi = inputs.opt, inputs.lo, inputs.hi
-    vols = res.leaves.volumes() / float(np.prod(hi - lo))
+    vols = res.leaves.volumes(relative_to=(lo, hi))
     fractions = {name: float(vols[res.status == code].sum()) for code, name in enumerate(STATUS)}
     counts = {name: int((res.status == code).sum()) for code, name in enumerate(STATUS)}
     proved_fraction, route_counts = _proved_per_condition(res, plan.conditions, vols)

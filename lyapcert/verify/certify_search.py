@@ -24,7 +24,7 @@ import numpy as np
 from .boxes import Boxes, BoxQueue, Leaves
 from .certificate_report import STATUS, BoxCounterexample
 from .certify_bounds import ROUTE_EQ9, Bounders
-from .norms import box_near_norm, outside_ball
+from .norms import box_near_norm, outside_ball, uniform_in_boxes
 from .problem import Guard, Problem
 
 #: Leaf status codes, indices into :data:`~lyapcert.verify.certificate_report.STATUS`.
@@ -239,7 +239,7 @@ class BranchAndBound:
         """Each box's centre and ``samples_per_box - 1`` uniform random points of it, those
         outside the ball, and the row of the box each came from."""
         m = self.spec.samples_per_box
-        pts = [boxes.centres()] + [self.rng.uniform(boxes.lo, boxes.hi) for _ in range(m - 1)]
+        pts = [boxes.centres()] + [uniform_in_boxes(self.rng, boxes.lo, boxes.hi) for _ in range(m - 1)]
         P = np.stack(pts, axis=1).reshape(-1, boxes.lo.shape[1])  # box-major: (B * m, n)
         owner = np.repeat(np.arange(len(boxes)), m)
         outside = outside_ball(P, self.spec.r_min)

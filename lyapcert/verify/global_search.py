@@ -122,7 +122,7 @@ def search(prob: Problem, conditions: list[str], gamma: float, rho0: float, rho_
            batch: int = 2048, max_depth: int = 40) -> GlobalSearch:
     """Branch and bound of ``conditions`` over the annulus ``rho0 <= |x|_inf <= rho_inf``."""
     t0 = time.perf_counter()
-    bounders, _ = Bounders.build(prob, None, direct="decrease" in conditions, affine=True, mean_value=False, smooth=True)
+    bounders, _ = Bounders.build(prob, None, direct="decrease" in conditions, affine=False, mean_value=True, smooth=True)
     rng = np.random.default_rng(seed)
     queue = Cells.initial(prob.n, rho0, rho_inf, 16)
     unproved: set[str] = set()

@@ -10,6 +10,8 @@ the whole float64 range. Comparisons against a radius keep a relative margin of
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 #: Relative margin on every norm comparison, on the side that keeps the test sound.
@@ -42,11 +44,22 @@ def outside_ball(P: np.ndarray, r: float) -> np.ndarray:
     return row_norms(P) * (1.0 - MARGIN) >= r
 
 
-def half_diameter(lo: np.ndarray, hi: np.ndarray) -> float:
-    """``|hi - lo| / 2`` of one box, without overflow at ``lo, hi ~ -+1e308``."""
-    return float(row_norms((0.5 * np.asarray(hi, float) - 0.5 * np.asarray(lo, float))[None, :])[0])
+def scaled_diameter(lo: np.ndarray, hi: np.ndarray, factor: float) -> float:
+    """``factor |hi - lo|`` of one box (``factor <= 1``), without overflow at ``lo, hi ~ -+1.7e308``."""
+    return float(row_norms((factor * np.asarray(hi, float) - factor * np.asarray(lo, float))[None, :])[0])
 
 
 def midpoints(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """``(lo + hi) / 2`` without overflow, clipped into ``[lo, hi]``."""
     return np.clip(0.5 * lo + 0.5 * hi, lo, hi)
+
+
+def half_widths(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``(hi - lo) / 2`` elementwise, without overflow."""
+    return 0.5 * hi - 0.5 * lo
+
+
+def uniform_in_boxes(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray, size: Any = None) -> np.ndarray:
+    """Uniform points in the boxes ``[lo, hi]`` (broadcast), without overflow at ``+-1.7e308``."""
+    u = rng.uniform(-1.0, 1.0, size=size if size is not None else np.broadcast(lo, hi).shape)
+    return np.clip(midpoints(lo, hi) + half_widths(lo, hi) * u, lo, hi)

@@ -177,8 +177,13 @@ def i_or(al, ah, bl, bh):
 
 
 def i_pow(al, ah, bl, bh):
-    """``[a] ** [b]`` for a varying exponent: defined for ``a >= 0`` only (hull there; ``0 **
-    b`` with ``b < 0`` is a pole)."""
+    """``[a] ** [b]``. A constant exponent (the same point interval in every column, as CasADi
+    builds ``x ** 2`` without simplification) goes to :func:`i_constpow`, which, like C's
+    ``pow``, is defined for a negative base and an integer exponent. A varying exponent is
+    defined for ``a >= 0`` only (hull there; ``0 ** b`` with ``b < 0`` is a pole)."""
+    bl_, bh_ = np.asarray(bl), np.asarray(bh)
+    if bl_.size and np.all(bl_ == bh_) and np.all(bl_ == bl_.flat[0]) and np.isfinite(bl_.flat[0]):
+        return i_constpow(al, ah, float(bl_.flat[0]))
     neg = al < 0
     xl = np.maximum(al, 0.0)
     c = [np.power(u, v) for u in (xl, ah) for v in (bl, bh)]
