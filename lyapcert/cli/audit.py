@@ -20,7 +20,10 @@ error.
 ``--certify`` then runs the interval branch-and-bound proof (:func:`lyapcert.verify.certify`)
 on the same box minus a ball of radius ``--certify-r-min`` (a fraction of the box diameter,
 default 0.01), prints its report and writes ``certificate.json`` (and, in 2-D,
-``certificate.png``); its counterexamples also make the exit status 1.
+``certificate.png``); its counterexamples also make the exit status 1. ``--certify --global``
+then proves global asymptotic stability on all of ``R^n`` (:func:`lyapcert.verify.certify_global`),
+prints the obligations and writes ``global_certificate.json``; a refuted obligation makes the
+exit status 1.
 """
 
 from __future__ import annotations
@@ -37,6 +40,8 @@ from ..dynamics import load_model
 from ..errors import InvalidInputError
 from ..verify.audit import audit
 from ..verify.certify import certify
+from ..verify.norms import scaled_diameter
+from ..verify.certify_global import certify_global
 from .common import HelpFormatter, box_bounds, run_command
 
 HELP = "search for counterexamples to a saved model's Lyapunov certificate (falsification, not a proof)"
@@ -61,6 +66,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-figure", action="store_true", help="do not write audit.png (nor certificate.png)")
     p.add_argument("--certify", action="store_true",
                    help="after the search, try to prove the certificate by interval branch and bound (lyapcert.verify.certify)")
+    p.add_argument("--global", dest="global_proof", action="store_true",
+                   help="with --certify, also prove global asymptotic stability on all of R^n (lyapcert.verify.certify_global)")
     p.add_argument("--certify-r-min", type=float, default=0.01, metavar="FRACTION",
                    help="radius of the ball excluded by --certify, as a fraction of the box diameter")
     p.add_argument("--certify-max-boxes", type=int, default=200_000, help="box evaluations allowed to --certify")
@@ -111,6 +118,8 @@ def domain_for_run(info: dict[str, Any], dim: int, box: Sequence[float] | None =
 def run(args: argparse.Namespace) -> int:
     """Handler of ``lyapcert audit``; returns the exit status."""
     matplotlib.use("Agg")
+    if args.global_proof and not args.certify:
+        raise InvalidInputError("--global needs --certify (lyapcert audit RUN --certify --global)")
     if args.certify and not args.certify_r_min > 0:
         raise InvalidInputError(f"--certify-r-min must be > 0 (a fraction of the box diameter), got {args.certify_r_min}")
     model, info = load_model(args.run_dir)
@@ -128,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {kind}: {path}")
     found = report.found
     if args.certify:
-        r_min = args.certify_r_min * float(np.linalg.norm(np.asarray(hi) - np.asarray(lo)))
+        r_min = scaled_diameter(np.asarray(lo, float), np.asarray(hi, float), args.certify_r_min)
         cert = certify(model.energy, model, domain=(lo, hi), r_min=r_min, max_boxes=args.certify_max_boxes,
                        time_limit=args.certify_time)
         cert.notes.append(f"domain: {rule}; r_min = {args.certify_r_min:g} x box diameter")
@@ -137,6 +146,13 @@ def run(args: argparse.Namespace) -> int:
         for kind, path in cert.save(out, figure=not args.no_figure).items():
             print(f"wrote certificate {kind}: {path}")
         found = found or cert.n_counterexamples > 0
+    if args.global_proof:
+        glob = certify_global(model, time_limit=args.certify_time)
+        print()
+        print(glob.to_text())
+        for kind, path in glob.save(out, figure=False).items():
+            print(f"wrote global certificate {kind}: {path}")
+        found = found or any(o.status == "refuted" for o in glob.obligations)
     return 1 if found else 0
 
 

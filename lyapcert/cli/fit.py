@@ -15,6 +15,7 @@ import matplotlib
 import torch
 
 from ..energies import family, names
+from ..errors import InvalidInputError
 from ..fit import FIT_METHODS, check_fit_method, fit_model
 from .common import add_data_source, key_value, load_demos, widths
 
@@ -40,6 +41,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--activation", default="tanh", help="hidden activation of o")
     p.add_argument("--rho", default="energy", choices=["energy", "quadratic"], help="rho = s*V or rho = s*|x|^2")
     p.add_argument("--rho-scale", type=float, default=0.1, help="the factor s of rho")
+    p.add_argument("--guard-mode", default="relative", choices=["relative", "absolute"],
+                   help="Eq. 5's guard: relative (gamma V^2/|x|^2, provable globally) or absolute (the constant 1e-12 of earlier releases)")
+    p.add_argument("--gamma", type=float, default=1e-8, help="the factor of the relative guard, in (0, 1]")
     p.add_argument("--epochs", type=int, default=1000, help="full-batch Adam epochs")
     p.add_argument("--lr", type=float, default=0.01, help="Adam learning rate")
     p.add_argument("--seed", type=int, default=0, help="random seed (weights are initialised from it)")
@@ -52,6 +56,8 @@ def configure(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     check_fit_method(args.energy, args.fit)  # before any work: an unsupported pair is an error
+    if not 0 < args.gamma <= 1:
+        raise InvalidInputError(f"--gamma must be in (0, 1], got {args.gamma}")
     if args.threads:
         torch.set_num_threads(args.threads)
     demos = load_demos(args)
@@ -62,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
         fit=args.fit,
         energy_iterations=args.energy_iterations,
         energy_options=dict(args.energy_option),
-        field_options={"hidden": args.hidden, "activation": args.activation, "rho": args.rho, "rho_scale": args.rho_scale},
+        field_options={"hidden": args.hidden, "activation": args.activation, "rho": args.rho, "rho_scale": args.rho_scale,
+                       "guard_mode": args.guard_mode, "gamma": args.gamma},
         epochs=args.epochs,
         lr=args.lr,
         seed=args.seed,

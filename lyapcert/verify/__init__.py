@@ -10,6 +10,11 @@ CasADi graph (:class:`IntervalFunction`, outward rounded), box by box over the d
 the ball ``|x| < r_min``; it returns a :class:`CertificateReport` whose verdict is
 "certified on D minus B(r_min)" only when every box was proved.
 
+``certify_global(model)`` proves a projected field (Eq. 5 with the relative guard) globally
+asymptotically stable on all of ``R^n``: it returns a :class:`GlobalCertificate` that lists
+every obligation and how it was discharged, and says "globally asymptotically stable
+(proved)" only when all were.
+
 ::
 
     import casadi as ca, numpy as np
@@ -26,6 +31,7 @@ from .audit_options import DEFAULTS
 from .audit_report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
 from .certificate_report import VERDICT_CERTIFIED, CertificateReport
 from .certify import certify
+from .certify_global import VERDICT_GLOBAL, GlobalCertificate, Obligation, certify_global
 from .conditions import CONDITIONS
 from .domain import domain_from_demos
 from .interval import COVERED_OPS, IntervalFunction, UnsupportedOpError, interval_eval
@@ -38,13 +44,17 @@ __all__ = [
     "ConditionResult",
     "Counterexample",
     "DEFAULTS",
+    "GlobalCertificate",
     "IntervalFunction",
+    "Obligation",
     "UnsupportedOpError",
     "VERDICT_CERTIFIED",
     "VERDICT_FOUND",
+    "VERDICT_GLOBAL",
     "VERDICT_NONE",
     "audit",
     "certify",
+    "certify_global",
     "domain_from_demos",
     "interval_eval",
 ]

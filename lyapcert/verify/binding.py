@@ -81,9 +81,13 @@ def field_modifications(field: Any) -> list[str]:
     return out
 
 
-def twin_mismatch(prob: Problem, X: np.ndarray) -> TwinMismatch | None:
+def twin_mismatch(prob: Problem, X: np.ndarray, eq5: bool = False) -> TwinMismatch | None:
     """Compare the model as called (``V``, ``gradV`` and, with a field, ``f``) with the twin's
     SX expressions at the rows of ``X``; the first mismatch, or ``None``.
+
+    ``eq5``: the proof uses only the twin's ``V`` and ``gradV`` (Eq. 9, which holds for any
+    network ``o``), so ``f`` is compared with Eq. 5 rebuilt from the twin's ``V``, ``gradV`` and
+    the field's own ``o`` -- much cheaper than the twin's full graph through ``o``.
 
     NaN or inf on one side only is a mismatch; both non-finite is left to the certifier
     (the point then fails its condition anyway).
@@ -91,7 +95,12 @@ def twin_mismatch(prob: Problem, X: np.ndarray) -> TwinMismatch | None:
     X = np.atleast_2d(np.asarray(X, dtype=np.float64))
     if not X.shape[0]:
         return None
-    twin = prob.casadi_terms(X, chunk=min(512, X.shape[0]), mode="serial")
+    if eq5:
+        v, g = prob.V_function_sx().map(X.shape[0], "thread", 2)(X.T)
+        twin = {"V": np.array(v).ravel(), "gradV": np.array(g).T}
+        twin["f"] = eq5_field(prob.field, X, twin["V"], twin["gradV"])
+    else:
+        twin = prob.casadi_terms(X)
     model = model_terms(prob, X)
     for q in ("V", "gradV", "f"):
         if q not in model:
@@ -105,6 +114,17 @@ def twin_mismatch(prob: Problem, X: np.ndarray) -> TwinMismatch | None:
             i = int(bad[0])
             return TwinMismatch(q, X[i].tolist(), a[i].tolist(), b[i].tolist(), int(X.shape[0]))
     return None
+
+
+def eq5_field(field: Any, X: np.ndarray, V: np.ndarray, G: np.ndarray) -> np.ndarray:
+    """Eq. 5 at ``X`` from given ``V`` and ``gradV`` and the field's own network ``o``."""
+    with torch.no_grad():
+        x = torch.as_tensor(X, dtype=torch.float64)
+        v, g = torch.as_tensor(V, dtype=torch.float64), torch.as_tensor(G, dtype=torch.float64)
+        o = field.nominal(x.to(field.dtype)).to(torch.float64)
+        rho = field.rho(x, v)
+        push = torch.relu((o * g).sum(-1) + rho) / field.denominator(x, v, (g * g).sum(-1))
+        return (o - push.unsqueeze(-1) * g).numpy()
 
 
 def model_terms(prob: Problem, X: np.ndarray) -> dict[str, np.ndarray]:

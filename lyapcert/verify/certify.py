@@ -214,7 +214,7 @@ def _bind(inputs: _Inputs, plan: _Plan, res: SearchResult) -> None:
     pts.append(uniform_in_boxes(rng, inputs.lo, inputs.hi, size=(BINDING_SAMPLES // 4, inputs.prob.n)))
     X = np.concatenate(pts)
     X = X[outside_ball(X, inputs.r_min)]
-    inputs.binding = twin_mismatch(inputs.prob, X)
+    inputs.binding = twin_mismatch(inputs.prob, X, eq5=plan.route == "eq9")
     inputs.notes.append(f"binding: the model as called and its CasADi twin were compared at {X.shape[0]} points "
                         f"({proved.size} in proved leaves){'' if inputs.binding is None else ': they differ'}")
     if plan.route == "eq9" and inputs.binding is None:

@@ -128,7 +128,7 @@ def certify_global(model: Any, *, rho0: float = 1e-6, rho_inf: float = 1e6, time
     projected, why = projected_field_check(prob)
     gamma = float(getattr(field, "gamma", 0.0)) if projected and field.guard_mode == "relative" else 0.0
     rng = np.random.default_rng(seed)
-    obligations = [_binding(prob, rng, binding_samples, rho0, rho_inf), _guard_obligation(prob, projected, why)]
+    obligations = [_binding(prob, rng, binding_samples, rho0, rho_inf, projected), _guard_obligation(prob, projected, why)]
     obligations += _energy_obligations(prob, projected, gamma, rho0, rho_inf, time_limit, max_cells, seed)
     falsified = _falsify(prob, gamma, projected, rng, falsifier_samples, rho0, rho_inf)
     for o in obligations:
@@ -159,9 +159,9 @@ def _global_points(rng: np.random.Generator, n: int, m: int, rho0: float, rho_in
     return d * np.exp(rng.uniform(np.log(rho0), np.log(rho_inf), size=m))[:, None]
 
 
-def _binding(prob: Problem, rng: np.random.Generator, m: int, rho0: float, rho_inf: float) -> Obligation:
+def _binding(prob: Problem, rng: np.random.Generator, m: int, rho0: float, rho_inf: float, projected: bool) -> Obligation:
     X = _global_points(rng, prob.n, m, rho0, rho_inf)
-    bad = twin_mismatch(prob, X)
+    bad = twin_mismatch(prob, X, eq5=projected)
     statement = "the model as called equals its CasADi twin (V, gradV, f), weights finite"
     if bad is not None:
         return Obligation("binding", statement, "refuted", "float64 comparison on samples", bad.describe())
