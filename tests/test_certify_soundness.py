@@ -165,3 +165,34 @@ def test_the_float64_margin_is_stated():
     rep = certify(m.energy, m, domain=BOX)
     assert rep.certified
     assert any(n.startswith("float64 margin") for n in rep.notes)
+
+
+# ------------------------------------------------------------------ the fuzzers that found the gaps
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(exponent=st.integers(-300, 300), offset=st.floats(-2.0, 2.0), seed=st.integers(0, 2**16))
+def test_random_certificates_hold_at_random_points_at_every_scale(exponent, offset, seed):
+    """A bowl around a random centre ``c``, shifted by ``offset``, on a box of half-width
+    ``s = 10^exponent`` from 1e-300 to 1e300: whatever certify says, a certified box must
+    hold at every sampled point outside the ball, and ``V(c) < 0`` outside the ball must
+    never be certified."""
+    s = 10.0**exponent
+    rng = np.random.default_rng(seed)
+    c = rng.uniform(-0.5, 0.5, size=2) * s
+    x = sx()
+    d = x - ca.DM(c)
+    V = ca.Function("V", [x], [ca.dot(d, d) / (s * s) + offset])
+    f = ca.Function("f", [x], [-(x - ca.DM(c))])
+    rep = certify(V, f, domain=([-s, -s], [s, s]), max_boxes=500, time_limit=5, seed=seed)
+    if rep.certified:
+        P = rng.uniform(-s, s, size=(2000, 2))
+        P = P[row_norms(P) >= rep.r_min]
+        d = (P - c) / s
+        v = np.sum(d * d, axis=1) + offset
+        vdot = 2 * np.sum(d * -(P - c), axis=1) / s
+        assert np.all(v > 0) and np.all(vdot < 0)
+    if offset < 0 and row_norms(c[None, :])[0] > rep.r_min:
+        assert not rep.certified  # V(c) = offset < 0 at a point outside the ball
