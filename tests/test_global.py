@@ -230,3 +230,22 @@ def test_nonfinite_weights_are_refused():
         certify_global(model)
     with pytest.raises(Exception, match="non-finite weights"):
         certify(model.energy, model, domain=([0.5, 0.5], [1, 1]))
+
+
+def test_by_construction_needs_the_family_as_built():
+    neum = make("neum", 2)
+    neum.alpha = 0.0  # voids radial unboundedness, after the options were validated
+    cert = certify_global(model_of(neum), time_limit=3)
+    assert cert.obligation("radially_unbounded").status == "open"
+    assert not cert.proved
+    qf = make("qf", 2)  # a bounded energy put on the instance, consistently in torch and CasADi
+    qf._energy = lambda x: (x * x).sum(-1) / (1 + (x * x).sum(-1))
+    qf._energy_and_grad = lambda x: (qf._energy(x), 2 * x / (1 + (x * x).sum(-1, keepdim=True)) ** 2)
+    qf._casadi = lambda x: ca.dot(x, x) / (1 + ca.dot(x, x))
+    cert = certify_global(model_of(qf), time_limit=10)
+    assert cert.obligation("radially_unbounded").status == "open"
+    assert cert.obligation("guard_inactive").status == "refuted"
+    del qf._energy_and_grad  # now the field's closed-form gradient is QF's, the twin's is not
+    cert = certify_global(model_of(qf), time_limit=3)
+    assert cert.obligation("binding").status == "refuted"
+    assert "twin mismatch: f" in cert.obligation("binding").evidence

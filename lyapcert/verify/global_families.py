@@ -78,8 +78,27 @@ class FamilyProof:
 
 
 def exact_family(energy: Any) -> type | None:
-    """The registered lyapcert family ``energy`` is exactly an instance of (not a subclass), or ``None``."""
-    return type(energy) if type(energy) in BY_CONSTRUCTION else None
+    """The registered lyapcert family ``energy`` is exactly an instance of, or ``None``.
+
+    The arguments "by construction" are about a family's code and its validated options, so
+    ``energy`` must be an instance of the class itself (not a subclass), with no method
+    replaced on the instance, and with options that still equal its recorded, validated
+    configuration (an ``alpha`` set to 0 after construction would void NEUM's radial
+    unboundedness)."""
+    cls = type(energy)
+    if cls not in BY_CONSTRUCTION:
+        return None
+    if any(callable(v) and not isinstance(v, torch.nn.Module) for v in vars(energy).values()):
+        return None
+    config = energy.config
+    for name, value in config.items():
+        if getattr(energy, name, None) != (tuple(value) if isinstance(value, list) else value):
+            return None
+    try:
+        cls(energy.dim, **config)
+    except Exception:  # the recorded options no longer pass the family's own validation
+        return None
+    return cls
 
 
 def prove_guard_inactive(energy: Any, c: float, time_limit: float = 10.0) -> FamilyProof | None:
