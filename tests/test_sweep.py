@@ -211,3 +211,16 @@ def test_certify_rerun_over_uncertified_cells_says_so(inline_run, capsys):
     run_sweep(ENERGIES, SHAPES, 1, out, settings=tiny(certify=True), progress=False)
     err = capsys.readouterr().err
     assert f"{len(rows)} finished cell(s)" in err and "without --certify" in err
+
+
+def test_compare_flags_a_shift_beyond_seed_noise_and_not_noise():
+    from lyapcert.bench.compare import compare_markdown, welch_t
+
+    rng = np.random.default_rng(0)
+    a = [{"status": "ok", "energy": "ref", "shape": s, "v_rmse": 3 + 0.01 * rng.normal(), "sea_mean": 100.0}
+         for s in ("Snake", "Leaf_1") for _ in range(3)]
+    b = [dict(r, v_rmse=r["v_rmse"] + (1.0 if r["shape"] == "Snake" else 0.0)) for r in a]
+    assert abs(welch_t(np.array([1.0, 2.0, 3.0]), np.array([1.0, 2.0, 3.0]))) == 0
+    assert welch_t(np.array([3.0, 3.01, 2.99]), np.array([4.0, 4.01, 3.99])) > 50
+    md = compare_markdown(a, b, "A", "B", metrics=("v_rmse",))
+    assert "|t| >= 2 in 1" in md and "| ref | Leaf_1 |" in md

@@ -4,7 +4,10 @@
 * ``paper`` -- Tables II and III of the cells beside the paper's, and the mean SEA of every
   family over the shapes they all have (:func:`lyapcert.bench.tables.paper_tables_markdown`);
 * ``table-one`` -- Table I measured from the cells beside the paper's, with the evidence
-  (:func:`lyapcert.bench.tables.table_one_markdown`).
+  (:func:`lyapcert.bench.tables.table_one_markdown`);
+* ``compare A B`` -- two sweeps of the same cells side by side, with Welch's ``t`` per cell
+  (:func:`lyapcert.bench.compare.compare_markdown`): did a change move the results beyond
+  seed noise?
 
 The rows of all the directories are pooled, in the order given.
 """
@@ -13,22 +16,30 @@ from __future__ import annotations
 
 import argparse
 
+from ..bench.compare import compare_markdown
 from ..bench.store import load_result_dirs
+from ..errors import InvalidInputError
 from ..bench.tables import paper_tables_markdown, table_one_markdown
 
 HELP = "print the paper's Tables II-III or Table I, measured from lyapcert bench output directories"
 DESCRIPTION = ("paper: Tables II and III of the cells beside the paper's, and the SEA ordering of the families; "
                "table-one: Table I measured from the cells (audit, Multi_Models, joint fit, curated sets) beside "
-               "the paper's. Markdown on stdout.")
+               "the paper's; compare A B: two sweeps side by side with Welch's t per cell. Markdown on stdout.")
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("table", choices=("paper", "table-one"), help="which table")
+    p.add_argument("table", choices=("paper", "table-one", "compare"), help="which table")
     p.add_argument("dirs", nargs="+", metavar="RESULTS_DIR", help="lyapcert bench output directories (holding cells/)")
 
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``lyapcert tables``: print the table; a directory without ``cells/`` is an error."""
+    if args.table == "compare":
+        if len(args.dirs) != 2:
+            raise InvalidInputError(f"lyapcert tables compare needs exactly two directories (A B), got {len(args.dirs)}")
+        rows_a, rows_b = load_result_dirs(args.dirs[:1]), load_result_dirs(args.dirs[1:])
+        print(compare_markdown(rows_a, rows_b, args.dirs[0], args.dirs[1]))
+        return 0
     rows = load_result_dirs(args.dirs)
     print(paper_tables_markdown(rows) if args.table == "paper" else table_one_markdown(rows, sources=args.dirs))
     return 0
