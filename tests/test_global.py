@@ -134,6 +134,24 @@ def test_sos_with_a_spurious_minimum_is_refuted():
     assert cert.obligation("guard_inactive").status == "refuted"
 
 
+def test_the_global_falsifier_finds_the_spurious_critical_points_by_ipopt():
+    from lyapcert.verify.global_falsifier import falsify_global
+    from lyapcert.verify.problem import Problem
+
+    V = make("sos", 2)
+    Q = np.eye(V.size)
+    Q[0, 2] = Q[2, 0] = -1.95 / 2
+    with torch.no_grad():
+        V.L.copy_(torch.as_tensor(np.linalg.cholesky(Q - V.eps * np.eye(V.size))))
+    m = model_of(V)
+    prob = Problem(V, m)
+    few = falsify_global(prob, 1e-8, True, samples=200, top_k=0)  # sampling alone, 200 points
+    found = falsify_global(prob, 1e-8, True, samples=200, top_k=4)  # the same, refined by IPOPT
+    assert found.counts["guard_inactive"] > few.counts["guard_inactive"]
+    x = np.array(found.counterexamples["guard_inactive"][0])
+    assert 0.4 < abs(x[0]) < 1.0 and abs(x[1]) < 0.1  # at the saddle (x1 ~ 0.54) or the minimum (~0.92)
+
+
 # ------------------------------------------------------------------ planted: never proved
 class UserEnergy(Energy):
     """A user's energy given by one torch expression (its twin from the same expression)."""
@@ -213,7 +231,7 @@ def test_a_hook_that_changes_the_field_is_caught():
     model = model_of(make("qf", 2))
     handle = model.register_forward_hook(lambda m, inp, out: -out)
     try:
-        cert = certify_global(model)
+        cert = certify_global(model, time_limit=3)
         assert not cert.proved
         assert cert.obligation("guard").status == "open"  # Eq. 9 refused for a hooked field
         rep = certify(model.energy, model, domain=([-1, -1], [1, 1]), time_limit=3)

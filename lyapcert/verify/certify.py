@@ -90,7 +90,14 @@ another energy, or ``route="direct"``): ``Vdot < 0`` is proved from the enclosur
 
 **What is proved** is the statement for the function the CasADi twin computes in real
 arithmetic, with the model's weights as the float64 numbers they are; the counterexamples are
-float64 evaluations of the original model. Assumptions of the interval evaluator (rounding,
+float64 evaluations of the original model. The twin is bound to the model
+(:mod:`lyapcert.verify.binding`): non-finite weights are refused; Eq. 9 is used only for a
+field without instance overrides or hooks; the graphs are built without CasADi's on-the-fly
+simplification (:func:`~lyapcert.verify.problem.faithful_sx`); and after the search the model
+as called is compared with its twin at samples of the proved leaves and of the domain, a
+mismatch being the verdict. On Eq. 9 the report also states the float64 margin the proof
+leaves (:func:`~lyapcert.verify.binding.float64_margin`); Eq. 9 is not used for ``rho_scale <
+1e-10``. Ball tests use scaled norms (:mod:`lyapcert.verify.norms`), exact down to 1e-300. Assumptions of the interval evaluator (rounding,
 libm accuracy) are listed in :mod:`lyapcert.verify.interval`.
 """
 

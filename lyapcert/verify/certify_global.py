@@ -42,9 +42,10 @@ from ..errors import InvalidInputError
 from .binding import twin_mismatch
 from .certify import RHO_SCALE_MIN, projected_field_check, refuse_nonfinite_weights
 from .global_families import PROPERTY_TESTS, exact_family, prove_guard_inactive
+from .global_falsifier import falsify_global
 from .global_search import search
 from .problem import Problem
-from .report_base import Record, Report
+from .report_base import Record, Report, numbers, records
 
 VERDICT_GLOBAL = "globally asymptotically stable (proved)"
 
@@ -74,7 +75,8 @@ class GlobalCertificate(Report):
     proved: bool = False
     dim: int = 0
     gamma: float = 0.0
-    obligations: list[Obligation] = dataclasses.field(default_factory=list)
+    obligations: list[Obligation] = records(Obligation, default_factory=list)
+    falsifier: dict[str, Any] = numbers(default_factory=dict)
 
     def obligation(self, name: str) -> Obligation:
         return next(o for o in self.obligations if o.name == name)
@@ -115,9 +117,10 @@ def certify_global(model: Any, *, rho0: float = 1e-6, rho_inf: float = 1e6, time
         time_limit, max_cells: budget of that search.
         seed: of the samples.
         binding_samples: points at which the model is held equal to its twin.
-        falsifier_samples: float64 points, log-uniform in ``|x|`` over ``[rho0^2, rho_inf^2]``
-            (near the target and far beyond the annulus), at which every condition is
-            checked whatever the proofs say; a violation refutes its obligation.
+        falsifier_samples: points of the global falsifier (:func:`~lyapcert.verify.
+            global_falsifier.falsify_global`), ``|x|`` log-uniform over ``[rho0^2, rho_inf^2]``
+            (near the target and far beyond the annulus), refined by IPOPT; whatever the proofs
+            say, a float64 violation refutes its obligation (0: no falsifier).
     """
     t_start = time.perf_counter()
     energy, field = _split(model)
@@ -130,16 +133,19 @@ def certify_global(model: Any, *, rho0: float = 1e-6, rho_inf: float = 1e6, time
     rng = np.random.default_rng(seed)
     obligations = [_binding(prob, rng, binding_samples, rho0, rho_inf, projected), _guard_obligation(prob, projected, why)]
     obligations += _energy_obligations(prob, projected, gamma, rho0, rho_inf, time_limit, max_cells, seed)
-    falsified = _falsify(prob, gamma, projected, rng, falsifier_samples, rho0, rho_inf)
+    found = falsify_global(prob, gamma, projected, samples=falsifier_samples, r_lo=rho0 * rho0, r_hi=rho_inf * rho_inf,
+                           seed=seed) if falsifier_samples > 0 else None
     for o in obligations:
-        if o.name in falsified:
-            o.status, o.evidence = "refuted", falsified[o.name] + ("; " + o.evidence if o.evidence else "")
+        line = found.describe(o.name) if found is not None else None
+        if line:
+            o.status, o.evidence = "refuted", line + ("; " + o.evidence if o.evidence else "")
     verdict = _verdict(obligations)
     return GlobalCertificate(
         energy=prob.energy_description, field=prob.field_description, seconds=time.perf_counter() - t_start, timings={},
         settings={"rho0": rho0, "rho_inf": rho_inf, "time_limit": time_limit, "max_cells": max_cells, "seed": seed},
         notes=[] if projected else [f"Eq. 9 does not apply: {why}"],
-        verdict=verdict, proved=verdict == VERDICT_GLOBAL, dim=prob.n, gamma=gamma, obligations=obligations)
+        verdict=verdict, proved=verdict == VERDICT_GLOBAL, dim=prob.n, gamma=gamma, obligations=obligations,
+        falsifier={} if found is None else found.as_dict())
 
 
 def _split(model: Any) -> tuple[Any, Any]:
@@ -233,31 +239,6 @@ def _from_search(name: str, statement: str, found: Any, condition: str, ends: st
         status = "open"  # the annulus is proved, but the ends are not
         evidence += f"; proved on the annulus; {ends}"
     return Obligation(name, statement, status, f"compactified branch and bound on {found.rho0:g} <= |x|_inf <= {found.rho_inf:g}", evidence)
-
-
-def _falsify(prob: Problem, gamma: float, projected: bool, rng: np.random.Generator, m: int, rho0: float,
-             rho_inf: float) -> dict[str, str]:
-    """The falsifier's global view: ``V <= 0``, ``|gradV|^2 < G`` and ``Vdot >= 0`` searched at
-    ``m`` float64 points from ``rho0^2`` to ``rho_inf^2``; the first violation per obligation."""
-    if m <= 0:
-        return {}
-    X = _global_points(rng, prob.n, m, rho0 * rho0, rho_inf * rho_inf)
-    chk = prob.recheck(X)
-    with np.errstate(over="ignore", invalid="ignore"):
-        ratio = np.linalg.norm(chk["gradV"], axis=1) * np.linalg.norm(X, axis=1)
-        finite = np.isfinite(chk["V"]) & np.isfinite(ratio)
-        bad = {"positive_definite": ~(chk["V"] > 0) & finite}
-        if projected and gamma > 0:
-            bad["guard_inactive"] = ~(ratio >= np.sqrt(gamma) * chk["V"]) & finite
-        if prob.has_field:
-            bad["decrease"] = ~(chk["Vdot"] < 0) & finite & np.isfinite(chk["Vdot"])
-    out = {}
-    for name, mask in bad.items():
-        hit = np.flatnonzero(mask)
-        if hit.size:
-            out[name] = (f"falsified at {hit.size} of {m} float64 points, e.g. x = "
-                         f"{np.array2string(X[hit[0]], precision=6)} (|x| = {np.linalg.norm(X[hit[0]]):.3g})")
-    return out
 
 
 def _verdict(obligations: list[Obligation]) -> str:

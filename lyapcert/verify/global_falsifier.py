@@ -1,0 +1,129 @@
+"""The falsifier's global view: counterexamples near the target and far out, in log-radius.
+
+:func:`falsify_global` searches ``R^n`` minus the target for points where
+
+* ``positive_definite`` fails: ``V <= 0``;
+* ``guard_inactive`` fails: ``|gradV| |x| < sqrt(gamma) V`` (the relative guard of Eq. 5 is
+  active, so Eq. 9 no longer bounds ``Vdot``);
+* ``decrease`` fails: ``Vdot >= 0``.
+
+It samples ``x = exp(s) u`` with ``s`` uniform over ``[log r_lo, log r_hi]`` (default
+``1e-12 .. 1e12``: every scale alike) and ``u`` uniform on the sphere, scores each point
+scale-free (``V / |x|^2``, ``|gradV|^2 |x|^2 / V^2``, ``Vdot / V``), and refines the worst with
+IPOPT in the coordinates ``(s, u)`` with ``|u| = 1`` (:class:`~lyapcert.verify.local.
+LocalSearch`; the decrease only for fields that are not lyapcert's projected ones, whose
+decrease follows from the two others). Every reported point is re-checked in float64 with
+the original model (:meth:`~lyapcert.verify.problem.Problem.recheck`). It is a search: what
+it does not find is not thereby absent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import casadi as ca
+import numpy as np
+
+from .local import LocalSearch, ipopt_options
+from .problem import Problem, faithful_sx
+from .report_base import Record, numbers
+
+
+@dataclasses.dataclass
+class GlobalFalsification(Record):
+    """What :func:`falsify_global` searched and found, per obligation: the counterexamples
+    (points, at most ``keep``), how many there were, and the worst score seen."""
+
+    searched: str
+    counterexamples: dict[str, list[list[float]]] = dataclasses.field(default_factory=dict)
+    counts: dict[str, int] = dataclasses.field(default_factory=dict)
+    worst: dict[str, float] = numbers(default_factory=dict)
+
+    def describe(self, name: str) -> str | None:
+        """The evidence line of obligation ``name`` if it was falsified, else ``None``."""
+        if not self.counts.get(name):
+            return None
+        x = np.array(self.counterexamples[name][0])
+        return (f"falsified at {self.counts[name]} float64 point(s) ({self.searched}), e.g. x = "
+                f"{np.array2string(x, precision=6)} (|x| = {np.linalg.norm(x):.3g})")
+
+
+def falsify_global(prob: Problem, gamma: float, projected: bool, *, samples: int = 20_000, r_lo: float = 1e-12,
+                   r_hi: float = 1e12, top_k: int = 4, max_iter: int = 60, seed: int = 0,
+                   keep: int = 5) -> GlobalFalsification:
+    """Search for the counterexamples of the module docstring; ``gamma = 0`` skips the guard."""
+    rng = np.random.default_rng(seed)
+    n = prob.n
+    u = rng.normal(size=(samples, n))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    s = rng.uniform(math.log(r_lo), math.log(r_hi), size=samples)
+    X = u * np.exp(s)[:, None]
+    names = ["positive_definite"] + (["guard_inactive"] if projected and gamma > 0 else []) + \
+        (["decrease"] if prob.has_field else [])
+    scores = _scores(prob, X, gamma)
+    starts_by = {name: X[np.argsort(scores[name])[:top_k]] for name in names}
+    refined = _refine(prob, names, starts_by, gamma, projected, r_lo, r_hi, max_iter)
+    P = np.vstack([X, refined]) if refined.size else X
+    bad = _violations(prob, P, gamma, names)
+    out = GlobalFalsification(searched=f"{samples} samples, |x| log-uniform in [{r_lo:g}, {r_hi:g}], "
+                                       f"then IPOPT from the {top_k} worst per condition")
+    for name in names:
+        hit = np.flatnonzero(bad[name])
+        out.counts[name] = int(hit.size)
+        out.counterexamples[name] = P[hit[:keep]].tolist()
+        out.worst[name] = float(np.nanmin(scores[name])) if scores[name].size else float("nan")
+    return out
+
+
+def _scores(prob: Problem, X: np.ndarray, gamma: float) -> dict[str, np.ndarray]:
+    """Scale-free scores, lower is worse: ``V / |x|^2``, ``log(|gradV|^2 |x|^2 / V^2)``, ``-Vdot / V``."""
+    chk = prob.recheck(X)
+    r2 = np.einsum("ij,ij->i", X, X)
+    V, g2 = chk["V"], np.einsum("ij,ij->i", chk["gradV"], chk["gradV"])
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        out = {"positive_definite": V / r2, "guard_inactive": np.log(g2 * r2) - 2 * np.log(np.abs(V))}
+        if prob.has_field:
+            out["decrease"] = -chk["Vdot"] / np.abs(V)
+    return {k: np.where(np.isnan(v), np.inf, v) for k, v in out.items()}
+
+
+def _violations(prob: Problem, P: np.ndarray, gamma: float, names: list[str]) -> dict[str, np.ndarray]:
+    chk = prob.recheck(P)
+    V = chk["V"]
+    with np.errstate(invalid="ignore", over="ignore"):
+        ratio = np.linalg.norm(chk["gradV"], axis=1) * np.linalg.norm(P, axis=1)
+        finite = np.isfinite(V) & np.isfinite(ratio)
+        out = {"positive_definite": finite & ~(V > 0), "guard_inactive": finite & ~(ratio >= math.sqrt(gamma) * V)}
+        if prob.has_field:
+            out["decrease"] = finite & np.isfinite(chk["Vdot"]) & ~(chk["Vdot"] < 0)
+    return {k: out[k] for k in names}
+
+
+def _refine(prob: Problem, names: list[str], starts_by: dict[str, np.ndarray], gamma: float, projected: bool,
+            r_lo: float, r_hi: float, max_iter: int) -> np.ndarray:
+    """IPOPT in ``(s, u)``, ``x = exp(s) u``, ``|u|^2 = 1``, from the given starts; the final points."""
+    n = prob.n
+    with faithful_sx():
+        z = ca.SX.sym("z", n + 1)
+        x = ca.exp(z[0]) * z[1:]
+        V, g = ca.substitute([prob.V, prob.gradV], [prob.x], [x])
+        r2 = ca.exp(2 * z[0])
+        objectives = {"positive_definite": V / r2, "guard_inactive": ca.dot(g, g) * r2 / (V * V + 1e-300)}
+        if prob.has_field and not projected:
+            objectives["decrease"] = -ca.substitute(prob.Vdot, prob.x, x) / (ca.fabs(V) + 1e-300)
+    lbx = np.concatenate([[math.log(r_lo)], -np.ones(n) * 1.5])
+    ubx = np.concatenate([[math.log(r_hi)], np.ones(n) * 1.5])
+    found = []
+    for name in names:
+        if name not in objectives:
+            continue
+        P = starts_by[name]
+        r = np.linalg.norm(P, axis=1)
+        Z = np.column_stack([np.log(r), P / r[:, None]])
+        search = LocalSearch(z, objectives[name], [(ca.dot(z[1:], z[1:]), 1.0, 1.0)], ipopt_options(max_iter),
+                             f"global_{name}")
+        out = search.run(Z, lbx, ubx, mode="loop")
+        if out.points.size:
+            found.append(out.points[:, 1:] * np.exp(out.points[:, :1]))
+    return np.vstack(found) if found else np.zeros((0, n))
