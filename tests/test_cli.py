@@ -60,6 +60,9 @@ def test_diagnose_prints_the_summary_and_writes_figures(tmp_path, capsys):
     ["audit", "RUN", "--box", "0,1,2,3,4,5"],                                  # InvalidInputError: 6 numbers in 2-D
     ["audit", "nowhere"],                                                      # ModelFileError
     ["audit", "RUN", "--certify", "--certify-r-min", "0"],                     # InvalidInputError
+    ["audit", "RUN", "--global"],                                              # InvalidInputError: needs --certify
+    ["fit", "--shape", "Snake", "--gamma", "0", "--epochs", "1"],               # InvalidInputError
+    ["tables", "compare", "a"],                                                # InvalidInputError: two directories
     ["bench", "--certify-time-limit", "0", "--quiet"],                         # InvalidInputError
     ["tables", "paper", "nowhere"],                                            # InvalidInputError: no cells/
 ])
@@ -82,3 +85,16 @@ def test_the_console_command_exits_2_with_one_line(tmp_path):
                          capture_output=True, text=True)
     assert res.returncode == 2 and res.stdout == ""
     assert res.stderr == f"lyapcert tables: error: {tmp_path} has no cells/ directory (expected a lyapcert bench output directory)\n"
+
+
+def test_audit_certify_global_writes_the_global_certificate(tmp_path, capsys):
+    from lyapcert.dynamics import StableDynamics
+    from lyapcert.energies import make
+
+    StableDynamics(make("qf", 2), hidden=(4,)).save(tmp_path / "RUN" / "model.pt", extra={"data": "Line"})
+    code = main(["audit", str(tmp_path / "RUN"), "--budget", "400", "--no-figure", "--certify", "--global"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "globally asymptotically stable (proved)" in out
+    saved = json.loads((tmp_path / "RUN" / "global_certificate.json").read_text())
+    assert saved["proved"] is True and [o["name"] for o in saved["obligations"]][:2] == ["binding", "guard"]

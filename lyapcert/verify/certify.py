@@ -143,8 +143,12 @@ ROUTES = ("auto", "eq9", "direct")
 #: Below this ``rho_scale`` Eq. 9 is not used: the float64 field's ``Vdot = -rho + O(u (|o||gradV| + rho))``
 #: leaves ``rho`` under a million ulps of the terms it is computed from (see :func:`float64_margin`).
 RHO_SCALE_MIN = 1e-10
-#: Points at which the model is held equal to its twin after a search (proved leaves, then the domain).
+#: Points at which the model is held equal to its twin after a search: one in each proved leaf
+#: (at most this many on the direct route, whose twin is the whole graph of f; on Eq. 9 only
+#: V and gradV are the twin's, and every proved leaf up to BINDING_LEAVES_EQ9 is sampled), then
+#: BINDING_SAMPLES / 4 over the domain.
 BINDING_SAMPLES = 4096
+BINDING_LEAVES_EQ9 = 200_000
 SPLITS = ("widest", "relative")
 
 
@@ -215,8 +219,9 @@ def _bind(inputs: _Inputs, plan: _Plan, res: SearchResult) -> None:
     rng = np.random.default_rng(inputs.opt["seed"] + 7)
     leaves = res.leaves
     proved = np.flatnonzero(res.status == PROVED)
-    if proved.size > BINDING_SAMPLES:
-        proved = rng.choice(proved, BINDING_SAMPLES, replace=False)
+    cap = BINDING_LEAVES_EQ9 if plan.route == "eq9" else BINDING_SAMPLES  # the direct route's twin is the whole f graph
+    if proved.size > cap:
+        proved = rng.choice(proved, cap, replace=False)
     pts = [uniform_in_boxes(rng, leaves.lo[proved], leaves.hi[proved])] if proved.size else []
     pts.append(uniform_in_boxes(rng, inputs.lo, inputs.hi, size=(BINDING_SAMPLES // 4, inputs.prob.n)))
     X = np.concatenate(pts)
