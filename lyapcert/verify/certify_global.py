@@ -139,6 +139,7 @@ def certify_global(model: Any, *, rho0: float = 1e-6, rho_inf: float = 1e6, time
         line = found.describe(o.name) if found is not None else None
         if line:
             o.status, o.evidence = "refuted", line + ("; " + o.evidence if o.evidence else "")
+    _derive_decrease(obligations)
     verdict = _verdict(obligations)
     return GlobalCertificate(
         energy=prob.energy_description, field=prob.field_description, seconds=time.perf_counter() - t_start, timings={},
@@ -198,8 +199,9 @@ def _energy_obligations(prob: Problem, projected: bool, gamma: float, rho0: floa
     if family is not None:
         how = f"by construction: {family.__name__} declares it; checked by {PROPERTY_TESTS}"
         out += [Obligation("positive_definite", pd_stmt, "proved", how), Obligation("radially_unbounded", ru_stmt, "proved", how)]
-    conditions = ([] if family else ["positivity"]) + ([] if family_guard and family_guard.status == "proved" or not projected else ["guard"])
-    conditions += [] if projected else ["decrease"]
+    guard_by_family = family_guard is not None and family_guard.status == "proved"
+    conditions = [] if family else ["positivity"]
+    conditions += (["guard"] if not guard_by_family else []) if projected else ["decrease"]
     found = None
     if conditions and (gamma > 0 or not projected):
         found = search(prob, conditions, gamma, rho0, rho_inf, time_limit=time_limit, max_cells=max_cells, seed=seed)
@@ -208,20 +210,31 @@ def _energy_obligations(prob: Problem, projected: bool, gamma: float, rho0: floa
         out.append(_from_search("positive_definite", pd_stmt, found, "positivity", ends))
         out.append(Obligation("radially_unbounded", ru_stmt, "open", "no family proof", "intervals cannot bound V at infinity"))
     if projected:
-        if family_guard is not None and family_guard.status == "proved":
+        if guard_by_family:
             out.append(Obligation("guard_inactive", g_stmt, "proved", family_guard.method, family_guard.evidence))
         elif gamma > 0:
             extra = "" if family_guard is None else f"family bound: {family_guard.evidence}; "
             out.append(_from_search("guard_inactive", g_stmt, found, "guard", extra + ends))
         else:
             out.append(Obligation("guard_inactive", g_stmt, "open", "no relative guard", ""))
-        deps = [o.status for o in out if o.name in ("positive_definite", "guard_inactive")]
-        status = "proved" if all(s == "proved" for s in deps) else ("refuted" if "refuted" in deps else "open")
-        out.append(Obligation("decrease", "Vdot <= -rho < 0 for x != 0", status,
-                              "Eq. 9 from positive_definite and guard_inactive (real arithmetic; float64 margin as in certify)"))
+        out.append(Obligation("decrease", "Vdot <= -rho < 0 for x != 0", "open", EQ9_DECREASE))
+        _derive_decrease(out)
     else:
         out.append(_from_search("decrease", "Vdot < 0 for x != 0", found, "decrease", ends))
     return out
+
+
+EQ9_DECREASE = "Eq. 9 from positive_definite and guard_inactive (real arithmetic; float64 margin as in certify)"
+
+
+def _derive_decrease(obligations: list[Obligation]) -> None:
+    """On the Eq. 9 route, ``decrease`` holds exactly when ``positive_definite`` and
+    ``guard_inactive`` do; a float64 counterexample of its own refutes it whatever they say."""
+    dec = next((o for o in obligations if o.name == "decrease"), None)
+    if dec is None or dec.method != EQ9_DECREASE or dec.evidence.startswith("falsified"):
+        return
+    deps = [o.status for o in obligations if o.name in ("positive_definite", "guard_inactive")]
+    dec.status = "proved" if all(s == "proved" for s in deps) else ("refuted" if "refuted" in deps else "open")
 
 
 def _from_search(name: str, statement: str, found: Any, condition: str, ends: str) -> Obligation:
