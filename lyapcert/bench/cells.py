@@ -27,7 +27,7 @@ import torch
 from ..analysis import demo_contradictions, dtw_distance, energy_alignment, final_distance, resolves, swept_error_area
 from ..data import Demonstrations
 from ..errors import MissingCapabilityError
-from ..fit import FittedModel, RolloutSettings, check_fit_method, fit_model
+from ..fit import FittedModel, RolloutSettings, TrainSettings, check_fit_method, fit_model
 from ..verify.audit import audit
 from ..verify.certify import certify
 from ..verify.certify_global import certify_global
@@ -38,7 +38,8 @@ from .shapes import load_shape
 COLUMNS: tuple[str, ...] = (
     "energy", "shape", "seed", "fit", "epochs", "status", "error",
     "dim", "n_demos",
-    "sea_mean", "v_rmse", "dtw_mean", "final_distance_max", "all_converged", "n_converged",
+    "sea_mean", "sea_median", "v_rmse", "v_rmse_coord", "v_rmse_rel", "dtw_mean", "final_distance_max", "all_converged", "n_converged",
+    "train_loss", "adam_epochs", "polish_iterations",
     "reach_time_ratio_max", "e1", "e2", "radial_witnesses", "radial_resolved_share",
     "audit_verdict", "audit_found",
     *(f"audit_{c}" for c in CONDITIONS),
@@ -48,7 +49,8 @@ COLUMNS: tuple[str, ...] = (
 
 #: Columns that hold floats (NaN when not computed).
 FLOAT_COLUMNS: tuple[str, ...] = (
-    "sea_mean", "v_rmse", "dtw_mean", "final_distance_max", "reach_time_ratio_max", "e1", "e2", "radial_resolved_share",
+    "sea_mean", "sea_median", "v_rmse", "v_rmse_coord", "v_rmse_rel", "dtw_mean", "final_distance_max", "reach_time_ratio_max",
+    "e1", "e2", "radial_resolved_share", "train_loss",
     "cert_proved", "train_s", "eval_s", "audit_s", "cert_s", "global_s", "total_s",
 )
 
@@ -61,8 +63,11 @@ class SweepSettings:
     """Everything a cell needs besides (energy, shape, seed). Plain data: it travels in a dict."""
 
     fit: str = "joint"
-    epochs: int = 1000
+    epochs: int | None = None  # None: the trainer's default (700 converged, 1000 adam)
     lr: float = 0.01
+    trainer: str = "converged"
+    polish_iterations: int = 150
+    restarts: int = 1
     energy_iterations: int = 500
     downsample: int = 5
     curated_downsample: int = 1
@@ -83,7 +88,7 @@ class SweepSettings:
     @classmethod
     def small(cls, **overrides: Any) -> "SweepSettings":
         """CI-sized settings: 30 epochs, o = [32, 32], downsample 20, a tiny audit."""
-        base = dict(epochs=30, downsample=20, curated_downsample=4, hidden=[32, 32], energy_iterations=30,
+        base = dict(epochs=30, polish_iterations=10, downsample=20, curated_downsample=4, hidden=[32, 32], energy_iterations=30,
                     horizon_factor=1.5, audit_budget=400, audit_top_k=1, audit_random_starts=1, audit_max_iter=20)
         base.update(overrides)
         return cls(**base)
@@ -97,8 +102,8 @@ def empty_row(spec: dict[str, Any]) -> dict[str, Any]:
     ``None`` elsewhere."""
     s = spec["settings"]
     row: dict[str, Any] = {c: None for c in COLUMNS}
-    row.update(energy=spec["energy"], shape=spec["shape"], seed=int(spec["seed"]), fit=s["fit"], epochs=int(s["epochs"]),
-               status="ok", error="")
+    row.update(energy=spec["energy"], shape=spec["shape"], seed=int(spec["seed"]), fit=s["fit"],
+               epochs=None if s["epochs"] is None else int(s["epochs"]), status="ok", error="")
     for c in FLOAT_COLUMNS:
         row[c] = math.nan
     return row
@@ -177,7 +182,9 @@ def _train(demos: Demonstrations, spec: dict[str, Any]) -> tuple[FittedModel, fl
         demos, energy, fit=s["fit"],
         energy_options=dict(s["energy_options"].get(energy, {})),
         field_options={"hidden": list(s["hidden"])},
-        epochs=int(s["epochs"]), lr=float(s["lr"]), energy_iterations=int(s["energy_iterations"]),
+        epochs=None if s["epochs"] is None else int(s["epochs"]), lr=float(s["lr"]),
+        energy_iterations=int(s["energy_iterations"]), trainer=s.get("trainer", "adam"),
+        train_settings=TrainSettings(polish_iterations=int(s.get("polish_iterations", 150)), restarts=int(s.get("restarts", 1))),
         seed=int(spec["seed"]), progress=False, rollout_settings=RolloutSettings(horizon_factor=float(s["horizon_factor"])),
     )
     train_s = run.fit.seconds if run.fit is not None else time.perf_counter() - t0
@@ -207,9 +214,18 @@ def _measure(run: FittedModel, demos: Demonstrations, row: dict[str, Any], detai
     eval_s = time.perf_counter() - t0 + float(run.info.get("evaluate_seconds", 0.0))
 
     conv = np.asarray(run.rollouts.converged, dtype=bool)
+    conv_rec = run.fit.convergence if run.fit is not None else None
+    speed = np.sqrt(np.mean(np.sum(demos.velocity_from_scaled(Xdot) ** 2, axis=1)))
     row.update(
         sea_mean=float(np.mean(sea)) if sea else math.nan,
+        sea_median=float(np.median(sea)) if sea else math.nan,
         v_rmse=float(run.v_rmse),
+        v_rmse_coord=float(run.v_rmse) / math.sqrt(demos.dim),
+        v_rmse_rel=float(run.v_rmse) / float(speed),
+        train_loss=float(run.fit.best_loss) if run.fit is not None else math.nan,
+        adam_epochs=int(conv_rec["adam"]["epochs"]) if conv_rec else int(run.info.get("epochs", 0)),
+        polish_iterations=int(conv_rec["polish"]["iterations"]) if conv_rec else 0,
+        epochs=int(run.info.get("epochs", 0)),
         dtw_mean=float(np.mean(dtw)),
         final_distance_max=float(np.max(fd)),
         all_converged=bool(conv.all()),
@@ -221,7 +237,7 @@ def _measure(run: FittedModel, demos: Demonstrations, row: dict[str, Any], detai
         eval_s=float(eval_s),
     )
     details.update(sea=[float(v) for v in sea], dtw=[float(v) for v in dtw], final_distance=[float(v) for v in fd],
-                   converged=conv.tolist(), final_loss=run.fit.final_loss if run.fit else None)
+                   converged=conv.tolist(), final_loss=run.fit.final_loss if run.fit else None, convergence=conv_rec)
 
 
 def _audit(run: FittedModel, demos: Demonstrations, seed: int, s: dict[str, Any], row: dict[str, Any]) -> None:

@@ -36,7 +36,11 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=seeds, default=3, help="number of seeds (0..N-1) or a comma-separated list")
     p.add_argument("--out", type=Path, default=Path("results/bench"), help="output directory")
     p.add_argument("--fit", default="joint", choices=FIT_METHODS, help="fit method")
-    p.add_argument("--epochs", type=int, default=None, help="training epochs (default 1000; 30 with --small)")
+    p.add_argument("--epochs", type=int, default=None, help="Adam epochs (default: the trainer's, 700 converged / 1000 adam; 30 with --small)")
+    p.add_argument("--trainer", default="converged", choices=["converged", "adam"],
+                   help="converged (default): Adam + nominal term + best iterate + L-BFGS polish; adam: the paper's loop")
+    p.add_argument("--polish-iterations", type=int, default=None, help="L-BFGS iterations of the converged trainer (default 150; 10 with --small)")
+    p.add_argument("--restarts", type=int, default=1, help="short Adam starts, the best by training loss continued")
     p.add_argument("--lr", type=float, default=0.01, help="Adam learning rate")
     p.add_argument("--energy-iterations", type=int, default=None, help="iterations of the energy-first step (default 500; 30 with --small)")
     p.add_argument("--downsample", type=int, default=None, help="keep every k-th LASA sample (default 5; 20 with --small)")
@@ -62,12 +66,13 @@ def settings_from_args(args: argparse.Namespace) -> SweepSettings:
     """
     if args.certify_time_limit is not None and not args.certify_time_limit > 0:
         raise InvalidInputError(f"--certify-time-limit must be > 0 seconds, got {args.certify_time_limit}")
-    given = {"epochs": args.epochs, "energy_iterations": args.energy_iterations, "downsample": args.downsample,
+    given = {"epochs": args.epochs, "polish_iterations": args.polish_iterations, "energy_iterations": args.energy_iterations, "downsample": args.downsample,
              "hidden": args.hidden, "audit_budget": args.audit_budget,
              "certify_time_limit": None if args.certify_time_limit is None else float(args.certify_time_limit)}
     base = SweepSettings.small() if args.small else SweepSettings()
     return dataclasses.replace(base, fit=args.fit, lr=args.lr, audit=not args.no_audit, certify=args.certify is not None,
                                certify_global=args.certify == "global",
+                               trainer=args.trainer, restarts=int(args.restarts),
                                **{k: v for k, v in given.items() if v is not None})
 
 

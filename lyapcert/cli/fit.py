@@ -16,7 +16,7 @@ import torch
 
 from ..energies import family, names
 from ..errors import InvalidInputError
-from ..fit import FIT_METHODS, check_fit_method, fit_model
+from ..fit import FIT_METHODS, TrainSettings, check_fit_method, fit_model
 from .common import add_data_source, key_value, load_demos, widths
 
 HELP = "train a stable field on demonstrations and save it"
@@ -44,7 +44,12 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--guard-mode", default="relative", choices=["relative", "absolute"],
                    help="Eq. 5's guard: relative (gamma V^2/|x|^2, provable globally) or absolute (the constant 1e-12 of earlier releases)")
     p.add_argument("--gamma", type=float, default=1e-8, help="the factor of the relative guard, in (0, 1]")
-    p.add_argument("--epochs", type=int, default=1000, help="full-batch Adam epochs")
+    p.add_argument("--trainer", default="converged", choices=["converged", "adam"],
+                   help="converged (default): Adam with a nominal term against Eq. 5's dead gradient, the best iterate, "
+                        "a plateau stop and an L-BFGS polish; adam: the paper's loop of constant-rate Adam, last iterate")
+    p.add_argument("--epochs", type=int, default=None, help="full-batch Adam epochs (default 700 with the converged trainer, 1000 with adam)")
+    p.add_argument("--polish-iterations", type=int, default=150, help="L-BFGS iterations after Adam (converged trainer)")
+    p.add_argument("--restarts", type=int, default=1, help="short Adam starts, the best by training loss continued (converged trainer)")
     p.add_argument("--lr", type=float, default=0.01, help="Adam learning rate")
     p.add_argument("--seed", type=int, default=0, help="random seed (weights are initialised from it)")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
@@ -56,6 +61,9 @@ def configure(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     check_fit_method(args.energy, args.fit)  # before any work: an unsupported pair is an error
+    TrainSettings(polish_iterations=args.polish_iterations, restarts=args.restarts).check()
+    if args.epochs is not None and args.epochs < 1:
+        raise InvalidInputError(f"--epochs must be >= 1, got {args.epochs}")
     if not 0 < args.gamma <= 1:
         raise InvalidInputError(f"--gamma must be in (0, 1], got {args.gamma}")
     if args.threads:
@@ -71,6 +79,8 @@ def run(args: argparse.Namespace) -> int:
         field_options={"hidden": args.hidden, "activation": args.activation, "rho": args.rho, "rho_scale": args.rho_scale,
                        "guard_mode": args.guard_mode, "gamma": args.gamma},
         epochs=args.epochs,
+        trainer=args.trainer,
+        train_settings=TrainSettings(polish_iterations=args.polish_iterations, restarts=args.restarts),
         lr=args.lr,
         seed=args.seed,
         progress=not args.quiet,
@@ -78,7 +88,11 @@ def run(args: argparse.Namespace) -> int:
     paths = fitted.save(args.out, figure=not args.no_figure)
     if "energy_fit_seconds" in fitted.info:
         print(f"energy {args.energy}: fitted by {args.fit} in {fitted.info['energy_fit_seconds']:.1f} s")
-    print(f"energy {args.energy} ({args.fit}): trained {args.epochs} epochs in {fitted.fit.seconds:.1f} s, final loss {fitted.fit.final_loss:.4g}")
+    conv = fitted.fit.convergence
+    stages = (f"{conv['adam']['epochs']} Adam epochs + {conv['polish']['iterations']} L-BFGS iterations"
+              if conv else f"{fitted.info['epochs']} Adam epochs")
+    print(f"energy {args.energy} ({args.fit}, {fitted.info['trainer']}): {stages} in {fitted.fit.seconds:.1f} s, "
+          f"loss {fitted.fit.best_loss:.4g} (kept) / {fitted.fit.final_loss:.4g} (last)")
     print(f"V_rmse = {fitted.v_rmse:.4f} (data units per second)")
     ratios = fitted.reach_time_ratio
     for i, (ok, dist) in enumerate(zip(fitted.rollouts.converged, fitted.rollouts.final_distance * demos.scale)):

@@ -28,14 +28,25 @@ from .samples import training_samples
 
 @dataclasses.dataclass
 class FitResult:
-    """What a training run returns: the loss per epoch and the wall time."""
+    """What a training run returns: the loss per epoch (or evaluation), the wall time and,
+    for :func:`~lyapcert.fit.converge.fit_converged`, the record of its stages."""
 
     loss_history: list[float]
     seconds: float
+    convergence: dict | None = None
 
     @property
     def final_loss(self) -> float:
+        """The loss of the last epoch (or evaluation)."""
         return self.loss_history[-1]
+
+    @property
+    def best_loss(self) -> float:
+        """The loss of the parameters the run returned: the best iterate for the converged
+        trainer, the last one for the plain Adam loop."""
+        if self.convergence is not None and "best_loss" in self.convergence:
+            return float(self.convergence["best_loss"])
+        return self.final_loss
 
 
 def fit_joint(

@@ -24,9 +24,10 @@ from ..analysis.metrics import velocity_rmse
 from ..data import Demonstrations
 from ..dynamics import StableDynamics, load_model
 from ..energies import family, make
-from ..errors import MissingCapabilityError, UnknownNameError
+from ..errors import InvalidInputError, MissingCapabilityError, UnknownNameError
 from ..rollout import Rollouts, rollout
 from .alignment import fit_energy_alignment
+from .converge import TrainSettings, fit_converged
 from .convex import fit_convex
 from .joint import FitResult, fit_joint
 
@@ -87,6 +88,8 @@ class FittedModel:
             "reach_time_ratio": [None if not np.isfinite(v) else float(v) for v in self.reach_time_ratio],
             "final_distance_data_units": (self.rollouts.final_distance * self.demos.scale).tolist(),
             "final_loss": self.fit.final_loss if self.fit else None,
+            "best_loss": self.fit.best_loss if self.fit else None,
+            "convergence": self.fit.convergence if self.fit else None,
             "train_seconds": self.fit.seconds if self.fit else None,
         }
 
@@ -155,6 +158,9 @@ def evaluate(
     return ro, v_rmse
 
 
+#: How :func:`fit_model` minimises the joint loss.
+TRAINERS = ("converged", "adam")
+
 #: Every way :func:`fit_model` can learn ``V``; each family declares the ones it supports
 #: (``Energy.fit_methods``).
 FIT_METHODS = ("joint", "energy-first", "convex")
@@ -194,25 +200,46 @@ def fit_model(
     fit: str = "joint",
     energy_options: dict[str, Any] | None = None,
     field_options: dict[str, Any] | None = None,
-    epochs: int = 1000,
+    epochs: int | None = None,
     lr: float = 0.01,
     energy_iterations: int = 500,
     seed: int = 0,
     progress: bool = True,
     rollout_settings: RolloutSettings = RolloutSettings(),
+    trainer: str = "converged",
+    train_settings: TrainSettings | None = None,
 ) -> FittedModel:
     """Train a stable field on ``demos`` and evaluate it.
 
     ``fit`` is ``"joint"`` (V and o together, Eq. 2), ``"energy-first"`` (V by the alignment
     objective for ``energy_iterations`` iterations, then o with V frozen) or ``"convex"``
     (V by an SDP, then o with V frozen; Gram-form families only).
+
+    ``trainer`` is ``"converged"`` (:func:`~lyapcert.fit.converge.fit_converged`: Adam, a
+    nominal term against Eq. 5's dead gradient, the best iterate, a plateau stop and an L-BFGS
+    polish; ``epochs`` bounds its Adam stage, default :class:`TrainSettings`'s) or ``"adam"``
+    (the paper's loop: ``epochs`` of constant-rate Adam, default 1000, the last iterate kept).
+    The converged trainer applies to the joint fit; after a two-step energy fit, ``o`` is
+    trained by the Adam loop.
     """
     check_fit_method(energy, fit)
+    if trainer not in TRAINERS:
+        raise UnknownNameError(f"unknown trainer {trainer!r}; expected one of {list(TRAINERS)}")
+    if epochs is not None and (isinstance(epochs, bool) or not isinstance(epochs, (int, np.integer)) or epochs < 1):
+        raise InvalidInputError(f"epochs must be an integer >= 1, got {epochs!r}")
     model = build_model(demos.dim, energy, energy_options=energy_options, field_options=field_options, seed=seed)
     X, Xdot = demos.stacked(scaled=True)
     with seeded(seed):
         energy_step = _fit_energy_alone(model, X, Xdot, fit, energy_iterations, progress)
-        result = fit_joint(model, X, Xdot, epochs=epochs, lr=lr, progress=progress, train_energy=fit == "joint")
+        if trainer == "converged" and fit == "joint":
+            ts = dataclasses.replace(train_settings or TrainSettings(), lr=lr)
+            ts = dataclasses.replace(ts, epochs=int(epochs)) if epochs is not None else ts
+            ts = dataclasses.replace(ts, lr_final=None if ts.lr_final is None else min(ts.lr_final, ts.lr))
+            result = fit_converged(model, X, Xdot, ts, progress=progress, seed=seed)
+            epochs = ts.epochs
+        else:
+            epochs = 1000 if epochs is None else int(epochs)
+            result = fit_joint(model, X, Xdot, epochs=epochs, lr=lr, progress=progress, train_energy=fit == "joint")
     start = time.perf_counter()
     ro, v_rmse = evaluate(model, demos, rollout_settings)
     info = {
@@ -224,6 +251,7 @@ def fit_model(
         "lr": lr,
         "seed": seed,
         "fit": fit,
+        "trainer": trainer if fit == "joint" else "adam",
         **energy_step,
         "rollout": rollout_settings.resolve(demos),
         "evaluate_seconds": time.perf_counter() - start,

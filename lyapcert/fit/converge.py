@@ -1,0 +1,273 @@
+"""A training schedule that converges: the default of :func:`lyapcert.fit.fit_model`.
+
+The loss is Eq. 2's, ``L(theta) = mean |f(xi) - xi_dot|^2`` (as :func:`~lyapcert.fit.joint.
+fit_joint`). What changes is how it is minimised; each part answers one failure of the plain
+constant-rate Adam loop of Section IV-A:
+
+1. **Adam** at the constant rate ``lr`` (or, with ``lr_final``, a cosine decay to it) for at
+   most ``epochs`` epochs. Measured on LASA Snake (REF, seeds 0-2): a cosine decay to 1e-3 or
+   1e-4 ended at a *higher* loss than the constant rate (2.4e-3 against 2.1e-3 after 1000
+   epochs), so the default keeps the rate constant and leaves the settling to the polish and
+   the best iterate (constant-rate Adam oscillates late: a 3000-epoch Snake run ended at loss
+   2.86e-3 after 1.60e-3 thirteen epochs earlier).
+2. **A nominal term against the dead gradient of Eq. 5** (see below), with weight
+   ``nominal_weight`` decaying linearly to 0 over the first ``nominal_fraction`` of the
+   epochs, so that the objective of the rest of the run is Eq. 2's alone.
+3. **The best iterate is kept**: the parameters of the lowest Eq. 2 loss seen (measured at
+   every Adam epoch and L-BFGS evaluation) are the ones returned, not the last.
+4. **A plateau stop**: Adam ends early once its best Eq. 2 loss has improved by less than
+   ``plateau_rtol`` (relative) over ``plateau_window`` epochs, after the nominal term is gone.
+5. **An L-BFGS polish** (``torch.optim.LBFGS``, strong Wolfe line search) for at most
+   ``polish_iterations`` iterations on Eq. 2's loss, from the best Adam iterate: full-batch
+   quasi-Newton steps reach in a hundred iterations what Adam reaches in thousands of epochs.
+6. **Restarts** (``restarts > 1``): that many independent short Adam runs from different
+   seeds (``restart_epochs`` each), the one with the lowest Eq. 2 loss continued. Off by
+   default (it costs ``restarts x restart_epochs`` epochs).
+
+**The dead gradient, and why the nominal term removes it.** Where the projection is active
+(``a = o . gradV > -rho``), Eq. 5 gives ``f = (I - g g^T / |g|^2) o - rho g / |g|^2`` with
+``g = gradV``, so ``df/do = I - g g^T / |g|^2``: the component of ``o`` along ``g`` does not
+reach ``f``, and Eq. 2's loss gives it no gradient. If ``o`` points uphill on a whole region at
+some point of training, nothing pulls it back, and ``f``'s speed down the gradient is pinned
+at ``rho / |g|`` there (on LASA Snake, seed 2: 1.7-2.2 mm/s against the demonstration's ~13).
+The default nominal term (``nominal="correction"``) is ``beta mean |f - o|^2 = beta mean
+(ReLU(a + rho) / |g|)^2``, the size of the correction Eq. 5 applies. It is zero where ``o``
+already decreases ``V`` fast enough, and elsewhere its gradient is exactly along ``g``, the
+direction Eq. 2's loss cannot see: it pulls ``o`` down to the boundary of the projection,
+after which ``f = o`` and Eq. 2's gradient takes over. (``nominal="velocity"``,
+``beta mean |o - xi_dot|^2``, also revives the gradient, but it pulls every component of
+``o`` towards the data, and on Snake seed 0 it led to a worse optimum.) The term acts on the
+loss only: the field is Eq. 5 exactly at every step, so the guarantee of Eqs. 7-10 (``Vdot <=
+-rho`` wherever the guard is inactive) holds for the returned model as for any other.
+``beta`` reaches 0 before the plateau stop and the polish, so the returned parameters
+minimise Eq. 2's loss, not a compromise.
+
+Measured on LASA Snake, REF, 1400 points (one thread, two runs at a time on this 2-core
+machine): the paper's loop (1000 constant-rate Adam epochs, last iterate) gave losses 2.06e-3,
+1.86e-3 and 3.23e-3 and mean SEA 169, 175 and 1008 mm^2 for seeds 0-2 in 15-17 s. The
+default schedule (700 epochs, the correction term at 0.1 for the first half, 150 L-BFGS
+iterations) gave 1.75e-3, 1.82e-3 and 1.74e-3 and SEA 158, 199 and 144 in 14 s: the bad seed
+is gone. Seeds 3-5 gave 1.67e-3, 1.66e-3 and 2.79e-3 (SEA 246, 180, 1850). That last one is a
+bad optimum the loss does flag, and restarts chosen by training loss are the remedy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..dynamics import StableDynamics
+from ..errors import InvalidInputError, TrainingDivergedError
+from ..progress import Progress
+from ._perf import training_loop
+from .adam import make_adam
+from .joint import FitResult
+from .samples import training_samples
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainSettings:
+    """The schedule of :func:`fit_converged` (module docstring)."""
+
+    epochs: int = 700
+    lr: float = 0.01
+    lr_final: float | None = None
+    nominal_weight: float = 0.1
+    nominal_fraction: float = 0.5
+    nominal: str = "correction"
+    plateau_window: int = 100
+    plateau_rtol: float = 1e-3
+    polish_iterations: int = 150
+    restarts: int = 1
+    restart_epochs: int = 100
+
+    def check(self) -> TrainSettings:
+        ints = ("epochs", "plateau_window", "polish_iterations", "restarts", "restart_epochs")
+        for k in ints:
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise InvalidInputError(f"training setting {k} must be an integer >= 0, got {v!r}")
+        if self.epochs < 1 or self.restarts < 1:
+            raise InvalidInputError(f"epochs and restarts must be >= 1, got {self.epochs} and {self.restarts}")
+        if not (math.isfinite(self.lr) and self.lr > 0):
+            raise InvalidInputError(f"lr must be a finite number > 0, got {self.lr}")
+        if self.lr_final is not None and not 0 < self.lr_final <= self.lr:
+            raise InvalidInputError(f"need 0 < lr_final <= lr, got lr = {self.lr}, lr_final = {self.lr_final}")
+        if self.nominal not in ("correction", "velocity"):
+            raise InvalidInputError(f"nominal must be 'correction' or 'velocity', got {self.nominal!r}")
+        if not (self.nominal_weight >= 0 and 0 <= self.nominal_fraction <= 1 and self.plateau_rtol >= 0):
+            raise InvalidInputError("nominal_weight >= 0, nominal_fraction in [0, 1] and plateau_rtol >= 0 are required")
+        return self
+
+
+class _Best:
+    """The lowest Eq. 2 loss seen and a copy of the parameters that gave it."""
+
+    def __init__(self, params: list[torch.nn.Parameter]) -> None:
+        self.params = params
+        self.loss, self.where, self.state = math.inf, "", None
+
+    def offer(self, loss: float, where: str) -> None:
+        if loss < self.loss:
+            self.loss, self.where = loss, where
+            self.state = [p.detach().clone() for p in self.params]
+
+    def restore(self) -> None:
+        if self.state is not None:
+            with torch.no_grad():
+                for p, s in zip(self.params, self.state):
+                    p.copy_(s)
+
+
+def _losses(model: StableDynamics, x: torch.Tensor, v: torch.Tensor, beta: float,
+            nominal: str = "correction") -> tuple[torch.Tensor, float]:
+    """The training objective (Eq. 2 plus ``beta`` times the nominal term) and Eq. 2's value."""
+    t = model.terms_points(x, create_graph=True, with_vdot=False, track_nominal=True)
+    fit = torch.mean((t["f"] - v) ** 2)
+    value = float(fit.detach())
+    if not math.isfinite(value):
+        raise TrainingDivergedError(f"training loss became {value}; try a smaller lr or check the data scale")
+    if beta > 0:
+        if nominal == "velocity":
+            return fit + beta * torch.mean((t["o"] - v) ** 2), value
+        return fit + beta * torch.mean(((t["f"] - t["o"]) ** 2).sum(-1)), value  # the correction Eq. 5 applies
+    return fit, value
+
+
+def _adam_stage(model: StableDynamics, x, v, s: TrainSettings, epochs: int, best: _Best, history: list[float],
+                bar: Progress, label: str) -> dict[str, Any]:
+    """Adam with the cosine rate and the nominal term; returns the stage's record."""
+    params = list(model.parameters())
+    opt = make_adam(params, s.lr)
+    nominal_until = s.nominal_fraction * epochs
+    stop_epoch = None
+    for epoch in range(epochs):
+        if s.lr_final is not None:
+            _set_lr(opt, s.lr_final + 0.5 * (s.lr - s.lr_final) * (1 + math.cos(math.pi * epoch / max(epochs - 1, 1))))
+        beta = s.nominal_weight * max(0.0, 1.0 - epoch / nominal_until) if nominal_until > 0 else 0.0
+        opt.zero_grad(set_to_none=True)
+        loss, value = _losses(model, x, v, beta, s.nominal)
+        loss.backward()
+        if beta == 0:  # the objective is Eq. 2's alone: its loss is comparable across epochs
+            best.offer(value, f"{label} epoch {epoch}")
+        opt.step()
+        history.append(value)
+        bar.update(1, postfix=f"loss {value:.4g}")
+        w = s.plateau_window
+        if beta == 0 and w and epoch >= nominal_until + w and _plateaued(history, w, s.plateau_rtol):
+            stop_epoch = epoch
+            break
+    return {"epochs": len(history) if label == "adam" else epochs, "stopped_on_plateau_at": stop_epoch}
+
+
+def _plateaued(history: list[float], window: int, rtol: float) -> bool:
+    """The best loss of the last ``window`` epochs improved on the best before them by less than ``rtol``."""
+    before, recent = min(history[:-window]), min(history[-window:])
+    return recent > before * (1 - rtol)
+
+
+def _set_lr(opt: Any, lr: float) -> None:
+    if hasattr(opt, "param_groups"):
+        for g in opt.param_groups:
+            g["lr"] = lr
+    else:
+        opt.lr = lr
+
+
+def _polish(model: StableDynamics, x, v, iterations: int, best: _Best, history: list[float]) -> dict[str, Any]:
+    """L-BFGS (strong Wolfe) on Eq. 2's loss; every evaluation is offered to ``best``."""
+    if iterations <= 0:
+        return {"iterations": 0, "evaluations": 0}
+    opt = torch.optim.LBFGS(list(model.parameters()), lr=1.0, max_iter=iterations, history_size=20,
+                            tolerance_grad=1e-12, tolerance_change=1e-14, line_search_fn="strong_wolfe")
+    evals = [0]
+
+    def closure() -> torch.Tensor:
+        opt.zero_grad(set_to_none=True)
+        loss, value = _losses(model, x, v, 0.0)
+        loss.backward()
+        evals[0] += 1
+        history.append(value)
+        best.offer(value, f"polish evaluation {evals[0]}")
+        return loss
+
+    try:
+        opt.step(closure)
+    except TrainingDivergedError:  # a line-search trial diverged: the best iterate is kept
+        pass
+    state = opt.state_dict()["state"].get(0, {})
+    return {"iterations": int(state.get("n_iter", 0)), "evaluations": evals[0]}
+
+
+def fit_converged(model: StableDynamics, positions: Any, velocities: Any, settings: TrainSettings = TrainSettings(),
+                  *, progress: bool = True, seed: int = 0) -> FitResult:
+    """Train ``model`` (energy and ``o`` together) by the schedule of the module docstring.
+
+    Returns a :class:`~lyapcert.fit.joint.FitResult` whose ``loss_history`` is Eq. 2's loss
+    at every Adam epoch and L-BFGS evaluation, and whose ``convergence`` records each stage;
+    the model is left at the best iterate.
+    """
+    s = settings.check()
+    x, v = training_samples(positions, velocities, model.dim, model.dtype)
+    start = time.perf_counter()
+    record: dict[str, Any] = {"settings": dataclasses.asdict(s)}
+    total = s.epochs + (s.restarts * s.restart_epochs if s.restarts > 1 else 0)
+    with training_loop(), Progress(total, label="fit", enabled=progress) as bar:
+        if s.restarts > 1:
+            record["restarts"] = _restarts(model, x, v, s, bar, seed)
+        history: list[float] = []
+        best = _Best(list(model.parameters()))
+        t0 = time.perf_counter()
+        record["adam"] = _adam_stage(model, x, v, s, s.epochs, best, history, bar, "adam")
+        record["adam"]["seconds"] = time.perf_counter() - t0
+        record["adam"]["best_loss"] = best.loss
+        best.restore()
+        t0 = time.perf_counter()
+        record["polish"] = _polish(model, x, v, s.polish_iterations, best, history)
+        record["polish"]["seconds"] = time.perf_counter() - t0
+        best.restore()
+    record.update(best_loss=best.loss, best_at=best.where, last_loss=history[-1] if history else math.nan)
+    return FitResult(history, time.perf_counter() - start, record)
+
+
+def _restarts(model: StableDynamics, x, v, s: TrainSettings, bar: Progress, seed: int) -> dict[str, Any]:
+    """Short Adam runs from ``s.restarts`` initialisations; ``model`` is left at the best start."""
+    inits = []
+    for k in range(s.restarts):
+        if k:
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(10_007 * (seed + 1) + k)
+                _reinitialise(model)
+        start_state = [p.detach().clone() for p in model.parameters()]
+        best = _Best(list(model.parameters()))
+        hist: list[float] = []
+        _adam_stage(model, x, v, dataclasses.replace(s, plateau_window=0), s.restart_epochs, best, hist, bar, f"restart {k}")
+        inits.append((best.loss, start_state))
+        with torch.no_grad():  # back to this start's initial weights, to re-run it in full if chosen
+            for p, st in zip(model.parameters(), start_state):
+                p.copy_(st)
+    losses = [loss for loss, _ in inits]
+    chosen = int(np.argmin(losses))
+    with torch.no_grad():
+        for p, st in zip(model.parameters(), inits[chosen][1]):
+            p.copy_(st)
+    return {"losses": losses, "chosen": chosen, "epochs_each": s.restart_epochs}
+
+
+def _reinitialise(model: StableDynamics) -> None:
+    """Fresh weights for every parameter of ``model``: PyTorch's default initialisation where a
+    submodule has ``reset_parameters``, else a small perturbation of the current value."""
+    done = set()
+    for m in model.modules():
+        if m is not model and hasattr(m, "reset_parameters") and isinstance(m, torch.nn.Linear):
+            m.reset_parameters()
+            done.update(id(p) for p in m.parameters(recurse=False))
+    with torch.no_grad():
+        for p in model.parameters():
+            if id(p) not in done:
+                p.add_(0.3 * torch.randn_like(p) * (p.abs().mean() + 0.1))
