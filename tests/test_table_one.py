@@ -103,3 +103,15 @@ def test_tables_command_prints_the_tables_of_the_directories(tmp_path, capsys):
     assert main(["tables", "table-one", *dirs]) == 0
     text = capsys.readouterr().out
     assert text == table_one_markdown(rows, sources=dirs) + "\n" and f"`{dirs[0]}`, `{dirs[1]}`" in text
+
+
+def test_table_three_inconsistency_arithmetic():
+    import pytest
+
+    from lyapcert.bench.paper import feasible_mean, table_three_inconsistencies
+
+    lo, hi = feasible_mean(1.27, 10.81, 26)
+    assert lo == pytest.approx((10.81 + 25 * 1.27) / 26) and hi == pytest.approx((1.27 + 25 * 10.81) / 26)
+    lines = table_three_inconsistencies()
+    assert any(line.startswith("REF V_rmse: printed mean 1.44") for line in lines)
+    assert not any("SEA" in line for line in lines)  # the SEA means are feasible

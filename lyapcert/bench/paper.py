@@ -46,3 +46,26 @@ PAPER_ENERGIES: tuple[str, ...] = ("ref", "neum", "wsaqf")
 
 #: The paper's names of the energy families.
 NAMES = {"qf": "QF", "wsaqf": "WSAQF", "sos": "SOS", "icnn": "ICNN", "neum": "NEUM", "ref": "REF"}
+
+
+#: The number of single-motion shapes Table III summarises.
+TABLE_THREE_SHAPES = 26
+
+
+def feasible_mean(lo: float, hi: float, n: int = TABLE_THREE_SHAPES) -> tuple[float, float]:
+    """The range an arithmetic mean of ``n`` values can take when their smallest is ``lo`` and
+    their largest ``hi``: one value at each end, the other ``n - 2`` anywhere between."""
+    return (hi + (n - 1) * lo) / n, (lo + (n - 1) * hi) / n
+
+
+def table_three_inconsistencies(n: int = TABLE_THREE_SHAPES) -> list[str]:
+    """The printed Table III means that no arithmetic mean of ``n`` values within the printed
+    range can equal, with the arithmetic."""
+    out = []
+    for e, stats in PAPER_TABLE_THREE.items():
+        for metric, (mean, lo, hi) in zip(("SEA", "V_rmse"), stats):
+            a, b = feasible_mean(lo, hi, n)
+            if not a <= mean <= b:
+                out.append(f"{NAMES[e]} {metric}: printed mean {mean} but {n} values in [{lo}, {hi}] have a mean "
+                           f"in [{a:.3f}, {b:.3f}] ((max + {n - 1} min) / {n} = {a:.3f})")
+    return out

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..analysis.curated import SETS, label
 from .cells import CERT_VERDICTS
-from .paper import NAMES, PAPER_ENERGIES, PAPER_TABLE_ONE, PAPER_TABLE_THREE, PAPER_TABLE_TWO
+from .paper import NAMES, PAPER_ENERGIES, PAPER_TABLE_ONE, PAPER_TABLE_THREE, PAPER_TABLE_TWO, table_three_inconsistencies
 
 Row = dict[str, Any]
 
@@ -284,14 +284,20 @@ def _ms(a: np.ndarray) -> str:
 
 def table_two_comparison(rows: Sequence[Row], energies: Sequence[str] = PAPER_ENERGIES) -> str:
     """Markdown: per shape of the paper's Table II, SEA and V_rmse of each energy, lyapcert
-    (mean (std) over seeds) beside the paper, and the energy with the lowest mean SEA in each."""
+    (mean (std) over seeds) beside the paper, and the energy with the lowest mean SEA in each.
+
+    lyapcert's V_rmse here is the *per-coordinate* one, ``sqrt(mean_i,k (xi_dot_ik -
+    f_k(xi_i))^2)``, the root of the MSE the paper trains on (lyapcert's vector V_rmse over
+    ``sqrt(n)``); the paper never defines its own, so which it printed is not known."""
     by = _ok_by_cell(rows)
     head = ["Shape"] + [f"{NAMES[e]} SEA lyapcert / paper" for e in energies] + \
-        [f"{NAMES[e]} V_rmse lyapcert / paper" for e in energies] + ["best SEA lyapcert / paper"]
+        [f"{NAMES[e]} V_rmse per coordinate, lyapcert / paper" for e in energies] + ["best SEA lyapcert / paper"]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 2) + ["---"]) + "|"]
     for shape, paper in PAPER_TABLE_TWO.items():
         sea = {e: _vals(by.get((e, shape), []), "sea_mean") for e in energies}
-        vr = {e: _vals(by.get((e, shape), []), "v_rmse") for e in energies}
+        vr = {e: _vals(by.get((e, shape), []), "v_rmse_coord") for e in energies}
+        if not any(v.size for v in vr.values()):  # cells written before the per-coordinate column
+            vr = {e: _vals(by.get((e, shape), []), "v_rmse") / math.sqrt(2) for e in energies}
         cells = [shape]
         cells += [f"{_ms(sea[e])} / {paper[e][0][0]:.2f} ({paper[e][0][1]:.2f})" for e in energies]
         cells += [f"{_ms(vr[e])} / {paper[e][1][0]:.2f} ({paper[e][1][1]:.2f})" for e in energies]
@@ -350,4 +356,8 @@ def paper_tables_markdown(rows: Sequence[Row]) -> str:
         table_three_comparison(rows, energies) + "\n",
         "## Mean SEA over the shapes every family has, best first (shapes won)\n",
         *(f"- {NAMES.get(e, e)}: {m:.2f} ({w})" for e, m, w in sea_ordering(rows, families)),
+        "\n## About the paper's numbers\n",
+        "- The paper never defines V_rmse; lyapcert's Table II column is the per-coordinate root of the trained MSE "
+        "(its vector V_rmse is sqrt(n) times larger).",
+        *(f"- Table III is inconsistent: {line}." for line in table_three_inconsistencies()),
     ])
