@@ -16,6 +16,11 @@ Variants:
                    (PyTorch's fused Adam kernel without torch.optim's ~1 s import),
                    denormals flushed to zero and freed memory kept for reuse.
 * ``lyapcert-relu`` -- the same with a ReLU (instead of tanh) hidden activation in ``o``.
+* ``converged`` -- the default trainer of ``fit_model`` (``lyapcert.fit.fit_converged`` with
+                   its default ``TrainSettings``: 700 Adam epochs, the correction term, the
+                   best iterate, 150 L-BFGS iterations); ``--epochs`` does not apply to it.
+                   Its "final loss" is the kept (best) iterate's. The issue's budget: at most
+                   1.0x the ``plain`` loop of 1000 epochs, measured in the same run.
 * ``frozen-energy`` -- a lower bound, not a way to train: ``V`` and ``gradV`` are still
                    computed every epoch, but without a graph, and only ``o`` is trained
                    (``fit_joint(train_energy=False)``). No implementation of the joint
@@ -36,6 +41,7 @@ import torch
 from lyapcert.data import load_lasa
 from lyapcert.energies import make
 from lyapcert.dynamics import StableDynamics
+from lyapcert.fit.converge import fit_converged
 from lyapcert.fit.joint import fit_joint
 
 
@@ -58,7 +64,9 @@ def run(variant: str, X, V, epochs: int, energy: str, seed: int = 0) -> tuple[fl
     activation = "relu" if variant.endswith("-relu") else "tanh"
     model = StableDynamics(make(energy, X.shape[1]), grad_method=grad_method, activation=activation)
     start = time.perf_counter()
-    if variant.startswith("lyapcert"):
+    if variant == "converged":
+        loss = fit_converged(model, X, V, progress=False, seed=seed).best_loss
+    elif variant.startswith("lyapcert"):
         loss = fit_joint(model, X, V, epochs=epochs, progress=False).final_loss
     elif variant == "frozen-energy":
         loss = fit_joint(model, X, V, epochs=epochs, progress=False, train_energy=False).final_loss
