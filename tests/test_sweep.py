@@ -63,6 +63,10 @@ def test_inline_files_and_columns(inline_run):
         assert r["audit_verdict"]
         assert all(isinstance(r[f"audit_{c}"], int) for c in ("positivity", "decrease"))
         assert math.isnan(r["radial_resolved_share"]) and r["radial_witnesses"] == 0  # Line has no contradictions
+        assert r["v_rmse_coord"] == pytest.approx(r["v_rmse"] / math.sqrt(r["dim"]))  # both definitions
+        assert 0 < r["v_rmse_rel"] and r["sea_median"] >= 0
+        assert math.isfinite(r["train_loss"]) and r["adam_epochs"] == r["epochs"] == 10  # the converged trainer's record
+        assert 0 < r["polish_iterations"] <= 10
     with open(out / "cells.csv") as fh:
         reader = csv.DictReader(fh)
         assert tuple(reader.fieldnames) == COLUMNS
@@ -75,6 +79,8 @@ def test_inline_files_and_columns(inline_run):
     assert all(js[i]["v_rmse"] == pytest.approx(rows[i]["v_rmse"]) for i in range(2))
     cell = json.loads((out / "cells" / "qf__Line__0.json").read_text())
     assert len(cell["details"]["sea"]) == rows[0]["n_demos"]
+    conv = cell["details"]["convergence"]
+    assert conv["best_loss"] == pytest.approx(rows[0]["train_loss"]) and conv["polish"]["evaluations"] >= 1
 
 
 def test_rerun_skips_done_cells(inline_run, monkeypatch):
