@@ -5,10 +5,10 @@
     python benchmarks/bench_certify.py --epochs 500 --no-3d
 
 Each model is the default of ``lyapcert fit`` (REF energy, DS ``o`` of 2 x 200 tanh, ``rho =
-0.1 V``, guard 1e-12), trained with :func:`lyapcert.fit_model` (Adam, lr 0.01, full batch,
-LASA at 1:5). The certificate is proved on the model's LASA domain (the demonstrations'
+0.1 V``, the relative guard), trained with :func:`lyapcert.fit_model` (its default trainer,
+with ``--epochs`` Adam epochs; LASA at 1:5). The certificate is proved on the model's LASA domain (the demonstrations'
 bounding box with a 10% margin, in model coordinates) minus the ball of radius 1% of the box
-diameter, by the Eq. 9 route (``V > 0`` and ``|gradV|^2 > guard``).
+diameter, by the Eq. 9 route (``V > 0`` and ``|gradV|^2 > G``, the guard bounded on each box).
 
 Rows: the default (REF's structural lower bound of ``|gradV|`` for the guard, with plain
 intervals: ``affine="auto"``), the same with affine forms (``affine=True``), then without the
