@@ -119,9 +119,14 @@ class _Best:
 
     def restore(self) -> None:
         if self.state is not None:
-            with torch.no_grad():
-                for p, s in zip(self.params, self.state):
-                    p.copy_(s)
+            _load(self.params, self.state)
+
+
+def _load(params: list[torch.nn.Parameter], state: list[torch.Tensor]) -> None:
+    """Copy the saved tensors ``state`` into ``params``, in place."""
+    with torch.no_grad():
+        for p, saved in zip(params, state):
+            p.copy_(saved)
 
 
 def _losses(model: StableDynamics, x: torch.Tensor, v: torch.Tensor, beta: float,
@@ -162,7 +167,7 @@ def _adam_stage(model: StableDynamics, x, v, s: TrainSettings, epochs: int, best
         if beta == 0 and w and epoch >= nominal_until + w and _plateaued(history, w, s.plateau_rtol):
             stop_epoch = epoch
             break
-    return {"epochs": len(history) if label == "adam" else epochs, "stopped_on_plateau_at": stop_epoch}
+    return {"epochs": len(history), "stopped_on_plateau_at": stop_epoch}
 
 
 def _plateaued(history: list[float], window: int, rtol: float) -> bool:
@@ -248,14 +253,10 @@ def _restarts(model: StableDynamics, x, v, s: TrainSettings, bar: Progress, seed
         hist: list[float] = []
         _adam_stage(model, x, v, dataclasses.replace(s, plateau_window=0), s.restart_epochs, best, hist, bar, f"restart {k}")
         inits.append((best.loss, start_state))
-        with torch.no_grad():  # back to this start's initial weights, to re-run it in full if chosen
-            for p, st in zip(model.parameters(), start_state):
-                p.copy_(st)
+        _load(list(model.parameters()), start_state)  # back to this start's initial weights
     losses = [loss for loss, _ in inits]
     chosen = int(np.argmin(losses))
-    with torch.no_grad():
-        for p, st in zip(model.parameters(), inits[chosen][1]):
-            p.copy_(st)
+    _load(list(model.parameters()), inits[chosen][1])
     return {"losses": losses, "chosen": chosen, "epochs_each": s.restart_epochs}
 
 

@@ -232,9 +232,9 @@ def fit_model(
     with seeded(seed):
         energy_step = _fit_energy_alone(model, X, Xdot, fit, energy_iterations, progress)
         if trainer == "converged" and fit == "joint":
-            ts = dataclasses.replace(train_settings or TrainSettings(), lr=lr)
-            ts = dataclasses.replace(ts, epochs=int(epochs)) if epochs is not None else ts
-            ts = dataclasses.replace(ts, lr_final=None if ts.lr_final is None else min(ts.lr_final, ts.lr))
+            ts = train_settings or TrainSettings()
+            ts = dataclasses.replace(ts, lr=lr, epochs=ts.epochs if epochs is None else int(epochs),
+                                     lr_final=None if ts.lr_final is None else min(ts.lr_final, lr))
             result = fit_converged(model, X, Xdot, ts, progress=progress, seed=seed)
             epochs = ts.epochs
         else:

@@ -42,7 +42,7 @@ from ..errors import InvalidInputError
 from .binding import twin_mismatch
 from .certify import RHO_SCALE_MIN, projected_field_check, refuse_nonfinite_weights
 from .global_families import PROPERTY_TESTS, exact_family, prove_guard_inactive
-from .global_falsifier import falsify_global
+from .global_falsifier import falsify_global, log_radius_points
 from .global_search import search
 from .problem import Problem
 from .report_base import Record, Report, numbers, records
@@ -159,15 +159,8 @@ def _split(model: Any) -> tuple[Any, Any]:
     raise InvalidInputError(f"certify_global needs a StableDynamics, a FittedModel or an (energy, field) pair, got {type(model).__name__}")
 
 
-def _global_points(rng: np.random.Generator, n: int, m: int, rho0: float, rho_inf: float) -> np.ndarray:
-    """``m`` points with log-uniform radius in ``[rho0, rho_inf]`` and uniform direction."""
-    d = rng.normal(size=(m, n))
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    return d * np.exp(rng.uniform(np.log(rho0), np.log(rho_inf), size=m))[:, None]
-
-
 def _binding(prob: Problem, rng: np.random.Generator, m: int, rho0: float, rho_inf: float, projected: bool) -> Obligation:
-    X = _global_points(rng, prob.n, m, rho0, rho_inf)
+    X = log_radius_points(rng, prob.n, m, rho0, rho_inf)
     bad = twin_mismatch(prob, X, eq5=projected)
     statement = "the model as called equals its CasADi twin (V, gradV, f), weights finite"
     if bad is not None:

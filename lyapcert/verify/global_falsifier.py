@@ -26,6 +26,8 @@ import casadi as ca
 import numpy as np
 
 from .local import LocalSearch, ipopt_options
+from .global_search import violations
+from .norms import row_norms
 from .problem import Problem, faithful_sx
 from .report_base import Record, numbers
 
@@ -53,19 +55,18 @@ def falsify_global(prob: Problem, gamma: float, projected: bool, *, samples: int
                    r_hi: float = 1e12, top_k: int = 4, max_iter: int = 60, seed: int = 0,
                    keep: int = 5) -> GlobalFalsification:
     """Search for the counterexamples of the module docstring; ``gamma = 0`` skips the guard."""
-    rng = np.random.default_rng(seed)
-    n = prob.n
-    u = rng.normal(size=(samples, n))
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    s = rng.uniform(math.log(r_lo), math.log(r_hi), size=samples)
-    X = u * np.exp(s)[:, None]
+    X = log_radius_points(np.random.default_rng(seed), prob.n, samples, r_lo, r_hi)
     names = ["positive_definite"] + (["guard_inactive"] if projected and gamma > 0 else []) + \
         (["decrease"] if prob.has_field else [])
-    scores = _scores(prob, X, gamma)
+    chk = prob.recheck(X)
+    scores = _scores(X, chk)
     starts_by = {name: X[np.argsort(scores[name])[:top_k]] for name in names}
     refined = _refine(prob, names, starts_by, gamma, projected, r_lo, r_hi, max_iter)
     P = np.vstack([X, refined]) if refined.size else X
-    bad = _violations(prob, P, gamma, names)
+    if refined.size:
+        more = prob.recheck(refined)
+        chk = {k: np.concatenate([chk[k], more[k]]) for k in chk}
+    bad = _violations(P, chk, gamma, names)
     out = GlobalFalsification(searched=f"{samples} samples, |x| log-uniform in [{r_lo:g}, {r_hi:g}], "
                                        f"then IPOPT from the {top_k} worst per condition")
     for name in names:
@@ -76,28 +77,36 @@ def falsify_global(prob: Problem, gamma: float, projected: bool, *, samples: int
     return out
 
 
-def _scores(prob: Problem, X: np.ndarray, gamma: float) -> dict[str, np.ndarray]:
+def log_radius_points(rng: np.random.Generator, n: int, m: int, r_lo: float, r_hi: float) -> np.ndarray:
+    """``m`` points ``exp(s) u``: ``u`` uniform on the unit sphere, ``s`` uniform in ``[log r_lo, log r_hi]``."""
+    u = rng.normal(size=(m, n))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return u * np.exp(rng.uniform(math.log(r_lo), math.log(r_hi), size=m))[:, None]
+
+
+def _scores(X: np.ndarray, chk: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Scale-free scores, lower is worse: ``V / |x|^2``, ``log(|gradV|^2 |x|^2 / V^2)``, ``-Vdot / V``."""
-    chk = prob.recheck(X)
     r2 = np.einsum("ij,ij->i", X, X)
     V, g2 = chk["V"], np.einsum("ij,ij->i", chk["gradV"], chk["gradV"])
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         out = {"positive_definite": V / r2, "guard_inactive": np.log(g2 * r2) - 2 * np.log(np.abs(V))}
-        if prob.has_field:
+        if "Vdot" in chk:
             out["decrease"] = -chk["Vdot"] / np.abs(V)
     return {k: np.where(np.isnan(v), np.inf, v) for k, v in out.items()}
 
 
-def _violations(prob: Problem, P: np.ndarray, gamma: float, names: list[str]) -> dict[str, np.ndarray]:
-    chk = prob.recheck(P)
-    V = chk["V"]
+#: The falsifier's obligations and the search conditions they are checked by.
+CONDITION_OF = {"positive_definite": "positivity", "guard_inactive": "guard", "decrease": "decrease"}
+
+
+def _violations(P: np.ndarray, chk: dict[str, np.ndarray], gamma: float, names: list[str]) -> dict[str, np.ndarray]:
+    """The points where each obligation fails, among those where its values are finite (a
+    non-finite value is the binding check's business, not a counterexample)."""
+    bad = violations(P, chk, gamma, [CONDITION_OF[n] for n in names])
     with np.errstate(invalid="ignore", over="ignore"):
-        ratio = np.linalg.norm(chk["gradV"], axis=1) * np.linalg.norm(P, axis=1)
-        finite = np.isfinite(V) & np.isfinite(ratio)
-        out = {"positive_definite": finite & ~(V > 0), "guard_inactive": finite & ~(ratio >= math.sqrt(gamma) * V)}
-        if prob.has_field:
-            out["decrease"] = finite & np.isfinite(chk["Vdot"]) & ~(chk["Vdot"] < 0)
-    return {k: out[k] for k in names}
+        finite = np.isfinite(chk["V"]) & np.isfinite(row_norms(chk["gradV"]) * row_norms(P))
+    finite_dec = finite & np.isfinite(chk["Vdot"]) if "Vdot" in chk else finite
+    return {n: bad[CONDITION_OF[n]] & (finite_dec if n == "decrease" else finite) for n in names}
 
 
 def _refine(prob: Problem, names: list[str], starts_by: dict[str, np.ndarray], gamma: float, projected: bool,

@@ -27,8 +27,9 @@ import numpy as np
 
 from .certify_bounds import Bounders
 from .interval.ops import i_mul
-from .norms import box_near_norm, row_norms
-from .problem import Problem
+from .certify_search import guard_upper_bound
+from .norms import row_norms
+from .problem import Guard, Problem
 
 
 @dataclasses.dataclass
@@ -163,9 +164,7 @@ def search(prob: Problem, conditions: list[str], gamma: float, rho0: float, rho_
 def _prove(bounders: Bounders, cells: Cells, conditions: list[str], gamma: float) -> np.ndarray:
     lo, hi = cells.x_boxes()
     v_lo, _, g2_lo, g_ok, v_hi = bounders.energy_bounds(lo, hi)
-    r2_lo = box_near_norm(lo, hi) ** 2 * (1 - 1e-12)
-    with np.errstate(over="ignore", invalid="ignore"):
-        guard_ok = g_ok & (g2_lo * r2_lo > gamma * np.maximum(v_hi, 0) ** 2 * (1 + 1e-12)) & np.isfinite(v_hi)
+    guard_ok = g_ok & (g2_lo > guard_upper_bound(Guard("relative", gamma), lo, hi, v_hi))
     out = {"positivity": v_lo > 0, "guard": guard_ok}
     if "decrease" in conditions:
         d_hi, _ = bounders.vdot_upper(lo, hi)
@@ -174,14 +173,21 @@ def _prove(bounders: Bounders, cells: Cells, conditions: list[str], gamma: float
 
 
 def _refute(prob: Problem, P: np.ndarray, conditions: list[str], gamma: float) -> np.ndarray:
-    chk = prob.recheck(P)
-    V, g = chk["V"], chk["gradV"]
+    bad = violations(P, prob.recheck(P), gamma, conditions)
+    return np.stack([bad[c] for c in conditions], axis=1)
+
+
+def violations(P: np.ndarray, chk: dict[str, np.ndarray], gamma: float, conditions: list[str]) -> dict[str, np.ndarray]:
+    """Per condition (``positivity``, ``guard``, ``decrease``), the rows of ``P`` where it fails
+    for the float64 values ``chk`` (:meth:`Problem.recheck` at ``P``); NaN counts as failing."""
+    V = chk["V"]
     with np.errstate(over="ignore", invalid="ignore"):
-        ratio = row_norms(g) * row_norms(P)
-        out = {"positivity": ~(V > 0), "guard": ~(ratio >= np.sqrt(gamma) * V)}
+        out = {"positivity": ~(V > 0)}
+        if "guard" in conditions:
+            out["guard"] = ~(row_norms(chk["gradV"]) * row_norms(P) >= np.sqrt(gamma) * V)
         if "decrease" in conditions:
             out["decrease"] = ~(chk["Vdot"] < 0)
-    return np.stack([out[c] for c in conditions], axis=1)
+    return {c: out[c] for c in conditions}
 
 
 def _describe(cells: Cells, reason: str) -> list[dict[str, Any]]:
