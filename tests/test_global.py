@@ -267,3 +267,17 @@ def test_by_construction_needs_the_family_as_built():
     cert = certify_global(model_of(qf), time_limit=3)
     assert cert.obligation("binding").status == "refuted"
     assert "twin mismatch: f" in cert.obligation("binding").evidence
+
+
+def test_the_compactified_search_proves_only_what_its_intervals_bound():
+    """Without samples nothing can be refuted: the annulus must be proved for a quadratic bowl
+    and stay unproved around the spurious minimum of ``bump`` (its guard is active there)."""
+    from lyapcert.verify.global_search import search
+    from lyapcert.verify.problem import Problem
+
+    bowl = search(Problem(UserEnergy(2, sq), None), ["positivity", "guard"], 1e-8, 1e-2, 1e3, samples=0, time_limit=10)
+    assert bowl.status == {"positivity": "proved", "guard": "proved"}
+    dent = search(Problem(UserEnergy(2, bump), None), ["guard"], 1e-8, 1e-2, 1e3, samples=0, time_limit=5,
+                  max_depth=14)
+    assert dent.status["guard"] == "open" and not dent.counterexamples
+    assert all(c["rho_inf_norm"][1] >= 50 for c in dent.open_cells)  # only near the dent at (100, 0)
