@@ -21,6 +21,8 @@ Variants:
                    best iterate, 150 L-BFGS iterations); ``--epochs`` does not apply to it.
                    Its "final loss" is the kept (best) iterate's. The issue's budget: at most
                    1.0x the ``plain`` loop of 1000 epochs, measured in the same run.
+* ``converged-notube`` -- the same without the corrective tube (``tube_copies=0``): the
+                   objective is Eq. 2's on the 1400 demonstration points alone.
 * ``frozen-energy`` -- a lower bound, not a way to train: ``V`` and ``gradV`` are still
                    computed every epoch, but without a graph, and only ``o`` is trained
                    (``fit_joint(train_energy=False)``). No implementation of the joint
@@ -41,7 +43,7 @@ import torch
 from lyapcert.data import load_lasa
 from lyapcert.energies import make
 from lyapcert.dynamics import StableDynamics
-from lyapcert.fit.converge import fit_converged
+from lyapcert.fit.converge import TrainSettings, fit_converged
 from lyapcert.fit.joint import fit_joint
 
 
@@ -66,6 +68,8 @@ def run(variant: str, X, V, epochs: int, energy: str, seed: int = 0) -> tuple[fl
     start = time.perf_counter()
     if variant == "converged":
         loss = fit_converged(model, X, V, progress=False, seed=seed).best_loss
+    elif variant == "converged-notube":
+        loss = fit_converged(model, X, V, TrainSettings(tube_copies=0), progress=False, seed=seed).best_loss
     elif variant.startswith("lyapcert"):
         loss = fit_joint(model, X, V, epochs=epochs, progress=False).final_loss
     elif variant == "frozen-energy":

@@ -14,7 +14,7 @@ from lyapcert.dynamics import StableDynamics
 from lyapcert.energies import make
 from lyapcert.energies.qf import QuadraticEnergy
 from lyapcert.errors import InvalidInputError
-from lyapcert.verify import certify
+from lyapcert.verify import Box, certify
 from lyapcert.verify.boxes import Boxes
 from lyapcert.verify.norms import box_far_norm, outside_ball, row_norms
 
@@ -77,7 +77,7 @@ def test_simplifiable_terms_keep_their_domain(expr):
     x = ca.MX.sym("x", 2)
     term = ca.sqrt(x[0]) * ca.sqrt(x[0]) if expr == "sqrt" else (x[0] * x[1]) / (x[0] * x[1])
     V = ca.Function("V", [x], [term + ca.dot(x, x) + 1])
-    rep = certify(V, None, domain=([-1, 0.5], [-0.5, 1]), max_boxes=2000, time_limit=10)  # x0 < 0: sqrt is NaN
+    rep = certify(V, None, domain=Box(lo=[-1, 0.5], hi=[-0.5, 1]), max_boxes=2000, time_limit=10)  # x0 < 0: sqrt is NaN
     if expr == "sqrt":
         assert not rep.certified
     else:

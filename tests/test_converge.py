@@ -31,7 +31,7 @@ def small_problem(seed=0):
 def test_the_best_iterate_is_returned_not_the_last():
     model, X, V = small_problem()
     # a rate far too high for this problem: Adam oscillates, so the last epoch is not the best
-    s = TrainSettings(epochs=120, lr=0.3, nominal_weight=0.0, plateau_window=0, polish_iterations=0)
+    s = TrainSettings(epochs=120, lr=0.3, nominal_weight=0.0, plateau_window=0, polish_iterations=0, tube_copies=0)
     res = fit_converged(model, X, V, s, progress=False)
     assert res.final_loss > min(res.loss_history) * 1.01  # the run did end above its best
     assert res.best_loss == pytest.approx(min(res.loss_history), rel=1e-12)

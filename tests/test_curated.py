@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from lyapcert.analysis import demo_contradictions
-from lyapcert.analysis.curated import SETS, curated, hardest6, label
+from lyapcert.analysis.crossings import demo_crossings
+from lyapcert.analysis.curated import SELF_CROSSING, SETS, curated, hardest6, label
 from lyapcert.errors import UnknownNameError
 
 
@@ -33,3 +34,12 @@ def test_hardest_six_and_errors():
     assert [d.name for d in shapes] == ["BendedLine", "DoubleBendedLine", "JShape_2", "Leaf_1", "Leaf_2", "Snake"]
     with pytest.raises(UnknownNameError, match="loop_out"):
         curated("loops")
+
+
+@pytest.mark.parametrize("name", [n for n in SETS if curated(n).dim == 2])
+def test_self_crossing_diagnostic_matches_the_label(name):
+    found = demo_crossings(curated(name))
+    if name in SELF_CROSSING:
+        assert found.demos_with_self_crossing == list(range(curated(name).n_demos))
+    else:
+        assert found.demos_with_self_crossing == []

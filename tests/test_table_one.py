@@ -23,9 +23,10 @@ def row(energy, shape, seed=0, **kw):
 
 def test_columns_follow_the_rows():
     rows = [
-        row("qf", "Snake"), row("qf", "Multi_Models_1"), row("qf", "loop_out", radial_witnesses=10, radial_resolved_share=0.0),
+        row("qf", "Snake"), row("qf", "Multi_Models_1"), row("qf", "spiral_out", radial_witnesses=10, radial_resolved_share=0.0),
         row("sos", "Snake", audit_critical_point=2), row("sos", "Multi_Models_1", all_converged=False),
-        row("ref", "Snake"), row("ref", "Multi_Models_1"), row("ref", "loop_out", radial_witnesses=10, radial_resolved_share=1.0),
+        row("ref", "Snake"), row("ref", "Multi_Models_1"), row("ref", "spiral_out", radial_witnesses=10, radial_resolved_share=1.0),
+        row("ref", "loop_out", radial_witnesses=10, radial_resolved_share=0.0),  # self-crossing: not counted
         row("ref", "hook", radial_witnesses=4, radial_resolved_share=0.9, e1=0.3),
         row("neum", "Snake", status="error", error="boom"),
     ]
@@ -48,13 +49,26 @@ def test_columns_follow_the_rows():
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(st.floats(0, 1), min_size=1, max_size=6))
-def test_resolved_share_tick_threshold(shares):
-    rows = [row("ref", "loop_out", seed=k, radial_witnesses=5, radial_resolved_share=s) for k, s in enumerate(shares)]
+@given(st.floats(0, 1), st.floats(0, 1))
+def test_resolved_share_tick_threshold(a, b):
+    rows = [row("ref", "spiral_out", radial_witnesses=5, radial_resolved_share=a),
+            row("ref", "hook", radial_witnesses=5, radial_resolved_share=b)]
     got = measure_table_one(rows)["ref"]["Non-radially-increasing trajectories"]
-    mean = sum(shares) / len(shares)
+    mean = (a + b) / 2
     assert math.isclose(got["share"], mean, rel_tol=1e-12, abs_tol=1e-12)
     assert got["tick"] == ("✓" if mean >= RESOLVED_TICK else "partly" if mean > 0 else "—")
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.floats(0, 1), st.floats(1e-4, 1.0)), min_size=1, max_size=5, unique_by=lambda t: t[1]),
+       st.sampled_from(["joint", "energy-first"]))
+def test_seeds_are_restarts_chosen_by_the_training_objective(seeds, fit):
+    key = "e2" if fit == "energy-first" else "train_loss"
+    rows = [row("ref", "hook", seed=k, fit=fit, radial_witnesses=5, radial_resolved_share=share, **{key: obj})
+            for k, (share, obj) in enumerate(seeds)]
+    got = measure_table_one(rows)["ref"]["Non-radially-increasing trajectories"]
+    chosen = min(seeds, key=lambda t: t[1])[0]
+    assert math.isclose(got["share"], chosen, rel_tol=1e-12, abs_tol=1e-12)
 
 
 def test_paper_table_has_every_family():
@@ -115,3 +129,16 @@ def test_table_three_inconsistency_arithmetic():
     lines = table_three_inconsistencies()
     assert any(line.startswith("REF V_rmse: printed mean 1.44") for line in lines)
     assert not any("SEA" in line for line in lines)  # the SEA means are feasible
+
+
+def test_expressiveness_table_marks_self_crossing_sets_and_shows_the_chosen_restart():
+    from lyapcert.bench.expressiveness import expressiveness_markdown
+
+    rows = [row("ref", "loop_out", radial_witnesses=7, radial_resolved_share=0.25, e1=0.2),
+            row("ref", "hook", seed=0, fit="energy-first", radial_witnesses=9, radial_resolved_share=0.5, e1=0.3, e2=0.2),
+            row("ref", "hook", seed=1, fit="energy-first", radial_witnesses=9, radial_resolved_share=0.75, e1=0.1, e2=0.1),
+            row("qf", "Snake")]
+    md = expressiveness_markdown(rows)
+    assert "| loop_out (crosses itself) | 7 | REF | 0.25 (0.20) |" in md
+    assert "| hook | 9 | REF |  | 0.75 (0.10) [2] |" in md
+    assert "Snake" not in md

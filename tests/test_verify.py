@@ -15,7 +15,7 @@ from scipy.linalg import solve_continuous_lyapunov
 from lyapcert.dynamics import StableDynamics
 from lyapcert.energies import Energy, EnergyProperties, make
 from lyapcert.errors import DimensionError, InvalidInputError, UnknownNameError
-from lyapcert.verify import VERDICT_FOUND, VERDICT_NONE, AuditReport, audit, domain_from_demos
+from lyapcert.verify import VERDICT_FOUND, VERDICT_NONE, AuditReport, Box, audit, domain_from_demos
 from lyapcert.cli.audit import domain_for_run, main_audit
 
 # small budgets: the whole file must stay well under a minute
@@ -187,7 +187,7 @@ def test_linear_system_with_lyapunov_equation_certificate_passes_casadi_only():
     x = sx()
     V = ca.Function("V", [x], [x.T @ P @ x])
     f = ca.Function("f", [x], [A @ x])
-    rep = audit(V, f, domain=([-2.0, -1.0], [1.0, 3.0]), **SMALL)
+    rep = audit(V, f, domain=Box(lo=[-2.0, -1.0], hi=[1.0, 3.0]), **SMALL)
     assert rep.verdict == VERDICT_NONE, rep.to_text()
     assert rep.grid["backend"].startswith("casadi") and "torch" not in rep.energy + rep.field
     assert rep.results["decrease"].margin < 0 and rep.results["positivity"].margin < 0

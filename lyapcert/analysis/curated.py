@@ -7,7 +7,13 @@ that ``tests/test_curated.py`` holds the diagnostic to):
 
 * ``loop_out`` (2-D, contradictions): each demo leaves the ray at its start angle, turns once
   around the target while its radius grows by a factor 1.6-2, then spirals in -- the same
-  ray is crossed again farther out (the situation of the paper's Fig. 2).
+  ray is crossed again farther out (the situation of the paper's Fig. 2). Each demo also
+  **crosses itself** (its inward spiral cuts its outward one at radius 10.7-11.5), so no
+  energy of any family decreases along it (:mod:`lyapcert.analysis.crossings`): the set
+  cannot tell families apart, and is kept as that negative control (``SELF_CROSSING``).
+* ``spiral_out`` (2-D, contradictions, no self-crossing): each demo winds 1.2 turns outwards
+  while its radius doubles, turns back through the channel between its own windings and
+  drops in -- the radial contradiction of ``loop_out`` without the crossing.
 * ``hook`` (2-D, contradictions): an S-bend that passes a ray close in and later far out.
 * ``lines`` (2-D, none): straight lines to the target.
 * ``inward_spirals`` (2-D, none): spirals whose radius decreases strictly while they wind.
@@ -50,6 +56,29 @@ def loop_out(n_demos: int = 5) -> Demonstrations:
         r = np.where(s < 0.8, 10.0 * (1 + (grow - 1) * s / 0.8), 10.0 * grow * (1 - s) / 0.2)
         paths.append(np.stack([r * np.cos(phi), r * np.sin(phi)], 1))
     return _demos(paths, "loop_out")
+
+
+def spiral_out(n_demos: int = 5) -> Demonstrations:
+    """Outwards for 1.2 turns (``phi = a0 + 2.4 pi s / 0.8``, radius 10 -> 20), then back by
+    0.7 turns while the radius is still above the first winding's, then in to the target.
+
+    The rays of angle ``a0 .. a0 + 0.4 pi`` are crossed at radius 10-11.7 and again at 18.3-20
+    (the contradictions); the return leg finishes turning back (a smoothstep over the first
+    half of its time) before its radius falls to the first winding's, so it never cuts the
+    outward spiral (tested).
+    """
+    paths = []
+    turn, back = 2.4 * np.pi, 0.3 * np.pi
+    for k in range(n_demos):
+        a0 = 0.3 * k
+        s = _ease(np.linspace(0, 1, T))
+        u = np.clip((s - 0.8) / 0.2, 0.0, 1.0)
+        v = np.clip(u / 0.5, 0.0, 1.0)
+        v = v * v * (3 - 2 * v)
+        phi = np.where(s < 0.8, a0 + turn * s / 0.8, a0 + turn - (turn - 2 * np.pi + back) * v)
+        r = np.where(s < 0.8, 10.0 * (1 + s / 0.8), 20.0 * (1 - u))
+        paths.append(np.stack([r * np.cos(phi), r * np.sin(phi)], 1))
+    return _demos(paths, "spiral_out")
 
 
 def hook(n_demos: int = 5) -> Demonstrations:
@@ -103,12 +132,17 @@ def scan(n_demos: int = 3) -> Demonstrations:
 #: name -> (builder, contains_radial_contradictions or None when not labelled)
 SETS: dict[str, tuple[Callable[[], Demonstrations], bool | None]] = {
     "loop_out": (loop_out, True),
+    "spiral_out": (spiral_out, True),
     "hook": (hook, True),
     "lines": (lines, False),
     "inward_spirals": (inward_spirals, False),
     "lifted_lasa": (lifted_lasa, None),
     "scan": (scan, None),
 }
+
+
+#: sets whose demonstrations cross themselves by construction (no energy decreases along them)
+SELF_CROSSING: frozenset[str] = frozenset({"loop_out"})
 
 
 def curated(name: str) -> Demonstrations:

@@ -20,7 +20,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from ..analysis.curated import SETS, label
+from ..analysis.curated import SELF_CROSSING, SETS, label
 from .cells import CERT_VERDICTS
 from .paper import NAMES, PAPER_ENERGIES, PAPER_TABLE_ONE, PAPER_TABLE_THREE, PAPER_TABLE_TWO, table_three_inconsistencies
 
@@ -176,13 +176,17 @@ def measure_table_one(rows: Sequence[Row]) -> dict[str, dict[str, Any]]:
       training pipeline, not of the energy: the projection of Eq. 5 trains any differentiable
       energy jointly.
     * **Non-radially-increasing trajectories** -- on the curated sets that contain radial
-      contradictions by construction (:func:`lyapcert.analysis.curated.label`), the mean share
-      of radial-contradiction witness pairs the learned energy resolves (``V`` lower at the
-      later point) and the mean E1 (Eq. 25; 0 is perfect alignment), per fit method; the tick
+      contradictions by construction (:func:`lyapcert.analysis.curated.label`) and do not
+      cross themselves (``loop_out`` does: no energy of any family decreases along it, see
+      :mod:`lyapcert.analysis.crossings`), the mean share of radial-contradiction witness
+      pairs the learned energy resolves (``V`` lower at the later point) and the mean E1
+      (Eq. 25; 0 is perfect alignment), per fit method. Where a set has several seeds, the
+      seeds are restarts, chosen as the training would choose: the lowest training loss for a
+      joint fit, the lowest E2 (the alignment objective) for an energy-first fit. The tick
       follows the fit method with the highest share: a tick at share >= :data:`RESOLVED_TICK`,
       "partly" above 0. A radially increasing energy resolves none by construction.
     """
-    contradictory = {name for name in SETS if label(name)}
+    contradictory = {name for name in SETS if label(name) and name not in SELF_CROSSING}
     table: dict[str, dict[str, Any]] = {}
     for fam in dict.fromkeys(r["energy"] for r in rows):
         fam_rows = [r for r in rows if r["energy"] == fam]
@@ -232,7 +236,7 @@ def _non_radial(cur: list[Row]) -> dict[str, Any]:
         return {"tick": NO_DATA, "evidence": "no curated contradictory cell"}
     per_fit = {}
     for fit in dict.fromkeys(str(r.get("fit")) for r in cur):
-        rs = [r for r in cur if str(r.get("fit")) == fit]
+        rs = chosen_restarts([r for r in cur if str(r.get("fit")) == fit])
         per_fit[fit] = (finite_mean(r["radial_resolved_share"] for r in rs), finite_mean(r["e1"] for r in rs), rs)
     best = max(per_fit, key=lambda k: per_fit[k][0])
     share, e1, _ = per_fit[best]
@@ -240,6 +244,20 @@ def _non_radial(cur: list[Row]) -> dict[str, Any]:
     return {"tick": tick, "share": share, "e1": e1, "n": len(cur), "fit": best,
             "evidence": "; ".join(f"{fit}: resolved share {sh:.2f}, E1 {e:.3f} over {len(rs)} cells "
                                   f"({', '.join(sorted({r['shape'] for r in rs}))})" for fit, (sh, e, rs) in per_fit.items())}
+
+
+def chosen_restarts(rows: Sequence[Row]) -> list[Row]:
+    """One row per shape and fit method: the seed the training would keep (lowest
+    ``train_loss`` for a joint fit, lowest ``e2`` for an energy-first fit; NaN last)."""
+    def objective(r: Row) -> float:
+        v = r.get("e2") if r.get("fit") == "energy-first" else r.get("train_loss")
+        v = float(v) if v is not None else math.nan
+        return v if math.isfinite(v) else math.inf
+
+    groups: dict[tuple[str, str], list[Row]] = {}
+    for r in rows:
+        groups.setdefault((str(r["shape"]), str(r.get("fit"))), []).append(r)
+    return [min(g, key=objective) for g in groups.values()]
 
 
 def table_one_markdown(rows: Sequence[Row], sources: Sequence[str] = ()) -> str:

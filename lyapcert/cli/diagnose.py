@@ -4,6 +4,8 @@ A radial contradiction is a pair of times on one ray from the target where the l
 farther out (``r2 > (1 + rel_tol) r1``); no radially increasing energy can decrease along such
 a demonstration. ``E1 = 1 + mean cos(gradV, xdot)`` and ``E2 = 1 + mean tanh(10 cos(gradV, xdot))``
 over the samples (:mod:`lyapcert.analysis.alignment`) with ``V = x^T x``; 0 is perfect alignment.
+In 2-D it also reports self-crossings (:mod:`lyapcert.analysis.crossings`), along which no
+energy at all decreases.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from pathlib import Path
 
 import matplotlib
 
-from ..analysis import demo_contradictions, energy_alignment
+from ..analysis import demo_contradictions, demo_crossings, energy_alignment
 from ..energies import family, names
 from ..plotting import plot_alignment_map, plot_radial_contradiction, save_figure
 from .common import add_data_source, load_demos
@@ -45,6 +47,8 @@ def run(args: argparse.Namespace) -> int:
     if found.n_affected:
         radial = ", ".join(n.upper() for n in names() if family(n).properties.radially_increasing)
         print(f"no radially increasing energy ({radial}) can decrease along the affected demonstrations")
+    if demos.dim == 2:
+        print(f"crossings: {demo_crossings(demos).summary()}")
     args.out.mkdir(parents=True, exist_ok=True)
     if demos.dim == 2:
         print(f"wrote {save_figure(plot_radial_contradiction(demos), args.out / 'radial_contradiction.png')}")

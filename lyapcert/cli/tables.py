@@ -5,6 +5,8 @@
   family over the shapes they all have (:func:`lyapcert.bench.tables.paper_tables_markdown`);
 * ``table-one`` -- Table I measured from the cells beside the paper's, with the evidence
   (:func:`lyapcert.bench.tables.table_one_markdown`);
+* ``expressiveness`` -- per shape with radial contradictions, family and fit method, the share
+  of witness pairs resolved and E1 (:func:`lyapcert.bench.expressiveness.expressiveness_markdown`);
 * ``compare A B`` -- two sweeps of the same cells side by side, with Welch's ``t`` per cell
   (:func:`lyapcert.bench.compare.compare_markdown`): did a change move the results beyond
   seed noise?
@@ -17,6 +19,7 @@ from __future__ import annotations
 import argparse
 
 from ..bench.compare import compare_markdown
+from ..bench.expressiveness import expressiveness_markdown
 from ..bench.store import load_result_dirs
 from ..errors import InvalidInputError
 from ..bench.tables import paper_tables_markdown, table_one_markdown
@@ -24,11 +27,11 @@ from ..bench.tables import paper_tables_markdown, table_one_markdown
 HELP = "print the paper's Tables II-III or Table I, measured from lyapcert bench output directories"
 DESCRIPTION = ("paper: Tables II and III of the cells beside the paper's, and the SEA ordering of the families; "
                "table-one: Table I measured from the cells (audit, Multi_Models, joint fit, curated sets) beside "
-               "the paper's; compare A B: two sweeps side by side with Welch's t per cell. Markdown on stdout.")
+               "the paper's; expressiveness: the radial contradictions each family resolves, per set and fit; compare A B: two sweeps side by side with Welch's t per cell. Markdown on stdout.")
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("table", choices=("paper", "table-one", "compare"), help="which table")
+    p.add_argument("table", choices=("paper", "table-one", "expressiveness", "compare"), help="which table")
     p.add_argument("dirs", nargs="+", metavar="RESULTS_DIR", help="lyapcert bench output directories (holding cells/)")
 
 
@@ -41,5 +44,8 @@ def run(args: argparse.Namespace) -> int:
         print(compare_markdown(rows_a, rows_b, args.dirs[0], args.dirs[1]))
         return 0
     rows = load_result_dirs(args.dirs)
-    print(paper_tables_markdown(rows) if args.table == "paper" else table_one_markdown(rows, sources=args.dirs))
+    if args.table == "expressiveness":
+        print(expressiveness_markdown(rows))
+    else:
+        print(paper_tables_markdown(rows) if args.table == "paper" else table_one_markdown(rows, sources=args.dirs))
     return 0

@@ -12,17 +12,32 @@ constant-rate Adam loop of Section IV-A:
    2.86e-3 after 1.60e-3 thirteen epochs earlier).
 2. **A nominal term against the dead gradient of Eq. 5** (see below), with weight
    ``nominal_weight`` decaying linearly to 0 over the first ``nominal_fraction`` of the
-   epochs, so that the objective of the rest of the run is Eq. 2's alone.
+   epochs (default: all of them). The term costs Eq. 2 nothing at its optimum (below), and
+   a term switched off half-way let the dead gradient come back: Snake seed 2 fell into the
+   bad optimum again (SEA 600-715 mm^2, loss 3.3e-3) with 450 or 550 epochs and the term
+   gone after half of them, and with the term over all epochs it did not (SEA 135-140).
 3. **The best iterate is kept**: the parameters of the lowest Eq. 2 loss seen (measured at
-   every Adam epoch and L-BFGS evaluation) are the ones returned, not the last.
+   every Adam epoch, whatever the nominal weight, and every L-BFGS evaluation) are the ones
+   returned, not the last.
 4. **A plateau stop**: Adam ends early once its best Eq. 2 loss has improved by less than
-   ``plateau_rtol`` (relative) over ``plateau_window`` epochs, after the nominal term is gone.
+   ``plateau_rtol`` (relative) over ``plateau_window`` epochs, after the nominal term is gone
+   (with the default ``nominal_fraction = 1`` the term is gone only at the end, so the stop
+   applies to schedules that end the term earlier).
 5. **An L-BFGS polish** (``torch.optim.LBFGS``, strong Wolfe line search) for at most
    ``polish_iterations`` iterations on Eq. 2's loss, from the best Adam iterate: full-batch
    quasi-Newton steps reach in a hundred iterations what Adam reaches in thousands of epochs.
 6. **Restarts** (``restarts > 1``): that many independent short Adam runs from different
    seeds (``restart_epochs`` each), the one with the lowest Eq. 2 loss continued. Off by
    default (it costs ``restarts x restart_epochs`` epochs).
+7. **A corrective tube** (``tube_copies`` copies, ``tube_sigma``, ``tube_rate``;
+   :mod:`lyapcert.fit.tube`): samples offset across the motion whose target velocity pulls
+   back onto the demonstration. Eq. 2's loss is then taken over the demonstration samples
+   and the tube samples together (the record's ``data_loss`` is Eq. 2's on the
+   demonstrations alone). It is the one part that changes the objective: the others make
+   the optimiser reach Eq. 2's minimum, but on Snake a lower Eq. 2 loss stopped buying a
+   lower SEA (seed 1: 1.82e-3 -> 1.63e-3 with 1500 epochs and 300 polish iterations left
+   SEA at 161-167 mm^2), because SEA measures how a rollout's errors accumulate off the
+   data, which Eq. 2 does not see. ``tube_copies=0`` restores Eq. 2's objective exactly.
 
 **The dead gradient, and why the nominal term removes it.** Where the projection is active
 (``a = o . gradV > -rho``), Eq. 5 gives ``f = (I - g g^T / |g|^2) o - rho g / |g|^2`` with
@@ -34,13 +49,17 @@ The default nominal term (``nominal="correction"``) is ``beta mean |f - o|^2 = b
 (ReLU(a + rho) / |g|)^2``, the size of the correction Eq. 5 applies. It is zero where ``o``
 already decreases ``V`` fast enough, and elsewhere its gradient is exactly along ``g``, the
 direction Eq. 2's loss cannot see: it pulls ``o`` down to the boundary of the projection,
-after which ``f = o`` and Eq. 2's gradient takes over. (``nominal="velocity"``,
+after which ``f = o`` and Eq. 2's gradient takes over. Moving ``o`` along ``g`` inside the
+active region does not change ``f``, so every ``f`` the projection can produce is reached by
+an ``o`` with a zero term (``o = f`` itself, where the guard is inactive: ``f . g = -rho``
+there): the term never competes
+with Eq. 2's loss for ``f``, it only picks, among the ``o`` that give the same ``f``, one that
+keeps the gradient alive. (``nominal="velocity"``,
 ``beta mean |o - xi_dot|^2``, also revives the gradient, but it pulls every component of
 ``o`` towards the data, and on Snake seed 0 it led to a worse optimum.) The term acts on the
 loss only: the field is Eq. 5 exactly at every step, so the guarantee of Eqs. 7-10 (``Vdot <=
 -rho`` wherever the guard is inactive) holds for the returned model as for any other.
-``beta`` reaches 0 before the plateau stop and the polish, so the returned parameters
-minimise Eq. 2's loss, not a compromise.
+The polish runs on Eq. 2's loss alone, and the best iterate is chosen by Eq. 2's value.
 
 Measured on LASA Snake, REF, 1400 points (one thread, two runs at a time on this 2-core
 machine): the paper's loop (1000 constant-rate Adam epochs, last iterate) gave losses 2.06e-3,
@@ -68,38 +87,46 @@ from ._perf import training_loop
 from .adam import make_adam
 from .joint import FitResult
 from .samples import training_samples
+from .tube import tube_samples
 
 
 @dataclasses.dataclass(frozen=True)
 class TrainSettings:
     """The schedule of :func:`fit_converged` (module docstring)."""
 
-    epochs: int = 700
+    epochs: int = 600
     lr: float = 0.01
     lr_final: float | None = None
     nominal_weight: float = 0.1
-    nominal_fraction: float = 0.5
+    nominal_fraction: float = 1.0
     nominal: str = "correction"
     plateau_window: int = 100
     plateau_rtol: float = 1e-3
     polish_iterations: int = 150
     restarts: int = 1
     restart_epochs: int = 100
+    tube_copies: int = 1
+    tube_sigma: float = 0.02
+    tube_rate: float = 3.0
+    tube_stride: int = 1
 
     def check(self) -> TrainSettings:
-        ints = ("epochs", "plateau_window", "polish_iterations", "restarts", "restart_epochs")
+        ints = ("epochs", "plateau_window", "polish_iterations", "restarts", "restart_epochs", "tube_copies", "tube_stride")
         for k in ints:
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise InvalidInputError(f"training setting {k} must be an integer >= 0, got {v!r}")
-        if self.epochs < 1 or self.restarts < 1:
-            raise InvalidInputError(f"epochs and restarts must be >= 1, got {self.epochs} and {self.restarts}")
+        if self.epochs < 1 or self.restarts < 1 or self.tube_stride < 1:
+            raise InvalidInputError(f"epochs, restarts and tube_stride must be >= 1, got {self.epochs}, {self.restarts} "
+                                    f"and {self.tube_stride}")
         if not (math.isfinite(self.lr) and self.lr > 0):
             raise InvalidInputError(f"lr must be a finite number > 0, got {self.lr}")
         if self.lr_final is not None and not 0 < self.lr_final <= self.lr:
             raise InvalidInputError(f"need 0 < lr_final <= lr, got lr = {self.lr}, lr_final = {self.lr_final}")
         if self.nominal not in ("correction", "velocity"):
             raise InvalidInputError(f"nominal must be 'correction' or 'velocity', got {self.nominal!r}")
+        if not (math.isfinite(self.tube_sigma) and self.tube_sigma >= 0 and math.isfinite(self.tube_rate) and self.tube_rate >= 0):
+            raise InvalidInputError(f"tube_sigma and tube_rate must be finite and >= 0, got {self.tube_sigma} and {self.tube_rate}")
         if not (self.nominal_weight >= 0 and 0 <= self.nominal_fraction <= 1 and self.plateau_rtol >= 0):
             raise InvalidInputError("nominal_weight >= 0, nominal_fraction in [0, 1] and plateau_rtol >= 0 are required")
         return self
@@ -158,8 +185,7 @@ def _adam_stage(model: StableDynamics, x, v, s: TrainSettings, epochs: int, best
         opt.zero_grad(set_to_none=True)
         loss, value = _losses(model, x, v, beta, s.nominal)
         loss.backward()
-        if beta == 0:  # the objective is Eq. 2's alone: its loss is comparable across epochs
-            best.offer(value, f"{label} epoch {epoch}")
+        best.offer(value, f"{label} epoch {epoch}")  # Eq. 2's value, comparable whatever beta is
         opt.step()
         history.append(value)
         bar.update(1, postfix=f"loss {value:.4g}")
@@ -218,7 +244,9 @@ def fit_converged(model: StableDynamics, positions: Any, velocities: Any, settin
     the model is left at the best iterate.
     """
     s = settings.check()
-    x, v = training_samples(positions, velocities, model.dim, model.dtype)
+    x_data, v_data = training_samples(positions, velocities, model.dim, model.dtype)
+    x, v = tube_samples(x_data, v_data, s.tube_sigma, s.tube_rate, s.tube_copies, seed=seed,
+                        stride=s.tube_stride)
     start = time.perf_counter()
     record: dict[str, Any] = {"settings": dataclasses.asdict(s)}
     total = s.epochs + (s.restarts * s.restart_epochs if s.restarts > 1 else 0)
@@ -236,8 +264,14 @@ def fit_converged(model: StableDynamics, positions: Any, velocities: Any, settin
         record["polish"] = _polish(model, x, v, s.polish_iterations, best, history)
         record["polish"]["seconds"] = time.perf_counter() - t0
         best.restore()
-    record.update(best_loss=best.loss, best_at=best.where, last_loss=history[-1] if history else math.nan)
+    record.update(best_loss=best.loss, best_at=best.where, last_loss=history[-1] if history else math.nan,
+                  samples=len(x), data_loss=_data_loss(model, x_data, v_data))
     return FitResult(history, time.perf_counter() - start, record)
+
+
+def _data_loss(model: StableDynamics, x: torch.Tensor, v: torch.Tensor) -> float:
+    """Eq. 2's loss on the demonstrations alone (without the tube) at the current parameters."""
+    return float(torch.mean((model(x).detach() - v) ** 2))
 
 
 def _restarts(model: StableDynamics, x, v, s: TrainSettings, bar: Progress, seed: int) -> dict[str, Any]:

@@ -33,10 +33,11 @@ from .certificate_report import VERDICT_CERTIFIED, CertificateReport
 from .certify import certify
 from .certify_global import VERDICT_GLOBAL, GlobalCertificate, Obligation, certify_global
 from .conditions import CONDITIONS
-from .domain import domain_from_demos
+from .domain import Box, domain_from_demos
 from .interval import COVERED_OPS, IntervalFunction, UnsupportedOpError, interval_eval
 
 __all__ = [
+    "Box",
     "AuditReport",
     "CONDITIONS",
     "COVERED_OPS",

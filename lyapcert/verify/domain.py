@@ -1,12 +1,78 @@
-"""The region a certificate is checked on: a box of the state space in model coordinates."""
+"""The region a certificate is checked on: a box of the state space in model coordinates.
+
+**One box convention.** A box is ``(lo, hi)``: two arrays of length ``n``, the lower corner
+then the upper corner (``domain=([-1, -1], [1, 1])``). Also accepted, because they cannot be
+misread: a :class:`Box` (``Box(lo, hi)``, or ``Box.from_axes([(lo_1, hi_1), ...])`` for
+per-axis pairs, named as such), a ``scipy.optimize.Bounds`` (its ``lb`` and ``ub``), a pair
+of 1-D arrays ``(lo, hi)`` as code computes them, and demonstrations (their bounding box with
+a 10% margin). Numbers nested by hand that read as a valid box both as ``(lo, hi)`` and as
+per-axis pairs, the two boxes being different (``[(-1, 1), (0.5, 2)]`` in 2-D), are refused
+with a message showing both spellings; so is a list of ``n`` per-axis pairs in ``n != 2``
+dimensions that is not named with :meth:`Box.from_axes`.
+The CLI's ``--box LO_1,...,LO_n,HI_1,...,HI_n`` is the same convention, flattened.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
 from ..errors import DimensionError, InvalidInputError
+
+
+class Box(NamedTuple):
+    """An axis-aligned box ``[lo_1, hi_1] x ... x [lo_n, hi_n]``; unpacks as ``lo, hi``."""
+
+    lo: Any
+    hi: Any
+
+    @classmethod
+    def from_axes(cls, pairs: Sequence[Sequence[float]]) -> Box:
+        """The box of per-axis ``(lo_i, hi_i)`` pairs (the form of ``scipy.optimize.minimize``'s ``bounds``)."""
+        try:
+            a = np.asarray(pairs, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"Box.from_axes needs a sequence of (lo, hi) pairs; got {pairs!r}") from None
+        if a.ndim != 2 or a.shape[1] != 2:
+            raise DimensionError(f"Box.from_axes needs n pairs (lo_i, hi_i), an (n, 2) array; got shape {a.shape}")
+        return cls(a[:, 0].copy(), a[:, 1].copy())
+
+
+def _valid(lo: np.ndarray, hi: np.ndarray) -> bool:
+    return bool(np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo))
+
+
+def _two_arrays(domain: Any) -> bool:
+    """``(lo, hi)`` given as two array objects (what code computes), not as nested numbers."""
+    return (isinstance(domain, (tuple, list)) and len(domain) == 2
+            and all(hasattr(b, "shape") and getattr(b, "ndim", 0) == 1 for b in domain))
+
+
+def _corners(domain: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo, hi)`` of a box given in one of the accepted forms (module docstring)."""
+    if isinstance(domain, Box):
+        return tuple(np.asarray(b, dtype=float).reshape(-1) for b in domain)  # type: ignore[return-value]
+    if hasattr(domain, "lb") and hasattr(domain, "ub"):  # scipy.optimize.Bounds
+        lo, hi = (np.broadcast_to(np.asarray(b, dtype=float), (n,)).copy() for b in (domain.lb, domain.ub))
+        return lo, hi
+    try:
+        a = np.asarray(domain, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"domain must be a box (lo, hi) of two arrays of length {n}; got {domain!r}") from None
+    if a.shape == (n, 2) and n != 2:
+        raise InvalidInputError(
+            f"domain looks like {n} per-axis (lo, hi) pairs; the convention is (lo, hi), two arrays of length {n}. "
+            f"Write domain=Box.from_axes({a.tolist()}) for per-axis pairs, or domain=({a[:, 0].tolist()}, {a[:, 1].tolist()})")
+    if a.shape != (2, n):
+        raise DimensionError(f"domain (lo, hi) must hold two arrays of length {n}; got an array of shape {a.shape}")
+    lo, hi = a[0].copy(), a[1].copy()
+    if n == 2 and not _two_arrays(domain) and _valid(lo, hi) and _valid(a[:, 0], a[:, 1]) and not (np.array_equal(lo, a[:, 0]) and np.array_equal(hi, a[:, 1])):
+        raise InvalidInputError(
+            f"domain {a.tolist()} is ambiguous: as (lo, hi) it is the box lo = {lo.tolist()}, hi = {hi.tolist()}; as "
+            f"per-axis pairs it is lo = {a[:, 0].tolist()}, hi = {a[:, 1].tolist()}. Write Box(lo={lo.tolist()}, "
+            f"hi={hi.tolist()}) or Box.from_axes({a.tolist()}) (lyapcert.verify.Box)")
+    return lo, hi
 
 
 def domain_from_demos(demos: Any, margin: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
@@ -18,9 +84,10 @@ def domain_from_demos(demos: Any, margin: float = 0.1) -> tuple[np.ndarray, np.n
 def resolve_domain(domain: Any, n: int, energy: Any, field: Any) -> tuple[np.ndarray, np.ndarray, str]:
     """``(lo, hi, rule)``: the box ``domain`` names for an ``n``-dimensional energy and field.
 
-    ``domain`` is ``(lo, hi)``, an object with ``bounding_box`` (demonstrations: their box with a
-    10% margin, see :func:`domain_from_demos`), or ``None`` (the demonstrations the field or the
-    energy carries). ``rule`` says which, for the report.
+    ``domain`` is a box in one of the forms of the module docstring, an object with
+    ``bounding_box`` (demonstrations: their box with a 10% margin, see
+    :func:`domain_from_demos`), or ``None`` (the demonstrations the field or the energy
+    carries). ``rule`` says which, for the report.
     """
     if domain is None:
         for obj in (field, energy):
@@ -36,10 +103,7 @@ def resolve_domain(domain: Any, n: int, energy: Any, field: Any) -> tuple[np.nda
     if hasattr(domain, "bounding_box"):
         lo, hi = domain_from_demos(domain)
         return lo, hi, f"bounding box of the demonstrations {getattr(domain, 'name', '')!r} (margin 0.1)"
-    try:
-        lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in domain)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"domain must be a box (lo, hi) of two arrays of length {n}; got {domain!r}") from None
+    lo, hi = _corners(domain, n)
     if lo.shape != (n,) or hi.shape != (n,):
         raise DimensionError(f"domain (lo, hi) must hold two arrays of length {n}; got shapes {lo.shape} and {hi.shape}")
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
