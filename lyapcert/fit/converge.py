@@ -176,7 +176,7 @@ def _adam_stage(model: StableDynamics, x, v, s: TrainSettings, epochs: int, best
     """Adam with the cosine rate and the nominal term; returns the stage's record."""
     params = list(model.parameters())
     opt = make_adam(params, s.lr)
-    nominal_until = s.nominal_fraction * epochs
+    nominal_until = s.nominal_fraction * epochs if s.nominal_weight > 0 else 0.0  # no term: the plateau rule applies at once
     stop_epoch = None
     for epoch in range(epochs):
         if s.lr_final is not None:
