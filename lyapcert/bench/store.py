@@ -6,25 +6,36 @@
 * ``cells.csv`` / ``cells.json`` -- the tidy table, one row per cell
   (:data:`~lyapcert.bench.cells.COLUMNS`, :func:`write_tables`);
 * ``sweep.json`` -- the command and settings of the last run, and ``runs``: one record per
-  run (:func:`read_sweep_record`, :func:`write_sweep_record`);
-* ``summary.md`` -- Tables II and III of the cells (:func:`summarise`).
+  run, appended when the run ends or is interrupted (:func:`read_sweep_record`,
+  :func:`write_sweep_record`, :func:`append_sweep_run`);
+* ``summary.md`` -- Tables II and III of the cells (:func:`summarise`);
+* ``sweep.lock`` -- the :class:`filelock.FileLock` a sweep holds while it writes ``out``
+  (:func:`sweep_lock`): a second sweep on the same ``out`` refuses at once, or waits.
+
+A write goes to a temporary file beside its target and is renamed onto it, so a reader (or a
+sweep interrupted mid-write) never sees a partial file, and the temporary file is removed
+when the write fails or is interrupted.
 
 In JSON, NaN is ``null`` and infinities are the strings ``"inf"`` / ``"-inf"``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import math
 import os
+import sys
+import uuid
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
+import filelock
 import numpy as np
 
-from ..errors import InvalidInputError
+from ..errors import InvalidInputError, LyapcertError
 from .cells import COLUMNS, FLOAT_COLUMNS
 from .tables import summary_markdown
 
@@ -39,16 +50,64 @@ def cell_path(out: str | Path, energy: str, shape: str, seed: int) -> Path:
     return Path(out) / "cells" / f"{_safe(energy)}__{_safe(shape)}__{int(seed)}.json"
 
 
+#: The lock file of a sweep's output directory (:func:`sweep_lock`).
+LOCK_NAME = "sweep.lock"
+
+
+class SweepInUseError(LyapcertError, RuntimeError):
+    """Another sweep holds the output directory's lock (:func:`sweep_lock`)."""
+
+
 def _atomic_write_text(path: Path, text: str) -> Path:
-    """Write ``text`` to a temporary file beside ``path``, then rename it onto ``path``."""
+    """Write ``text`` to a temporary file beside ``path``, then rename it onto ``path``; the
+    temporary file (unique to this call) is removed if anything, Ctrl-C included, stops it."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        with open(tmp, "w") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return path
+
+
+def lock_path(out: str | Path) -> Path:
+    """``out/sweep.lock``, the file :func:`sweep_lock` locks."""
+    return Path(out) / LOCK_NAME
+
+
+@contextlib.contextmanager
+def sweep_lock(out: str | Path, *, wait: bool = False) -> Iterator[Path]:
+    """Hold :func:`lock_path` (a :class:`filelock.FileLock`; on a local file system an OS lock,
+    which the OS releases if the process dies) for the block, creating ``out`` if needed: one
+    sweep at a time writes ``out``.
+
+    ``wait``: when another run holds it, say so on stderr and wait for it; otherwise refuse at once.
+
+    Raises:
+        SweepInUseError: another run (process or thread) holds the lock and ``wait`` is false.
+    """
+    path = lock_path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lock = filelock.FileLock(path)
+    try:
+        lock.acquire(timeout=0)
+    except filelock.Timeout:
+        if not wait:
+            raise SweepInUseError(
+                f"{Path(out)} is in use: another lyapcert bench run holds its lock {path} (expected a free "
+                "output directory); wait for that run to finish, add --wait to queue behind it, or use another --out"
+            ) from None
+        print(f"lyapcert bench: note: another run holds {path}; waiting for it to finish", file=sys.stderr)
+        lock.acquire()
+    try:
+        yield path
+    finally:
+        lock.release()
 
 
 def _jsonable(v: Any) -> Any:
@@ -147,6 +206,15 @@ def read_sweep_record(out: str | Path) -> dict[str, Any]:
 def write_sweep_record(out: str | Path, record: dict[str, Any]) -> Path:
     """Write ``out/sweep.json``."""
     return _atomic_write_text(Path(out) / "sweep.json", json.dumps(_jsonable(record), indent=1))
+
+
+def append_sweep_run(out: str | Path, run: dict[str, Any]) -> Path:
+    """Append ``run`` to the ``runs`` of ``out/sweep.json`` as it is on disk now (so no record
+    written since this run read the file is lost); call it under :func:`sweep_lock`."""
+    record = read_sweep_record(out)
+    runs = record.get("runs")
+    record["runs"] = [*(runs if isinstance(runs, list) else []), run]
+    return write_sweep_record(out, record)
 
 
 def summarise(out: str | Path, command: str | None = None) -> str:

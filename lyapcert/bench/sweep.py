@@ -13,25 +13,36 @@ not yet in ``out/cells`` (:mod:`lyapcert.bench.store`), inline or through any
 the tables and ``summary.md``. A cell that raises is recorded with ``status = "error"`` and
 its message and the sweep goes on; an (energy, fit) pair the energy does not support is
 recorded with ``status = "skipped"``.
+
+One sweep at a time writes ``out``: the sweep holds ``out/sweep.lock`` throughout and another
+refuses at once (or, with ``wait=True``, waits for it). Ctrl-C cancels the cells not yet
+finished (stopping the workers of the pool the sweep made), records the run in ``sweep.json``
+as interrupted and raises :class:`SweepInterrupted`; every finished cell's file is complete
+and no partial file is left, so the same call resumes.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
+import functools
 import multiprocessing as mp
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
 from ..progress import Progress
 from .cells import SweepSettings, empty_row, run_cell
 from .shapes import resolve_shapes
-from .store import cell_path, load_rows, read_row, read_sweep_record, summarise, write_cell, write_sweep_record, write_tables
+from .store import (append_sweep_run, cell_path, load_rows, read_row, read_sweep_record, summarise, sweep_lock, write_cell,
+                    write_sweep_record, write_tables)
 
 
 def resolve_seeds(seeds: int | Iterable[int]) -> list[int]:
@@ -39,6 +50,12 @@ def resolve_seeds(seeds: int | Iterable[int]) -> list[int]:
     if isinstance(seeds, (int, np.integer)):
         return list(range(int(seeds)))
     return [int(s) for s in seeds]
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped a sweep. The message says how many cells are done; their files are
+    complete, the cells that were running left none, and the run is in ``sweep.json`` with
+    ``interrupted: true``: the same call resumes."""
 
 
 def run_sweep(
@@ -53,6 +70,7 @@ def run_sweep(
     retry_errors: bool = False,
     progress: bool = True,
     command: str | None = None,
+    wait: bool = False,
 ) -> list[dict[str, Any]]:
     """Run every (energy, shape, seed) cell not yet in ``out/cells`` and return the rows of
     all the requested cells (those run now and those found).
@@ -64,7 +82,13 @@ def run_sweep(
     processes) otherwise. In parallel, cells use one torch thread unless ``settings.threads``
     says otherwise. ``retry_errors`` reruns the cells whose file records an error (or cannot
     be read). ``command`` is recorded in ``sweep.json`` and ``summary.md``; ``None`` keeps the
-    one an earlier run recorded.
+    one an earlier run recorded. The sweep holds ``out``'s lock
+    (:func:`~lyapcert.bench.store.sweep_lock`) throughout; ``wait`` waits for a run that holds it.
+
+    Raises:
+        SweepInUseError: another run holds ``out`` and ``wait`` is false.
+        SweepInterrupted: Ctrl-C; the cells that had not finished are cancelled (the workers
+            of the executor made here are stopped), nothing partial is left in ``out``.
     """
     out = Path(out)
     energy_list = [e.strip() for e in energies.split(",")] if isinstance(energies, str) else list(energies)
@@ -72,42 +96,74 @@ def run_sweep(
     shape_list, seed_list = resolve_shapes(shapes), resolve_seeds(seeds)
     parallel = executor is not None or workers > 1
     sdict = _settings_dict(settings, parallel)
-    (out / "cells").mkdir(parents=True, exist_ok=True)
+    keys = [(e, sh, sd) for e in energy_list for sh in shape_list for sd in seed_list]
+    with sweep_lock(out, wait=wait):
+        (out / "cells").mkdir(parents=True, exist_ok=True)
+        command = _start_record(out, command, {"energies": energy_list, "shapes": shape_list, "seeds": seed_list,
+                                               "settings": sdict})
+        run = {"command": command, "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+               "executor": _executor_name(executor, parallel), "workers": workers, "cpu_count": os.cpu_count()}
+        specs, done = _pending_cells(out, keys, sdict, retry_errors)
+        execute = functools.partial(_run_cells, executor=executor, workers=workers) if parallel else _run_inline
+        _run_and_record(out, specs, done, run, execute, progress)
+        all_rows = load_rows(out)
+        write_tables(out, all_rows)
+        summarise(out)
+    wanted = set(keys)
+    return [r for r in all_rows if (r["energy"], r["shape"], int(r["seed"])) in wanted]
+
+
+def _start_record(out: Path, command: str | None, grid: dict[str, Any]) -> str | None:
+    """Write this run's command and grid at the top of ``sweep.json`` (the earlier runs kept)
+    and return the command (``None``: the one recorded before)."""
     previous = read_sweep_record(out)
     if command is None:
         command = previous.get("command")
-    record = {"command": command, "energies": energy_list, "shapes": shape_list, "seeds": seed_list,
-              "settings": sdict, "runs": list(previous.get("runs", []))}
-    write_sweep_record(out, record)
-    started, t_start = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), time.perf_counter()
+    write_sweep_record(out, {"command": command, **grid, "runs": list(previous.get("runs", []))})
+    return command
 
-    keys = [(e, sh, sd) for e in energy_list for sh in shape_list for sd in seed_list]
-    specs, done = _pending_cells(out, keys, sdict, retry_errors)
-    n_err = 0
-    with Progress(done + len(specs), label="bench", enabled=progress) as bar:
-        bar.update(done, postfix=f"{done} already done")
 
-        def finish(result: dict[str, Any]) -> None:
-            nonlocal n_err
-            write_cell(out, result)
-            r = result["row"]
-            n_err += r["status"] == "error"
-            bar.update(1, postfix=f"{r['energy']} {r['shape']} s{r['seed']}: {r['status']}" + (f" ({n_err} errors)" if n_err else ""))
+def _executor_name(executor: cf.Executor | None, parallel: bool) -> str:
+    """What ``sweep.json`` records as the run's executor."""
+    if not parallel:
+        return "inline"
+    return type(executor).__name__ if executor is not None else cf.ProcessPoolExecutor.__name__
 
-        executor_name = _run_cells(specs, finish, executor, workers) if parallel else _run_inline(specs, finish)
 
-    record["runs"].append({
-        "command": command, "started": started, "wall_s": round(time.perf_counter() - t_start, 1),
-        "cells_run": len(specs), "cells_already_done": done, "errors": n_err,
-        "executor": executor_name, "workers": workers, "cpu_count": os.cpu_count(),
-    })
-    write_sweep_record(out, record)
+def _run_and_record(out: Path, specs: list[dict[str, Any]], done: int, run: dict[str, Any],
+                    execute: Callable[[list[dict[str, Any]], Callable[[dict[str, Any]], None]], None],
+                    progress: bool) -> None:
+    """Run ``specs`` through ``execute(specs, finish)``, writing each cell's file as it finishes
+    and showing progress, then append ``run`` with its counts to ``sweep.json``.
 
-    wanted = set(keys)
-    all_rows = load_rows(out)
-    write_tables(out, all_rows)
-    summarise(out)
-    return [r for r in all_rows if (r["energy"], r["shape"], int(r["seed"])) in wanted]
+    Raises:
+        SweepInterrupted: Ctrl-C; the run is recorded first, with ``interrupted: true``.
+    """
+    t_start = time.perf_counter()
+    tally = {"cells_run": 0, "errors": 0}
+
+    def record(interrupted: bool) -> None:
+        append_sweep_run(out, {**run, "wall_s": round(time.perf_counter() - t_start, 1), **tally,
+                               "cells_already_done": done, "interrupted": interrupted})
+
+    try:
+        with Progress(done + len(specs), label="bench", enabled=progress, initial=done) as bar:
+            bar.update(0, postfix=f"{done} already done")
+
+            def finish(result: dict[str, Any]) -> None:
+                write_cell(out, result)
+                r = result["row"]
+                tally["cells_run"] += 1
+                tally["errors"] += r["status"] == "error"
+                n_err = tally["errors"]
+                bar.update(1, postfix=f"{r['energy']} {r['shape']} s{r['seed']}: {r['status']}" + (f" ({n_err} errors)" if n_err else ""))
+
+            execute(specs, finish)
+    except KeyboardInterrupt:
+        record(interrupted=True)
+        raise SweepInterrupted(f"{done + tally['cells_run']} of {done + len(specs)} cells done, "
+                               "rerun the same command to resume") from None
+    record(interrupted=False)
 
 
 def _settings_dict(settings: SweepSettings | dict[str, Any] | None, parallel: bool) -> dict[str, Any]:
@@ -143,32 +199,73 @@ def _pending_cells(out: Path, keys: list[tuple[str, str, int]], sdict: dict[str,
     return specs, done
 
 
-def _run_inline(specs: list[dict[str, Any]], finish: Callable[[dict[str, Any]], None]) -> str:
+def _run_inline(specs: list[dict[str, Any]], finish: Callable[[dict[str, Any]], None]) -> None:
     for spec in specs:
         finish(run_cell(spec))
-    return "inline"
 
 
 def _run_cells(specs: list[dict[str, Any]], finish: Callable[[dict[str, Any]], None],
-               executor: cf.Executor | None, workers: int) -> str:
+               executor: cf.Executor | None, workers: int) -> None:
     """Submit every cell to ``executor`` (``None``: a spawned ``ProcessPoolExecutor(workers)``,
     shut down at the end) and pass each result to ``finish`` as it completes; a cell whose worker
-    failed (died, could not pickle, ...) is recorded as an error. Returns the executor's
-    class name."""
+    failed (died, could not pickle, ...) is recorded as an error. If anything stops the loop
+    (Ctrl-C), the cells not finished are cancelled and the pool made here is stopped at once:
+    its workers, which ignore Ctrl-C themselves, are terminated."""
     own = executor is None
+    children_before = set(mp.active_children())
     if own:
-        executor = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+        executor = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker)
+    futures: dict[cf.Future, dict[str, Any]] = {}
     try:
-        futures = {executor.submit(run_cell, spec): spec for spec in specs}
+        with _sigint_ignored() if own else contextlib.nullcontext():  # our workers start with Ctrl-C ignored
+            for spec in specs:
+                futures[executor.submit(run_cell, spec)] = spec
         for fut in cf.as_completed(futures):
-            try:
-                result = fut.result()
-            except Exception as exc:  # noqa: BLE001 -- the worker itself failed
-                row = empty_row(futures[fut])
-                row.update(status="error", error=f"{type(exc).__name__}: {exc}")
-                result = {"row": row, "details": {"traceback": traceback.format_exc()}}
-            finish(result)
+            finish(_result_of(fut, futures[fut]))
+    except BaseException:
+        for fut in futures:
+            fut.cancel()
+        if own:
+            _terminate_children(children_before)
+        raise
     finally:
         if own:
-            executor.shutdown(wait=True)
-    return type(executor).__name__
+            executor.shutdown(wait=True, cancel_futures=True)
+
+
+def _result_of(fut: cf.Future, spec: dict[str, Any]) -> dict[str, Any]:
+    """The cell result of a finished future; an error row when its worker failed."""
+    try:
+        return fut.result()
+    except Exception as exc:  # noqa: BLE001 -- the worker itself failed
+        row = empty_row(spec)
+        row.update(status="error", error=f"{type(exc).__name__}: {exc}")
+        return {"row": row, "details": {"traceback": traceback.format_exc()}}
+
+
+def _init_worker() -> None:
+    """Worker initializer: leave Ctrl-C to the sweep, which stops the pool."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _terminate_children(before: set[mp.process.BaseProcess]) -> None:
+    """Terminate (SIGTERM) the live child processes started since ``before`` was taken: the
+    pool's workers, even those still starting (importing torch) or in the middle of a cell.
+    The pool, broken, then stops at once."""
+    for child in mp.active_children():
+        if child not in before:
+            child.terminate()
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """Ignore SIGINT in the block (from the main thread only; elsewhere a no-op), so processes
+    started in it begin with Ctrl-C ignored; a Ctrl-C within the block is lost."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_DFL if previous is None else previous)  # None: set outside Python
