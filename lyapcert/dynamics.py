@@ -41,17 +41,24 @@ gives ``rho = rho_scale * |xi|^2`` instead.
 
 from __future__ import annotations
 
+import inspect
 import json
+import pickle
+import warnings
+import zipfile
 from pathlib import Path
 from typing import Any, Sequence
 
 import casadi as ca
 import torch
 
-from .energies import Energy, from_file_dict
+from .energies import Energy, from_file_dict, make
+from .energies import names as energy_names
+from .energies import options as energy_options
+from .energies.base import FILE_FORMAT as ENERGY_FORMAT
 from .energies.base import numpy_weights
-from .errors import InvalidInputError, ModelFileError, UnknownNameError
-from .nets import MLP
+from .errors import InvalidInputError, LyapcertError, ModelFileError, UnknownNameError
+from .nets import MLP, layer_shapes
 
 RHO_MODES = ("energy", "quadratic")
 GUARD_MODES = ("relative", "absolute")
@@ -243,21 +250,250 @@ class StableDynamics(torch.nn.Module):
         return path
 
 
+#: The entries of a model file (:meth:`StableDynamics.to_file_dict`) and of its energy
+#: (:meth:`Energy.to_file_dict`), with their types.
+_MODEL_ENTRIES = {"format": str, "energy": dict, "config_json": str, "net_state_dict": dict, "extra_json": str}
+_ENERGY_ENTRIES = {"format": str, "family": str, "dim": int, "dtype": str, "config_json": str, "state_dict": dict}
+_ENERGY_DTYPES = ("float32", "float64")
+#: What :func:`load_model` turns into a :class:`ModelFileError` when rebuilding from a file.
+_REBUILD_ERRORS = (LyapcertError, TypeError, ValueError, RuntimeError)
+
+
+def _not_a_model(path: Path, found: str) -> ModelFileError:
+    """The error for a file that is no lyapcert model at all; ``found`` says what it holds."""
+    return ModelFileError(f"{path} is not a lyapcert model file: {found}")
+
+
+def _inconsistent(path: Path, found: str) -> ModelFileError:
+    """The error for a lyapcert model file whose entries do not fit together."""
+    return ModelFileError(f"{path} is not a consistent lyapcert model: {found}")
+
+
+def _few(items: Sequence[Any], k: int = 4) -> str:
+    """``items`` as a list, cut after ``k`` with the number left out."""
+    shown = ", ".join(repr(i) for i in items[:k])
+    return f"[{shown}{f', ... ({len(items) - k} more)' if len(items) > k else ''}]"
+
+
+def _one_line(exc: BaseException) -> str:
+    """The message of ``exc`` with its whitespace (newlines, tabs) collapsed."""
+    return " ".join(str(exc).split())
+
+
+def _unreadable(path: Path, exc: BaseException) -> str:
+    """What a file that torch cannot load holds. Never torch's own message: it recommends
+    unpickling arbitrary objects, which can run code."""
+    size = path.stat().st_size
+    if size == 0:
+        return "the file is empty (0 bytes)"
+    if not zipfile.is_zipfile(path):
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+        if head.startswith(b"PK"):
+            return f"it starts like a torch (zip) archive but its {size} bytes cannot be read as one (truncated or corrupt?)"
+        return f"found {size} bytes starting with {head!r}, not a torch archive"
+    with zipfile.ZipFile(path) as z:
+        entries = z.namelist()
+    if not any(e.endswith("data.pkl") for e in entries):
+        return f"it is a zip archive but not a torch file (no data.pkl among its entries {_few(entries)})"
+    if isinstance(exc, pickle.UnpicklingError):
+        return (
+            "it is a torch file holding Python objects other than tensors and plain containers, which "
+            "lyapcert does not unpickle (unpickling can run arbitrary code)"
+        )
+    return f"it is a torch archive that cannot be read (truncated or corrupt?; {type(exc).__name__})"
+
+
+def _read_model_file(path: Path) -> Any:
+    """``torch.load(path, weights_only=True)``; ModelFileError saying what the file holds if it fails."""
+    try:
+        with warnings.catch_warnings():  # a damaged pickle header makes torch warn before failing
+            warnings.filterwarnings("ignore", message="Detected pickle protocol", category=UserWarning)
+            return torch.load(path, weights_only=True, map_location="cpu")
+    except Exception as exc:  # torch fails on foreign files in many ways; say what was found instead
+        try:
+            found = _unreadable(path, exc)
+        except Exception:  # the zip directory itself is damaged (bad names, offsets, ...)
+            found = f"a damaged file torch cannot read ({type(exc).__name__})"
+        raise _not_a_model(path, found) from None
+
+
+def _describe(obj: Any) -> str:
+    """A short description of a loaded object that is not a model dict."""
+    if isinstance(obj, torch.Tensor):
+        return f"a tensor of shape {tuple(obj.shape)}"
+    if isinstance(obj, (list, tuple)):
+        return f"a {type(obj).__name__} of {len(obj)} items"
+    return f"a {type(obj).__name__}"
+
+
+def _check_entries(d: dict[Any, Any], spec: dict[str, type], where: str, path: Path) -> None:
+    """ModelFileError unless ``d`` has every entry of ``spec`` with its type."""
+    missing = [k for k in spec if k not in d]
+    if missing:
+        raise _inconsistent(path, f"{where}entries {missing} are missing (found {sorted(map(str, d))})")
+    wrong = [
+        f"{k!r} is {type(d[k]).__name__}, expected {t.__name__}"
+        for k, t in spec.items()
+        if not isinstance(d[k], t) or (t is int and isinstance(d[k], bool))
+    ]
+    if wrong:
+        raise _inconsistent(path, f"{where}entries have the wrong type: {'; '.join(wrong)}")
+
+
+def _json_object(text: str, what: str, path: Path) -> dict[str, Any]:
+    """The JSON object stored as ``text``; ModelFileError if it is not one."""
+    try:
+        value = json.loads(text)
+    except (ValueError, RecursionError):
+        raise _inconsistent(path, f"its {what} is not valid JSON (starts {text[:40]!r})") from None
+    if not isinstance(value, dict):
+        raise _inconsistent(path, f"its {what} holds a JSON {type(value).__name__}, expected an object")
+    return value
+
+
+def _check_weights(sd: dict[Any, Any], what: str, path: Path) -> None:
+    """ModelFileError unless every entry of ``sd`` is a finite floating dense tensor named by a str."""
+    for k, t in sd.items():
+        if not isinstance(k, str) or not isinstance(t, torch.Tensor):
+            raise _inconsistent(path, f"its {what} weights hold {k!r}: {type(t).__name__}, expected named tensors")
+        if t.layout != torch.strided or not t.is_floating_point():
+            raise _inconsistent(path, f"its {what} weight {k!r} has dtype {t.dtype} ({t.layout}), expected a dense floating tensor")
+        n_bad = int((~torch.isfinite(t)).sum())
+        if n_bad:
+            raise _inconsistent(path, f"its {what} weight {k!r} holds {n_bad} NaN or infinite entries (of {t.numel()})")
+
+
+def _state_dict_diff(expected: dict[str, torch.Tensor], saved: dict[str, torch.Tensor]) -> str:
+    """How ``saved`` differs from ``expected`` in keys and shapes ('' if it does not)."""
+    missing = [k for k in expected if k not in saved]
+    unexpected = [k for k in saved if k not in expected]
+    shapes = [
+        f"{k!r} has shape {tuple(saved[k].shape)}, expected {tuple(t.shape)}"
+        for k, t in expected.items()
+        if k in saved and saved[k].shape != t.shape
+    ]
+    parts = [f"missing {_few(missing)}"] if missing else []
+    parts += [f"unexpected {_few(unexpected)}"] if unexpected else []
+    parts += shapes[:3] + ([f"{len(shapes) - 3} more shape mismatches"] if len(shapes) > 3 else [])
+    return "; ".join(parts)
+
+
+def _model_entries(obj: Any, path: Path) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """``(energy entry, field config, field weights, extra)`` of a loaded file, checked."""
+    if not isinstance(obj, dict):
+        raise _not_a_model(path, f"it holds {_describe(obj)}; expected the dict lyapcert writes (format {FILE_FORMAT!r})")
+    if "format" not in obj:
+        raise _not_a_model(
+            path, f"it holds a dict with keys {_few(sorted(map(str, obj)), 8)} and no 'format' entry; expected format {FILE_FORMAT!r}"
+        )
+    if obj["format"] != FILE_FORMAT:
+        raise ModelFileError(f"{path} is not a lyapcert model file (expected format {FILE_FORMAT!r}, got {obj['format']!r})")
+    _check_entries(obj, _MODEL_ENTRIES, "its ", path)
+    config = _json_object(obj["config_json"], "field config_json", path)
+    extra = _json_object(obj["extra_json"], "extra_json", path)
+    _check_weights(obj["net_state_dict"], "field network", path)
+    entry = obj["energy"]
+    _check_entries(entry, _ENERGY_ENTRIES, "its energy's ", path)
+    if entry["format"] != ENERGY_FORMAT:
+        raise _inconsistent(path, f"its energy has format {entry['format']!r}, expected {ENERGY_FORMAT!r}")
+    if entry["dim"] < 1 or entry["dtype"] not in _ENERGY_DTYPES:
+        raise _inconsistent(
+            path, f"its energy has dim {entry['dim']} and dtype {entry['dtype']!r}, expected dim >= 1 and one of {_ENERGY_DTYPES}"
+        )
+    _check_weights(entry["state_dict"], "energy", path)
+    return entry, config, obj["net_state_dict"], extra
+
+
+def _energy_mismatch(entry: dict[str, Any], config: dict[str, Any], exc: BaseException) -> str:
+    """Why :func:`from_file_dict` could not rebuild the energy ``entry`` (without torch's wording)."""
+    name, dim = entry["family"], entry["dim"]
+    try:
+        fresh = make(name, dim, dtype=getattr(torch, entry["dtype"]), **config)
+    except _REBUILD_ERRORS as build:
+        return f"its energy cannot be rebuilt as family {name!r} in dimension {dim} from its saved options: {_one_line(build)}"
+    diff = _state_dict_diff(fresh.state_dict(), entry["state_dict"])
+    if diff:
+        return f"its saved energy weights do not fit family {name!r} in dimension {dim} with its saved options {config}: {diff}"
+    return f"its energy (family {name!r}, dimension {dim}) cannot be restored: {_one_line(exc)}"
+
+
+def _model_energy(entry: dict[str, Any], path: Path) -> Energy:
+    """The energy of a model file, rebuilt by :func:`from_file_dict` after checking that its
+    family exists and declares every saved option."""
+    name = entry["family"]
+    config = _json_object(entry["config_json"], "energy config_json", path)
+    if name not in energy_names():
+        raise _inconsistent(path, f"its energy family {name!r} is not a registered family {sorted(energy_names())}")
+    declared = sorted(energy_options(name))
+    unknown = sorted(set(config) - set(declared))
+    if unknown:
+        raise _inconsistent(
+            path,
+            f"its energy is saved as family {name!r}, whose options are {declared}, but its saved options "
+            f"include {unknown} (the family or its options were edited, or the family changed since the file was written)",
+        )
+    try:
+        return from_file_dict(entry, path)
+    except _REBUILD_ERRORS as exc:
+        raise _inconsistent(path, _energy_mismatch(entry, config, exc)) from None
+
+
+def _field_size_matches(config: dict[str, Any], dim: int, net_sd: dict[str, torch.Tensor], path: Path) -> None:
+    """ModelFileError unless the ``hidden`` widths of ``config`` give a network of as many
+    weights as ``net_sd`` holds (checked before building it, so an edited width cannot
+    allocate a huge network)."""
+    hidden = config.get("hidden", list(inspect.signature(StableDynamics).parameters["hidden"].default))
+    if not isinstance(hidden, list) or not all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in hidden):
+        raise _inconsistent(path, f"its field config has hidden {hidden!r}, expected a list of positive integers")
+    implied = sum(a * b + b for a, b in layer_shapes(dim, hidden, dim))
+    saved = sum(t.numel() for t in net_sd.values())
+    if implied != saved:
+        raise _inconsistent(
+            path,
+            f"its field config (dimension {dim}, hidden {hidden}) describes a network of {implied} weights, "
+            f"but the file holds {saved}",
+        )
+
+
+def _model_field(energy: Energy, config: dict[str, Any], net_sd: dict[str, torch.Tensor], path: Path) -> StableDynamics:
+    """The field around ``energy`` built from its saved ``config`` and weights ``net_sd``."""
+    config = {"guard_mode": "absolute", **config}  # files written before the relative guard existed
+    allowed = set(inspect.signature(StableDynamics).parameters) - {"energy"}
+    unknown = sorted(set(config) - allowed)
+    if unknown:
+        raise _inconsistent(path, f"its field config sets unknown option(s) {unknown}; the options are {sorted(allowed)}")
+    try:
+        model = StableDynamics(energy, **config)
+    except _REBUILD_ERRORS as exc:
+        raise _inconsistent(path, f"its field config is not valid: {_one_line(exc)}") from None
+    diff = _state_dict_diff(model.net.state_dict(), net_sd)
+    if diff:
+        raise _inconsistent(path, f"its saved field-network weights do not fit its config (hidden {config['hidden']}): {diff}")
+    model.net.load_state_dict(net_sd)
+    return model
+
+
 def load_model(path: str | Path) -> tuple[StableDynamics, dict[str, Any]]:
-    """Load a model saved with :meth:`StableDynamics.save`; returns ``(model, extra)``."""
+    """Load a model saved with :meth:`StableDynamics.save`; returns ``(model, extra)``.
+
+    ``path`` is the file or a run directory holding ``model.pt``. The file is read with
+    ``torch.load(weights_only=True)`` (tensors and plain containers only, nothing else is
+    unpickled) and checked entry by entry before anything is built.
+
+    Raises:
+        ModelFileError: no such file; a file that is not a lyapcert model (empty, truncated,
+            random bytes, another zip or torch file); or one that is not consistent (missing
+            or mistyped entries, an unknown energy family or options it does not declare,
+            weights whose keys or shapes do not fit the saved configuration, non-finite
+            weights). The one-line message says what was found.
+    """
     path = Path(path)
     if path.is_dir():
         path = path / "model.pt"
-    if not path.exists():
-        raise ModelFileError(f"no lyapcert model at {path}")
-    obj = torch.load(path, weights_only=True, map_location="cpu")
-    if not isinstance(obj, dict) or obj.get("format") != FILE_FORMAT:
-        got = obj.get("format") if isinstance(obj, dict) else type(obj).__name__
-        raise ModelFileError(f"{path} is not a lyapcert model file (expected format {FILE_FORMAT!r}, got {got!r})")
-    energy = from_file_dict(obj["energy"], path)
-    config = json.loads(obj["config_json"])
-    config.setdefault("guard_mode", "absolute")  # files written before the relative guard existed
-    model = StableDynamics(energy, **config)
-    model.net.load_state_dict(obj["net_state_dict"])
-    return model, json.loads(obj["extra_json"])
-
+    if not path.is_file():
+        raise ModelFileError(f"no lyapcert model at {path}" + (" (it is a directory)" if path.is_dir() else ""))
+    entry, config, net_sd, extra = _model_entries(_read_model_file(path), path)
+    _field_size_matches(config, entry["dim"], net_sd, path)
+    model = _model_field(_model_energy(entry, path), config, net_sd, path)
+    return model, extra

@@ -16,12 +16,17 @@ from .demonstrations import Demonstrations
 from .validation import (
     as_float,
     check_positions,
+    check_scale,
+    check_scaled,
     check_target,
     check_times,
     check_velocities,
     demo_list,
     is_finite_real,
 )
+
+#: Default ``target_tol`` of :func:`from_arrays` and the file loaders.
+DEFAULT_TARGET_TOL = 1e-2
 
 
 def _times_list(times: Any, lengths: list[int], dt: Any) -> list[Any]:
@@ -51,6 +56,20 @@ def _times_list(times: Any, lengths: list[int], dt: Any) -> list[Any]:
     return list(times)
 
 
+def _finite_differences(p: np.ndarray, t: np.ndarray, k: int) -> np.ndarray:
+    """``np.gradient(p, t, axis=0)``; InvalidInputError if it overflows (time steps far
+    smaller than the position steps)."""
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        v = np.gradient(p, t, axis=0)
+    if not np.isfinite(v).all():
+        raise InvalidInputError(
+            f"the finite-difference velocities of demo {k} overflow float64: its smallest time step "
+            f"{float(np.diff(t).min()):.4g} is too small for its position steps (up to "
+            f"{float(np.abs(np.diff(p, axis=0)).max()):.4g}); give velocities or times in larger units"
+        )
+    return v
+
+
 def _check_common_target(pos: list[np.ndarray], target: np.ndarray, target_tol: float, given: bool) -> None:
     """Raise DataError if a demo ends farther than ``target_tol * max |x - target|`` from ``target``."""
     extent = max(float(np.linalg.norm(p - target, axis=1).max()) for p in pos)
@@ -78,7 +97,7 @@ def from_arrays(
     dt: float | None = None,
     target: Any = None,
     name: str = "demonstrations",
-    target_tol: float | None = 1e-2,
+    target_tol: float | None = DEFAULT_TARGET_TOL,
     scale: float | None = None,
 ) -> Demonstrations:
     """Build :class:`~lyapcert.data.Demonstrations` from arrays in data units.
@@ -108,7 +127,7 @@ def from_arrays(
     tim = [check_times(t, k, lengths[k]) for k, t in enumerate(_times_list(times, lengths, dt))]
 
     if velocities is None:
-        vel = [np.gradient(p, t, axis=0) for p, t in zip(pos, tim)]
+        vel = [_finite_differences(p, t, k) for k, (p, t) in enumerate(zip(pos, tim))]
     else:
         vel_in = demo_list(velocities, "velocities", 2)
         if len(vel_in) != len(pos):
@@ -130,4 +149,5 @@ def from_arrays(
                 "every sample coincides with the target, so the default scale max|x - target| "
                 "is 0; pass scale= explicitly"
             )
+    check_scaled(pos, vel, tgt, check_scale(scale))
     return Demonstrations(tuple(pos), tuple(vel), tuple(tim), tgt, scale, name)

@@ -14,6 +14,11 @@ import numpy as np
 
 from ..errors import DataError, DimensionError, InvalidInputError
 
+#: Largest accepted magnitude of a position, velocity, time or target entry. Squares and
+#: differences of such values stay finite in float64 (``(2e150)^2 = 4e300``), so distances,
+#: the default scale and finite differences cannot overflow to inf or NaN.
+MAX_ABS = 1e150
+
 
 def is_finite_real(value: Any) -> bool:
     """Whether ``value`` is a finite real number (``bool`` excluded)."""
@@ -33,6 +38,7 @@ def as_float(a: Any, what: str) -> np.ndarray:
 
 
 def _check_finite(arr: np.ndarray, what: str) -> None:
+    """InvalidInputError unless every entry of ``arr`` is finite and at most :data:`MAX_ABS`."""
     bad = ~np.isfinite(arr)
     if bad.any():
         n_nan = int(np.isnan(arr).sum())
@@ -40,6 +46,13 @@ def _check_finite(arr: np.ndarray, what: str) -> None:
         raise InvalidInputError(
             f"{what} must be finite; got {n_nan} NaN and {n_inf} infinite entries "
             f"(of {arr.size})"
+        )
+    big = np.abs(arr) > MAX_ABS
+    if big.any():
+        raise InvalidInputError(
+            f"{what} must have entries of magnitude at most {MAX_ABS:g} (larger ones overflow "
+            f"float64 in distances and scaling); got {int(big.sum())} larger entries, the "
+            f"largest {float(np.abs(arr).max()):.4g}"
         )
 
 
@@ -126,6 +139,19 @@ def check_target(target: Any, n: int) -> np.ndarray:
         raise DimensionError(f"target must have shape ({n},); got {arr.shape}")
     _check_finite(arr, "target")
     return arr
+
+
+def check_scaled(pos: list[np.ndarray], vel: list[np.ndarray], target: np.ndarray, scale: float) -> None:
+    """InvalidInputError if the scaled coordinates ``(x - target) / scale``, ``v / scale``
+    would overflow float64 (a ``scale`` far smaller than the data)."""
+    x_ext = max(float(np.abs(p - target).max()) for p in pos)
+    v_ext = max(float(np.abs(v).max()) for v in vel)
+    if not (np.isfinite(x_ext / scale) and np.isfinite(v_ext / scale)):
+        raise InvalidInputError(
+            f"scale {scale:.4g} is too small for these data: the scaled positions (x - target) / scale "
+            f"or velocities v / scale overflow float64 (largest |x - target| {x_ext:.4g}, largest |v| "
+            f"{v_ext:.4g}); pass a larger scale="
+        )
 
 
 def readonly(arr: np.ndarray) -> np.ndarray:
