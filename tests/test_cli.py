@@ -65,6 +65,13 @@ def test_diagnose_prints_the_summary_and_writes_figures(tmp_path, capsys):
     ["tables", "compare", "a"],                                                # InvalidInputError: two directories
     ["bench", "--certify-time-limit", "0", "--quiet"],                         # InvalidInputError
     ["tables", "paper", "nowhere"],                                            # InvalidInputError: no cells/
+    ["fit", "--energy-option", "terms=abc", "--epochs", "1"],                  # checked before training
+    ["fit", "--dt", "0.1", "--epochs", "1"],                                   # --dt is for --data only
+    ["fit", "--threads", "0"],                                                 # a usage error: one line too
+    ["fit", "--downsample", "0"],
+    ["bench", "--energies", "foo", "--quiet"],                                 # refused before any cell
+    ["bench", "--shapes", "Snak", "--quiet"],
+    ["audit", "RUN", "--budget", "0"],
 ])
 def test_a_lyapcert_error_is_one_line_on_stderr_and_exit_2(argv, tmp_path, monkeypatch, capsys):
     from lyapcert.dynamics import StableDynamics
@@ -78,6 +85,14 @@ def test_a_lyapcert_error_is_one_line_on_stderr_and_exit_2(argv, tmp_path, monke
     assert err.endswith("\n") and err.count("\n") == 1, err
     assert err.startswith(f"lyapcert {argv[0]}: error: "), err
     assert not (tmp_path / "out").exists()  # the error came before any output was written
+
+
+def test_an_output_location_that_is_a_file_is_refused_before_training(tmp_path, capsys):
+    taken = tmp_path / "taken"
+    taken.write_text("not a directory")
+    assert main(["fit", "--shape", "Snake", "--epochs", "1", "--out", str(taken)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "is an existing file" in err and taken.read_text() == "not a directory"
 
 
 def test_the_console_command_exits_2_with_one_line(tmp_path):

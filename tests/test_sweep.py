@@ -13,6 +13,7 @@ from lyapcert.bench.cells import CERT_VERDICTS, COLUMNS, SweepSettings
 from lyapcert.bench.shapes import resolve_shapes
 from lyapcert.bench.store import summarise
 from lyapcert.bench.sweep import run_sweep
+from lyapcert.errors import UnknownNameError
 from lyapcert.bench.tables import summary_markdown
 from lyapcert.cli import build_parser, main
 from lyapcert.cli.bench import settings_from_args
@@ -110,15 +111,17 @@ def test_failing_cells_recorded_and_sweep_continues(tmp_path, monkeypatch):
         raise RuntimeError("boom")
 
     monkeypatch.setattr("lyapcert.bench.cells.fit_model", broken_fit)
-    rows = run_sweep(["qf", "nosuchenergy", "wsaqf"], ["Line", "NoSuchShape"], 1, tmp_path, progress=False,
-                     settings=tiny(fit="convex"))
+    # names that do not exist are refused before any cell runs, and nothing is written
+    for energies, shapes, what in ((["qf", "nosuchenergy"], ["Line"], "unknown energy"), (["qf"], ["Line", "NoSuchShape"], "NoSuchShape")):
+        with pytest.raises(UnknownNameError, match=what):
+            run_sweep(energies, shapes, 1, tmp_path / "refused", progress=False, settings=tiny(fit="convex"))
+    assert not (tmp_path / "refused").exists()
+    rows = run_sweep(["qf", "wsaqf"], ["Line"], 1, tmp_path, progress=False, settings=tiny(fit="convex"))
     by = {(r["energy"], r["shape"]): r for r in rows}
-    assert len(rows) == 6
+    assert len(rows) == 2
     assert by[("qf", "Line")]["status"] == "error" and "boom" in by[("qf", "Line")]["error"]
-    assert by[("qf", "NoSuchShape")]["status"] == "error" and "NoSuchShape" in by[("qf", "NoSuchShape")]["error"]
-    assert by[("nosuchenergy", "Line")]["status"] == "error" and "unknown energy" in by[("nosuchenergy", "Line")]["error"]
     assert by[("wsaqf", "Line")]["status"] == "skipped" and "convex" in by[("wsaqf", "Line")]["error"]
-    assert len(list((tmp_path / "cells").glob("*.json"))) == 6
+    assert len(list((tmp_path / "cells").glob("*.json"))) == 2
     details = json.loads((tmp_path / "cells" / "qf__Line__0.json").read_text())["details"]
     assert "RuntimeError: boom" in details["traceback"]
     # a rerun keeps the failures; retry_errors reruns only them
@@ -182,9 +185,8 @@ def test_dask_executor_same_rows(inline_run, tmp_path):
 def test_cli_small(tmp_path, capsys):
     code = main(["bench", "--energies", "qf", "--shapes", "NoSuchShape", "--seeds", "1", "--small", "--quiet",
                  "--out", str(tmp_path)])
-    assert code == 1  # the cell errored, the command still wrote its tables
-    assert (tmp_path / "cells.csv").is_file() and (tmp_path / "summary.md").is_file()
-    assert "lyapcert bench --energies qf" in (tmp_path / "summary.md").read_text()
+    assert code == 2 and "unknown shape(s) ['NoSuchShape']" in capsys.readouterr().err  # refused before any cell
+    assert not (tmp_path / "cells.csv").exists() and not (tmp_path / "cells").exists()
     args = build_parser().parse_args(["bench", "--small", "--epochs", "7", "--seeds", "0,4", "--hidden", "8,8"])
     s = settings_from_args(args)
     assert (s.epochs, s.hidden, s.downsample, args.seeds) == (7, [8, 8], 20, [0, 4])

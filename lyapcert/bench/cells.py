@@ -63,7 +63,7 @@ class SweepSettings:
     """Everything a cell needs besides (energy, shape, seed). Plain data: it travels in a dict."""
 
     fit: str = "joint"
-    epochs: int | None = None  # None: the trainer's default (700 converged, 1000 adam)
+    epochs: int | None = None  # None: the trainer's default (600 converged, 1000 adam)
     lr: float = 0.01
     trainer: str = "converged"
     polish_iterations: int = 150

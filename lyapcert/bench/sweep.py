@@ -40,9 +40,27 @@ import numpy as np
 
 from ..progress import Progress
 from .cells import SweepSettings, empty_row, run_cell
-from .shapes import resolve_shapes
+from ..analysis.curated import SETS
+from ..data import LASA_NAMES
+from ..energies import names
+from ..errors import InvalidInputError, UnknownNameError
+from .shapes import resolve_shapes, shape_groups
 from .store import (append_sweep_run, cell_path, load_rows, read_row, read_sweep_record, summarise, sweep_lock, write_cell,
                     write_sweep_record, write_tables)
+
+
+def check_names(energies: Sequence[str], shapes: Sequence[str]) -> None:
+    """Refuse, before any cell runs, an energy family or a shape that does not exist."""
+    if not energies or not shapes:
+        raise InvalidInputError(f"a sweep needs at least one energy and one shape; got energies {list(energies)}, shapes {list(shapes)}")
+    bad = [e for e in energies if e not in names()]
+    if bad:
+        raise UnknownNameError(f"unknown energy famil{'y' if len(bad) == 1 else 'ies'} {bad}; expected some of {names()}")
+    known = {n.lower() for n in LASA_NAMES} | set(SETS)
+    bad = [sh for sh in shapes if sh.lower() not in known and sh not in known]
+    if bad:
+        raise UnknownNameError(f"unknown shape(s) {bad}; expected LASA shapes ({', '.join(LASA_NAMES)}), curated sets "
+                               f"({', '.join(SETS)}) or groups ({', '.join(shape_groups())})")
 
 
 def resolve_seeds(seeds: int | Iterable[int]) -> list[int]:
@@ -94,6 +112,7 @@ def run_sweep(
     energy_list = [e.strip() for e in energies.split(",")] if isinstance(energies, str) else list(energies)
     energy_list = [e for e in energy_list if e]
     shape_list, seed_list = resolve_shapes(shapes), resolve_seeds(seeds)
+    check_names(energy_list, shape_list)
     parallel = executor is not None or workers > 1
     sdict = _settings_dict(settings, parallel)
     keys = [(e, sh, sd) for e in energy_list for sh in shape_list for sd in seed_list]

@@ -25,12 +25,20 @@ from .common import HelpFormatter, run_command
 COMMANDS = {"fit": fit, "diagnose": diagnose, "audit": audit, "bench": bench, "tables": tables}
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An argparse parser whose usage errors are one line, ``<prog>: error: <message> (see
+    <prog> --help)``, with exit status 2, like every other user mistake."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="lyapcert",
         description="Lyapunov certificates of stable dynamical systems learned from demonstrations.",
     )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=OneLineParser)
     for name, module in COMMANDS.items():
         p = sub.add_parser(name, help=module.HELP, description=module.DESCRIPTION, formatter_class=HelpFormatter)
         module.configure(p)
@@ -42,6 +50,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``lyapcert ARGV...`` (default ``sys.argv[1:]``) and return its exit status; the
     handler sees ``args.command_line``, the command as typed."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2, one line already printed)
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
     args.command_line = " ".join(["lyapcert", *argv])
     return run_command(args.command, args.handler, args)

@@ -42,7 +42,7 @@ from ..verify.audit import audit
 from ..verify.certify import certify
 from ..verify.norms import scaled_diameter
 from ..verify.certify_global import certify_global
-from .common import HelpFormatter, box_bounds, run_command
+from .common import HelpFormatter, box_bounds, check_out_dir, count, nonnegative, positive, run_command
 
 HELP = "search for counterexamples to a saved model's Lyapunov certificate (falsification, not a proof)"
 DESCRIPTION = ("Grid search plus IPOPT local searches for points where V is not positive, does not "
@@ -55,12 +55,12 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--box", type=box_bounds, default=None, metavar="LO1,...,HI1,...",
                    help="audit box: n lower bounds then n upper bounds (model coordinates unless --data-units)")
     p.add_argument("--data-units", action="store_true", help="--box is in the data's units (converted with the run's scale and target)")
-    p.add_argument("--margin", type=float, default=0.1, help="margin of the demonstrations' bounding box (fraction of its width)")
-    p.add_argument("--budget", type=int, default=100_000, help="grid points")
-    p.add_argument("--top-k", type=int, default=10, help="IPOPT starts from the worst grid points, per condition")
-    p.add_argument("--random-starts", type=int, default=20, help="random IPOPT starts per condition")
-    p.add_argument("--max-iter", type=int, default=100, help="IPOPT iterations per start")
-    p.add_argument("--r-min", type=float, default=None, help="radius of the excluded ball around the target (default 0.01 x box diameter)")
+    p.add_argument("--margin", type=nonnegative, default=0.1, help="margin of the demonstrations' bounding box (fraction of its width)")
+    p.add_argument("--budget", type=count(1), default=100_000, help="grid points")
+    p.add_argument("--top-k", type=count(0), default=10, help="IPOPT starts from the worst grid points, per condition")
+    p.add_argument("--random-starts", type=count(0), default=20, help="random IPOPT starts per condition")
+    p.add_argument("--max-iter", type=count(1), default=100, help="IPOPT iterations per start")
+    p.add_argument("--r-min", type=positive, default=None, help="radius of the excluded ball around the target (default 0.01 x box diameter)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random starts")
     p.add_argument("--out", type=Path, default=None, help="where to write audit.json / audit.png (default RUN_DIR)")
     p.add_argument("--no-figure", action="store_true", help="do not write audit.png (nor certificate.png)")
@@ -68,10 +68,10 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="after the search, try to prove the certificate by interval branch and bound (lyapcert.verify.certify)")
     p.add_argument("--global", dest="global_proof", action="store_true",
                    help="with --certify, also prove global asymptotic stability on all of R^n (lyapcert.verify.certify_global)")
-    p.add_argument("--certify-r-min", type=float, default=0.01, metavar="FRACTION",
+    p.add_argument("--certify-r-min", type=positive, default=0.01, metavar="FRACTION",
                    help="radius of the ball excluded by --certify, as a fraction of the box diameter")
-    p.add_argument("--certify-max-boxes", type=int, default=200_000, help="box evaluations allowed to --certify")
-    p.add_argument("--certify-time", type=float, default=120.0, metavar="SECONDS", help="time allowed to --certify")
+    p.add_argument("--certify-max-boxes", type=count(1), default=200_000, help="box evaluations allowed to --certify")
+    p.add_argument("--certify-time", type=positive, default=120.0, metavar="SECONDS", help="time allowed to --certify")
 
 
 def domain_for_run(info: dict[str, Any], dim: int, box: Sequence[float] | None = None,
@@ -120,10 +120,13 @@ def run(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     if args.global_proof and not args.certify:
         raise InvalidInputError("--global needs --certify (lyapcert audit RUN --certify --global)")
-    if args.certify and not args.certify_r_min > 0:
-        raise InvalidInputError(f"--certify-r-min must be > 0 (a fraction of the box diameter), got {args.certify_r_min}")
+    if args.out is not None:
+        check_out_dir(args.out)
     model, info = load_model(args.run_dir)
     lo, hi, rule = domain_for_run(info, model.dim, args.box, args.data_units, args.margin)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
+        raise InvalidInputError(f"the audit box needs finite lo < hi on every axis; got lo = {np.asarray(lo).tolist()}, "
+                                f"hi = {np.asarray(hi).tolist()} ({rule})")
     print(f"audit box: {rule}")
     report = audit(
         model.energy, model, domain=(lo, hi), budget=args.budget, top_k=args.top_k,

@@ -22,7 +22,7 @@ from ..bench.shapes import shape_groups
 from ..bench.sweep import run_sweep
 from ..errors import InvalidInputError, LyapcertError
 from ..fit import FIT_METHODS
-from .common import seeds, widths
+from .common import check_out_dir, count, positive, seeds, widths
 
 HELP = "sweep energies x shapes x seeds: train, measure, audit; resumable, parallel"
 DESCRIPTION = ("Train and evaluate every (energy, shape, seed) cell, write one JSON file per cell as it "
@@ -37,23 +37,23 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=seeds, default=3, help="number of seeds (0..N-1) or a comma-separated list")
     p.add_argument("--out", type=Path, default=Path("results/bench"), help="output directory")
     p.add_argument("--fit", default="joint", choices=FIT_METHODS, help="fit method")
-    p.add_argument("--epochs", type=int, default=None, help="Adam epochs (default: the trainer's, 700 converged / 1000 adam; 30 with --small)")
+    p.add_argument("--epochs", type=count(1), default=None, help="Adam epochs (default: the trainer's, 600 converged / 1000 adam; 30 with --small)")
     p.add_argument("--trainer", default="converged", choices=["converged", "adam"],
                    help="converged (default): Adam + nominal term + best iterate + L-BFGS polish; adam: the paper's loop")
-    p.add_argument("--polish-iterations", type=int, default=None, help="L-BFGS iterations of the converged trainer (default 150; 10 with --small)")
-    p.add_argument("--restarts", type=int, default=1, help="short Adam starts, the best by training loss continued")
-    p.add_argument("--lr", type=float, default=0.01, help="Adam learning rate")
-    p.add_argument("--energy-iterations", type=int, default=None, help="iterations of the energy-first step (default 500; 30 with --small)")
-    p.add_argument("--downsample", type=int, default=None, help="keep every k-th LASA sample (default 5; 20 with --small)")
+    p.add_argument("--polish-iterations", type=count(0), default=None, help="L-BFGS iterations of the converged trainer (default 150; 10 with --small)")
+    p.add_argument("--restarts", type=count(1), default=1, help="short Adam starts, the best by training loss continued")
+    p.add_argument("--lr", type=positive, default=0.01, help="Adam learning rate")
+    p.add_argument("--energy-iterations", type=count(1), default=None, help="iterations of the energy-first step (default 500; 30 with --small)")
+    p.add_argument("--downsample", type=count(1), default=None, help="keep every k-th LASA sample (default 5; 20 with --small)")
     p.add_argument("--hidden", type=widths, default=None, help="hidden widths of o (default 200,200; 32,32 with --small)")
-    p.add_argument("--audit-budget", type=int, default=None, help="audit grid points (default 20000; 400 with --small)")
+    p.add_argument("--audit-budget", type=count(1), default=None, help="audit grid points (default 20000; 400 with --small)")
     p.add_argument("--no-audit", action="store_true", help="skip the falsification audit")
     p.add_argument("--certify", nargs="?", const="box", default=None, choices=("box", "global"),
                    help="also try to prove each model: 'box' (the default) runs lyapcert.verify.certify on the audit box "
                         "minus a 1%% ball; 'global' also runs lyapcert.verify.certify_global (all of R^n)")
-    p.add_argument("--certify-time-limit", type=float, default=None, help="seconds per cell for --certify (default 30)")
+    p.add_argument("--certify-time-limit", type=positive, default=None, help="seconds per cell for --certify (default 30)")
     p.add_argument("--small", action="store_true", help="CI-sized settings (30 epochs, o = [32, 32], downsample 20, tiny audit)")
-    p.add_argument("--workers", type=int, default=1, help="local worker processes (1: inline)")
+    p.add_argument("--workers", type=count(1), default=1, help="local worker processes (1: inline)")
     p.add_argument("--dask", default=None, metavar="ADDRESS", help="run the cells on a Dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--retry-errors", action="store_true", help="rerun cells whose recorded status is error")
     p.add_argument("--wait", action="store_true",
@@ -82,6 +82,7 @@ def settings_from_args(args: argparse.Namespace) -> SweepSettings:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``lyapcert bench``; ``args.command_line`` is recorded in ``sweep.json``."""
+    check_out_dir(args.out)
     settings = settings_from_args(args)
     client = executor = None
     try:

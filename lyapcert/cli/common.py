@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 from pathlib import Path
 from typing import Any, Callable
@@ -82,6 +84,53 @@ def box_bounds(text: str) -> list[float]:
     return vals
 
 
+def numbers(text: str) -> list[float]:
+    """``1.5,-2`` -> ``[1.5, -2.0]``: comma-separated finite numbers (a point such as a target)."""
+    try:
+        vals = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers such as 0,0, got {text!r}") from None
+    if not vals or not all(math.isfinite(v) for v in vals):
+        raise argparse.ArgumentTypeError(f"expected one or more finite numbers, got {text!r}")
+    return vals
+
+
+def positive(text: str) -> float:
+    """A finite number > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return v
+
+
+def nonnegative(text: str) -> float:
+    """A finite number >= 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return v
+
+
+def count(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer ``>= minimum``."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {text!r}") from None
+        if v < minimum:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {v}")
+        return v
+    parse.__name__ = f"integer >= {minimum}"
+    return parse
+
+
 def seeds(text: str) -> int | list[int]:
     """``3`` -> 3 (seeds 0, 1, 2); ``0,5,7`` -> ``[0, 5, 7]``."""
     try:
@@ -104,8 +153,15 @@ def add_data_source(parser: argparse.ArgumentParser, default_shape: str) -> None
     src.add_argument("--curated", default=None, metavar="NAME",
                      help=f"a curated synthetic set of lyapcert.analysis.curated: one of {', '.join(SETS)}")
     src.add_argument("--data", type=Path, default=None, help="your demonstrations: a .npz or .csv file (see lyapcert.data)")
-    parser.add_argument("--downsample", type=int, default=None,
+    parser.add_argument("--downsample", type=count(1), default=None,
                         help="keep every k-th sample of each demonstration (default: 5 for LASA, as the paper; 1 otherwise)")
+    user = parser.add_argument_group("your data (--data only)")
+    user.add_argument("--dt", type=positive, default=None, metavar="SECONDS",
+                      help="time step of data without time stamps (an .npz without 'times', a CSV without a t column)")
+    user.add_argument("--target", type=numbers, default=None, metavar="X,Y[,Z]",
+                      help="the common target of the demonstrations (default: where they end)")
+    user.add_argument("--target-tol", type=positive, default=None, metavar="TOL",
+                      help="how far the demonstrations' ends may lie from the target, as a fraction of the data's extent (default 0.01)")
 
 
 def load_demos(args: argparse.Namespace) -> data.Demonstrations:
@@ -116,8 +172,10 @@ def load_demos(args: argparse.Namespace) -> data.Demonstrations:
         UnknownNameError: ``--shape`` is not a LASA shape, or ``--curated`` not a curated set.
     """
     step = args.downsample
-    if step is not None and (isinstance(step, bool) or step < 1):
-        raise InvalidInputError(f"--downsample must be an integer >= 1, got {step}")
+    given = [f"--{k.replace('_', '-')}" for k in ("dt", "target", "target_tol") if getattr(args, k, None) is not None]
+    if given and args.data is None:
+        verb = "apply" if len(given) > 1 else "applies"
+        raise InvalidInputError(f"{', '.join(given)} {verb} to your own data (--data FILE); the bundled sets carry their own")
     if getattr(args, "curated", None) is not None:
         return load_shape(args.curated, curated_downsample=step or 1)
     if args.data is None:
@@ -128,5 +186,19 @@ def load_demos(args: argparse.Namespace) -> data.Demonstrations:
         raise InvalidInputError(f"--data must be a .npz or .csv file, got {args.data}")
     if not args.data.is_file():
         raise InvalidInputError(f"--data {args.data}: no such file")
-    demos = loader(args.data)
-    return demos.downsample(step) if step and step > 1 else demos
+    options = {k: getattr(args, k) for k in ("dt", "target", "target_tol") if getattr(args, k, None) is not None}
+    demos = loader(args.data, **options)
+    if step and step > 1:
+        print(f"data: kept every {step}th sample (--downsample {step}): {demos.n_samples} -> "
+              f"{demos.downsample(step).n_samples} samples", file=sys.stderr)
+        return demos.downsample(step)
+    return demos
+
+
+def check_out_dir(out: Path, what: str = "--out") -> None:
+    """Refuse an output location that cannot be a directory, before any work starts."""
+    if out.exists() and not out.is_dir():
+        raise InvalidInputError(f"{what} {out} is an existing file; expected a directory (new or existing) to write into")
+    parent = next((p for p in [out, *out.parents] if p.exists()), None)
+    if parent is not None and not os.access(parent, os.W_OK):
+        raise InvalidInputError(f"{what} {out}: {parent} is not writable")

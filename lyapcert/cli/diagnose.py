@@ -18,7 +18,7 @@ import matplotlib
 from ..analysis import demo_contradictions, demo_crossings, energy_alignment
 from ..energies import family, names
 from ..plotting import plot_alignment_map, plot_radial_contradiction, save_figure
-from .common import add_data_source, load_demos
+from .common import add_data_source, check_out_dir, load_demos, nonnegative
 
 HELP = "radial-contradiction and alignment summary of demonstrations"
 DESCRIPTION = ("Find radial contradictions (pairs of times on one ray from the target, the later "
@@ -27,12 +27,13 @@ DESCRIPTION = ("Find radial contradictions (pairs of times on one ray from the t
 
 def configure(p: argparse.ArgumentParser) -> None:
     add_data_source(p, default_shape="Leaf_1")
-    p.add_argument("--rel-tol", type=float, default=1e-2, help="a pair counts if r2 > (1 + rel_tol) r1")
+    p.add_argument("--rel-tol", type=nonnegative, default=1e-2, help="a pair counts if r2 > (1 + rel_tol) r1")
     p.add_argument("--out", type=Path, default=Path("runs/diagnose"), help="output directory for figures")
 
 
 def run(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
+    check_out_dir(args.out)
     demos = load_demos(args)
     found = demo_contradictions(demos, rel_tol=args.rel_tol)
     print(f"{demos.name}: {demos.n_demos} demonstrations, dim {demos.dim}")

@@ -16,8 +16,8 @@ import torch
 
 from ..energies import family, names
 from ..errors import InvalidInputError
-from ..fit import FIT_METHODS, TrainSettings, check_fit_method, fit_model
-from .common import add_data_source, key_value, load_demos, widths
+from ..fit import FIT_METHODS, TrainSettings, build_model, check_fit_method, fit_model
+from .common import add_data_source, check_out_dir, count, key_value, load_demos, positive, widths
 
 HELP = "train a stable field on demonstrations and save it"
 DESCRIPTION = ("Train energy V and network o jointly (paper Eq. 2) on LASA or your own data; "
@@ -34,41 +34,55 @@ def configure(p: argparse.ArgumentParser) -> None:
     add_data_source(p, default_shape="Snake")
     p.add_argument("--energy", default="ref", choices=names(), help="energy family")
     p.add_argument("--fit", default="joint", choices=FIT_METHODS, help=_fit_methods_help())
-    p.add_argument("--energy-iterations", type=int, default=500, help="iterations of the energy-first step")
+    p.add_argument("--energy-iterations", type=count(1), default=500, help="iterations of the energy-first step")
     p.add_argument("--energy-option", action="append", type=key_value, default=[], metavar="KEY=VALUE",
                    help="an energy option (repeatable), VALUE in JSON, e.g. --energy-option terms=5")
     p.add_argument("--hidden", type=widths, default=[200, 200], help="hidden widths of o, comma-separated")
     p.add_argument("--activation", default="tanh", help="hidden activation of o")
     p.add_argument("--rho", default="energy", choices=["energy", "quadratic"], help="rho = s*V or rho = s*|x|^2")
-    p.add_argument("--rho-scale", type=float, default=0.1, help="the factor s of rho")
+    p.add_argument("--rho-scale", type=positive, default=0.1, help="the factor s of rho")
     p.add_argument("--guard-mode", default="relative", choices=["relative", "absolute"],
                    help="Eq. 5's guard: relative (gamma V^2/|x|^2, provable globally) or absolute (the constant 1e-12 of earlier releases)")
-    p.add_argument("--gamma", type=float, default=1e-8, help="the factor of the relative guard, in (0, 1]")
+    p.add_argument("--gamma", type=positive, default=1e-8, help="the factor of the relative guard, in (0, 1]")
     p.add_argument("--trainer", default="converged", choices=["converged", "adam"],
-                   help="converged (default): Adam with a nominal term against Eq. 5's dead gradient, the best iterate, "
-                        "a plateau stop and an L-BFGS polish; adam: the paper's loop of constant-rate Adam, last iterate")
-    p.add_argument("--epochs", type=int, default=None, help="full-batch Adam epochs (default 700 with the converged trainer, 1000 with adam)")
-    p.add_argument("--polish-iterations", type=int, default=150, help="L-BFGS iterations after Adam (converged trainer)")
-    p.add_argument("--restarts", type=int, default=1, help="short Adam starts, the best by training loss continued (converged trainer)")
-    p.add_argument("--lr", type=float, default=0.01, help="Adam learning rate")
+                   help="converged (default): Adam with a nominal term against Eq. 5's dead gradient, a corrective tube of samples "
+                        "around the demonstrations, the best iterate and an L-BFGS polish (lyapcert.fit.converge); "
+                        "adam: the paper's loop of constant-rate Adam on Eq. 2's loss, last iterate")
+    p.add_argument("--epochs", type=count(1), default=None, help="full-batch Adam epochs (default 600 with the converged trainer, 1000 with adam)")
+    p.add_argument("--polish-iterations", type=count(0), default=150, help="L-BFGS iterations after Adam (converged trainer)")
+    p.add_argument("--restarts", type=count(1), default=1, help="short Adam starts, the best by training loss continued (converged trainer)")
+    p.add_argument("--lr", type=positive, default=0.01, help="Adam learning rate")
     p.add_argument("--seed", type=int, default=0, help="random seed (weights are initialised from it)")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    p.add_argument("--threads", type=count(1), default=None, help="torch CPU threads (default: torch's choice)")
     p.add_argument("--out", type=Path, default=Path("runs/lyapcert"), help="output directory")
     p.add_argument("--no-figure", action="store_true", help="do not write field.png")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def run(args: argparse.Namespace) -> int:
-    matplotlib.use("Agg")
-    check_fit_method(args.energy, args.fit)  # before any work: an unsupported pair is an error
-    TrainSettings(polish_iterations=args.polish_iterations, restarts=args.restarts).check()
-    if args.epochs is not None and args.epochs < 1:
-        raise InvalidInputError(f"--epochs must be >= 1, got {args.epochs}")
+def _field_options(args: argparse.Namespace) -> dict:
+    return {"hidden": args.hidden, "activation": args.activation, "rho": args.rho, "rho_scale": args.rho_scale,
+            "guard_mode": args.guard_mode, "gamma": args.gamma}
+
+
+def _validated(args: argparse.Namespace):
+    """Every option, the data and the output location checked before any work: ``(demos,
+    train settings)``; a mistake raises a LyapcertError (one line, exit 2) with nothing trained or written."""
+    check_fit_method(args.energy, args.fit)
+    settings = TrainSettings(polish_iterations=args.polish_iterations, restarts=args.restarts).check()
     if not 0 < args.gamma <= 1:
         raise InvalidInputError(f"--gamma must be in (0, 1], got {args.gamma}")
+    check_out_dir(args.out)
+    demos = load_demos(args)
+    # the energy and field options, checked by building the model once (milliseconds)
+    build_model(demos.dim, args.energy, energy_options=dict(args.energy_option), field_options=_field_options(args))
+    return demos, settings
+
+
+def run(args: argparse.Namespace) -> int:
+    matplotlib.use("Agg")
+    demos, settings = _validated(args)
     if args.threads:
         torch.set_num_threads(args.threads)
-    demos = load_demos(args)
     print(f"data: {demos.name}: {demos.n_demos} demonstrations, {demos.n_samples} samples, dim {demos.dim}, scale {demos.scale:.4g}")
     fitted = fit_model(
         demos,
@@ -76,11 +90,10 @@ def run(args: argparse.Namespace) -> int:
         fit=args.fit,
         energy_iterations=args.energy_iterations,
         energy_options=dict(args.energy_option),
-        field_options={"hidden": args.hidden, "activation": args.activation, "rho": args.rho, "rho_scale": args.rho_scale,
-                       "guard_mode": args.guard_mode, "gamma": args.gamma},
+        field_options=_field_options(args),
         epochs=args.epochs,
         trainer=args.trainer,
-        train_settings=TrainSettings(polish_iterations=args.polish_iterations, restarts=args.restarts),
+        train_settings=settings,
         lr=args.lr,
         seed=args.seed,
         progress=not args.quiet,

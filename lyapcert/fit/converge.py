@@ -59,15 +59,17 @@ keeps the gradient alive. (``nominal="velocity"``,
 ``o`` towards the data, and on Snake seed 0 it led to a worse optimum.) The term acts on the
 loss only: the field is Eq. 5 exactly at every step, so the guarantee of Eqs. 7-10 (``Vdot <=
 -rho`` wherever the guard is inactive) holds for the returned model as for any other.
-The polish runs on Eq. 2's loss alone, and the best iterate is chosen by Eq. 2's value.
+The polish runs without the term, and the best iterate is chosen by the objective without the
+term (Eq. 2's loss over the demonstrations and the tube).
 
 Measured on LASA Snake, REF, 1400 points (one thread, two runs at a time on this 2-core
-machine): the paper's loop (1000 constant-rate Adam epochs, last iterate) gave losses 2.06e-3,
-1.86e-3 and 3.23e-3 and mean SEA 169, 175 and 1008 mm^2 for seeds 0-2 in 15-17 s. The
-default schedule (700 epochs, the correction term at 0.1 for the first half, 150 L-BFGS
-iterations) gave 1.75e-3, 1.82e-3 and 1.74e-3 and SEA 158, 199 and 144 in 14 s: the bad seed
-is gone. Seeds 3-5 gave 1.67e-3, 1.66e-3 and 2.79e-3 (SEA 246, 180, 1850). That last one is a
-bad optimum the loss does flag, and restarts chosen by training loss are the remedy.
+machine), seeds 0-2: the paper's loop (1000 constant-rate Adam epochs, last iterate) gave
+losses 2.06e-3, 1.86e-3 and 3.23e-3 and mean SEA 169, 175 and 1008 mm^2. Without the tube
+(700 epochs, the term over the first half, 150 L-BFGS iterations): 1.75e-3, 1.82e-3, 1.74e-3
+and SEA 158, 199, 144; more epochs or polish lowered the loss further but not the SEA. The
+default (the tube at sigma 0.02 and rate 3, the term over all 600 epochs, 150 L-BFGS
+iterations; ``results/hardest6``) gives SEA 131, 144 and 119 (131 +- 12) at a per-coordinate
+V_rmse of 2.21 mm/s (the paper's Table II: 126 +- 52 and 2.46).
 """
 
 from __future__ import annotations
