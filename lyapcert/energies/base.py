@@ -14,7 +14,17 @@ exposes the CasADi twin. A family implements only its maths:
 * ``option_spec``  -- its keyword options, declared once (:mod:`lyapcert.energies.option_spec`);
 * capability flags -- ``has_closed_form_grad``, ``has_gradient_norm_bound`` and
   ``fit_methods``, read directly by callers; a call that needs a capability the family does
-  not declare raises :class:`~lyapcert.errors.MissingCapabilityError`.
+  not declare raises :class:`~lyapcert.errors.MissingCapabilityError`;
+* ``_far_value_and_grad(u, k)`` -- ``V`` and ``gradV`` at ``x = 2^k u`` in scaled arithmetic
+  (:mod:`lyapcert.energies.far`), used for the rows with ``max_i |x_i| > far_threshold``,
+  where the ordinary formulas would overflow into NaN. A family without one refuses such
+  rows with :class:`~lyapcert.errors.InvalidInputError`.
+
+**No NaN at any finite input.** Rows below ``far_threshold`` go through ``_energy`` /
+``_energy_and_grad`` unchanged (bit for bit); the far rows through the far form, which gives
+``V = +inf`` exactly where ``V`` exceeds the float range and ``gradV`` entries that are finite
+or ``+-inf`` with their sign. Far rows carry their ``gradV`` into autograd
+(:class:`~lyapcert.energies.far.FarValue`) but no gradient with respect to the weights.
 """
 
 from __future__ import annotations
@@ -30,6 +40,7 @@ import numpy as np
 import torch
 
 from ..errors import DimensionError, InvalidInputError, MissingCapabilityError, ModelFileError, UnknownNameError
+from .far import FarValue, far_threshold, mul_pow2, scale_rows
 from .option_spec import Option, resolve
 
 FILE_FORMAT = "lyapcert-energy/1"
@@ -110,6 +121,9 @@ class Energy(torch.nn.Module, ABC):
     has_gradient_norm_bound: ClassVar[bool] = False
     #: The family's keyword options, declared once (see :mod:`lyapcert.energies.option_spec`).
     option_spec: ClassVar[tuple[Option, ...]] = ()
+    #: ``p`` such that ``V`` and the intermediate quantities of ``gradV`` grow at most like
+    #: ``|x|^p``; it sets :attr:`far_threshold` (a family may compute it from its options).
+    far_power: int = 2
 
     def __init__(self, dim: int, *, dtype: torch.dtype = torch.float64, **options: Any) -> None:
         super().__init__()
@@ -184,7 +198,7 @@ class Energy(torch.nn.Module, ABC):
     def forward(self, x: Any) -> torch.Tensor:
         """``V(x)`` for ``x`` of shape ``(..., n)``; returns shape ``(...)``."""
         flat, batch = self.as_points(x)
-        return self._energy(flat).reshape(batch)
+        return self._value(flat).reshape(batch)
 
     def grad(self, x: Any, create_graph: bool = False, method: str = "autograd") -> torch.Tensor:
         """``dV/dx``, shape ``(..., n)``; by autograd unless ``method`` says otherwise.
@@ -221,19 +235,85 @@ class Energy(torch.nn.Module, ABC):
             )
         if method != "autograd" and self.has_closed_form_grad:
             with torch.set_grad_enabled(create_graph):
-                v, g = self._energy_and_grad(flat)
+                v, g = self._value_and_grad_closed(flat)
             if batch is not None:
                 v, g = v.reshape(batch), g.reshape(*batch, self.dim)
             return v, g
         with torch.enable_grad():
             xg = flat if (flat.requires_grad and create_graph) else flat.detach().requires_grad_(True)
-            v = self._energy(xg)
+            v = self._value(xg)
             (g,) = torch.autograd.grad(v.sum(), xg, create_graph=create_graph)
         if not create_graph:
             v, g = v.detach(), g.detach()
         if batch is not None:
             v, g = v.reshape(batch), g.reshape(*batch, self.dim)
         return v, g
+
+    # ------------------------------------------------------------------ far from the target
+    @property
+    def far_threshold(self) -> float:
+        """``max_i |x_i|`` beyond which a row is evaluated by the far form (``2^(768 / far_power)``
+        in float64, :func:`lyapcert.energies.far.far_threshold`); at or below it, by the
+        family's ordinary formulas."""
+        return far_threshold(self._dtype, self.far_power)
+
+    def far_value_and_grad(self, x: Any) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(V(x), gradV(x))`` by the family's scaled far form at any non-zero ``x``, the form
+        :meth:`forward` and :meth:`value_and_grad` use beyond :attr:`far_threshold` (no graph).
+        It equals the ordinary formulas up to rounding wherever both are finite."""
+        flat, batch = self.as_points(x)
+        zero = (flat == 0).all(-1)
+        if bool(zero.any()):
+            raise InvalidInputError(
+                f"far_value_and_grad expected points other than the target x = 0, got {int(zero.sum())} zero row(s)"
+            )
+        with torch.no_grad():
+            v, g = self._far_value_and_grad(*scale_rows(flat))
+        return v.reshape(batch), g.reshape(*batch, self.dim)
+
+    def _far_rows(self, x: torch.Tensor) -> torch.Tensor | None:
+        """The mask of rows with ``max_i |x_i| > far_threshold``, or ``None`` if there is none."""
+        far = x.detach().abs().amax(-1) > self.far_threshold
+        return far if bool(far.any()) else None
+
+    def _far_parts(self, x: torch.Tensor, far: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(V, gradV)`` by the far form on the rows ``far``, 0 on the others; no graph."""
+        with torch.no_grad():
+            v_far, g_far = self._far_value_and_grad(*scale_rows(x.detach()[far]))
+            v = torch.zeros(x.shape[0], dtype=x.dtype, device=x.device)
+            g = torch.zeros(x.shape, dtype=x.dtype, device=x.device)
+            v[far], g[far] = v_far, g_far
+        return v, g
+
+    def _near(self, x: torch.Tensor, far: torch.Tensor) -> torch.Tensor:
+        """``x`` with its far rows replaced by the target, for the ordinary formulas."""
+        return torch.where(far.unsqueeze(-1), torch.zeros_like(x), x)
+
+    def _value(self, x: torch.Tensor) -> torch.Tensor:
+        """``V`` on validated ``(N, n)`` input: ordinary rows by ``_energy``, far rows by the far form."""
+        far = self._far_rows(x)
+        if far is None:
+            return self._energy(x)
+        v_far, g_far = self._far_parts(x, far)
+        return torch.where(far, FarValue.apply(x, v_far, g_far), self._energy(self._near(x, far)))
+
+    def _value_and_grad_closed(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(V, gradV)`` in closed form: ordinary rows by ``_energy_and_grad``, far rows by the far form."""
+        far = self._far_rows(x)
+        if far is None:
+            return self._energy_and_grad(x)
+        v_far, g_far = self._far_parts(x, far)
+        v, g = self._energy_and_grad(self._near(x, far))
+        return torch.where(far, v_far, v), torch.where(far.unsqueeze(-1), g_far, g)
+
+    def _far_value_and_grad(self, u: torch.Tensor, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(V, gradV)`` at ``x = 2^k u`` (``u`` of shape ``(N, n)`` with ``1/2 <= max_i |u_i| < 1``,
+        ``k`` int64 of shape ``(N,)``), never NaN. A family without a far form refuses."""
+        worst = float(mul_pow2(u.abs().amax(-1), k).max())
+        raise InvalidInputError(
+            f"{type(self).__name__} evaluates V only where max_i |x_i| <= {self.far_threshold:.6g} "
+            f"(it has no scaled far form); expected such a point, got max_i |x_i| = {worst:.6g}"
+        )
 
     def to_casadi(self, x: Any) -> Any:
         """``V`` as a CasADi expression of the column symbol ``x`` (SX or MX, shape ``(n, 1)``).

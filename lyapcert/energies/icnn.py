@@ -81,6 +81,7 @@ import torch
 
 from ..nets import casadi_activation
 from .base import Energy, EnergyProperties, numpy_weights
+from .far import mul_pow2, sum_pow2
 from .option_spec import Real, Widths
 from .registry import register
 
@@ -107,6 +108,21 @@ def softplus_increment(p: torch.Tensor, D: torch.Tensor) -> torch.Tensor:
     near = torch.log1p(torch.sigmoid(p) * (2 * t / (1 - t)))
     far = softplus(p + D) - softplus(p)
     return torch.where(small, near, far)
+
+
+def scaled_softplus_increment(p: torch.Tensor, Dt: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
+    """``(softplus(p + 2^k Dt) - softplus(p)) / 2^k`` for any integer ``k`` (broadcast), never NaN.
+
+    Where ``|D| = |2^k Dt| <= 2 |p| + 2^11``, :func:`softplus_increment` at ``D`` (finite), scaled
+    back. Beyond, ``|p + D| > 2^11``, where ``softplus(p + D) = relu(p + D)`` exactly in float
+    (``log1p(exp(-2^11)) = 0``), so the increment is ``relu(Dt + 2^-k p) - 2^-k softplus(p)``,
+    which stays finite when ``D`` itself would overflow.
+    """
+    D = mul_pow2(Dt, k)
+    big = D.abs() > 2 * p.abs() + 2.0**11
+    near = mul_pow2(softplus_increment(p, torch.where(big, torch.zeros_like(D), D)), -k)
+    far = torch.relu(Dt + mul_pow2(p, -k)) - mul_pow2(softplus(p), -k)
+    return torch.where(big, far, near)
 
 
 def smoothed_relu(s: torch.Tensor, d: float) -> torch.Tensor:
@@ -207,12 +223,56 @@ class ICNNEnergy(Energy):
         s = (dz @ U[K - 1].T + x @ self.W[K].T).squeeze(-1)
         if not need_grad:
             return s, None
+        return s, self._grad_g(pres, U)
+
+    def _grad_g(self, pres: list[torch.Tensor], U: list[torch.Tensor]) -> torch.Tensor:
+        """``grad g`` from the pre-activations ``pres`` of the hidden layers, shape ``(N, n)``:
+        ``grad g = W_K^T + sum_k W_{k-1}^T delta_k``, ``delta_K = U_K^T * act'(pre_K)``,
+        ``delta_{k-1} = (U_{k-1}^T delta_k) * act'(pre_{k-1})``, ``act' = sigmoid``."""
+        K = len(self.hidden)
         delta = U[K - 1] * torch.sigmoid(pres[K - 1])  # dg / dpre_{K-1}
-        grad = self.W[K].expand(x.shape[0], -1) + delta @ self.W[K - 1]
+        grad = self.W[K].expand(pres[0].shape[0], -1) + delta @ self.W[K - 1]
         for k in range(K - 1, 0, -1):
             delta = (delta @ U[k - 1]) * torch.sigmoid(pres[k - 1])
             grad = grad + delta @ self.W[k - 1]
-        return s, grad
+        return grad
+
+    def _far_shifted(self, u: torch.Tensor, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(s / 2^k, grad g(x))`` at ``x = 2^k u``: the difference network of :meth:`_shifted`
+        with every ``D_k`` and ``dz_k`` divided by ``2^k`` (:func:`scaled_softplus_increment`);
+        the pre-activations ``p_k + D_k`` of the backward pass as floats (``+-inf`` where they
+        overflow, where ``sigmoid`` is exactly 0 or 1)."""
+        U = self.U
+        K = len(self.hidden)
+        k1 = k.unsqueeze(-1)
+        p = self.b[0]
+        Dt = u @ self.W[0].T
+        pres = [p + mul_pow2(Dt, k1)]
+        dz = scaled_softplus_increment(p, Dt, k1)
+        for j in range(1, K):
+            p = U[j - 1] @ softplus(p) + self.b[j]
+            Dt = dz @ U[j - 1].T + u @ self.W[j].T
+            pres.append(p + mul_pow2(Dt, k1))
+            dz = scaled_softplus_increment(p, Dt, k1)
+        return (dz @ U[K - 1].T + u @ self.W[K].T).squeeze(-1), self._grad_g(pres, U)
+
+    def _far_value_and_grad(self, u: torch.Tensor, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """At ``x = 2^k u`` with ``s = 2^k st``: ``sigma(s) = min(max(s, 0), d)^2 / (2d) +
+        2^k relu(st - 2^-k d)``, so
+
+            V     = c^2 / (2d) + 2^k relu(st - 2^-k d) + 2^(2k) eps |u|^2,   c = min(max(s, 0), d),
+            gradV = sigma'(s) grad g(x) + 2^k 2 eps u,
+
+        each sum taken at the exponent of its largest term.
+        """
+        st, grad = self._far_shifted(u, k)
+        d = self.smoothing
+        s = mul_pow2(st, k)
+        c = torch.clamp(s, 0.0, d)
+        linear = torch.relu(st - mul_pow2(torch.full_like(st, d), -k))
+        v = sum_pow2([(c * c / (2 * d), 0), (linear, k), (self.eps * (u * u).sum(-1), 2 * k)])
+        g = sum_pow2([(smoothed_relu_derivative(s, d).unsqueeze(-1) * grad, 0), (2 * self.eps * u, k.unsqueeze(-1))])
+        return v, g
 
     def _energy(self, x: torch.Tensor) -> torch.Tensor:
         s, _ = self._shifted(x, need_grad=False)

@@ -71,6 +71,7 @@ import numpy as np
 import torch
 
 from .base import Energy, EnergyProperties, numpy_weights
+from .far import mul_pow2, sum_pow2
 from .option_spec import Integer, Real
 from .registry import register
 
@@ -187,12 +188,42 @@ class NEUMEnergy(Energy):
         A0, w = self.A0, self.w
         a, r2, r, p, away, r2s = self._pre(x, A0)
         tanh_part, tu = self._tanh_part(a, w)
-        c = w * (1 - tu * tu)
         d = torch.where(away.unsqueeze(-1), x * torch.rsqrt(r2s).unsqueeze(-1), self._e1)
+        grad = (p / self.scale).unsqueeze(-1) * self._bracket(tu, w, A0, d) + 2 * self.alpha * x
+        return tanh_part + self.alpha * r2, grad
+
+    def _bracket(self, tu: torch.Tensor, w: torch.Tensor, A0: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
+        """``((1 + e) c.A_0 + e (A_1^T c) . d) d + A_1^T c`` with ``c_i = w_i (1 - tu_i^2)``, so that
+        ``gradV = (r^e / s) bracket + 2 alpha x``; bounded (``|c_i| <= w_i``, ``|d| = 1``)."""
+        c = w * (1 - tu * tu)
         v = c @ self.A1  # (N, n): A_1^T c
         radial = (1 + self.e) * (c * A0).sum(-1) + self.e * (v * d).sum(-1)
-        grad = (p / self.scale).unsqueeze(-1) * (radial.unsqueeze(-1) * d + v) + 2 * self.alpha * x
-        return tanh_part + self.alpha * r2, grad
+        return radial.unsqueeze(-1) * d + v
+
+    def _far_value_and_grad(self, u: torch.Tensor, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """At ``x = 2^k u`` with ``rho = |u|`` and ``d = u / rho``: ``r = 2^k rho`` and
+        ``r^e = 2^q pt``, ``q = floor(e k)``, ``pt = 2^(e k - q) rho^e`` (``log r`` never formed), so
+
+            a     = 2^(q + k) pt (rho A_0 + A_1 u) / s,
+            V     = w . tanh(a) (1 - tanh(a + b) tanh(b)) + 2^(2k) alpha rho^2,
+            gradV = 2^q (pt / s) bracket + 2^k 2 alpha u,
+
+        each sum taken at the exponent of its largest term (``a = +-inf`` where it overflows:
+        ``tanh`` saturates and ``c = 0`` in the bracket).
+        """
+        A0, w = self.A0, self.w
+        rho2 = (u * u).sum(-1)
+        rho = torch.sqrt(rho2)
+        ek = self.e * k.to(u.dtype)
+        q = torch.floor(ek)
+        pt = torch.exp((ek - q) * math.log(2.0) + self.e * torch.log(rho))
+        q = q.to(torch.int64)
+        a = mul_pow2(pt.unsqueeze(-1) * (rho.unsqueeze(-1) * A0 + u @ self.A1.T) / self.scale, (q + k).unsqueeze(-1))
+        tanh_part, tu = self._tanh_part(a, w)
+        bracket = self._bracket(tu, w, A0, u / rho.unsqueeze(-1))
+        v = sum_pow2([(tanh_part, 0), (self.alpha * rho2, 2 * k)])
+        g = sum_pow2([((pt / self.scale).unsqueeze(-1) * bracket, q.unsqueeze(-1)), (2 * self.alpha * u, k.unsqueeze(-1))])
+        return v, g
 
     # ----------------------------------------------------------------- CasADi twin
     def _casadi(self, x: Any) -> Any:

@@ -9,6 +9,7 @@ import numpy as np
 import torch
 
 from .base import Energy, EnergyProperties, gram_factor, numpy_weights
+from .far import mul_pow2
 from .option_spec import Real
 from .registry import register
 
@@ -56,6 +57,12 @@ class QuadraticEnergy(Energy):
     def _energy_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         px = x @ self.P
         return (px * x).sum(-1), 2 * px
+
+    def _far_value_and_grad(self, u: torch.Tensor, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """At ``x = 2^k u``: ``V = 2^(2k) u^T P u`` and ``gradV = 2^k (2 P u)``; ``P u`` is formed
+        from ``|u| < 1``, so ``P x`` never meets ``inf - inf``."""
+        pu = u @ self.P
+        return mul_pow2((pu * u).sum(-1), 2 * k), mul_pow2(2 * pu, k.unsqueeze(-1))
 
     def _casadi(self, x: Any) -> Any:
         return ca.bilin(ca.DM(numpy_weights(self.P)), x, x)

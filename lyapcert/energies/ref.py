@@ -44,6 +44,14 @@ factor ``r^2``, ``V(0) = 0`` and ``gradV(0) = 0`` exactly whatever ``d`` is, and
 target ``V ~ lambda(d, 0)^2 |xi|^2``: ``V`` is C1 at the target (``lambda(d, 0)`` depends on
 the direction, so it is not C2 there) and C-infinity elsewhere.
 
+**Far from the target.** Beyond ``far_threshold`` (``max_i |x_i| > 2^(768 / (2n - 1))``, ``2^256``
+for ``n = 2``) ``r^2``, the pair radii ``r_s`` and the terms ``theta' |x|^2`` that every
+rotation step of the pull-back can multiply the gradient by would overflow; such rows are evaluated
+in scaled arithmetic (:meth:`ReshapedEnergyBase._far_value_and_grad`): ``V = +inf`` where
+``lambda^2 r^2`` exceeds the float range, ``gradV`` finite or ``+-inf``, never NaN. With an
+unbounded rotation activation the angle network itself can overflow there; those points are
+refused with :class:`~lyapcert.errors.InvalidInputError`.
+
 **Defaults** (Section IV-A): direction networks with hidden layers 2 x 10; rotation networks
 2 x 10; ``terms = 5``. The paper says in one sentence both "the output layer consists of 5
 neurons" and "(i.e., m = 2)"; the output width *is* ``m`` by Eq. 15, so lyapcert takes
@@ -54,14 +62,17 @@ does not say).
 from __future__ import annotations
 
 import dataclasses
+import math
 from abc import abstractmethod
 from typing import Any, Callable, NamedTuple, final
 
 import casadi as ca
 import torch
 
+from ..errors import InvalidInputError
 from ..nets import ACTIVATIONS, MLP, ParallelMLP, casadi_activation
 from .base import Energy, EnergyProperties
+from .far import clamp_finite, mul_pow2, sum_pow2_parts
 from .option_spec import Choice, Integer, Real, Widths
 from .registry import register
 
@@ -147,6 +158,12 @@ class ReshapedEnergyBase(Energy):
     )
     has_closed_form_grad = True
     has_gradient_norm_bound = True
+
+    @property
+    def far_power(self) -> int:
+        """``2n - 1``: each of the ``n - 1`` pull-back steps can multiply ``grad_y V ~ |x|`` by
+        ``theta' r_s ~ |x|^2`` (an angle network that does not saturate)."""
+        return 2 * self.dim - 1
 
     @property
     @abstractmethod
@@ -242,16 +259,7 @@ class ReshapedEnergyBase(Energy):
         steps = rotate_pairs(cols, self._angle_and_derivative, torch)
         y = torch.stack(cols, dim=-1)
         r2, r, d = self._polar(y)
-        raw, vjp = self.direction_nets.forward_with_vjp(d)
-        omega, alpha = torch.exp(raw[:2]).unbind(0)
-        rr = r.unsqueeze(-1)
-        th = torch.tanh(torch.addcmul(self.beta.value(raw[2]), alpha, rr))
-        w = omega * (1 - th * th)
-        omega_th, w_alpha = omega * th, w * alpha
-        lam = omega_th.sum(-1) + self.lambda_min
-        lam_r = w_alpha.sum(-1)
-        g_d = vjp((omega_th, w_alpha * rr, w * self.beta.derivative(raw[2])))
-        radial = (r * lam_r).unsqueeze(-1) * d + g_d - (g_d * d).sum(-1, keepdim=True) * d
+        lam, radial, rr = self._scaling_terms(r, d)
         lam1 = lam.unsqueeze(-1)
         gy = 2 * lam1 * rr * radial + 2 * lam1 * lam1 * y
         p = list(gy.unbind(-1))
@@ -262,6 +270,84 @@ class ReshapedEnergyBase(Energy):
             p[i] = step.c * p1 - step.s * p2 + w2 * step.s1
             p[i + 1] = step.s * p1 + step.c * p2 + w2 * step.s2
         return lam * lam * r2, torch.stack(p, dim=-1)
+
+    def _scaling_terms(self, r: torch.Tensor, d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(lambda, radial, r[:, None])`` at radius ``r`` and direction ``d``, with
+        ``radial = r lambda_r d + g_d - (g_d . d) d``, so that ``grad_y V = 2 lambda r radial +
+        2 lambda^2 y`` (see :meth:`_energy_and_grad`)."""
+        raw, vjp = self.direction_nets.forward_with_vjp(d)
+        omega, alpha = torch.exp(raw[:2]).unbind(0)
+        rr = r.unsqueeze(-1)
+        th = torch.tanh(torch.addcmul(self.beta.value(raw[2]), alpha, rr))
+        w = omega * (1 - th * th)
+        omega_th, w_alpha = omega * th, w * alpha
+        lam = omega_th.sum(-1) + self.lambda_min
+        lam_r = w_alpha.sum(-1)
+        g_d = vjp((omega_th, w_alpha * rr, w * self.beta.derivative(raw[2])))
+        return lam, (r * lam_r).unsqueeze(-1) * d + g_d - (g_d * d).sum(-1, keepdim=True) * d, rr
+
+    # ----------------------------------------------------------------- far from the target
+    def _far_value_and_grad(self, u: torch.Tensor, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """At ``x = 2^k u``. The rotations keep norms, so ``y = 2^k yt`` with ``yt`` the steps of
+        Algorithm 1 applied to ``u``, each angle taken at the true ``r_s = 2^(2k) |s_u|^2``
+        (:meth:`_far_angle`). With ``rho = |yt|``, ``d = yt / rho`` and ``r = 2^k rho`` (clamped
+        to the float range, where ``tanh(alpha r + beta)`` is saturated):
+
+            V = 2^(2k) lambda^2 rho^2,    grad_y V = 2^k (2 lambda rho radial + 2 lambda^2 yt),
+
+        pulled back through the rotations by :meth:`_far_pull_back`.
+        """
+        cols = list(u.unbind(-1))
+        steps = rotate_pairs(cols, self._far_angle(k), torch)
+        yt = torch.stack(cols, dim=-1)
+        rho2 = (yt * yt).sum(-1)
+        rho = torch.sqrt(rho2)
+        lam, radial, _ = self._scaling_terms(clamp_finite(mul_pow2(rho, k)), yt / rho.unsqueeze(-1))
+        lam1 = lam.unsqueeze(-1)
+        gy = 2 * lam1 * rho.unsqueeze(-1) * radial + 2 * lam1 * lam1 * yt
+        m, e = self._far_pull_back(steps, gy, k.unsqueeze(-1))
+        return mul_pow2(lam * lam * rho2, 2 * k), mul_pow2(m, e)
+
+    def _far_angle(self, k: torch.Tensor) -> Callable[[int, torch.Tensor], tuple[torch.Tensor, torch.Tensor]]:
+        """The angle function of :func:`rotate_pairs` on scaled pairs: ``(theta_i, theta_i')`` at
+        ``r_s = 2^(2k) rs_u``, clamped to ``finfo.max``. A bounded activation (``tanh``,
+        ``sigmoid``) saturates there; an unbounded one can overflow, and then the rotated
+        direction, hence ``V``, is not defined in float: such a point is refused."""
+
+        def angle(i: int, rs_u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            theta, dtheta = self._angle_and_derivative(i, clamp_finite(mul_pow2(rs_u, 2 * k)))
+            bad = ~(torch.isfinite(theta) & torch.isfinite(dtheta))
+            if bool(bad.any()):
+                j = int(bad.nonzero()[0, 0])
+                log_rs = math.log10(float(rs_u[j])) + 2 * int(k[j]) * math.log10(2.0)
+                raise InvalidInputError(
+                    f"{type(self).__name__}: the rotation network theta_{i + 1} (hidden {list(self.rotation_hidden)}, "
+                    f"{self.activation}) overflows at r_s = |(y_{i + 1}, y_{i + 2})|^2 = 10^{log_rs:.1f}, so the rotated "
+                    f"direction is not defined in float64; expected a point where theta_{i + 1} is finite (it is "
+                    f"everywhere with a hidden layer of a bounded activation such as 'tanh'), got "
+                    f"theta = {float(theta[j])}, theta' = {float(dtheta[j])}"
+                )
+            return theta, dtheta
+
+        return angle
+
+    def _far_pull_back(self, steps: list[PairStep], gy: torch.Tensor, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``grad_x V = m 2^e`` from ``grad_y V = 2^k gy`` and the scaled steps (``s = 2^k s_u``,
+        ``t = 2^k t_u``): a step ``J^T p = R p + 2 theta' (p_1 t_2 - p_2 t_1) s`` becomes, for
+        ``p = m 2^e``, ``2^e R m + 2^(e + 2k) 2 theta' (m_1 t_u2 - m_2 t_u1) s_u``. The vector is
+        carried as a mantissa ``m`` with one exponent ``e`` per row (``k`` of shape ``(N, 1)``),
+        re-normalised after every step, so no step overflows and a zero entry stays 0."""
+        m, e = sum_pow2_parts([(gy, k)], rows=True)
+        for i in range(self.dim - 2, -1, -1):
+            step = steps[i]
+            cols = list(m.unbind(-1))
+            m1, m2 = cols[i], cols[i + 1]
+            cross = 2 * step.dtheta * (m1 * step.t2 - m2 * step.t1)
+            twist = [torch.zeros_like(m1)] * self.dim
+            cols[i], cols[i + 1] = step.c * m1 - step.s * m2, step.s * m1 + step.c * m2
+            twist[i], twist[i + 1] = cross * step.s1, cross * step.s2
+            m, e = sum_pow2_parts([(torch.stack(cols, -1), e), (torch.stack(twist, -1), e + 2 * k)], rows=True)
+        return m, e
 
     # ----------------------------------------------------------------- CasADi twin
     def _casadi_lambda(self, r: Any, d: Any) -> Any:

@@ -21,6 +21,11 @@ so the closed form only gathers from ``[1, m(x)]``. Monomials are built as exact
   sum of squares for ``b^2 < 4ac`` yet has a second local minimum at ``t > 0`` whenever
   ``b^2 > 32 a c / 9`` (the tests plant one). Smooth (C-infinity) everywhere.
 
+**Far from the target** (``max_i |x_i| > 2^(768 / (2d))``, where the monomials would overflow
+into ``0 * inf`` and ``inf - inf`` in ``m^T Q``), ``V`` and ``gradV`` are sums over the total
+degree ``t`` of ``2^(tk)`` times coefficients formed from ``u = 2^-k x``
+(:meth:`SOSEnergy._far_value_and_grad`): ``V = +inf`` exactly where it exceeds the float range.
+
 **Initialisation**: ``L`` diagonal with ``1`` on the linear monomials and ``0.1`` on the
 higher ones, so a fresh ``V ~ |x|^2`` on the unit ball (lyapcert's scaled coordinates).
 """
@@ -37,6 +42,7 @@ import torch
 
 from ..errors import DimensionError, InvalidInputError
 from .base import Energy, EnergyProperties, gram_factor, numpy_weights
+from .far import sum_pow2
 from .option_spec import Integer, Real
 from .registry import register
 
@@ -119,8 +125,19 @@ class SOSEnergy(Energy):
         self.register_buffer("_deriv_idx", torch.as_tensor(deriv), persistent=False)
         self.register_buffer("_deriv_coef", torch.as_tensor(exps, dtype=self.dtype), persistent=False)
         self._exponents = exps
+        # Far form: Q restricted to the pairs (a, b) of total degree t = deg a + deg b.
+        deg = exps.sum(1)
+        total = deg[:, None] + deg[None, :]
+        self._pair_degrees = list(range(2, 2 * self.degree + 1))
+        masks = np.stack([total == t for t in self._pair_degrees]).astype(np.float64)
+        self.register_buffer("_pair_masks", torch.as_tensor(masks, dtype=self.dtype), persistent=False)
         diag = torch.tensor([1.0 if len(t) == 1 else 0.1 for t in tuples], dtype=self.dtype)
         self.L = torch.nn.Parameter(torch.diag(diag))
+
+    @property
+    def far_power(self) -> int:
+        """``V`` has degree ``2 d``."""
+        return 2 * self.degree
 
     @property
     def exponents(self) -> np.ndarray:
@@ -158,12 +175,35 @@ class SOSEnergy(Energy):
         m = self._monomials(x)
         return ((m @ self.Q) * m).sum(-1)
 
+    def _jacobian(self, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+        """``J = dm/dx`` at ``x`` with monomials ``m = m(x)``, shape ``(N, M, n)``."""
+        ext = torch.cat([torch.ones_like(x[:, :1]), m], dim=-1)
+        return self._deriv_coef * ext[:, self._deriv_idx]
+
     def _energy_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         m = self._monomials(x)
         qm = m @ self.Q
-        ext = torch.cat([torch.ones_like(x[:, :1]), m], dim=-1)
-        jac = self._deriv_coef * ext[:, self._deriv_idx]  # (N, M, n)
+        jac = self._jacobian(x, m)
         return (qm * m).sum(-1), 2 * torch.einsum("nm,nmj->nj", qm, jac)
+
+    def _far_value_and_grad(self, u: torch.Tensor, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """At ``x = 2^k u`` a monomial of degree ``j`` is ``2^(jk) m_a(u)`` and its derivative
+        ``2^((j-1)k) J_a(u)``; grouping the pairs of ``Q`` by total degree ``t``,
+
+            V = sum_t 2^(tk) m(u)^T Q_t m(u),    gradV = sum_t 2^((t-1)k) 2 J(u)^T Q_t m(u),
+
+        with ``Q_t`` the entries of ``Q`` on pairs of degree ``t``; every coefficient is formed
+        from ``|u| < 1`` and the sums are taken at the exponent of their largest term.
+        """
+        m = self._monomials(u)
+        jac = self._jacobian(u, m)
+        Q = self.Q
+        values, grads = [], []
+        for t, mask in zip(self._pair_degrees, self._pair_masks):
+            qm = m @ (Q * mask)
+            values.append(((qm * m).sum(-1), t * k))
+            grads.append((2 * torch.einsum("nm,nmj->nj", qm, jac), (t - 1) * k.unsqueeze(-1)))
+        return sum_pow2(values), sum_pow2(grads)
 
     def _casadi(self, x: Any) -> Any:
         cols = [x[i] for i in range(self.dim)]

@@ -41,6 +41,7 @@ import casadi as ca
 import torch
 
 from .base import Energy, EnergyProperties, numpy_weights
+from .far import mul_pow2, sum_pow2
 from .option_spec import Integer, Real
 from .registry import register
 
@@ -62,6 +63,7 @@ class WSAQFEnergy(Energy):
     option_spec = (Integer("terms", 2, minimum=1), Real("eps", 1e-3, above=0))
     has_closed_form_grad = True
     has_gradient_norm_bound = True
+    far_power = 4  # a_l ~ |x|^2, V ~ |x|^4
 
     def __init__(self, dim: int, **options: Any) -> None:
         super().__init__(dim, **options)
@@ -101,6 +103,25 @@ class WSAQFEnergy(Energy):
         v = (p0x * x).sum(-1) + on.square().sum(-1)
         # 2 P_l x - P_l mu_l = P_l x + P_l (x - mu_l)
         g = 2 * p0x + 2 * (on.unsqueeze(-1) * (px + pd)).sum(1)
+        return v, g
+
+    def _far_value_and_grad(self, u: torch.Tensor, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """At ``x = 2^k u``: ``a_l = 2^(2k) b_l`` with ``b_l = u^T (P_l u - 2^-k P_l mu_l)``, so
+
+            V     = 2^(2k) u^T P_0 u + 2^(4k) sum_l max(0, b_l)^2,
+            gradV = 2^k 2 P_0 u + 2^(3k) sum_l 2 max(0, b_l) (2 P_l u - 2^-k P_l mu_l),
+
+        each sum taken at the exponent of its largest term (:func:`~lyapcert.energies.far.sum_pow2`).
+        """
+        P = self.P
+        k1 = k.unsqueeze(-1)
+        p0u = u @ self.P0
+        pu = torch.einsum("lij,nj->nli", P, u)
+        pmu = mul_pow2(torch.einsum("lij,lj->li", P, self.mu).unsqueeze(0), -k1.unsqueeze(-1))  # (N, L, n)
+        pd = pu - pmu
+        on = torch.relu((u.unsqueeze(1) * pd).sum(-1))
+        v = sum_pow2([((p0u * u).sum(-1), 2 * k), (on.square().sum(-1), 4 * k)])
+        g = sum_pow2([(2 * p0u, k1), (2 * (on.unsqueeze(-1) * (pu + pd)).sum(1), 3 * k1)])
         return v, g
 
     def _casadi(self, x: Any) -> Any:
