@@ -86,7 +86,7 @@ def _check_common_target(pos: list[np.ndarray], target: np.ndarray, target_tol: 
             f"the demos do not share a common {origin} {np.array2string(target, precision=4)}: "
             f"tolerance {tol:.4g} = target_tol {target_tol:g} x data extent {extent:.4g}; "
             + "; ".join(bad)
-            + ". Pass target= explicitly, raise target_tol, or drop demos with subset()."
+            + ". Pass target= explicitly (lyapcert fit: --target X,Y), raise target_tol (--target-tol), or drop demos with subset()."
         )
 
 
