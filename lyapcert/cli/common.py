@@ -95,26 +95,25 @@ def numbers(text: str) -> list[float]:
     return vals
 
 
-def positive(text: str) -> float:
-    """A finite number > 0."""
+def _finite_number(text: str, bound: str, ok: Callable[[float], bool]) -> float:
+    """``text`` as a finite float satisfying ``ok``; ``bound`` (``"> 0"``) names the condition."""
     try:
         v = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a number {bound}, got {text!r}") from None
+    if not (math.isfinite(v) and ok(v)):
+        raise argparse.ArgumentTypeError(f"expected a finite number {bound}, got {text!r}")
     return v
+
+
+def positive(text: str) -> float:
+    """A finite number > 0."""
+    return _finite_number(text, "> 0", lambda v: v > 0)
 
 
 def nonnegative(text: str) -> float:
     """A finite number >= 0."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return v
+    return _finite_number(text, ">= 0", lambda v: v >= 0)
 
 
 def count(minimum: int) -> Callable[[str], int]:
