@@ -17,12 +17,14 @@ Variants:
                    denormals flushed to zero and freed memory kept for reuse.
 * ``lyapcert-relu`` -- the same with a ReLU (instead of tanh) hidden activation in ``o``.
 * ``converged`` -- the default trainer of ``fit_model`` (``lyapcert.fit.fit_converged`` with
-                   its default ``TrainSettings``: 700 Adam epochs, the correction term, the
-                   best iterate, 150 L-BFGS iterations); ``--epochs`` does not apply to it.
+                   its default ``TrainSettings``: 600 Adam epochs in float32 on the samples and
+                   their corrective tube, the correction term, the best iterate, 150 L-BFGS
+                   iterations in float64); ``--epochs`` does not apply to it.
                    Its "final loss" is the kept (best) iterate's. The issue's budget: at most
                    1.0x the ``plain`` loop of 1000 epochs, measured in the same run.
 * ``converged-notube`` -- the same without the corrective tube (``tube_copies=0``): the
                    objective is Eq. 2's on the 1400 demonstration points alone.
+* ``converged-float64`` -- the default with its Adam stage in float64 too (``adam_dtype``).
 * ``frozen-energy`` -- a lower bound, not a way to train: ``V`` and ``gradV`` are still
                    computed every epoch, but without a graph, and only ``o`` is trained
                    (``fit_joint(train_energy=False)``). No implementation of the joint
@@ -70,6 +72,8 @@ def run(variant: str, X, V, epochs: int, energy: str, seed: int = 0) -> tuple[fl
         loss = fit_converged(model, X, V, progress=False, seed=seed).best_loss
     elif variant == "converged-notube":
         loss = fit_converged(model, X, V, TrainSettings(tube_copies=0), progress=False, seed=seed).best_loss
+    elif variant == "converged-float64":
+        loss = fit_converged(model, X, V, TrainSettings(adam_dtype="float64"), progress=False, seed=seed).best_loss
     elif variant.startswith("lyapcert"):
         loss = fit_joint(model, X, V, epochs=epochs, progress=False).final_loss
     elif variant == "frozen-energy":

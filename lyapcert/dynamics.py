@@ -53,16 +53,19 @@ import casadi as ca
 import torch
 
 from .energies import Energy, from_file_dict, make
+from .energies import family as energy_family
 from .energies import names as energy_names
 from .energies import options as energy_options
 from .energies.base import FILE_FORMAT as ENERGY_FORMAT
 from .energies.base import numpy_weights
-from .errors import InvalidInputError, LyapcertError, ModelFileError, UnknownNameError
+from .errors import InvalidInputError, LyapcertError, MissingCapabilityError, ModelFileError, UnknownNameError
 from .nets import MLP, layer_shapes
 
 RHO_MODES = ("energy", "quadratic")
 GUARD_MODES = ("relative", "absolute")
-#: Floor on ``|xi|^2`` in ``V / |xi|`` of the relative guard (``V`` vanishes there faster).
+#: Floor on ``|xi|^2`` in ``V / |xi|`` of the relative guard (``V`` vanishes there faster), in
+#: float64; a float32 model (the trainer's Adam stage) uses float32's smallest normal number,
+#: since 1e-300 rounds to 0 there and ``0 / sqrt(0)`` is NaN at the target.
 RADIUS_SQ_FLOOR = 1e-300
 FILE_FORMAT = "lyapcert-model/1"
 
@@ -138,6 +141,27 @@ class StableDynamics(torch.nn.Module):
     def dtype(self) -> torch.dtype:
         return self.energy.dtype
 
+    def with_dtype(self, dtype: torch.dtype) -> StableDynamics:
+        """A copy of this model (same energy family, options and weights) in ``dtype``.
+
+        The weights are cast (``float64 -> float32`` rounds them); this model is untouched.
+        Only a plain :class:`StableDynamics` around a registered energy family can be copied
+        this way (a subclass may carry state its constructor does not rebuild).
+
+        Raises:
+            MissingCapabilityError: the model is a subclass of :class:`StableDynamics` or its
+                energy is not a registered family.
+        """
+        name = getattr(self.energy, "family", None)
+        if type(self) is not StableDynamics or name not in energy_names() or type(self.energy) is not energy_family(name):
+            raise MissingCapabilityError(
+                f"with_dtype copies a plain StableDynamics around a registered energy family; got "
+                f"{type(self).__name__} around {type(self.energy).__name__}"
+            )
+        twin = StableDynamics(make(name, self.dim, dtype=dtype, **self.energy.config), **self.config)
+        twin.load_state_dict(self.state_dict())  # copy_ casts each tensor to the twin's dtype
+        return twin
+
     # ------------------------------------------------------------------ torch form
     def nominal(self, x: torch.Tensor) -> torch.Tensor:
         """``o(x)`` on ``(N, n)`` input: the unconstrained network, centred if configured."""
@@ -156,7 +180,8 @@ class StableDynamics(torch.nn.Module):
         """``G(x)``, the second argument of ``D = max(|gradV|^2, G)`` (module docstring)."""
         if self.guard_mode == "absolute":
             return torch.full_like(v, self.guard)
-        q = v / torch.sqrt(torch.clamp((x * x).sum(-1), min=RADIUS_SQ_FLOOR))
+        floor = RADIUS_SQ_FLOOR if x.dtype == torch.float64 else torch.finfo(x.dtype).tiny
+        q = v / torch.sqrt(torch.clamp((x * x).sum(-1), min=floor))
         return self.gamma * q * q
 
     def denominator(self, x: torch.Tensor, v: torch.Tensor, g2: torch.Tensor) -> torch.Tensor:

@@ -28,14 +28,58 @@ def small_problem(seed=0):
     return StableDynamics(make("qf", 2), hidden=(16, 16)), X, V
 
 
-def test_the_best_iterate_is_returned_not_the_last():
+@pytest.mark.parametrize("adam_dtype, rel", [("float64", 1e-12), ("float32", 1e-5)])
+def test_the_best_iterate_is_returned_not_the_last(adam_dtype, rel):
     model, X, V = small_problem()
     # a rate far too high for this problem: Adam oscillates, so the last epoch is not the best
-    s = TrainSettings(epochs=120, lr=0.3, nominal_weight=0.0, plateau_window=0, polish_iterations=0, tube_copies=0)
+    s = TrainSettings(epochs=120, lr=0.3, nominal_weight=0.0, plateau_window=0, polish_iterations=0, tube_copies=0,
+                      adam_dtype=adam_dtype)
     res = fit_converged(model, X, V, s, progress=False)
     assert res.final_loss > min(res.loss_history) * 1.01  # the run did end above its best
-    assert res.best_loss == pytest.approx(min(res.loss_history), rel=1e-12)
-    assert eq2_loss(model, X, V) == pytest.approx(res.best_loss, rel=1e-9)
+    # a float32 Adam stage's losses are float32 values; best_loss is the returned model's, in float64
+    assert res.best_loss == pytest.approx(min(res.loss_history), rel=rel)
+    assert eq2_loss(model, X, V) == pytest.approx(res.best_loss, rel=1e-12)
+    assert model.dtype == torch.float64 and all(p.dtype == torch.float64 for p in model.parameters())
+
+
+def test_a_float32_adam_stage_is_polished_in_float64_from_its_best_iterate():
+    model, X, V = small_problem()
+    s = TrainSettings(epochs=60, plateau_window=0, polish_iterations=20, tube_copies=0)
+    res = fit_converged(model, X, V, s, progress=False)
+    rec = res.convergence
+    assert rec["adam_dtype"] == "float32" and rec["adam"]["best_at"].startswith("adam epoch")
+    # the polish can only improve on the cast Adam iterate, and it did improve (float64 steps)
+    assert res.best_loss < rec["adam"]["best_loss"] * (1 - 1e-3)
+    assert eq2_loss(model, X, V) == pytest.approx(res.best_loss, rel=1e-12)
+    assert rec["best_at"].startswith("polish")
+
+
+def test_a_model_with_no_float32_copy_is_trained_in_its_own_dtype():
+    class Tweaked(StableDynamics):
+        pass
+
+    torch.manual_seed(0)
+    model = Tweaked(make("qf", 2), hidden=(8,))
+    X, V = small_problem()[1:]
+    res = fit_converged(model, X, V, TrainSettings(epochs=5, polish_iterations=0, tube_copies=0), progress=False)
+    assert res.convergence["adam_dtype"].startswith("float64 (a Tweaked around")
+    assert res.best_loss == pytest.approx(min(res.loss_history), rel=1e-12)  # every value was float64
+
+
+@pytest.mark.parametrize("name", ["ref", "neum", "wsaqf", "qf", "sos", "icnn"])
+def test_with_dtype_copies_family_options_and_weights(name):
+    torch.manual_seed(1)
+    model = StableDynamics(make(name, 3), hidden=(8, 8))
+    twin = model.with_dtype(torch.float32)
+    x = torch.randn(50, 3, dtype=torch.float64)
+    assert twin.dtype == torch.float32 and twin.energy.config == model.energy.config and twin.config == model.config
+    with torch.no_grad():
+        f64, f32 = model(x), twin(x.float()).double()
+    assert torch.allclose(f32, f64, rtol=1e-4, atol=1e-4 * float(f64.abs().max()))
+    with torch.no_grad():
+        for p in twin.parameters():
+            p.add_(1.0)
+    assert torch.equal(model(x).detach(), f64)  # the copy does not share weights
 
 
 def test_restarts_continue_the_start_with_the_lowest_loss():
@@ -99,6 +143,6 @@ def test_the_nominal_term_revives_the_dead_gradient_of_the_projection():
 
 
 def test_bad_settings_are_refused():
-    for kw in ({"epochs": 0}, {"lr_final": 1.0}, {"restarts": 0}, {"nominal_fraction": 2.0}):
+    for kw in ({"epochs": 0}, {"lr_final": 1.0}, {"restarts": 0}, {"nominal_fraction": 2.0}, {"adam_dtype": "float16"}):
         with pytest.raises(InvalidInputError):
             TrainSettings(**kw).check()

@@ -38,6 +38,17 @@ constant-rate Adam loop of Section IV-A:
    lower SEA (seed 1: 1.82e-3 -> 1.63e-3 with 1500 epochs and 300 polish iterations left
    SEA at 161-167 mm^2), because SEA measures how a rollout's errors accumulate off the
    data, which Eq. 2 does not see. ``tube_copies=0`` restores Eq. 2's objective exactly.
+8. **Mixed precision** (``adam_dtype``, default ``"float32"``): the Adam stage (and the
+   restarts) train a float32 copy of the model (:meth:`~lyapcert.dynamics.StableDynamics.
+   with_dtype`); its best iterate is cast back and the L-BFGS polish, the best-iterate rule
+   and every reported loss run in the model's own float64. Adam's steps are noisy at the
+   1e-3 level anyway, far above float32's 1e-7 rounding, and the float32 epoch costs about
+   half the float64 one (its matrix products and ``tanh`` are twice as fast): on Snake the
+   whole fit took 10.7 s against 18.6 s with ``adam_dtype="float64"``, at the same kept loss
+   (2.60e-3 against 2.59e-3). The returned model is float64, as certificates need.
+   ``adam_dtype="float64"`` trains in float64 throughout; a model that cannot be copied (a
+   subclass of ``StableDynamics``, an unregistered energy) is trained in its own dtype and the
+   record's ``adam_dtype`` says why.
 
 **The dead gradient, and why the nominal term removes it.** Where the projection is active
 (``a = o . gradV > -rho``), Eq. 5 gives ``f = (I - g g^T / |g|^2) o - rho g / |g|^2`` with
@@ -83,7 +94,7 @@ import numpy as np
 import torch
 
 from ..dynamics import StableDynamics
-from ..errors import InvalidInputError, TrainingDivergedError
+from ..errors import InvalidInputError, MissingCapabilityError, TrainingDivergedError
 from ..progress import Progress
 from ._perf import training_loop
 from .adam import make_adam
@@ -94,7 +105,7 @@ from .tube import tube_samples
 
 @dataclasses.dataclass(frozen=True)
 class TrainSettings:
-    """The schedule of :func:`fit_converged` (module docstring)."""
+    """The schedule of :func:`fit_converged` (module docstring, whose items each field names)."""
 
     epochs: int = 600
     lr: float = 0.01
@@ -111,6 +122,7 @@ class TrainSettings:
     tube_sigma: float = 0.02
     tube_rate: float = 3.0
     tube_stride: int = 1
+    adam_dtype: str = "float32"
 
     def check(self) -> TrainSettings:
         ints = ("epochs", "plateau_window", "polish_iterations", "restarts", "restart_epochs", "tube_copies", "tube_stride")
@@ -125,6 +137,8 @@ class TrainSettings:
             raise InvalidInputError(f"lr must be a finite number > 0, got {self.lr}")
         if self.lr_final is not None and not 0 < self.lr_final <= self.lr:
             raise InvalidInputError(f"need 0 < lr_final <= lr, got lr = {self.lr}, lr_final = {self.lr_final}")
+        if self.adam_dtype not in ("float32", "float64"):
+            raise InvalidInputError(f"adam_dtype must be 'float32' or 'float64', got {self.adam_dtype!r}")
         if self.nominal not in ("correction", "velocity"):
             raise InvalidInputError(f"nominal must be 'correction' or 'velocity', got {self.nominal!r}")
         if not (math.isfinite(self.tube_sigma) and self.tube_sigma >= 0 and math.isfinite(self.tube_rate) and self.tube_rate >= 0):
@@ -253,15 +267,21 @@ def fit_converged(model: StableDynamics, positions: Any, velocities: Any, settin
     record: dict[str, Any] = {"settings": dataclasses.asdict(s)}
     total = s.epochs + (s.restarts * s.restart_epochs if s.restarts > 1 else 0)
     with training_loop(), Progress(total, label="fit", enabled=progress) as bar:
+        work, record["adam_dtype"] = _adam_model(model, s.adam_dtype)
+        xw, vw = x.to(work.dtype), v.to(work.dtype)
         if s.restarts > 1:
-            record["restarts"] = _restarts(model, x, v, s, bar, seed)
+            record["restarts"] = _restarts(work, xw, vw, s, bar, seed)
         history: list[float] = []
-        best = _Best(list(model.parameters()))
+        best = _Best(list(work.parameters()))
         t0 = time.perf_counter()
-        record["adam"] = _adam_stage(model, x, v, s, s.epochs, best, history, bar, "adam")
+        record["adam"] = _adam_stage(work, xw, vw, s, s.epochs, best, history, bar, "adam")
         record["adam"]["seconds"] = time.perf_counter() - t0
-        record["adam"]["best_loss"] = best.loss
+        record["adam"]["best_loss"], record["adam"]["best_at"] = best.loss, best.where
         best.restore()
+        if work is not model:  # the best Adam iterate, cast back, is where the float64 polish starts
+            model.load_state_dict(work.state_dict())
+        best = _Best(list(model.parameters()))
+        best.offer(_data_loss(model, x, v), record["adam"]["best_at"])
         t0 = time.perf_counter()
         record["polish"] = _polish(model, x, v, s.polish_iterations, best, history)
         record["polish"]["seconds"] = time.perf_counter() - t0
@@ -269,6 +289,20 @@ def fit_converged(model: StableDynamics, positions: Any, velocities: Any, settin
     record.update(best_loss=best.loss, best_at=best.where, last_loss=history[-1] if history else math.nan,
                   samples=len(x), data_loss=_data_loss(model, x_data, v_data))
     return FitResult(history, time.perf_counter() - start, record)
+
+
+def _adam_model(model: StableDynamics, adam_dtype: str) -> tuple[StableDynamics, str]:
+    """The model the Adam stage trains, and its dtype: a ``float32`` copy of ``model`` when
+    ``adam_dtype`` asks for one (the polish then runs on ``model`` itself), else ``model``.
+    A model :meth:`~lyapcert.dynamics.StableDynamics.with_dtype` cannot copy (a subclass, an
+    unregistered energy) is trained in its own dtype, and the record says why."""
+    dtype = getattr(torch, adam_dtype)
+    if dtype == model.dtype:
+        return model, adam_dtype
+    try:
+        return model.with_dtype(dtype), adam_dtype
+    except MissingCapabilityError:
+        return model, f"{str(model.dtype).removeprefix('torch.')} (a {type(model).__name__} around {type(model.energy).__name__} has no {adam_dtype} copy)"
 
 
 def _data_loss(model: StableDynamics, x: torch.Tensor, v: torch.Tensor) -> float:
