@@ -13,15 +13,45 @@ The public API, re-exported here:
 * the subpackages :mod:`~lyapcert.data`, :mod:`~lyapcert.energies` (``make(name, dim,
   **options)``, ``names()``), :mod:`~lyapcert.fit`, :mod:`~lyapcert.analysis` and
   :mod:`~lyapcert.verify`.
+
+The names are loaded on first use (PEP 562's module ``__getattr__``), so ``import lyapcert``
+itself imports neither torch nor CasADi. This lets the ``lyapcert`` command answer Ctrl-C
+during its start-up (which imports both) with one line instead of a traceback.
 """
 
-from . import analysis, data, energies, fit, verify
-from .data import Demonstrations, from_arrays, load_csv, load_lasa, load_npz
-from .dynamics import StableDynamics, load_model
-from .fit import FitResult, FittedModel, build_model, fit_joint, fit_model
-from .rollout import Rollouts, rollout
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # what the lazy loader below provides, for type checkers and docs tools
+    from . import analysis, data, energies, fit, verify
+    from .data import Demonstrations, from_arrays, load_csv, load_lasa, load_npz
+    from .dynamics import StableDynamics, load_model
+    from .fit import FitResult, FittedModel, build_model, fit_joint, fit_model
+    from .rollout import Rollouts, rollout
 
 __version__ = "0.1.0"
+
+#: The subpackages re-exported as attributes.
+_SUBPACKAGES = ("analysis", "data", "energies", "fit", "verify")
+#: Public name -> the module (relative to this package) that defines it.
+_NAMES = {
+    "Demonstrations": ".data",
+    "from_arrays": ".data",
+    "load_csv": ".data",
+    "load_lasa": ".data",
+    "load_npz": ".data",
+    "StableDynamics": ".dynamics",
+    "load_model": ".dynamics",
+    "FitResult": ".fit",
+    "FittedModel": ".fit",
+    "build_model": ".fit",
+    "fit_joint": ".fit",
+    "fit_model": ".fit",
+    "Rollouts": ".rollout",
+    "rollout": ".rollout",
+}
 
 __all__ = [
     "Demonstrations",
@@ -29,12 +59,11 @@ __all__ = [
     "FittedModel",
     "Rollouts",
     "StableDynamics",
-    "build_model",
     "analysis",
+    "build_model",
     "data",
     "energies",
     "fit",
-    "verify",
     "fit_joint",
     "fit_model",
     "from_arrays",
@@ -43,4 +72,21 @@ __all__ = [
     "load_model",
     "load_npz",
     "rollout",
+    "verify",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name (or subpackage) of lyapcert on first access and keep it."""
+    if name in _SUBPACKAGES:
+        value = importlib.import_module(f".{name}", __name__)
+    elif name in _NAMES:
+        value = getattr(importlib.import_module(_NAMES[name], __name__), name)
+    else:
+        raise AttributeError(f"module 'lyapcert' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*__all__, "__version__"})

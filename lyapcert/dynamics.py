@@ -43,9 +43,6 @@ from __future__ import annotations
 
 import inspect
 import json
-import pickle
-import warnings
-import zipfile
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -60,6 +57,7 @@ from .energies.base import FILE_FORMAT as ENERGY_FORMAT
 from .energies.base import numpy_weights
 from .errors import InvalidInputError, LyapcertError, MissingCapabilityError, ModelFileError, UnknownNameError
 from .nets import MLP, layer_shapes
+from .torch_files import few, read_weights_only, state_dict_diff
 
 RHO_MODES = ("energy", "quadratic")
 GUARD_MODES = ("relative", "absolute")
@@ -294,53 +292,9 @@ def _inconsistent(path: Path, found: str) -> ModelFileError:
     return ModelFileError(f"{path} is not a consistent lyapcert model: {found}")
 
 
-def _few(items: Sequence[Any], k: int = 4) -> str:
-    """``items`` as a list, cut after ``k`` with the number left out."""
-    shown = ", ".join(repr(i) for i in items[:k])
-    return f"[{shown}{f', ... ({len(items) - k} more)' if len(items) > k else ''}]"
-
-
 def _one_line(exc: BaseException) -> str:
     """The message of ``exc`` with its whitespace (newlines, tabs) collapsed."""
     return " ".join(str(exc).split())
-
-
-def _unreadable(path: Path, exc: BaseException) -> str:
-    """What a file that torch cannot load holds. Never torch's own message: it recommends
-    unpickling arbitrary objects, which can run code."""
-    size = path.stat().st_size
-    if size == 0:
-        return "the file is empty (0 bytes)"
-    if not zipfile.is_zipfile(path):
-        with open(path, "rb") as fh:
-            head = fh.read(8)
-        if head.startswith(b"PK"):
-            return f"it starts like a torch (zip) archive but its {size} bytes cannot be read as one (truncated or corrupt?)"
-        return f"found {size} bytes starting with {head!r}, not a torch archive"
-    with zipfile.ZipFile(path) as z:
-        entries = z.namelist()
-    if not any(e.endswith("data.pkl") for e in entries):
-        return f"it is a zip archive but not a torch file (no data.pkl among its entries {_few(entries)})"
-    if isinstance(exc, pickle.UnpicklingError):
-        return (
-            "it is a torch file holding Python objects other than tensors and plain containers, which "
-            "lyapcert does not unpickle (unpickling can run arbitrary code)"
-        )
-    return f"it is a torch archive that cannot be read (truncated or corrupt?; {type(exc).__name__})"
-
-
-def _read_model_file(path: Path) -> Any:
-    """``torch.load(path, weights_only=True)``; ModelFileError saying what the file holds if it fails."""
-    try:
-        with warnings.catch_warnings():  # a damaged pickle header makes torch warn before failing
-            warnings.filterwarnings("ignore", message="Detected pickle protocol", category=UserWarning)
-            return torch.load(path, weights_only=True, map_location="cpu")
-    except Exception as exc:  # torch fails on foreign files in many ways; say what was found instead
-        try:
-            found = _unreadable(path, exc)
-        except Exception:  # the zip directory itself is damaged (bad names, offsets, ...)
-            found = f"a damaged file torch cannot read ({type(exc).__name__})"
-        raise _not_a_model(path, found) from None
 
 
 def _describe(obj: Any) -> str:
@@ -389,28 +343,13 @@ def _check_weights(sd: dict[Any, Any], what: str, path: Path) -> None:
             raise _inconsistent(path, f"its {what} weight {k!r} holds {n_bad} NaN or infinite entries (of {t.numel()})")
 
 
-def _state_dict_diff(expected: dict[str, torch.Tensor], saved: dict[str, torch.Tensor]) -> str:
-    """How ``saved`` differs from ``expected`` in keys and shapes ('' if it does not)."""
-    missing = [k for k in expected if k not in saved]
-    unexpected = [k for k in saved if k not in expected]
-    shapes = [
-        f"{k!r} has shape {tuple(saved[k].shape)}, expected {tuple(t.shape)}"
-        for k, t in expected.items()
-        if k in saved and saved[k].shape != t.shape
-    ]
-    parts = [f"missing {_few(missing)}"] if missing else []
-    parts += [f"unexpected {_few(unexpected)}"] if unexpected else []
-    parts += shapes[:3] + ([f"{len(shapes) - 3} more shape mismatches"] if len(shapes) > 3 else [])
-    return "; ".join(parts)
-
-
 def _model_entries(obj: Any, path: Path) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any], dict[str, Any]]:
     """``(energy entry, field config, field weights, extra)`` of a loaded file, checked."""
     if not isinstance(obj, dict):
         raise _not_a_model(path, f"it holds {_describe(obj)}; expected the dict lyapcert writes (format {FILE_FORMAT!r})")
     if "format" not in obj:
         raise _not_a_model(
-            path, f"it holds a dict with keys {_few(sorted(map(str, obj)), 8)} and no 'format' entry; expected format {FILE_FORMAT!r}"
+            path, f"it holds a dict with keys {few(sorted(map(str, obj)), 8)} and no 'format' entry; expected format {FILE_FORMAT!r}"
         )
     if obj["format"] != FILE_FORMAT:
         raise ModelFileError(f"{path} is not a lyapcert model file (expected format {FILE_FORMAT!r}, got {obj['format']!r})")
@@ -437,7 +376,7 @@ def _energy_mismatch(entry: dict[str, Any], config: dict[str, Any], exc: BaseExc
         fresh = make(name, dim, dtype=getattr(torch, entry["dtype"]), **config)
     except _REBUILD_ERRORS as build:
         return f"its energy cannot be rebuilt as family {name!r} in dimension {dim} from its saved options: {_one_line(build)}"
-    diff = _state_dict_diff(fresh.state_dict(), entry["state_dict"])
+    diff = state_dict_diff(fresh.state_dict(), entry["state_dict"])
     if diff:
         return f"its saved energy weights do not fit family {name!r} in dimension {dim} with its saved options {config}: {diff}"
     return f"its energy (family {name!r}, dimension {dim}) cannot be restored: {_one_line(exc)}"
@@ -492,7 +431,7 @@ def _model_field(energy: Energy, config: dict[str, Any], net_sd: dict[str, torch
         model = StableDynamics(energy, **config)
     except _REBUILD_ERRORS as exc:
         raise _inconsistent(path, f"its field config is not valid: {_one_line(exc)}") from None
-    diff = _state_dict_diff(model.net.state_dict(), net_sd)
+    diff = state_dict_diff(model.net.state_dict(), net_sd)
     if diff:
         raise _inconsistent(path, f"its saved field-network weights do not fit its config (hidden {config['hidden']}): {diff}")
     model.net.load_state_dict(net_sd)
@@ -518,7 +457,7 @@ def load_model(path: str | Path) -> tuple[StableDynamics, dict[str, Any]]:
         path = path / "model.pt"
     if not path.is_file():
         raise ModelFileError(f"no lyapcert model at {path}" + (" (it is a directory)" if path.is_dir() else ""))
-    entry, config, net_sd, extra = _model_entries(_read_model_file(path), path)
+    entry, config, net_sd, extra = _model_entries(read_weights_only(path, "model"), path)
     _field_size_matches(config, entry["dim"], net_sd, path)
     model = _model_field(_model_energy(entry, path), config, net_sd, path)
     return model, extra

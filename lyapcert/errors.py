@@ -41,3 +41,8 @@ class MissingCapabilityError(LyapcertError, TypeError):
     """An object lacks a declared capability that the call needs (a closed-form gradient,
     a structural gradient bound, Gram form, a fit method): the message names the capability,
     the object and what it does support."""
+
+
+class SweepInUseError(LyapcertError, RuntimeError):
+    """Another sweep holds the output directory's lock (:func:`lyapcert.bench.store.sweep_lock`);
+    the message names the lock file and the ``--wait`` flag."""

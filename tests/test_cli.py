@@ -102,6 +102,41 @@ def test_the_console_command_exits_2_with_one_line(tmp_path):
     assert res.stderr == f"lyapcert tables: error: {tmp_path} has no cells/ directory (expected a lyapcert bench output directory)\n"
 
 
+def test_ctrl_c_while_the_command_starts_is_one_line_and_status_130(monkeypatch, capsys):
+    import lyapcert.cli as cli
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "command_modules", interrupted)  # Ctrl-C while torch is imported
+    assert main(["fit", "--help"]) == 130
+    assert capsys.readouterr().err == "lyapcert: interrupted\n"
+
+
+def test_ctrl_c_at_any_moment_of_a_real_run_is_one_line(tmp_path):
+    """SIGINT to ``python -m lyapcert.cli fit`` early (while torch and CasADi are imported: the
+    bare package imports neither) and while it trains: one line, status 130, nothing written."""
+    import signal
+    import time
+
+    code = "import sys, lyapcert; assert 'torch' not in sys.modules and 'casadi' not in sys.modules"
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+    for when in ("start-up", "training"):
+        out = tmp_path / when
+        proc = subprocess.Popen([sys.executable, "-m", "lyapcert.cli", "fit", "--shape", "Snake", "--out", str(out),
+                                 "--no-figure"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        if when == "start-up":
+            time.sleep(0.3)
+        else:  # wait for the first progress line of the training loop
+            while not (line := proc.stdout.readline()).startswith("fit "):
+                assert line, "the fit ended before it printed its progress"
+        proc.send_signal(signal.SIGINT)
+        rest = proc.communicate(timeout=60)[0]
+        expected = "lyapcert: interrupted\n" if when == "start-up" else "lyapcert fit: interrupted\n"
+        assert proc.returncode == 130 and rest.endswith(expected), rest
+        assert "Traceback" not in rest and not out.exists()  # nothing half-written
+
+
 def test_audit_certify_global_writes_the_global_certificate(tmp_path, capsys):
     from lyapcert.dynamics import StableDynamics
     from lyapcert.energies import make

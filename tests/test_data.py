@@ -75,13 +75,15 @@ def test_stacked_unscaled_concatenates_in_order():
     np.testing.assert_allclose(Vs, np.vstack(vel) / d.scale)
 
 
-def test_3d_array_input_and_dt_default():
+def test_3d_array_input_and_no_default_time_step():
     pos, _ = converging_demos(L=4, T=10)
     d = D.from_arrays(np.stack(pos), dt=0.5)
     assert d.n_demos == 4
     np.testing.assert_allclose(d.times[2], np.arange(10) * 0.5)
-    d1 = D.from_arrays(pos)  # dt defaults to 1
-    np.testing.assert_allclose(d1.times[0], np.arange(10.0))
+    with pytest.raises(DataError, match=r"no time information: give times= .* or dt="):
+        D.from_arrays(pos)  # there is no default sample period
+    with pytest.raises(DataError, match="no time information"):
+        D.from_arrays(pos, [np.gradient(p, axis=0) for p in pos])  # velocities alone do not give the duration
 
 
 def test_scaled_coordinates_convention():
@@ -112,7 +114,7 @@ def test_scaled_coordinates_convention():
 )
 def test_scaled_round_trip_property(x, tgt, scale):
     pos = [np.vstack([tgt + 1.0, tgt]), np.vstack([tgt - 2.0, tgt])]
-    d = D.from_arrays(pos, target=tgt, scale=scale)
+    d = D.from_arrays(pos, dt=1.0, target=tgt, scale=scale)
     back = d.from_scaled(d.to_scaled(x))
     np.testing.assert_allclose(back, x, rtol=1e-9, atol=1e-9 * (1 + np.abs(tgt).max() + np.abs(x).max()))
     np.testing.assert_allclose(d.velocity_from_scaled(d.velocity_to_scaled(x)), x, rtol=1e-12, atol=0)
@@ -192,8 +194,8 @@ def test_common_target_against_given_target():
     # the tolerance is target_tol * max|x - target|, checked tightly on both sides
     line = [np.column_stack([np.linspace(10.0, 0.0, 11), np.zeros(11)])]
     with pytest.raises(DataError, match=r"tolerance 0.098 = target_tol 0.01 x data extent 9.8; demo 0 ends at distance 0.2 .*2.04x the tolerance"):
-        D.from_arrays(line, target=[0.2, 0.0])
-    D.from_arrays(line, target=[0.095, 0.0])
+        D.from_arrays(line, dt=1.0, target=[0.2, 0.0])
+    D.from_arrays(line, dt=1.0, target=[0.095, 0.0])
     # tolerance can be raised or disabled
     D.from_arrays(pos, times=t, target=[1.0, 0.0], target_tol=0.5)
     D.from_arrays(pos, times=t, target=[1.0, 0.0], target_tol=None)
@@ -241,9 +243,9 @@ def test_empty_and_non_numeric_and_bad_times():
     with pytest.raises(InvalidInputError, match="dt must be a positive"):
         D.from_arrays(pos, dt=0.0)
     with pytest.raises(InvalidInputError, match="scale must be a positive"):
-        D.from_arrays(pos, scale=-1.0)
+        D.from_arrays(pos, dt=1.0, scale=-1.0)
     with pytest.raises(InvalidInputError, match="scale= explicitly"):
-        D.from_arrays([np.zeros((4, 2))])
+        D.from_arrays([np.zeros((4, 2))], dt=1.0)
 
 
 def test_direct_construction_validates():
@@ -274,7 +276,7 @@ def test_bounding_box_contains_points_and_target(pts, margin, scaled):
     tgt = pts[-1] + 0.0
     pts = pts.copy()
     pts[0] += 1.0  # guarantee a non-zero extent
-    d = D.from_arrays([pts], target=tgt, target_tol=None)
+    d = D.from_arrays([pts], dt=1.0, target=tgt, target_tol=None)
     lo, hi = d.bounding_box(scaled=scaled, margin=margin)
     X, _ = d.stacked(scaled=scaled)
     allp = np.vstack([X, (np.zeros(d.dim) if scaled else tgt)[None]])
@@ -287,7 +289,7 @@ def test_bounding_box_contains_points_and_target(pts, margin, scaled):
 def test_bounding_box_values_and_degenerate_axis():
     # planar path in 3-D: z is constant, target at the origin
     p = np.array([[4.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 0.0]])
-    d = D.from_arrays([p], scale=2.0)
+    d = D.from_arrays([p], dt=1.0, scale=2.0)
     lo, hi = d.bounding_box(scaled=False, margin=0.1)
     np.testing.assert_allclose(lo, [-0.4, -0.2, -0.004])
     np.testing.assert_allclose(hi, [4.4, 2.2, 0.004])
@@ -296,7 +298,7 @@ def test_bounding_box_values_and_degenerate_axis():
     np.testing.assert_allclose(hi_s, hi / 2.0)
     # the box includes the target even when the data do not reach it
     q = np.array([[4.0, 2.0], [1.0, 1.0]])
-    d2 = D.from_arrays([q], target=[0.0, 0.0], target_tol=None)
+    d2 = D.from_arrays([q], dt=1.0, target=[0.0, 0.0], target_tol=None)
     lo2, _ = d2.bounding_box(scaled=False, margin=0.0)
     np.testing.assert_allclose(lo2, [0.0, 0.0])
     with pytest.raises(InvalidInputError, match="margin"):
@@ -308,7 +310,7 @@ def test_bounding_box_values_and_degenerate_axis():
 def test_downsample_keeps_every_step_th_sample(lengths, step):
     rng = np.random.default_rng(sum(lengths) + step)
     pos = [np.vstack([rng.normal(size=(T - 1, 2)), np.zeros((1, 2))]) for T in lengths]
-    d = D.from_arrays(pos, target=[0.0, 0.0], target_tol=None)
+    d = D.from_arrays(pos, dt=1.0, target=[0.0, 0.0], target_tol=None)
     ds = d.downsample(step)
     for k in range(d.n_demos):
         np.testing.assert_array_equal(ds.positions[k], d.positions[k][::step])

@@ -146,7 +146,7 @@ def test_energy_options_edited(saved, tmp_path):
 
 def test_energy_weights_missing_or_misshapen(saved, tmp_path):
     key = "rotation_nets.0.layers.0.weight"
-    refused(edited(tmp_path, saved[1], lambda o: o["energy"]["state_dict"].pop(key)), f"do not fit family 'ref' in dimension 2", f"missing ['{key}']")
+    refused(edited(tmp_path, saved[1], lambda o: o["energy"]["state_dict"].pop(key)), "do not fit family 'ref' in dimension 2", f"missing ['{key}']")
     path = edited(tmp_path, saved[1], lambda o: o["energy"]["state_dict"].update(extra=torch.zeros(2)))
     refused(path, "unexpected ['extra']")
 
@@ -182,3 +182,69 @@ def test_non_finite_weights(saved, tmp_path, where, bad):
 def test_integer_weights(saved, tmp_path):
     path = edited(tmp_path, saved[1], lambda o: o["net_state_dict"].update({"layers.0.bias": torch.zeros(8, dtype=torch.int64)}))
     refused(path, "its field network weight 'layers.0.bias' has dtype torch.int64 (torch.strided), expected a dense floating tensor")
+
+
+# ---------------------------------------------------------------------------------------
+# energy files (Energy.save / load_energy): the same rules
+# ---------------------------------------------------------------------------------------
+
+@pytest.fixture
+def saved_energy(tmp_path):
+    torch.manual_seed(0)
+    energy = make("ref", 2, hidden=(8, 8), terms=3)
+    path = energy.save(tmp_path / "energy.pt")
+    return path, torch.load(path, weights_only=True), energy
+
+
+def energy_refused(path, *fragments):
+    from lyapcert.energies import load_energy
+
+    with pytest.raises(ModelFileError) as info:
+        load_energy(path)
+    msg = str(info.value)
+    for fragment in fragments:
+        assert fragment in msg, msg
+    assert "weights_only" not in msg and "\n" not in msg, msg
+    return msg
+
+
+def test_energy_round_trip(saved_energy):
+    from lyapcert.energies import load_energy
+
+    path, _, energy = saved_energy
+    x = torch.randn(20, 2, dtype=torch.float64)
+    assert torch.equal(load_energy(path)(x), energy(x))
+
+
+def test_energy_files_that_are_not_energies(saved_energy, tmp_path):
+    path = saved_energy[0]
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    energy_refused(truncated, "is not a lyapcert energy file: it starts like a torch (zip) archive")
+    (tmp_path / "random.pt").write_bytes(bytes(range(256)) * 4)
+    energy_refused(tmp_path / "random.pt", "is not a lyapcert energy file: found 1024 bytes starting with")
+    (tmp_path / "empty.pt").write_bytes(b"")
+    energy_refused(tmp_path / "empty.pt", "the file is empty (0 bytes)")
+    torch.save({"x": NotAWeight()}, tmp_path / "pickled.pt")
+    energy_refused(tmp_path / "pickled.pt", "which lyapcert does not unpickle")
+    energy_refused(tmp_path, "no energy file at", "(it is a directory)")
+    energy_refused(tmp_path / "missing.pt", "no energy file at")
+    model = StableDynamics(make("qf", 2), hidden=(4,)).save(tmp_path / "model.pt")
+    energy_refused(model, "is not a lyapcert energy file (expected format")
+
+
+@pytest.mark.parametrize(
+    "edit, fragment",
+    [
+        (lambda o: o.pop("dim"), "entries ['dim'] are missing"),
+        (lambda o: o.update(dim="2"), "'dim' is str, expected int"),
+        (lambda o: o.update(config_json="{not json"), "its config_json is not JSON"),
+        (lambda o: o.update(config_json="[1, 2]"), "its config_json holds a list, expected a JSON object"),
+        (lambda o: o.update(family="reff"), "its family 'reff' is not a registered family"),
+        (lambda o: o["state_dict"].update({"scales": torch.zeros(3, dtype=torch.int64)}), "expected a dense floating tensor"),
+        (lambda o: next(iter(o["state_dict"].values())).view(-1).__setitem__(0, float("nan")), "NaN or infinite"),
+        (lambda o: o["state_dict"].update(extra=torch.zeros(2, dtype=torch.float64)), "do not fit energy 'ref'"),
+    ],
+)
+def test_inconsistent_energy_files(saved_energy, tmp_path, edit, fragment):
+    energy_refused(edited(tmp_path, saved_energy[1], edit), fragment)

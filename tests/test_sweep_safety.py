@@ -106,6 +106,16 @@ def test_a_second_sweep_on_a_locked_out_is_refused_at_once_with_one_line(tmp_pat
     assert not (out / "cells").exists() and not (out / "sweep.json").exists()
 
 
+def test_the_python_api_raises_sweep_in_use_error_a_lyapcert_error(tmp_path):
+    from lyapcert.bench.store import sweep_lock
+    from lyapcert.errors import LyapcertError, SweepInUseError
+
+    assert issubclass(SweepInUseError, LyapcertError)
+    with filelock.FileLock(tmp_path / LOCK), pytest.raises(SweepInUseError, match="--wait"):
+        with sweep_lock(tmp_path):
+            pass
+
+
 def test_wait_queues_behind_a_running_sweep_and_both_runs_are_recorded(tmp_path, monkeypatch, capsys):
     out, release, codes = tmp_path / "out", threading.Event(), {}
 

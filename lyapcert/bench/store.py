@@ -35,7 +35,7 @@ from typing import Any, Iterator, Sequence
 import filelock
 import numpy as np
 
-from ..errors import InvalidInputError, LyapcertError
+from ..errors import InvalidInputError, SweepInUseError
 from .cells import COLUMNS, FLOAT_COLUMNS
 from .tables import summary_markdown
 
@@ -52,10 +52,6 @@ def cell_path(out: str | Path, energy: str, shape: str, seed: int) -> Path:
 
 #: The lock file of a sweep's output directory (:func:`sweep_lock`).
 LOCK_NAME = "sweep.lock"
-
-
-class SweepInUseError(LyapcertError, RuntimeError):
-    """Another sweep holds the output directory's lock (:func:`sweep_lock`)."""
 
 
 def _atomic_write_text(path: Path, text: str) -> Path:

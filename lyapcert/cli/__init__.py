@@ -10,19 +10,27 @@ Each sub-command module declares ``HELP``, ``DESCRIPTION``, ``configure(parser)`
 ``run(args) -> exit status``. A :class:`~lyapcert.errors.LyapcertError` ends any of them with
 one line ``lyapcert <command>: error: <message>`` on stderr and exit status 2
 (:func:`~lyapcert.cli.common.run_command`). ``python -m lyapcert.cli`` is ``lyapcert``.
+
+The sub-command modules import torch and CasADi, which takes a second or more; they are
+imported inside :func:`main`, so that Ctrl-C during that start-up ends with the one line
+``lyapcert: interrupted`` and exit status 130 too, not a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
+from types import ModuleType
 from typing import Sequence
 
-from . import audit, bench, diagnose, fit, tables
-from .common import HelpFormatter, run_command
+#: The sub-commands, in the order ``lyapcert --help`` lists them; each is the module of its name.
+COMMANDS = ("fit", "diagnose", "audit", "bench", "tables")
 
-#: Sub-command name -> its module.
-COMMANDS = {"fit": fit, "diagnose": diagnose, "audit": audit, "bench": bench, "tables": tables}
+
+def command_modules() -> dict[str, ModuleType]:
+    """Sub-command name -> its module (imported on the first call: torch, CasADi)."""
+    return {name: importlib.import_module(f".{name}", __name__) for name in COMMANDS}
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -34,12 +42,14 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .common import HelpFormatter
+
     parser = OneLineParser(
         prog="lyapcert",
         description="Lyapunov certificates of stable dynamical systems learned from demonstrations.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=OneLineParser)
-    for name, module in COMMANDS.items():
+    for name, module in command_modules().items():
         p = sub.add_parser(name, help=module.HELP, description=module.DESCRIPTION, formatter_class=HelpFormatter)
         module.configure(p)
         p.set_defaults(handler=module.run)
@@ -51,7 +61,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler sees ``args.command_line``, the command as typed."""
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        args = build_parser().parse_args(argv)
+        parser = build_parser()  # imports the sub-commands, and with them torch and CasADi
+        from .common import run_command
+    except KeyboardInterrupt:
+        print("lyapcert: interrupted", file=sys.stderr)
+        return 130
+    try:
+        args = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (2, one line already printed)
         return int(exc.code or 0) if not isinstance(exc.code, str) else 2
     args.command_line = " ".join(["lyapcert", *argv])

@@ -33,7 +33,11 @@ def _times_list(times: Any, lengths: list[int], dt: Any) -> list[Any]:
     """One (unchecked) time vector per demo, from ``times`` in any accepted layout or ``dt``."""
     if times is None:
         if dt is None:
-            dt = 1.0
+            raise DataError(
+                "the demonstrations have no time information: give times= (time stamps per sample) or dt= "
+                "(the sample period, in seconds); velocities and the rollout horizon depend on it, and assuming "
+                "dt = 1 would make 100 Hz data 100x off"
+            )
         if not (is_finite_real(dt) and dt > 0):
             raise InvalidInputError(f"dt must be a positive finite number; got {dt!r}")
         return [np.arange(T, dtype=np.float64) * float(dt) for T in lengths]
@@ -108,7 +112,8 @@ def from_arrays(
             ``np.gradient(pos, t, axis=0)`` (central differences inside, one-sided at ends).
         times: a list of ``(T_i,)`` arrays, an ``(L, T)`` array, or one ``(T,)`` array shared
             by all demos. If None, ``times = arange(T_i) * dt``.
-        dt: sample period used when ``times`` is None (default 1.0). Not with ``times``.
+        dt: sample period used when ``times`` is None. Not with ``times``; one of the two is
+            required (DataError otherwise: there is no default sample period).
         target: ``(n,)`` common end point; if None, the mean of the demos' final points.
         name: label of the set.
         target_tol: every demo must end within ``target_tol * max|x - target|`` of the

@@ -17,6 +17,7 @@ import torch
 
 from ..errors import DimensionError, InvalidInputError, ModelFileError, UnknownNameError
 from .base import Energy, check_declarations, check_file_dict
+from ..torch_files import read_weights_only, state_dict_diff
 from .option_spec import defaults
 
 _FAMILIES: dict[str, type[Energy]] = {}
@@ -77,6 +78,9 @@ def from_file_dict(obj: dict[str, Any], path: str | Path = "<dict>") -> Energy:
     """
     obj = check_file_dict(obj, path)
     name = obj["family"]
+    if name not in _FAMILIES:
+        raise ModelFileError(f"{path} is not a consistent lyapcert energy file: its family {name!r} is not a "
+                             f"registered family {sorted(_FAMILIES)}")
     cls = family(name)
     config = json.loads(obj["config_json"])
     unknown = sorted(set(config) - set(defaults(cls.option_spec)))
@@ -91,17 +95,29 @@ def from_file_dict(obj: dict[str, Any], path: str | Path = "<dict>") -> Energy:
         energy = cls(obj["dim"], dtype=dtype, **config)
     except (DimensionError, InvalidInputError) as exc:
         raise ModelFileError(f"{path} is inconsistent with energy family {name!r}: {exc}") from exc
-    try:
-        energy.load_state_dict(obj["state_dict"])
-    except RuntimeError as exc:
-        raise ModelFileError(f"weights in {path} do not fit energy {name!r}: {exc}") from exc
+    diff = state_dict_diff(energy.state_dict(), obj["state_dict"])
+    if diff:
+        raise ModelFileError(f"weights in {path} do not fit energy {name!r} with its saved options {config}: {diff}")
+    energy.load_state_dict(obj["state_dict"])
     return energy
 
 
 def load_energy(path: str | Path) -> Energy:
-    """Load an energy saved with :meth:`Energy.save` (``torch.load(..., weights_only=True)``)."""
+    """Load an energy saved with :meth:`Energy.save` (``torch.load(..., weights_only=True)``).
+
+    Raises:
+        ModelFileError: no such file; a file that is not a lyapcert energy (empty, truncated,
+            random bytes, another torch file); or one whose entries, options or weights do not
+            fit its family. The one-line message says what was found, and never suggests
+            ``weights_only=False``.
+    """
     path = Path(path)
-    if not path.exists():
-        raise ModelFileError(f"no energy file at {path}")
-    obj = torch.load(path, weights_only=True, map_location="cpu")
-    return from_file_dict(obj, path)
+    if not path.is_file():
+        raise ModelFileError(f"no energy file at {path}" + (" (it is a directory)" if path.is_dir() else ""))
+    obj = read_weights_only(path, "energy")
+    try:
+        return from_file_dict(obj, path)
+    except (TypeError, ValueError, RuntimeError) as exc:  # options or weights the family refuses
+        if isinstance(exc, ModelFileError):
+            raise
+        raise ModelFileError(f"{path} is not a consistent lyapcert energy file: {' '.join(str(exc).split())}") from None
