@@ -221,3 +221,27 @@ def test_far_inputs_keep_the_ordinary_rows_of_a_batch_bit_exact():
 def test_far_value_and_grad_refuses_the_target():
     with pytest.raises(InvalidInputError, match="expected .* got"):
         make("qf", 2).far_value_and_grad(torch.zeros(3, 2, dtype=torch.float64))
+
+
+# ------------------------------------------------------------------ the verifiers' boxes
+
+
+@pytest.mark.parametrize("name", FAMILIES)
+def test_the_verifiers_see_no_nan_up_to_their_box_limit_and_refuse_beyond_it(name):
+    """The audit's searches evaluate the ordinary formulas (the CasADi twin, which has no far
+    form): up to ``magnitude_limit`` nothing is non-finite; beyond it the box is refused."""
+    from lyapcert.dynamics import StableDynamics
+    from lyapcert.verify import audit, certify
+    from lyapcert.verify.domain import magnitude_limit
+
+    torch.manual_seed(0)
+    energy = make(name, 2)
+    model = StableDynamics(energy, hidden=(8,))
+    limit = magnitude_limit(energy)
+    assert 1e20 < limit < math.sqrt(energy.far_threshold)
+    box = (-0.99 * limit * np.ones(2), 0.99 * limit * np.ones(2))
+    report = audit(energy, model, domain=box, budget=100)
+    assert report.results["finite"].n_counterexamples == 0 and report.results["finite"].grid_violations == 0
+    for verify in (audit, certify):
+        with pytest.raises(InvalidInputError, match=r"the domain reaches max_i \|x_i\| = .*, beyond .*certify_global"):
+            verify(energy, model, domain=(-2 * limit * np.ones(2), np.ones(2)))

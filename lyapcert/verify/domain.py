@@ -14,6 +14,7 @@ The CLI's ``--box LO_1,...,LO_n,HI_1,...,HI_n`` is the same convention, flattene
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple, Sequence
 
 import numpy as np
@@ -110,4 +111,40 @@ def resolve_domain(domain: Any, n: int, energy: Any, field: Any) -> tuple[np.nda
         raise InvalidInputError("domain bounds must be finite")
     if np.any(hi <= lo):
         raise InvalidInputError(f"domain needs lo < hi on every axis; got lo = {lo.tolist()}, hi = {hi.tolist()}")
+    check_magnitude(lo, hi, energy)
     return lo, hi, "given"
+
+
+#: The audit's far shell lies up to this factor beyond the box (``far_factor``).
+FAR_SHELL_ROOM = 10.0
+
+
+def magnitude_limit(energy: Any) -> float:
+    """The largest ``max_i |x_i|`` of a box the verifiers accept for a lyapcert energy:
+    ``sqrt(far_threshold) / 10``; ``inf`` for an energy given as a CasADi Function or a callable.
+
+    The audit's searches, the CasADi twin and the interval bounds evaluate a lyapcert energy's
+    ordinary formulas, which are finite up to its ``far_threshold`` (``2^(768/p)`` for
+    ``V ~ |x|^p``); the guard ``G = gamma V^2 / |x|^2`` squares ``V`` (hence the square root),
+    and the far shell of the audit lies up to 10x beyond the box. For a quadratic that is
+    ``2^192 / 10 ~ 6e56``, for REF in 2-D ``2^128 / 10 ~ 3.4e37``: far beyond any data, and
+    all of R^n is :func:`lyapcert.verify.certify_global`'s. A user's own function is taken at
+    any scale: the interval bounds treat an overflow as "not proved", never as a proof.
+    """
+    threshold = getattr(energy, "far_threshold", None)
+    if threshold is None:
+        return math.inf
+    return math.sqrt(float(threshold)) / FAR_SHELL_ROOM
+
+
+def check_magnitude(lo: np.ndarray, hi: np.ndarray, energy: Any) -> None:
+    """InvalidInputError if the box reaches beyond :func:`magnitude_limit`, where the
+    verifiers' float64 arithmetic would overflow (and a search would see NaN, not a proof)."""
+    limit = magnitude_limit(energy)
+    reach = float(max(np.abs(lo).max(), np.abs(hi).max()))
+    if reach > limit:
+        raise InvalidInputError(
+            f"the domain reaches max_i |x_i| = {reach:.3g}, beyond {limit:.3g}, where the verifiers' float64 "
+            f"arithmetic for {type(energy).__name__} overflows; give a box within [-{limit:.3g}, {limit:.3g}] on "
+            "every axis (for all of R^n use lyapcert.verify.certify_global)"
+        )
