@@ -146,3 +146,13 @@ def test_bad_settings_are_refused():
     for kw in ({"epochs": 0}, {"lr_final": 1.0}, {"restarts": 0}, {"nominal_fraction": 2.0}, {"adam_dtype": "float16"}):
         with pytest.raises(InvalidInputError):
             TrainSettings(**kw).check()
+
+
+def test_progress_covers_the_polish_and_ends_full(capsys):
+    model, X, V = small_problem()
+    s = TrainSettings(epochs=20, plateau_window=0, polish_iterations=30, tube_copies=0)
+    fit_converged(model, X, V, s, progress=True)
+    lines = capsys.readouterr().err.splitlines()
+    assert any("adam, loss" in line for line in lines) and any("L-BFGS, loss" in line for line in lines), lines
+    assert lines[-1].startswith("fit 50/50 (100%)"), lines
+    assert all("\r" not in line for line in lines)

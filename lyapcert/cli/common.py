@@ -188,7 +188,7 @@ def load_demos(args: argparse.Namespace) -> data.Demonstrations:
     options = {k: getattr(args, k) for k in ("dt", "target", "target_tol") if getattr(args, k, None) is not None}
     demos = loader(args.data, **options)
     if step and step > 1:
-        print(f"data: kept every {step}th sample (--downsample {step}): {demos.n_samples} -> "
+        print(f"data: kept 1 sample in {step} (--downsample {step}): {demos.n_samples} -> "
               f"{demos.downsample(step).n_samples} samples", file=sys.stderr)
         return demos.downsample(step)
     return demos

@@ -204,7 +204,7 @@ def _adam_stage(model: StableDynamics, x, v, s: TrainSettings, epochs: int, best
         best.offer(value, f"{label} epoch {epoch}")  # Eq. 2's value, comparable whatever beta is
         opt.step()
         history.append(value)
-        bar.update(1, postfix=f"loss {value:.4g}")
+        bar.update(1, postfix=f"{label}, loss {value:.4g}")
         w = s.plateau_window
         if beta == 0 and w and epoch >= nominal_until + w and _plateaued(history, w, s.plateau_rtol):
             stop_epoch = epoch
@@ -226,8 +226,11 @@ def _set_lr(opt: Any, lr: float) -> None:
         opt.lr = lr
 
 
-def _polish(model: StableDynamics, x, v, iterations: int, best: _Best, history: list[float]) -> dict[str, Any]:
-    """L-BFGS (strong Wolfe) on Eq. 2's loss; every evaluation is offered to ``best``."""
+def _polish(model: StableDynamics, x, v, iterations: int, best: _Best, history: list[float],
+            bar: Progress | None = None) -> dict[str, Any]:
+    """L-BFGS (strong Wolfe) on Eq. 2's loss; every evaluation is offered to ``best`` and
+    counted on ``bar`` (which holds ``iterations`` steps for it: the line search can take a
+    few evaluations more, which the bar does not count past its end)."""
     if iterations <= 0:
         return {"iterations": 0, "evaluations": 0}
     opt = torch.optim.LBFGS(list(model.parameters()), lr=1.0, max_iter=iterations, history_size=20,
@@ -241,6 +244,8 @@ def _polish(model: StableDynamics, x, v, iterations: int, best: _Best, history: 
         evals[0] += 1
         history.append(value)
         best.offer(value, f"polish evaluation {evals[0]}")
+        if bar is not None:
+            bar.update(1 if bar.count < bar.total - 1 else 0, postfix=f"L-BFGS, loss {value:.4g}")
         return loss
 
     try:
@@ -265,7 +270,7 @@ def fit_converged(model: StableDynamics, positions: Any, velocities: Any, settin
                         stride=s.tube_stride)
     start = time.perf_counter()
     record: dict[str, Any] = {"settings": dataclasses.asdict(s)}
-    total = s.epochs + (s.restarts * s.restart_epochs if s.restarts > 1 else 0)
+    total = s.epochs + (s.restarts * s.restart_epochs if s.restarts > 1 else 0) + s.polish_iterations
     with training_loop(), Progress(total, label="fit", enabled=progress) as bar:
         work, record["adam_dtype"] = _adam_model(model, s.adam_dtype)
         xw, vw = x.to(work.dtype), v.to(work.dtype)
@@ -277,14 +282,16 @@ def fit_converged(model: StableDynamics, positions: Any, velocities: Any, settin
         record["adam"] = _adam_stage(work, xw, vw, s, s.epochs, best, history, bar, "adam")
         record["adam"]["seconds"] = time.perf_counter() - t0
         record["adam"]["best_loss"], record["adam"]["best_at"] = best.loss, best.where
+        bar.update(s.epochs - record["adam"]["epochs"])  # the epochs a plateau stop skipped
         best.restore()
         if work is not model:  # the best Adam iterate, cast back, is where the float64 polish starts
             model.load_state_dict(work.state_dict())
         best = _Best(list(model.parameters()))
         best.offer(_data_loss(model, x, v), record["adam"]["best_at"])
         t0 = time.perf_counter()
-        record["polish"] = _polish(model, x, v, s.polish_iterations, best, history)
+        record["polish"] = _polish(model, x, v, s.polish_iterations, best, history, bar)
         record["polish"]["seconds"] = time.perf_counter() - t0
+        bar.update(bar.total - bar.count)  # the bar ends full whatever the line searches took
         best.restore()
     record.update(best_loss=best.loss, best_at=best.where, last_loss=history[-1] if history else math.nan,
                   samples=len(x), data_loss=_data_loss(model, x_data, v_data))
