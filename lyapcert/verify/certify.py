@@ -127,10 +127,11 @@ from .boxes import Boxes
 from .certificate_report import STATUS, VERDICT_CERTIFIED, CertificateReport, OpenBox
 from .certify_bounds import ROUTE_NAMES, Bounders
 from .certify_search import EXCLUDED, PROVED, UNDECIDED, BranchAndBound, SearchResult, SearchSpec
-from .domain import resolve_domain
+from .domain import SublevelSet, resolve_domain
 from .norms import outside_ball, scaled_diameter, uniform_in_boxes
 from .binding import field_modifications, float64_margin, nonfinite_tensors, twin_mismatch
 from .problem import Guard, Problem, faithful_sx
+from .sublevel import certify_sublevel
 
 DEFAULTS: dict[str, Any] = {
     "max_boxes": 200_000,
@@ -168,7 +169,7 @@ BINDING_LEAVES_EQ9 = 200_000
 SPLITS = ("widest", "relative")
 
 
-def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | None = None, **options: Any) -> CertificateReport:
+def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | None = None, **options: Any) -> Any:
     """Prove ``V > 0`` and ``Vdot < 0`` on ``domain`` minus the ball ``|x| < r_min``.
 
     Args:
@@ -217,9 +218,15 @@ def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | N
             ``|gradV|`` (``gradient_norm_lower_bound_casadi``, e.g. REF's from Eq. 24), for
             an energy that declares one (``has_gradient_norm_bound``).
 
+    A ``domain=SublevelSet(c, within=box)`` proves ``{x in box : V(x) <= c}`` a region of
+    attraction instead (:func:`~lyapcert.verify.sublevel.certify_sublevel`, its own options).
+
     Returns:
-        a :class:`~lyapcert.verify.CertificateReport`.
+        a :class:`~lyapcert.verify.CertificateReport` (a :class:`~lyapcert.verify.SublevelReport`
+        for a SublevelSet domain).
     """
+    if isinstance(domain, SublevelSet):
+        return certify_sublevel(energy, field, domain, r_min, **options)
     t_start = time.perf_counter()
     timings = {"setup": 0.0, "intervals": 0.0, "samples": 0.0, "bookkeeping": 0.0}
     inputs = _resolve_inputs(energy, field, domain, r_min, options)
