@@ -145,7 +145,7 @@ def test_a_scale_too_small_for_the_data_is_refused():
 def test_npz_without_times_needs_dt(tmp_path):
     pos, t = demos()
     np.savez(tmp_path / "nt.npz", positions=pos)
-    raises(DataError, "has no 'times': pass dt= (the sample period, in the file's time unit)", D.load_npz, tmp_path / "nt.npz")
+    raises(DataError, "has no 'times': pass dt= (lyapcert fit: --dt; the sample period, in the file's time unit)", D.load_npz, tmp_path / "nt.npz")
     d = D.load_npz(tmp_path / "nt.npz", dt=0.2)
     np.testing.assert_allclose(d.times[1], np.arange(6) * 0.2)
     np.savez(tmp_path / "pd.npz", positions_0=pos[0], positions_1=pos[1][2:])
@@ -219,7 +219,7 @@ def test_csv_binary_file_and_bom(tmp_path):
 def test_csv_time_column_or_dt(tmp_path):
     p = write(tmp_path, "demo,x,y\n0,1,1\n0,0.5,0.5\n0,0,0\n")
     msg = raises(DataError, "missing required column(s) ['t']", D.load_csv, p)
-    assert "(or pass dt= for samples evenly spaced in time)" in msg
+    assert "(or pass dt=, lyapcert fit: --dt, for samples evenly spaced in time)" in msg
     d = D.load_csv(p, dt=0.5)
     np.testing.assert_allclose(d.times[0], [0.0, 0.5, 1.0])
     np.testing.assert_allclose(d.velocities[0], -np.ones((3, 2)))

@@ -139,7 +139,7 @@ def _time_source(path: Path, has_times: bool, dt: Any, what: str) -> None:
         )
     if not has_times and dt is None:
         raise DataError(
-            f"{path} has no {what}: pass dt= (the sample period, in the file's time unit) to use "
+            f"{path} has no {what}: pass dt= (lyapcert fit: --dt; the sample period, in the file's time unit) to use "
             f"times k * dt, or store {what}"
         )
 
@@ -404,7 +404,7 @@ def _check_header(path: Path, header: list[str] | None, dt: Any) -> list[str]:
     if dup:
         raise DataError(f"{path}: duplicate column names {dup} in header {header}")
     if missing:
-        alt = " (or pass dt= for samples evenly spaced in time)" if "t" in missing else ""
+        alt = " (or pass dt=, lyapcert fit: --dt, for samples evenly spaced in time)" if "t" in missing else ""
         raise DataError(f"{path}: missing required column(s) {missing}; header is {header}; expected {_CSV_COLUMNS}{alt}")
     if dt is not None and "t" in header:
         raise InvalidInputError(f"{path} has a 't' column, so dt= must not be given (got dt={dt!r}); drop dt= or the column")
