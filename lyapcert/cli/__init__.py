@@ -25,7 +25,7 @@ from types import ModuleType
 from typing import Sequence
 
 #: The sub-commands, in the order ``lyapcert --help`` lists them; each is the module of its name.
-COMMANDS = ("fit", "diagnose", "audit", "export", "bench", "tables")
+COMMANDS = ("fit", "diagnose", "audit", "bench", "tables")
 
 
 def command_modules() -> dict[str, ModuleType]:

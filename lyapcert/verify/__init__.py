@@ -33,10 +33,8 @@ from .certificate_report import VERDICT_CERTIFIED, CertificateReport
 from .certify import certify
 from .certify_global import VERDICT_GLOBAL, GlobalCertificate, Obligation, certify_global
 from .conditions import CONDITIONS
-from .domain import Box, SublevelSet, domain_from_demos
+from .domain import Box, domain_from_demos
 from .interval import COVERED_OPS, IntervalFunction, UnsupportedOpError, interval_eval
-from .sublevel import certify_sublevel, largest_sublevel
-from .sublevel_report import VERDICT_SUBLEVEL, SublevelReport
 
 __all__ = [
     "Box",
@@ -50,19 +48,14 @@ __all__ = [
     "GlobalCertificate",
     "IntervalFunction",
     "Obligation",
-    "SublevelReport",
-    "SublevelSet",
     "UnsupportedOpError",
     "VERDICT_CERTIFIED",
     "VERDICT_FOUND",
     "VERDICT_GLOBAL",
     "VERDICT_NONE",
-    "VERDICT_SUBLEVEL",
     "audit",
     "certify",
     "certify_global",
-    "certify_sublevel",
     "domain_from_demos",
     "interval_eval",
-    "largest_sublevel",
 ]
