@@ -21,10 +21,24 @@ from .errors import DimensionError, UnknownNameError
 ACTIVATIONS = ("tanh", "softplus", "relu", "sigmoid", "silu")
 
 
+def softplus(z: torch.Tensor) -> torch.Tensor:
+    """``log(1 + exp(z))`` as ``relu(z) + log1p(exp(-|z|))``, smooth and overflow-free: the
+    formula of the CasADi twin (:func:`casadi_activation`), term for term.
+
+    Not ``torch.nn.functional.softplus``, which returns ``z`` itself above its threshold 20: a
+    jump of ``log1p(exp(-20)) ~ 2e-9`` that the exact twin does not make, so the two would
+    differ by far more than float64 rounding wherever a pre-activation exceeds 20. ``-|z|`` is
+    written ``z - 2 relu(z)`` so that autograd returns the true derivative ``sigmoid(0) = 1/2``
+    at ``z = 0`` (``abs`` and ``relu`` both have derivative 0 there).
+    """
+    pos = torch.relu(z)
+    return pos + torch.log1p(torch.exp(z - 2 * pos))
+
+
 def _torch_activation(name: str):
     return {
         "tanh": torch.tanh,
-        "softplus": torch.nn.functional.softplus,
+        "softplus": softplus,
         "relu": torch.relu,
         "sigmoid": torch.sigmoid,
         "silu": torch.nn.functional.silu,

@@ -79,21 +79,11 @@ from typing import Any
 import casadi as ca
 import torch
 
-from ..nets import casadi_activation
+from ..nets import casadi_activation, softplus
 from .base import Energy, EnergyProperties, numpy_weights
 from .far import mul_pow2, sum_pow2
 from .option_spec import Real, Widths
 from .registry import register
-
-
-def softplus(z: torch.Tensor) -> torch.Tensor:
-    """``log(1 + exp(z))`` as ``relu(z) + log1p(exp(-|z|))``, smooth and overflow-free.
-
-    ``-|z|`` is written ``z - 2 relu(z)`` so that autograd returns the true derivative
-    ``sigmoid(0) = 1/2`` at ``z = 0`` (``abs`` and ``relu`` both have derivative 0 there).
-    """
-    pos = torch.relu(z)
-    return pos + torch.log1p(torch.exp(z - 2 * pos))
 
 
 def softplus_increment(p: torch.Tensor, D: torch.Tensor) -> torch.Tensor:

@@ -70,7 +70,7 @@ import casadi as ca
 import torch
 
 from ..errors import InvalidInputError
-from ..nets import ACTIVATIONS, MLP, ParallelMLP, casadi_activation
+from ..nets import ACTIVATIONS, MLP, ParallelMLP, casadi_activation, softplus
 from .base import Energy, EnergyProperties
 from .far import clamp_finite, mul_pow2, sum_pow2_parts
 from .option_spec import Choice, Integer, Real, Widths
@@ -88,7 +88,7 @@ class BetaMap:
 
 
 #: ``beta = softplus(N_3) > 0``: the default REF (``lambda > 0`` for every weight).
-SOFTPLUS_BETA = BetaMap(torch.nn.functional.softplus, torch.sigmoid, lambda raw: casadi_activation("softplus", raw))
+SOFTPLUS_BETA = BetaMap(softplus, torch.sigmoid, lambda raw: casadi_activation("softplus", raw))
 #: ``beta = N_3``, unconstrained: Eq. 15 as printed.
 FREE_BETA = BetaMap(lambda raw: raw, torch.ones_like, lambda raw: raw)
 
