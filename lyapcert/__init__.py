@@ -22,6 +22,8 @@ during its start-up (which imports both) with one line instead of a traceback.
 from __future__ import annotations
 
 import importlib
+import sys
+import types
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # what the lazy loader below provides, for type checkers and docs tools
@@ -90,3 +92,23 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return sorted({*__all__, "__version__"})
+
+
+class _Package(types.ModuleType):
+    """This package's module type: importing the submodule ``lyapcert.rollout`` does not
+    replace the function ``lyapcert.rollout``.
+
+    Python's import system sets a submodule as an attribute of its package when it is first
+    imported. With eager imports the package then re-bound the function over it; loaded
+    lazily, the function would lose to the module for good (``lyapcert.rollout(...)`` then
+    fails with "'module' object is not callable"). A public name of :data:`_NAMES` is therefore
+    never overwritten by a module: it is left to :func:`__getattr__`.
+    """
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name in _NAMES and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

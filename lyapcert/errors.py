@@ -46,3 +46,19 @@ class MissingCapabilityError(LyapcertError, TypeError):
 class SweepInUseError(LyapcertError, RuntimeError):
     """Another sweep holds the output directory's lock (:func:`lyapcert.bench.store.sweep_lock`);
     the message names the lock file and the ``--wait`` flag."""
+
+
+class MissingDependencyError(LyapcertError, ImportError):
+    """An optional package that the call needs is not installed (the ONNX export needs
+    ``onnx``, its check ``onnxruntime``): the message names the packages and the command that
+    installs them, ``pip install "lyapcert[export]"``."""
+
+
+class BuildError(LyapcertError, RuntimeError):
+    """Compiling an exported C file failed, or no C compiler was found: the message names the
+    compiler command (or the ones looked for) and the first lines of its error output."""
+
+
+class UnsupportedTorchError(InvalidInputError):
+    """A torch module given to :func:`lyapcert.verify.from_torch` uses a layer, function or
+    method that the converter does not cover; the message names it and lists what is covered."""

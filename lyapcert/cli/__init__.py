@@ -3,6 +3,7 @@
 * ``lyapcert fit`` (:mod:`.fit`) -- train a stable field on demonstrations and save it;
 * ``lyapcert diagnose`` (:mod:`.diagnose`) -- radial contradictions and alignment of demonstrations;
 * ``lyapcert audit`` (:mod:`.audit`) -- falsification audit (and ``--certify``: proof) of a saved model;
+* ``lyapcert export`` (:mod:`.export`) -- the saved field as C, ONNX or a CasADi Function, checked against the model;
 * ``lyapcert bench`` (:mod:`.bench`) -- the sweep over (energy, shape, seed) cells;
 * ``lyapcert tables`` (:mod:`.tables`) -- the paper's tables from ``bench`` output directories.
 
@@ -25,7 +26,7 @@ from types import ModuleType
 from typing import Sequence
 
 #: The sub-commands, in the order ``lyapcert --help`` lists them; each is the module of its name.
-COMMANDS = ("fit", "diagnose", "audit", "bench", "tables")
+COMMANDS = ("fit", "diagnose", "audit", "export", "bench", "tables")
 
 
 def command_modules() -> dict[str, ModuleType]:

@@ -1,0 +1,71 @@
+"""``lyapcert export RUN_DIR --format c|onnx|casadi``: the learned field outside Python.
+
+Loads ``RUN_DIR/model.pt`` and writes, into ``--out`` (default ``RUN_DIR/export``):
+
+* ``--format c``: ``NAME.c`` and ``NAME.h`` (CasADi's code generator; the entry point
+  ``int NAME_eval(const double *x, double *f, double *V, double *gradV, double *Vdot)``) and
+  ``NAME_metadata.json``;
+* ``--format onnx``: ``NAME.onnx`` (float64; the metadata in its ``metadata_props``), which needs
+  ``pip install "lyapcert[export]"``;
+* ``--format casadi``: ``NAME.casadi`` (``casadi.Function.save``) and ``NAME.casadi.json``.
+
+Every artefact takes and returns the data's own units (``f = scale * f_s((x - target) / scale)``,
+``gradV = gradV_s / scale``; ``V`` and ``Vdot`` unchanged) and carries the model's metadata:
+energy family, dimension, target, scale, valid input range, the sha256 of the weights and the
+verdicts of ``lyapcert audit RUN [--certify [--global]]`` where they exist
+(:mod:`lyapcert.export.metadata`).
+
+Then, unless ``--no-check``, the artefact is evaluated on points in and around the data and
+compared with the torch model (:mod:`lyapcert.export.check`; the C file is compiled with the
+system C compiler for that, with ``--cflags``). Exit status: 0 when the check passed (or was not
+run), 1 when the artefact differs from the model beyond its tolerance, 2 on an error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+from pathlib import Path
+
+from ..export.c_build import DEFAULT_FLAGS
+from ..export.exporter import DEFAULT_NAME, FORMATS, export_run
+from ..export.metadata import summary_lines
+from .common import check_out_dir, count
+
+HELP = "write the learned field, V, gradV and Vdot as C source, ONNX or a CasADi file, checked against the model"
+DESCRIPTION = ("Export a saved model in the data's units: C (CasADi's code generator), ONNX (torch.onnx, float64) or a "
+               "serialised CasADi Function, each carrying the model's metadata (energy, dimension, target, scale, "
+               "valid input, weights sha256, audit and certify verdicts), then check it against the torch model.")
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="directory holding model.pt (as written by lyapcert fit)")
+    p.add_argument("--format", dest="export_format", default="c", metavar="FORMAT",
+                   help=f"one of {', '.join(FORMATS)}")
+    p.add_argument("--out", type=Path, default=None, help="where to write the files (default RUN_DIR/export)")
+    p.add_argument("--name", default=DEFAULT_NAME, help="the files' stem and the C functions' prefix (a C identifier)")
+    p.add_argument("--no-check", action="store_true", help="do not evaluate the artefact against the model")
+    p.add_argument("--check-points", type=count(2), default=500, help="points of the check")
+    p.add_argument("--cflags", default=" ".join(DEFAULT_FLAGS), metavar="FLAGS",
+                   help="C compiler flags of the check (--format c); write --cflags=-O3 for flags that start with a dash")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handler of ``lyapcert export``; returns the exit status."""
+    if args.out is not None:
+        check_out_dir(args.out)
+    result = export_run(args.run_dir, args.export_format, args.out, name=args.name, check=not args.no_check,
+                        check_points=args.check_points, cflags=shlex.split(args.cflags))
+    for line in summary_lines(result.metadata):
+        print(line)
+    for kind, path in result.paths.items():
+        print(f"wrote {kind}: {path}")
+    if result.check is None:
+        print(result.note or "not checked (--no-check)")
+        return 0
+    c = result.check
+    errors = ", ".join(f"{k} {v:.2e}" for k, v in c["max_relative_error"].items())
+    verdict = "passed" if c["passed"] else "FAILED"
+    print(f"check {verdict}: largest relative error against the torch model on {c['points']} points in and around "
+          f"the data: {errors} (tolerance {c['tolerance']:g})")
+    return 0 if c["passed"] else 1

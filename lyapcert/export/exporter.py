@@ -1,0 +1,131 @@
+"""One call from a model (or a run directory) to an export on disk, checked against the model.
+
+:func:`export_model` writes the artefact of one format (:data:`FORMATS`) and, unless told not
+to, evaluates it where the model was trained (:mod:`lyapcert.export.check`): the C file through
+the system C compiler and ``ctypes``, the ONNX file through ONNX Runtime, the CasADi file
+through ``casadi.Function.load``. :func:`export_run` is the same for a run directory (its
+``model.pt`` and verification reports), what ``lyapcert export`` runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tempfile
+from pathlib import Path
+from typing import Any, Sequence
+
+from ..dynamics import StableDynamics, load_model
+from ..errors import InvalidInputError, UnknownNameError
+from .c_build import DEFAULT_FLAGS, CExport, compile_shared, find_compiler
+from .c_code import check_name, generate_c
+from .casadi_export import casadi_evaluator, data_units_function, save_casadi
+from .check import check_export
+from .metadata import data_scaling, export_metadata
+
+#: The export formats: C source (CasADi's code generator), ONNX (torch.onnx), CasADi (Function.save).
+FORMATS = ("c", "onnx", "casadi")
+DEFAULT_NAME = "lyapcert_field"
+
+
+@dataclasses.dataclass
+class ExportResult:
+    """What :func:`export_model` wrote and how it compared with the model.
+
+    Attributes:
+        format: one of :data:`FORMATS`.
+        paths: the files written (``source``, ``header``, ``metadata``, ``model``, ``function``).
+        metadata: the metadata the artefact carries (:mod:`lyapcert.export.metadata`).
+        check: :func:`~lyapcert.export.check.check_export`'s result, or ``None`` when not checked.
+        note: why the export was not checked, when it was not.
+    """
+
+    format: str
+    paths: dict[str, Path]
+    metadata: dict[str, Any]
+    check: dict[str, Any] | None = None
+    note: str = ""
+
+
+def check_format(fmt: str) -> str:
+    """``fmt`` if it is one of :data:`FORMATS`, else :class:`UnknownNameError`."""
+    if fmt not in FORMATS:
+        raise UnknownNameError(f"unknown export format {fmt!r}; expected one of {', '.join(FORMATS)}")
+    return fmt
+
+
+def _check_c(paths: dict[str, Path], name: str, flags: Sequence[str], checker: Any) -> tuple[dict[str, Any] | None, str]:
+    """Compile the C export in a temporary folder and check it; ``(None, note)`` without a compiler."""
+    if find_compiler() is None:
+        return None, "not checked: no C compiler found (looked for $CC, cc, gcc, clang)"
+    with tempfile.TemporaryDirectory(prefix="lyapcert-export-") as tmp:
+        library = compile_shared([paths["source"]], Path(tmp) / f"lib{name}.so", flags)
+        return checker(CExport(library, name)), ""
+
+
+def export_model(model: StableDynamics, fmt: str, out_dir: str | Path, *, info: dict[str, Any] | None = None,
+                 run_dir: str | Path | None = None, name: str = DEFAULT_NAME, check: bool = True,
+                 check_points: int = 500, cflags: Sequence[str] = DEFAULT_FLAGS) -> ExportResult:
+    """Export ``model`` in format ``fmt`` into ``out_dir``.
+
+    Args:
+        info: the run's saved metadata (``load_model``'s ``extra``): ``target`` and ``scale``
+            fold the scaling in; ``data_box`` places the check's points. Without them the
+            export works in the model's own coordinates.
+        run_dir: where the verification reports are (``audit.json`` ...), if anywhere.
+        name: the export's name: the files' stem and the C functions' prefix (a C identifier).
+        check: evaluate the artefact on ``check_points`` points against the model.
+        cflags: the compiler flags of the C check.
+
+    Raises:
+        UnknownNameError: ``fmt`` is not one of :data:`FORMATS`.
+        InvalidInputError: ``name`` is not a C identifier, or ``out_dir`` is an existing file.
+        MissingDependencyError: ONNX without the ``onnx`` package (or ``onnxruntime`` for the check).
+        BuildError: the C check's compilation failed.
+    """
+    fmt, name, info = check_format(fmt), check_name(name), dict(info or {})
+    if not (isinstance(check_points, int) and check_points >= 2):
+        raise InvalidInputError(f"check_points must be an integer >= 2, got {check_points!r}")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InvalidInputError(f"the export folder {out} is an existing file; expected a directory (new or existing)")
+    run = None if run_dir is None else Path(run_dir)
+    if fmt == "onnx":
+        from .onnx_export import require
+
+        require("onnx", purpose="the ONNX export")
+        if check:
+            require("onnxruntime", purpose="checking the ONNX export against the model",
+                    alternative="or skip the check (lyapcert export --no-check, export_model(check=False))")
+    target, scale, _ = data_scaling(info, model.dim)
+    meta = export_metadata(model, info, name=name, export_format=fmt, run_dir=run)
+
+    def checker(evaluate: Any) -> dict[str, Any]:
+        return check_export(evaluate, model, info, target, scale, fmt, n=check_points)
+
+    if fmt == "onnx":
+        from .onnx_export import export_onnx, onnx_evaluator
+
+        paths, meta = export_onnx(model, meta, out)
+        return ExportResult(fmt, paths, meta, checker(onnx_evaluator(paths["model"])) if check else None)
+    function = data_units_function(model, target, scale, name)
+    if fmt == "casadi":
+        paths, meta = save_casadi(function, meta, out, name)
+        return ExportResult(fmt, paths, meta, checker(casadi_evaluator(paths["function"])) if check else None)
+    paths, meta = generate_c(function, meta, out)
+    result, note = _check_c(paths, name, cflags, checker) if check else (None, "")
+    return ExportResult(fmt, paths, meta, result, note)
+
+
+def export_run(run: str | Path, fmt: str, out_dir: str | Path | None = None, **options: Any) -> ExportResult:
+    """:func:`export_model` for the model of a run directory (or model file) ``run``: its saved
+    metadata and verification reports go into the export; ``out_dir`` defaults to ``<run>/export``.
+
+    Raises:
+        ModelFileError: ``run`` holds no lyapcert model (or not a readable one).
+    """
+    check_format(fmt)
+    check_name(options.get("name", DEFAULT_NAME))
+    model, info = load_model(run)
+    run_dir = Path(run) if Path(run).is_dir() else Path(run).parent
+    out = Path(out_dir) if out_dir is not None else run_dir / "export"
+    return export_model(model, fmt, out, info=info, run_dir=run_dir, **options)
