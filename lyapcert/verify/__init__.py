@@ -10,6 +10,12 @@ CasADi graph (:class:`IntervalFunction`, outward rounded), box by box over the d
 the ball ``|x| < r_min``; it returns a :class:`CertificateReport` whose verdict is
 "certified on D minus B(r_min)" only when every box was proved.
 
+``certify(V, f, domain=SublevelSet(c, within=box))`` proves ``{x in box : V(x) <= c}`` a region
+of attraction (invariant, ``V > 0`` and ``Vdot < 0`` on it minus the ball), and
+``largest_sublevel(V, f, box)`` finds the largest such ``c`` with the set's volume; both return
+a :class:`SublevelReport`. ``from_torch(module, dim)`` turns a plain ``torch.nn.Module`` (the
+peers' networks) into the CasADi function these take.
+
 ``certify_global(model)`` proves a projected field (Eq. 5 with the relative guard) globally
 asymptotically stable on all of ``R^n``: it returns a :class:`GlobalCertificate` that lists
 every obligation and how it was discharged, and says "globally asymptotically stable
@@ -33,8 +39,11 @@ from .certificate_report import VERDICT_CERTIFIED, CertificateReport
 from .certify import certify
 from .certify_global import VERDICT_GLOBAL, GlobalCertificate, Obligation, certify_global
 from .conditions import CONDITIONS
-from .domain import Box, domain_from_demos
+from .domain import Box, SublevelSet, domain_from_demos
+from .from_torch import from_torch
 from .interval import COVERED_OPS, IntervalFunction, UnsupportedOpError, interval_eval
+from .sublevel import certify_sublevel, largest_sublevel
+from .sublevel_report import VERDICT_SUBLEVEL, SublevelReport
 
 __all__ = [
     "Box",
@@ -48,14 +57,20 @@ __all__ = [
     "GlobalCertificate",
     "IntervalFunction",
     "Obligation",
+    "SublevelReport",
+    "SublevelSet",
     "UnsupportedOpError",
     "VERDICT_CERTIFIED",
     "VERDICT_FOUND",
     "VERDICT_GLOBAL",
     "VERDICT_NONE",
+    "VERDICT_SUBLEVEL",
     "audit",
     "certify",
     "certify_global",
+    "certify_sublevel",
     "domain_from_demos",
+    "from_torch",
     "interval_eval",
+    "largest_sublevel",
 ]

@@ -88,6 +88,16 @@ increases along rays of ``f_R(x)``, not of ``x``.)
 another energy, or ``route="direct"``): ``Vdot < 0`` is proved from the enclosure of the
 ``Vdot`` graph (and, with ``mean_value``, its mean-value form through ``gradient(Vdot)``).
 
+**The second-order form** (``second_order``): ``F(c) + gradF(c) . d + d^T [H] d / 2`` with the
+Hessian ``[H]`` of ``F`` enclosed over the box (Taylor's theorem, where the evaluator proves
+``F``, its gradient and its Hessian defined and continuous on the box), for ``V`` and, on the
+direct route, ``Vdot``; the quadratic term is maximised coordinate by coordinate in the axes
+of ``x`` and in the eigenbasis of the box's Hessian (the coordinates of ``F``'s local quadratic
+form), with the rotation's rounding kept as an interval remainder
+(:func:`~lyapcert.verify.certify_bounds.second_order_upper`). An ill-conditioned quadratic
+``V`` or ``Vdot`` is then bounded about as tightly as ``|x|^2``: fossil's ``hi_ord_4``
+(``cond(P) = 1.8e5``) takes under a thousand boxes instead of millions.
+
 **What is proved** is the statement for the function the CasADi twin computes in real
 arithmetic, with the model's weights as the float64 numbers they are; the counterexamples are
 float64 evaluations of the original model. The twin is bound to the model
@@ -107,6 +117,7 @@ import dataclasses
 import time
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from ..dynamics import RHO_MODES, StableDynamics
@@ -116,10 +127,11 @@ from .boxes import Boxes
 from .certificate_report import STATUS, VERDICT_CERTIFIED, CertificateReport, OpenBox
 from .certify_bounds import ROUTE_NAMES, Bounders
 from .certify_search import EXCLUDED, PROVED, UNDECIDED, BranchAndBound, SearchResult, SearchSpec
-from .domain import resolve_domain
+from .domain import SublevelSet, resolve_domain
 from .norms import outside_ball, scaled_diameter, uniform_in_boxes
 from .binding import field_modifications, float64_margin, nonfinite_tensors, twin_mismatch
 from .problem import Guard, Problem, faithful_sx
+from .sublevel import certify_sublevel
 
 DEFAULTS: dict[str, Any] = {
     "max_boxes": 200_000,
@@ -137,7 +149,13 @@ DEFAULTS: dict[str, Any] = {
     "max_report": 20,
     "keep_leaves": True,
     "structural_grad_bound": True,
+    "second_order": "auto",
 }
+#: ``second_order="auto"`` is on up to this dimension, for an ill-conditioned quadratic ``V`` or
+#: ``Vdot`` (a constant Hessian whose eigenvalues' magnitudes span more than this ratio).
+SECOND_ORDER_MAX_DIM = 6
+SECOND_ORDER_CONDITION = 100.0
+SECOND_ORDER_GRAPH_MAX = 5000
 
 ROUTES = ("auto", "eq9", "direct")
 #: Below this ``rho_scale`` Eq. 9 is not used: the float64 field's ``Vdot = -rho + O(u (|o||gradV| + rho))``
@@ -152,7 +170,7 @@ BINDING_LEAVES_EQ9 = 200_000
 SPLITS = ("widest", "relative")
 
 
-def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | None = None, **options: Any) -> CertificateReport:
+def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | None = None, **options: Any) -> Any:
     """Prove ``V > 0`` and ``Vdot < 0`` on ``domain`` minus the ball ``|x| < r_min``.
 
     Args:
@@ -191,14 +209,25 @@ def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | N
             to the domain's sides.
         max_report (20): open boxes and counterexamples listed in the report (all are counted).
         keep_leaves (True): keep every leaf box in the report (for plots and JSON).
+        second_order ("auto" | True | False): also use the second-order form (module
+            docstring) on the boxes the first-order bounds leave open; ``auto``: on where
+            first-order bounds are known to need millions of boxes, an ill-conditioned
+            quadratic ``V`` or ``Vdot`` (constant Hessian, eigenvalue magnitudes spanning more
+            than 100x; at most 6 dimensions). It costs a Hessian graph per box.
         structural_grad_bound (True): on the Eq. 9 route, where the enclosure of ``gradV``
             does not prove ``|gradV|^2 > guard``, also try the energy's own lower bound of
             ``|gradV|`` (``gradient_norm_lower_bound_casadi``, e.g. REF's from Eq. 24), for
             an energy that declares one (``has_gradient_norm_bound``).
 
+    A ``domain=SublevelSet(c, within=box)`` proves ``{x in box : V(x) <= c}`` a region of
+    attraction instead (:func:`~lyapcert.verify.sublevel.certify_sublevel`, its own options).
+
     Returns:
-        a :class:`~lyapcert.verify.CertificateReport`.
+        a :class:`~lyapcert.verify.CertificateReport` (a :class:`~lyapcert.verify.SublevelReport`
+        for a SublevelSet domain).
     """
+    if isinstance(domain, SublevelSet):
+        return certify_sublevel(energy, field, domain, r_min, **options)
     t_start = time.perf_counter()
     timings = {"setup": 0.0, "intervals": 0.0, "samples": 0.0, "bookkeeping": 0.0}
     inputs = _resolve_inputs(energy, field, domain, r_min, options)
@@ -298,7 +327,7 @@ def _check_options(opt: dict[str, Any]) -> dict[str, Any]:
         raise InvalidInputError(f"certify option time_limit must be a number of seconds > 0, got {t!r}")
     if o["route"] not in ROUTES:
         raise UnknownNameError(f"unknown certify route {o['route']!r}; expected one of {ROUTES}")
-    for key in ("affine", "mean_value"):
+    for key in ("affine", "mean_value", "second_order"):
         if o[key] not in (True, False, "auto"):
             raise InvalidInputError(f"certify option {key} must be True, False or 'auto', got {o[key]!r}")
     if not isinstance(o["initial_boxes"], (int, np.integer)) or o["initial_boxes"] < 1:
@@ -366,12 +395,36 @@ def _plan(inputs: _Inputs) -> _Plan:
         opt["affine"] = structural is None
     if opt["mean_value"] == "auto":
         opt["mean_value"] = not opt["affine"]
+    if opt["second_order"] == "auto":
+        opt["second_order"] = prob.n <= SECOND_ORDER_MAX_DIM and any(
+            ill_conditioned_quadratic(e, prob.x) for e in (prob.V, prob.Vdot if route == "direct" else None) if e is not None)
     guard = prob.guard if eq9_ok else None
     rho_quadratic = bool(eq9_ok and prob.field.rho_mode == "quadratic")
     if prob.has_field and route == "direct" and prob.torch_field and not eq9_ok:
         inputs.notes.append(f"decrease: Eq. 9 does not apply ({eq9_why}); Vdot is bounded directly")
-    routes = _route_texts(prob, route, guard, rho_quadratic, structural is not None, opt["mean_value"])
+    routes = _route_texts(prob, route, guard, rho_quadratic, structural is not None, opt["mean_value"],
+                          opt["second_order"])
     return _Plan(conditions, route, routes, guard, rho_quadratic, structural)
+
+
+def ill_conditioned_quadratic(expr: Any, x: Any) -> bool:
+    """Whether the SX expression ``expr`` of ``x`` has a constant Hessian (a quadratic) whose
+    eigenvalues' magnitudes span more than :data:`SECOND_ORDER_CONDITION` (or hold a 0).
+
+    A heuristic that chooses a bound, not a bound: the Hessian is built with CasADi's
+    simplification on, which folds the ``0 * x`` terms of the faithful graph's derivative. A
+    graph longer than :data:`SECOND_ORDER_GRAPH_MAX` instructions is not a quadratic worth it
+    (and its Hessian would take seconds to build), so it is not looked at."""
+    if ca.Function("expr", [x], [expr]).n_instructions() > SECOND_ORDER_GRAPH_MAX:
+        return False
+    H, _ = ca.hessian(expr, x)
+    if ca.depends_on(H, x):
+        return False
+    Hn = np.array(ca.Function("hessian", [x], [H])(np.zeros(x.numel())), dtype=float)
+    if not np.all(np.isfinite(Hn)):
+        return False
+    ev = np.abs(np.linalg.eigvalsh(0.5 * (Hn + Hn.T)))
+    return bool(ev.max() > SECOND_ORDER_CONDITION * ev.min())
 
 
 def _structural_grad_bound(prob: Problem) -> tuple[Any, Any] | None:
@@ -385,9 +438,9 @@ def _structural_grad_bound(prob: Problem) -> tuple[Any, Any] | None:
 
 
 def _route_texts(prob: Problem, route: str, guard: Guard | None, rho_quadratic: bool, structural: bool,
-                 mean_value: bool) -> dict[str, str]:
+                 mean_value: bool, second_order: bool = False) -> dict[str, str]:
     """How each condition is proved, for the report."""
-    with_mv = " and its mean-value form" if mean_value else ""
+    with_mv = (" and its mean-value form" if mean_value else "") + (" and its second-order form" if second_order else "")
     routes = {"positivity": "V > 0 from the interval of V" + with_mv}
     if not prob.has_field:
         return routes
@@ -411,7 +464,8 @@ def _interval_functions(inputs: _Inputs, plan: _Plan) -> Bounders:
     prob, opt = inputs.prob, inputs.opt
     bounders, n_softplus = Bounders.build(
         prob, plan.structural, direct=prob.has_field and plan.route == "direct", affine=opt["affine"],
-        mean_value=opt["mean_value"], smooth=opt["smooth_softplus"])
+        mean_value=opt["mean_value"], smooth=opt["smooth_softplus"], second_order=opt["second_order"],
+        domain=(inputs.lo, inputs.hi))
     if n_softplus:
         inputs.notes.append(f"bounds use V with its {n_softplus} softplus term(s) written as log1p(exp(z)) (the same function; its CasADi derivative is smooth)")
     return bounders

@@ -40,6 +40,15 @@ class Box(NamedTuple):
         return cls(a[:, 0].copy(), a[:, 1].copy())
 
 
+class SublevelSet(NamedTuple):
+    """The domain ``{x in within : V(x) <= c}`` of a sublevel-set certificate: ``c`` a level of the
+    certified energy ``V``, ``within`` a box in any accepted form (module docstring). Given as
+    ``certify(V, f, domain=SublevelSet(c, within=box))`` (:mod:`lyapcert.verify.sublevel`)."""
+
+    c: float
+    within: Any
+
+
 def _valid(lo: np.ndarray, hi: np.ndarray) -> bool:
     return bool(np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo))
 
