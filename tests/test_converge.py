@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -156,3 +157,26 @@ def test_progress_covers_the_polish_and_ends_full(capsys):
     assert any("adam, loss" in line for line in lines) and any("L-BFGS, loss" in line for line in lines), lines
     assert lines[-1].startswith("fit 50/50 (100%)"), lines
     assert all("\r" not in line for line in lines)
+
+
+@pytest.mark.parametrize("name", ["ref", "neum", "wsaqf", "qf", "sos", "icnn"])
+def test_the_float32_stage_survives_samples_at_and_next_to_the_target(name):
+    """Demonstrations end at the target, and a scaled sample can sit at |x| ~ 1e-16 (LASA
+    spiral_out does): float32's Adam stage must not overflow there (1e-100^2 is 0 in float32)."""
+    rng = np.random.default_rng(0)
+    X = np.vstack([rng.uniform(-1, 1, size=(60, 2)), [[0.0, 0.0], [2.2e-16, 0.0], [1e-20, -3e-21], [1e-9, 1e-9]]])
+    torch.manual_seed(0)
+    model = StableDynamics(make(name, 2), hidden=(16,))
+    res = fit_converged(model, X, -X, TrainSettings(epochs=30, polish_iterations=5, plateau_window=0), progress=False)
+    assert res.convergence["adam_dtype"] == "float32" and math.isfinite(res.best_loss)
+
+
+def test_a_float32_stage_that_diverges_is_redone_in_float64():
+    rng = np.random.default_rng(0)
+    X = np.vstack([rng.uniform(-1, 1, size=(40, 2)), [[1e25, 0.0]]])  # |x|^2 = 1e50 overflows float32
+    torch.manual_seed(0)
+    model = StableDynamics(make("qf", 2), hidden=(8,))
+    res = fit_converged(model, X, -X, TrainSettings(epochs=5, polish_iterations=0, plateau_window=0, tube_copies=0),
+                        progress=False)
+    assert res.convergence["adam_dtype"].startswith("float64 (the float32 stage diverged: training loss became")
+    assert res.convergence["adam"]["epochs"] == 5 and math.isfinite(res.best_loss)

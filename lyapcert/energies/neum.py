@@ -149,7 +149,9 @@ class NEUMEnergy(Energy):
         """``(r^2, r, r^e, away, r^2_safe)``: ``away`` is ``r > TINY``; there ``r^2_safe = r^2``,
         elsewhere ``r := 0``, ``r^e := 0`` and ``r^2_safe := 1`` (a radius safe to divide by)."""
         r2 = (x * x).sum(-1)
-        away = r2 > TINY * TINY
+        # float32 (the trainer's Adam stage): TINY^2 is 0 there, so its smallest normal ** (1/4)
+        tiny = TINY if x.dtype == torch.float64 else max(TINY, torch.finfo(x.dtype).tiny ** 0.25)
+        away = r2 > tiny * tiny
         r2s = torch.where(away, r2, torch.ones_like(r2))
         zero = torch.zeros_like(r2)
         r = torch.where(away, torch.sqrt(r2s), zero)

@@ -211,7 +211,10 @@ class ReshapedEnergyBase(Energy):
     def _polar(self, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """``(r^2, r, d)`` with the deliberate definition ``d = e_1``, ``r = 0`` at the target."""
         r2 = (y * y).sum(-1)
-        away = r2 > self.tiny**2
+        # in float32 (the trainer's Adam stage) 1e-100 squared is 0, and powers of 1/r overflow
+        # below r ~ 1e-10: there the threshold is float32's smallest normal number ** (1/4)
+        tiny = self.tiny if y.dtype == torch.float64 else max(self.tiny, torch.finfo(y.dtype).tiny ** 0.25)
+        away = r2 > tiny**2
         inv_r = torch.rsqrt(torch.where(away, r2, torch.ones_like(r2)))
         r = torch.where(away, r2 * inv_r, torch.zeros_like(r2))
         d = torch.where(away.unsqueeze(-1), y * inv_r.unsqueeze(-1), self._e1)

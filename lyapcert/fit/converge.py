@@ -273,17 +273,17 @@ def fit_converged(model: StableDynamics, positions: Any, velocities: Any, settin
     total = s.epochs + (s.restarts * s.restart_epochs if s.restarts > 1 else 0) + s.polish_iterations
     with training_loop(), Progress(total, label="fit", enabled=progress) as bar:
         work, record["adam_dtype"] = _adam_model(model, s.adam_dtype)
-        xw, vw = x.to(work.dtype), v.to(work.dtype)
-        if s.restarts > 1:
-            record["restarts"] = _restarts(work, xw, vw, s, bar, seed)
-        history: list[float] = []
-        best = _Best(list(work.parameters()))
-        t0 = time.perf_counter()
-        record["adam"] = _adam_stage(work, xw, vw, s, s.epochs, best, history, bar, "adam")
-        record["adam"]["seconds"] = time.perf_counter() - t0
-        record["adam"]["best_loss"], record["adam"]["best_at"] = best.loss, best.where
-        bar.update(s.epochs - record["adam"]["epochs"])  # the epochs a plateau stop skipped
-        best.restore()
+        try:
+            history = _adam_part(work, x, v, s, bar, seed, record)
+        except TrainingDivergedError as exc:
+            if work is model:
+                raise
+            # the float32 copy overflowed where float64 does not: the whole Adam stage again in
+            # float64 (``model`` still holds its initial weights), and the record says why
+            record["adam_dtype"] = f"float64 (the float32 stage diverged: {exc})"
+            bar.count = 0
+            work = model
+            history = _adam_part(model, x, v, s, bar, seed, record)
         if work is not model:  # the best Adam iterate, cast back, is where the float64 polish starts
             model.load_state_dict(work.state_dict())
         best = _Best(list(model.parameters()))
@@ -296,6 +296,24 @@ def fit_converged(model: StableDynamics, positions: Any, velocities: Any, settin
     record.update(best_loss=best.loss, best_at=best.where, last_loss=history[-1] if history else math.nan,
                   samples=len(x), data_loss=_data_loss(model, x_data, v_data))
     return FitResult(history, time.perf_counter() - start, record)
+
+
+def _adam_part(work: StableDynamics, x: torch.Tensor, v: torch.Tensor, s: TrainSettings, bar: Progress, seed: int,
+               record: dict[str, Any]) -> list[float]:
+    """Restarts (if any) and the Adam stage on ``work`` (the samples cast to its dtype); ``work``
+    is left at its best iterate and ``record`` gets each stage's record. Returns the history."""
+    xw, vw = x.to(work.dtype), v.to(work.dtype)
+    if s.restarts > 1:
+        record["restarts"] = _restarts(work, xw, vw, s, bar, seed)
+    history: list[float] = []
+    best = _Best(list(work.parameters()))
+    t0 = time.perf_counter()
+    record["adam"] = _adam_stage(work, xw, vw, s, s.epochs, best, history, bar, "adam")
+    record["adam"]["seconds"] = time.perf_counter() - t0
+    record["adam"]["best_loss"], record["adam"]["best_at"] = best.loss, best.where
+    bar.update(s.epochs - record["adam"]["epochs"])  # the epochs a plateau stop skipped
+    best.restore()
+    return history
 
 
 def _adam_model(model: StableDynamics, adam_dtype: str) -> tuple[StableDynamics, str]:
