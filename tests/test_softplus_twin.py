@@ -43,7 +43,8 @@ def test_a_softplus_network_with_a_pre_activation_above_20_equals_its_twin(z):
             p.copy_(torch.ones_like(p) if p.ndim == 2 else torch.zeros_like(p))
     x = ca.SX.sym("x", 1)
     twin = float(ca.Function("n", [x], [net.casadi(x)])(z))
-    got = float(net(torch.tensor([[z]], dtype=torch.float64))[0, 0])
+    with torch.no_grad():
+        got = float(net(torch.tensor([[z]], dtype=torch.float64))[0, 0])
     assert got == pytest.approx(twin, rel=1e-15) and got == pytest.approx(z + np.log1p(np.exp(-z)), rel=1e-15)
 
 
