@@ -18,12 +18,7 @@ from lyapcert.errors import DimensionError, InvalidInputError, UnsupportedTorchE
 from lyapcert.verify import SublevelSet, certify, from_torch, largest_sublevel
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_torch_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def evaluate(fn, X):

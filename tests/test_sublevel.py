@@ -15,7 +15,6 @@ import json
 import casadi as ca
 import numpy as np
 import pytest
-import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.linalg import solve_continuous_lyapunov
@@ -30,12 +29,7 @@ from lyapcert.verify.problem import faithful_sx
 BOX2 = ([-1.0, -1.0], [1.0, 1.0])
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_torch_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def sx(n=2):
