@@ -34,6 +34,8 @@ def test_columns_follow_the_rows():
     assert t["qf"]["Unique minimum"]["tick"] == "✓"
     assert t["sos"]["Unique minimum"]["tick"] == "—" and t["sos"]["Unique minimum"]["bad"] == 1
     assert t["sos"]["Multiple motions"]["tick"] == "—"
+    assert "not converged: Multi_Models_1 s0 (joint fit)" in t["sos"]["Multiple motions"]["evidence"]
+    assert "not converged" not in t["qf"]["Multiple motions"]["evidence"]
     assert t["qf"]["Non-radially-increasing trajectories"]["tick"] == "—"
     ref_nr = t["ref"]["Non-radially-increasing trajectories"]
     assert ref_nr["tick"] == "✓" and math.isclose(ref_nr["share"], 0.95) and math.isclose(ref_nr["e1"], 0.4)

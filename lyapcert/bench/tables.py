@@ -217,9 +217,11 @@ def _multiple_motions(fam_rows: list[Row]) -> dict[str, Any]:
         return {"tick": NO_DATA, "evidence": "no Multi_Models cell"}
     multi = [r for r in multi_all if r.get("status") == "ok"]
     conv = sum(bool(r["all_converged"]) for r in multi)
+    failed = [r for r in multi_all if not (r.get("status") == "ok" and r["all_converged"])]
+    named = "; not converged: " + ", ".join(f"{r['shape']} s{r['seed']} ({r.get('fit')} fit)" for r in failed) if failed else ""
     return {"tick": TICK if conv == len(multi_all) else CROSS, "n": len(multi_all), "converged": conv,
             "evidence": f"{conv}/{len(multi_all)} Multi_Models cells with every rollout converged, "
-                        f"mean SEA {finite_mean(r['sea_mean'] for r in multi):.3g}"}
+                        f"mean SEA {finite_mean(r['sea_mean'] for r in multi):.3g}" + named}
 
 
 def _single_step_learning(fam_rows: list[Row]) -> dict[str, Any]:
