@@ -62,3 +62,9 @@ class BuildError(LyapcertError, RuntimeError):
 class UnsupportedTorchError(InvalidInputError):
     """A torch module given to :func:`lyapcert.verify.from_torch` uses a layer, function or
     method that the converter does not cover; the message names it and lists what is covered."""
+
+
+class UnsupportedOnnxError(InvalidInputError):
+    """An ONNX graph given to :func:`lyapcert.verify.from_onnx` holds nodes that the converter
+    does not cover; the message names every one (op type, node name, domain) and lists what is
+    covered."""

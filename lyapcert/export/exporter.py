@@ -90,7 +90,7 @@ def export_model(model: StableDynamics, fmt: str, out_dir: str | Path, *, info: 
         raise InvalidInputError(f"the export folder {out} is an existing file; expected a directory (new or existing)")
     run = None if run_dir is None else Path(run_dir)
     if fmt == "onnx":
-        from .onnx_export import require
+        from ..optional import require
 
         require("onnx", purpose="the ONNX export")
         if check:

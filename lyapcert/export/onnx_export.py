@@ -28,7 +28,6 @@ object as JSON under ``"lyapcert"`` and its main entries flat (``energy``, ``dim
 
 from __future__ import annotations
 
-import importlib
 import json
 import warnings
 from pathlib import Path
@@ -38,27 +37,11 @@ import numpy as np
 import torch
 
 from ..dynamics import StableDynamics
-from ..errors import MissingCapabilityError, MissingDependencyError
+from ..errors import MissingCapabilityError
+from ..optional import require
 from .casadi_export import OUTPUTS
 
 OPSET = 17
-INSTALL = 'pip install "lyapcert[export]"'
-
-
-def require(*modules: str, purpose: str, alternative: str = "") -> list[Any]:
-    """The imported ``modules``, or :class:`MissingDependencyError` naming the missing ones
-    (and ``alternative``, another way out, after the install command)."""
-    found, missing = [], []
-    for name in modules:
-        try:
-            found.append(importlib.import_module(name))
-        except ImportError:
-            missing.append(name)
-    if missing:
-        raise MissingDependencyError(f"{purpose} needs the package{'s' if len(missing) > 1 else ''} "
-                                     f"{', '.join(missing)}, which {'are' if len(missing) > 1 else 'is'} not installed; "
-                                     f"{INSTALL}" + (f"; {alternative}" if alternative else ""))
-    return found
 
 
 def closed_form_twin(model: StableDynamics) -> StableDynamics:

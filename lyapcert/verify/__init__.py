@@ -14,7 +14,7 @@ the ball ``|x| < r_min``; it returns a :class:`CertificateReport` whose verdict 
 of attraction (invariant, ``V > 0`` and ``Vdot < 0`` on it minus the ball), and
 ``largest_sublevel(V, f, box)`` finds the largest such ``c`` with the set's volume; both return
 a :class:`SublevelReport`. ``from_torch(module, dim)`` turns a plain ``torch.nn.Module`` (the
-peers' networks) into the CasADi function these take.
+peers' networks), and ``from_onnx(path)`` an ONNX file, into the CasADi function these take.
 
 ``certify_global(model)`` proves a projected field (Eq. 5 with the relative guard) globally
 asymptotically stable on all of ``R^n``: it returns a :class:`GlobalCertificate` that lists
@@ -40,6 +40,7 @@ from .certify import certify
 from .certify_global import VERDICT_GLOBAL, GlobalCertificate, Obligation, certify_global
 from .conditions import CONDITIONS
 from .domain import Box, SublevelSet, domain_from_demos
+from .from_onnx import from_onnx
 from .from_torch import from_torch
 from .interval import COVERED_OPS, IntervalFunction, UnsupportedOpError, interval_eval
 from .sublevel import certify_sublevel, largest_sublevel
@@ -70,6 +71,7 @@ __all__ = [
     "certify_global",
     "certify_sublevel",
     "domain_from_demos",
+    "from_onnx",
     "from_torch",
     "interval_eval",
     "largest_sublevel",

@@ -1,0 +1,227 @@
+"""lyapcert.verify.from_onnx: an ONNX file as a CasADi function for the verifiers.
+
+Every covered op is rebuilt as ONNX Runtime computes it (beyond the box the conversion
+checks itself on), uncovered nodes are all named in one error, a misread op is caught by the
+check against ONNX Runtime, and an ONNX V goes through largest_sublevel to the same answer as
+the torch module it was exported from.
+"""
+
+from __future__ import annotations
+
+import io
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+onnx = pytest.importorskip("onnx", reason="the export extra (onnx) is not installed")
+ort = pytest.importorskip("onnxruntime", reason="the export extra (onnxruntime) is not installed")
+
+from onnx import TensorProto, helper, numpy_helper  # noqa: E402
+
+from lyapcert.errors import DimensionError, InvalidInputError, MissingDependencyError, UnsupportedOnnxError  # noqa: E402
+from lyapcert.verify import Box, from_onnx, from_torch, largest_sublevel  # noqa: E402
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+F64, F32 = TensorProto.DOUBLE, TensorProto.FLOAT
+
+
+def graph_model(nodes, weights, dim=3, out_width=2, elem=F64, outputs=("y",), batch="N", opset=17):
+    """A model ``x (batch, dim) -> outputs`` from ``nodes`` and numpy ``weights``."""
+    np_type = np.float64 if elem == F64 else np.float32
+    inits = [numpy_helper.from_array(np.asarray(w) if np.asarray(w).dtype == np.int64 else np.asarray(w, dtype=np_type), name)
+             for name, w in weights.items()]
+    x = helper.make_tensor_value_info("x", elem, [batch, dim])
+    outs = [helper.make_tensor_value_info(o, elem, None) for o in outputs]
+    graph = helper.make_graph(nodes, "g", [x], outs, initializer=inits)
+    return helper.make_model(graph, opset_imports=[helper.make_opsetid("", opset)])
+
+
+def run_ort(model, X, output="y"):
+    session = ort.InferenceSession(model.SerializeToString(), providers=["CPUExecutionProvider"])
+    elem = model.graph.input[0].type.tensor_type.elem_type
+    X = X.astype(np.float64 if elem == F64 else np.float32)
+    return np.array([np.asarray(session.run([output], {"x": X[i:i + 1]})[0], dtype=float).ravel() for i in range(len(X))])
+
+
+def evaluate(fn, X):
+    return np.array(fn.map(X.shape[0])(X.T), dtype=float).T
+
+
+def mlp_around(op_nodes, rng, dim=3, width=5, elem=F64):
+    """``x -> Gemm -> (op nodes: h -> a) -> MatMul -> Add``: an op between two affine layers."""
+    nodes = [helper.make_node("Gemm", ["x", "W1", "b1"], ["h"], transB=1, alpha=0.9, beta=1.1)]
+    nodes += op_nodes + [helper.make_node("MatMul", ["a", "W2"], ["m"]), helper.make_node("Add", ["m", "b2"], ["y"])]
+    weights = {"W1": rng.normal(size=(width, dim)), "b1": rng.normal(size=width),
+               "W2": rng.normal(size=(width, 2)), "b2": rng.normal(size=2)}
+    return graph_model(nodes, weights, dim=dim, elem=elem)
+
+
+UNARY_OPS = [("Tanh", {}, F64), ("Relu", {}, F64), ("Sigmoid", {}, F64), ("Softplus", {}, F32), ("Softsign", {}, F32),
+             ("Exp", {}, F64), ("Abs", {}, F64), ("Neg", {}, F64), ("Sin", {}, F64), ("Cos", {}, F64),
+             ("LeakyRelu", {"alpha": 0.2}, F32), ("Elu", {"alpha": 0.7}, F32), ("Identity", {}, F64)]
+
+
+@pytest.mark.parametrize("op,attrs,elem", UNARY_OPS, ids=[o[0] for o in UNARY_OPS])
+def test_elementwise_ops_are_rebuilt_as_onnx_runtime_computes_them(op, attrs, elem):
+    rng = np.random.default_rng(len(op))
+    model = mlp_around([helper.make_node(op, ["h"], ["a"], **attrs)], rng, elem=elem)
+    fn = from_onnx(model)
+    X = rng.uniform(-4, 4, size=(200, 3))  # beyond the [-1, 1]^3 box the conversion checked
+    tol = 1e-9 if elem == F64 else 2e-5
+    ref = run_ort(model, X)
+    np.testing.assert_allclose(evaluate(fn, X), ref, rtol=tol, atol=tol * np.abs(ref).max())
+
+
+def test_structural_ops_and_constants():
+    """Concat with a constant, Clip with input bounds, Pow, Div, Sub from a constant, a
+    Constant node, ReduceSum (axes as an input, opset 13+) and ReduceMean (axes attribute)."""
+    rng = np.random.default_rng(1)
+    nodes = [
+        helper.make_node("Gemm", ["x", "W1"], ["h"]),
+        helper.make_node("Constant", [], ["two"], value=numpy_helper.from_array(np.array(2.0))),
+        helper.make_node("Clip", ["h", "lo", "hi"], ["c"]),
+        helper.make_node("Pow", ["c", "two"], ["p"]),
+        helper.make_node("Sub", ["one", "p"], ["s"]),
+        helper.make_node("Div", ["s", "d"], ["q"]),
+        helper.make_node("Concat", ["q", "k"], ["cat"], axis=1),
+        helper.make_node("ReduceSum", ["cat", "axes"], ["r1"], keepdims=1),
+        helper.make_node("Flatten", ["cat"], ["flat"], axis=1),
+        helper.make_node("Mul", ["r1", "flat"], ["y"]),
+    ]
+    weights = {"W1": rng.normal(size=(3, 4)), "lo": np.array(-0.5), "hi": np.array(0.8), "one": np.array(1.0),
+               "d": rng.uniform(1, 2, size=4), "k": rng.normal(size=(1, 2)), "axes": np.array([1], dtype=np.int64)}
+    model = graph_model(nodes, weights)
+    fn = from_onnx(model)
+    X = rng.uniform(-3, 3, size=(100, 3))
+    np.testing.assert_allclose(evaluate(fn, X), run_ort(model, X), rtol=1e-12, atol=1e-12)
+    mean = graph_model([helper.make_node("ReduceMean", ["x"], ["y"], axes=[-1], keepdims=0)], {}, opset=13)
+    np.testing.assert_allclose(evaluate(from_onnx(mean), X), X.mean(axis=1, keepdims=True), rtol=1e-14)
+
+
+def test_softplus_is_finite_far_out():
+    model = graph_model([helper.make_node("Softplus", ["x"], ["y"])], {}, dim=1, elem=F32)
+    fn = from_onnx(model)
+    got = evaluate(fn, np.array([[800.0], [-800.0], [30.0]]))
+    np.testing.assert_allclose(got.ravel(), np.logaddexp(0.0, [800.0, -800.0, 30.0]), rtol=1e-15, atol=1e-300)
+
+
+def test_every_uncovered_node_is_named_before_anything_is_built():
+    nodes = [helper.make_node("Gemm", ["x", "W1"], ["h"]), helper.make_node("Erf", ["h"], ["e"], name="erf_1"),
+             helper.make_node("Gelu", ["e"], ["g"], name="gelu_ms", domain="com.microsoft"),
+             helper.make_node("Add", ["g", "h"], ["y"])]
+    model = graph_model(nodes, {"W1": np.eye(3)})
+    with pytest.raises(UnsupportedOnnxError) as info:
+        from_onnx(model, check_points=0)
+    msg = str(info.value)
+    assert "2 nodes not covered" in msg and "Erf (node 'erf_1')" in msg and "'com.microsoft'" in msg and "Tanh" in msg
+
+
+def test_shapes_that_are_not_covered_are_refused():
+    transposed = graph_model([helper.make_node("Gemm", ["x", "W"], ["y"], transA=1)], {"W": np.eye(3)})
+    with pytest.raises(UnsupportedOnnxError, match="transA=1 on the state"):
+        from_onnx(transposed, dim=3, check_points=0)
+    over_batch = graph_model([helper.make_node("ReduceSum", ["x"], ["y"], axes=[0])], {}, opset=11)
+    with pytest.raises(UnsupportedOnnxError, match=r"axes \[0\]"):
+        from_onnx(over_batch, check_points=0)
+
+
+def test_a_misread_op_is_caught_by_the_check_against_onnx_runtime(monkeypatch):
+    rng = np.random.default_rng(3)
+    model = mlp_around([helper.make_node("Tanh", ["h"], ["a"])], rng)
+    monkeypatch.setitem(sys.modules["lyapcert.verify.from_onnx"].ELEMENTWISE, "Tanh", lambda v: v - v ** 3 / 3)
+    with pytest.raises(InvalidInputError, match="differs from ONNX Runtime"):
+        from_onnx(model)
+
+
+def test_dimension_inputs_and_outputs_are_checked():
+    dynamic = graph_model([helper.make_node("Identity", ["x"], ["y"])], {}, dim="n")
+    with pytest.raises(DimensionError, match="pass dim="):
+        from_onnx(dynamic)
+    assert from_onnx(dynamic, dim=4).size1_in(0) == 4
+    fixed = graph_model([helper.make_node("Identity", ["x"], ["y"])], {}, dim=3)
+    with pytest.raises(DimensionError, match="dim=2, but"):
+        from_onnx(fixed, dim=2)
+    two = graph_model([helper.make_node("Tanh", ["x"], ["y"]), helper.make_node("Sigmoid", ["x"], ["z"])], {},
+                      outputs=("y", "z"))
+    with pytest.raises(InvalidInputError, match="choose one with output="):
+        from_onnx(two)
+    X = np.random.default_rng(0).uniform(-1, 1, (20, 3))
+    np.testing.assert_allclose(evaluate(from_onnx(two, output="z"), X), 1 / (1 + np.exp(-X)), rtol=1e-14)
+    with pytest.raises(InvalidInputError, match="no graph output 'w'"):
+        from_onnx(two, output="w")
+
+
+def test_files_and_missing_dependencies(tmp_path, monkeypatch):
+    with pytest.raises(InvalidInputError, match="no such file"):
+        from_onnx(tmp_path / "absent.onnx")
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"\x00 not an onnx file \xff" * 8)
+    with pytest.raises(InvalidInputError, match="not a readable ONNX file"):
+        from_onnx(bad)
+    with pytest.raises(InvalidInputError, match="path or an onnx.ModelProto"):
+        from_onnx(42)
+    good = tmp_path / "id.onnx"
+    onnx.save(graph_model([helper.make_node("Identity", ["x"], ["y"])], {}, dim=2), str(good))
+    assert from_onnx(good).size1_out(0) == 2
+    monkeypatch.setitem(sys.modules, "onnxruntime", None)
+    with pytest.raises(MissingDependencyError, match=r'lyapcert\[export\].*check_points=0'):
+        from_onnx(good)
+    assert from_onnx(good, check_points=0).size1_out(0) == 2
+    monkeypatch.setitem(sys.modules, "onnx", None)
+    with pytest.raises(MissingDependencyError, match="onnx"):
+        from_onnx(good)
+
+
+class QuadraticEnergy(torch.nn.Module):
+    """``V = |L x|^2`` as a peer would write it."""
+
+    def __init__(self, L):
+        super().__init__()
+        self.lin = torch.nn.Linear(L.shape[1], L.shape[0], bias=False)
+        self.lin.weight.data = torch.as_tensor(L, dtype=torch.float32)
+
+    def forward(self, x):
+        return (self.lin(x) ** 2).sum(dim=1, keepdim=True)
+
+
+def test_an_exported_torch_energy_certifies_as_the_module_does():
+    """A torch V exported to ONNX (float32, torch's exporter) gives the largest sublevel set of
+    the torch module itself, on a linear field, to the bisection's resolution."""
+    import casadi as ca
+
+    L = np.array([[1.0, 0.3], [0.0, 0.8]])
+    module = QuadraticEnergy(L).eval()
+    buf = io.BytesIO()
+    torch.onnx.export(module, torch.zeros(1, 2), buf, dynamo=False, input_names=["x"], output_names=["V"],
+                      dynamic_axes={"x": {0: "N"}})
+    model = onnx.load_from_string(buf.getvalue())
+    V_onnx, V_torch = from_onnx(model), from_torch(module, 2)
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("f", [x], [ca.vertcat(-x[0] + 2 * x[1] ** 2, -x[1] - x[0] * x[1])])
+    box = Box([-2, -2], [2, 2])
+    a = largest_sublevel(V_onnx, f, box, r_min=0.05, time_limit=30)
+    b = largest_sublevel(V_torch, f, box, r_min=0.05, time_limit=30)
+    assert a.c > 0 and abs(a.c - b.c) <= 1e-3 * b.c
+
+
+def test_columns_by_gather_and_slice():
+    """``x[:, 1]`` (Gather, scalar index: one number), ``x[:, [2, 0]]`` (Gather), ``x[:, 1:]``
+    (Slice with an end past the axis) and a negative step, rebuilt as ONNX Runtime computes them."""
+    ints = {"i1": np.array(1, dtype=np.int64), "i20": np.array([2, 0], dtype=np.int64),
+            "s": np.array([1], dtype=np.int64), "e": np.array([2**62], dtype=np.int64), "ax": np.array([1], dtype=np.int64),
+            "s2": np.array([-1], dtype=np.int64), "e2": np.array([-4], dtype=np.int64), "st2": np.array([-2], dtype=np.int64)}
+    X = np.random.default_rng(4).uniform(-2, 2, (30, 3))
+    cases = {"gather1": ([helper.make_node("Gather", ["x", "i1"], ["y"], axis=1)], X[:, [1]]),
+             "gather2": ([helper.make_node("Gather", ["x", "i20"], ["y"], axis=1)], X[:, [2, 0]]),
+             "slice": ([helper.make_node("Slice", ["x", "s", "e", "ax"], ["y"])], X[:, 1:]),
+             "reverse": ([helper.make_node("Slice", ["x", "s2", "e2", "ax", "st2"], ["y"])], X[:, ::-2])}
+    for name, (nodes, expected) in cases.items():
+        model = graph_model(nodes, ints)
+        got = evaluate(from_onnx(model), X)
+        np.testing.assert_array_equal(got, expected, err_msg=name)
+        np.testing.assert_array_equal(run_ort(model, X), expected, err_msg=name)
+    batch = graph_model([helper.make_node("Gather", ["x", "i1"], ["y"], axis=0)], ints)
+    with pytest.raises(UnsupportedOnnxError, match="Gather on axis 0"):
+        from_onnx(batch, check_points=0)
