@@ -11,7 +11,8 @@ sources, see the notes printed at the end):
   attraction is the inside of the limit cycle, area 13.72. Rows: the quadratic ``V`` of ``A^T P
   + P A = -I`` (the box certificate of main, then the largest sublevel set, beside the level
   sampled on a 801 x 801 grid), and a learned 2 x 30 tanh ``V`` (below), given to the verifier
-  as a plain ``torch.nn.Module`` through :func:`lyapcert.verify.from_torch`.
+  as a plain ``torch.nn.Module`` through :func:`lyapcert.verify.from_torch`, and again as an ONNX
+  file (float32) through :func:`lyapcert.verify.from_onnx`.
 * fossil's ``poly_1`` (3-D polynomial) with ``V = |x|^2``: the box ``[-1, 1]^3`` and the largest
   sublevel set in ``[-3, 3]^3`` (analytically ``c* = 7.464``).
 * fossil's ``hi_ord_4`` (4-D linear, stiff; ``cond(P) = 1.8e5``) with the Lyapunov-equation
@@ -39,6 +40,7 @@ printed.
 from __future__ import annotations
 
 import argparse
+import io
 import os
 import time
 
@@ -47,7 +49,7 @@ import numpy as np
 import torch
 from scipy.linalg import solve_continuous_lyapunov
 
-from lyapcert.verify import certify, from_torch, largest_sublevel
+from lyapcert.verify import certify, from_onnx, from_torch, largest_sublevel
 
 VDP_BOX = ([-2.5, -3.2], [2.5, 3.2])
 VDP_ROA_AREA = 13.72
@@ -289,6 +291,26 @@ def run_vdp_learned(rows: list[str], tl: float, quick: bool) -> None:
     rows.append(sublevel_row("VdP, learned 2 x 30 tanh V (lyapcert)", rep,
                              f"true region 13.72; training {train}; conversion and its check at 20000 points "
                              f"{t_conv:.2f} s; {sampled_check(V, vdp_field(), rep)}; {LYZNET}"))
+    rows.append(onnx_row(model, tl))
+
+
+def onnx_row(model: LearnedV, tl: float) -> str:
+    """The same learned V saved as ONNX (float32, torch's exporter, as a peer would hand it
+    over) and read back with :func:`lyapcert.verify.from_onnx`: the same weights, so the same level."""
+    try:
+        import onnx
+    except ImportError:
+        return "| VdP, learned V read from ONNX | skipped: the export extra (onnx) is not installed | | | | |"
+    buf = io.BytesIO()
+    torch.onnx.export(model.float().eval(), torch.zeros(1, 2), buf, dynamo=False, input_names=["x"],
+                      output_names=["V"], dynamic_axes={"x": {0: "N"}})
+    t0 = time.perf_counter()
+    V = from_onnx(onnx.load_from_string(buf.getvalue()), name="learned_V_onnx", check_box=VDP_BOX, check_points=2000)
+    t_conv = time.perf_counter() - t0
+    rep = largest_sublevel(V, vdp_field(), VDP_BOX, time_limit=tl)
+    return sublevel_row("VdP, the learned V read from an ONNX file (float32)", rep,
+                        f"ops {sorted({n.op_type for n in onnx.load_from_string(buf.getvalue()).graph.node})}; "
+                        f"conversion and its check against ONNX Runtime at 2000 points {t_conv:.2f} s")
 
 
 def run_fossil(rows: list[str], tl: float, quick: bool) -> None:
