@@ -171,7 +171,7 @@ int simulate(const double *x0, double dt, int steps, double *path) {
 
 
 @needs_cc
-def test_the_readme_c_caller_compiles_and_prints_the_model(tmp_path):
+def test_a_c_caller_compiles_and_prints_the_model_to_17_digits(tmp_path):
     model, info = tiny_model(), run_info(2)
     export_model(model, "c", tmp_path, info=info, check=False)
     (tmp_path / "caller.c").write_text(C_CALLER)
@@ -184,12 +184,12 @@ def test_the_readme_c_caller_compiles_and_prints_the_model(tmp_path):
 
 
 @needs_cc
-def test_the_c_caller_printed_in_the_readme_compiles_and_runs(tmp_path):
+def test_the_c_caller_printed_in_the_docs_compiles_and_runs(tmp_path):
     import re
     from pathlib import Path
 
-    readme = (Path(__file__).parents[1] / "README.md").read_text()
-    caller = readme.split("A C caller")[1].split("```c\n")[1].split("```")[0]
+    page = (Path(__file__).parents[1] / "docs" / "verification" / "export.md").read_text()
+    caller = page.split("A C caller")[1].split("```c\n")[1].split("```")[0]
     model, info = tiny_model(), run_info(2)
     export_model(model, "c", tmp_path, info=info, check=False)
     (tmp_path / "caller.c").write_text(caller)

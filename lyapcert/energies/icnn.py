@@ -139,10 +139,12 @@ class ICNNEnergy(Energy):
 
     Args:
         dim: state dimension.
-        hidden: widths of the hidden layers of ``g`` (at least one layer).
-        eps: weight of the strongly convex term ``eps |x|^2`` (``> 0``); gives
+
+    Keyword Args:
+        hidden (tuple[int, ...]): widths of the hidden layers of ``g`` (at least one layer).
+        eps (float): weight of the strongly convex term ``eps |x|^2`` (``> 0``); gives
             ``|gradV(x)| >= 2 eps |x|``.
-        smoothing: width ``d > 0`` of the quadratic piece of the smoothed ReLU ``sigma``.
+        smoothing (float): width ``d > 0`` of the quadratic piece of the smoothed ReLU ``sigma``.
 
     Parameters: ``W`` (skip weights ``W_0 .. W_K``, free), ``b`` (hidden biases, free) and
     ``U_raw`` (raw hidden-path weights; the network uses ``U = softplus(U_raw) >= 0``).

@@ -91,10 +91,12 @@ class NEUMEnergy(Energy):
 
     Args:
         dim: state dimension.
-        units: ``m``, the number of ``tanh`` units (rows of ``A``).
-        e: the exponent ``e`` in ``z``, in ``(0, 1]``.
-        alpha: weight of ``alpha |x|^2`` (``> 0``).
-        scale: the data scale ``s > 0`` dividing ``z``.
+
+    Keyword Args:
+        units (int): ``m``, the number of ``tanh`` units (rows of ``A``).
+        e (float): the exponent ``e`` in ``z``, in ``(0, 1]``.
+        alpha (float): weight of ``alpha |x|^2`` (``> 0``).
+        scale (float): the data scale ``s > 0`` dividing ``z``.
 
     Parameters: ``w_raw``, ``c_raw`` (raw, any real value), ``A1`` and ``b`` (free).
     """

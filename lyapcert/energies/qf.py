@@ -24,7 +24,9 @@ class QuadraticEnergy(Energy):
 
     Args:
         dim: state dimension.
-        eps: the floor on the eigenvalues of ``P``.
+
+    Keyword Args:
+        eps (float): the floor on the eigenvalues of ``P``.
     """
 
     properties = EnergyProperties.convex_positive_definite()

@@ -83,8 +83,10 @@ class SOSEnergy(Energy):
 
     Args:
         dim: state dimension.
-        degree: ``d``, the highest monomial degree in ``m`` (``V`` has degree ``2d``).
-        eps: the floor on the eigenvalues of ``Q`` (``> 0``).
+
+    Keyword Args:
+        degree (int): ``d``, the highest monomial degree in ``m`` (``V`` has degree ``2d``).
+        eps (float): the floor on the eigenvalues of ``Q`` (``> 0``).
     """
 
     properties = EnergyProperties(

@@ -55,8 +55,10 @@ class WSAQFEnergy(Energy):
 
     Args:
         dim: state dimension.
-        terms: ``L``, the number of asymmetric terms (at least 1).
-        eps: the floor on the eigenvalues of every ``P_l`` (``> 0``).
+
+    Keyword Args:
+        terms (int): ``L``, the number of asymmetric terms (at least 1).
+        eps (float): the floor on the eigenvalues of every ``P_l`` (``> 0``).
     """
 
     properties = EnergyProperties.convex_positive_definite(smoothness="C1")

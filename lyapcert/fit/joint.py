@@ -64,9 +64,12 @@ def fit_joint(
 
     Args:
         model: the stable field; trained in place.
-        positions, velocities: arrays of shape ``(N, n)`` in the training coordinates (the
-            target at the origin, see :meth:`lyapcert.data.Demonstrations.stacked`).
-        epochs, lr: full-batch Adam epochs and learning rate.
+        positions: array of shape ``(N, n)`` in the training coordinates (the target at the
+            origin, see :meth:`lyapcert.data.Demonstrations.stacked`).
+        velocities: array of shape ``(N, n)``, the velocities at ``positions``, in the same
+            coordinates.
+        epochs: full-batch Adam epochs.
+        lr: Adam's learning rate.
         progress: show a progress line on stderr.
         callback: called as ``callback(epoch, loss)`` after every epoch.
         train_energy: if False, ``V`` is frozen and only ``o`` is trained (the second step of

@@ -112,9 +112,12 @@ def certify_global(model: Any, *, rho0: float = 1e-6, rho_inf: float = 1e6, time
     field that is not projected) globally asymptotically stable; see the module docstring.
 
     Args:
-        rho0, rho_inf: the annulus ``rho0 <= |x|_inf <= rho_inf`` (model coordinates) searched
-            by the compactified branch and bound when no family proof applies.
-        time_limit, max_cells: budget of that search.
+        rho0: the inner radius of the annulus ``rho0 <= |x|_inf <= rho_inf`` (model
+            coordinates) searched by the compactified branch and bound when no family proof
+            applies.
+        rho_inf: the outer radius of that annulus.
+        time_limit: time budget of that search, in seconds.
+        max_cells: cell budget of that search.
         seed: of the samples.
         binding_samples: points at which the model is held equal to its twin.
         falsifier_samples: points of the global falsifier (:func:`~lyapcert.verify.

@@ -76,8 +76,9 @@ def certify_sublevel(energy: Any, field: Any, domain: SublevelSet, r_min: float 
     SublevelSet(c, within=X)``; what :func:`~lyapcert.verify.certify` does for such a domain.
 
     Args:
-        energy, field: as for :func:`~lyapcert.verify.certify` (a ``casadi.Function``, an object
-            with ``to_casadi`` and ``dim``, a lyapcert model); a field is required.
+        energy: as for :func:`~lyapcert.verify.certify` (a ``casadi.Function``, an object
+            with ``to_casadi`` and ``dim``, a lyapcert model).
+        field: the same kinds of object as ``energy``; a field is required.
         domain: the level ``c`` and the box ``X`` (``lo``, ``hi`` in any accepted form).
         r_min: radius of the open ball left out (default 0.01 x the box diameter); the cube
             ``[-r_min, r_min]^n`` must lie inside the box.
