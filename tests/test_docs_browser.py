@@ -40,7 +40,7 @@ def chromium_path() -> str:
 
 @pytest.fixture(scope="module")
 def browser():
-    sync_api = pytest.importorskip("playwright.sync_api", reason="pip install playwright (the browser is the system's)")
+    sync_api = pytest.importorskip("playwright.sync_api", reason="the docs extra (playwright) is not installed; the browser is the system's")
     with sync_api.sync_playwright() as p:
         b = p.chromium.launch(executable_path=chromium_path(), args=FLAGS)
         yield b
