@@ -37,9 +37,9 @@ T = 300  # samples a synthetic demo
 DT = 0.02
 
 
-def _demos(paths: list[np.ndarray], name: str) -> Demonstrations:
+def _demos(paths: list[np.ndarray], name: str, units: str | None = None) -> Demonstrations:
     paths = [np.asarray(p, dtype=float) for p in paths]
-    return from_arrays(paths, dt=DT, target=np.zeros(paths[0].shape[1]), name=name)
+    return from_arrays(paths, dt=DT, target=np.zeros(paths[0].shape[1]), name=name, units=units)
 
 
 def _ease(s: np.ndarray) -> np.ndarray:
@@ -114,7 +114,7 @@ def lifted_lasa(shape: str = "Snake") -> Demonstrations:
     R = base.scale
     thinned = [np.concatenate([p[::5], p[-1:]]) for p in base.positions]  # 1:5, keeping the end
     paths = [np.column_stack([p, 0.3 * (p**2).sum(1) / R]) for p in thinned]
-    return _demos(paths, f"lifted_{shape}")
+    return _demos(paths, f"lifted_{shape}", units=base.units)
 
 
 def scan(n_demos: int = 3) -> Demonstrations:

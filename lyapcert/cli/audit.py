@@ -14,8 +14,11 @@ Loads ``RUN_DIR/model.pt`` (:func:`lyapcert.dynamics.load_model`), takes the aud
 5. else it stops and asks for ``--box``.
 
 Prints the text report and writes ``audit.json`` and (2-D) ``audit.png`` into ``RUN_DIR``
-(or ``--out``). Exit status: 0 when no counterexample was found, 1 when some were, 2 on an
-error.
+(or ``--out``; ``--figure-format pdf,svg`` for vector files). The figures are drawn in the
+data's units with the demonstrations (:func:`demos_for_run`: the run's
+``demonstrations.npz``, else the LASA shape or curated set the run names); for a run without
+them, in the model's training coordinates. Exit status: 0 when no counterexample was found,
+1 when some were, 2 on an error.
 
 ``--certify`` then runs the interval branch-and-bound proof (:func:`lyapcert.verify.certify`)
 on the same box minus a ball of radius ``--certify-r-min`` (a fraction of the box diameter,
@@ -35,14 +38,16 @@ from typing import Any, Sequence
 import matplotlib
 import numpy as np
 
-from ..data import LASA_NAMES, load_lasa, pad_box
+from ..analysis.curated import SETS, curated
+from ..data import LASA_NAMES, Demonstrations, load_lasa, load_npz, pad_box
 from ..dynamics import load_model
 from ..errors import InvalidInputError
 from ..verify.audit import audit
 from ..verify.certify import certify
 from ..verify.norms import scaled_diameter
 from ..verify.certify_global import certify_global
-from .common import HelpFormatter, box_bounds, check_out_dir, count, nonnegative, positive, run_command
+from .common import (HelpFormatter, add_figure_format, box_bounds, check_out_dir, count, figure_formats, nonnegative,
+                     positive, run_command)
 
 HELP = "search for counterexamples to a saved model's Lyapunov certificate (falsification, not a proof)"
 DESCRIPTION = ("Grid search plus IPOPT local searches for points where V is not positive, does not "
@@ -64,6 +69,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the random starts")
     p.add_argument("--out", type=Path, default=None, help="where to write audit.json / audit.png (default RUN_DIR)")
     p.add_argument("--no-figure", action="store_true", help="do not write audit.png (nor certificate.png)")
+    add_figure_format(p, "the audit and certificate figures")
     p.add_argument("--certify", action="store_true",
                    help="after the search, try to prove the certificate by interval branch and bound (lyapcert.verify.certify)")
     p.add_argument("--global", dest="global_proof", action="store_true",
@@ -115,9 +121,33 @@ def domain_for_run(info: dict[str, Any], dim: int, box: Sequence[float] | None =
     )
 
 
+def demos_for_run(run_dir: Path, info: dict[str, Any], dim: int) -> Demonstrations | None:
+    """The demonstrations a saved run was trained on, for its figures: the run's
+    ``demonstrations.npz`` (every ``lyapcert fit`` run writes it), else the LASA shape or the
+    curated set named in ``info["data"]``; None when there is neither. The run's own
+    ``scale`` and ``target`` are kept, so the figures map its coordinates exactly."""
+    folder = run_dir if run_dir.is_dir() else run_dir.parent
+    name = info.get("data")
+    demos = None
+    if (folder / "demonstrations.npz").is_file():
+        demos = load_npz(folder / "demonstrations.npz", target_tol=None)
+    elif isinstance(name, str) and name in LASA_NAMES:
+        demos = load_lasa(name)
+    elif isinstance(name, str) and name in SETS:
+        demos = curated(name)
+    if demos is None or demos.dim != dim:
+        return None
+    scale, target = info.get("scale"), info.get("target")
+    if scale is None or target is None or np.size(target) != dim:
+        return demos
+    return Demonstrations(demos.positions, demos.velocities, demos.times, np.asarray(target, float), float(scale),
+                          demos.name, demos.units)
+
+
 def run(args: argparse.Namespace) -> int:
     """Handler of ``lyapcert audit``; returns the exit status."""
     matplotlib.use("Agg")
+    formats = figure_formats(args)
     if args.global_proof and not args.certify:
         raise InvalidInputError("--global needs --certify (lyapcert audit RUN --certify --global)")
     if args.out is not None:
@@ -135,7 +165,13 @@ def run(args: argparse.Namespace) -> int:
     report.notes.append(f"domain: {rule}")
     print(report.to_text())
     out = args.out if args.out is not None else (args.run_dir if args.run_dir.is_dir() else args.run_dir.parent)
-    paths = report.save(out, figure=not args.no_figure)
+    drawn = not args.no_figure and model.dim == 2
+    demos = demos_for_run(args.run_dir, info, model.dim) if drawn else None
+    if drawn:
+        print(f"figures: in the data's units with the demonstrations of {demos.name!r}" if demos is not None else
+              "figures: in the model's training coordinates (the run holds no demonstrations)")
+    figure = {"figure": not args.no_figure, "figure_formats": formats, "demos": demos}
+    paths = report.save(out, **figure)
     for kind, path in paths.items():
         print(f"wrote {kind}: {path}")
     found = report.found
@@ -146,7 +182,7 @@ def run(args: argparse.Namespace) -> int:
         cert.notes.append(f"domain: {rule}; r_min = {args.certify_r_min:g} x box diameter")
         print()
         print(cert.to_text())
-        for kind, path in cert.save(out, figure=not args.no_figure).items():
+        for kind, path in cert.save(out, **figure).items():
             print(f"wrote certificate {kind}: {path}")
         found = found or cert.n_counterexamples > 0
     if args.global_proof:

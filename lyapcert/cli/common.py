@@ -1,6 +1,7 @@
 """What the ``lyapcert`` sub-commands share: the help formatter, the argparse type converters,
-the demonstrations source (``--shape`` / ``--data``) and the rule that a
-:class:`~lyapcert.errors.LyapcertError` ends a command with one line on stderr and exit status 2."""
+the demonstrations source (``--shape`` / ``--data``), the figure format (``--figure-format``)
+and the rule that a :class:`~lyapcert.errors.LyapcertError` ends a command with one line on
+stderr and exit status 2."""
 
 from __future__ import annotations
 
@@ -35,8 +36,9 @@ DATA_FORMATS = """\
 data formats for --data (in the data's own units; lyapcert.data.files has the full rules):
   .npz  'positions' (L, T, n), or 'positions_0', 'positions_1', ... each (T_k, n);
         optional 'velocities'/'velocities_k' (else finite differences), 'times' (L, T) or
-        (T,) / 'times_k' (any time unit, e.g. s), 'target' (n,), 'scale', 'name'. Any other
-        key is refused; object arrays are never unpickled.
+        (T,) / 'times_k' (any time unit, e.g. s), 'target' (n,), 'scale', 'name', 'units'
+        (the positions' length unit, e.g. mm, for the figures' axis labels; or --units).
+        Any other key is refused; object arrays are never unpickled.
   .csv  a header row, then one sample per row: demo,t,x,y[,z] (or x1..xn), optional
         vx,vy[,vz] (or v1..vn). The t column may be left out when --dt is given.
   Without time stamps --dt is required (no default sample period). Every demonstration
@@ -189,6 +191,26 @@ def add_data_source(parser: argparse.ArgumentParser, default_shape: str) -> None
                       help="the common target of the demonstrations (default: where they end)")
     user.add_argument("--target-tol", type=positive, default=None, metavar="TOL",
                       help="how far the demonstrations' ends may lie from the target, as a fraction of the data's extent (default 0.01)")
+    user.add_argument("--units", default=None, metavar="NAME",
+                      help="length unit of the positions (mm, m, ...), shown in the figures' axis labels "
+                           "(default: the .npz file's 'units' entry, else none)")
+
+
+def add_figure_format(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--figure-format``: the formats ``what`` (the figures a command writes) are written in."""
+    parser.add_argument("--figure-format", default="png", metavar="FORMATS",
+                        help=f"format(s) of {what}: png, pdf, svg, or a comma list such as png,pdf")
+
+
+def figure_formats(args: argparse.Namespace) -> tuple[str, ...]:
+    """The formats of ``--figure-format``, checked (an unknown one is a one-line error, exit 2)."""
+    from ..plotting.save import figure_formats as parse
+
+    return parse(args.figure_format)
+
+
+#: The options of :func:`add_data_source` that apply to ``--data`` only.
+USER_DATA_OPTIONS = ("dt", "target", "target_tol", "units")
 
 
 def load_demos(args: argparse.Namespace) -> data.Demonstrations:
@@ -199,7 +221,7 @@ def load_demos(args: argparse.Namespace) -> data.Demonstrations:
         UnknownNameError: ``--shape`` is not a LASA shape, or ``--curated`` not a curated set.
     """
     step = args.downsample
-    given = [f"--{k.replace('_', '-')}" for k in ("dt", "target", "target_tol") if getattr(args, k, None) is not None]
+    given = [f"--{k.replace('_', '-')}" for k in USER_DATA_OPTIONS if getattr(args, k, None) is not None]
     if given and args.data is None:
         verb = "apply" if len(given) > 1 else "applies"
         raise InvalidInputError(f"{', '.join(given)} {verb} to your own data (--data FILE); the bundled sets carry their own")
@@ -213,7 +235,7 @@ def load_demos(args: argparse.Namespace) -> data.Demonstrations:
         raise InvalidInputError(f"--data must be a .npz or .csv file, got {args.data}")
     if not args.data.is_file():
         raise InvalidInputError(f"--data {args.data}: no such file")
-    options = {k: getattr(args, k) for k in ("dt", "target", "target_tol") if getattr(args, k, None) is not None}
+    options = {k: getattr(args, k) for k in USER_DATA_OPTIONS if getattr(args, k, None) is not None}
     demos = loader(args.data, **options)
     if step and step > 1:
         print(f"data: kept 1 sample in {step} (--downsample {step}): {demos.n_samples} -> "

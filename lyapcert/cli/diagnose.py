@@ -6,6 +6,10 @@ a demonstration. ``E1 = 1 + mean cos(gradV, xdot)`` and ``E2 = 1 + mean tanh(10 
 over the samples (:mod:`lyapcert.analysis.alignment`) with ``V = x^T x``; 0 is perfect alignment.
 In 2-D it also reports self-crossings (:mod:`lyapcert.analysis.crossings`), along which no
 energy at all decreases.
+
+Writes ``radial_contradiction.png`` (2-D) and ``alignment_map.png`` into ``--out``
+(:func:`lyapcert.plotting.radial_contradiction_figure`, :func:`~lyapcert.plotting.alignment_figure`;
+in the data's units), or each format of ``--figure-format`` (``png,pdf``).
 """
 
 from __future__ import annotations
@@ -17,8 +21,8 @@ import matplotlib
 
 from ..analysis import demo_contradictions, demo_crossings, energy_alignment
 from ..energies import family, names
-from ..plotting import plot_alignment_map, plot_radial_contradiction, save_figure
-from .common import add_data_source, check_out_dir, load_demos, nonnegative
+from ..plotting import alignment_figure, radial_contradiction_figure, save_figure
+from .common import add_data_source, add_figure_format, check_out_dir, figure_formats, load_demos, nonnegative
 
 HELP = "radial-contradiction and alignment summary of demonstrations"
 DESCRIPTION = ("Find radial contradictions (pairs of times on one ray from the target, the later "
@@ -29,10 +33,12 @@ def configure(p: argparse.ArgumentParser) -> None:
     add_data_source(p, default_shape="Leaf_1")
     p.add_argument("--rel-tol", type=nonnegative, default=1e-2, help="a pair counts if r2 > (1 + rel_tol) r1")
     p.add_argument("--out", type=Path, default=Path("runs/diagnose"), help="output directory for figures")
+    add_figure_format(p, "the figures")
 
 
 def run(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
+    formats = figure_formats(args)
     check_out_dir(args.out)
     demos = load_demos(args)
     found = demo_contradictions(demos, rel_tol=args.rel_tol)
@@ -51,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     if demos.dim == 2:
         print(f"crossings: {demo_crossings(demos).summary()}")
     args.out.mkdir(parents=True, exist_ok=True)
-    if demos.dim == 2:
-        print(f"wrote {save_figure(plot_radial_contradiction(demos), args.out / 'radial_contradiction.png')}")
-    print(f"wrote {save_figure(plot_alignment_map(demos), args.out / 'alignment_map.png')}")
+    written = save_figure(radial_contradiction_figure(demos), args.out / "radial_contradiction.png", formats) if demos.dim == 2 else []
+    written += save_figure(alignment_figure(demos), args.out / "alignment_map.png", formats)
+    for path in written:
+        print(f"wrote {path}")
     return 0

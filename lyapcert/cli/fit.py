@@ -2,7 +2,10 @@
 
 Trains on a LASA shape (``--shape``) or on your own demonstrations (``--data file.npz|file.csv``)
 with :func:`lyapcert.fit.fit_model`, saves the model, prints V_rmse and whether every
-demonstration's rollout converged, and writes the figure. Exit status 0 when every rollout
+demonstration's rollout converged, and writes the figure (``field.png``,
+:func:`lyapcert.plotting.field_figure`: in 2-D the energy's level sets and the field's
+streamlines, in 3-D the paths beside the energy on the planes through the target; in the
+data's units; ``--figure-format pdf,svg`` for vector files). Exit status 0 when every rollout
 converged, 1 otherwise.
 """
 
@@ -17,7 +20,8 @@ import torch
 from ..energies import family, names
 from ..errors import InvalidInputError
 from ..fit import FIT_METHODS, TrainSettings, build_model, check_fit_method, fit_model
-from .common import add_data_source, check_out_dir, count, key_value, load_demos, positive, widths
+from .common import (add_data_source, add_figure_format, check_out_dir, count, figure_formats, key_value, load_demos,
+                     positive, widths)
 
 HELP = "train a stable field on demonstrations and save it"
 DESCRIPTION = ("Train energy V and network o jointly (paper Eq. 2) on LASA or your own data; "
@@ -55,7 +59,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (weights are initialised from it)")
     p.add_argument("--threads", type=count(1), default=None, help="torch CPU threads (default: torch's choice)")
     p.add_argument("--out", type=Path, default=Path("runs/lyapcert"), help="output directory")
-    p.add_argument("--no-figure", action="store_true", help="do not write field.png")
+    p.add_argument("--no-figure", action="store_true", help="do not write the field figure (field.png)")
+    add_figure_format(p, "the field figure (field.png, field.pdf, field.svg)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -68,6 +73,7 @@ def _validated(args: argparse.Namespace):
     """Every option, the data and the output location checked before any work: ``(demos,
     train settings)``; a mistake raises a LyapcertError (one line, exit 2) with nothing trained or written."""
     check_fit_method(args.energy, args.fit)
+    args.figure_formats = figure_formats(args)
     settings = TrainSettings(polish_iterations=args.polish_iterations, restarts=args.restarts).check()
     if not 0 < args.gamma <= 1:
         raise InvalidInputError(f"--gamma must be in (0, 1], got {args.gamma}")
@@ -98,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         progress=not args.quiet,
     )
-    paths = fitted.save(args.out, figure=not args.no_figure)
+    paths = fitted.save(args.out, figure=not args.no_figure, figure_formats=args.figure_formats)
     if "energy_fit_seconds" in fitted.info:
         print(f"energy {args.energy}: fitted by {args.fit} in {fitted.info['energy_fit_seconds']:.1f} s")
     conv = fitted.fit.convergence

@@ -12,7 +12,9 @@ Conventions
 * A demonstration set holds ``L`` demos; demo ``i`` has ``T_i >= 2`` samples of an
   ``n``-dimensional state (``n >= 2``): positions and velocities of shape ``(T_i, n)`` and
   times of shape ``(T_i,)``, strictly increasing. Everything is float64, in *data units*
-  (for LASA: millimetres and millimetres per second).
+  (for LASA: millimetres and millimetres per second). ``Demonstrations.units`` names the
+  length unit when it is known (``"mm"`` for LASA, an ``.npz`` file's ``units`` entry,
+  ``from_arrays(units=...)``), for the figures' axis labels; it is never used to convert.
 * All demos converge to one common ``target`` (shape ``(n,)``).
 * Training happens in *scaled coordinates* centred on the target::
 

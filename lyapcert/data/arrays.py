@@ -20,6 +20,7 @@ from .validation import (
     check_scaled,
     check_target,
     check_times,
+    check_units,
     check_velocities,
     demo_list,
     is_finite_real,
@@ -103,6 +104,7 @@ def from_arrays(
     name: str = "demonstrations",
     target_tol: float | None = DEFAULT_TARGET_TOL,
     scale: float | None = None,
+    units: str | None = None,
 ) -> Demonstrations:
     """Build :class:`~lyapcert.data.Demonstrations` from arrays in data units.
 
@@ -119,6 +121,7 @@ def from_arrays(
         target_tol: every demo must end within ``target_tol * max|x - target|`` of the
             target (DataError naming the demo and the distance otherwise); None skips it.
         scale: length of the scaled coordinates; default ``max |x - target|``.
+        units: the length unit of the positions (``"mm"``), for axis labels; None: unknown.
     """
     pos_in = demo_list(positions, "positions", 2)
     pos: list[np.ndarray] = []
@@ -155,4 +158,4 @@ def from_arrays(
                 "is 0; pass scale= explicitly"
             )
     check_scaled(pos, vel, tgt, check_scale(scale))
-    return Demonstrations(tuple(pos), tuple(vel), tuple(tim), tgt, scale, name)
+    return Demonstrations(tuple(pos), tuple(vel), tuple(tim), tgt, scale, name, check_units(units))

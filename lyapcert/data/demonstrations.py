@@ -21,6 +21,7 @@ from .validation import (
     check_scale,
     check_target,
     check_times,
+    check_units,
     check_velocities,
     demo_list,
     is_finite_real,
@@ -39,6 +40,9 @@ class Demonstrations:
         target: ``(n,)`` common end point; the origin of the scaled coordinates.
         scale: positive length used by the scaled coordinates (``x_s = (x - target) / scale``).
         name: label used in reports and plots.
+        units: the length unit of the positions (``"mm"`` for LASA), used in axis labels;
+            velocities are in ``units`` per time unit of ``times``. None when unknown (the
+            figures then label their axes without a unit).
 
     The arrays are stored as read-only float64 copies, validated on construction. The
     container does *not* check that demos end at the target (a downsampled copy may have
@@ -51,6 +55,7 @@ class Demonstrations:
     target: np.ndarray
     scale: float
     name: str = field(default="demonstrations")
+    units: str | None = field(default=None)
 
     def __post_init__(self) -> None:
         pos_in = demo_list(self.positions, "positions", 2)
@@ -75,11 +80,13 @@ class Demonstrations:
         object.__setattr__(self, "times", tuple(tim))
         object.__setattr__(self, "target", readonly(check_target(self.target, n)))
         object.__setattr__(self, "scale", check_scale(self.scale))
+        object.__setattr__(self, "units", check_units(self.units))
 
     def __repr__(self) -> str:
         return (
             f"Demonstrations(name={self.name!r}, n_demos={self.n_demos}, dim={self.dim}, "
-            f"n_samples={self.n_samples}, scale={self.scale:.6g})"
+            f"n_samples={self.n_samples}, scale={self.scale:.6g}"
+            + (f", units={self.units!r})" if self.units else ")")
         )
 
     # -- sizes ----------------------------------------------------------------------------
@@ -164,7 +171,7 @@ class Demonstrations:
     # -- new containers -------------------------------------------------------------------
 
     def _replace(self, pos, vel, tim) -> Demonstrations:
-        return Demonstrations(pos, vel, tim, self.target, self.scale, self.name)
+        return Demonstrations(pos, vel, tim, self.target, self.scale, self.name, self.units)
 
     def downsample(self, step: int) -> Demonstrations:
         """A new container keeping every ``step``-th sample (``[::step]``) of each demo.

@@ -23,8 +23,10 @@ unpickles, so object arrays are refused). Exactly one of two layouts:
   ``positions_1``, ... ``(T_k, n)``, numbered from 0 without gaps; optional ``velocities_k``
   ``(T_k, n)`` and ``times_k`` ``(T_k,)``, each for every demo or for none.
 
-Optional keys in either layout: ``target`` ``(n,)``, ``scale`` (one positive number) and
-``name`` (0-d string). No other key is accepted (a misspelt ``velocity`` would otherwise be
+Optional keys in either layout: ``target`` ``(n,)``, ``scale`` (one positive number),
+``name`` (0-d string) and ``units`` (0-d string: the length unit of the positions, such as
+``"mm"`` or ``"m"``, shown in the figures' axis labels; ``units=`` or ``lyapcert fit --units``
+override it, and without either the axes are labelled without a unit). No other key is accepted (a misspelt ``velocity`` would otherwise be
 ignored silently). Times are required: a file without them loads only with ``dt=`` (the
 sample period in the file's time unit; times are then ``k * dt``), and ``dt=`` is refused
 for a file that stores times.
@@ -55,10 +57,11 @@ What is inferred
 * velocities, when absent: ``np.gradient(positions, times, axis=0)`` per demo;
 * ``target``, when neither stored nor passed: the mean of the demos' final points;
 * ``scale``, when neither stored nor passed: ``max |x - target|`` over all samples;
-* ``name``: the file stem (or the stored ``name``).
+* ``name``: the file stem (or the stored ``name``);
+* ``units``: the stored ``units``, else none (a CSV has no place for it: pass ``units=``).
 
-Keyword arguments ``target=``, ``target_tol=``, ``scale=`` and ``name=`` take precedence over
-what the file stores (``target=None`` keeps the stored or inferred target).
+Keyword arguments ``target=``, ``target_tol=``, ``scale=``, ``name=`` and ``units=`` take
+precedence over what the file stores (``target=None`` keeps the stored or inferred target).
 
 What is refused
 ---------------
@@ -158,11 +161,11 @@ def _options(stem: str, stored: dict[str, Any], target: Any, target_tol: Any, kw
 # ---------------------------------------------------------------------------------------
 
 _STACKED = ("positions", "velocities", "times")
-_STORED_OPTIONS = ("target", "scale", "name")
+_STORED_OPTIONS = ("target", "scale", "name", "units")
 _PER_DEMO = re.compile(r"^(positions|velocities|times)_(0|[1-9]\d*)$")
 _NPZ_EXPECTED = (
     "a 'positions' array (L, T, n) or keys 'positions_0', 'positions_1', ... (T_k, n), with "
-    "optional velocities and times of the same layout and optional 'target', 'scale', 'name'"
+    "optional velocities and times of the same layout and optional 'target', 'scale', 'name', 'units'"
 )
 
 
@@ -238,14 +241,15 @@ def _check_npz_keys(data: dict[str, np.ndarray], path: Path) -> None:
 
 
 def _npz_options(data: dict[str, np.ndarray], path: Path) -> dict[str, Any]:
-    """``name``, ``target`` and ``scale`` stored in the file (removed from ``data``)."""
+    """``name``, ``units``, ``target`` and ``scale`` stored in the file (removed from ``data``)."""
     opts: dict[str, Any] = {}
-    if "name" in data:
-        name = data.pop("name")
-        if name.shape != () or name.dtype.kind not in "US":
-            raise DataError(f"{path}: 'name' must be a 0-d string; got dtype {name.dtype}, shape {name.shape}")
-        value = name.item()
-        opts["name"] = value.decode("utf-8", "replace") if isinstance(value, bytes) else str(value)
+    for key in ("name", "units"):
+        if key in data:
+            text = data.pop(key)
+            if text.shape != () or text.dtype.kind not in "US":
+                raise DataError(f"{path}: {key!r} must be a 0-d string; got dtype {text.dtype}, shape {text.shape}")
+            value = text.item()
+            opts[key] = value.decode("utf-8", "replace") if isinstance(value, bytes) else str(value)
     if "target" in data:
         opts["target"] = data.pop("target")
     if "scale" in data:
@@ -295,8 +299,8 @@ def load_npz(
             the final points.
         target_tol: every demo must end within ``target_tol * max |x - target|`` of the
             target; None skips the check.
-        **kw: ``scale=``, ``name=`` for :func:`~lyapcert.data.from_arrays` (they take
-            precedence over the stored keys; ``name`` defaults to the file stem).
+        **kw: ``scale=``, ``name=``, ``units=`` for :func:`~lyapcert.data.from_arrays` (they
+            take precedence over the stored keys; ``name`` defaults to the file stem).
 
     Raises:
         DataError, InvalidInputError, DimensionError: see "What is refused" above.
@@ -318,9 +322,9 @@ def load_npz(
 def save_npz(demos: Demonstrations, path: str | Path) -> Path:
     """Write ``demos`` in the per-demo layout read by :func:`load_npz`; returns the path.
 
-    Stores ``positions_k``, ``velocities_k``, ``times_k``, ``target``, ``scale`` and
-    ``name``, so :func:`load_npz` gives back the same container. The file is written at
-    ``path`` exactly (no ``.npz`` suffix is appended).
+    Stores ``positions_k``, ``velocities_k``, ``times_k``, ``target``, ``scale``, ``name``
+    and (when known) ``units``, so :func:`load_npz` gives back the same container. The file
+    is written at ``path`` exactly (no ``.npz`` suffix is appended).
     """
     if not isinstance(demos, Demonstrations):
         raise InvalidInputError(f"save_npz needs a Demonstrations; got {type(demos).__name__}")
@@ -330,6 +334,8 @@ def save_npz(demos: Demonstrations, path: str | Path) -> Path:
         "scale": np.array(demos.scale),
         "name": np.array(demos.name),
     }
+    if demos.units is not None:
+        arrays["units"] = np.array(demos.units)
     for k in range(demos.n_demos):
         arrays[f"positions_{k}"] = demos.positions[k]
         arrays[f"velocities_{k}"] = demos.velocities[k]
@@ -493,8 +499,8 @@ def load_csv(
         target: ``(n,)`` common end point; None: the mean of the final points.
         target_tol: every demo must end within ``target_tol * max |x - target|`` of the
             target; None skips the check.
-        **kw: ``scale=``, ``name=`` for :func:`~lyapcert.data.from_arrays` (``name``
-            defaults to the file stem).
+        **kw: ``scale=``, ``name=``, ``units=`` for :func:`~lyapcert.data.from_arrays`
+            (``name`` defaults to the file stem).
 
     Raises:
         DataError, InvalidInputError, DimensionError: see "What is refused" above.

@@ -90,11 +90,12 @@ def load_lasa(name: str, downsample: int = 5) -> Demonstrations:
     origin, where every demo ends) and the scale are determined on the full-resolution
     data; then every ``downsample``-th sample is kept (``[::downsample]``; the default 5
     gives 200 samples per demo). ``name`` is matched exactly or case-insensitively against
-    :data:`LASA_NAMES`; an unknown name raises UnknownNameError with suggestions.
+    :data:`LASA_NAMES`; an unknown name raises UnknownNameError with suggestions. The
+    container's ``units`` is ``"mm"`` (velocities in mm/s).
     """
     canonical = _resolve_lasa_name(name)
     raw = _lasa_raw(canonical)
     demos = from_arrays(
-        [r[0] for r in raw], [r[1] for r in raw], [r[2] for r in raw], name=canonical
+        [r[0] for r in raw], [r[1] for r in raw], [r[2] for r in raw], name=canonical, units="mm"
     )
     return demos.downsample(downsample)

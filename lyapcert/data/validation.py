@@ -132,6 +132,19 @@ def check_scale(scale: Any) -> float:
     return s
 
 
+def check_units(units: Any) -> str | None:
+    """The length unit of the positions (``"mm"``): a one-line string of at most 32 characters,
+    stripped, or None (no unit known); an empty string is None."""
+    if units is None:
+        return None
+    if not isinstance(units, str):
+        raise InvalidInputError(f"units must be a str such as 'mm' or None; got {type(units).__name__}")
+    text = units.strip()
+    if len(text) > 32 or "\n" in text or "\r" in text:
+        raise InvalidInputError(f"units must be a short one-line name such as 'mm' (at most 32 characters); got {units!r}")
+    return text or None
+
+
 def check_target(target: Any, n: int) -> np.ndarray:
     """The common target: ``(n,)``, finite."""
     arr = as_float(target, "target")

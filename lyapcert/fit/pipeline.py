@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from ..analysis.metrics import velocity_rmse
-from ..data import Demonstrations
+from ..data import Demonstrations, save_npz
 from ..dynamics import StableDynamics, load_model
 from ..energies import family, make
 from ..errors import InvalidInputError, MissingCapabilityError, UnknownNameError
@@ -93,9 +93,16 @@ class FittedModel:
             "train_seconds": self.fit.seconds if self.fit else None,
         }
 
-    def save(self, out_dir: str | Path, figure: bool = True) -> dict[str, Path]:
-        """Write ``model.pt``, ``summary.json``, ``loss.json`` and (2-D or 3-D) ``field.png``."""
+    def save(self, out_dir: str | Path, figure: bool = True, figure_formats: Any = None) -> dict[str, Path]:
+        """Write ``model.pt``, ``summary.json``, ``loss.json``, the demonstrations
+        (``demonstrations.npz``, :func:`~lyapcert.data.save_npz`: ``lyapcert audit`` draws them
+        in its figures) and, with ``figure``, ``field.png`` (:func:`lyapcert.plotting.field_figure`;
+        or each of ``figure_formats``, such as ``"png,pdf"``); returns the paths by kind."""
         out = Path(out_dir)
+        if figure:  # an unknown format is refused before anything is written
+            from ..plotting import figure_formats as parse_formats
+
+            figure_formats = parse_formats(figure_formats)
         out.mkdir(parents=True, exist_ok=True)
         paths = {"model": self.model.save(out / "model.pt", extra=self.info)}
         (out / "summary.json").write_text(json.dumps(self.summary(), indent=2))
@@ -103,17 +110,20 @@ class FittedModel:
         if self.fit is not None:
             (out / "loss.json").write_text(json.dumps(self.fit.loss_history))
             paths["loss"] = out / "loss.json"
+        paths["demonstrations"] = save_npz(self.demos, out / "demonstrations.npz")
         if figure:
-            from ..plotting import plot_energy_and_field, save_figure
+            from ..plotting import field_figure, save_figure
+            from ..plotting.save import figure_paths
 
-            ax = plot_energy_and_field(self.model, self.demos, self.rollouts)
-            paths["figure"] = save_figure(ax, out / "field.png")
+            fig = field_figure(self.model, self.demos, self.rollouts)
+            paths.update(figure_paths(save_figure(fig, out / "field.png", figure_formats)))
         return paths
 
 
 def data_info(demos: Demonstrations) -> dict[str, Any]:
     return {
         "data": demos.name,
+        "units": demos.units,
         "dim": demos.dim,
         "n_demos": demos.n_demos,
         "n_samples": demos.n_samples,

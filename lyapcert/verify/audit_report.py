@@ -192,15 +192,25 @@ class AuditReport(Report):
         return lines
 
     # ------------------------------------------------------------------ figure
-    def plot(self, ax: Any = None, resolution: int = 150) -> Any:
+    def plot(self, ax: Any = None, resolution: int = 150, demos: Any = None) -> Any:
         """2-D figure: V level sets, the field's streamlines, counterexamples by condition.
 
         The excluded ball is drawn dashed and the box outlined. Level sets and streamlines
         need the audited model (:attr:`model_terms`), which a report rebuilt with
         :meth:`from_json` no longer has; such a report draws the counterexamples, the ball
         and the box only.
+
+        Args:
+            ax: the axes to draw on (default: a new figure's).
+            resolution: of the grid of ``V`` and the streamlines.
+            demos: the :class:`~lyapcert.data.Demonstrations` the model was trained on: the
+                figure is then drawn in the data's units (``target + scale * x``) with the
+                demonstrations; without it, in the training coordinates the audit ran in.
+
+        Returns:
+            the axes (:func:`lyapcert.plotting.audit_figure` returns the Figure).
         """
-        return plot_audit(self, ax=ax, resolution=resolution)
+        return plot_audit(self, ax=ax, resolution=resolution, demos=demos)
 
 
 def _format_extra(v: Any) -> str:

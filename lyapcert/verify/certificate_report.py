@@ -221,7 +221,11 @@ class CertificateReport(Report):
         return idx[inside]
 
     # ------------------------------------------------------------------ figure
-    def plot(self, ax: Any = None) -> Any:
+    def plot(self, ax: Any = None, demos: Any = None) -> Any:
         """2-D figure of the leaves: proved (green), undecided (orange), with a
-        counterexample (red), inside the ball (grey); counterexamples as crosses."""
-        return plot_certificate(self, STATUS, ax=ax)
+        counterexample (red), inside the ball (grey); counterexamples as crosses.
+
+        With ``demos`` (the model's :class:`~lyapcert.data.Demonstrations`) drawn in the
+        data's units with the demonstrations, else in the training coordinates the proof ran
+        in; returns the axes (:func:`lyapcert.plotting.certificate_figure`: the Figure)."""
+        return plot_certificate(self, STATUS, ax=ax, demos=demos)

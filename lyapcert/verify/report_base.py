@@ -18,7 +18,7 @@ from typing import Any, Callable, ClassVar
 
 import numpy as np
 
-from ..plotting import save_figure
+from ..plotting.save import figure_paths, save_figure
 
 _DECODE = "decode"
 _STORED = "stored"
@@ -193,7 +193,8 @@ class Report(Record, ABC):
     # ------------------------------------------------------------------ figure
     @abstractmethod
     def plot(self, ax: Any = None) -> Any:
-        """The 2-D figure of the report on ``ax`` (a new figure by default); returns the axes."""
+        """The 2-D figure of the report on ``ax`` (a new figure by default); returns the axes.
+        The audit and the certificates also take ``demos=`` (drawn in the data's units)."""
 
     # ------------------------------------------------------------------ files
     def save_json(self, path: str | Path, **json_options: Any) -> Path:
@@ -203,14 +204,20 @@ class Report(Record, ABC):
     def save_text(self, path: str | Path) -> Path:
         return write_text(path, self.to_text() + "\n")
 
-    def save_plot(self, path: str | Path, dpi: int = 130) -> Path:
-        return save_figure(self.plot(), path, dpi=dpi)
+    def save_plot(self, path: str | Path, formats: Any = None, dpi: float | None = None, demos: Any = None) -> list[Path]:
+        """Write :meth:`plot`'s figure (with ``demos``: in the data's units) to ``path`` in each
+        of ``formats`` (:func:`lyapcert.plotting.save_figure`); returns the paths written."""
+        figure = self.plot() if demos is None else self.plot(demos=demos)
+        return save_figure(figure, path, formats, dpi=dpi)
 
-    def save(self, out_dir: str | Path, figure: bool = True, **json_options: Any) -> dict[str, Path]:
+    def save(self, out_dir: str | Path, figure: bool = True, *, figure_formats: Any = None, demos: Any = None,
+             **json_options: Any) -> dict[str, Path]:
         """Write ``<FILE_STEM>.json`` (``json_options``: see :meth:`save_json`) and, in 2-D with
-        ``figure``, ``<FILE_STEM>.png`` into ``out_dir``; returns the paths by kind."""
+        ``figure``, the figure ``<FILE_STEM>.png`` (or each of ``figure_formats``, such as
+        ``"png,pdf"``; drawn in the data's units with ``demos``) into ``out_dir``; returns the
+        paths by kind (``"figure"`` the first format, ``"figure (pdf)"`` the others)."""
         out = Path(out_dir)
         paths = {"json": self.save_json(out / f"{self.FILE_STEM}.json", **json_options)}
         if figure and self.dim == 2:
-            paths["figure"] = self.save_plot(out / f"{self.FILE_STEM}.png")
+            paths.update(figure_paths(self.save_plot(out / f"{self.FILE_STEM}.png", figure_formats, demos=demos)))
         return paths

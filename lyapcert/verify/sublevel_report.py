@@ -113,9 +113,10 @@ class SublevelReport(Report):
                 lines.append(f"  {cx.condition:<10}  x = ({', '.join(f'{p:.6g}' for p in cx.point)})  V = {cx.V:.6g}{vd}")
         return lines + ["", f"statement: {self.statement}"]
 
-    def plot(self, ax: Any = None) -> Any:
+    def plot(self, ax: Any = None, demos: Any = None) -> Any:
         """2-D figure of the interior leaves: proved (green), above the level or inside the ball
-        (grey), left open (orange); failing points as crosses."""
+        (grey), left open (orange); failing points as crosses. With ``demos``, in the data's
+        units with the demonstrations (see :meth:`CertificateReport.plot`)."""
         leaves = None
         if self.leaves is not None:
             inner = ~np.asarray(self.leaves["face"], dtype=bool)
@@ -124,4 +125,4 @@ class SublevelReport(Report):
         view = types.SimpleNamespace(dim=self.dim, lo=self.lo, hi=self.hi, r_min=self.r_min, leaves=leaves, open_boxes=[],
                                      counterexamples=self.counterexamples, n_counterexamples=self.n_counterexamples,
                                      verdict=f"c = {self.c:.4g}, {self.verdict.split(':')[0]}")
-        return plot_certificate(view, ("proved", "excluded", "undecided"), ax=ax)
+        return plot_certificate(view, ("proved", "excluded", "undecided"), ax=ax, demos=demos)
