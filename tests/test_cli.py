@@ -132,18 +132,20 @@ def test_ctrl_c_at_any_moment_of_a_real_run_is_one_line(tmp_path):
 
     code = "import sys, lyapcert; assert 'torch' not in sys.modules and 'casadi' not in sys.modules"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
-    for when in ("start-up", "training"):
-        out = tmp_path / when
+    # several moments of the start-up: a KeyboardInterrupt inside numpy's C import became an
+    # ImportError there, which an optional import swallowed, and the fit ran to the end
+    for when in ("start-up 0.3", "start-up 0.6", "start-up 1.0", "training"):
+        out = tmp_path / when.replace(" ", "_")
         proc = subprocess.Popen([sys.executable, "-m", "lyapcert.cli", "fit", "--shape", "Snake", "--out", str(out),
                                  "--no-figure"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        if when == "start-up":
-            time.sleep(0.3)
+        if when.startswith("start-up"):
+            time.sleep(float(when.split()[1]))
         else:  # wait for the first progress line of the training loop
             while not (line := proc.stdout.readline()).startswith("fit "):
                 assert line, "the fit ended before it printed its progress"
         proc.send_signal(signal.SIGINT)
         rest = proc.communicate(timeout=60)[0]
-        expected = "lyapcert: interrupted\n" if when == "start-up" else "lyapcert fit: interrupted\n"
+        expected = "lyapcert: interrupted\n" if when.startswith("start-up") else "lyapcert fit: interrupted\n"
         assert proc.returncode == 130 and rest.endswith(expected), rest
         assert "Traceback" not in rest and not out.exists()  # nothing half-written
 

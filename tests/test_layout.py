@@ -24,7 +24,10 @@ MAX_FUNCTION_LINES = 80
 #: called directly by ``lyapcert.fit.adam`` (see its docstring).
 #: ``m._forward_hooks`` and friends: torch has no public way to see which hooks a module holds,
 #: and :mod:`lyapcert.verify.binding` must see them (a hook changes what the model computes).
+#: ``os._exit``: the standard library's documented exit without clean-up, which
+#: :mod:`lyapcert.cli` needs on Ctrl-C during start-up (see ``_exit_on_interrupt``).
 ALLOWED_PRIVATE_ATTRIBUTES = {
+    ("os", "_exit"),
     ("torch", "_fused_adam_"), ("torch", "_foreach_add_"),
     ("m", "_forward_hooks"), ("m", "_forward_pre_hooks"),
     ("torch_module", "_global_forward_hooks"), ("torch_module", "_global_forward_pre_hooks"),

@@ -21,7 +21,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
+import threading
 from types import ModuleType
 from typing import Sequence
 
@@ -57,16 +60,42 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _interrupted_at_start_up(signum: int, frame: object) -> None:
+    """SIGINT while the sub-commands are imported: one line, status 130, at once."""
+    sys.stderr.write("lyapcert: interrupted\n")
+    sys.stderr.flush()
+    os._exit(130)
+
+
+def _exit_on_interrupt() -> object:
+    """Make SIGINT end the process at once (:func:`_interrupted_at_start_up`) while torch,
+    CasADi and numpy are imported, and return the handler to restore (None off the main thread,
+    where no handler can be set).
+
+    A ``KeyboardInterrupt`` raised inside a C extension's import does not reach :func:`main`
+    intact: numpy turns it into an ``ImportError`` ("PyCapsule_Import could not import module
+    'datetime'"), and a library that tries an optional import then carries on without it, so
+    the command ran to the end. Nothing is written during the imports, so exiting there is safe.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGINT, _interrupted_at_start_up)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``lyapcert ARGV...`` (default ``sys.argv[1:]``) and return its exit status; the
     handler sees ``args.command_line``, the command as typed."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    previous = _exit_on_interrupt()
     try:
         parser = build_parser()  # imports the sub-commands, and with them torch and CasADi
         from .common import run_command
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # raised by hand, or off the main thread
         print("lyapcert: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (2, one line already printed)
