@@ -133,11 +133,13 @@ def test_ctrl_c_at_any_moment_of_a_real_run_is_one_line(tmp_path):
     code = "import sys, lyapcert; assert 'torch' not in sys.modules and 'casadi' not in sys.modules"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
     # several moments of the start-up: a KeyboardInterrupt inside numpy's C import became an
-    # ImportError there, which an optional import swallowed, and the fit ran to the end
+    # ImportError there (a traceback, status 1). The child starts with Ctrl-C at its default
+    # whatever this process inherited (a background job ignores SIGINT, and so would the child).
     for when in ("start-up 0.3", "start-up 0.6", "start-up 1.0", "training"):
         out = tmp_path / when.replace(" ", "_")
         proc = subprocess.Popen([sys.executable, "-m", "lyapcert.cli", "fit", "--shape", "Snake", "--out", str(out),
-                                 "--no-figure"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                                 "--no-figure"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         if when.startswith("start-up"):
             time.sleep(float(when.split()[1]))
         else:  # wait for the first progress line of the training loop
@@ -148,6 +150,24 @@ def test_ctrl_c_at_any_moment_of_a_real_run_is_one_line(tmp_path):
         expected = "lyapcert: interrupted\n" if when.startswith("start-up") else "lyapcert fit: interrupted\n"
         assert proc.returncode == 130 and rest.endswith(expected), rest
         assert "Traceback" not in rest and not out.exists()  # nothing half-written
+
+
+def test_an_inherited_ignored_ctrl_c_stays_ignored(tmp_path):
+    """A process started with SIGINT ignored (a shell's background job) is not ended by it,
+    neither during start-up nor after: lyapcert's start-up handler respects the inheritance."""
+    import signal
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "lyapcert.cli", "fit", "--shape", "Snake", "--out",
+                             str(tmp_path / "run"), "--no-figure"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(1.5)
+    alive = proc.poll() is None
+    proc.terminate()
+    proc.communicate(timeout=60)
+    assert alive, "SIGINT ended a process that inherited it as ignored"
 
 
 def test_audit_certify_global_writes_the_global_certificate(tmp_path, capsys):

@@ -74,10 +74,13 @@ def _exit_on_interrupt() -> object:
 
     A ``KeyboardInterrupt`` raised inside a C extension's import does not reach :func:`main`
     intact: numpy turns it into an ``ImportError`` ("PyCapsule_Import could not import module
-    'datetime'"), and a library that tries an optional import then carries on without it, so
-    the command ran to the end. Nothing is written during the imports, so exiting there is safe.
+    'datetime'"), and the command ended with that traceback and status 1 (seen 0.1 s into
+    ``lyapcert fit``). Nothing is written during the imports, so exiting there is safe.
+    A SIGINT that the process inherited as ignored (a shell's background job) stays ignored.
     """
     if threading.current_thread() is not threading.main_thread():
+        return None
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # inherited (a background job, nohup): keep it
         return None
     return signal.signal(signal.SIGINT, _interrupted_at_start_up)
 
