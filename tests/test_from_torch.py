@@ -126,6 +126,29 @@ def test_uncovered_layers_and_ops_are_named():
         from_torch(torch.nn.Linear(3, 1), 2)
 
 
+def test_a_misread_op_is_caught_by_the_check_against_the_module(monkeypatch):
+    """The rebuilt function is compared with the module: a converter that reads tanh as its
+    cubic Taylor polynomial is refused, not handed to the verifiers."""
+    import sys
+
+    torch.manual_seed(2)
+    net = torch.nn.Sequential(torch.nn.Linear(2, 8), torch.nn.Tanh(), torch.nn.Linear(8, 1)).eval()
+    monkeypatch.setitem(sys.modules["lyapcert.verify.from_torch"].UNARY, "tanh", lambda v: v - v ** 3 / 3)
+    with pytest.raises(InvalidInputError, match="differs from the module"):
+        from_torch(FunctionalTanh(net), 2)
+
+
+class FunctionalTanh(torch.nn.Module):
+    """``torch.tanh`` as a function call (traced to UNARY["tanh"]), not the Tanh layer."""
+
+    def __init__(self, net):
+        super().__init__()
+        self.a, self.b = net[0], net[2]
+
+    def forward(self, x):
+        return self.b(torch.tanh(self.a(x)))
+
+
 def test_a_torch_energy_and_field_certify_a_sublevel_set():
     torch.manual_seed(0)
     L = torch.nn.Linear(2, 2, bias=False)

@@ -40,6 +40,7 @@ import numpy as np
 
 from ..errors import DimensionError, InvalidInputError, UnsupportedOnnxError
 from ..optional import require
+from .conversion_check import first_mismatch, sample_box
 from .from_torch import UNARY
 from .problem import faithful_sx
 
@@ -364,17 +365,14 @@ def _check(proto: Any, x_name: str, out_name: str, elem: int, fn: Any, dim: int,
                      alternative="or pass check_points=0 to skip the check")
     session = ort.InferenceSession(proto.SerializeToString(), providers=["CPUExecutionProvider"])
     dtype = {1: np.float32, 10: np.float16, 11: np.float64}.get(elem, np.float32)
-    lo, hi = (-np.ones(dim), np.ones(dim)) if check_box is None else (np.asarray(b, dtype=float) for b in check_box)
-    X = np.random.default_rng(seed).uniform(lo, hi, size=(int(n), dim)).astype(dtype)
+    X = sample_box(dim, check_box, n, seed).astype(dtype)
     ref = np.array([np.asarray(session.run([out_name], {x_name: X[i:i + 1]})[0], dtype=float).ravel() for i in range(len(X))])
     got = np.array(fn.map(len(X))(X.astype(np.float64).T), dtype=float).T
     if ref.shape != got.shape:
         raise InvalidInputError(f"from_onnx: ONNX Runtime gives {ref.shape[1]} numbers per row, the rebuilt function "
                                 f"{got.shape[1]}")
-    scale = np.nanmax(np.abs(ref), axis=0, initial=0.0) + 1e-300
     rtol = RTOL.get(elem, 1e-5)
-    close = (np.abs(ref - got) <= rtol * (np.abs(ref) + scale)) | (np.isnan(ref) & np.isnan(got))
-    if not close.all():
-        i = int(np.flatnonzero(~close.all(axis=1))[0])
+    i = first_mismatch(ref, got, rtol)
+    if i is not None:
         raise InvalidInputError(f"from_onnx: the rebuilt function differs from ONNX Runtime at x = {X[i].tolist()}: "
                                 f"ONNX Runtime {ref[i].tolist()}, CasADi {got[i].tolist()} (tolerance {rtol:g} relative)")

@@ -35,6 +35,7 @@ import numpy as np
 import torch
 
 from ..errors import DimensionError, InvalidInputError, UnsupportedTorchError
+from .conversion_check import first_mismatch, sample_box
 from .problem import faithful_sx
 
 #: Relative tolerance of the check against the module: ``|module - twin| <= RTOL (|twin| + scale)``.
@@ -277,17 +278,14 @@ def _constant(t: Any) -> Any:
 
 def _check(m64: Any, fn: Any, dim: int, check_box: Any, n: int, seed: int) -> None:
     """Refuse the conversion where it differs from the module at random points of the box."""
-    lo, hi = (-np.ones(dim), np.ones(dim)) if check_box is None else (np.asarray(b, dtype=float) for b in check_box)
-    X = np.random.default_rng(seed).uniform(lo, hi, size=(max(int(n), 1), dim))
+    X = sample_box(dim, check_box, n, seed)
     with torch.no_grad():
         ref = m64(torch.as_tensor(X)).reshape(X.shape[0], -1).numpy()
     got = np.array(fn.map(X.shape[0])(X.T)).T
     if ref.shape != got.shape:
         raise InvalidInputError(f"from_torch: the module's output has {ref.shape[1]} entries per row, the rebuilt "
                                 f"function {got.shape[1]}; expected (batch,), (batch, 1) or (batch, m)")
-    scale = np.nanmax(np.abs(ref), axis=0, initial=0.0) + 1e-300
-    close = (np.abs(ref - got) <= RTOL * (np.abs(ref) + scale)) | (np.isnan(ref) & np.isnan(got))
-    if not close.all():
-        i = int(np.flatnonzero(~close.all(axis=1))[0])
+    i = first_mismatch(ref, got, RTOL)
+    if i is not None:
         raise InvalidInputError(f"from_torch: the rebuilt function differs from the module at x = {X[i].tolist()}: "
                                 f"module {ref[i].tolist()}, CasADi {got[i].tolist()}")
