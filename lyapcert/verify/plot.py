@@ -53,12 +53,14 @@ class Frame:
         self.origin = np.zeros(dim) if demos is None else np.asarray(demos.target, float)
 
     def points(self, P: Any) -> np.ndarray:
-        """Points ``(..., n)`` of training coordinates in the drawn coordinates."""
-        return np.asarray(P, dtype=float) * self.scale + self.origin
+        """Points ``(..., n)`` of training coordinates in the drawn coordinates
+        (:meth:`~lyapcert.data.Demonstrations.from_scaled`)."""
+        return np.asarray(P, dtype=float) if self.demos is None else self.demos.from_scaled(P)
 
     def vectors(self, F: np.ndarray) -> np.ndarray:
-        """Velocities ``(..., n)`` of training coordinates in the drawn coordinates."""
-        return np.asarray(F, dtype=float) * self.scale
+        """Velocities ``(..., n)`` of training coordinates in the drawn coordinates
+        (:meth:`~lyapcert.data.Demonstrations.velocity_from_scaled`)."""
+        return np.asarray(F, dtype=float) if self.demos is None else self.demos.velocity_from_scaled(F)
 
     def label(self, ax: Any) -> None:
         label_axes(ax, units_of(self.demos), scaled=self.demos is None)
