@@ -304,12 +304,13 @@ def onnx_row(model: LearnedV, tl: float) -> str:
     buf = io.BytesIO()
     torch.onnx.export(model.float().eval(), torch.zeros(1, 2), buf, dynamo=False, input_names=["x"],
                       output_names=["V"], dynamic_axes={"x": {0: "N"}})
+    proto = onnx.load_from_string(buf.getvalue())
     t0 = time.perf_counter()
-    V = from_onnx(onnx.load_from_string(buf.getvalue()), name="learned_V_onnx", check_box=VDP_BOX, check_points=2000)
+    V = from_onnx(proto, name="learned_V_onnx", check_box=VDP_BOX, check_points=2000)
     t_conv = time.perf_counter() - t0
     rep = largest_sublevel(V, vdp_field(), VDP_BOX, time_limit=tl)
     return sublevel_row("VdP, the learned V read from an ONNX file (float32)", rep,
-                        f"ops {sorted({n.op_type for n in onnx.load_from_string(buf.getvalue()).graph.node})}; "
+                        f"ops {sorted({n.op_type for n in proto.graph.node})}; "
                         f"conversion and its check against ONNX Runtime at 2000 points {t_conv:.2f} s")
 
 
