@@ -68,3 +68,14 @@ class UnsupportedOnnxError(InvalidInputError):
     """An ONNX graph given to :func:`lyapcert.verify.from_onnx` holds nodes that the converter
     does not cover; the message names every one (op type, node name, domain) and lists what is
     covered."""
+
+
+class FileWriteError(LyapcertError, OSError):
+    """A file could not be written (no space left, permission denied, a read-only file
+    system): the message names the file, the cause, and that the previous file, if any, was
+    kept (:mod:`lyapcert.atomic` writes to a temporary file and renames it)."""
+
+
+class StaleReportError(LyapcertError, ValueError):
+    """A report (audit, certificate, global proof) is about other weights than the model it
+    is read with: the message names both hashes and the command that makes a fresh report."""
