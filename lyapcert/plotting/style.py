@@ -89,9 +89,22 @@ LEGEND_GAP_PT = 4.0
 
 @contextlib.contextmanager
 def figure_style() -> Iterator[None]:
-    """Apply :data:`STYLE` inside the block (``matplotlib.rc_context``); restore rcParams after."""
-    with matplotlib.rc_context(STYLE):
+    """Apply :data:`STYLE` inside the block; after it, put back the earlier value of each key
+    that :data:`STYLE` sets, and of no other key.
+
+    Not ``matplotlib.rc_context``: that puts back every rcParam, so a backend loaded inside the
+    block (the first figure of a session loads it) loses what it set as it loaded. Jupyter's
+    inline backend sets ``interactive`` to True then; reset to False, it never shows a figure
+    again, lyapcert's or anyone's (issue #25). A :data:`STYLE` key changed inside the block by
+    someone else (such a backend's own ``rc``) keeps the new value."""
+    rc = matplotlib.rcParams
+    before = {key: rc[key] for key in STYLE}
+    rc.update(STYLE)
+    applied = {key: rc[key] for key in STYLE}
+    try:
         yield
+    finally:
+        rc.update({key: value for key, value in before.items() if rc[key] == applied[key]})
 
 
 def styled(fn: Callable[..., Any]) -> Callable[..., Any]:
