@@ -49,6 +49,7 @@ from typing import Any, Sequence
 import casadi as ca
 import torch
 
+from .atomic import atomic_path
 from .energies import Energy, from_file_dict, make
 from .energies import family as energy_family
 from .energies import names as energy_names
@@ -266,10 +267,11 @@ class StableDynamics(torch.nn.Module):
         }
 
     def save(self, path: str | Path, extra: dict[str, Any] | None = None) -> Path:
-        """Save energy and field weights plus configs; ``extra`` is JSON metadata (e.g. data scale)."""
+        """Save energy and field weights plus configs; ``extra`` is JSON metadata (e.g. data scale).
+        Written atomically (:func:`lyapcert.atomic.atomic_path`): the old file or the whole new one."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        torch.save(self.to_file_dict(extra), path)
+        with atomic_path(path) as tmp:
+            torch.save(self.to_file_dict(extra), tmp)
         return path
 
 

@@ -127,14 +127,16 @@ def run_in_kernel(cells: list[str], cwd: Path) -> dict:
 
 
 @pytest.mark.parametrize("order", [
-    ["report", "loss_figure", "plot_loss", "plain", "mixed"],  # a lyapcert figure first: the bug
-    ["plain", "report", "mixed", "loss_figure"],  # a plain figure first (hid the bug)
-], ids=["lyapcert-first", "pyplot-first"])
+    pytest.param(["report", "loss_figure", "plot_loss", "plain", "mixed"], id="lyapcert-first"),  # the bug
+    # a plain figure first (which hid the bug); slow only to spare CI a second kernel (~10 s)
+    pytest.param(["plain", "report", "mixed", "loss_figure"], id="pyplot-first", marks=pytest.mark.slow),
+])
 def test_every_figure_cell_shows_its_figure_in_a_real_kernel(order, tmp_path, monkeypatch):
     monkeypatch.setenv("OMP_NUM_THREADS", "1")
     monkeypatch.delenv("MPLBACKEND", raising=False)  # the kernel's own backend: inline, as in Jupyter
-    setup = ["import matplotlib.pyplot as plt\nfrom lyapcert.plotting import loss_figure, plot_loss", AUDIT_CELL]
-    probe = "import matplotlib\nprint(plt.isinteractive(), plt.get_fignums(), matplotlib.rcParams['font.size'])"
+    setup = ["import matplotlib\nimport matplotlib.pyplot as plt\nfrom lyapcert.plotting import loss_figure, plot_loss\n"
+             "font_size = matplotlib.rcParams['font.size']", AUDIT_CELL]
+    probe = "print(plt.isinteractive(), plt.get_fignums(), matplotlib.rcParams['font.size'] == font_size)"
     nb = run_in_kernel(setup + [FIGURE_CELLS[name] for name in order] + [probe], tmp_path)
     cells = [c for _, c in code_cells(nb)]
     shown = {name: images(cell) for name, cell in zip(order, cells[len(setup):])}
@@ -142,7 +144,7 @@ def test_every_figure_cell_shows_its_figure_in_a_real_kernel(order, tmp_path, mo
     assert all(images(c) == 0 for c in cells[:len(setup)])
     printed = "".join(out.get("text", "") for out in cells[-1]["outputs"])
     # still interactive, every figure flushed and closed, the style left nothing behind
-    assert printed.split() == ["True", "[]", str(matplotlib.rcParamsDefault["font.size"])], printed
+    assert printed.split() == ["True", "[]", "True"], printed
 
 
 # ----------------------------------------------------------------------------- the committed notebooks

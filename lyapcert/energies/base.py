@@ -39,6 +39,7 @@ import casadi as ca
 import numpy as np
 import torch
 
+from ..atomic import atomic_path
 from ..errors import DimensionError, InvalidInputError, MissingCapabilityError, ModelFileError, UnknownNameError
 from .far import FarValue, far_threshold, mul_pow2, scale_rows
 from .option_spec import Option, resolve
@@ -159,10 +160,10 @@ class Energy(torch.nn.Module, ABC):
         }
 
     def save(self, path: str | Path) -> Path:
-        """Save weights and config to ``path`` (a torch file); see :func:`load_energy`."""
+        """Save weights and config to ``path`` (a torch file, written atomically); see :func:`load_energy`."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        torch.save(self.to_file_dict(), path)
+        with atomic_path(path) as tmp:
+            torch.save(self.to_file_dict(), tmp)
         return path
 
     # ------------------------------------------------------------------ validation

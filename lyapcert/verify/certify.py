@@ -131,6 +131,7 @@ from .domain import SublevelSet, resolve_domain
 from .norms import outside_ball, scaled_diameter, uniform_in_boxes
 from .binding import field_modifications, float64_margin, nonfinite_tensors, twin_mismatch
 from .problem import Guard, Problem, faithful_sx
+from .report_base import binding
 from .sublevel import certify_sublevel
 
 DEFAULTS: dict[str, Any] = {
@@ -525,6 +526,7 @@ def _report(inputs: _Inputs, plan: _Plan, res: SearchResult, t_start: float, tim
         n_counterexamples=len(res.counterexamples),
         energy=inputs.prob.energy_description,
         field=inputs.prob.field_description,
+        **binding(inputs.prob.energy, inputs.prob.field),
         seconds=time.perf_counter() - t_start,
         timings={k: float(v) for k, v in timings.items()},
         settings=settings,

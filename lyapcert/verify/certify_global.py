@@ -45,7 +45,7 @@ from .global_families import PROPERTY_TESTS, exact_family, prove_guard_inactive
 from .global_falsifier import falsify_global, log_radius_points
 from .global_search import search
 from .problem import Problem
-from .report_base import Record, Report, numbers, records
+from .report_base import Record, Report, binding, numbers, records
 
 VERDICT_GLOBAL = "globally asymptotically stable (proved)"
 
@@ -146,6 +146,7 @@ def certify_global(model: Any, *, rho0: float = 1e-6, rho_inf: float = 1e6, time
     verdict = _verdict(obligations)
     return GlobalCertificate(
         energy=prob.energy_description, field=prob.field_description, seconds=time.perf_counter() - t_start, timings={},
+        **binding(prob.energy, prob.field),
         settings={"rho0": rho0, "rho_inf": rho_inf, "time_limit": time_limit, "max_cells": max_cells, "seed": seed},
         notes=[] if projected else [f"Eq. 9 does not apply: {why}"],
         verdict=verdict, proved=verdict == VERDICT_GLOBAL, dim=prob.n, gamma=gamma, obligations=obligations,

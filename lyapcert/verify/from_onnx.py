@@ -43,6 +43,7 @@ from ..optional import require
 from .conversion_check import first_mismatch, sample_box
 from .from_torch import UNARY
 from .problem import faithful_sx
+from .report_base import tag_source
 
 #: Relative tolerance of the check against ONNX Runtime, by the graph input's element type
 #: (``onnx.TensorProto`` codes: 1 float32, 10 float16, 11 float64, 16 bfloat16).
@@ -118,7 +119,9 @@ def from_onnx(model: Any, dim: int | None = None, output: str | None = None, nam
         fn = ca.Function(name or graph.name or "onnx_model", [x], [ca.reshape(out, out.numel(), 1)])
     if check_points:
         _check(proto, x_info.name, out_name, elem, fn, dim, check_box, check_points, seed)
-    return fn
+    if isinstance(model, (str, Path)):  # reports about fn are bound to these bytes (report_base.binding)
+        return tag_source(fn, Path(model).read_bytes(), "the ONNX file's bytes")
+    return tag_source(fn, proto.SerializeToString(), "the serialised ONNX ModelProto")
 
 
 def _load(onnx: Any, model: Any) -> Any:
