@@ -22,6 +22,7 @@ from lyapcert.export import (
     onnx_evaluator, reference_terms, relative_errors, weights_sha256,
 )
 from lyapcert.export.c_code import reorder_dense_kernel
+from lyapcert.fingerprint import model_sha256
 
 needs_cc = pytest.mark.skipif(find_compiler() is None, reason="no C compiler (cc, gcc, clang or $CC) on this machine")
 FLAGS = ("-O1",)  # the tests' builds: quick to compile, ISO arithmetic
@@ -122,7 +123,8 @@ def test_the_c_files_carry_the_metadata(tmp_path):
     header = result.paths["header"].read_text()
     assert "#define snake_field_DIM 2" in header and "int snake_field_eval(" in header
     lib = CExport(compile_shared([result.paths["source"]], tmp_path / "lib.so", FLAGS), "snake_field")
-    assert lib.metadata == meta  # the same JSON, compiled in
+    assert lib.metadata == {k: v for k, v in meta.items() if k != "check"}  # the same JSON, compiled in
+    assert meta["check"] == {"passed": None, "note": "not checked (check=False)"}  # the file says it was not checked
 
 
 def test_the_weights_hash_is_canonical():
@@ -310,14 +312,18 @@ def test_verdicts_of_the_run_go_into_the_export(tmp_path):
     model = tiny_model()
     report = audit(model.energy, model, domain=([-1, -1], [1, 1]), budget=400, top_k=1, random_starts=1, max_iter=5)
     report.save(run, figure=False)
-    (run / "certificate.json").write_text(json.dumps({"format": "lyapcert-certificate/1", "dim": 2, "certified": True,
-                                                      "verdict": "certified on D minus B(r_min)", "lo": [-1, -1],
-                                                      "hi": [1, 1], "r_min": 0.02, "n_counterexamples": 0}))
+    cert = {"format": "lyapcert-certificate/1", "dim": 2, "certified": True, "verdict": "certified on D minus B(r_min)",
+            "lo": [-1, -1], "hi": [1, 1], "r_min": 0.02, "n_counterexamples": 0, "model_sha256": model_sha256(model)}
+    (run / "certificate.json").write_text(json.dumps(cert))
     result = export_run(run, "casadi", check=False)
     v = result.metadata["verdicts"]
     assert v["audit"]["verdict"] == report.verdict and v["audit"]["counterexamples_found"] == report.found
     assert v["certify"]["certified"] and v["certify"]["box_data_units"]["lo"] == [-20.0 - 42.5, 35.0 - 42.5]
-    assert v["global"] is None and not v["audit"]["older_than_model"]
+    assert v["global"] is None and v["audit"]["binding"] == v["certify"]["binding"] == "bound"
+    # a report without a hash (written before lyapcert recorded one) is no verdict on the model
+    (run / "certificate.json").write_text(json.dumps({k: x for k, x in cert.items() if k != "model_sha256"}))
+    v = export_run(run, "casadi", check=False).metadata["verdicts"]["certify"]
+    assert v["binding"] == "unbound" and not v["certified"] and v["verdict"] is None
     assert result.paths["function"].parent == run / "export"
     (run / "global_certificate.json").write_text(json.dumps({"format": "lyapcert-global-certificate/1", "dim": 3}))
     with pytest.raises(ModelFileError, match="3-D model, but the run's model is 2-D"):

@@ -39,6 +39,7 @@ import matplotlib
 import numpy as np
 
 from ..analysis.curated import SETS, curated
+from ..atomic import check_writable
 from ..data import LASA_NAMES, Demonstrations, load_lasa, load_npz, pad_box
 from ..dynamics import load_model
 from ..errors import InvalidInputError
@@ -153,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_out_dir(args.out)
     model, info = load_model(args.run_dir)
+    check_writable(args.out if args.out is not None else (args.run_dir if args.run_dir.is_dir() else args.run_dir.parent))
     lo, hi, rule = domain_for_run(info, model.dim, args.box, args.data_units, args.margin)
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
         raise InvalidInputError(f"the audit box needs finite lo < hi on every axis; got lo = {np.asarray(lo).tolist()}, "

@@ -17,8 +17,12 @@ verdicts of ``lyapcert audit RUN [--certify [--global]]`` where they exist
 
 Then, unless ``--no-check``, the artefact is evaluated on points in and around the data and
 compared with the torch model (:mod:`lyapcert.export.check`; the C file is compiled with the
-system C compiler for that, with ``--cflags``). Exit status: 0 when the check passed (or was not
-run), 1 when the artefact differs from the model beyond its tolerance, 2 on an error.
+system C compiler for that, with ``--cflags``). The files are written and checked in a temporary
+folder and moved into ``--out`` only when the check passed (or was not run): a failed build, a
+failed check or an error leaves nothing behind. Each verdict in the metadata is bound to the
+model by its hash (a report about other weights is marked stale, never "certified"). Exit
+status: 0 when the check passed (or was not run), 1 when the artefact differs from the model
+beyond its tolerance (nothing written), 2 on an error.
 """
 
 from __future__ import annotations
@@ -66,6 +70,8 @@ def run(args: argparse.Namespace) -> int:
     c = result.check
     errors = ", ".join(f"{k} {v:.2e}" for k, v in c["max_relative_error"].items())
     verdict = "passed" if c["passed"] else "FAILED"
-    print(f"check {verdict}: largest relative error against the torch model on {c['points']} points in and around "
-          f"the data: {errors} (tolerance {c['tolerance']:g})")
+    print(f"check {verdict}: largest error against the torch model on {c['points']} points in and around the data, "
+          f"relative to each quantity's scale (Vdot: its summands'): {errors} (tolerance {c['tolerance']:g})")
+    if not c["passed"]:
+        print("nothing was written: the files of a failed check are removed (--no-check writes them unchecked)")
     return 0 if c["passed"] else 1

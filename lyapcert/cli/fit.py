@@ -5,8 +5,10 @@ with :func:`lyapcert.fit.fit_model`, saves the model, prints V_rmse and whether 
 demonstration's rollout converged, and writes the figure (``field.png``,
 :func:`lyapcert.plotting.field_figure`: in 2-D the energy's level sets and the field's
 streamlines, in 3-D the paths beside the energy on the planes through the target; in the
-data's units; ``--figure-format pdf,svg`` for vector files). Exit status 0 when every rollout
-converged, 1 otherwise.
+data's units; ``--figure-format pdf,svg`` for vector files). The run is written as one unit
+(:mod:`lyapcert.fit.run_dir`); an ``--out`` that already holds a run is refused before training
+unless ``--force``, which replaces it and removes its reports and exports. Exit status 0 when
+every rollout converged, 1 otherwise, 2 on an error.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import torch
 from ..energies import family, names
 from ..errors import InvalidInputError
 from ..fit import FIT_METHODS, TrainSettings, build_model, check_fit_method, fit_model
+from ..fit.run_dir import check_run_target
 from .common import (add_data_source, add_figure_format, check_out_dir, count, figure_formats, key_value, load_demos,
                      positive, widths)
 
@@ -58,7 +61,10 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lr", type=positive, default=0.01, help="Adam learning rate")
     p.add_argument("--seed", type=int, default=0, help="random seed (weights are initialised from it)")
     p.add_argument("--threads", type=count(1), default=None, help="torch CPU threads (default: torch's choice)")
-    p.add_argument("--out", type=Path, default=Path("runs/lyapcert"), help="output directory")
+    p.add_argument("--out", type=Path, default=Path("runs/lyapcert"), help="output directory (refused if it holds a run, unless --force)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the run in --out: its model, and its reports and exports (audit.json, certificate.json, "
+                        "export/, ...), are removed")
     p.add_argument("--no-figure", action="store_true", help="do not write the field figure (field.png)")
     add_figure_format(p, "the field figure (field.png, field.pdf, field.svg)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -78,6 +84,7 @@ def _validated(args: argparse.Namespace):
     if not 0 < args.gamma <= 1:
         raise InvalidInputError(f"--gamma must be in (0, 1], got {args.gamma}")
     check_out_dir(args.out)
+    check_run_target(args.out, args.force, option="--force")  # before training, not after
     demos = load_demos(args)
     # the energy and field options, checked by building the model once (milliseconds)
     build_model(demos.dim, args.energy, energy_options=dict(args.energy_option), field_options=_field_options(args))
@@ -104,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         progress=not args.quiet,
     )
-    paths = fitted.save(args.out, figure=not args.no_figure, figure_formats=args.figure_formats)
+    paths = fitted.save(args.out, figure=not args.no_figure, figure_formats=args.figure_formats, overwrite=args.force)
     if "energy_fit_seconds" in fitted.info:
         print(f"energy {args.energy}: fitted by {args.fit} in {fitted.info['energy_fit_seconds']:.1f} s")
     conv = fitted.fit.convergence

@@ -93,6 +93,7 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..errors import DataError, DimensionError, InvalidInputError, LyapcertError
 from .arrays import DEFAULT_TARGET_TOL, from_arrays
 from .demonstrations import Demonstrations
@@ -340,7 +341,7 @@ def save_npz(demos: Demonstrations, path: str | Path) -> Path:
         arrays[f"positions_{k}"] = demos.positions[k]
         arrays[f"velocities_{k}"] = demos.velocities[k]
         arrays[f"times_{k}"] = demos.times[k]
-    with open(path, "wb") as fh:
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:  # the old file or the whole new one
         np.savez(fh, **arrays)
     return path
 

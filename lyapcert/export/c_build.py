@@ -18,6 +18,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..errors import BuildError, DimensionError
 
 #: The compilers :func:`find_compiler` looks for after ``$CC``.
@@ -52,14 +53,16 @@ def compile_shared(sources: Sequence[Path], output: Path, flags: Sequence[str] =
     compiler = find_compiler()
     if compiler is None:
         raise BuildError(f"no C compiler found (looked for $CC, {', '.join(COMPILERS)} on PATH); install one or set CC")
-    output.parent.mkdir(parents=True, exist_ok=True)
     kind = ["-shared", "-fPIC"] if shared else []
     includes = [f"-I{folder}" for folder in dict.fromkeys(str(Path(s).parent) for s in sources)]
-    command = [*compiler, *flags, *kind, *includes, "-o", str(output), *map(str, sources), "-lm"]
-    done = subprocess.run(command, capture_output=True, text=True)
-    if done.returncode != 0:
-        first = " | ".join(line for line in done.stderr.splitlines() if line.strip())[:400]
-        raise BuildError(f"{shlex.join(command)} failed with status {done.returncode}: {first}")
+    def command(out: Path) -> list[str]:
+        return [*compiler, *flags, *kind, *includes, "-o", str(out), *map(str, sources), "-lm"]
+
+    with atomic_path(output) as tmp:  # the compiler writes a temporary file, renamed when it succeeded
+        done = subprocess.run(command(tmp), capture_output=True, text=True)
+        if done.returncode != 0:
+            first = " | ".join(line for line in done.stderr.splitlines() if line.strip())[:400]
+            raise BuildError(f"{shlex.join(command(output))} failed with status {done.returncode}: {first}")
     return output.resolve()  # absolute: ctypes.CDLL searches the system's folders for a bare name
 
 

@@ -32,7 +32,9 @@ from typing import Any
 
 import casadi as ca
 
+from .. import atomic
 from ..errors import InvalidInputError
+from .metadata import verdict_text
 
 #: The C names lyapcert accepts for an export (a C identifier, not one of CasADi's own prefixes).
 NAME_PATTERN = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,62}")
@@ -128,9 +130,8 @@ def comment_block(meta: dict[str, Any]) -> str:
         f"weights sha256: {meta['weights_sha256']}",
         f"  ({meta['weights_sha256_recipe']})",
     ]
-    for key, v in meta["verdicts"].items():
-        text = "not run" if v is None else v["verdict"] + (" (report older than model.pt)" if v["older_than_model"] else "")
-        lines.append(f"{key}: {text}")
+    lines.append(f"model sha256: {meta.get('model_sha256')} (weights and configuration; the reports' binding)")
+    lines += [f"{key}: {verdict_text(v)}" for key, v in meta["verdicts"].items()]
     versions = meta["versions"]
     lines += [
         "",
@@ -219,8 +220,7 @@ def generate_c(function: Any, meta: dict[str, Any], out_dir: Path) -> tuple[dict
     if header.count(_HEADER_END) != 1:
         raise InvalidInputError(f"CasADi's header {h_path} does not end its extern \"C\" block as expected")
     comment = comment_block(meta)
-    c_path.write_text(comment + source + _wrapper(name, meta, _work_sizes(header, name)))
-    h_path.write_text(comment + header.replace(_HEADER_END, _header_additions(name, meta["dim"]) + _HEADER_END))
-    meta_path = out_dir / f"{name}_metadata.json"
-    meta_path.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    atomic.write_text(c_path, comment + source + _wrapper(name, meta, _work_sizes(header, name)))
+    atomic.write_text(h_path, comment + header.replace(_HEADER_END, _header_additions(name, meta["dim"]) + _HEADER_END))
+    meta_path = atomic.write_text(out_dir / f"{name}_metadata.json", json.dumps(meta, indent=2, sort_keys=True) + "\n")
     return {"source": c_path, "header": h_path, "metadata": meta_path}, meta

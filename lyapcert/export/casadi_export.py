@@ -23,6 +23,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .. import atomic
+from ..atomic import atomic_path
 from ..dynamics import StableDynamics
 
 #: The inputs and outputs of every exported function, in order.
@@ -49,10 +51,10 @@ def save_casadi(function: Any, meta: dict[str, Any], out_dir: Path, name: str) -
     its metadata ``<name>.casadi.json`` into ``out_dir``; returns their paths and that metadata."""
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / f"{name}.casadi"
-    function.save(str(path))
-    meta_path = out_dir / f"{name}.casadi.json"
+    with atomic_path(path) as tmp:
+        function.save(str(tmp))
     meta = {**meta, "files": {"function": path.name}}
-    meta_path.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    meta_path = atomic.write_text(out_dir / f"{name}.casadi.json", json.dumps(meta, indent=2, sort_keys=True) + "\n")
     return {"function": path, "metadata": meta_path}, meta
 
 

@@ -6,11 +6,32 @@ box), plus a shell close to the target (``|x_s|`` log-uniform in ``[R_MIN, 10 R_
 inside the ball ``|x_s| < R_MIN`` (:data:`R_MIN` = 0.01, the audit's excluded ball).
 :func:`reference_terms` evaluates the torch model there, in the data's units
 (:mod:`lyapcert.export.casadi_export` gives the maths), and :func:`relative_errors` compares:
-for each quantity the largest over the points of
+for each quantity the largest over the points of its error over its scale at that point,
 
-    |got - ref|_inf / |ref|_inf      (per point; |.|_inf over the vector's entries),
+    f, V, gradV:  |got - ref|_inf / |ref|_inf          (per point; |.|_inf over the entries)
+    Vdot:         |got - ref| / S,   S = |gradV|_1 |f|_inf + |f|_1 |gradV|_inf   (of ref),
 
-so an error is relative to the size of the quantity at that point.
+and the check passes when every one is at most the format's tolerance ``tol``
+(:data:`TOLERANCES`).
+
+**Why Vdot has its own scale.** ``Vdot = gradV . f = sum_i g_i f_i`` passes through zero
+(the summands cancel where the field turns along a level set), so an error relative to
+``|Vdot|`` is unbounded there whatever the export's accuracy: three of four ordinary fits
+failed a 1e-12 check with Vdot errors of ~1e-12 relative to a near-zero Vdot. Both sides
+compute the same dot product of their own ``g`` and ``f``. If each of those is within ``tol``
+of the model (``|dg|_inf <= tol |g|_inf``, ``|df|_inf <= tol |f|_inf``, which the check verifies
+for ``f`` and ``gradV``), then
+
+    |got - ref| <= sum_i (|g_i| |df_i| + |f_i| |dg_i| + |dg_i| |df_i|) + 2 gamma_n sum_i |g_i f_i|
+               <= tol S + tol^2 n |g|_inf |f|_inf + 2 gamma_n S / 2,      gamma_n = n u / (1 - n u),
+
+(``u = 2^-53``; the dot products' own rounding, Higham's bound, both sides), so
+``|got - ref| / S <= tol (1 + tol n + gamma_n / tol)``: a Vdot error larger than ``tol`` in this
+scale is not explained by the accuracy of ``f`` and ``gradV`` and fails the check, while an
+export that is as accurate as its ``f`` and ``gradV`` passes wherever ``Vdot`` cancels.
+(The ``tol^2`` and ``gamma_n`` terms are below ``1e-14 tol`` for ``n <= 1000``: not worth a
+separate allowance.) ``S`` is zero only where ``gradV = 0`` or ``f = 0``, at the target, which
+the check leaves out; there the error is taken as is.
 
 **Why a ball is left out.** ``o(x) = N(x) - N(0)`` (the centred network, :mod:`lyapcert.dynamics`)
 cancels about ``|N(0)| / |o(x)| ~ 1 / |x_s|`` digits near the target in any summation order:
@@ -32,7 +53,10 @@ from ..data import pad_box
 from ..dynamics import StableDynamics
 from .casadi_export import OUTPUTS
 
-#: What each export format must achieve (the largest relative error of any quantity).
+#: What each export format must achieve: the largest error of any quantity over its scale
+#: (:func:`relative_errors`). C and CasADi evaluate the same float64 formulas as torch in
+#: another summation order (a few ulps per operation, amplified by the network's conditioning);
+#: ONNX Runtime's kernels (exp, tanh, fused products) differ from torch's by more.
 TOLERANCES = {"c": 1e-12, "casadi": 1e-12, "onnx": 1e-9}
 #: The radius (scaled coordinates) of the ball around the target left out of the check.
 R_MIN = 1e-2
@@ -63,14 +87,27 @@ def reference_terms(model: StableDynamics, points: np.ndarray, target: np.ndarra
             "Vdot": t["Vdot"].numpy()}
 
 
+def error_scales(ref: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Per quantity and point, the scale its error is measured in (module docstring):
+    ``|ref|_inf`` for ``f``, ``V``, ``gradV``; ``S = |gradV|_1 |f|_inf + |f|_1 |gradV|_inf``
+    for ``Vdot``, the size of its summands."""
+    n = len(ref["V"])
+    scales = {key: np.abs(np.asarray(ref[key], dtype=float).reshape(n, -1)).max(axis=1) for key in OUTPUTS}
+    g = np.abs(np.asarray(ref["gradV"], dtype=float).reshape(n, -1))
+    f = np.abs(np.asarray(ref["f"], dtype=float).reshape(n, -1))
+    scales["Vdot"] = g.sum(axis=1) * f.max(axis=1) + f.sum(axis=1) * g.max(axis=1)
+    return scales
+
+
 def relative_errors(got: dict[str, np.ndarray], ref: dict[str, np.ndarray]) -> dict[str, float]:
-    """Per quantity, the largest per-point relative error (module docstring); ``inf`` where
-    ``got`` is not finite but ``ref`` is."""
+    """Per quantity, the largest per-point error over its scale (:func:`error_scales`, module
+    docstring); ``inf`` where ``got`` is not finite but ``ref`` is."""
     out = {}
+    scales = error_scales(ref)
     for key in OUTPUTS:
         a = np.asarray(got[key], dtype=float).reshape(len(ref[key]), -1)
         b = np.asarray(ref[key], dtype=float).reshape(len(ref[key]), -1)
-        size = np.abs(b).max(axis=1)
+        size = scales[key]
         err = np.abs(a - b).max(axis=1)
         rel = np.where(size > 0, err / np.where(size > 0, size, 1.0), err)
         out[key] = float(np.where(np.isfinite(rel), rel, np.inf).max())

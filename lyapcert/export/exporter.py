@@ -5,17 +5,30 @@ to, evaluates it where the model was trained (:mod:`lyapcert.export.check`): the
 the system C compiler and ``ctypes``, the ONNX file through ONNX Runtime, the CasADi file
 through ``casadi.Function.load``. :func:`export_run` is the same for a run directory (its
 ``model.pt`` and verification reports), what ``lyapcert export`` runs.
+
+**Nothing unchecked that looks checked.** The files are written into a temporary folder
+``.<name>.<pid>.<tag>.tmp`` inside the export folder (readers skip it,
+:func:`lyapcert.atomic.is_temporary`) and checked there; only an export whose check passed,
+or that was not asked to be checked (``check=False``, or no C compiler: the metadata file
+says which under ``"check"``), is moved into the export folder, one ``os.replace`` per file.
+A failed build (``--cflags=-Onope``), a failed check or any error removes the temporary folder
+and leaves the export folder as it was; a failed check writes nothing (the result says so,
+and ``check=False`` writes the files unchecked).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
+import os
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Any, Sequence
 
+from .. import atomic
 from ..dynamics import StableDynamics, load_model
-from ..errors import InvalidInputError, UnknownNameError
+from ..errors import FileWriteError, InvalidInputError, UnknownNameError
 from .c_build import DEFAULT_FLAGS, CExport, compile_shared, find_compiler
 from .c_code import check_name, generate_c
 from .casadi_export import casadi_evaluator, data_units_function, save_casadi
@@ -33,7 +46,8 @@ class ExportResult:
 
     Attributes:
         format: one of :data:`FORMATS`.
-        paths: the files written (``source``, ``header``, ``metadata``, ``model``, ``function``).
+        paths: the files written (``source``, ``header``, ``metadata``, ``model``, ``function``);
+            empty when the check failed (nothing is written then).
         metadata: the metadata the artefact carries (:mod:`lyapcert.export.metadata`).
         check: :func:`~lyapcert.export.check.check_export`'s result, or ``None`` when not checked.
         note: why the export was not checked, when it was not.
@@ -96,8 +110,30 @@ def export_model(model: StableDynamics, fmt: str, out_dir: str | Path, *, info: 
         if check:
             require("onnxruntime", purpose="checking the ONNX export against the model",
                     alternative="or skip the check (lyapcert export --no-check, export_model(check=False))")
-    target, scale, _ = data_scaling(info, model.dim)
-    meta = export_metadata(model, info, name=name, export_format=fmt, run_dir=run)
+    created = not out.exists()
+    atomic.check_writable(out)  # before any work
+    staging, installed = atomic.temporary_name(out / name), False
+    try:
+        target, scale, _ = data_scaling(info, model.dim)
+        meta = export_metadata(model, info, name=name, export_format=fmt, run_dir=run)
+        staging.mkdir(parents=True)
+        result = _write_and_check(model, fmt, staging, meta, info, target, scale, name, check, check_points, cflags)
+        if result.check is not None and not result.check["passed"]:
+            result.paths, result.note = {}, "check failed: nothing was written (check=False writes the files unchecked)"
+            return result
+        _record_check(result)
+        result.paths, installed = _install(result.paths, staging, out), True
+        return result
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+        if created and not installed and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()  # a folder made for an export that did not happen
+
+
+def _write_and_check(model: StableDynamics, fmt: str, out: Path, meta: dict[str, Any], info: dict[str, Any],
+                     target: Any, scale: float, name: str, check: bool, check_points: int,
+                     cflags: Sequence[str]) -> ExportResult:
+    """The artefact of ``fmt`` written into ``out`` (the staging folder) and checked there."""
 
     def checker(evaluate: Any) -> dict[str, Any]:
         return check_export(evaluate, model, info, target, scale, fmt, n=check_points)
@@ -114,6 +150,29 @@ def export_model(model: StableDynamics, fmt: str, out_dir: str | Path, *, info: 
     paths, meta = generate_c(function, meta, out)
     result, note = _check_c(paths, name, cflags, checker) if check else (None, "")
     return ExportResult(fmt, paths, meta, result, note)
+
+
+def _record_check(result: ExportResult) -> None:
+    """Add the check's outcome to the metadata file beside the artefact (C, CasADi)."""
+    if "metadata" not in result.paths:
+        return
+    outcome = result.check if result.check is not None else {"passed": None, "note": result.note or "not checked (check=False)"}
+    result.metadata = {**result.metadata, "check": outcome}
+    atomic.write_text(result.paths["metadata"], json.dumps(result.metadata, indent=2, sort_keys=True) + "\n")
+
+
+def _install(paths: dict[str, Path], staging: Path, out: Path) -> dict[str, Path]:
+    """Move the staged files into ``out`` (the metadata file last); returns their new paths."""
+    order = sorted(paths.items(), key=lambda kv: kv[0] == "metadata")
+    installed = {}
+    for kind, path in order:
+        target = out / Path(path).relative_to(staging)
+        try:
+            os.replace(path, target)
+        except OSError as exc:
+            raise FileWriteError(f"cannot write {target}: {exc.strerror or exc}") from exc
+        installed[kind] = target
+    return {kind: installed[kind] for kind in paths}
 
 
 def export_run(run: str | Path, fmt: str, out_dir: str | Path | None = None, **options: Any) -> ExportResult:

@@ -10,9 +10,16 @@ Every export (:mod:`lyapcert.export`) carries one JSON object, :func:`export_met
   the exports hold the ordinary formulas only, so they are valid for
   ``max_i |x_i - target_i| <= far_threshold * scale`` (the C entry point refuses other points);
 * ``weights_sha256``: :func:`weights_sha256`, the same for the same weights whatever the file;
+  ``model_sha256``: :func:`lyapcert.fingerprint.model_sha256` (weights and configuration), the
+  hash every verification report records of the model it verified;
 * ``verdicts``: the run's ``audit.json``, ``certificate.json`` and ``global_certificate.json``
-  (``lyapcert audit RUN [--certify [--global]]``), summarised, or ``null`` when not run. A
-  report older than ``model.pt`` is flagged ``older_than_model``: it may be about an earlier model.
+  (``lyapcert audit RUN [--certify [--global]]``), summarised, or ``null`` when not run. Each
+  is bound to the model by its ``model_sha256``, never by file times (``git checkout``,
+  ``cp -r`` and unzip reorder those): ``binding`` is ``"bound"`` when the report is about this
+  model's weights, ``"stale"`` (with ``"stale": true``) when it is about other weights, and
+  ``"unbound"`` for a report that records no hash (written before lyapcert recorded it). Only a
+  bound report carries a verdict: for the others ``verdict`` is ``null``, ``certified`` /
+  ``proved`` are false, and the report's own words are kept as ``report_verdict``.
 """
 
 from __future__ import annotations
@@ -29,9 +36,11 @@ import torch
 
 from ..dynamics import StableDynamics
 from ..errors import ModelFileError
+from ..fingerprint import model_sha256, short
 from ..verify.audit_report import VERDICT_FOUND, AuditReport
 from ..verify.certificate_report import CertificateReport
 from ..verify.certify_global import GlobalCertificate
+from ..verify.report_base import read_json_file
 
 FORMAT = "lyapcert-export/1"
 #: The exported quantities and their units.
@@ -114,48 +123,61 @@ def _box_in_data_units(d: dict[str, Any], target: np.ndarray, scale: float) -> d
     return out
 
 
-def _report_summary(key: str, path: Path, d: dict[str, Any], model_mtime: float | None) -> dict[str, Any]:
-    """The verdict of one report and the few numbers that qualify it."""
-    summary: dict[str, Any] = {"file": path.name, "verdict": d.get("verdict")}
+def _report_summary(key: str, path: Path, d: dict[str, Any], model_hash: str | None) -> dict[str, Any]:
+    """The verdict of one report, if it is about the model hashed ``model_hash``, and the few
+    numbers that qualify it (module docstring)."""
+    reported = d.get("model_sha256")
+    binding = "unbound" if not isinstance(reported, str) else ("bound" if reported == model_hash else "stale")
+    bound = binding == "bound"
+    summary: dict[str, Any] = {"file": path.name, "binding": binding, "stale": binding == "stale",
+                               "report_model_sha256": reported if isinstance(reported, str) else None,
+                               "verdict": d.get("verdict") if bound else None, "report_verdict": d.get("verdict")}
     if key == "audit":
-        summary["counterexamples_found"] = d.get("verdict") == VERDICT_FOUND
+        summary["counterexamples_found"] = d.get("verdict") == VERDICT_FOUND if bound else None
     elif key == "certify":
-        summary["certified"] = bool(d.get("certified"))
-        summary["n_counterexamples"] = d.get("n_counterexamples")
+        summary["certified"] = bound and bool(d.get("certified"))
+        summary["n_counterexamples"] = d.get("n_counterexamples") if bound else None
     else:
-        summary["proved"] = bool(d.get("proved"))
-    summary["older_than_model"] = model_mtime is not None and path.stat().st_mtime < model_mtime
+        summary["proved"] = bound and bool(d.get("proved"))
     return summary
 
 
-def run_verdicts(run_dir: Path | None, dim: int, target: np.ndarray, scale: float) -> dict[str, Any]:
-    """The summaries of the run's verification reports (``None`` for a report not written).
+def verdict_text(summary: dict[str, Any] | None) -> str:
+    """One report's summary in words: its verdict, or why it is not the model's."""
+    if summary is None:
+        return "not run"
+    if summary["binding"] == "stale":
+        return (f"stale report (about model {short(summary['report_model_sha256'])}, not this one; it said: "
+                f"{summary['report_verdict']}); re-run lyapcert audit")
+    if summary["binding"] == "unbound":
+        return "unbound report (it records no model hash, so it is no verdict on this model); re-run lyapcert audit"
+    return str(summary["verdict"])
+
+
+def run_verdicts(run_dir: Path | None, dim: int, target: np.ndarray, scale: float,
+                 model_hash: str | None = None) -> dict[str, Any]:
+    """The summaries of the run's verification reports (``None`` for a report not written),
+    each bound to the model hashed ``model_hash`` (module docstring).
 
     Raises:
-        ModelFileError: a report file that is not JSON, is not the lyapcert report its name
-            says, or is about a model of another dimension.
+        ModelFileError: a report file that is empty, truncated or not JSON, is not the
+            lyapcert report its name says, or is about a model of another dimension.
     """
     verdicts: dict[str, Any] = {key: None for key in REPORTS}
     if run_dir is None or not run_dir.is_dir():
         return verdicts
-    model_file = run_dir / "model.pt"
-    model_mtime = model_file.stat().st_mtime if model_file.is_file() else None
     for key, cls in REPORTS.items():
         path = run_dir / f"{cls.FILE_STEM}.json"
         if not path.is_file():
             continue
-        try:
-            d = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, ValueError) as exc:
-            raise ModelFileError(f"{path} is not readable JSON ({' '.join(str(exc).split())}); "
-                                 f"re-run lyapcert audit or remove it") from None
+        d = read_json_file(path, "report", "re-run lyapcert audit or remove it")
         if not isinstance(d, dict) or d.get("format") != cls.FORMAT:
             got = d.get("format") if isinstance(d, dict) else type(d).__name__
             raise ModelFileError(f"{path} is not a lyapcert report (expected format {cls.FORMAT!r}, got {got!r})")
         if d.get("dim") != dim:
             raise ModelFileError(f"{path} is about a {d.get('dim')}-D model, but the run's model is {dim}-D; "
                                  f"re-run lyapcert audit or remove it")
-        verdicts[key] = {**_report_summary(key, path, d, model_mtime), **_box_in_data_units(d, target, scale)}
+        verdicts[key] = {**_report_summary(key, path, d, model_hash), **_box_in_data_units(d, target, scale)}
     return verdicts
 
 
@@ -173,6 +195,7 @@ def export_metadata(model: StableDynamics, info: dict[str, Any], *, name: str, e
     import casadi
 
     target, scale, recorded = data_scaling(info, model.dim)
+    model_hash = model_sha256(model)
     return {
         "format": FORMAT,
         "name": name,
@@ -188,7 +211,8 @@ def export_metadata(model: StableDynamics, info: dict[str, Any], *, name: str, e
         "data": info.get("data"),
         "weights_sha256": weights_sha256(model),
         "weights_sha256_recipe": WEIGHTS_HASH_RECIPE,
-        "verdicts": run_verdicts(run_dir, model.dim, target, scale),
+        "model_sha256": model_hash,
+        "verdicts": run_verdicts(run_dir, model.dim, target, scale, model_hash),
         "source": {"run": None if run_dir is None else str(run_dir)},
         "versions": {"lyapcert": lyapcert_version(), "torch": torch.__version__, "casadi": casadi.__version__},
     }
@@ -204,10 +228,7 @@ def summary_lines(meta: dict[str, Any]) -> list[str]:
         + ("" if meta["scaling_recorded"] else " (the run records no scaling: model coordinates)"),
         f"valid input: max_i |x_i - target_i| <= {meta['valid_input']['max_abs_offset']:.6g}",
         f"weights sha256: {meta['weights_sha256']}",
+        f"model sha256: {meta.get('model_sha256')} (weights and configuration; the reports' binding)",
     ]
-    for key, v in meta["verdicts"].items():
-        if v is None:
-            lines.append(f"{key}: not run")
-        else:
-            lines.append(f"{key}: {v['verdict']}" + (" (report older than model.pt)" if v["older_than_model"] else ""))
+    lines += [f"{key}: {verdict_text(v)}" for key, v in meta["verdicts"].items()]
     return lines

@@ -37,9 +37,11 @@ import numpy as np
 import torch
 
 from ..dynamics import StableDynamics
+from ..atomic import atomic_path
 from ..errors import MissingCapabilityError
 from ..optional import require
 from .casadi_export import OUTPUTS
+from .metadata import verdict_text
 
 OPSET = 17
 
@@ -138,7 +140,8 @@ def metadata_props(meta: dict[str, Any]) -> dict[str, str]:
         "scale": repr(meta["scale"]),
         "weights_sha256": meta["weights_sha256"],
         "valid_max_abs_offset": repr(meta["valid_input"]["max_abs_offset"]),
-        **{key: "not run" if v is None else v["verdict"] for key, v in verdicts.items()},
+        "model_sha256": str(meta.get("model_sha256")),
+        **{key: verdict_text(v) for key, v in verdicts.items()},
     }
 
 
@@ -160,7 +163,8 @@ def export_onnx(model: StableDynamics, meta: dict[str, Any], out_dir: Path) -> t
     meta = {**meta, "files": {"model": path.name}, "onnx": {"opset": OPSET, "dtype": str(model.dtype).removeprefix("torch.")}}
     onnx.helper.set_model_props(proto, metadata_props(meta))
     proto.doc_string = f"lyapcert export {meta['name']!r}: f, V, gradV, Vdot of a learned stable field, in the data's units"
-    onnx.save(proto, str(path))
+    with atomic_path(path) as tmp:
+        onnx.save(proto, str(tmp))
     return {"model": path}, meta
 
 

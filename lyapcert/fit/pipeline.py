@@ -20,16 +20,19 @@ from typing import Any
 import numpy as np
 import torch
 
+from .. import atomic
 from ..analysis.metrics import velocity_rmse
 from ..data import Demonstrations, save_npz
 from ..dynamics import StableDynamics, load_model
 from ..energies import family, make
 from ..errors import InvalidInputError, MissingCapabilityError, UnknownNameError
+from ..fingerprint import model_sha256
 from ..rollout import Rollouts, rollout
 from .alignment import fit_energy_alignment
 from .converge import TrainSettings, fit_converged
 from .convex import fit_convex
 from .joint import FitResult, fit_joint
+from .run_dir import write_run
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,23 +96,36 @@ class FittedModel:
             "train_seconds": self.fit.seconds if self.fit else None,
         }
 
-    def save(self, out_dir: str | Path, figure: bool = True, figure_formats: Any = None) -> dict[str, Path]:
-        """Write ``model.pt``, ``summary.json``, ``loss.json``, the demonstrations
-        (``demonstrations.npz``, :func:`~lyapcert.data.save_npz`: ``lyapcert audit`` draws them
-        in its figures) and, with ``figure``, ``field.png`` (:func:`lyapcert.plotting.field_figure`;
-        or each of ``figure_formats``, such as ``"png,pdf"``); returns the paths by kind."""
-        out = Path(out_dir)
+    def save(self, out_dir: str | Path, figure: bool = True, figure_formats: Any = None, *,
+             overwrite: bool = False) -> dict[str, Path]:
+        """Write ``model.pt``, ``summary.json`` (with the model's ``model_sha256``), ``loss.json``,
+        the demonstrations (``demonstrations.npz``, :func:`~lyapcert.data.save_npz`: ``lyapcert
+        audit`` draws them in its figures) and, with ``figure``, ``field.png``
+        (:func:`lyapcert.plotting.field_figure`; or each of ``figure_formats``, such as
+        ``"png,pdf"``); returns the paths by kind.
+
+        The run is written as one unit (:func:`lyapcert.fit.run_dir.write_run`): into a
+        temporary sibling folder, then moved into place, so that an interrupted save leaves the
+        old run (or none), not half of the new one. A folder that already holds a run is
+        refused unless ``overwrite``; then the old run's reports and exports are removed.
+
+        Raises:
+            InvalidInputError: ``out_dir`` holds a run and ``overwrite`` is false.
+            FileWriteError: a file cannot be written (the previous run is kept).
+        """
         if figure:  # an unknown format is refused before anything is written
             from ..plotting import figure_formats as parse_formats
 
             figure_formats = parse_formats(figure_formats)
-        out.mkdir(parents=True, exist_ok=True)
+        return write_run(out_dir, lambda out: self._write_files(out, figure, figure_formats), overwrite=overwrite)
+
+    def _write_files(self, out: Path, figure: bool, figure_formats: Any) -> dict[str, Path]:
+        """Every file of the run, into the (new, temporary) folder ``out``."""
         paths = {"model": self.model.save(out / "model.pt", extra=self.info)}
-        (out / "summary.json").write_text(json.dumps(self.summary(), indent=2))
-        paths["summary"] = out / "summary.json"
+        summary = {**self.summary(), "model_sha256": model_sha256(self.model)}
+        paths["summary"] = atomic.write_text(out / "summary.json", json.dumps(summary, indent=2))
         if self.fit is not None:
-            (out / "loss.json").write_text(json.dumps(self.fit.loss_history))
-            paths["loss"] = out / "loss.json"
+            paths["loss"] = atomic.write_text(out / "loss.json", json.dumps(self.fit.loss_history))
         paths["demonstrations"] = save_npz(self.demos, out / "demonstrations.npz")
         if figure:
             from ..plotting import field_figure, save_figure

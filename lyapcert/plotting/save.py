@@ -16,6 +16,7 @@ from typing import Any, Iterable
 import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
+from ..atomic import atomic_path
 from ..errors import InvalidInputError, UnknownNameError
 from .style import STYLE, figure_style
 
@@ -91,7 +92,8 @@ def save_figure(fig_or_ax: Any, path: str | Path, formats: str | Iterable[str] |
     with figure_style():
         for name in names:
             target = stem.with_name(f"{stem.name}.{name}")
-            fig.savefig(target, format=name, dpi=dpi or STYLE["savefig.dpi"], metadata=_METADATA[name])
+            with atomic_path(target) as tmp:  # the old file or the whole new one
+                fig.savefig(tmp, format=name, dpi=dpi or STYLE["savefig.dpi"], metadata=_METADATA[name])
             written.append(target)
     if close:
         plt.close(fig)

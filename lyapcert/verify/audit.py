@@ -37,6 +37,7 @@ from .domain import resolve_domain
 from .local import LocalRun, LocalSearch, empty_run, ipopt_options, newton_polish
 from .points import dedup, directions, grid_points, into_box_outside_ball, onto_shell, random_in_box, spread_top
 from .problem import Problem
+from .report_base import binding
 
 #: Most violating grid points re-checked per condition (all violating ones are counted).
 GRID_RECHECK = 200
@@ -560,6 +561,7 @@ def _report(st: _AuditState, seconds: float) -> AuditReport:
         scales={"kappa": sc.kappa, "nu": sc.nu, "G": sc.G, "F": sc.F, "Vtyp": sc.Vtyp, "Vmax": sc.Vmax},
         energy=prob.energy_description,
         field=prob.field_description,
+        **binding(prob.energy, prob.field),
         seconds=seconds,
         timings=st.timings,
         settings=settings,

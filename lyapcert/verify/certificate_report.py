@@ -8,25 +8,78 @@ The verdict is exactly one of
   fails, re-checked in float64 with the original model;
 * ``"undecided: K boxes open (volume fraction f)"`` -- the budget (boxes, depth or time) ran
   out before every box was decided; open boxes are listed, never counted as proved.
+
+**Files.** :meth:`CertificateReport.save` writes ``certificate.json``. Its leaf boxes (kept for
+the figure and :meth:`~CertificateReport.proved_boxes_containing`) are written inline up to
+:data:`INLINE_LEAVES` of them; beyond that into the binary sidecar ``certificate.leaves.npz``
+(float64 ``lo``/``hi``, int8 ``status``, int16 ``depth``, bool ``proved``; compressed), whose
+SHA-256 the JSON records and :meth:`~CertificateReport.load` checks: a sidecar that is not the
+one the JSON was written with is refused. (Every leaf in JSON made a 4-D certificate 20 MB.)
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
+import io
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..errors import InvalidInputError, UnknownNameError
+from .. import atomic
+from ..errors import InvalidInputError, ModelFileError, UnknownNameError
 from .plot import plot_certificate
 from .report_base import Record, Report, box_text, not_stored, numbers, records
 
 VERDICT_CERTIFIED = "certified on D minus B(r_min)"
 #: Leaf status codes of :attr:`CertificateReport.leaves` ``["status"]``.
 STATUS = ("proved", "excluded", "undecided", "refuted")
-#: Leaf boxes written to JSON by default at most (see :meth:`CertificateReport.save_json`).
-MAX_JSON_LEAVES = 200_000
+#: Leaf boxes written inline into the JSON by default at most; more go to the sidecar
+#: (see :meth:`CertificateReport.save_json`).
+INLINE_LEAVES = 2_000
+#: The sidecar of ``<stem>.json``: ``<stem>.leaves.npz``.
+SIDECAR_SUFFIX = ".leaves.npz"
+#: The arrays of :attr:`CertificateReport.leaves` and their dtypes in the sidecar.
+LEAF_ARRAYS = {"lo": np.float64, "hi": np.float64, "status": np.int8, "depth": np.int16, "proved": np.bool_}
+
+
+def sidecar_path(json_path: str | Path) -> Path:
+    """``certificate.leaves.npz`` beside ``certificate.json``."""
+    json_path = Path(json_path)
+    return json_path.with_name(json_path.stem + SIDECAR_SUFFIX)
+
+
+def leaves_npz(leaves: dict[str, Any]) -> bytes:
+    """The sidecar's bytes: :data:`LEAF_ARRAYS` of ``leaves``, compressed ``.npz``."""
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **{k: np.ascontiguousarray(leaves[k], dtype=t) for k, t in LEAF_ARRAYS.items()})
+    return buffer.getvalue()
+
+
+def read_sidecar(path: Path, sha256: str, fix: str) -> dict[str, np.ndarray]:
+    """The leaves stored in the sidecar ``path``, refused unless its bytes hash to ``sha256``.
+
+    Raises:
+        ModelFileError: missing, unreadable, another file than the JSON names (hash), or not
+            the arrays of :data:`LEAF_ARRAYS`; one line with ``fix``.
+    """
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ModelFileError(f"the certificate's leaves {path} cannot be read ({exc.strerror or exc}); {fix}") from None
+    got = hashlib.sha256(raw).hexdigest()
+    if got != sha256:
+        raise ModelFileError(f"{path} is not the sidecar its certificate was written with (sha256 {got[:12]}, the JSON "
+                             f"records {str(sha256)[:12]}); {fix}")
+    try:
+        with np.load(io.BytesIO(raw), allow_pickle=False) as z:
+            leaves = {k: np.asarray(z[k], dtype=t) for k, t in LEAF_ARRAYS.items()}
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
+        raise ModelFileError(f"{path} does not hold the certificate's leaf arrays ({type(exc).__name__}); {fix}") from None
+    return leaves
 
 
 @dataclasses.dataclass
@@ -178,9 +231,34 @@ class CertificateReport(Report):
         return d
 
     @classmethod
+    def from_json(cls, d: dict[str, Any] | str, folder: str | Path | None = None) -> CertificateReport:
+        """Rebuild a report from :meth:`to_json` output or a saved file's JSON; leaves kept in a
+        sidecar are read from ``folder`` (the JSON file's), their hash checked (module docstring).
+
+        Raises:
+            InvalidInputError: the JSON names a sidecar and no ``folder`` is given.
+            ModelFileError: the sidecar is missing, unreadable or not the one the JSON names.
+        """
+        report = super().from_json(d)
+        if report.leaves is None and isinstance(d, (dict, str)):
+            d = d if isinstance(d, dict) else json.loads(d)
+            ref = d.get("leaves")
+            if isinstance(ref, dict) and "sidecar" in ref:
+                if folder is None:
+                    raise InvalidInputError(f"this certificate keeps its leaves in {ref['sidecar']}; read it with "
+                                            "CertificateReport.load(path), which reads both files")
+                path = Path(folder) / Path(str(ref["sidecar"])).name
+                report.leaves = read_sidecar(path, ref.get("sha256", ""), "re-run lyapcert audit RUN_DIR --certify")
+                n, c = report.dim, len(report.conditions)
+                report.leaves["lo"] = report.leaves["lo"].reshape(-1, n)
+                report.leaves["hi"] = report.leaves["hi"].reshape(-1, n)
+                report.leaves["proved"] = report.leaves["proved"].reshape(-1, c)
+        return report
+
+    @classmethod
     def from_dict(cls, d: dict[str, Any]) -> CertificateReport:
         report = super().from_dict({k: v for k, v in d.items() if k != "leaves"})
-        if "leaves" in d:
+        if "leaves" in d and "sidecar" not in d["leaves"]:
             n, L = report.dim, d["leaves"]
             report.leaves = {
                 "lo": np.asarray(L["lo"], dtype=float).reshape(-1, n),
@@ -191,12 +269,34 @@ class CertificateReport(Report):
             }
         return report
 
-    def save_json(self, path: str | Path, leaves: bool | None = None) -> Path:
-        """Write :meth:`to_json`; ``leaves=None`` includes the leaf boxes when there are at most
-        :data:`MAX_JSON_LEAVES` of them (a 3-D certificate can have millions)."""
-        if leaves is None:
-            leaves = self.leaves is not None and len(self.leaves["status"]) <= MAX_JSON_LEAVES
-        return super().save_json(path, leaves=leaves)
+    def save_json(self, path: str | Path, leaves: bool | str | None = None) -> Path:
+        """Write :meth:`to_json` to ``path`` atomically. ``leaves``: ``None`` (default) writes the
+        leaf boxes inline when there are at most :data:`INLINE_LEAVES`, else into the sidecar
+        ``<stem>.leaves.npz`` (module docstring); ``"sidecar"`` always there, ``True`` always
+        inline, ``False`` not at all. A sidecar left by an earlier certificate is removed
+        when none is written (after the JSON, so a reader never meets a JSON without its sidecar)."""
+        path, sidecar = Path(path), sidecar_path(path)
+        if self.leaves is None or leaves is False:
+            leaves = False
+        elif leaves is None:
+            leaves = "sidecar" if len(self.leaves["status"]) > INLINE_LEAVES else True
+        if leaves != "sidecar":
+            written = super().save_json(path, leaves=bool(leaves))
+            sidecar.unlink(missing_ok=True)
+            return written
+        data = leaves_npz(self.leaves)
+        atomic.write_bytes(sidecar, data)  # first: the JSON below names its hash
+        d = self.to_json(leaves=False)
+        d["leaves"] = {"sidecar": sidecar.name, "sha256": hashlib.sha256(data).hexdigest(),
+                       "count": int(len(self.leaves["status"])), "arrays": {k: np.dtype(t).name for k, t in LEAF_ARRAYS.items()}}
+        return atomic.write_json(path, d, indent=self.JSON_INDENT)
+
+    def save(self, out_dir: str | Path, figure: bool = True, **options: Any) -> dict[str, Path]:
+        """:meth:`Report.save`; the paths also name the sidecar (``"leaves"``) when one was written."""
+        paths = super().save(out_dir, figure, **options)
+        if sidecar_path(paths["json"]).is_file():
+            paths["leaves"] = sidecar_path(paths["json"])
+        return paths
 
     # ------------------------------------------------------------------ queries
     def proved_boxes_containing(self, points: Any, condition: str | None = None) -> np.ndarray:

@@ -43,6 +43,7 @@ from .certify_bounds import ROUTE_NAMES, Bounders
 from .domain import SublevelSet, resolve_domain
 from .norms import scaled_diameter, uniform_in_boxes
 from .problem import Problem
+from .report_base import binding
 from .sublevel_area import ball_upper_bound, volume_bounds
 from .sublevel_boxes import LevelBoxes, initial_boxes
 from .sublevel_report import VERDICT_SUBLEVEL, SublevelReport
@@ -276,6 +277,7 @@ def _report(prob: Problem, bounders: Bounders, opt: dict[str, Any], where: tuple
                "samples": res.samples},
         route_counts=routes, counterexamples=res.counterexamples[: opt["max_report"]],
         n_counterexamples=res.n_counterexamples, energy=prob.energy_description, field=prob.field_description,
+        **binding(prob.energy, prob.field),
         seconds=time.perf_counter() - t_start, timings={k: float(v) for k, v in timings.items()},
         settings={**opt, "target": target}, notes=notes,
         leaves={"lo": leaves.lo, "hi": leaves.hi, "status": status, "face": leaves.face, "v_lo": leaves.v_lo,
