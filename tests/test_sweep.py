@@ -12,6 +12,7 @@ import pytest
 from lyapcert.bench.cells import CERT_VERDICTS, COLUMNS, SweepSettings
 from lyapcert.bench.shapes import resolve_shapes
 from lyapcert.bench.store import summarise
+from lyapcert.bench.record import SweepOptionsError
 from lyapcert.bench.sweep import run_sweep
 from lyapcert.errors import UnknownNameError
 from lyapcert.bench.tables import summary_markdown
@@ -213,12 +214,14 @@ def test_certify_columns_and_summary(tmp_path):
         assert {"cert_verdict", "cert_proved", "cert_boxes", "cert_s"} <= set(next(csv.reader(fh)))
 
 
-def test_certify_rerun_over_uncertified_cells_says_so(inline_run, capsys):
-    """Finished cells are skipped on a rerun; with --certify, the ones run without it are named."""
+def test_certify_rerun_over_uncertified_cells_is_refused(inline_run):
+    """Finished cells are not rerun, so --certify over a sweep run without it would leave them
+    uncertified under a certified sweep's label: refused before any work, naming the setting."""
     out, rows = inline_run
-    run_sweep(ENERGIES, SHAPES, 1, out, settings=tiny(certify=True), progress=False)
-    err = capsys.readouterr().err
-    assert f"{len(rows)} finished cell(s)" in err and "without --certify" in err
+    before = (out / "sweep.json").read_bytes()
+    with pytest.raises(SweepOptionsError, match="certify false there, true now.*--new-sweep"):
+        run_sweep(ENERGIES, SHAPES, 1, out, settings=tiny(certify=True), progress=False)
+    assert (out / "sweep.json").read_bytes() == before
 
 
 def test_compare_flags_a_shift_beyond_seed_noise_and_not_noise():

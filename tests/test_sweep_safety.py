@@ -189,7 +189,7 @@ def test_ctrl_c_while_a_cell_file_is_written_leaves_no_temporary_file(tmp_path, 
 
     out = tmp_path / "out"
     monkeypatch.setattr("lyapcert.bench.sweep.run_cell", fake_cell)
-    monkeypatch.setattr("lyapcert.bench.store.os.replace", interrupted_replace)
+    monkeypatch.setattr("lyapcert.atomic.os.replace", interrupted_replace)
     code = bench(out)
     assert code == 130 and one_line(capsys.readouterr().err).endswith("0 of 1 cells done, rerun the same command to resume")
     assert cell_files(out) == [] and temp_files(out) == []

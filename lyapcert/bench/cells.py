@@ -54,8 +54,27 @@ FLOAT_COLUMNS: tuple[str, ...] = (
     "cert_proved", "train_s", "eval_s", "audit_s", "cert_s", "global_s", "total_s",
 )
 
+#: Columns that hold integers (or ``None`` when not computed).
+INT_COLUMNS: tuple[str, ...] = (
+    "seed", "epochs", "dim", "n_demos", "n_converged", "adam_epochs", "polish_iterations", "radial_witnesses", "cert_boxes",
+    *(f"audit_{c}" for c in CONDITIONS),
+)
+
+#: Columns that hold booleans (or ``None``), and those that hold text (or ``None``).
+BOOL_COLUMNS: tuple[str, ...] = ("all_converged", "audit_found")
+STR_COLUMNS: tuple[str, ...] = ("energy", "shape", "fit", "status", "error", "audit_verdict", "cert_verdict", "global_verdict")
+
+#: ``status`` values: the cell ran; it raised (``error`` says what); its (energy, fit) pair is not supported.
+STATUSES: tuple[str, ...] = ("ok", "error", "skipped")
+
 #: ``cert_verdict`` values: every box proved; a counterexample found; budget spent first.
 CERT_VERDICTS: tuple[str, ...] = ("certified", "refuted", "undecided")
+
+#: Settings that do not change a cell's result, and so may differ between the runs of one sweep.
+RESULT_NEUTRAL_SETTINGS: tuple[str, ...] = ("threads",)
+
+#: How :func:`settings_diff` shows a setting one side does not record (an older sweep.json).
+NOT_RECORDED = "(not recorded)"
 
 
 @dataclasses.dataclass
@@ -95,6 +114,42 @@ class SweepSettings:
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+def settings_diff(recorded: dict[str, Any], wanted: dict[str, Any]) -> list[tuple[str, Any, Any]]:
+    """``[(name, recorded value, wanted value)]`` for every setting, but the
+    :data:`RESULT_NEUTRAL_SETTINGS`, on which two settings dicts (:meth:`SweepSettings.as_dict`)
+    differ; a setting one of them lacks shows as :data:`NOT_RECORDED` (never assumed to be a
+    default that may have changed since)."""
+    def norm(v: Any) -> Any:
+        if isinstance(v, tuple):
+            return [norm(x) for x in v]
+        if isinstance(v, list):
+            return [norm(x) for x in v]
+        if isinstance(v, dict):
+            return {str(k): norm(x) for k, x in v.items()}
+        return v
+
+    diffs = []
+    for name in dict.fromkeys([*recorded, *wanted]):
+        if name in RESULT_NEUTRAL_SETTINGS:
+            continue
+        a, b = norm(recorded.get(name, NOT_RECORDED)), norm(wanted.get(name, NOT_RECORDED))
+        if a != b or type(a) is bool and type(b) is not bool or type(b) is bool and type(a) is not bool:
+            diffs.append((name, a, b))
+    return diffs
+
+
+def row_settings_diff(row: dict[str, Any], wanted: dict[str, Any]) -> list[tuple[str, Any, Any]]:
+    """For a cell file that does not record its settings (written before they were), what its
+    row shows of them against ``wanted``: the fit method, and the epochs when ``wanted`` fixes
+    them and the cell ran."""
+    diffs = []
+    if row.get("fit") != wanted.get("fit"):
+        diffs.append(("fit", row.get("fit"), wanted.get("fit")))
+    if wanted.get("epochs") is not None and row.get("status") == "ok" and row.get("epochs") != wanted["epochs"]:
+        diffs.append(("epochs", row.get("epochs"), wanted["epochs"]))
+    return diffs
 
 
 def empty_row(spec: dict[str, Any]) -> dict[str, Any]:

@@ -1,20 +1,21 @@
-"""The files of a sweep's output directory ``out``; every write is atomic.
+"""The files of a sweep's output directory ``out``; every write is atomic (:mod:`lyapcert.atomic`).
 
 * ``cells/<energy>__<shape>__<seed>.json`` -- one file per finished cell
-  (``{"row": ..., "details": ...}``, :func:`write_cell`), written as soon as the cell
+  (``{"row", "settings", "details"}``, :func:`write_cell`), written as soon as the cell
   finishes by the process that runs the sweep, so workers need no shared file system;
 * ``cells.csv`` / ``cells.json`` -- the tidy table, one row per cell
   (:data:`~lyapcert.bench.cells.COLUMNS`, :func:`write_tables`);
-* ``sweep.json`` -- the command and settings of the last run, and ``runs``: one record per
-  run, appended when the run ends or is interrupted (:func:`read_sweep_record`,
-  :func:`write_sweep_record`, :func:`append_sweep_run`);
+* ``sweep.json`` -- the sweep's settings and one record per run (:mod:`lyapcert.bench.record`);
 * ``summary.md`` -- Tables II and III of the cells (:func:`summarise`);
 * ``sweep.lock`` -- the :class:`filelock.FileLock` a sweep holds while it writes ``out``
   (:func:`sweep_lock`): a second sweep on the same ``out`` refuses at once, or waits.
 
-A write goes to a temporary file beside its target and is renamed onto it, so a reader (or a
-sweep interrupted mid-write) never sees a partial file, and the temporary file is removed
-when the write fails or is interrupted.
+Every cell file is checked when read (:func:`read_cell`, :func:`scan_cells`): it parses, its
+row has the key columns with the right types, it is the cell its name says, and its settings
+(or, for a file written before cells recorded them, its fit and epochs) are the sweep's.
+:func:`load_rows` never returns the rows of a directory with an invalid cell file: it raises
+:class:`InvalidCellsError` naming the files and why. Temporary files of interrupted writes
+(:func:`lyapcert.atomic.is_temporary`) are skipped.
 
 In JSON, NaN is ``null`` and infinities are the strings ``"inf"`` / ``"-inf"``.
 """
@@ -23,21 +24,26 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import io
 import json
 import math
-import os
 import sys
-import uuid
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
 import filelock
-import numpy as np
 
+from ..atomic import is_temporary, write_json, write_text
 from ..errors import InvalidInputError, SweepInUseError
-from .cells import COLUMNS, FLOAT_COLUMNS
+from .cells import BOOL_COLUMNS, COLUMNS, FLOAT_COLUMNS, INT_COLUMNS, STATUSES, STR_COLUMNS, row_settings_diff, settings_diff
+from .record import jsonable, options_error, read_sweep_record
 from .tables import summary_markdown
+
+
+class InvalidCellsError(InvalidInputError):
+    """Cell files of a sweep directory are damaged (empty, truncated, not a cell) or are not
+    the cell their name says: the message names each file, why, and the fix."""
 
 
 def _safe(name: str) -> str:
@@ -52,23 +58,6 @@ def cell_path(out: str | Path, energy: str, shape: str, seed: int) -> Path:
 
 #: The lock file of a sweep's output directory (:func:`sweep_lock`).
 LOCK_NAME = "sweep.lock"
-
-
-def _atomic_write_text(path: Path, text: str) -> Path:
-    """Write ``text`` to a temporary file beside ``path``, then rename it onto ``path``; the
-    temporary file (unique to this call) is removed if anything, Ctrl-C included, stops it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        with open(tmp, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
 
 
 def lock_path(out: str | Path) -> Path:
@@ -106,22 +95,6 @@ def sweep_lock(out: str | Path, *, wait: bool = False) -> Iterator[Path]:
         lock.release()
 
 
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None if math.isnan(v) else ("inf" if v > 0 else "-inf")
-    if isinstance(v, (np.floating,)):
-        return _jsonable(float(v))
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    if isinstance(v, dict):
-        return {k: _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    return v
-
-
 def _from_json_row(row: dict[str, Any]) -> dict[str, Any]:
     out = {c: row.get(c) for c in COLUMNS}
     for c in FLOAT_COLUMNS:
@@ -130,49 +103,184 @@ def _from_json_row(row: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def write_cell(out: str | Path, result: dict[str, Any]) -> Path:
-    """Write a :func:`~lyapcert.bench.cells.run_cell` result to its :func:`cell_path`."""
+def write_cell(out: str | Path, result: dict[str, Any], settings: dict[str, Any] | None = None) -> Path:
+    """Write a :func:`~lyapcert.bench.cells.run_cell` result to its :func:`cell_path`, with the
+    ``settings`` it was run with (:meth:`~lyapcert.bench.cells.SweepSettings.as_dict`), which
+    a resumed sweep checks against its own."""
     row = result["row"]
     path = cell_path(out, row["energy"], row["shape"], row["seed"])
-    return _atomic_write_text(path, json.dumps(_jsonable(result), indent=1))
+    data = {"row": result["row"], **({"settings": settings} if settings is not None else {}),
+            "details": result.get("details", {})}
+    return write_json(path, jsonable(data), indent=1)
+
+
+class CellFileError(InvalidInputError):
+    """One cell file is not a valid cell file; the message says why (for :func:`scan_cells`)."""
+
+
+_FLOAT_STRINGS = ("inf", "-inf", "nan")
+
+
+def _type_problem(column: str, v: Any) -> str | None:
+    """Why ``v`` is not a value of ``column`` (``None`` when it is one)."""
+    if v is None:
+        return None
+    if column in INT_COLUMNS:
+        ok = isinstance(v, int) and not isinstance(v, bool)
+    elif column in FLOAT_COLUMNS:
+        ok = (isinstance(v, (int, float)) and not isinstance(v, bool)) or (isinstance(v, str) and v.lower() in _FLOAT_STRINGS)
+    elif column in BOOL_COLUMNS:
+        ok = isinstance(v, bool)
+    elif column in STR_COLUMNS:
+        ok = isinstance(v, str)
+    else:
+        ok = True
+    return None if ok else f"'{column}' is {json.dumps(v)[:40]}"
+
+
+def _check_row(row: Any) -> None:
+    """Raise :class:`CellFileError` unless ``row`` is a cell row: its key columns present and
+    not null, every column of the right type (a metric may be null: not computed, or NaN), a
+    known status."""
+    if not isinstance(row, dict):
+        raise CellFileError("no 'row' object")
+    missing = [c for c in ("energy", "shape", "seed", "fit", "status") if row.get(c) is None]
+    if missing:
+        raise CellFileError(f"its row lacks {', '.join(missing)}")
+    bad = [p for c in COLUMNS if c in row and (p := _type_problem(c, row[c]))]
+    if bad:
+        raise CellFileError("wrong type: " + ", ".join(bad[:3]))
+    if row["status"] not in STATUSES:
+        raise CellFileError(f"status {row['status']!r}, expected one of {', '.join(STATUSES)}")
 
 
 def read_cell(path: str | Path) -> dict[str, Any]:
-    """A cell file as ``{"row", "details"}``; the row has every column, NaN for missing floats.
+    """A cell file as ``{"row", "settings", "details"}`` (``settings`` ``None`` in a file written
+    before cells recorded them); the row has every column, NaN for missing floats.
 
     Raises:
-        OSError, ValueError, KeyError: the file cannot be read or is not a cell file.
+        CellFileError: the file cannot be read, is empty, is not JSON, is not a cell file, or
+            holds another cell than its name says (the message says which).
     """
-    data = json.loads(Path(path).read_text())
-    return {"row": _from_json_row(data["row"]), "details": data.get("details", {})}
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CellFileError(f"cannot be read ({exc})") from None
+    if not text.strip():
+        raise CellFileError("empty")
+    try:
+        data = json.loads(text)
+    except ValueError as exc:
+        raise CellFileError(f"not JSON, truncated? ({exc})") from None
+    if not isinstance(data, dict):
+        raise CellFileError(f"a JSON {type(data).__name__}, not a cell object")
+    _check_row(data.get("row"))
+    row = data["row"]
+    expected = cell_path(".", row["energy"], row["shape"], row["seed"]).name
+    if path.name != expected:
+        raise CellFileError(f"holds the cell {row['energy']} / {row['shape']} / seed {row['seed']}, whose file is {expected}")
+    for key in ("settings", "details"):
+        if data.get(key) is not None and not isinstance(data[key], dict):
+            raise CellFileError(f"'{key}' is not an object")
+    return {"row": _from_json_row(row), "settings": data.get("settings"), "details": data.get("details") or {}}
 
 
 def read_row(path: str | Path) -> dict[str, Any] | None:
-    """The row of a cell file, or ``None`` if the file is foreign or damaged."""
+    """The row of a cell file, or ``None`` if it is not a valid cell file (:func:`read_cell`)."""
     try:
         return read_cell(path)["row"]
-    except (OSError, ValueError, KeyError):
+    except CellFileError:
         return None
 
 
+@dataclasses.dataclass
+class CellScan:
+    """What :func:`scan_cells` found in ``out/cells``: the valid rows by file, the invalid files
+    with the reason, and the valid files run with other settings, with the differences."""
+
+    rows: dict[Path, dict[str, Any]]
+    invalid: dict[Path, str]
+    other_settings: dict[Path, list[tuple[str, Any, Any]]]
+    others: list[Path]  # files in cells/ that are not JSON files (nor temporary ones)
+
+
+def scan_cells(out: str | Path, settings: dict[str, Any] | None) -> CellScan:
+    """Read and check every ``*.json`` of ``out/cells`` (temporary files skipped): a file is
+    invalid when :func:`read_cell` refuses it; a valid one whose settings (or, when it records
+    none, its fit and epochs) differ from ``settings`` is listed with the differences
+    (``settings`` ``None``: not compared)."""
+    scan = CellScan({}, {}, {}, [])
+    folder = Path(out) / "cells"
+    for p in sorted(folder.iterdir()) if folder.is_dir() else []:
+        if is_temporary(p) or p.is_dir():
+            continue
+        if p.suffix != ".json":
+            scan.others.append(p)
+            continue
+        try:
+            cell = read_cell(p)
+        except CellFileError as exc:
+            scan.invalid[p] = str(exc)
+            continue
+        if settings is not None:
+            diffs = (settings_diff(cell["settings"], settings) if cell["settings"] is not None
+                     else row_settings_diff(cell["row"], settings))
+            if diffs:
+                scan.other_settings[p] = diffs
+                continue
+        scan.rows[p] = cell["row"]
+    return scan
+
+
+def describe_invalid(invalid: dict[Path, str], limit: int = 5) -> str:
+    """``a.json (empty), b.json (not JSON ...)`` for the first ``limit`` files, ``and N more``."""
+    shown = ", ".join(f"{p.name} ({why})" for p, why in list(invalid.items())[:limit])
+    return shown + (f", and {len(invalid) - limit} more" if len(invalid) > limit else "")
+
+
 def load_rows(out: str | Path) -> list[dict[str, Any]]:
-    """Every cell row found in ``out/cells`` (foreign or damaged files left out), sorted by
-    (energy, shape, seed)."""
-    rows = [row for p in sorted((Path(out) / "cells").glob("*.json")) if (row := read_row(p)) is not None]
-    return sorted(rows, key=lambda r: (str(r["energy"]), str(r["shape"]), int(r["seed"])))
+    """Every cell row of ``out/cells``, sorted by (energy, shape, seed), each file checked
+    (:func:`scan_cells`, against the settings of ``out/sweep.json`` when it records them).
+
+    Raises:
+        InvalidCellsError: a cell file is invalid (every one named, with why).
+        SweepOptionsError: a cell file was run with other settings than the sweep's.
+    """
+    out = Path(out)
+    recorded = read_sweep_record(out).get("settings")
+    scan = scan_cells(out, recorded if isinstance(recorded, dict) else None)
+    if scan.invalid:
+        raise InvalidCellsError(
+            f"{out / 'cells'} holds {len(scan.invalid)} invalid cell file(s): {describe_invalid(scan.invalid)}; no table "
+            "is made from a directory with invalid cells: rerun the lyapcert bench command of its sweep.json to "
+            "recompute them, or delete them")
+    if scan.other_settings:
+        p, diffs = next(iter(scan.other_settings.items()))
+        raise options_error(out, f"{p.name} against {out / 'sweep.json'}", diffs)
+    return sorted(scan.rows.values(), key=lambda r: (str(r["energy"]), str(r["shape"]), int(r["seed"])))
 
 
 def load_result_dirs(dirs: Sequence[str | Path]) -> list[dict[str, Any]]:
-    """The rows of several sweep output directories, concatenated in the order given.
+    """The rows of several sweep output directories (:func:`load_rows`), concatenated in the
+    order given.
 
     Raises:
-        InvalidInputError: a directory has no ``cells/`` (it is not a sweep output).
+        InvalidInputError: a directory has no ``cells/`` (it is not a sweep output), or no cell file.
+        InvalidCellsError: a directory holds an invalid cell file.
     """
     rows: list[dict[str, Any]] = []
     for d in dirs:
-        if not (Path(d) / "cells").is_dir():
+        cells = Path(d) / "cells"
+        if not cells.is_dir():
             raise InvalidInputError(f"{d} has no cells/ directory (expected a lyapcert bench output directory)")
-        rows += load_rows(d)
+        found = load_rows(d)
+        if not found:
+            others = sorted(p.name for p in cells.iterdir() if not is_temporary(p))
+            what = f"only {len(others)} other file(s): {', '.join(others[:5])}" if others else "nothing"
+            raise InvalidInputError(f"{cells} holds no cell file ({what}); expected <energy>__<shape>__<seed>.json "
+                                    "files written by lyapcert bench: run the sweep first, or pass its output directory")
+        rows += found
     return rows
 
 
@@ -185,32 +293,9 @@ def write_tables(out: str | Path, rows: list[dict[str, Any]]) -> dict[str, Path]
     for r in rows:
         w.writerow({c: ("" if r.get(c) is None else r.get(c)) for c in COLUMNS})
     return {
-        "csv": _atomic_write_text(out / "cells.csv", sio.getvalue()),
-        "json": _atomic_write_text(out / "cells.json", json.dumps([_jsonable({c: r.get(c) for c in COLUMNS}) for r in rows], indent=1)),
+        "csv": write_text(out / "cells.csv", sio.getvalue()),
+        "json": write_json(out / "cells.json", [jsonable({c: r.get(c) for c in COLUMNS}) for r in rows], indent=1),
     }
-
-
-def read_sweep_record(out: str | Path) -> dict[str, Any]:
-    """``out/sweep.json`` as a dict (empty when it is missing or unreadable)."""
-    try:
-        record = json.loads((Path(out) / "sweep.json").read_text())
-    except (OSError, ValueError):
-        return {}
-    return record if isinstance(record, dict) else {}
-
-
-def write_sweep_record(out: str | Path, record: dict[str, Any]) -> Path:
-    """Write ``out/sweep.json``."""
-    return _atomic_write_text(Path(out) / "sweep.json", json.dumps(_jsonable(record), indent=1))
-
-
-def append_sweep_run(out: str | Path, run: dict[str, Any]) -> Path:
-    """Append ``run`` to the ``runs`` of ``out/sweep.json`` as it is on disk now (so no record
-    written since this run read the file is lost); call it under :func:`sweep_lock`."""
-    record = read_sweep_record(out)
-    runs = record.get("runs")
-    record["runs"] = [*(runs if isinstance(runs, list) else []), run]
-    return write_sweep_record(out, record)
 
 
 def summarise(out: str | Path, command: str | None = None) -> str:
@@ -219,5 +304,5 @@ def summarise(out: str | Path, command: str | None = None) -> str:
     if command is None:
         command = read_sweep_record(out).get("command")
     text = summary_markdown(load_rows(out), command)
-    _atomic_write_text(Path(out) / "summary.md", text)
+    write_text(Path(out) / "summary.md", text)
     return text

@@ -21,6 +21,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from ..analysis.curated import SELF_CROSSING, SETS, label
+from ..errors import InvalidInputError
 from .cells import CERT_VERDICTS
 from .paper import NAMES, PAPER_ENERGIES, PAPER_TABLE_ONE, PAPER_TABLE_THREE, PAPER_TABLE_TWO, table_three_inconsistencies
 
@@ -323,7 +324,7 @@ def table_two_comparison(rows: Sequence[Row], energies: Sequence[str] = PAPER_EN
         cells += [f"{_ms(vr[e])} / {paper[e][1][0]:.2f} ({paper[e][1][1]:.2f})" for e in energies]
         ours = [e for e in energies if sea[e].size]
         best = NAMES[min(ours, key=lambda e: sea[e].mean())] if ours else "–"
-        cells.append(f"{best} / {NAMES[min(energies, key=lambda e: paper[e][0][0])]}")
+        cells.append(f"{best} / {NAMES[min(energies, key=lambda e: paper[e][0][0])] if energies else '–'}")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -366,9 +367,16 @@ def sea_ordering(rows: Sequence[Row], energies: Sequence[str]) -> list[tuple[str
 
 def paper_tables_markdown(rows: Sequence[Row]) -> str:
     """Tables II and III of the rows beside the paper's (for the paper's families present),
-    and the mean SEA of every family over the shapes they all have, best first."""
+    and the mean SEA of every family over the shapes they all have, best first.
+
+    Raises:
+        InvalidInputError: no row is of one of the paper's families.
+    """
     energies = [e for e in PAPER_ENERGIES if any(r["energy"] == e for r in rows)]
     families = list(dict.fromkeys(r["energy"] for r in rows))
+    if not energies:
+        raise InvalidInputError(f"no cell of the paper's families ({', '.join(PAPER_ENERGIES)}) among the rows (found "
+                                f"{', '.join(families) or 'no cell'}): Tables II and III compare those; sweep at least one of them")
     return "\n".join([
         "## Table II (the paper's six shapes), lyapcert / paper\n",
         table_two_comparison(rows, energies) + "\n",

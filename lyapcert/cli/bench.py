@@ -7,8 +7,10 @@
 Runs :func:`lyapcert.bench.sweep.run_sweep` inline, on ``--workers`` local processes or on a
 Dask scheduler (``--dask ADDRESS``) and prints where it wrote the tables. Exit status 0 when
 every cell is ok or skipped, 1 when some cell failed (its error is in ``summary.md``), 2 when
-the options are not acceptable or another run holds ``--out`` (``--wait`` waits for it), 130
-on Ctrl-C (the finished cells are kept: the same command resumes).
+the options are not acceptable, another run holds ``--out`` (``--wait`` waits for it), the
+options differ from those of the sweep already in ``--out`` (``--new-sweep`` moves that one
+aside) or a file in ``--out/cells`` is invalid and none of this run's cells; 130 on Ctrl-C
+(the finished cells are kept: the same command resumes).
 """
 
 from __future__ import annotations
@@ -56,6 +58,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=count(1), default=1, help="local worker processes (1: inline)")
     p.add_argument("--dask", default=None, metavar="ADDRESS", help="run the cells on a Dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--retry-errors", action="store_true", help="rerun cells whose recorded status is error")
+    p.add_argument("--new-sweep", action="store_true",
+                   help="start a new sweep in --out even when one is there: move its cells, tables and sweep.json to "
+                        "--out/superseded/<UTC time>/ first (default: resume it, and refuse options that differ from its own)")
     p.add_argument("--wait", action="store_true",
                    help="if another run holds --out, wait for it to finish (default: refuse at once)")
     p.add_argument("--quiet", action="store_true",
@@ -98,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
             executor = client.get_executor()
         rows = run_sweep(args.energies, args.shapes, args.seeds, args.out, executor=executor, settings=settings,
                          workers=args.workers, retry_errors=args.retry_errors, progress=not args.quiet,
-                         command=args.command_line, wait=args.wait)
+                         command=args.command_line, wait=args.wait, new_sweep=args.new_sweep)
     finally:
         if client is not None:
             client.close()
