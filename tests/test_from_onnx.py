@@ -14,6 +14,8 @@ import sys
 import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 onnx = pytest.importorskip("onnx", reason="the export extra (onnx) is not installed")
 ort = pytest.importorskip("onnxruntime", reason="the export extra (onnxruntime) is not installed")
@@ -130,7 +132,7 @@ def test_shapes_that_are_not_covered_are_refused():
 def test_a_misread_op_is_caught_by_the_check_against_onnx_runtime(monkeypatch):
     rng = np.random.default_rng(3)
     model = mlp_around([helper.make_node("Tanh", ["h"], ["a"])], rng)
-    monkeypatch.setitem(sys.modules["lyapcert.verify.from_onnx"].ELEMENTWISE, "Tanh", lambda v: v - v ** 3 / 3)
+    monkeypatch.setitem(sys.modules["lyapcert.verify.from_onnx_ops"].ELEMENTWISE, "Tanh", lambda v: v - v ** 3 / 3)
     with pytest.raises(InvalidInputError, match="differs from ONNX Runtime"):
         from_onnx(model)
 
@@ -223,5 +225,195 @@ def test_columns_by_gather_and_slice():
         np.testing.assert_array_equal(got, expected, err_msg=name)
         np.testing.assert_array_equal(run_ort(model, X), expected, err_msg=name)
     batch = graph_model([helper.make_node("Gather", ["x", "i1"], ["y"], axis=0)], ints)
-    with pytest.raises(UnsupportedOnnxError, match="Gather on axis 0"):
+    with pytest.raises(UnsupportedOnnxError, match="Gather with axis=0"):
         from_onnx(batch, check_points=0)
+
+
+def test_reduce_sum_with_noop_and_no_axes_is_the_identity():
+    """Issue 25, item 3. ``r = ReduceSum(u, noop_with_empty_axes=1)`` without axes is ``u``;
+    read as the sum of ``u``'s columns, ``V = |x|^2 + 10 r[0] - 10 u[0] - 10 u[1]``
+    (``u = relu(x - 1)``, zero on the check box) became ``|x|^2`` and was certified on
+    ``[-2, 2]^2``, where the file's V is ``|x|^2 - 10 relu(x1 - 1)``, -2.75 at (0, 1.5). Now it is
+    read as the file computes it, and not certified."""
+    from lyapcert.verify import certify
+
+    nodes = [helper.make_node("Sub", ["x", "one"], ["d"]), helper.make_node("Relu", ["d"], ["u"]),
+             helper.make_node("ReduceSum", ["u"], ["r"], noop_with_empty_axes=1),
+             helper.make_node("Gather", ["r", "i0"], ["r0"], axis=1), helper.make_node("Gather", ["u", "i0"], ["u0"], axis=1),
+             helper.make_node("Gather", ["u", "i1"], ["u1"], axis=1),
+             helper.make_node("Sub", ["r0", "u0"], ["a"]), helper.make_node("Sub", ["a", "u1"], ["b"]),
+             helper.make_node("Mul", ["b", "ten"], ["pen"]),
+             helper.make_node("Mul", ["x", "x"], ["sq"]), helper.make_node("ReduceSum", ["sq", "ax"], ["n2"], keepdims=0),
+             helper.make_node("Add", ["n2", "pen"], ["y"])]
+    weights = {"one": np.array(1.0), "i0": np.array(0, dtype=np.int64), "i1": np.array(1, dtype=np.int64),
+               "ax": np.array([1], dtype=np.int64), "ten": np.array(10.0)}
+    model = graph_model(nodes, weights, dim=2, opset=13)
+    V = from_onnx(model)
+    X = np.random.default_rng(0).uniform(-2, 2, (200, 2))
+    np.testing.assert_allclose(evaluate(V, X), run_ort(model, X), rtol=1e-12, atol=1e-12)
+    assert run_ort(model, np.array([[0.0, 1.5]]))[0, 0] < 0
+    assert not certify(V, None, domain=([-2.0, -2.0], [2.0, 2.0]), time_limit=20).certified
+    kept = graph_model([helper.make_node("ReduceSum", ["x", "empty"], ["y"], noop_with_empty_axes=1)],
+                       {"empty": np.zeros(0, dtype=np.int64)}, dim=3, opset=13)
+    np.testing.assert_array_equal(evaluate(from_onnx(kept), X[:, [0, 1, 0]]), X[:, [0, 1, 0]])
+
+
+def _schemas(op):
+    """Every distinct schema of ``op`` from MIN_OPSET to the newest opset onnx knows."""
+    from lyapcert.verify.from_onnx_spec import MIN_OPSET
+
+    seen = {}
+    for opset in range(MIN_OPSET, onnx.defs.onnx_opset_version() + 1):
+        schema = onnx.defs.get_schema(op, opset, "")
+        seen[schema.since_version] = schema
+    return list(seen.values())
+
+
+def test_every_attribute_and_input_of_every_covered_op_is_handled_or_refused():
+    """The converter's table against the ONNX spec: every attribute and every input that any
+    covered op's schema defines (from MIN_OPSET on) is listed as handled or refused."""
+    from lyapcert.verify.from_onnx_spec import COVERED, SPEC
+
+    missing = []
+    for op in COVERED:
+        for schema in _schemas(op):
+            for name in schema.attributes:
+                if SPEC[op].get("attributes", {}).get(name) not in ("handled", "refused"):
+                    missing.append(f"{op}-{schema.since_version} attribute {name}")
+            for formal in schema.inputs:
+                if formal.name not in SPEC[op]["inputs"]:
+                    missing.append(f"{op}-{schema.since_version} input {formal.name}")
+    assert not missing, missing
+
+
+def test_attributes_and_inputs_outside_the_spec_or_not_covered_are_refused_by_name():
+    x3 = np.random.default_rng(1).uniform(-1, 1, (5, 3))
+    cases = [
+        (helper.make_node("Relu", ["x"], ["y"], alpha=0.5), {}, 17, "no attribute 'alpha'"),
+        (helper.make_node("Constant", [], ["y"], value_string="a"), {}, 17, "value_string="),
+        (helper.make_node("Dropout", ["x", "r", "t"], ["y"]), {"r": np.array(0.5), "t": np.array(True)}, 13,
+         "training_mode"),
+        (helper.make_node("Dropout", ["x"], ["y", "mask"]), {}, 13, r"output\(s\) \['mask'\]"),
+        (helper.make_node("Cast", ["x"], ["y"], to=TensorProto.INT64), {}, 17, "to=7"),
+        (helper.make_node("Div", ["a", "b"], ["y"]), {"a": np.array(7, dtype=np.int64), "b": np.array(2, dtype=np.int64)},
+         17, "Div of integer"),
+        (helper.make_node("Relu", ["x"], ["y"]), {}, 6, "opset 6"),
+    ]
+    for node, weights, opset, message in cases:
+        model = graph_model([node], weights, opset=opset)
+        with pytest.raises(UnsupportedOnnxError, match=message):
+            from_onnx(model, check_points=0)
+    assert from_onnx(graph_model([helper.make_node("Dropout", ["x"], ["y"])], {}, opset=13))(x3[0]).shape == (3, 1)
+
+
+@pytest.mark.parametrize("opset", [10, 13, 18])
+def test_attributes_and_optional_inputs_by_opset_match_onnx_runtime(opset):
+    """Clip's bounds (attributes before opset 11, inputs after), the reductions' axes (attribute,
+    then input: ReduceSum at 13, ReduceMean at 18), Squeeze/Unsqueeze axes likewise, Gemm's
+    transA/transB/alpha/beta with a constant A, a MatMul by a 1-D constant, LeakyRelu's float32
+    default alpha, Cast rounding a constant to float32."""
+    rng = np.random.default_rng(opset)
+    axes_in = opset >= 13
+    mean_in = opset >= 18
+    clip = (helper.make_node("Clip", ["h", "lo", "hi"], ["c"]) if opset >= 11
+            else helper.make_node("Clip", ["h"], ["c"], min=-0.5, max=0.7))
+    nodes = [helper.make_node("Gemm", ["x", "W1", "b1"], ["h"], transB=1, alpha=0.7, beta=-1.3), clip,
+             helper.make_node("LeakyRelu" if opset >= 16 else "Elu", ["h"], ["lk"]),
+             helper.make_node("ReduceSum", ["lk", "ax"] if axes_in else ["lk"], ["r"],
+                              **({} if axes_in else {"axes": [1]}), keepdims=0),
+             helper.make_node("Unsqueeze", ["r", "ax"] if axes_in else ["r"], ["ru"], **({} if axes_in else {"axes": [1]})),
+             helper.make_node("ReduceMean", ["c", "ax"] if mean_in else ["c"], ["m"], **({} if mean_in else {"axes": [-1]})),
+             helper.make_node("MatMul", ["c", "w1d"], ["v"]),
+             helper.make_node("Gemm", ["A", "B"] + (["C"] if opset < 11 else []), ["AB"], transA=1, alpha=2.0),
+             helper.make_node("Cast", ["k"], ["k32"], to=TensorProto.FLOAT), helper.make_node("Cast", ["k32"], ["k64"], to=F64 if opset >= 18 else F32),
+             helper.make_node("Mul", ["m", "k64"], ["mk"]), helper.make_node("Add", ["mk", "ru"], ["s1"]),
+             helper.make_node("Add", ["s1", "v"], ["s2"]),
+             helper.make_node("ReduceSum", ["AB", "ax"] if axes_in else ["AB"], ["abs"], **({} if axes_in else {"axes": [1]})),
+             helper.make_node("Squeeze", ["abs", "ax"] if axes_in else ["abs"], ["abq"], **({} if axes_in else {"axes": [1]})),
+             helper.make_node("Add", ["s2", "abq"], ["y"])]
+    weights = {"W1": rng.normal(size=(4, 3)), "b1": rng.normal(size=4), "lo": np.array(-0.5), "hi": np.array(0.7),
+               "ax": np.array([1], dtype=np.int64), "w1d": rng.normal(size=4), "A": rng.normal(size=(2, 1)),
+               "B": rng.normal(size=(2, 3)), "k": np.array(1.1), "C": rng.normal(size=3)}
+    elem = F64 if opset >= 18 else F32  # ONNX Runtime has no float64 kernels for the older Clip and Elu
+    model = graph_model(nodes, weights, opset=opset, elem=elem)
+    X = rng.uniform(-3, 3, (100, 3)).astype(np.float32).astype(float)
+    ref, tol = run_ort(model, X), 1e-13 if elem == F64 else 2e-6
+    np.testing.assert_allclose(evaluate(from_onnx(model), X), ref, rtol=tol, atol=tol * np.abs(ref).max())
+    leaky = graph_model([helper.make_node("LeakyRelu", ["x"], ["y"])], {}, opset=17)  # alpha: float32 0.01
+    np.testing.assert_array_equal(evaluate(from_onnx(leaky), -X), run_ort(leaky, -X))
+
+
+INT64_MAX, INT64_MIN = 2**63 - 1, -(2**63)
+
+
+@given(st.lists(st.tuples(st.sampled_from([INT64_MIN, -7, -4, -3, -2, -1, 0, 1, 2, 3, 5, INT64_MAX]),
+                          st.sampled_from([INT64_MIN, -7, -4, -3, -2, -1, 0, 1, 2, 3, 5, INT64_MAX]),
+                          st.sampled_from([-3, -2, -1, 1, 2, 4])), min_size=1, max_size=1))
+@settings(deadline=None)
+def test_slice_of_the_state_follows_the_onnx_clamping_rules(params):
+    """Slice's starts/ends/steps (INT64_MAX/INT64_MIN ends, negative steps, out-of-range
+    starts) read as ONNX Runtime reads them, on the state's four columns."""
+    (start, end, step), = params
+    ints = {"s": np.array([start], dtype=np.int64), "e": np.array([end], dtype=np.int64),
+            "a": np.array([1], dtype=np.int64), "p": np.array([step], dtype=np.int64)}
+    model = graph_model([helper.make_node("Slice", ["x", "s", "e", "a", "p"], ["y"])], ints, dim=4)
+    X = np.random.default_rng(0).uniform(-1, 1, (3, 4))
+    if step < 0 and end == INT64_MAX:  # ONNX Runtime departs from the spec here: refused
+        with pytest.raises(UnsupportedOnnxError, match="negative step and end INT64_MAX"):
+            from_onnx(model, check_points=0)
+        return
+    ref = run_ort(model, X)
+    if ref.shape[1] == 0:
+        with pytest.raises(UnsupportedOnnxError, match="keeps no column"):
+            from_onnx(model, check_points=0)
+    else:
+        np.testing.assert_array_equal(evaluate(from_onnx(model, check_points=0), X), ref)
+
+
+def test_an_infinite_reference_value_does_not_widen_the_tolerance():
+    """One infinite reference value used to make the scale (and so the tolerance) infinite for
+    its whole column, letting any misread elsewhere through."""
+    from lyapcert.verify.conversion_check import first_mismatch
+
+    ref = np.array([[np.inf], [1.0], [-np.inf]])
+    assert first_mismatch(ref, np.array([[np.inf], [2.0], [-np.inf]]), 1e-9) == 1
+    assert first_mismatch(ref, ref.copy(), 1e-9) is None
+
+
+@pytest.mark.parametrize("op", ["Sqrt", "Log", "Pow", "Div", "Reciprocal"])
+def test_undefined_points_stay_undefined_in_the_certificate(op):
+    """``V = |x|^2 + 1e-3 op(x0 + 0.5)``: NaN (or a pole) for ``x0 <= -0.5`` in ONNX Runtime;
+    converted on a box where it is defined, it is not certified on ``[-1, 1]^2``."""
+    from lyapcert.verify import certify
+
+    nodes = [helper.make_node("Gather", ["x", "i0"], ["x0"], axis=1), helper.make_node("Add", ["x0", "half"], ["a"])]
+    nodes += {"Sqrt": [helper.make_node("Sqrt", ["a"], ["u"])], "Log": [helper.make_node("Log", ["a"], ["u"])],
+              "Pow": [helper.make_node("Pow", ["a", "half"], ["u"])], "Div": [helper.make_node("Div", ["half", "a"], ["u"])],
+              "Reciprocal": [helper.make_node("Reciprocal", ["a"], ["u"])]}[op]
+    nodes += [helper.make_node("Mul", ["x", "x"], ["sq"]), helper.make_node("ReduceSum", ["sq", "ax"], ["n2"], keepdims=0),
+              helper.make_node("Mul", ["u", "eps"], ["e"]), helper.make_node("Add", ["n2", "e"], ["y"])]
+    weights = {"i0": np.array(0, dtype=np.int64), "half": np.array(0.5), "ax": np.array([1], dtype=np.int64),
+               "eps": np.array(1e-3)}
+    model = graph_model(nodes, weights, dim=2, opset=13)
+    V = from_onnx(model, check_box=([0.0, 0.0], [1.0, 1.0]))
+    bad = run_ort(model, np.array([[-0.9, 0.0]]))[0, 0]
+    assert not np.isfinite(bad) or op in ("Div", "Reciprocal")
+    assert not certify(V, None, domain=([-1.0, -1.0], [1.0, 1.0]), time_limit=20).certified
+
+
+def test_recheck_on_the_certification_box_catches_a_misread_that_vanishes_on_the_check_box(monkeypatch):
+    """A misread Relu (read as ``max(v, 0) + max(v - 1, 0)``) agrees with the file where the
+    pre-activations stay below 1 (the check box) but not on a larger box: :func:`recheck` on the
+    box to be certified refuses it; a function built otherwise has nothing to recheck."""
+    import casadi as ca
+
+    from lyapcert.verify.conversion_check import recheck
+
+    model = graph_model([helper.make_node("Relu", ["x"], ["y"])], {}, dim=2)
+    monkeypatch.setitem(sys.modules["lyapcert.verify.from_onnx_ops"].ELEMENTWISE, "Relu",
+                        lambda v: ca.fmax(v, 0) + ca.fmax(v - 1, 0))
+    V = from_onnx(model)
+    with pytest.raises(InvalidInputError, match="differs from ONNX Runtime"):
+        recheck(V, ([-3.0, -3.0], [3.0, 3.0]))
+    x = ca.SX.sym("x", 2)
+    assert recheck(ca.Function("f", [x], [x]), ([-3.0, -3.0], [3.0, 3.0])) is False

@@ -108,7 +108,7 @@ class Branchy(torch.nn.Module):
 
 
 def test_uncovered_layers_and_ops_are_named():
-    with pytest.raises(UnsupportedTorchError, match=r"layer '1' \(torch\.nn\.modules\.activation\.GELU\).*covered layers: Linear"):
+    with pytest.raises(UnsupportedTorchError, match=r"layer '1' \(torch\.nn\.modules\.activation\.GELU\).*covered layers: .*Linear"):
         from_torch(torch.nn.Sequential(torch.nn.Linear(2, 3), torch.nn.GELU()), 2)
     with pytest.raises(UnsupportedTorchError, match="erf"):
         from_torch(Erf(), 2)
@@ -133,7 +133,7 @@ def test_a_misread_op_is_caught_by_the_check_against_the_module(monkeypatch):
 
     torch.manual_seed(2)
     net = torch.nn.Sequential(torch.nn.Linear(2, 8), torch.nn.Tanh(), torch.nn.Linear(8, 1)).eval()
-    monkeypatch.setitem(sys.modules["lyapcert.verify.from_torch"].UNARY, "tanh", lambda v: v - v ** 3 / 3)
+    monkeypatch.setitem(sys.modules["lyapcert.verify.from_torch_ops"].UNARY, "tanh", lambda v: v - v ** 3 / 3)
     with pytest.raises(InvalidInputError, match="differs from the module"):
         from_torch(FunctionalTanh(net), 2)
 
@@ -171,3 +171,164 @@ def test_a_torch_energy_and_field_certify_a_sublevel_set():
     rep = largest_sublevel(V, f, box, time_limit=10)
     assert rep.certified and rep.c == pytest.approx(rep.boundary_min["sampled"], rel=2e-3)
     assert certify(V, f, domain=SublevelSet(0.5 * rep.c, within=box), time_limit=10).certified
+
+
+class AddAlpha(torch.nn.Module):
+    """``V = |x|^2 - 10 relu(x0 - 1)`` written ``torch.add(|x|^2, relu(x0 - 1), alpha=-10)``."""
+
+    def forward(self, x):
+        return torch.add((x ** 2).sum(-1, keepdim=True), torch.relu(x[:, 0:1] - 1.0), alpha=-10)
+
+
+class SoftplusThreshold(torch.nn.Module):
+    """``V = |x|^2 - 10 (softplus(h) - log1p(exp(10 h)) / 10)``, ``h = 40 (x0 - 1.75)``: the
+    softplus term is ``< 1e-12`` on the check box; read with ``beta = 10`` it cancels everywhere."""
+
+    def forward(self, x):
+        h = 40.0 * (x[:, 0:1] - 1.75)
+        sp = torch.nn.functional.softplus(h, threshold=10)
+        return (x ** 2).sum(-1, keepdim=True) - 10.0 * sp + torch.log1p(torch.exp(10.0 * h))
+
+
+@pytest.mark.parametrize("module,bad", [(AddAlpha(), [1.9, 0.0]), (SoftplusThreshold(), [1.75, 0.0])])
+def test_keyword_arguments_are_read_by_name(module, bad):
+    """Issue 25, item 4: ``alpha`` of add was dropped and softplus's ``threshold`` was read as
+    ``beta``; both misreads vanish on the check box, and V was certified on ``[-2, 2]^2`` where
+    the module's V is negative. Now the function is the module's, and is not certified."""
+    V = from_torch(module, 2)
+    X = np.random.default_rng(0).uniform(-2, 2, size=(300, 2))
+    np.testing.assert_allclose(evaluate(V, X), reference(module, X), rtol=1e-9, atol=1e-9)
+    assert reference(module, np.array([bad]))[0, 0] < 0
+    assert not certify(V, None, domain=([-2.0, -2.0], [2.0, 2.0]), time_limit=20).certified
+
+
+F_ = torch.nn.functional
+#: For each covered op, calls that set each of its parameters to a non-default value, on a
+#: ``(batch, 4)`` tensor ``h``: each must be rebuilt as torch computes it, or refused by name.
+CALLS = {
+    "add": [lambda h: torch.add(h, h[:, 0:1], alpha=-2.5), lambda h: h.add(h, alpha=3), lambda h: torch.add(h, 2.0)],
+    "sub": [lambda h: torch.sub(h, h * h, alpha=0.5), lambda h: h.sub(1.5, alpha=2), lambda h: h - 2.0],
+    "mul": [lambda h: torch.mul(h, h), lambda h: h.mul(-3.0), lambda h: 2 * h],
+    "div": [lambda h: torch.div(h, 3.0), lambda h: torch.div(h, h + 5.0, rounding_mode="floor"),
+            lambda h: h.div(2.0, rounding_mode="trunc"), lambda h: torch.true_divide(h, 4.0), lambda h: 1.0 / (h + 5)],
+    "pow": [lambda h: torch.pow(h, 3), lambda h: h.pow(2), lambda h: h ** 0.5, lambda h: torch.pow(2.0, h)],
+    "matmul": [lambda h, m: torch.matmul(h, m.W42), lambda h, m: h @ m.W43],
+    "softplus": [lambda h: F_.softplus(h, 3.0), lambda h: F_.softplus(h, threshold=0.5), lambda h: F_.softplus(h, 2.0, 1.0),
+                 lambda h: F_.softplus(h, beta=0.5, threshold=2.0)],
+    "leaky_relu": [lambda h: F_.leaky_relu(h, 0.3), lambda h: F_.leaky_relu(h, negative_slope=-0.2),
+                   lambda h: F_.leaky_relu(h * 1.0, 0.1, True)],
+    "elu": [lambda h: F_.elu(h, 0.4), lambda h: F_.elu(h * 1.0, alpha=2.0, inplace=True)],
+    "hardtanh": [lambda h: F_.hardtanh(h, -0.3, 0.6), lambda h: F_.hardtanh(h * 1.0, min_val=-2.0, max_val=0.1, inplace=True)],
+    "clamp": [lambda h: torch.clamp(h, -0.5, 0.5), lambda h: h.clamp(min=0.2), lambda h: torch.clip(h, max=-0.1),
+              lambda h: torch.clamp(h, 0.5, -0.5)],
+    "sum": [lambda h: torch.sum(h, 1, True), lambda h: h.sum(dim=-1), lambda h: h.sum((1,)), lambda h: h.sum(0),
+            lambda h: torch.sum(h, -1, dtype=torch.float32), lambda h: torch.sum(h)],
+    "mean": [lambda h: torch.mean(h, -1, keepdim=True), lambda h: h.mean(1), lambda h: h.mean(dim=1, dtype=torch.float64)],
+    "cat": [lambda h: torch.cat([h, h * 2], dim=1), lambda h: torch.cat((h, h), -1), lambda h: torch.cat([h, h])],
+    "linear": [lambda h, m: F_.linear(h, m.W24), lambda h, m: F_.linear(h, m.W34, m.b3)],
+    "relu": [lambda h: torch.relu(h), lambda h: F_.relu(h), lambda h: F_.relu(h * 1.0, inplace=True), lambda h: h.relu()],
+    "silu": [lambda h: F_.silu(h), lambda h: F_.silu(h * 1.0, inplace=True)],
+    **{name: [lambda h, name=name: getattr(torch, name)(h), lambda h, name=name: getattr(h, name)()]
+       for name in ("tanh", "sigmoid", "exp", "log", "log1p", "sqrt", "abs", "sin", "cos", "square", "neg")},
+    "softsign": [lambda h: F_.softsign(h)],
+}
+
+
+class Call(torch.nn.Module):
+    def __init__(self, call):
+        super().__init__()
+        self.lin, self.call = torch.nn.Linear(2, 4), call
+
+        for name, shape in {"W42": (4, 2), "W43": (4, 3), "W24": (2, 4), "W34": (3, 4), "b3": (3,)}.items():
+            self.register_buffer(name, torch.linspace(-1.0, 1.0, int(np.prod(shape))).reshape(shape))
+
+    def forward(self, x):
+        h = self.lin(x)
+        code = self.call.__code__
+        return self.call(h, self) if "m" in code.co_varnames[:code.co_argcount] else self.call(h)
+
+
+def test_every_covered_call_is_rebuilt_as_torch_computes_it_or_refused_by_name():
+    from lyapcert.verify.from_torch_ops import ARGUMENTS
+
+    assert set(CALLS) == set(ARGUMENTS)  # a newly covered op needs its calls here
+    torch.manual_seed(0)
+    X = np.random.default_rng(5).uniform(-3, 3, size=(64, 2))
+    for op, calls in CALLS.items():
+        for k, call in enumerate(calls):
+            module = Call(call).eval()
+            try:
+                V = from_torch(module, 2, check_points=0)
+            except UnsupportedTorchError as exc:
+                assert "differs" not in str(exc)
+                continue
+            ref = reference(module, X)
+            np.testing.assert_allclose(evaluate(V, X), ref, rtol=1e-12, atol=1e-12, equal_nan=True, err_msg=f"{op}[{k}]")
+
+
+def test_the_argument_table_names_every_parameter_of_torch_s_signatures():
+    """Every parameter of every covered function's real signatures (torch's schemas for the
+    builtins) is in the converter's table, but ``out`` (not traced into a value: refused)."""
+    import inspect
+
+    from torch.fx.operator_schemas import get_signature_for_torch_op
+
+    from lyapcert.verify.from_torch_ops import ARGUMENTS, FUNCTIONS
+
+    missing = []
+    for target, op in FUNCTIONS.items():
+        try:
+            signatures = [inspect.signature(target)]
+        except (TypeError, ValueError):
+            signatures = get_signature_for_torch_op(target) or []
+        assert signatures, target
+        for sig in signatures:
+            names = list(sig.parameters)
+            if names and names[0] in ("input", "tensors"):  # the tensor overloads
+                missing += [f"{op}: {n}" for n in names if n not in ARGUMENTS[op] and n != "out"]
+    assert not missing, missing
+
+
+@torch.fx.wrap
+def relu(x):  # a user function that shares torch's name
+    return x * 2.0
+
+
+class UserRelu(torch.nn.Module):
+    def forward(self, x):
+        return relu(x).sum(-1)
+
+
+class InPlace(torch.nn.Module):
+    def __init__(self, later):
+        super().__init__()
+        self.later = later
+
+    def forward(self, x):
+        h = x * 1.0
+        y = h.add_(1.0)
+        return (h * 2.0 if self.later else y * 2.0).sum(-1)
+
+
+class InPlaceLayer(torch.nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.act = torch.nn.ReLU(inplace=True)
+
+    def forward(self, x):
+        h = x - 0.5
+        return (self.act(h) + h).sum(-1)
+
+
+def test_functions_are_matched_by_identity_and_mutations_are_not_lost():
+    """A wrapped user function called ``relu`` is not torch's relu (it was read as one); an
+    in-place op whose operand is read afterwards (``h.add_(1); h * 2``, ``ReLU(inplace=True)``)
+    is refused (it was read as if out of place); one nobody reads afterwards is rebuilt."""
+    with pytest.raises(UnsupportedTorchError, match="relu is not covered"):
+        from_torch(UserRelu(), 2)
+    with pytest.raises(UnsupportedTorchError, match="mutates 'mul'"):
+        from_torch(InPlace(True), 2)
+    with pytest.raises(UnsupportedTorchError, match="mutates 'sub'"):
+        from_torch(InPlaceLayer(), 2)
+    X = np.random.default_rng(0).uniform(-1, 1, size=(20, 2))
+    np.testing.assert_allclose(evaluate(from_torch(InPlace(False), 2), X)[:, 0], reference(InPlace(False), X)[:, 0])

@@ -8,71 +8,73 @@ result is a ``casadi.Function`` ``R^dim -> R^m`` (``m = 1``: an energy ``V``; ``
 ``f``) that :func:`~lyapcert.verify.certify` and :func:`~lyapcert.verify.largest_sublevel`
 accept. Covered, as far as they act on the feature axis of a ``(batch, features)`` tensor:
 
-* layers (:data:`LAYERS`): ``Linear``, ``Tanh``, ``ReLU``, ``Sigmoid``, ``Softplus`` (with its
-  ``beta`` and ``threshold``, as torch computes it), ``LeakyReLU``, ``ELU``, ``SiLU``,
-  ``Softsign``, ``Hardtanh``, ``Identity``, ``Flatten``, ``Dropout`` in eval mode, and
-  ``Sequential`` or any module whose ``forward`` traces into these;
-* functions and methods (:data:`FUNCTIONS`): ``+ - * / **`` (constant exponents), ``@`` with
-  a constant matrix, ``tanh sigmoid relu exp log log1p sqrt abs sin cos square neg``, ``sum``
-  and ``mean`` over the last axis, ``cat`` on the last axis, column indexing ``x[:, i]`` and
-  ``x[:, a:b]``, and ``torch.nn.functional``'s ``linear relu softplus tanh sigmoid leaky_relu``;
+* layers (:data:`LAYERS`, by exact class): ``Linear``, ``Tanh``, ``ReLU``, ``Sigmoid``,
+  ``Softplus`` (with its ``beta`` and ``threshold``, as torch computes it), ``LeakyReLU``,
+  ``ELU``, ``SiLU``, ``Softsign``, ``Hardtanh`` (and ``ReLU6``), ``Identity``, ``Flatten`` (its
+  default dims), ``Dropout`` in eval mode, and ``Sequential`` or any module whose ``forward``
+  traces into these; each constructor argument is read or refused (:data:`LAYER_ARGUMENTS`);
+* functions and methods (:mod:`.from_torch_ops`, matched by identity, never by name): ``+ - *
+  / **`` (constant exponents), ``@`` with a constant matrix, ``add sub`` (with ``alpha``),
+  ``mul div`` (no ``rounding_mode``), ``tanh sigmoid relu exp log log1p sqrt abs sin cos square
+  neg clamp``, ``sum`` and ``mean`` over the last axis, ``cat`` on the last axis, column
+  indexing ``x[:, i]`` and ``x[:, a:b]``, and ``torch.nn.functional``'s ``linear relu softplus
+  tanh sigmoid silu softsign leaky_relu elu hardtanh``; every argument bound to its name by
+  torch's own signature and read or refused by name;
+* in-place forms (``x.add_(y)``, ``inplace=True``) only where nothing reads the mutated
+  tensor (or a tensor it is a view of) afterwards;
 * constants: parameters and buffers (``get_attr``) and Python numbers.
 
 Anything else raises :class:`~lyapcert.errors.UnsupportedTorchError` naming the node (its
-module path and type, or the function or method) and listing what is covered. The rebuilt
-function is compared with the module itself (a float64 copy) at ``check_points`` random points
-of ``check_box`` and refused when they differ (:data:`RTOL`), so that what is certified is what
-the module computes.
+module path and type, or the function or method, and the argument) and listing what is
+covered. The rebuilt function is compared with the module itself (a float64 copy) at
+``check_points`` random points of ``check_box`` and refused when they differ (:data:`RTOL`);
+that comparison is a sample (:mod:`.conversion_check`), the op-by-op reading is the argument.
 """
 
 from __future__ import annotations
 
 import copy
-from typing import Any, Callable
+import operator
+from typing import Any
 
 import casadi as ca
 import numpy as np
 import torch
 
 from ..errors import DimensionError, InvalidInputError, UnsupportedTorchError
-from .conversion_check import first_mismatch, sample_box
+from .conversion_check import attach_recheck, first_mismatch, sample_box
+from .from_torch_ops import (
+    FUNCTIONS,
+    METHODS,
+    OPERATORS,
+    UNARY,
+    apply,
+    bind,
+    clamp,
+    elu,
+    leaky_relu,
+    sigmoid,
+    softplus,
+)
 from .problem import faithful_sx
 
 #: Relative tolerance of the check against the module: ``|module - twin| <= RTOL (|twin| + scale)``.
 RTOL = 1e-9
-
-
-def _softplus(x: Any, beta: float = 1.0, threshold: float = 20.0) -> Any:
-    """torch's Softplus: ``log1p(exp(beta x)) / beta``, and ``x`` itself where ``beta x > threshold``."""
-    bx = beta * x
-    return ca.if_else(bx > threshold, x, ca.log1p(ca.exp(bx)) / beta)
-
-
-def _sigmoid(x: Any) -> Any:
-    return 1.0 / (1.0 + ca.exp(-x))
-
-
-def _leaky(x: Any, slope: float = 0.01) -> Any:
-    return ca.fmax(x, 0) + slope * ca.fmin(x, 0)
-
-
-def _elu(x: Any, alpha: float = 1.0) -> Any:
-    return ca.if_else(x > 0, x, alpha * ca.expm1(x))
-
-
-#: Elementwise functions of one tensor, by the names torch and its tensors use.
-UNARY: dict[str, Callable[[Any], Any]] = {
-    "tanh": ca.tanh, "sigmoid": _sigmoid, "relu": lambda x: ca.fmax(x, 0), "exp": ca.exp, "log": ca.log,
-    "log1p": ca.log1p, "sqrt": ca.sqrt, "abs": ca.fabs, "sin": ca.sin, "cos": ca.cos, "square": lambda x: x * x,
-    "neg": lambda x: -x, "softplus": _softplus, "leaky_relu": _leaky, "elu": _elu,
-    "silu": lambda x: x * _sigmoid(x), "softsign": lambda x: x / (1.0 + ca.fabs(x)),
+#: The layers covered, by exact class, with what is done with each constructor argument
+#: (``None``: read or irrelevant to the value; a value: only that one is covered).
+LAYER_ARGUMENTS: dict[type, dict[str, Any]] = {
+    torch.nn.Linear: {}, torch.nn.modules.linear.NonDynamicallyQuantizableLinear: {}, torch.nn.Tanh: {},
+    torch.nn.ReLU: {}, torch.nn.Sigmoid: {}, torch.nn.Softplus: {}, torch.nn.LeakyReLU: {}, torch.nn.ELU: {},
+    torch.nn.SiLU: {}, torch.nn.Softsign: {}, torch.nn.Hardtanh: {}, torch.nn.ReLU6: {}, torch.nn.Identity: {},
+    torch.nn.Flatten: {"start_dim": 1, "end_dim": -1}, torch.nn.Dropout: {},
 }
-#: The layers covered, by class name.
-LAYERS = ("Linear", "Tanh", "ReLU", "Sigmoid", "Softplus", "LeakyReLU", "ELU", "SiLU", "Softsign", "Hardtanh",
-          "Identity", "Flatten", "Dropout", "Sequential (traced through)")
+LAYERS = tuple(sorted({t.__name__ for t in LAYER_ARGUMENTS} - {"NonDynamicallyQuantizableLinear"})) + (
+    "Sequential (traced through)",)
 #: The functions and methods covered, by name.
-FUNCTIONS = tuple(sorted(set(UNARY) | {"add", "sub", "mul", "truediv", "pow", "matmul", "sum", "mean", "cat",
-                                         "getitem", "linear", "unsqueeze", "reshape", "view", "flatten", "squeeze"}))
+FUNCTION_NAMES = tuple(sorted(set(FUNCTIONS.values()) | {op for op, _ in OPERATORS.values()} | set(METHODS) | {
+    "getitem", "unsqueeze", "reshape", "view", "flatten", "squeeze"}))
+_SHAPES = ("unsqueeze", "reshape", "view", "flatten", "squeeze")
+_VIEWS = ("getitem", *_SHAPES, "Identity", "Flatten", "Dropout")
 
 
 def from_torch(module: Any, dim: int, name: str = "torch_module", check_box: Any = None,
@@ -85,10 +87,12 @@ def from_torch(module: Any, dim: int, name: str = "torch_module", check_box: Any
         dim: the state dimension (the module declares none).
         name: the function's name.
         check_box: ``(lo, hi)`` in which the conversion is checked against the module (default
-            ``[-1, 1]^dim``); check_points (256), seed (0): how many random points, drawn how.
+            ``[-1, 1]^dim``; pass the box you will certify on); check_points (256), seed (0):
+            how many random points, drawn how.
 
     Raises:
-        UnsupportedTorchError: a layer, function or method is not covered (named in the message).
+        UnsupportedTorchError: a layer, function, method or argument value is not covered
+            (named in the message).
         InvalidInputError: not a module, tracing failed, or the rebuilt function differs from
             the module at a checked point.
     """
@@ -109,8 +113,12 @@ def from_torch(module: Any, dim: int, name: str = "torch_module", check_box: Any
         out = _Converter(graph, int(dim)).run(x.T)
         out = ca.SX(out) if not isinstance(out, ca.SX) else out
         fn = ca.Function(name, [x], [ca.reshape(out, out.numel(), 1)])
-    _check(m64, fn, int(dim), check_box, check_points, seed)
-    return fn
+
+    def check(box: Any, n: int = check_points, seed: int = seed) -> None:
+        _check(m64, fn, int(dim), box, n, seed)
+
+    check(check_box)
+    return attach_recheck(fn, check)
 
 
 class _Converter:
@@ -121,6 +129,7 @@ class _Converter:
         self.graph, self.dim = graph, dim
         self.modules = dict(graph.named_modules())
         self.values: dict[str, Any] = {}
+        self.order = {node: k for k, node in enumerate(graph.graph.nodes)}
 
     def run(self, x: Any) -> Any:
         for node in self.graph.graph.nodes:
@@ -143,6 +152,30 @@ class _Converter:
             return type(a)(self._arg(b) for b in a)
         return a
 
+    def _mutates(self, node: Any, what: str) -> None:
+        """An in-place op on ``node.args[0]``: refused if that tensor, or one it is a view or
+        alias of, is read after ``node`` (the rebuilt graph would read the value before the
+        mutation), or if it is a parameter or buffer (mutated at every call)."""
+        target = node.args[0] if node.args else None
+        while isinstance(target, torch.fx.Node):
+            later = [u for u in target.users if u is not node and self.order[u] > self.order[node]]
+            if later or target.op == "get_attr":
+                by = f"read afterwards by {later[0].name!r}" if later else "a parameter or buffer"
+                raise UnsupportedTorchError(f"from_torch: {what} mutates {target.name!r}, {by}; in-place ops are "
+                                            f"covered only on tensors nothing reads later")
+            target = target.args[0] if self._aliases(target) and target.args else None
+
+    def _aliases(self, node: Any) -> bool:
+        """Whether ``node``'s value may share memory with its first argument (a view, an
+        in-place op's result, a pass-through layer)."""
+        if node.op == "call_module":
+            mod = self.modules[node.target]
+            return type(mod).__name__ in _VIEWS or bool(getattr(mod, "inplace", False))
+        if node.op not in ("call_function", "call_method"):
+            return False
+        name = getattr(node.target, "__name__", str(node.target))
+        return name in _VIEWS or name.endswith("_") or bool(node.kwargs.get("inplace"))
+
     def _get_attr(self, node: Any) -> Any:
         obj = self.graph
         for part in node.target.split("."):
@@ -151,116 +184,81 @@ class _Converter:
 
     def _call_module(self, node: Any) -> Any:
         mod = self.modules[node.target]
-        x = self._arg(node.args[0])
-        kind = type(mod).__name__
+        x, kind = self._arg(node.args[0]), type(mod)
+        what = f"layer {node.target!r} ({kind.__module__}.{kind.__name__})"
+        if kind not in LAYER_ARGUMENTS or len(node.args) != 1 or node.kwargs:
+            raise UnsupportedTorchError(f"from_torch: {what} is not covered; covered layers: {', '.join(LAYERS)}")
+        for attr, only in LAYER_ARGUMENTS[kind].items():
+            if getattr(mod, attr) != only:
+                raise UnsupportedTorchError(f"from_torch: {what} with {attr}={getattr(mod, attr)!r} is not covered "
+                                            f"(only {only!r})")
+        if getattr(mod, "inplace", False):
+            self._mutates(node, what)
         if isinstance(mod, torch.nn.Linear):
             y = ca.mtimes(x, ca.DM(mod.weight.detach().numpy().T))
             return y + _constant(mod.bias) if mod.bias is not None else y
-        simple = {"Tanh": ca.tanh, "ReLU": UNARY["relu"], "Sigmoid": _sigmoid, "SiLU": UNARY["silu"],
+        simple = {"Tanh": ca.tanh, "ReLU": UNARY["relu"], "Sigmoid": sigmoid, "SiLU": UNARY["silu"],
                   "Softsign": UNARY["softsign"], "Identity": lambda v: v, "Flatten": lambda v: v, "Dropout": lambda v: v}
-        if kind in simple and type(mod).__module__.startswith("torch.nn"):
-            return simple[kind](x)
+        if kind.__name__ in simple:
+            return simple[kind.__name__](x)
         if isinstance(mod, torch.nn.Softplus):
-            return _softplus(x, float(mod.beta), float(mod.threshold))
+            return softplus(x, float(mod.beta), float(mod.threshold))
         if isinstance(mod, torch.nn.LeakyReLU):
-            return _leaky(x, float(mod.negative_slope))
+            return leaky_relu(x, float(mod.negative_slope))
         if isinstance(mod, torch.nn.ELU):
-            return _elu(x, float(mod.alpha))
-        if isinstance(mod, torch.nn.Hardtanh):
-            return ca.fmin(ca.fmax(x, float(mod.min_val)), float(mod.max_val))
-        raise UnsupportedTorchError(f"from_torch: layer {node.target!r} ({type(mod).__module__}.{kind}) is not covered; "
-                                    f"covered layers: {', '.join(LAYERS)}")
+            return elu(x, float(mod.alpha))
+        return clamp(x, float(mod.min_val), float(mod.max_val))  # Hardtanh, ReLU6
 
     def _call_function(self, node: Any) -> Any:
-        fname = getattr(node.target, "__name__", str(node.target))
-        return self._apply(fname, [self._arg(a) for a in node.args], {k: self._arg(v) for k, v in node.kwargs.items()},
-                           f"function {getattr(node.target, '__module__', '')}.{fname}")
+        target = node.target
+        fname = getattr(target, "__name__", str(target))
+        what = f"function {getattr(target, '__module__', None) or ''}.{fname}".replace("None.", "")
+        args, kwargs = [self._arg(a) for a in node.args], {k: self._arg(v) for k, v in node.kwargs.items()}
+        if target is operator.getitem:
+            return _columns(args[0], args[1], what)
+        if target not in FUNCTIONS and target not in OPERATORS:
+            raise UnsupportedTorchError(f"from_torch: {what} is not covered; covered functions and methods: "
+                                        f"{', '.join(FUNCTION_NAMES)}; layers: {', '.join(LAYERS)}")
+        op, bound = bind(target, args, kwargs, what)
+        if bound.get("inplace"):
+            self._mutates(node, what)
+        return apply(op, bound, what)
 
     def _call_method(self, node: Any) -> Any:
-        args = [self._arg(a) for a in node.args]
-        return self._apply(node.target, args, {k: self._arg(v) for k, v in node.kwargs.items()}, f"method .{node.target}()")
-
-    def _apply(self, fname: str, args: list, kwargs: dict, what: str) -> Any:
-        fname = fname[:-1] if fname.endswith("_") and not fname.startswith("_") else fname  # in-place methods (add_)
-        if fname in BINARY:
-            return BINARY[fname](args[0], args[1])
-        if fname in UNARY and len(args) >= 1:
-            return _unary(fname, args, kwargs)
-        if fname in ("sum", "mean"):
-            return _reduce(fname, args, kwargs, what)
-        if fname == "cat":
-            _feature_axis(kwargs.get("dim", args[1] if len(args) > 1 else 0), what)
-            return ca.horzcat(*args[0])
-        if fname == "getitem":
-            return _columns(args[0], args[1], what)
-        if fname == "linear":
-            w, b = args[1], args[2] if len(args) > 2 else kwargs.get("bias")
-            y = ca.mtimes(args[0], w.T)
-            return y if b is None else y + b
-        if fname in ("unsqueeze", "reshape", "view", "flatten", "squeeze") and _numel(args[0]) == 1:
+        args, kwargs = [self._arg(a) for a in node.args], {k: self._arg(v) for k, v in node.kwargs.items()}
+        name, what = node.target, f"method .{node.target}()"
+        in_place = name.endswith("_") and not name.startswith("_")
+        base = name[:-1] if in_place else name
+        if base in _SHAPES and not in_place and _numel(args[0]) == 1 and not any(isinstance(a, torch.dtype) for a in args):
             return args[0]
-        raise UnsupportedTorchError(f"from_torch: {what} (args {[type(a).__name__ for a in args]}) is not covered; "
-                                    f"covered functions and methods: {', '.join(FUNCTIONS)}; layers: {', '.join(LAYERS)}")
+        if base not in METHODS:
+            raise UnsupportedTorchError(f"from_torch: {what} (args {[type(a).__name__ for a in args]}) is not covered; "
+                                        f"covered functions and methods: {', '.join(FUNCTION_NAMES)}")
+        if in_place:
+            self._mutates(node, what)
+        op, bound = bind(base, args, kwargs, what)
+        return apply(op, bound, what)
 
 
 def _numel(v: Any) -> int:
     return int(v.numel()) if hasattr(v, "numel") and not isinstance(v, torch.Tensor) else 1
 
 
-def _times(a: Any, b: Any) -> Any:
-    if isinstance(a, (int, float)) or isinstance(b, (int, float)):
-        return a * b
-    return ca.times(a, b)
-
-
-def _power(a: Any, p: Any) -> Any:
-    if not isinstance(p, (int, float)):
-        raise UnsupportedTorchError("from_torch: pow needs a constant exponent (a Python number)")
-    return a * a if p == 2 else ca.power(a, p)
-
-
-def _divide(a: Any, b: Any) -> Any:
-    if isinstance(b, (int, float)) or isinstance(a, (int, float)):
-        return a / b
-    return ca.rdivide(a, b)
-
-
-#: Binary operations (operator names and torch names).
-BINARY: dict[str, Callable[[Any, Any], Any]] = {
-    "add": lambda a, b: a + b, "sub": lambda a, b: a - b, "mul": _times, "truediv": _divide, "div": _divide,
-    "pow": _power, "matmul": lambda a, b: ca.mtimes(a, b),
-}
-
-
-def _unary(fname: str, args: list, kwargs: dict) -> Any:
-    f = UNARY[fname]
-    extra = [a for a in args[1:]] + [v for k, v in kwargs.items() if k in ("beta", "threshold", "negative_slope", "alpha")]
-    return f(args[0], *[float(e) for e in extra]) if extra else f(args[0])
-
-
-def _feature_axis(dim: Any, what: str) -> None:
-    if dim not in (-1, 1):
-        raise UnsupportedTorchError(f"from_torch: {what} over dim={dim!r} is not covered (only the feature axis, -1 or 1)")
-
-
-def _reduce(fname: str, args: list, kwargs: dict, what: str) -> Any:
-    dim = kwargs.get("dim", args[1] if len(args) > 1 else None)
-    if isinstance(dim, (tuple, list)) and len(dim) == 1:
-        dim = dim[0]
-    _feature_axis(dim, what)
-    s = ca.sum2(args[0])
-    return s / args[0].shape[1] if fname == "mean" else s
-
-
 def _columns(v: Any, index: Any, what: str) -> Any:
     """``v[:, i]``, ``v[:, a:b]`` or ``v[..., i]`` of a ``(1, k)`` row."""
     if not (isinstance(index, tuple) and len(index) == 2 and (index[0] == slice(None) or index[0] is Ellipsis)):
         raise UnsupportedTorchError(f"from_torch: indexing with {index!r} is not covered (only x[:, i] and x[:, a:b])")
-    col = index[1]
-    if isinstance(col, int):
-        return v[0, col]
-    if isinstance(col, slice):
-        return v[0, range(v.shape[1])[col]]
+    col, k = index[1], v.shape[1]
+    if isinstance(col, int) and not isinstance(col, bool):
+        if not -k <= col < k:
+            raise UnsupportedTorchError(f"from_torch: {what}: column {col} out of range for {k} columns")
+        return v[0, col % k]
+    if isinstance(col, slice) and all(s is None or (isinstance(s, int) and not isinstance(s, bool))
+                                      for s in (col.start, col.stop, col.step)):
+        cols = list(range(k))[col]
+        if not cols:
+            raise UnsupportedTorchError(f"from_torch: {what}: the slice {col} keeps no column")
+        return v[0, cols]
     raise UnsupportedTorchError(f"from_torch: {what} with column index {col!r} is not covered")
 
 
@@ -279,8 +277,12 @@ def _constant(t: Any) -> Any:
 def _check(m64: Any, fn: Any, dim: int, check_box: Any, n: int, seed: int) -> None:
     """Refuse the conversion where it differs from the module at random points of the box."""
     X = sample_box(dim, check_box, n, seed)
-    with torch.no_grad():
-        ref = m64(torch.as_tensor(X)).reshape(X.shape[0], -1).numpy()
+    try:
+        with torch.no_grad():
+            ref = m64(torch.as_tensor(X)).reshape(X.shape[0], -1).numpy()
+    except RuntimeError as exc:
+        raise InvalidInputError(f"from_torch: the module fails on a ({X.shape[0]}, {dim}) batch: "
+                                f"{str(exc).splitlines()[0][:200]}") from exc
     got = np.array(fn.map(X.shape[0])(X.T)).T
     if ref.shape != got.shape:
         raise InvalidInputError(f"from_torch: the module's output has {ref.shape[1]} entries per row, the rebuilt "
