@@ -43,10 +43,12 @@ from __future__ import annotations
 
 import inspect
 import json
+import math
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import casadi as ca
+import numpy as np
 import torch
 
 from .atomic import atomic_path
@@ -62,11 +64,77 @@ from .torch_files import few, read_weights_only, state_dict_diff
 
 RHO_MODES = ("energy", "quadratic")
 GUARD_MODES = ("relative", "absolute")
+GRAD_METHODS = ("auto", "autograd")
 #: Floor on ``|xi|^2`` in ``V / |xi|`` of the relative guard (``V`` vanishes there faster), in
 #: float64; a float32 model (the trainer's Adam stage) uses float32's smallest normal number,
 #: since 1e-300 rounds to 0 there and ``0 / sqrt(0)`` is NaN at the target.
 RADIUS_SQ_FLOOR = 1e-300
 FILE_FORMAT = "lyapcert-model/1"
+
+
+def _finite_real(value: Any) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_)) \
+        and math.isfinite(value)
+
+
+def _choice(key: str, choices: tuple[str, ...]) -> Callable[[Any], str]:
+    def check(value: Any) -> str:
+        if not isinstance(value, str) or value not in choices:
+            raise UnknownNameError(f"unknown {key} {value!r}; expected one of {choices}")
+        return value
+    return check
+
+
+def _positive(key: str, why: str, at_most: float = math.inf) -> Callable[[Any], float]:
+    def check(value: Any) -> float:
+        if not (_finite_real(value) and 0 < value <= at_most):
+            span = "> 0" if at_most == math.inf else f"in (0, {at_most:g}]"
+            raise InvalidInputError(f"{key} must be {span}{why}, a finite number, got {value!r}")
+        return float(value)
+    return check
+
+
+def _flag(key: str) -> Callable[[Any], bool]:
+    def check(value: Any) -> bool:
+        if isinstance(value, (bool, np.bool_)) or (isinstance(value, (int, np.integer)) and value in (0, 1)):
+            return bool(value)
+        raise InvalidInputError(f"{key} must be True or False, got {value!r}")
+    return check
+
+
+#: The options of the field that its maths and the proofs about it read, each with its check
+#: (which returns the value as ``config`` records it). Keys are the ``config`` keys.
+FIELD_OPTIONS: dict[str, Callable[[Any], Any]] = {
+    "rho": _choice("rho", RHO_MODES),
+    "rho_scale": _positive("rho_scale", " (rho must be positive definite)"),
+    "guard": _positive("guard", ""),
+    "guard_mode": _choice("guard_mode", GUARD_MODES),
+    "gamma": _positive("gamma", "", at_most=1.0),
+    "center": _flag("center"),
+    "grad_method": _choice("grad_method", GRAD_METHODS),
+}
+
+
+class _FieldOption:
+    """An option of :class:`StableDynamics` kept in its ``config`` (what is saved and hashed,
+    :mod:`lyapcert.fingerprint`), checked when set *and* when read: a value set after
+    construction (``model.guard_mode = "Relative"``, ``model.gamma = 0``) or written into
+    ``config`` directly is refused with a one-line error where the field or a proof reads it,
+    never read as some other mode."""
+
+    def __init__(self, key: str) -> None:
+        self.key, self.check = key, FIELD_OPTIONS[key]
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj: Any, objtype: Any = None) -> Any:
+        if obj is None:
+            return self
+        return self.check(obj.config[self.key])
+
+    def __set__(self, obj: Any, value: Any) -> None:
+        obj.config[self.key] = self.check(value)
 
 
 class StableDynamics(torch.nn.Module):
@@ -106,35 +174,23 @@ class StableDynamics(torch.nn.Module):
         super().__init__()
         if not isinstance(energy, Energy):
             raise InvalidInputError(f"energy must be a lyapcert Energy, got {type(energy).__name__}")
-        if rho not in RHO_MODES:
-            raise UnknownNameError(f"unknown rho {rho!r}; expected one of {RHO_MODES}")
-        if not rho_scale > 0:
-            raise InvalidInputError(f"rho_scale must be > 0 (rho must be positive definite), got {rho_scale}")
-        if not guard > 0:
-            raise InvalidInputError(f"guard must be > 0, got {guard}")
-        if guard_mode not in GUARD_MODES:
-            raise UnknownNameError(f"unknown guard_mode {guard_mode!r}; expected one of {GUARD_MODES}")
-        if not 0 < gamma <= 1:
-            raise InvalidInputError(f"gamma must be in (0, 1], got {gamma}")
+        given = {"rho": rho, "rho_scale": rho_scale, "guard": guard, "guard_mode": guard_mode, "gamma": gamma,
+                 "center": center, "grad_method": grad_method}
         self.energy = energy
         self.dim = energy.dim
-        self.config = {
-            "hidden": [int(h) for h in hidden],
-            "activation": activation,
-            "rho": rho,
-            "rho_scale": float(rho_scale),
-            "guard": float(guard),
-            "guard_mode": guard_mode,
-            "gamma": float(gamma),
-            "center": bool(center),
-            "grad_method": grad_method,
-        }
-        if grad_method not in ("auto", "autograd"):
-            raise UnknownNameError(f"unknown grad_method {grad_method!r}; expected 'auto' or 'autograd'")
-        self.grad_method = grad_method
-        self.rho_mode, self.rho_scale, self.guard, self.center = rho, float(rho_scale), float(guard), bool(center)
-        self.guard_mode, self.gamma = guard_mode, float(gamma)
+        self.config = {"hidden": [int(h) for h in hidden], "activation": activation}
+        self.config.update({key: FIELD_OPTIONS[key](value) for key, value in given.items()})
         self.net = MLP(self.dim, self.config["hidden"], self.dim, activation, energy.dtype)
+
+    #: ``"energy"`` or ``"quadratic"`` (``config["rho"]``); these options are validated
+    #: properties (:class:`_FieldOption`): setting one checks it and updates ``config``.
+    rho_mode = _FieldOption("rho")
+    rho_scale = _FieldOption("rho_scale")
+    guard = _FieldOption("guard")
+    guard_mode = _FieldOption("guard_mode")
+    gamma = _FieldOption("gamma")
+    center = _FieldOption("center")
+    grad_method = _FieldOption("grad_method")
 
     @property
     def dtype(self) -> torch.dtype:

@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 from helpers import random_energy
 from lyapcert.dynamics import StableDynamics, load_model
 from lyapcert.energies import Energy, EnergyProperties, make, names
+from lyapcert.errors import InvalidInputError
 from lyapcert.verify import certify
 from lyapcert.verify.certify_global import VERDICT_GLOBAL, certify_global
 from lyapcert.verify.global_families import prove_guard_inactive
@@ -252,7 +253,9 @@ def test_nonfinite_weights_are_refused():
 
 def test_by_construction_needs_the_family_as_built():
     neum = make("neum", 2)
-    neum.alpha = 0.0  # voids radial unboundedness, after the options were validated
+    with pytest.raises(InvalidInputError, match="'alpha' of 'neum' is fixed at construction"):
+        neum.alpha = 0.0  # would void radial unboundedness, after the options were validated
+    object.__setattr__(neum, "alpha", 0.0)  # forced past the check: exact_family still sees it
     cert = certify_global(model_of(neum), time_limit=3)
     assert cert.obligation("radially_unbounded").status == "open"
     assert not cert.proved

@@ -138,6 +138,18 @@ class Energy(torch.nn.Module, ABC):
         for name, value in self._config.items():
             setattr(self, name, tuple(value) if isinstance(value, list) else value)
 
+    def __setattr__(self, name: str, value: Any) -> None:
+        """Options are fixed at construction: what the energy computes, its recorded ``config``
+        (saved and hashed, :mod:`lyapcert.fingerprint`) and the proofs "by construction" rest
+        on the values validated then (NEUM's ``alpha = 0`` voids radial unboundedness; a new
+        ``hidden`` would not rebuild the networks)."""
+        if name in self.__dict__.get("_config", ()) and name in self.__dict__:
+            raise InvalidInputError(
+                f"option {name!r} of {self.family or type(self).__name__!r} is fixed at construction (the energy, its "
+                f"saved config and its proofs rest on it); build a new one: make({self.family!r}, {self.dim}, "
+                f"**{{**energy.config, {name!r}: {value!r}}})")
+        super().__setattr__(name, value)
+
     # ------------------------------------------------------------------ config / io
     @property
     def config(self) -> dict[str, Any]:
@@ -376,7 +388,18 @@ class Energy(torch.nn.Module, ABC):
         :func:`check_declarations` admits this default only for families declared convex and
         positive definite; others with the flag override it (REF, from Eq. 24).
         """
-        return self.to_casadi(x) / ca.sqrt(ca.dot(x, x)), ca.DM(1.0)
+        cond = ca.DM(-1.0) if self.float64_construction_issues() else ca.DM(1.0)  # convex only if its matrices are
+        return self.to_casadi(x) / ca.sqrt(ca.dot(x, x)), cond
+
+    def float64_construction_issues(self) -> list[str]:
+        """What breaks, in the float64 numbers this energy computes with, a property it declares
+        by construction; empty when nothing does. The claims are about real arithmetic on the
+        family's formulas (``P = L L^T + eps I`` is positive definite for every ``L``), but the
+        energy and its CasADi twin use the float64 rounding of ``P``, which can be singular or
+        indefinite (``L`` of size ``1e8`` makes ``eps = 1e-3`` vanish in ``L L^T``). Families
+        whose claims rest on such a matrix override this (:func:`definiteness_issue`); a
+        verifier reports a "by construction" property as proved only when this is empty."""
+        return []
 
     def _energy_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(V, gradV)`` in closed form; only for families with ``has_closed_form_grad``."""
@@ -424,6 +447,29 @@ def check_declarations(cls: type[Energy]) -> None:
 def numpy_weights(t: torch.Tensor) -> np.ndarray:
     """A float64 NumPy copy of a tensor, for building CasADi constants."""
     return t.detach().cpu().to(torch.float64).numpy().copy()
+
+
+#: Margin of :func:`definiteness_issue` in units of ``u |M|_F`` (times ``(n + 1)^2``): far above
+#: the backward error of LAPACK's symmetric eigensolver and of the symmetrisation.
+DEFINITENESS_MARGIN = 8.0
+
+
+def definiteness_issue(name: str, M: torch.Tensor) -> str | None:
+    """``None`` if the float64 matrix ``M`` (as the CasADi twin holds it) is positive definite
+    with a rounding margin, else a one-line reason. ``x^T M x`` depends only on ``S = (M +
+    M^T) / 2``; ``numpy.linalg.eigvalsh(S)`` returns eigenvalues within ``p(n) u |S|_2`` of the
+    exact ones (backward stability), so ``lambda_min(S) > 0`` is accepted only when the computed
+    one exceeds ``DEFINITENESS_MARGIN (n + 1)^2 u |M|_F``."""
+    A = numpy_weights(M)
+    if not np.all(np.isfinite(A)):
+        return f"{name} has non-finite entries in float64"
+    n = A.shape[0]
+    lam = float(np.linalg.eigvalsh(0.5 * (A + A.T))[0])
+    margin = DEFINITENESS_MARGIN * (n + 1) ** 2 * 2.0**-53 * float(np.linalg.norm(A))
+    if lam > margin:
+        return None
+    return (f"{name} is not positive definite in float64 (smallest eigenvalue {lam:.3g}, rounding margin "
+            f"{margin:.3g}): the float64 weights lose what holds by construction in real arithmetic")
 
 
 def gram_factor(G: np.ndarray, eps: float, size: int) -> np.ndarray:

@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 import torch
 
-from .base import Energy, EnergyProperties, gram_factor, numpy_weights
+from .base import Energy, EnergyProperties, definiteness_issue, gram_factor, numpy_weights
 from .far import mul_pow2
 from .option_spec import Real
 from .registry import register
@@ -65,6 +65,11 @@ class QuadraticEnergy(Energy):
         from ``|u| < 1``, so ``P x`` never meets ``inf - inf``."""
         pu = u @ self.P
         return mul_pow2((pu * u).sum(-1), 2 * k), mul_pow2(2 * pu, k.unsqueeze(-1))
+
+    def float64_construction_issues(self) -> list[str]:
+        """``P`` as the float64 matrix the energy and its twin use must be positive definite."""
+        issue = definiteness_issue("P = L L^T + eps I", self.P)
+        return [issue] if issue else []
 
     def _casadi(self, x: Any) -> Any:
         return ca.bilin(ca.DM(numpy_weights(self.P)), x, x)

@@ -41,7 +41,7 @@ import numpy as np
 import torch
 
 from ..errors import DimensionError, InvalidInputError
-from .base import Energy, EnergyProperties, gram_factor, numpy_weights
+from .base import Energy, EnergyProperties, definiteness_issue, gram_factor, numpy_weights
 from .far import sum_pow2
 from .option_spec import Integer, Real
 from .registry import register
@@ -206,6 +206,11 @@ class SOSEnergy(Energy):
             values.append(((qm * m).sum(-1), t * k))
             grads.append((2 * torch.einsum("nm,nmj->nj", qm, jac), (t - 1) * k.unsqueeze(-1)))
         return sum_pow2(values), sum_pow2(grads)
+
+    def float64_construction_issues(self) -> list[str]:
+        """``Q`` as the float64 matrix the energy and its twin use must be positive definite."""
+        issue = definiteness_issue("Q = L L^T + eps I", self.Q)
+        return [issue] if issue else []
 
     def _casadi(self, x: Any) -> Any:
         cols = [x[i] for i in range(self.dim)]

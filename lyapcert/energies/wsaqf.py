@@ -40,7 +40,7 @@ from typing import Any
 import casadi as ca
 import torch
 
-from .base import Energy, EnergyProperties, numpy_weights
+from .base import Energy, EnergyProperties, definiteness_issue, numpy_weights
 from .far import mul_pow2, sum_pow2
 from .option_spec import Integer, Real
 from .registry import register
@@ -125,6 +125,13 @@ class WSAQFEnergy(Energy):
         v = sum_pow2([((p0u * u).sum(-1), 2 * k), (on.square().sum(-1), 4 * k)])
         g = sum_pow2([(2 * p0u, k1), (2 * (on.unsqueeze(-1) * (pu + pd)).sum(1), 3 * k1)])
         return v, g
+
+    def float64_construction_issues(self) -> list[str]:
+        """``P_0`` and every ``P_l``, as the float64 matrices the energy and its twin use, must
+        be positive definite (positivity and convexity rest on them)."""
+        issues = [definiteness_issue("P_0 = L_0 L_0^T + eps I", self.P0)]
+        issues += [definiteness_issue(f"P_{l + 1} = L L^T + eps I", P) for l, P in enumerate(self.P)]
+        return [i for i in issues if i]
 
     def _casadi(self, x: Any) -> Any:
         P, mu = numpy_weights(self.P), numpy_weights(self.mu)

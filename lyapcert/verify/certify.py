@@ -128,6 +128,8 @@ from .certificate_report import STATUS, VERDICT_CERTIFIED, CertificateReport, Op
 from .certify_bounds import ROUTE_NAMES, Bounders
 from .certify_search import EXCLUDED, PROVED, UNDECIDED, BranchAndBound, SearchResult, SearchSpec
 from .domain import SublevelSet, resolve_domain
+from .equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
+from .equilibrium import equilibrium
 from .norms import outside_ball, scaled_diameter, uniform_in_boxes
 from .binding import field_modifications, float64_margin, nonfinite_tensors, twin_mismatch
 from .problem import Guard, Problem, faithful_sx
@@ -261,6 +263,9 @@ def _bind(inputs: _Inputs, plan: _Plan, res: SearchResult) -> None:
                         f"({proved.size} in proved leaves){'' if inputs.binding is None else ': they differ'}")
     if plan.route == "eq9" and inputs.binding is None:
         inputs.notes.append(float64_margin(inputs.prob, X))
+    if inputs.prob.has_field and np.all(inputs.lo <= 0) and np.all(inputs.hi >= 0):  # the target is in the box
+        eq = inputs.equilibrium = equilibrium(inputs.prob, plan.route == "eq9")
+        inputs.notes.append(f"equilibrium ({eq.status}): {EQUILIBRIUM_STATEMENT}; {eq.method}" + (f"; {eq.evidence}" if eq.evidence else ""))
 
 
 # ------------------------------------------------------------------ 1. inputs and options
@@ -278,6 +283,7 @@ class _Inputs:
     r_rule: str
     notes: list[str]
     binding: Any = None
+    equilibrium: Any = None
 
 
 def _resolve_inputs(energy: Any, field: Any, domain: Any, r_min: float | None, options: dict[str, Any]) -> _Inputs:
@@ -371,7 +377,7 @@ def projected_field_check(prob: Problem) -> tuple[bool, str]:
     changed = field_modifications(f)
     if changed:
         return False, "the field is modified (" + "; ".join(changed) + "), so Eq. 5 may not be what it computes"
-    if not (f.rho_scale > 0 and f.guard > 0 and f.rho_mode in RHO_MODES):
+    if prob.guard is None or not (f.rho_scale > 0 and f.guard > 0 and f.rho_mode in RHO_MODES):
         return False, "rho_scale and guard must be > 0"
     if f.rho_scale < RHO_SCALE_MIN:
         return False, (f"rho_scale = {f.rho_scale:g} < {RHO_SCALE_MIN:g}: float64 rounding of Eq. 5 can exceed rho, so "
@@ -499,6 +505,8 @@ def _report(inputs: _Inputs, plan: _Plan, res: SearchResult, t_start: float, tim
     verdict = _verdict(len(res.counterexamples), open_idx.size, fractions["undecided"])
     if inputs.binding is not None:
         verdict = f"not certified: {inputs.binding.describe()}"
+    elif inputs.equilibrium is not None and inputs.equilibrium.status == "refuted":
+        verdict = f"not certified: the target is not an equilibrium ({inputs.equilibrium.evidence})"
     notes = inputs.notes
     if res.stop_reason:
         notes.append(f"the {'box' if res.stop_reason == 'boxes' else 'time'} budget ran out ({opt['max_boxes']} boxes, {opt['time_limit']:g} s)")

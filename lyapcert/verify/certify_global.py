@@ -10,7 +10,11 @@ target) once these *obligations* hold, each about the energy alone except the fi
    non-finite weight) and the model as called equals its CasADi twin on samples spread over
    ``|x|`` from ``1e-6`` to ``1e6`` (:mod:`lyapcert.verify.binding`);
 2. ``guard`` -- the field uses the relative guard (the absolute one lapses at the target) and
-   ``rho`` is positive definite, with ``rho_scale`` above float64 rounding;
+   ``rho`` is positive definite, with ``rho_scale`` above float64 rounding (the field's options
+   are read through their checked accessors: an unknown ``guard_mode`` or a ``gamma`` outside
+   ``(0, 1]`` is an error, never read as another mode);
+2b. ``equilibrium`` -- ``f(0) = 0`` and ``f`` continuous at the target
+   (:mod:`lyapcert.verify.equilibrium`): no bound away from the target says so;
 3. ``positive_definite`` -- ``V(0) = 0 < V(x)`` for ``x != 0``;
 4. ``radially_unbounded`` -- ``V(x) -> inf`` as ``|x| -> inf``;
 5. ``guard_inactive`` -- ``|gradV(x)| |x| >= sqrt(gamma) V(x)`` for every ``x != 0``;
@@ -40,6 +44,8 @@ import numpy as np
 from ..dynamics import StableDynamics
 from ..errors import InvalidInputError
 from .binding import twin_mismatch
+from .equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
+from .equilibrium import equilibrium
 from .certify import RHO_SCALE_MIN, projected_field_check, refuse_nonfinite_weights
 from .global_families import PROPERTY_TESTS, exact_family, prove_guard_inactive
 from .global_falsifier import falsify_global, log_radius_points
@@ -132,9 +138,11 @@ def certify_global(model: Any, *, rho0: float = 1e-6, rho_inf: float = 1e6, time
     prob = Problem(energy, field)
     refuse_nonfinite_weights(prob)
     projected, why = projected_field_check(prob)
-    gamma = float(getattr(field, "gamma", 0.0)) if projected and field.guard_mode == "relative" else 0.0
+    gamma = prob.guard.value if projected and prob.guard.mode == "relative" else 0.0  # Guard: a checked mode
     rng = np.random.default_rng(seed)
-    obligations = [_binding(prob, rng, binding_samples, rho0, rho_inf, projected), _guard_obligation(prob, projected, why)]
+    eq = equilibrium(prob, projected)
+    obligations = [_binding(prob, rng, binding_samples, rho0, rho_inf, projected), _guard_obligation(prob, projected, why),
+                   Obligation("equilibrium", EQUILIBRIUM_STATEMENT, eq.status, eq.method, eq.evidence)]
     obligations += _energy_obligations(prob, projected, gamma, rho0, rho_inf, time_limit, max_cells, seed)
     found = falsify_global(prob, gamma, projected, samples=falsifier_samples, r_lo=rho0 * rho0, r_hi=rho_inf * rho_inf,
                            seed=seed) if falsifier_samples > 0 else None
@@ -177,10 +185,10 @@ def _guard_obligation(prob: Problem, projected: bool, why: str) -> Obligation:
     statement = "Eq. 5 with the relative guard and rho positive definite (Eq. 9 applies)"
     if not projected:
         return Obligation("guard", statement, "open", "not lyapcert's projected field", why)
-    f = prob.field
-    if f.guard_mode != "relative":
+    f, guard = prob.field, prob.guard
+    if guard.mode == "absolute":  # Guard checks its mode: "relative" or "absolute", nothing else
         return Obligation("guard", statement, "refuted", "the absolute guard max(|gradV|^2, guard) lapses where |gradV|^2 < guard, "
-                          "always around the target", f"guard_mode = {f.guard_mode!r}; refit with guard_mode='relative'")
+                          "always around the target", f"guard_mode = {guard.mode!r}; refit with guard_mode='relative'")
     return Obligation("guard", statement, "proved", "by construction of StableDynamics (Eq. 5, Eq. 9)",
                       f"gamma = {f.gamma:g}, rho = {f.rho_scale:g} {'V' if f.rho_mode == 'energy' else '|x|^2'}, "
                       f"rho_scale >= {RHO_SCALE_MIN:g}")
@@ -193,9 +201,12 @@ def _energy_obligations(prob: Problem, projected: bool, gamma: float, rho0: floa
     g_stmt = f"|gradV| |x| >= sqrt(gamma) V for x != 0 (gamma = {gamma:g})"
     out: list[Obligation] = []
     family_guard = prove_guard_inactive(prob.energy, math.sqrt(gamma), time_limit) if family and projected and gamma > 0 else None
-    if family is not None:
+    issues = prob.energy.float64_construction_issues() if family is not None else []
+    if family is not None:  # by construction, if the float64 weights keep what the construction gives
         how = f"by construction: {family.__name__} declares it; checked by {PROPERTY_TESTS}"
-        out += [Obligation("positive_definite", pd_stmt, "proved", how), Obligation("radially_unbounded", ru_stmt, "proved", how)]
+        status, how = ("open", how + ", but not in these float64 weights") if issues else ("proved", how)
+        out += [Obligation("positive_definite", pd_stmt, status, how, "; ".join(issues)),
+                Obligation("radially_unbounded", ru_stmt, status, how, "; ".join(issues))]
     guard_by_family = family_guard is not None and family_guard.status == "proved"
     conditions = [] if family else ["positivity"]
     conditions += (["guard"] if not guard_by_family else []) if projected else ["decrease"]

@@ -12,7 +12,15 @@ It samples ``x = exp(s) u`` with ``s`` uniform over ``[log r_lo, log r_hi]`` (de
 scale-free (``V / |x|^2``, ``|gradV|^2 |x|^2 / V^2``, ``Vdot / V``), and refines the worst with
 IPOPT in the coordinates ``(s, u)`` with ``|u| = 1`` (:class:`~lyapcert.verify.local.
 LocalSearch`; the decrease only for fields that are not lyapcert's projected ones, whose
-decrease follows from the two others). Every reported point is re-checked in float64 with
+decrease follows from the two others).
+
+Where the guard is active is often a thin set that neither samples nor IPOPT meet: for a REF
+whose angle grows without bound (``rotation_hidden = ()``) it is a spiral of angular width
+``~ sqrt(gamma) / |x|^2``. There ``|gradV|`` is small, so the radial derivative ``x . gradV``
+vanishes: :func:`circle_roots` walks circles in random planes through the target at radii
+growing geometrically from ``r_lo`` to ``r_hi`` and on to :data:`FAR_RADIUS` (as far as ``V``
+stays finite), finds the sign changes of ``x . gradV`` around each, and bisects them to
+float64 resolution; every obligation is checked at the roots too. Every reported point is re-checked in float64 with
 the original model (:meth:`~lyapcert.verify.problem.Problem.recheck`). It is a search: what
 it does not find is not thereby absent.
 """
@@ -58,6 +66,8 @@ def falsify_global(prob: Problem, gamma: float, projected: bool, *, samples: int
     X = log_radius_points(np.random.default_rng(seed), prob.n, samples, r_lo, r_hi)
     names = ["positive_definite"] + (["guard_inactive"] if projected and gamma > 0 else []) + \
         (["decrease"] if prob.has_field else [])
+    roots = circle_roots(prob, np.random.default_rng(seed + 1), r_lo, r_hi)
+    X = np.vstack([X, roots])
     chk = prob.recheck(X)
     scores = _scores(X, chk)
     starts_by = {name: X[np.argsort(scores[name])[:top_k]] for name in names}
@@ -68,6 +78,7 @@ def falsify_global(prob: Problem, gamma: float, projected: bool, *, samples: int
         chk = {k: np.concatenate([chk[k], more[k]]) for k in chk}
     bad = _violations(P, chk, gamma, names)
     out = GlobalFalsification(searched=f"{samples} samples, |x| log-uniform in [{r_lo:g}, {r_hi:g}], "
+                                       f"{roots.shape[0]} roots of x . gradV on circles out to |x| = {FAR_RADIUS:g}, "
                                        f"then IPOPT from the {top_k} worst per condition")
     for name in names:
         hit = np.flatnonzero(bad[name])
@@ -82,6 +93,53 @@ def log_radius_points(rng: np.random.Generator, n: int, m: int, r_lo: float, r_h
     u = rng.normal(size=(m, n))
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     return u * np.exp(rng.uniform(math.log(r_lo), math.log(r_hi), size=m))[:, None]
+
+
+#: How far out :func:`circle_roots` looks (where ``V`` is still finite).
+FAR_RADIUS = 1e100
+
+
+def circle_roots(prob: Problem, rng: np.random.Generator, r_lo: float, r_hi: float, planes: int = 4,
+                 angles: int = 256, max_roots: int = 512, steps: int = 52) -> np.ndarray:
+    """Points where ``x . gradV`` changes sign on circles ``|x| = r`` in ``planes`` random 2-D
+    planes, ``r`` geometric (6 per decade) from ``r_lo`` to ``r_hi`` then 2 per decade to
+    :data:`FAR_RADIUS`, bracketed on ``angles`` angles and bisected ``steps`` times (both ends
+    of each final bracket are returned; at most ``max_roots`` brackets, those whose ends come
+    closest to an active guard)."""
+    n = prob.n
+    radii = np.concatenate([np.geomspace(r_lo, r_hi, max(2, int(6 * math.log10(r_hi / r_lo)))),
+                            np.geomspace(r_hi, FAR_RADIUS, max(2, int(2 * math.log10(FAR_RADIUS / r_hi))))[1:]])
+    bases = [np.linalg.qr(rng.normal(size=(n, 2)))[0] for _ in range(planes)]
+    plane = np.repeat(np.arange(planes), radii.size * angles)
+    r = np.tile(np.repeat(radii, angles), planes)
+    a = np.tile(np.linspace(0.0, 2 * math.pi, angles, endpoint=False), planes * radii.size)
+
+    def at(p: np.ndarray, r: np.ndarray, a: np.ndarray) -> np.ndarray:
+        U = np.stack(bases)[p]  # (m, n, 2)
+        return r[:, None] * (np.cos(a)[:, None] * U[:, :, 0] + np.sin(a)[:, None] * U[:, :, 1])
+
+    def radial(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``x . gradV`` (NaN where not finite) and the guard score ``|gradV|^2 |x|^2 / V^2``."""
+        with np.errstate(all="ignore"):
+            chk = prob.recheck(X)
+            s = np.einsum("ij,ij->i", X, chk["gradV"])
+            score = np.einsum("ij,ij->i", chk["gradV"], chk["gradV"]) * np.einsum("ij,ij->i", X, X) / chk["V"] ** 2
+        return np.where(np.isfinite(s) & np.isfinite(chk["V"]), s, np.nan), np.nan_to_num(score, nan=np.inf)
+
+    s, score = (v.reshape(planes * radii.size, angles) for v in radial(at(plane, r, a)))
+    row, col = np.nonzero(np.sign(s) * np.sign(np.roll(s, -1, axis=1)) < 0)
+    if row.size > max_roots:  # the brackets whose ends come closest to an active guard
+        worst = np.minimum(score[row, col], np.roll(score, -1, axis=1)[row, col])
+        keep = np.argsort(worst, kind="stable")[:max_roots]
+        row, col = row[keep], col[keep]
+    p, rr = plane.reshape(-1, angles)[row, 0], r.reshape(-1, angles)[row, 0]
+    lo, hi, s_lo = a.reshape(-1, angles)[row, col], a.reshape(-1, angles)[row, col] + 2 * math.pi / angles, s[row, col]
+    for _ in range(steps if row.size else 0):
+        mid = 0.5 * (lo + hi)
+        s_mid = radial(at(p, rr, mid))[0]
+        same = np.sign(s_mid) == np.sign(s_lo)
+        lo, s_lo, hi = np.where(same, mid, lo), np.where(same, s_mid, s_lo), np.where(same, hi, mid)
+    return np.vstack([at(p, rr, lo), at(p, rr, hi)]) if row.size else np.zeros((0, n))
 
 
 def _scores(X: np.ndarray, chk: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

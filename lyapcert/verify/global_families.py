@@ -53,6 +53,7 @@ from ..energies.qf import QuadraticEnergy
 from ..energies.ref import ReshapedEnergy
 from ..energies.sos import SOSEnergy
 from ..energies.wsaqf import WSAQFEnergy
+from ..nets import MLP
 from .interval import IntervalFunction
 from .problem import faithful_sx
 
@@ -90,6 +91,8 @@ def exact_family(energy: Any) -> type | None:
         return None
     if any(callable(v) and not isinstance(v, torch.nn.Module) for v in vars(energy).values()):
         return None
+    if any(hasattr(cls, k) for k in vars(energy)):  # an instance value shadowing the class's (REF's beta map)
+        return None
     config = energy.config
     for name, value in config.items():
         if getattr(energy, name, None) != (tuple(value) if isinstance(value, list) else value):
@@ -104,6 +107,9 @@ def exact_family(energy: Any) -> type | None:
 def prove_guard_inactive(energy: Any, c: float, time_limit: float = 10.0) -> FamilyProof | None:
     """(G) with ``c = sqrt(gamma)`` for a lyapcert family, or ``None`` if none applies."""
     cls = exact_family(energy)
+    issues = energy.float64_construction_issues() if cls is not None else []
+    if issues:
+        return FamilyProof("open", "the family's argument needs what its float64 weights lose", "; ".join(issues))
     if cls in CONVEX_FAMILIES:
         if c <= 1:
             return FamilyProof("proved", "by construction: convex and V(0) = 0 give gradV . x >= V (Cauchy-Schwarz)",
@@ -119,6 +125,11 @@ def prove_guard_inactive(energy: Any, c: float, time_limit: float = 10.0) -> Fam
 # ------------------------------------------------------------------ REF
 def _ref_proof(energy: ReshapedEnergy, c: float, time_limit: float) -> FamilyProof:
     t0 = time.perf_counter()
+    method = ("REF's bound |gradV| |x| >= 2 V / prod_i(1 + 2|theta_i'| r_s,i) (lambda > 0 by construction), "
+              "each rotation network bounded by 1-D interval branch and bound plus a tanh tail")
+    why = [_tail_refusal(net) for net in energy.rotation_nets]
+    if any(why):
+        return FamilyProof("open", method, "; ".join(w for w in why if w))
     n_rot = len(energy.rotation_nets)
     target = ((2.0 / c) ** (1.0 / n_rot) - 1.0) / 2.0  # sup rho |theta'| each net may reach
     H, cells = [], 0
@@ -130,8 +141,6 @@ def _ref_proof(energy: ReshapedEnergy, c: float, time_limit: float) -> FamilyPro
     ratio = 2.0 / P
     evidence = (f"sup rho |theta_i'(rho)| <= {', '.join(f'{h:.4g}' for h in H)} ({cells} intervals); "
                 f"|gradV| |x| / V >= 2 / prod(1 + 2 H_i) = {ratio:.4g} vs c = {c:g}")
-    method = ("REF's bound |gradV| |x| >= 2 V / prod_i(1 + 2|theta_i'| r_s,i) (lambda > 0 by construction), "
-              "each rotation network bounded by 1-D interval branch and bound plus a tanh tail")
     return FamilyProof("proved" if ratio >= c else "open", method, evidence, ratio if ratio >= c else None)
 
 
@@ -163,9 +172,27 @@ def sup_rho_dtheta(net: Any, target: float, deadline: float, max_cells: int = 20
     return settled, cells
 
 
+def _tail_refusal(net: Any) -> str | None:
+    """Why the tail bound does not cover the rotation network ``net``, or ``None``.
+
+    The bound is about what an :class:`~lyapcert.nets.MLP` computes: ``theta' = W_L D_{L-1}
+    W_{L-1} ... D_1 W_1`` with ``D_k = diag(tanh'(z_k))``, ``|D_k| <= 1`` and ``D_1 <= 4
+    exp(-2 |z_1|)``: it needs at least one ``tanh`` hidden layer. Without one (``rotation_hidden
+    = ()``) ``theta`` is affine in ``r_s``, ``rho |theta'(rho)|`` grows without bound and the
+    guard is active far out; any other module (a subclass, a replaced forward) is not covered."""
+    if type(net) is not MLP or {"forward", "casadi", "forward_with_derivative"} & set(vars(net)):
+        return f"the rotation network is a {type(net).__name__}, not lyapcert's MLP: no tail bound"
+    if net.activation != "tanh":
+        return f"the rotation network's activation is {net.activation!r}: the tail bound needs tanh"
+    if len(net.layers) < 2:
+        return ("the rotation network has no hidden layer (rotation_hidden = ()): theta is affine in r_s, so "
+                "sup rho |theta'(rho)| is infinite and no family bound holds")
+    return None
+
+
 def _tanh_tail(net: Any) -> tuple[float, float]:
     """``(bound of rho |theta'(rho)| on [R, inf), R)`` for a ``tanh`` MLP (module docstring)."""
-    if net.activation != "tanh":
+    if _tail_refusal(net) is not None:
         return math.inf, math.nan
     Ws = [layer.weight.detach().to(torch.float64).abs().numpy() for layer in net.layers]
     a = Ws[0][:, 0]

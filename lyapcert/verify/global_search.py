@@ -164,8 +164,9 @@ def search(prob: Problem, conditions: list[str], gamma: float, rho0: float, rho_
 def _prove(bounders: Bounders, cells: Cells, conditions: list[str], gamma: float) -> np.ndarray:
     lo, hi = cells.x_boxes()
     v_lo, _, g2_lo, g_ok, v_hi = bounders.energy_bounds(lo, hi)
-    guard_ok = g_ok & (g2_lo > guard_upper_bound(Guard("relative", gamma), lo, hi, v_hi))
-    out = {"positivity": v_lo > 0, "guard": guard_ok}
+    out = {"positivity": v_lo > 0}
+    if "guard" in conditions:  # Guard checks gamma: a finite number in (0, 1]
+        out["guard"] = g_ok & (g2_lo > guard_upper_bound(Guard("relative", gamma), lo, hi, v_hi))
     if "decrease" in conditions:
         d_hi, _ = bounders.vdot_upper(lo, hi)
         out["decrease"] = d_hi < 0

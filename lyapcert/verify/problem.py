@@ -29,10 +29,10 @@ import casadi as ca
 import numpy as np
 import torch
 
-from ..dynamics import RADIUS_SQ_FLOOR, StableDynamics
+from ..dynamics import FIELD_OPTIONS, GUARD_MODES, RADIUS_SQ_FLOOR, StableDynamics
 from ..energies import Energy
 from ..energies.base import numpy_weights
-from ..errors import DimensionError, InvalidInputError
+from ..errors import DimensionError, InvalidInputError, LyapcertError
 
 #: Points per batch of the CasADi grid evaluator (``Function.map``).
 CASADI_CHUNK = 2000
@@ -63,20 +63,40 @@ class Guard:
 
     ``mode``: ``"absolute"`` (``G = value``) or ``"relative"`` (``G = value V^2 / |x|^2``,
     ``value = gamma``); see :mod:`lyapcert.dynamics`. The guarantee ``Vdot <= -rho`` holds
-    where ``|gradV|^2 >= G``.
+    where ``|gradV|^2 >= G``. Both are checked when a guard is made (a mode other than these
+    two, a value that is not a finite number ``> 0``, a ``gamma > 1`` raise), so that every
+    branch on ``mode`` below is exhaustive: the certifier can never read a misspelt mode as
+    the other one, whatever the field does with it.
     """
 
     mode: str
     value: float
 
+    def __post_init__(self) -> None:
+        FIELD_OPTIONS["guard_mode"](self.mode)
+        FIELD_OPTIONS["gamma" if self.mode == "relative" else "guard"](self.value)
+
     @classmethod
     def of(cls, field: Any) -> Guard | None:
-        """The guard of a StableDynamics-like field, or ``None``."""
+        """The guard of a StableDynamics-like field (read through its validated options), or
+        ``None`` for a field with neither ``guard_mode`` nor ``guard``.
+
+        Raises:
+            UnknownNameError: ``guard_mode`` is not ``"relative"`` or ``"absolute"``.
+            InvalidInputError: the guard's value (``gamma`` or ``guard``) is not a finite number
+                ``> 0`` (``gamma``: in ``(0, 1]``).
+        """
+        if not (hasattr(field, "guard_mode") or hasattr(field, "guard")):
+            return None
         mode = getattr(field, "guard_mode", "absolute")
-        value = getattr(field, "gamma" if mode == "relative" else "guard", None)
-        if isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0:
-            return cls(mode, float(value))
-        return None
+        key = "gamma" if mode == "relative" else "guard"
+        value = getattr(field, key, None)
+        if mode in GUARD_MODES and isinstance(value, (int, float)) and not isinstance(value, bool):
+            try:
+                return cls(mode, float(value))
+            except LyapcertError as exc:
+                raise type(exc)(f"the field's {exc}; set a valid {key} on it (or refit)") from None
+        return cls(mode, value)  # raises, naming what is wrong
 
     def term(self, X: np.ndarray, V: np.ndarray) -> np.ndarray:
         """``G`` at the rows of ``X`` given ``V`` there (numpy, float64)."""

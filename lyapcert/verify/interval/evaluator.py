@@ -30,20 +30,40 @@ Bounds are rounded outward as :mod:`~lyapcert.verify.interval.rounding` states.
 Ops not listed in :data:`COVERED_OPS` raise :class:`UnsupportedOpError` naming the op
 (``OP_...``) when the function is compiled, never silently.
 
-**Refinements beyond plain interval arithmetic** (all sound, all found in lyapcert's graphs),
-recognised by the compiler:
+**Refinements beyond plain interval arithmetic** (all found in lyapcert's graphs), recognised
+by the compiler. Each replaces an operation by another enclosure of the same real-arithmetic
+value, and each keeps the *defined* and *continuous* flags of every operand it reads (so a box
+where an operand is undefined stays flagged). The identity, and when it holds:
 
-* a product, sum or difference of a register with itself uses ``x * x >= 0``, ``2 x``, ``0``;
-* the sum ``(a <= b) + (b <= a)`` that CasADi writes in the derivative of ``fmax`` / ``fmin``
-  lies in ``[1, 2]`` (one of the two always holds); without that the derivative of every
-  ``fmax`` (ReLU, softplus) would divide by an interval holding 0 wherever it switches;
-* ``(c ? p : 0) + (!c ? q : 0)``, which is how CasADi writes ``if_else(c, p, q)``, is
-  bounded as a selection: ``p`` or ``q`` where ``c`` is decided, their hull where not (plain
-  interval arithmetic would give the hull of ``p``, ``q`` and ``0``, which loses positivity);
+* ``a * a`` -> ``a^2`` (``>= 0``): the same real number for every real ``a``; IEEE agrees
+  (NaN in, NaN out; ``inf * inf = inf^2``). Flags: ``a``'s.
+* ``a + a`` -> ``2 a``: exact for real ``a``; IEEE agrees (``2 inf = inf + inf``). Flags: ``a``'s.
+* ``a - a`` -> ``0``: exact for every *real* ``a``, but IEEE gives NaN for ``a`` NaN or
+  infinite, so the result is ``[0, 0]`` only where ``a`` is defined: it carries ``a``'s
+  flags (:class:`~lyapcert.verify.interval.instructions.ZeroOf`; issue 25: a constant 0 with
+  no flag proved ``|x|^2 + (log(x0 + 0.5) - log(x0 + 0.5)) > 0`` where the log is NaN).
+* ``c * a`` and ``a / c`` for a finite constant ``c`` (``c != 0`` for the division):
+  scaling, rounded outward; ``0 * a = 0`` for real ``a`` (IEEE: NaN for ``a`` infinite or
+  NaN, hence again ``a``'s flags). Non-finite constants are never folded (they are
+  :class:`~lyapcert.verify.interval.instructions.NonFiniteConstant`, undefined).
+* ``(a <= b) + (b <= a)`` -> ``[1, 2]``: for real ``a, b`` at least one comparison holds
+  (IEEE: both are false for a NaN operand, which the operands' flags mark). Flags: the
+  comparisons' (``continuous`` is cleared where either is undecided). The pattern needs the
+  same two value ids, swapped.
+* ``(c ? p : 0) + (!c ? q : 0)`` -> ``c ? p : q``: for a decided ``c`` one term is exactly
+  0 (``if_else_zero`` returns 0, not ``0 * q``, so an untaken NaN or inf branch does not leak:
+  CasADi's and the model's ``where`` agree), hence ``p`` or ``q``; undecided, their hull.
+  Defined where ``c`` is and each branch is wherever it may be taken; continuous only where
+  ``c`` is decided. The pattern needs ``!c`` to be ``OP_NOT`` of the same value id ``c``.
+* a copy (``OP_ASSIGN``) is the same value id, so the patterns above see through copies.
 * with ``affine=True``, first-order affine forms (see :class:`IntervalFunction`);
 * :func:`~lyapcert.verify.interval.smooth_softplus` rewrites lyapcert's stable softplus so
-  that CasADi's derivative of it is smooth (see there), to be applied before
+  that CasADi's derivative of it is smooth (justified there), to be applied before
   ``casadi.gradient``.
+
+Patterns match on register or value identity, never on equal-looking expressions, so two
+different values are never merged. ``tests/test_soundness_round3.py`` plants each with an
+undefined operand.
 """
 
 from __future__ import annotations
@@ -73,6 +93,7 @@ from .instructions import (
     Scale,
     Select,
     Unary,
+    ZeroOf,
 )
 from .ops import (
     i_acos, i_acosh, i_add, i_and, i_asin, i_asinh, i_atan, i_atanh, i_ceil, i_cos, i_cosh, i_div, i_eq, i_exp,
@@ -289,7 +310,7 @@ class _Compiler:
         if name == "OP_ADD" and a == b:
             return Negate(o, a, i_twice, double=True)
         if name == "OP_SUB" and a == b:
-            return self._hold(o, 0.0)
+            return ZeroOf(o, a)
         if name == "OP_MUL" and (ca_ is not None) != (cb is not None):
             c, x = (ca_, b) if ca_ is not None else (cb, a)
             return Scale(o, x, c, divide=False)

@@ -225,6 +225,25 @@ class Copy(Instruction):
         regs.bounded[o] = bool(np.all(np.isfinite(regs.radius[o])))
 
 
+class ZeroOf(Instruction):
+    """``a - a``: 0 wherever ``a`` is a real number, so the interval ``[0, 0]`` with ``a``'s
+    *defined* and *continuous* flags (IEEE gives NaN for ``a`` NaN or infinite: not a
+    constant 0 with no condition, which would prove a function undefined on the box)."""
+
+    __slots__ = ()
+
+    def __init__(self, out: int, a: int) -> None:
+        self.out, self.inputs = out, (a,)
+
+    def interval(self, regs: Registers) -> None:
+        o, a = self.out, self.inputs[0]
+        regs.lo[o], regs.hi[o] = 0.0, 0.0
+        regs.defined[o], regs.continuous[o] = regs.defined[a], regs.continuous[a]
+
+    def form(self, regs: Registers, pre: tuple) -> None:
+        regs.set_constant(self.out)
+
+
 class Output(Instruction):
     """Entry ``p`` of output ``k`` is register ``inputs[0]``."""
 

@@ -1,5 +1,15 @@
 """Rewrites of CasADi SX graphs that give the interval evaluator tighter bounds of the same
-function."""
+function.
+
+Each rewrite states its identity and when it holds, in real arithmetic (what the interval
+evaluator encloses), in IEEE float64 and for undefined (NaN) or infinite inputs; a rewrite
+must keep every operand it reads, so that the evaluator's *defined* flags of the rebuilt
+graph are those of the original. The rebuilt graph is built with CasADi's on-the-fly
+simplification off (:func:`~lyapcert.verify.problem.faithful_sx`), whatever the caller's
+setting: with it on, rebuilding ``l - l`` gives the constant 0 and ``l * 0`` gives 0, and the
+rebuilt function would be defined where the original is NaN. (The compiler's own pattern
+refinements are justified in :mod:`lyapcert.verify.interval.evaluator`.)
+"""
 
 from __future__ import annotations
 
@@ -8,6 +18,7 @@ from typing import Any
 import casadi as ca
 
 from ...errors import InvalidInputError
+from ..problem import faithful_sx
 from .evaluator import OP_NAMES
 
 
@@ -21,13 +32,28 @@ def smooth_softplus(fn: Any) -> tuple[Any, int]:
     ``z`` changes sign is ``[-0.5, 1.5]`` instead of ``[0.5 +- ...]``, however small the box --
     and the gradient of a REF energy (softplus of its ``beta`` network) is then loose along
     whole curves. The rewritten graph's derivative is the smooth ``exp(z) / (1 + exp(z))``.
-    (For ``z > 709`` ``exp`` overflows: the interval bounds stay sound, only loose.)
-    Everything else is rebuilt as it was.
+    Everything else is rebuilt as it was, instruction by instruction, with simplification off.
+
+    *Justification.* For every real ``z``, ``max(z, 0) + log(1 + e^-|z|) = log(1 + e^z)``
+    (``z >= 0``: ``z + log(1 + e^-z) = log(e^z + 1)``; ``z < 0``: both sides are ``log(1 +
+    e^z)``). Both sides read only ``z`` and are defined wherever it is (``1 + e^t > 0``), so the
+    rewritten node has the original's *defined* and *continuous* flags; a NaN ``z`` stays NaN
+    on both sides. In float64 ``exp(z)`` overflows for ``z > 709.78`` where the stable form does
+    not: the interval of ``exp`` is then ``[.., inf]``, sound but loose (the evaluator encloses
+    the real number, which is finite). The pattern matches on value identity: the same value
+    ``z`` in ``fmax(z, 0)`` and in ``fabs(z)``, the constant exactly ``0.0``, and ``exp`` of
+    ``-fabs(z)``; any other graph is left alone.
     """
     if not isinstance(fn, ca.Function):
         raise InvalidInputError(f"smooth_softplus needs a casadi.Function, got {type(fn).__name__}")
     if not fn.is_a("SXFunction"):
         fn = fn.expand()
+    with faithful_sx():
+        return _rebuild_smooth(fn)
+
+
+def _rebuild_smooth(fn: Any) -> tuple[Any, int]:
+    """:func:`smooth_softplus` on an SX function, under ``faithful_sx``."""
     ins_sym = [ca.SX.sym(fn.name_in(k), fn.sparsity_in(k)) for k in range(fn.n_in())]
     outs_nz: list[list[Any]] = [[ca.SX(0)] * fn.nnz_out(k) for k in range(fn.n_out())]
     w: dict[int, Any] = {}
