@@ -355,3 +355,84 @@ def test_cli_export_errors_are_one_line_and_exit_2(argv, tmp_path, monkeypatch, 
     err = capsys.readouterr().err
     assert err.startswith("lyapcert export: error: ") and err.count("\n") == 1, err
     assert not (tmp_path / "out").exists()
+
+
+# ----------------------------------------------------------------------------- the check's rule (issue #25)
+
+def test_vdot_is_measured_against_its_summands_not_its_value():
+    from lyapcert.export.check import TOLERANCES, error_scales
+
+    # the field nearly along a level set: Vdot = g . f = 1e-6 from summands of size 100
+    ref = {"f": np.array([[100.0, 100.0]]), "V": np.array([1.0]), "gradV": np.array([[1.0, -1.0 + 1e-8]]),
+           "Vdot": np.array([1e-6])}
+    S = error_scales(ref)["Vdot"][0]
+    assert S == pytest.approx(400.0)
+    tol = TOLERANCES["c"]
+
+    def with_vdot_error(err):
+        return {**ref, "Vdot": ref["Vdot"] + err}
+
+    # an error at the accuracy of f and gradV (tol of the summands) passes, though it is 0.4 relative to Vdot
+    assert relative_errors(with_vdot_error(0.9 * tol * S), ref)["Vdot"] <= tol
+    # an error beyond what f and gradV explain fails
+    assert relative_errors(with_vdot_error(10 * tol * S), ref)["Vdot"] > tol
+    assert relative_errors({**ref, "Vdot": np.array([np.nan])}, ref)["Vdot"] == np.inf
+
+
+def test_an_export_wrong_by_more_than_the_bound_fails_its_check_and_writes_nothing(tmp_path, monkeypatch):
+    import lyapcert.export.exporter as exporter
+    from lyapcert.export.check import error_scales
+
+    model, info = tiny_model(), run_info(2)
+    real = exporter.casadi_evaluator
+
+    def planted(path):  # the artefact's Vdot off by 1e-9 of its summands' size
+        evaluate = real(path)
+
+        def wrong(points):
+            out = evaluate(points)
+            return {**out, "Vdot": out["Vdot"] + 1e-9 * error_scales(out)["Vdot"]}
+
+        return wrong
+
+    monkeypatch.setattr(exporter, "casadi_evaluator", planted)
+    result = export_model(model, "casadi", tmp_path / "out", info=info)
+    assert not result.check["passed"] and result.check["max_relative_error"]["Vdot"] > 1e-10
+    assert result.paths == {} and "nothing was written" in result.note and not (tmp_path / "out").exists()
+    monkeypatch.undo()
+    result = export_model(model, "casadi", tmp_path / "out", info=info)  # the true export passes and is installed
+    assert result.check["passed"] and json.loads(result.paths["metadata"].read_text())["check"]["passed"] is True
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["lyapcert_field.casadi", "lyapcert_field.casadi.json"]
+
+
+@needs_cc
+def test_a_failed_build_leaves_no_files_that_look_like_an_export(tmp_path, capsys):
+    run = save_run(tmp_path)
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "mine.txt").write_text("kept")
+    assert main(["export", str(run), "--format", "c", "--out", str(tmp_path / "out"), "--cflags=-Onope"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("lyapcert export: error: ") and "-Onope" in err and err.count("\n") == 1
+    assert [p.name for p in (tmp_path / "out").iterdir()] == ["mine.txt"]  # no .c, no .h, no temporary folder
+    assert main(["export", str(run), "--format", "c", "--cflags=-Onope"]) == 2
+    assert not (run / "export").exists()
+
+
+def short_fit(shape: str, epochs: int, seed: int, hidden: list[int]):
+    from lyapcert import load_lasa
+    from lyapcert.fit import fit_model
+
+    return fit_model(load_lasa(shape), "ref", field_options={"hidden": hidden}, epochs=epochs, seed=seed, progress=False)
+
+
+@needs_cc
+@pytest.mark.slow
+@pytest.mark.parametrize("shape,epochs,seed", [("Snake", 20, 0), ("Leaf_1", 30, 1), ("Leaf_1", 30, 2), ("Leaf_1", 30, 3)])
+def test_the_c_export_of_ordinary_short_fits_passes_its_check(shape, epochs, seed, tmp_path):
+    """The issue's four fits (reported failing the old check, Vdot ~1e-12 relative to a Vdot near zero; at this
+    commit's trainer they pass both rules, so the planted near-zero Vdot above is what fails on the old rule)."""
+    fitted = short_fit(shape, epochs, seed, [16, 16])
+    run = tmp_path / "run"
+    fitted.save(run, figure=False)
+    result = export_run(run, "c", cflags=FLAGS)
+    assert result.check["passed"], result.check
