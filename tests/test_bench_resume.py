@@ -304,3 +304,27 @@ def test_temporary_files_of_interrupted_writes_are_skipped(tmp_path):
     write_cell(tmp_path, fake_cell(spec))
     (tmp_path / "cells" / ".qf__Line__1.json.123.abcd1234.tmp").write_text('{"row": {"ener')
     assert len(load_rows(tmp_path)) == 1
+
+
+def test_sigterm_stops_the_sweep_like_ctrl_c_and_records_it(tmp_path, monkeypatch, capsys):
+    import os
+    import signal
+
+    def terminated_cell(spec):
+        os.kill(os.getpid(), signal.SIGTERM)  # `kill PID` while a cell runs
+        return fake_cell(spec)
+
+    out = tmp_path / "out"
+    monkeypatch.setattr("lyapcert.bench.sweep.run_cell", terminated_cell)
+    assert bench(out, energies="qf", seeds="1") == 130
+    assert one_line(capsys.readouterr().err).startswith("lyapcert bench: interrupted; 0 of 1 cells done")
+    assert runs(out)[-1]["status"] == "interrupted" and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+
+
+def test_a_cells_path_that_is_a_file_is_one_line(tmp_path, fake, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "cells").write_text("not a folder")
+    assert bench(out, energies="qf", seeds="1") == 2
+    assert "is a file, expected the folder of the sweep's cell files" in one_line(capsys.readouterr().err)
+    assert fake == []

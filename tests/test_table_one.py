@@ -144,3 +144,20 @@ def test_expressiveness_table_marks_self_crossing_sets_and_shows_the_chosen_rest
     assert "| loop_out (crosses itself) | 7 | REF | 0.25 (0.20) |" in md
     assert "| hook | 9 | REF |  | 0.75 (0.10) [2] |" in md
     assert "Snake" not in md
+
+
+def test_paper_best_is_the_papers_own_whatever_families_were_swept():
+    """A sweep of REF alone: the paper's best SEA on Snake is still NEUM's, not REF's by default."""
+    from lyapcert.bench.tables import table_two_comparison
+
+    md = table_two_comparison([row("ref", "Snake", sea_mean=100.0, v_rmse=2.0)], ["ref"])
+    assert [line for line in md.splitlines() if line.startswith("| Snake |")][0].endswith("| REF / NEUM |")
+
+
+def test_no_finite_sea_is_said_not_printed_as_nan():
+    t = measure_table_one([row("qf", "Multi_Models_1", sea_mean=math.nan, all_converged=False)])
+    assert "no SEA" in t["qf"]["Multiple motions"]["evidence"] and "nan" not in t["qf"]["Multiple motions"]["evidence"]
+    from lyapcert.bench.tables import paper_tables_markdown
+
+    md = paper_tables_markdown([row("ref", "lifted_lasa", sea_mean=math.nan), row("neum", "lifted_lasa", sea_mean=math.nan)])
+    assert "no shape on which every family has an SEA" in md and "nan (0)" not in md

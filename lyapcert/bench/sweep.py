@@ -149,6 +149,9 @@ def _prepare(out: Path, sdict: dict[str, Any], new_sweep: bool) -> dict[str, Any
             print(f"lyapcert bench: note: --new-sweep: moved the previous sweep of {out} to {moved}", file=sys.stderr)
     record = read_sweep_record(out, strict=True)
     check_settings(out, record, sdict)
+    if (out / "cells").exists() and not (out / "cells").is_dir():
+        raise InvalidInputError(f"{out / 'cells'} is a file, expected the folder of the sweep's cell files; move it "
+                                "away, or use another --out")
     (out / "cells").mkdir(parents=True, exist_ok=True)
     return record
 

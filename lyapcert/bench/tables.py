@@ -222,7 +222,8 @@ def _multiple_motions(fam_rows: list[Row]) -> dict[str, Any]:
     named = "; not converged: " + ", ".join(f"{r['shape']} s{r['seed']} ({r.get('fit')} fit)" for r in failed) if failed else ""
     return {"tick": TICK if conv == len(multi_all) else CROSS, "n": len(multi_all), "converged": conv,
             "evidence": f"{conv}/{len(multi_all)} Multi_Models cells with every rollout converged, "
-                        f"mean SEA {finite_mean(r['sea_mean'] for r in multi):.3g}" + named}
+                        + (f"mean SEA {sea:.3g}" if math.isfinite(sea := finite_mean(r['sea_mean'] for r in multi)) else "no SEA")
+                        + named}
 
 
 def _single_step_learning(fam_rows: list[Row]) -> dict[str, Any]:
@@ -305,7 +306,8 @@ def _ms(a: np.ndarray) -> str:
 
 def table_two_comparison(rows: Sequence[Row], energies: Sequence[str] = PAPER_ENERGIES) -> str:
     """Markdown: per shape of the paper's Table II, SEA and V_rmse of each energy, lyapcert
-    (mean (std) over seeds) beside the paper, and the energy with the lowest mean SEA in each.
+    (mean (std) over seeds) beside the paper, and the energy with the lowest mean SEA in each
+    (lyapcert's among ``energies``, the paper's among all the families it reports).
 
     lyapcert's V_rmse here is the *per-coordinate* one, ``sqrt(mean_i,k (xi_dot_ik -
     f_k(xi_i))^2)``, the root of the MSE the paper trains on (lyapcert's vector V_rmse over
@@ -324,7 +326,7 @@ def table_two_comparison(rows: Sequence[Row], energies: Sequence[str] = PAPER_EN
         cells += [f"{_ms(vr[e])} / {paper[e][1][0]:.2f} ({paper[e][1][1]:.2f})" for e in energies]
         ours = [e for e in energies if sea[e].size]
         best = NAMES[min(ours, key=lambda e: sea[e].mean())] if ours else "–"
-        cells.append(f"{best} / {NAMES[min(energies, key=lambda e: paper[e][0][0])] if energies else '–'}")
+        cells.append(f"{best} / {NAMES[min(paper, key=lambda e: paper[e][0][0])]}")  # the paper's best of its families
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -365,6 +367,14 @@ def sea_ordering(rows: Sequence[Row], energies: Sequence[str]) -> list[tuple[str
     return sorted(out, key=lambda t: t[1])
 
 
+def _ordering_lines(order: list[tuple[str, float, int]]) -> list[str]:
+    """The lines of :func:`sea_ordering`; one line saying so when no shape has an SEA of every
+    family (SEA is 2-D only), rather than a ranking of NaNs."""
+    if not any(math.isfinite(m) for _, m, _ in order):
+        return ["- no shape on which every family has an SEA (SEA is defined for 2-D shapes only), so no ordering."]
+    return [f"- {NAMES.get(e, e)}: {m:.2f} ({w})" for e, m, w in order]
+
+
 def paper_tables_markdown(rows: Sequence[Row]) -> str:
     """Tables II and III of the rows beside the paper's (for the paper's families present),
     and the mean SEA of every family over the shapes they all have, best first.
@@ -383,7 +393,7 @@ def paper_tables_markdown(rows: Sequence[Row]) -> str:
         "## Table III (every shape in the cells), lyapcert / paper\n",
         table_three_comparison(rows, energies) + "\n",
         "## Mean SEA over the shapes every family has, best first (shapes won)\n",
-        *(f"- {NAMES.get(e, e)}: {m:.2f} ({w})" for e, m, w in sea_ordering(rows, families)),
+        *_ordering_lines(sea_ordering(rows, families)),
         "\n## About the paper's numbers\n",
         "- The paper never defines V_rmse; lyapcert's Table II column is the per-coordinate root of the trained MSE "
         "(its vector V_rmse is sqrt(n) times larger).",

@@ -16,8 +16,12 @@ aside) or a file in ``--out/cells`` is invalid and none of this run's cells; 130
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import signal
+import threading
 from pathlib import Path
+from typing import Any, Iterator
 
 from ..bench.cells import SweepSettings
 from ..bench.shapes import shape_groups
@@ -90,23 +94,47 @@ def run(args: argparse.Namespace) -> int:
     check_out_dir(args.out)
     settings = settings_from_args(args)
     client = executor = None
-    try:
-        if args.dask:
-            try:
-                from distributed import Client
-            except ImportError:
-                raise LyapcertError('--dask needs dask.distributed: pip install "dask[distributed]"') from None
-            try:
-                client = Client(args.dask)
-            except OSError as exc:
-                raise InvalidInputError(f"--dask {args.dask}: cannot reach the scheduler ({exc})") from None
-            executor = client.get_executor()
-        rows = run_sweep(args.energies, args.shapes, args.seeds, args.out, executor=executor, settings=settings,
-                         workers=args.workers, retry_errors=args.retry_errors, progress=not args.quiet,
-                         command=args.command_line, wait=args.wait, new_sweep=args.new_sweep)
-    finally:
-        if client is not None:
-            client.close()
+    with _sigterm_as_interrupt():
+        try:
+            if args.dask:
+                try:
+                    from distributed import Client
+                except ImportError:
+                    raise LyapcertError('--dask needs dask.distributed: pip install "dask[distributed]"') from None
+                try:
+                    client = Client(args.dask)
+                except OSError as exc:
+                    raise InvalidInputError(f"--dask {args.dask}: cannot reach the scheduler ({exc})") from None
+                executor = client.get_executor()
+            rows = run_sweep(args.energies, args.shapes, args.seeds, args.out, executor=executor, settings=settings,
+                             workers=args.workers, retry_errors=args.retry_errors, progress=not args.quiet,
+                             command=args.command_line, wait=args.wait, new_sweep=args.new_sweep)
+        finally:
+            if client is not None:
+                client.close()
     n_err = sum(r["status"] == "error" for r in rows)
     print(f"{len(rows)} cells ({n_err} errors); wrote {args.out / 'cells.csv'}, {args.out / 'cells.json'}, {args.out / 'summary.md'}")
     return 1 if n_err else 0
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill PID``, a batch system's time limit) stopped the sweep: handled as Ctrl-C."""
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """In the block, SIGTERM raises :class:`Terminated` (a ``KeyboardInterrupt``) in the main
+    thread, so that a sweep stopped by ``kill`` stops its workers, records its run as
+    interrupted and exits 130 like Ctrl-C, instead of dying with the run never recorded as ended."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def terminate(signum: int, frame: Any) -> None:
+        raise Terminated("terminated by SIGTERM")
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
