@@ -32,6 +32,26 @@ from typing import Sequence
 COMMANDS = ("fit", "diagnose", "audit", "export", "bench", "tables")
 
 
+#: What exit status 1 means for each sub-command (it ran to the end, but what it checks failed);
+#: every command exits 0 on success, 2 on a usage or input error (one line on stderr, before
+#: any long work) and 130 when interrupted (Ctrl-C). Printed by each command's ``--help``.
+EXIT_ONE = {
+    "fit": "a demonstration's rollout did not converge",
+    "diagnose": None,
+    "audit": "a counterexample was found (or --certify found one, or --global refuted an obligation)",
+    "export": "the artefact differs from the model beyond the check's tolerance",
+    "bench": "a cell failed",
+    "tables": None,
+}
+
+
+def exit_statuses(command: str) -> str:
+    """The exit statuses of ``lyapcert COMMAND``, as its ``--help`` states them."""
+    one = EXIT_ONE.get(command)
+    return ("Exit status: 0 done" + (f"; 1 {one}" if one else "")
+            + "; 2 a usage or input error (one line on stderr, nothing long run); 130 interrupted.")
+
+
 def command_modules() -> dict[str, ModuleType]:
     """Sub-command name -> its module (imported on the first call: torch, CasADi)."""
     return {name: importlib.import_module(f".{name}", __name__) for name in COMMANDS}
@@ -51,10 +71,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(
         prog="lyapcert",
         description="Lyapunov certificates of stable dynamical systems learned from demonstrations.",
+        epilog="Exit status: 0 done; 1 the command ran but what it checks failed (see COMMAND --help); 2 a usage or "
+               "input error (one line on stderr, nothing long run); 130 interrupted (Ctrl-C).",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=OneLineParser)
     for name, module in command_modules().items():
-        p = sub.add_parser(name, help=module.HELP, description=module.DESCRIPTION, formatter_class=HelpFormatter)
+        description = f"{module.DESCRIPTION} {exit_statuses(name)}"
+        p = sub.add_parser(name, help=module.HELP, description=description, formatter_class=HelpFormatter)
         module.configure(p)
         p.set_defaults(handler=module.run)
     return parser
@@ -99,8 +122,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
+    from .common import join_number_lists
+
     try:
-        args = parser.parse_args(argv)
+        args = parser.parse_args(join_number_lists(argv))
     except SystemExit as exc:  # --help (0) or a usage error (2, one line already printed)
         return int(exc.code or 0) if not isinstance(exc.code, str) else 2
     args.command_line = " ".join(["lyapcert", *argv])

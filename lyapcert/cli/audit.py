@@ -47,8 +47,14 @@ from ..verify.audit import audit
 from ..verify.certify import certify
 from ..verify.norms import scaled_diameter
 from ..verify.certify_global import certify_global
-from .common import (HelpFormatter, add_figure_format, box_bounds, check_out_dir, count, figure_formats, nonnegative,
-                     positive, run_command)
+from .common import (HelpFormatter, add_figure_format, box_bounds, check_out_dir, count, figure_formats,
+                     join_number_lists, nonnegative, positive, run_command, seed)
+
+#: Most grid points ``--budget`` takes, and the memory the grid's terms may take (``V``,
+#: ``gradV``, ``f``, ``Vdot`` and the points: about ``budget x (3n + 2) x 8`` bytes).
+MAX_BUDGET, GRID_BYTES = 10**7, 2 * 2**30
+#: Most IPOPT starts per condition (``--top-k``, ``--random-starts``) and iterations per start.
+MAX_STARTS, MAX_ITER = 10_000, 100_000
 
 HELP = "search for counterexamples to a saved model's Lyapunov certificate (falsification, not a proof)"
 DESCRIPTION = ("Grid search plus IPOPT local searches for points where V is not positive, does not "
@@ -59,15 +65,20 @@ DESCRIPTION = ("Grid search plus IPOPT local searches for points where V is not 
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="directory holding model.pt (as written by lyapcert fit)")
     p.add_argument("--box", type=box_bounds, default=None, metavar="LO1,...,HI1,...",
-                   help="audit box: n lower bounds then n upper bounds (model coordinates unless --data-units)")
+                   help="audit box: n lower bounds then n upper bounds (model coordinates unless --data-units), "
+                        "e.g. --box=-1,-1,1,1 (--box -1,-1,1,1 works too)")
     p.add_argument("--data-units", action="store_true", help="--box is in the data's units (converted with the run's scale and target)")
     p.add_argument("--margin", type=nonnegative, default=0.1, help="margin of the demonstrations' bounding box (fraction of its width)")
-    p.add_argument("--budget", type=count(1), default=100_000, help="grid points")
-    p.add_argument("--top-k", type=count(0), default=10, help="IPOPT starts from the worst grid points, per condition")
-    p.add_argument("--random-starts", type=count(0), default=20, help="random IPOPT starts per condition")
-    p.add_argument("--max-iter", type=count(1), default=100, help="IPOPT iterations per start")
-    p.add_argument("--r-min", type=positive, default=None, help="radius of the excluded ball around the target (default 0.01 x box diameter)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random starts")
+    p.add_argument("--budget", type=count(1, MAX_BUDGET, "memory"), default=100_000,
+                   help="points of the search's first stage: a regular grid with floor(budget^(1/n)) points per axis, "
+                        "or, when that is fewer than 3 (high dimensions), this many scrambled Sobol points")
+    p.add_argument("--top-k", type=count(0, MAX_STARTS, "time"), default=10, help="IPOPT starts from the worst grid points, per condition")
+    p.add_argument("--random-starts", type=count(0, MAX_STARTS, "time"), default=20, help="random IPOPT starts per condition")
+    p.add_argument("--max-iter", type=count(1, MAX_ITER, "time"), default=100, help="IPOPT iterations per start")
+    p.add_argument("--r-min", type=positive, default=None,
+                   help="radius of the excluded ball around the target, in model coordinates (default 0.01 x box "
+                        "diameter); less than the box's radius (its farthest point from the target)")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the random starts and of the Sobol points")
     p.add_argument("--out", type=Path, default=None, help="where to write audit.json / audit.png (default RUN_DIR)")
     p.add_argument("--no-figure", action="store_true", help="do not write audit.png (nor certificate.png)")
     add_figure_format(p, "the audit and certificate figures")
@@ -81,13 +92,36 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--certify-time", type=positive, default=120.0, metavar="SECONDS", help="time allowed to --certify")
 
 
+def run_frame(info: dict[str, Any], dim: int, source: str = "the run") -> tuple[float, np.ndarray]:
+    """``(scale, target)`` of a saved run: how its model coordinates map to the data's units
+    (``x = target + scale * x_s``), read strictly. A run without them (a model saved from
+    Python without ``extra``) is in its own coordinates: scale 1, target 0. ``source`` (the
+    model file) names the run in the error.
+
+    Raises:
+        InvalidInputError: a ``scale`` that is not one finite number > 0, or a ``target``
+            that is not ``dim`` finite numbers (a run edited by hand, or another model's).
+    """
+    scale, target = info.get("scale", 1.0), info.get("target", [0.0] * dim)
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (np.isfinite(scale) and scale > 0):
+        raise InvalidInputError(f"{source}: the run's 'scale' must be one finite number > 0 (the length of its model "
+                                f"coordinates in data units); got {scale!r}: re-fit the run (lyapcert fit) or repair its file")
+    try:
+        vec = np.asarray(target, dtype=float)
+    except (TypeError, ValueError):
+        vec = None
+    if vec is None or vec.shape != (dim,) or not np.all(np.isfinite(vec)):
+        got = f"{np.size(target)} entries: {target!r}" if vec is not None and vec.ndim == 1 else repr(target)
+        raise InvalidInputError(f"{source}: the run's 'target' must be {dim} finite numbers for its {dim}-D model; got "
+                                f"{got[:200]}: re-fit the run (lyapcert fit) or repair its file")
+    return float(scale), vec
+
+
 def domain_for_run(info: dict[str, Any], dim: int, box: Sequence[float] | None = None,
-                   data_units: bool = False, margin: float = 0.1) -> tuple[np.ndarray, np.ndarray, str]:
-    """The audit box of a saved run (see the module docstring for the order of the sources)."""
-    scale = float(info.get("scale", 1.0) or 1.0)
-    target = np.asarray(info.get("target", np.zeros(dim)), dtype=float).reshape(-1)
-    if target.size != dim:
-        target = np.zeros(dim)
+                   data_units: bool = False, margin: float = 0.1, source: str = "the run") -> tuple[np.ndarray, np.ndarray, str]:
+    """The audit box of a saved run (see the module docstring for the order of the sources);
+    the run's ``scale`` and ``target`` are read by :func:`run_frame`."""
+    scale, target = run_frame(info, dim, source)
     if box is not None:
         vals = np.asarray(box, dtype=float)
         if vals.size != 2 * dim:
@@ -126,8 +160,10 @@ def demos_for_run(run_dir: Path, info: dict[str, Any], dim: int) -> Demonstratio
     """The demonstrations a saved run was trained on, for its figures: the run's
     ``demonstrations.npz`` (every ``lyapcert fit`` run writes it), else the LASA shape or the
     curated set named in ``info["data"]``; None when there is neither. The run's own
-    ``scale`` and ``target`` are kept, so the figures map its coordinates exactly."""
+    ``scale`` and ``target`` (:func:`run_frame`) are kept, so the figures map its coordinates
+    exactly."""
     folder = run_dir if run_dir.is_dir() else run_dir.parent
+    scale, target = run_frame(info, dim, str(folder / "model.pt"))
     name = info.get("data")
     demos = None
     if (folder / "demonstrations.npz").is_file():
@@ -138,11 +174,25 @@ def demos_for_run(run_dir: Path, info: dict[str, Any], dim: int) -> Demonstratio
         demos = curated(name)
     if demos is None or demos.dim != dim:
         return None
-    scale, target = info.get("scale"), info.get("target")
-    if scale is None or target is None or np.size(target) != dim:
-        return demos
-    return Demonstrations(demos.positions, demos.velocities, demos.times, np.asarray(target, float), float(scale),
-                          demos.name, demos.units)
+    return Demonstrations(demos.positions, demos.velocities, demos.times, target, scale, demos.name, demos.units)
+
+
+def _check_sizes(args: argparse.Namespace, lo: np.ndarray, hi: np.ndarray, dim: int) -> None:
+    """Before any search: the grid fits in memory, and ``--r-min`` / ``--certify-r-min`` leave
+    some of the box outside the excluded ball (a ball covering the box leaves nothing to search)."""
+    grid_bytes = args.budget * (3 * dim + 2) * 8
+    if grid_bytes > GRID_BYTES:
+        raise InvalidInputError(f"--budget {args.budget} in {dim} dimensions needs about {grid_bytes / 2**30:.1f} GiB for "
+                                f"the grid's terms; give at most --budget {GRID_BYTES // ((3 * dim + 2) * 8)}")
+    radius = float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))))
+    r_cert = scaled_diameter(lo, hi, args.certify_r_min) if args.certify else None
+    for option, r in (("--r-min", args.r_min), ("--certify-r-min", r_cert)):
+        if r is not None and r >= radius:
+            given = f"{r:.4g}" if option == "--r-min" else f"{args.certify_r_min:g} x box diameter = {r:.4g}"
+            raise InvalidInputError(
+                f"{option} {given} is not less than the box's radius {radius:.4g} (its farthest point from the target): "
+                f"the excluded ball would cover the whole box and leave nothing to search; give a smaller {option}"
+            )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -155,10 +205,12 @@ def run(args: argparse.Namespace) -> int:
         check_out_dir(args.out)
     model, info = load_model(args.run_dir)
     check_writable(args.out if args.out is not None else (args.run_dir if args.run_dir.is_dir() else args.run_dir.parent))
-    lo, hi, rule = domain_for_run(info, model.dim, args.box, args.data_units, args.margin)
+    model_file = args.run_dir / "model.pt" if args.run_dir.is_dir() else args.run_dir
+    lo, hi, rule = domain_for_run(info, model.dim, args.box, args.data_units, args.margin, str(model_file))
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
         raise InvalidInputError(f"the audit box needs finite lo < hi on every axis; got lo = {np.asarray(lo).tolist()}, "
                                 f"hi = {np.asarray(hi).tolist()} ({rule})")
+    _check_sizes(args, np.asarray(lo, float), np.asarray(hi, float), model.dim)
     print(f"audit box: {rule}")
     report = audit(
         model.energy, model, domain=(lo, hi), budget=args.budget, top_k=args.top_k,
@@ -201,4 +253,4 @@ def main_audit(argv: Sequence[str] | None = None) -> int:
     """``lyapcert audit`` as a function: ``main_audit(["runs/snake"])`` is ``lyapcert audit runs/snake``."""
     parser = argparse.ArgumentParser(prog="lyapcert audit", description=DESCRIPTION, formatter_class=HelpFormatter)
     configure(parser)
-    return run_command("audit", run, parser.parse_args(argv))
+    return run_command("audit", run, parser.parse_args(join_number_lists(argv)))

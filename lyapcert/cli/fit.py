@@ -23,7 +23,8 @@ from ..energies import family, names
 from ..errors import InvalidInputError
 from ..fit import FIT_METHODS, TrainSettings, build_model, check_fit_method, fit_model
 from ..fit.run_dir import check_run_target
-from .common import (add_data_source, add_figure_format, check_out_dir, count, figure_formats, key_value, load_demos,
+from .common import (MAX_EPOCHS, MAX_ITERATIONS, MAX_RESTARTS, MAX_THREADS, add_data_source, add_figure_format,
+                     check_out_dir, count, figure_formats, key_value, load_demos, readable, seed,
                      positive, widths)
 
 HELP = "train a stable field on demonstrations and save it"
@@ -41,7 +42,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     add_data_source(p, default_shape="Snake")
     p.add_argument("--energy", default="ref", choices=names(), help="energy family")
     p.add_argument("--fit", default="joint", choices=FIT_METHODS, help=_fit_methods_help())
-    p.add_argument("--energy-iterations", type=count(1), default=500, help="iterations of the energy-first step")
+    p.add_argument("--energy-iterations", type=count(1, MAX_ITERATIONS, "time"), default=500, help="iterations of the energy-first step")
     p.add_argument("--energy-option", action="append", type=key_value, default=[], metavar="KEY=VALUE",
                    help="an energy option (repeatable), VALUE in JSON, e.g. --energy-option terms=5")
     p.add_argument("--hidden", type=widths, default=[200, 200], help="hidden widths of o, comma-separated")
@@ -55,12 +56,12 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="converged (default): Adam with a nominal term against Eq. 5's dead gradient, a corrective tube of samples "
                         "around the demonstrations, the best iterate and an L-BFGS polish (lyapcert.fit.converge); "
                         "adam: the paper's loop of constant-rate Adam on Eq. 2's loss, last iterate")
-    p.add_argument("--epochs", type=count(1), default=None, help="full-batch Adam epochs (default 600 with the converged trainer, 1000 with adam)")
-    p.add_argument("--polish-iterations", type=count(0), default=150, help="L-BFGS iterations after Adam (converged trainer)")
-    p.add_argument("--restarts", type=count(1), default=1, help="short Adam starts, the best by training loss continued (converged trainer)")
+    p.add_argument("--epochs", type=count(1, MAX_EPOCHS, "time"), default=None, help="full-batch Adam epochs (default 600 with the converged trainer, 1000 with adam)")
+    p.add_argument("--polish-iterations", type=count(0, MAX_ITERATIONS, "time"), default=150, help="L-BFGS iterations after Adam (converged trainer)")
+    p.add_argument("--restarts", type=count(1, MAX_RESTARTS), default=1, help="short Adam starts, the best by training loss continued (converged trainer)")
     p.add_argument("--lr", type=positive, default=0.01, help="Adam learning rate")
-    p.add_argument("--seed", type=int, default=0, help="random seed (weights are initialised from it)")
-    p.add_argument("--threads", type=count(1), default=None, help="torch CPU threads (default: torch's choice)")
+    p.add_argument("--seed", type=seed, default=0, help="random seed (weights are initialised from it)")
+    p.add_argument("--threads", type=count(1, MAX_THREADS), default=None, help="torch CPU threads (default: torch's choice)")
     p.add_argument("--out", type=Path, default=Path("runs/lyapcert"), help="output directory (refused if it holds a run, unless --force)")
     p.add_argument("--force", action="store_true",
                    help="replace the run in --out: its model, and its reports and exports (audit.json, certificate.json, "
@@ -119,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
               if conv else f"{fitted.info['epochs']} Adam epochs")
     print(f"energy {args.energy} ({args.fit}, {fitted.info['trainer']}): {stages} in {fitted.fit.seconds:.1f} s, "
           f"loss {fitted.fit.best_loss:.4g} (kept) / {fitted.fit.final_loss:.4g} (last)")
-    print(f"V_rmse = {fitted.v_rmse:.4f} (data units per second)")
+    print(f"V_rmse = {readable(fitted.v_rmse)} (data units per second)")
     ratios = fitted.reach_time_ratio
     for i, (ok, dist) in enumerate(zip(fitted.rollouts.converged, fitted.rollouts.final_distance * demos.scale)):
         when = f", in {ratios[i]:.2f}x the demonstration's time" if ok else ""

@@ -29,6 +29,17 @@ from .validation import (
 #: Default ``target_tol`` of :func:`from_arrays` and the file loaders.
 DEFAULT_TARGET_TOL = 1e-2
 
+#: A sample farther from the target, or faster, than this many times the data's typical
+#: distance or speed (their 90th percentile) is refused as an outlier (:func:`from_arrays`).
+OUTLIER_RATIO = 1e6
+
+#: Smallest accepted extent of the positions around the target (largest ``|x_i - target_i|``):
+#: below it squared distances underflow float64 (``(1e-150)^2 = 1e-300``).
+MIN_EXTENT = 1e-150
+
+#: How many offending demos or samples an error message lists (it says how many there are).
+SHOWN = 3
+
 
 def _times_list(times: Any, lengths: list[int], dt: Any) -> list[Any]:
     """One (unchecked) time vector per demo, from ``times`` in any accepted layout or ``dt``."""
@@ -76,23 +87,70 @@ def _finite_differences(p: np.ndarray, t: np.ndarray, k: int) -> np.ndarray:
 
 
 def _check_common_target(pos: list[np.ndarray], target: np.ndarray, target_tol: float, given: bool) -> None:
-    """Raise DataError if a demo ends farther than ``target_tol * max |x - target|`` from ``target``."""
+    """Raise DataError if a demo ends farther than ``target_tol * max |x - target|`` from
+    ``target``: one line naming how many demos do, the first few, and the fixes (the
+    ``--target-tol`` that would accept them all)."""
     extent = max(float(np.linalg.norm(p - target, axis=1).max()) for p in pos)
     tol = target_tol * extent
-    bad = []
-    for k, p in enumerate(pos):
-        d = float(np.linalg.norm(p[-1] - target))
-        if d > tol:
-            ratio = f"{d / tol:.3g}x" if tol > 0 else "infinitely many times"
-            bad.append(f"demo {k} ends at distance {d:.4g} from the target ({ratio} the tolerance)")
-    if bad:
-        origin = "given target" if given else "target (mean of the final points)"
-        raise DataError(
-            f"the demos do not share a common {origin} {np.array2string(target, precision=4)}: "
-            f"tolerance {tol:.4g} = target_tol {target_tol:g} x data extent {extent:.4g}; "
-            + "; ".join(bad)
-            + ". Pass target= explicitly (lyapcert fit: --target X,Y), raise target_tol (--target-tol), or drop demos with subset()."
+    ends = np.array([float(np.linalg.norm(p[-1] - target)) for p in pos])
+    bad = np.flatnonzero(ends > tol)
+    if not bad.size:
+        return
+    shown = [f"demo {k} ends at distance {ends[k]:.4g}" + (f" ({ends[k] / tol:.3g}x the tolerance)" if tol > 0 else "")
+             for k in bad[:SHOWN]]
+    more = f", ... ({bad.size - SHOWN} more)" if bad.size > SHOWN else ""
+    origin = "given target" if given else "target (mean of the final points)"
+    raise DataError(
+        f"the demos do not share a common {origin} {np.array2string(target, precision=4, threshold=8)}: "
+        f"{bad.size} of {len(pos)} end farther than the tolerance {tol:.4g} = target_tol {target_tol:g} x data extent "
+        f"{extent:.4g}; {'; '.join(shown)}{more}. Give the target (lyapcert fit --target "
+        f"X,Y,...; Python target=), raise the tolerance (--target-tol {_above(ends.max() / extent)} accepts them all; "
+        f"target_tol=), or drop those demos from the data (Python: Demonstrations.subset)"
+    )
+
+
+def _above(x: float) -> str:
+    """A short decimal a little above ``x`` (a tolerance that accepts ``x``)."""
+    return f"{float(f'{x * 1.01:.2g}'):g}" if float(f"{x * 1.01:.2g}") > x else f"{x * 1.1:.3g}"
+
+
+def _check_extent(pos: list[np.ndarray], target: np.ndarray, scale_given: bool) -> None:
+    """InvalidInputError for positions whose extent around the target is 0 (without an
+    explicit scale) or below :data:`MIN_EXTENT` (their squares underflow float64)."""
+    extent = max(float(np.abs(p - target).max()) for p in pos)
+    if extent == 0 and not scale_given:
+        raise InvalidInputError(
+            "every sample coincides with the target, so the data have no extent and no default scale "
+            "(max |x - target| = 0): check the data; if that is intended, give the scale (store a 'scale' "
+            "entry in the .npz file, or in Python pass scale= explicitly)"
         )
+    if 0 < extent < MIN_EXTENT:
+        raise InvalidInputError(
+            f"the positions lie within {extent:.3g} of the target (largest |x_i - target_i|), too close to 0 for "
+            f"float64 (distances square to below 1e-300 and underflow; at least {MIN_EXTENT:g} is needed): store "
+            f"them in a smaller length unit, e.g. multiplied by {10.0 ** -np.floor(np.log10(extent)):.0e}"
+        )
+
+
+def _check_outliers(pos: list[np.ndarray], vel: list[np.ndarray], target: np.ndarray) -> None:
+    """InvalidInputError naming the samples whose distance from the target or whose speed is
+    more than :data:`OUTLIER_RATIO` times the data's typical one (the 90th percentile over all
+    samples): a stray entry such as a velocity of 1e149 among speeds of 1 trains to a loss of
+    1e295 and ruins the fit without a word."""
+    for what, arrays, origin in (("distance from the target", pos, target), ("speed", vel, 0.0)):
+        mags = [np.linalg.norm(a - origin, axis=1) for a in arrays]
+        typical = float(np.percentile(np.concatenate(mags), 90))
+        if typical <= 0:
+            continue
+        hits = [(k, int(i), float(m[i])) for k, m in enumerate(mags) for i in np.flatnonzero(m > OUTLIER_RATIO * typical)]
+        if hits:
+            shown = "; ".join(f"demo {k} sample {i}: {v:.4g}" for k, i, v in hits[:SHOWN])
+            more = f"; ... ({len(hits) - SHOWN} more)" if len(hits) > SHOWN else ""
+            raise InvalidInputError(
+                f"{len(hits)} sample(s) have a {what} more than {OUTLIER_RATIO:g} times the data's typical one "
+                f"({typical:.4g}, the 90th percentile): {shown}{more}; correct or remove them in the data (a unit "
+                f"mix-up or a corrupt entry?)"
+            )
 
 
 def from_arrays(
@@ -121,6 +179,11 @@ def from_arrays(
         target_tol: every demo must end within ``target_tol * max|x - target|`` of the
             target (DataError naming the demo and the distance otherwise); None skips it.
         scale: length of the scaled coordinates; default ``max |x - target|``.
+
+    Refused besides shapes and values (InvalidInputError): positions whose extent around the
+    target is below :data:`MIN_EXTENT` (or 0 without ``scale``), and outliers: a sample whose
+    distance from the target or whose speed exceeds :data:`OUTLIER_RATIO` times the data's
+    typical one (the message names the demo and the sample).
         units: the length unit of the positions (``"mm"``), for axis labels; None: unknown.
     """
     pos_in = demo_list(positions, "positions", 2)
@@ -144,6 +207,8 @@ def from_arrays(
 
     given = target is not None
     tgt = check_target(target, n) if given else np.mean([p[-1] for p in pos], axis=0)
+    _check_extent(pos, tgt, scale is not None)
+    _check_outliers(pos, vel, tgt)
 
     if target_tol is not None:
         if not (is_finite_real(target_tol) and target_tol >= 0):
@@ -152,10 +217,5 @@ def from_arrays(
 
     if scale is None:
         scale = max(float(np.linalg.norm(p - tgt, axis=1).max()) for p in pos)
-        if scale <= 0:
-            raise InvalidInputError(
-                "every sample coincides with the target, so the default scale max|x - target| "
-                "is 0; pass scale= explicitly"
-            )
     check_scaled(pos, vel, tgt, check_scale(scale))
     return Demonstrations(tuple(pos), tuple(vel), tuple(tim), tgt, scale, name, check_units(units))

@@ -25,6 +25,7 @@ from .validation import (
     check_velocities,
     demo_list,
     is_finite_real,
+    printable,
     readonly,
 )
 
@@ -39,7 +40,8 @@ class Demonstrations:
         times: one ``(T_i,)`` strictly increasing array per demo.
         target: ``(n,)`` common end point; the origin of the scaled coordinates.
         scale: positive length used by the scaled coordinates (``x_s = (x - target) / scale``).
-        name: label used in reports and plots.
+        name: label used in reports and plots; characters that are not printable (ESC, CR,
+            ...) are stored as their escapes (``\\x1b``), so a file's name cannot drive a terminal.
         units: the length unit of the positions (``"mm"`` for LASA), used in axis labels;
             velocities are in ``units`` per time unit of ``times``. None when unknown (the
             figures then label their axes without a unit).
@@ -75,6 +77,7 @@ class Demonstrations:
             tim.append(readonly(check_times(tim_in[k], k, p.shape[0])))
         if not isinstance(self.name, str):
             raise InvalidInputError(f"name must be a str; got {type(self.name).__name__}")
+        object.__setattr__(self, "name", printable(self.name))  # a file's name reaches terminals and reports
         object.__setattr__(self, "positions", tuple(pos))
         object.__setattr__(self, "velocities", tuple(vel))
         object.__setattr__(self, "times", tuple(tim))

@@ -20,6 +20,23 @@ from ..errors import DataError, DimensionError, InvalidInputError
 MAX_ABS = 1e150
 
 
+def printable(text: str) -> str:
+    """``text`` with every character that is not printable (``str.isprintable``: controls such
+    as ESC, BEL, CR, NUL, format characters such as bidirectional overrides, line separators)
+    but the space replaced by its escape ``\\xNN`` / ``\\uNNNN``, so that a name
+    read from a file cannot move the cursor, recolour or rewrite what a terminal shows."""
+    if all(c.isprintable() or c == " " for c in text):
+        return text
+    out = []
+    for c in text:
+        if not (c.isprintable() or c == " "):
+            code = ord(c)
+            out.append(f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}" if code < 0x10000 else f"\\U{code:08x}")
+        else:
+            out.append(c)
+    return "".join(out)
+
+
 def is_finite_real(value: Any) -> bool:
     """Whether ``value`` is a finite real number (``bool`` excluded)."""
     return not isinstance(value, bool) and isinstance(value, numbers.Real) and bool(np.isfinite(value))
@@ -140,8 +157,9 @@ def check_units(units: Any) -> str | None:
     if not isinstance(units, str):
         raise InvalidInputError(f"units must be a str such as 'mm' or None; got {type(units).__name__}")
     text = units.strip()
-    if len(text) > 32 or "\n" in text or "\r" in text:
-        raise InvalidInputError(f"units must be a short one-line name such as 'mm' (at most 32 characters); got {units!r}")
+    if len(text) > 32 or printable(text) != text:
+        raise InvalidInputError(f"units must be a short one-line name of printable characters such as 'mm' (at most 32 "
+                                f"characters); got {units!r}")
     return text or None
 
 

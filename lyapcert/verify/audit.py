@@ -3,7 +3,9 @@
 The audit is a pipeline of stages over one :class:`_AuditState`:
 
 1. *grid* -- ``V``, ``gradV``, ``f`` and ``Vdot`` on a dense grid of the box (a point budget,
-   default 1e5: 316^2 in 2-D, 46^3 in 3-D); the normalising scales of
+   default 1e5: 316^2 in 2-D, 46^3 in 3-D; where the grid would have fewer than 3 points per
+   axis, from 11-D at the default budget, as many scrambled Sobol points instead, see
+   :func:`~lyapcert.verify.points.grid_points`); the normalising scales of
    :mod:`lyapcert.verify.conditions` are measured there;
 2. *exact* -- ``V(0) = 0``, ``f(0) = 0`` and finiteness on the grid;
 3. *samples* -- the shell ``r_min/100 <= |x| <= r_min`` (local positivity) and the far shell
@@ -29,9 +31,8 @@ from typing import Any, Callable
 import casadi as ca
 import numpy as np
 
-from ..errors import InvalidInputError, UnknownNameError
 from . import conditions as C
-from .audit_options import check_options
+from .audit_options import check_options, check_r_min, select_conditions
 from .audit_report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
 from .domain import resolve_domain
 from .local import LocalRun, LocalSearch, empty_run, ipopt_options, newton_polish
@@ -59,10 +60,13 @@ def audit(energy: Any, field: Any = None, domain: Any = None, **options: Any) ->
             unless the field is a FittedModel, which carries its data.
 
     Options (keyword):
-        budget (1e5): grid points; ``floor(budget^(1/n))`` per axis.
+        budget (1e5): grid points; ``floor(budget^(1/n))`` per axis, or ``budget`` scrambled
+            Sobol points (seeded with ``seed``) when that is fewer than 3; the report's
+            ``grid`` says which (``sampling``, ``resolution``).
         r_min (0.01 x box diameter): radius of the ball around the target excluded from the
             positivity, decrease, critical-point and guard searches (checked by
-            ``local_positivity`` instead).
+            ``local_positivity`` instead); it must lie in ``[1e-12 R, R)`` with ``R`` the box's
+            radius, its farthest point from the target (InvalidInputError otherwise).
         top_k (10), random_starts (20): IPOPT starts per condition; ``local=False`` (or both
             0) runs the grid stage only.
         max_iter (100): IPOPT iterations per start; ``ipopt_options``: more IPOPT options.
@@ -103,6 +107,7 @@ class _Grid:
     outside: np.ndarray  # |x| >= r_min
     finite: np.ndarray  # every term finite
     spacing: float
+    start_distance: float  # least distance between two IPOPT starts taken from these points
 
 
 @dataclasses.dataclass
@@ -151,6 +156,7 @@ def _prepare(energy: Any, field: Any, domain: Any, opt: dict[str, Any]) -> _Audi
         r_min, r_rule = 0.01 * float(np.linalg.norm(hi - lo)), "default: 0.01 x box diameter"
     else:
         r_min, r_rule = float(opt["r_min"]), "given"
+    check_r_min(r_min, lo, hi)
     notes = []
     if np.any(lo > 0) or np.any(hi < 0):
         notes.append("the box does not contain the target (origin); the audit still treats the origin as the target")
@@ -160,23 +166,8 @@ def _prepare(energy: Any, field: Any, domain: Any, opt: dict[str, Any]) -> _Audi
         notes.append(f"domain: {domain_rule}")
     far_radius = opt["far_factor"] * float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))))  # farthest corner
     results = {c: ConditionResult(name=c, **C.describe(c, tol, r_min, opt["far_factor"], prob.guard))
-               for c in _select_conditions(opt["conditions"], prob)}
+               for c in select_conditions(opt["conditions"], prob)}
     return _AuditState(opt, tol, rng, prob, lo, hi, domain_rule, r_min, r_rule, far_radius, results, notes)
-
-
-def _select_conditions(requested: Any, prob: Problem) -> list[str]:
-    """The conditions to search, in :data:`~lyapcert.verify.conditions.CONDITIONS` order."""
-    applicable = [c for c in C.CONDITIONS if (c not in C.NEEDS_FIELD or prob.has_field) and (c != "guard" or prob.guard is not None)]
-    if requested is None:
-        return applicable
-    req = [requested] if isinstance(requested, str) else list(requested)
-    for c in req:
-        if c not in C.CONDITIONS:
-            raise UnknownNameError(f"unknown condition {c!r}; expected some of {C.CONDITIONS}")
-        if c not in applicable:
-            why = "a field exposing .guard (StableDynamics)" if c == "guard" else "a field"
-            raise InvalidInputError(f"condition {c!r} needs {why}")
-    return [c for c in C.CONDITIONS if c in req]
 
 
 def _all_finite(terms: dict[str, np.ndarray], has_field: bool) -> np.ndarray:
@@ -192,16 +183,20 @@ def _evaluate_grid(st: _AuditState) -> None:
     """The grid, its terms, the scales measured on it and (torch) the twin's deviation."""
     prob = st.prob
     t0 = time.perf_counter()
-    X, resolution, spacing = grid_points(st.lo, st.hi, st.opt["budget"])
+    X, cover = grid_points(st.lo, st.hi, st.opt["budget"], st.opt["seed"])
     terms, backend = prob.grid_terms(X, st.opt["grid_backend"])
     seconds = st.timings["grid"] = time.perf_counter() - t0
     outside = np.linalg.norm(X, axis=1) >= st.r_min
     finite = _all_finite(terms, prob.has_field)
-    st.grid = _Grid(X, terms, outside, finite, spacing)
+    st.grid = _Grid(X, terms, outside, finite, cover["spacing"], cover["start_distance"])
     st.sc = C.measure_scales(X[finite], {k: v[finite] for k, v in terms.items()}, outside[finite])
-    st.grid_info = {"points": int(X.shape[0]), "resolution": resolution, "spacing": spacing, "backend": backend,
-                    "seconds": seconds, "points_per_second": X.shape[0] / max(seconds, 1e-12),
+    st.grid_info = {"points": int(X.shape[0]), **{k: v for k, v in cover.items() if k != "start_distance"},
+                    "backend": backend, "seconds": seconds, "points_per_second": X.shape[0] / max(seconds, 1e-12),
                     "outside_ball": int(outside.sum())}
+    if cover["sampling"] == "sobol":
+        m = int(np.floor(st.opt["budget"] ** (1.0 / prob.n) + 1e-9))
+        st.notes.append(f"grid stage: {X.shape[0]} scrambled Sobol points (seed {st.opt['seed']}) instead of a regular "
+                        f"grid, which would have {m} point(s) per axis in {prob.n} dimensions (only the box's corners)")
     if backend == "torch":
         twin_diff = _twin_difference(st)
         st.grid_info["twin_max_rel_diff"] = twin_diff
@@ -307,7 +302,7 @@ def _local_searches(st: _AuditState) -> None:
     _score_grid(st)
     if st.do_local:
         for name, s in st.grid_scores.items():
-            starts = np.vstack([grid.X[spread_top(grid.X, s, opt["top_k"], 3 * grid.spacing)], rand])
+            starts = np.vstack([grid.X[spread_top(grid.X, s, opt["top_k"], grid.start_distance)], rand])
             st.results[name].starts = starts.shape[0]
             if name == "decrease":
                 _search_decrease(st, starts, r2)
@@ -352,6 +347,8 @@ def _search(st: _AuditState, name: str, objective: Any, constraints: list[tuple[
             starts: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, x: Any = None) -> None:
     """One NLP in ``x`` (default the problem's symbol) from ``starts``; its final iterates
     join the condition's."""
+    if not starts.shape[0]:  # nothing to start from (e.g. every start on the other piece of Eq. 5)
+        return
     t = time.perf_counter()
     search = LocalSearch(st.prob.x if x is None else x, objective, constraints, st.ipopts, f"audit_{name}")
     out = search.run(starts, lbx, ubx, st.opt["local_mode"])
@@ -373,6 +370,8 @@ def _search_decrease(st: _AuditState, starts: np.ndarray, r2: Any) -> None:
     xp = pieces["x"]
     r2p = ca.dot(xp, xp)
     ball = [(r2p, r_min**2, np.inf)]
+    if not starts.shape[0]:
+        return
     sw = ca.Function("switch", [xp], [pieces["switch"]])
     active = np.array(sw.map(starts.shape[0])(np.clip(starts, lo, hi).T), dtype=float).ravel() >= 0
     _search(st, "decrease", -pieces["inactive"] / (nu * r2p), ball + [(pieces["switch"], -np.inf, 0.0)], starts[~active], lo, hi, xp)

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InvalidInputError, UnknownNameError
+from . import conditions as C
 
 DEFAULTS: dict[str, Any] = {
     "budget": 100_000,
@@ -66,3 +67,40 @@ def check_options(options: dict[str, Any]) -> dict[str, Any]:
     if opt["nlp_symbol"] not in ("auto", "SX", "MX"):
         raise InvalidInputError(f"audit option nlp_symbol must be 'auto', 'SX' or 'MX', got {opt['nlp_symbol']!r}")
     return opt
+
+
+#: Smallest ``r_min`` relative to the box's radius: the local positivity shells reach down to
+#: ``r_min / 100``, where ``V ~ (1e-14)^2 Vtyp`` would already be far below the rounding of ``V(0)``.
+MIN_R_MIN_RATIO = 1e-12
+
+
+def check_r_min(r_min: float, lo: np.ndarray, hi: np.ndarray) -> None:
+    """InvalidInputError unless ``1e-12 R <= r_min < R``, ``R`` the box's radius (its farthest
+    point from the target): a larger ball covers the box and leaves nothing to search."""
+    radius = float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))))
+    if not r_min < radius:
+        raise InvalidInputError(
+            f"r_min {r_min:.4g} is not less than the box's radius {radius:.4g} (its farthest point from the target): the "
+            f"excluded ball |x| < r_min covers the whole box and leaves nothing to search; give a smaller r_min "
+            f"(lyapcert audit --r-min; default 0.01 x box diameter)"
+        )
+    if r_min < MIN_R_MIN_RATIO * radius:
+        raise InvalidInputError(
+            f"r_min {r_min:.4g} is below {MIN_R_MIN_RATIO:g} x the box's radius {radius:.4g}: the local positivity shells "
+            f"down to r_min/100 would lie where V is rounding noise next to V(0); give r_min >= {MIN_R_MIN_RATIO * radius:.3g}"
+        )
+
+
+def select_conditions(requested: Any, prob: Any) -> list[str]:
+    """The conditions to search, in :data:`~lyapcert.verify.conditions.CONDITIONS` order."""
+    applicable = [c for c in C.CONDITIONS if (c not in C.NEEDS_FIELD or prob.has_field) and (c != "guard" or prob.guard is not None)]
+    if requested is None:
+        return applicable
+    req = [requested] if isinstance(requested, str) else list(requested)
+    for c in req:
+        if c not in C.CONDITIONS:
+            raise UnknownNameError(f"unknown condition {c!r}; expected some of {C.CONDITIONS}")
+        if c not in applicable:
+            why = "a field exposing .guard (StableDynamics)" if c == "guard" else "a field"
+            raise InvalidInputError(f"condition {c!r} needs {why}")
+    return [c for c in C.CONDITIONS if c in req]

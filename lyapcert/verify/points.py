@@ -4,19 +4,47 @@ the regions searched."""
 
 from __future__ import annotations
 
+import warnings
+from typing import Any
+
 import numpy as np
 
 
-def grid_points(lo: np.ndarray, hi: np.ndarray, budget: int) -> tuple[np.ndarray, list[int], float]:
-    """The regular grid of the box with ``m = max(2, floor(budget^(1/n)))`` points per axis:
-    ``(points (m^n, n), [m] * n, largest spacing)``."""
+#: Fewest points per axis of the audit's regular grid: with fewer (``floor(budget^(1/n)) < 3``,
+#: e.g. 100 000 points in 12-D) the grid would be the box's corners only, and
+#: :func:`grid_points` samples the box with scrambled Sobol points instead.
+MIN_GRID_PER_AXIS = 3
+
+
+def grid_points(lo: np.ndarray, hi: np.ndarray, budget: int, seed: int = 0) -> tuple[np.ndarray, dict[str, Any]]:
+    """The first-stage points of the audit and what they cover: ``(points (N, n), info)``.
+
+    The regular grid with ``m = floor(budget^(1/n))`` points per axis when ``m >= 3``
+    (``info``: ``sampling="grid"``, ``resolution=[m] * n``, ``spacing`` the largest grid
+    step, and ``start_distance = 3 spacing``, the least distance between two IPOPT starts);
+    else ``budget`` scrambled Sobol points of the box (``scipy.stats.qmc.Sobol``, scrambled
+    with ``seed``; ``sampling="sobol"``, ``resolution=[]``, ``spacing`` the side of the cube
+    each point stands for, ``(volume / budget)^(1/n)``, which is also ``start_distance``)
+    among them the box's centre and the target (the origin, when in the box).
+    """
     n = lo.size
-    m = max(2, int(np.floor(budget ** (1.0 / n) + 1e-9)))
-    axes = [np.linspace(lo[i], hi[i], m) for i in range(n)]
-    mesh = np.meshgrid(*axes, indexing="ij")
-    X = np.stack([a.ravel() for a in mesh], axis=1)
-    spacing = float(np.max((hi - lo) / (m - 1)))
-    return X, [m] * n, spacing
+    m = int(np.floor(budget ** (1.0 / n) + 1e-9))
+    if m >= MIN_GRID_PER_AXIS:
+        axes = [np.linspace(lo[i], hi[i], m) for i in range(n)]
+        mesh = np.meshgrid(*axes, indexing="ij")
+        X = np.stack([a.ravel() for a in mesh], axis=1)
+        spacing = float(np.max((hi - lo) / (m - 1)))
+        return X, {"sampling": "grid", "resolution": [m] * n, "spacing": spacing, "start_distance": 3 * spacing}
+    from scipy.stats import qmc
+
+    centre = 0.5 * lo + 0.5 * hi
+    extra = [centre] + ([np.zeros(n)] if np.all(lo <= 0) and np.all(hi >= 0) and np.any(centre != 0) else [])
+    with warnings.catch_warnings():  # "balance properties ... n = 2^m": any budget is allowed
+        warnings.simplefilter("ignore", UserWarning)
+        U = qmc.Sobol(d=n, scramble=True, seed=np.random.default_rng(seed)).random(max(budget - len(extra), 1))
+    X = np.vstack([lo + U * (hi - lo), *extra])
+    spacing = float(np.exp(np.mean(np.log(hi - lo))) / X.shape[0] ** (1.0 / n))
+    return X, {"sampling": "sobol", "resolution": [], "spacing": spacing, "start_distance": spacing, "seed": int(seed)}
 
 
 def directions(n: int, count: int, rng: np.random.Generator) -> np.ndarray:
