@@ -340,3 +340,59 @@ def test_structural_gradient_norm_bound_holds_where_a_family_has_one(name, dim, 
     g = V.grad(P).norm(dim=-1).numpy()
     applies = cond >= 0
     assert np.all(lb[applies] <= g[applies] * (1 + 1e-9) + 1e-300)
+
+
+# ------------------------------------------------------------------ smoothness (issue 25)
+def _variants():
+    """Every family with its defaults and with each other value of each choice option (REF's
+    ``activation``): the instances whose smoothness the family must derive from its options."""
+    out = []
+    for name in FAMILIES:
+        out.append((name, {}))
+        for opt in family(name).option_spec:
+            out += [(name, {opt.name: c}) for c in getattr(opt, "choices", ()) if c != opt.default]
+    return out
+
+
+def _largest_gradient_jump(V, dim: int, seed: int, points: int = 4001, sub: int = 200) -> float:
+    """Along a random segment that avoids the target: the step of ``gradV`` between two
+    neighbouring points that changes most, re-measured on ``sub`` steps inside it. The ratio
+    (largest sub-step over the whole step) is about ``1 / sub`` where ``gradV`` is continuous
+    (its change shrinks with the step) and about 1 at a jump (all of it happens in one
+    sub-step)."""
+    rng = np.random.default_rng(seed)
+    a, b = rng.uniform(-2, 2, size=(2, dim))
+    a += 0.5 * np.sign(a)  # keep the segment away from the target, where NEUM's Hessian is unbounded
+    t = np.linspace(0.0, 1.0, points)[:, None]
+    g = V.grad(torch.as_tensor(a + t * (b - a))).numpy()
+    steps = np.linalg.norm(np.diff(g, axis=0), axis=1)
+    i = int(np.argmax(steps))
+    s = np.linspace(t[i, 0], t[i + 1, 0], sub + 1)[:, None]
+    gs = V.grad(torch.as_tensor(a + s * (b - a))).numpy()
+    return float(np.linalg.norm(np.diff(gs, axis=0), axis=1).max() / max(steps[i], 1e-300))
+
+
+@pytest.mark.parametrize("name,opts", _variants(), ids=lambda v: str(v) if isinstance(v, str) else ",".join(f"{k}={x}" for k, x in v.items()))
+@settings(max_examples=6, deadline=None)
+@given(seed=seeds, scale=scales)
+def test_declared_smoothness_is_what_the_instance_computes(name, opts, seed, scale):
+    """The claim certifiers read (``V.smoothness``) is derived from the instance's options and
+    holds on sampled segments: where it says C1, ``gradV`` has no jump; the class-level claim
+    (what holds for every option) is never stronger than an instance's. Issue 25: REF with
+    ``activation="relu"`` declared C-infinity and its gradient jumps."""
+    from lyapcert.energies import at_least
+
+    V = random_energy(name, 2, seed, scale, **opts)
+    assert at_least(V.smoothness, family(name).properties.smoothness)
+    if at_least(V.smoothness, "C1"):
+        assert max(_largest_gradient_jump(V, 2, seed + k) for k in range(3)) < 0.2, f"{name} {opts} declares {V.smoothness}"
+
+
+def test_ref_with_relu_is_only_c0_and_its_gradient_jumps():
+    """The plant: REF's ReLU networks make ``gradV`` jump, so its smoothness must be C0 (and
+    the default tanh REF's, C-infinity); the jump detector sees the difference."""
+    relu = random_energy("ref", 2, 0, 1.0, activation="relu")
+    assert relu.smoothness == "C0" and make("ref", 2).smoothness == "Cinf"
+    assert make("ref_paper", 2, activation="relu").smoothness == "C0"
+    assert max(_largest_gradient_jump(relu, 2, k) for k in range(3)) > 0.5
+    assert max(_largest_gradient_jump(random_energy("ref", 2, 0, 1.0), 2, k) for k in range(3)) < 0.2

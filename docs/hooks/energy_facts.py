@@ -67,7 +67,10 @@ def family_markdown(name: str) -> str:
     rows = ["| declared by construction, for every weight | |", "|---|---|"]
     for attr, label in PROPERTY_ROWS:
         rows.append(f"| {_cell(label)} | {'yes' if getattr(props, attr) else 'no'} |")
-    rows.append(f"| smoothness away from the target | {props.smoothness} |")
+    default = energies.make(name, 2).smoothness  # an instance derives its own from its options
+    rows.append(f"| smoothness away from the target | {props.smoothness}"
+                + (f" for every option; {default} with the defaults (`V.smoothness`)" if default != props.smoothness else "")
+                + " |")
     rows += [
         "",
         "| capability | |",

@@ -7,7 +7,7 @@ options (:mod:`lyapcert.energies.option_spec`) and its capabilities (``has_close
 ``has_gradient_norm_bound``, ``fit_methods``).
 """
 
-from .base import Energy, EnergyProperties
+from .base import SMOOTHNESS, Energy, EnergyProperties, at_least
 from .registry import family, from_file_dict, load_energy, make, names, options, register
 
 # Importing a family module registers it.
@@ -35,4 +35,6 @@ __all__ = [
     "names",
     "options",
     "register",
+    "SMOOTHNESS",
+    "at_least",
 ]

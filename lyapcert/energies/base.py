@@ -60,7 +60,10 @@ class EnergyProperties:
         radially_increasing: ``t -> V(t d)`` is strictly increasing on ``t > 0`` for every
             unit direction ``d`` (straight rays from the target).
         convex: ``V`` is convex.
-        smoothness: ``"C1"``, ``"C2"`` or ``"Cinf"`` away from the target.
+        smoothness: one of :data:`SMOOTHNESS` away from the target: ``"C0"`` (continuous and
+            piecewise smooth, e.g. through ReLU kinks: ``gradV`` jumps), ``"C1"``, ``"C2"`` or
+            ``"Cinf"``. On the class, what holds for *every* value of the options; an
+            instance's own (:attr:`Energy.smoothness`) is derived from its options.
     """
 
     positive_definite: bool
@@ -88,8 +91,21 @@ class EnergyProperties:
             smoothness=smoothness,
         )
 
+    def __post_init__(self) -> None:
+        if self.smoothness not in SMOOTHNESS:
+            raise TypeError(f"EnergyProperties: smoothness must be one of {SMOOTHNESS}, got {self.smoothness!r}")
+
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+#: The smoothness classes of :class:`EnergyProperties`, weakest first.
+SMOOTHNESS = ("C0", "C1", "C2", "Cinf")
+
+
+def at_least(smoothness: str, wanted: str) -> bool:
+    """Whether the class ``smoothness`` implies ``wanted`` (both in :data:`SMOOTHNESS`)."""
+    return SMOOTHNESS.index(smoothness) >= SMOOTHNESS.index(wanted)
 
 
 class Energy(torch.nn.Module, ABC):
@@ -159,6 +175,21 @@ class Energy(torch.nn.Module, ABC):
     @property
     def dtype(self) -> torch.dtype:
         return self._dtype
+
+    @property
+    def smoothness(self) -> str:
+        """The smoothness of what this energy computes, away from the target (one of
+        :data:`SMOOTHNESS`): derived from its options by the family (:meth:`_smoothness`, e.g.
+        REF with ``activation="relu"`` is only ``"C0"``), else the family's declaration
+        ``properties.smoothness``. The certifiers read this, never the class's claim alone:
+        Eq. 9, the projected field's continuity and Lyapunov's theorem need ``"C1"``."""
+        own = self._smoothness()
+        return type(self).properties.smoothness if own is None else own
+
+    def _smoothness(self) -> str | None:
+        """A family whose smoothness depends on its options returns it here (None: the
+        class declaration holds for every option)."""
+        return None
 
     def to_file_dict(self) -> dict[str, Any]:
         """A ``torch.load(weights_only=True)``-safe dict holding family, config and weights."""

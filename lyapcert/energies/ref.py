@@ -42,7 +42,12 @@ and in their ``properties``.
 both branches so that no NaN reaches autograd. Because ``V = lambda^2 r^2`` carries the
 factor ``r^2``, ``V(0) = 0`` and ``gradV(0) = 0`` exactly whatever ``d`` is, and near the
 target ``V ~ lambda(d, 0)^2 |xi|^2``: ``V`` is C1 at the target (``lambda(d, 0)`` depends on
-the direction, so it is not C2 there) and C-infinity elsewhere.
+the direction, so it is not C2 there) and, with a smooth hidden activation
+(:data:`SMOOTH_ACTIVATIONS`), C-infinity elsewhere. With ``activation="relu"`` the networks are
+piecewise linear, ``theta_i'`` and the direction networks' derivatives jump, and so does
+``gradV``: such an energy is only C0 (continuous, piecewise smooth), and says so
+(:attr:`~lyapcert.energies.Energy.smoothness`); the family's class-level declaration is C0,
+what holds for every activation.
 
 **Far from the target.** Beyond ``far_threshold`` (``max_i |x_i| > 2^(768 / (2n - 1))``, ``2^256``
 for ``n = 2``) ``r^2``, the pair radii ``r_s`` and the terms ``theta' |x|^2`` that every
@@ -164,6 +169,10 @@ class ReshapedEnergyBase(Energy):
         """``2n - 1``: each of the ``n - 1`` pull-back steps can multiply ``grad_y V ~ |x|`` by
         ``theta' r_s ~ |x|^2`` (an angle network that does not saturate)."""
         return 2 * self.dim - 1
+
+    def _smoothness(self) -> str:
+        """C-infinity away from the target with a smooth activation, C0 with ``relu``."""
+        return "Cinf" if self.activation in SMOOTH_ACTIVATIONS else "C0"
 
     @property
     @abstractmethod
@@ -410,6 +419,11 @@ class ReshapedEnergyBase(Energy):
         return 2 * lam * lam * r / denominator, lam
 
 
+#: The hidden activations that are C-infinity (softplus as the function ``log(1 + exp(z))``,
+#: which its overflow-free formula computes); any other makes REF only C0.
+SMOOTH_ACTIVATIONS = ("tanh", "softplus", "sigmoid", "silu")
+
+
 @final
 @register("ref")
 class ReshapedEnergy(ReshapedEnergyBase):
@@ -423,7 +437,7 @@ class ReshapedEnergy(ReshapedEnergyBase):
         unique_minimum=True,
         radially_increasing=False,  # increasing along rays of y = f_R(xi), not of xi
         convex=False,
-        smoothness="Cinf",
+        smoothness="C0",  # for every activation; an instance derives its own (_smoothness)
     )
     beta = SOFTPLUS_BETA
 
@@ -445,6 +459,6 @@ class PaperReshapedEnergy(ReshapedEnergyBase):
         unique_minimum=False,
         radially_increasing=False,
         convex=False,
-        smoothness="Cinf",
+        smoothness="C0",  # for every activation; an instance derives its own (_smoothness)
     )
     beta = FREE_BETA
