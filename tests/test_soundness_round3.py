@@ -205,3 +205,36 @@ def test_a_qf_whose_matrix_rounds_to_singular_is_not_positive_definite_by_constr
     assert cert.obligation("guard_inactive").status != "proved" and not cert.proved
     assert energy.float64_construction_issues()
     assert not make("qf", 2).float64_construction_issues()
+
+
+# ------------------------------------------------------------------ 8. smoothness claims (follow-up)
+def relu_ref_model() -> StableDynamics:
+    torch.manual_seed(0)
+    return small_model(make("ref", 2, activation="relu", hidden=(8,), rotation_hidden=(4,)))
+
+
+def test_a_field_on_a_c0_energy_is_refused_where_the_proof_needs_c1():
+    """REF with ReLU networks declared C-infinity, and certify's Eq. 9 (and the direct bound of
+    gradV . f) read Vdot along solutions of a field that jumps with gradV. Now V's claim is
+    derived from its options (C0), a decrease proof on such a field is refused before any
+    proof, certify_global refutes ``smoothness``, and V > 0 alone (no C1 needed) still runs."""
+    from lyapcert.errors import MissingCapabilityError
+
+    model = relu_ref_model()
+    assert model.energy.smoothness == "C0"
+    for route in ("auto", "direct"):
+        with pytest.raises(MissingCapabilityError, match=r"only C0 .*activation='tanh'"):
+            certify(model.energy, model, domain=BOX, route=route, time_limit=5)
+    rep = certify(model.energy, None, domain=BOX, time_limit=5, max_boxes=2000)
+    assert rep.conditions == ["positivity"]
+    cert = certify_global(model, time_limit=1, falsifier_samples=0)
+    assert cert.obligation("smoothness").status == "refuted" and not cert.proved
+    assert cert.verdict.startswith("not proved: smoothness refuted") and "activation = 'relu'" in cert.verdict
+
+
+def test_a_smooth_energy_s_claim_is_proved_and_reported():
+    model = small_model(make("ref", 2, hidden=(8,), rotation_hidden=(4,)))
+    cert = certify_global(model, time_limit=1, falsifier_samples=0)
+    assert cert.obligation("smoothness").status == "proved" and "'Cinf'" in cert.obligation("smoothness").evidence
+    rep = certify(model.energy, model, domain=BOX, time_limit=5, max_boxes=2000)
+    assert any(n.startswith("smoothness: V in C1") for n in rep.notes)

@@ -278,3 +278,20 @@ def test_options_and_inputs_are_checked():
     assert cut.verdict.startswith("undecided: the boxes budget") and cut.boxes["evaluated"] <= 10
     tiny_ball = certify(V, f, domain=SublevelSet(1e-9, within=BOX2), r_min=0.5)
     assert tiny_ball.verdict.startswith("undecided") and "smaller r_min" in tiny_ball.verdict
+
+
+def test_a_field_whose_target_is_not_an_equilibrium_has_no_region_of_attraction():
+    """Follow-up of issue 25: ``f = -x + (1e-3, 0)`` has ``f(0) != 0`` (its equilibrium is at
+    ``(1e-3, 0)``, inside the ball), and ``{|x|^2 <= c}`` was certified a region of attraction
+    of the target by largest_sublevel and by certify on a SublevelSet. Now the equilibrium is
+    an obligation there too: refuted, not certified; for ``f = -x`` it is proved and stated."""
+    x = sx()
+    V = quadratic(np.eye(2))
+    shifted = ca.Function("f", [x], [-x + ca.DM([1e-3, 0.0])])
+    for rep in (largest_sublevel(V, shifted, BOX2, time_limit=10),
+                certify(V, shifted, domain=SublevelSet(0.5, within=BOX2), time_limit=10)):
+        assert not rep.certified and "the target is not an equilibrium (f(0) = [ 0.001" in rep.verdict
+        assert any(n.startswith("equilibrium (refuted)") for n in rep.notes)
+    good = largest_sublevel(V, linear(-np.eye(2)), BOX2, time_limit=10)
+    assert good.certified and "The target is an equilibrium (f(0) = 0, f continuous at 0)" in good.statement
+    assert any(n.startswith("equilibrium (proved)") for n in good.notes)

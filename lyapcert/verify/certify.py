@@ -57,8 +57,11 @@ and the box's distance to the target) -- both depend on the energy alone, whose 
 whose intervals are much tighter than those of the full ``Vdot`` graph through the network
 ``o`` -- proves ``Vdot < 0`` on it (route ``"eq9"``). The identity is about the real-arithmetic
 field; the float64 torch field computes it up to rounding (``Vdot = -rho`` becomes ``-rho +
-O(1e-16 |a|)``). For an energy that is not C1 it holds where the gradient exists (lyapcert's
-families are all C1 away from the target).
+O(1e-16 |a|)``). It needs ``V`` in C1 (``gradV`` continuous, so is the field): the energy's own
+claim (``V.smoothness``, derived from its options) is read first, and a field built on an energy
+that is only C0 (REF with ``activation="relu"``) is refused by either route
+(:mod:`lyapcert.verify.preconditions`, which also re-checks a converted energy or field against
+its source on the box before any proof).
 
 **The guard test.** ``|gradV|^2`` is bounded below in two ways, and either suffices:
 
@@ -120,7 +123,6 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..dynamics import RHO_MODES, StableDynamics
 from ..energies import Energy
 from ..errors import InvalidInputError, UnknownNameError
 from .boxes import Boxes
@@ -131,7 +133,8 @@ from .domain import SublevelSet, resolve_domain
 from .equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
 from .equilibrium import equilibrium
 from .norms import outside_ball, scaled_diameter, uniform_in_boxes
-from .binding import field_modifications, float64_margin, nonfinite_tensors, twin_mismatch
+from .binding import float64_margin, nonfinite_tensors, twin_mismatch
+from .preconditions import RHO_SCALE_MIN, projected_field_check, recheck_conversions, smoothness_check
 from .problem import Guard, Problem, faithful_sx
 from .report_base import binding
 from .sublevel import certify_sublevel
@@ -161,9 +164,6 @@ SECOND_ORDER_CONDITION = 100.0
 SECOND_ORDER_GRAPH_MAX = 5000
 
 ROUTES = ("auto", "eq9", "direct")
-#: Below this ``rho_scale`` Eq. 9 is not used: the float64 field's ``Vdot = -rho + O(u (|o||gradV| + rho))``
-#: leaves ``rho`` under a million ulps of the terms it is computed from (see :func:`float64_margin`).
-RHO_SCALE_MIN = 1e-10
 #: Points at which the model is held equal to its twin after a search: one in each proved leaf
 #: (at most this many on the direct route, whose twin is the whole graph of f; on Eq. 9 only
 #: V and gradV are the twin's, and every proved leaf up to BINDING_LEAVES_EQ9 is sampled), then
@@ -306,6 +306,7 @@ def _resolve_inputs(energy: Any, field: Any, domain: Any, r_min: float | None, o
         notes.append("the box does not contain the target (origin); the ball is still taken around the origin")
     if prob.torch_energy and str(prob.energy.dtype) != "torch.float64":
         notes.append(f"the energy's dtype is {prob.energy.dtype}: samples are re-checked in that precision; the proof is of the CasADi twin (float64 weights)")
+    notes += smoothness_check(prob, "certify") + recheck_conversions(prob, lo, hi, "certify")  # before any proof
     return _Inputs(prob, opt, lo, hi, domain_rule, r_min, r_rule, notes)
 
 
@@ -357,32 +358,6 @@ class _Plan:
     guard: Guard | None
     rho_quadratic: bool
     structural: tuple[Any, Any] | None
-
-
-def projected_field_check(prob: Problem) -> tuple[bool, str]:
-    """Whether Eq. 9 applies: a StableDynamics on the certified energy, as lyapcert defines it.
-
-    Returns ``(ok, reason)``; ``reason`` says why not.
-    """
-    if not prob.has_field:
-        return False, "no field"
-    if not prob.torch_field:
-        return False, "the field is not a lyapcert StableDynamics"
-    f = prob.field
-    if f.energy is not prob.energy:
-        return False, "the field projects onto a different energy than the one certified"
-    for meth in ("forward", "terms", "terms_points", "to_casadi", "rho", "nominal", "denominator", "guard_term"):
-        if getattr(type(f), meth) is not getattr(StableDynamics, meth):
-            return False, f"{type(f).__name__} overrides StableDynamics.{meth}, so Eq. 5 may not be what it computes"
-    changed = field_modifications(f)
-    if changed:
-        return False, "the field is modified (" + "; ".join(changed) + "), so Eq. 5 may not be what it computes"
-    if prob.guard is None or not (f.rho_scale > 0 and f.guard > 0 and f.rho_mode in RHO_MODES):
-        return False, "rho_scale and guard must be > 0"
-    if f.rho_scale < RHO_SCALE_MIN:
-        return False, (f"rho_scale = {f.rho_scale:g} < {RHO_SCALE_MIN:g}: float64 rounding of Eq. 5 can exceed rho, so "
-                       "Eq. 9's real-arithmetic identity says little about the float64 field")
-    return True, ""
 
 
 def _plan(inputs: _Inputs) -> _Plan:

@@ -15,6 +15,13 @@ target) once these *obligations* hold, each about the energy alone except the fi
    ``(0, 1]`` is an error, never read as another mode);
 2b. ``equilibrium`` -- ``f(0) = 0`` and ``f`` continuous at the target
    (:mod:`lyapcert.verify.equilibrium`): no bound away from the target says so;
+2c. ``smoothness`` -- ``V`` is C1 away from the target, as the energy's own claim derived from its
+   options says (``V.smoothness``; REF with ``activation="relu"`` is only C0 and is refuted:
+   its ``gradV``, hence the field, jumps); proved only for a registered family;
+0. ``conversion`` (only for a function made by ``from_torch`` / ``from_onnx``) -- re-checked
+   against its source on cubes ``[-r, r]^n`` from ``rho0`` to ``rho_inf`` before anything else
+   (a mismatch is a refusal naming the point); always *open*, since samples on boxes say
+   nothing of ``R^n``: a converted function is never proved globally;
 3. ``positive_definite`` -- ``V(0) = 0 < V(x)`` for ``x != 0``;
 4. ``radially_unbounded`` -- ``V(x) -> inf`` as ``|x| -> inf``;
 5. ``guard_inactive`` -- ``|gradV(x)| |x| >= sqrt(gamma) V(x)`` for every ``x != 0``;
@@ -42,11 +49,13 @@ from typing import Any
 import numpy as np
 
 from ..dynamics import StableDynamics
+from ..energies import at_least
 from ..errors import InvalidInputError
 from .binding import twin_mismatch
 from .equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
 from .equilibrium import equilibrium
-from .certify import RHO_SCALE_MIN, projected_field_check, refuse_nonfinite_weights
+from .certify import refuse_nonfinite_weights
+from .preconditions import RHO_SCALE_MIN, converted, projected_field_check, recheck_conversions, smoothness_of
 from .global_families import PROPERTY_TESTS, exact_family, prove_guard_inactive
 from .global_falsifier import falsify_global, log_radius_points
 from .global_search import search
@@ -141,8 +150,9 @@ def certify_global(model: Any, *, rho0: float = 1e-6, rho_inf: float = 1e6, time
     gamma = prob.guard.value if projected and prob.guard.mode == "relative" else 0.0  # Guard: a checked mode
     rng = np.random.default_rng(seed)
     eq = equilibrium(prob, projected)
-    obligations = [_binding(prob, rng, binding_samples, rho0, rho_inf, projected), _guard_obligation(prob, projected, why),
-                   Obligation("equilibrium", EQUILIBRIUM_STATEMENT, eq.status, eq.method, eq.evidence)]
+    obligations = _conversion(prob, rho0, rho_inf) + [
+        _binding(prob, rng, binding_samples, rho0, rho_inf, projected), _guard_obligation(prob, projected, why),
+        Obligation("equilibrium", EQUILIBRIUM_STATEMENT, eq.status, eq.method, eq.evidence), _smoothness(prob)]
     obligations += _energy_obligations(prob, projected, gamma, rho0, rho_inf, time_limit, max_cells, seed)
     found = falsify_global(prob, gamma, projected, samples=falsifier_samples, r_lo=rho0 * rho0, r_hi=rho_inf * rho_inf,
                            seed=seed) if falsifier_samples > 0 else None
@@ -179,6 +189,37 @@ def _binding(prob: Problem, rng: np.random.Generator, m: int, rho0: float, rho_i
         return Obligation("binding", statement, "refuted", "float64 comparison on samples", bad.describe())
     return Obligation("binding", statement, "proved", f"compared at {X.shape[0]} points, |x| log-uniform in [{rho0:g}, {rho_inf:g}]",
                       "by samples: a mismatch on a set the samples miss is not seen")
+
+
+def _conversion(prob: Problem, rho0: float, rho_inf: float, boxes: int = 7, points: int = 256) -> list[Obligation]:
+    """A converted energy or field (from_torch / from_onnx) re-checked against its source on the
+    cubes ``[-r, r]^n``, ``r`` geometric from ``rho0`` to ``rho_inf`` (a mismatch is a refusal);
+    the obligation stays open: samples on boxes say nothing of the rest of ``R^n``."""
+    if not converted(prob):
+        return []
+    n = prob.n
+    for k, r in enumerate(np.geomspace(rho0, rho_inf, boxes)):
+        recheck_conversions(prob, -r * np.ones(n), r * np.ones(n), "certify_global", points=points, seed=k)
+    what = " and ".join(w for w, _ in converted(prob))
+    return [Obligation("conversion", "the converted functions compute what their sources compute, on R^n", "open",
+                       f"the converted {what} re-checked against the source at {points} points in each cube [-r, r]^n, "
+                       f"r = {rho0:g} .. {rho_inf:g} ({boxes} cubes): all agree",
+                       "a sample on boxes, not R^n: the converter's op-by-op reading is the argument, and no global "
+                       "proof rests on it")]
+
+
+def _smoothness(prob: Problem) -> Obligation:
+    """``V`` in C1 away from the target, as the energy itself claims it (derived from its options)."""
+    s, said = smoothness_of(prob.energy)
+    statement = "V is C1 away from the target (Lyapunov's theorem; Eq. 5's field contains gradV)"
+    if s is None:
+        return Obligation("smoothness", statement, "open", "no claim", said)
+    if at_least(s, "C1"):
+        if exact_family(prob.energy) is None:  # a subclass or a user's family: its own word, not checked here
+            return Obligation("smoothness", statement, "open", "the class's declaration, not a registered family's", said)
+        return Obligation("smoothness", statement, "proved", f"by construction of the family; checked by {PROPERTY_TESTS}", said)
+    return Obligation("smoothness", statement, "refuted", "by construction of the family",
+                      f"{said}: gradV jumps, so does the projected field; refit with a smooth activation (e.g. 'tanh')")
 
 
 def _guard_obligation(prob: Problem, projected: bool, why: str) -> Obligation:

@@ -41,7 +41,10 @@ from ..errors import InvalidInputError, UnknownNameError
 from .binding import nonfinite_tensors, twin_mismatch
 from .certify_bounds import ROUTE_NAMES, Bounders
 from .domain import SublevelSet, resolve_domain
+from .equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
+from .equilibrium import equilibrium
 from .norms import scaled_diameter, uniform_in_boxes
+from .preconditions import projected_field_check, recheck_conversions, smoothness_check
 from .problem import Problem
 from .report_base import binding
 from .sublevel_area import ball_upper_bound, volume_bounds
@@ -133,6 +136,10 @@ def _run(energy: Any, field: Any, box: Any, r_min: float | None, target: float |
     timings = {"setup": 0.0, "intervals": 0.0, "samples": 0.0, "bookkeeping": 0.0}
     opt = _check_options(options)
     prob, lo, hi, r_min, r_rule = _resolve(energy, field, box, r_min)
+    who = "largest_sublevel" if target is None else "certify(domain=SublevelSet)"
+    notes = smoothness_check(prob, who) + recheck_conversions(prob, lo, hi, who)  # before any proof
+    eq = equilibrium(prob, projected_field_check(prob)[0])  # the target in the set: an equilibrium?
+    notes.append(f"equilibrium ({eq.status}): {EQUILIBRIUM_STATEMENT}; {eq.method}" + (f"; {eq.evidence}" if eq.evidence else ""))
     bounders, _ = Bounders.build(prob, None, direct=True, affine=opt["affine"], mean_value=opt["mean_value"],
                                  smooth=opt["smooth_softplus"], second_order=opt["second_order"], value=True,
                                  domain=(lo, hi))
@@ -149,6 +156,8 @@ def _run(energy: Any, field: Any, box: Any, r_min: float | None, target: float |
     timings["binding"] = time.perf_counter() - t0
     if mismatch is not None:
         verdict = f"not certified: {mismatch.describe()}"
+    elif eq.status == "refuted":
+        verdict = f"not certified: the target is not an equilibrium ({eq.evidence}), so {{V <= c}} is no region of attraction of it"
     volume = None
     if verdict == VERDICT_SUBLEVEL:
         t0 = time.perf_counter()
@@ -156,7 +165,13 @@ def _run(energy: Any, field: Any, box: Any, r_min: float | None, target: float |
                                np.random.default_rng(opt["seed"] + 11))
         volume["box"] = float(np.prod(hi - lo))
         timings["volume"] = time.perf_counter() - t0
-    return _report(prob, bounders, opt, (lo, hi, r_min, r_rule), target, c, verdict, ball, res, volume, t_start, timings)
+    rep = _report(prob, bounders, opt, (lo, hi, r_min, r_rule), target, c, verdict, ball, res, volume, t_start, timings)
+    rep.notes[:0] = notes
+    if rep.certified:
+        rep.statement += (" The target is an equilibrium (f(0) = 0, f continuous at 0): S is a region of attraction of it."
+                          if eq.status == "proved" else f" That the target is an equilibrium is open ({eq.evidence or eq.method}): "
+                          "S is proved a region of attraction of the small set above only.")
+    return rep
 
 
 def _check_options(options: dict[str, Any]) -> dict[str, Any]:
