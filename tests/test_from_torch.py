@@ -332,3 +332,70 @@ def test_functions_are_matched_by_identity_and_mutations_are_not_lost():
         from_torch(InPlaceLayer(), 2)
     X = np.random.default_rng(0).uniform(-1, 1, size=(20, 2))
     np.testing.assert_allclose(evaluate(from_torch(InPlace(False), 2), X)[:, 0], reference(InPlace(False), X)[:, 0])
+
+
+class KinkFarOut(torch.nn.Module):
+    """``V = |x|^2 - 10 relu(x0 - 1.5)``: negative at ``x = (2.5, 0)``; the ReLU term is 0 on
+    the check box ``[-1, 1]^2``."""
+
+    def forward(self, x):
+        return (x ** 2).sum(-1, keepdim=True) - 10.0 * torch.relu(x[:, 0:1] - 1.5)
+
+
+def minus_identity():
+    f = torch.nn.Linear(2, 2, bias=False)
+    with torch.no_grad():
+        f.weight.copy_(-torch.eye(2))
+    return f
+
+
+def test_a_misread_invisible_on_the_check_box_is_refused_on_the_certified_box(monkeypatch):
+    """Follow-up of issue 25: a converter that reads ``relu`` as 0 agrees with the module on
+    the check box ``[-1, 1]^2`` (the term is 0 there) and was certified positive on ``[-3, 3]^2``
+    (the misread V is ``|x|^2``), by certify, largest_sublevel and certify on a SublevelSet.
+    Now each re-checks the conversion on the box it certifies before any proof, and refuses
+    naming the point; a faithful conversion gets a note with the box and the points."""
+    import sys
+
+    box = ([-3.0, -3.0], [3.0, 3.0])
+    V_ok, f = from_torch(KinkFarOut(), 2), from_torch(minus_identity(), 2)
+    rep = certify(V_ok, None, domain=box, time_limit=10)
+    assert not rep.certified and rep.n_counterexamples  # the module's V < 0 near (2.5, 0): found
+    assert any(n.startswith("conversion: the converted energy equals its source at 1024 random points of the box [-3, -3]")
+               for n in rep.notes)
+    monkeypatch.setitem(sys.modules["lyapcert.verify.from_torch_ops"].UNARY, "relu", lambda v: 0 * ca.fmax(v, 0))
+    V = from_torch(KinkFarOut(), 2)  # passes its own check on [-1, 1]^2
+    for run in (lambda: certify(V, None, domain=box, time_limit=10),
+                lambda: certify(V, f, domain=box, time_limit=10),
+                lambda: largest_sublevel(V, f, box, time_limit=10),
+                lambda: certify(V, f, domain=SublevelSet(4.0, within=box), time_limit=10)):
+        with pytest.raises(InvalidInputError, match=r"re-checked against its source on the box \[-3, -3\] .. \[3, 3\] "
+                                                    r"before any proof: from_torch: .* differs from the module at x = "):
+            run()
+
+
+class TwoLayer(torch.nn.Module):
+    def __init__(self, beta=1.0):
+        super().__init__()
+        self.a, self.b, self.act = torch.nn.Linear(2, 4), torch.nn.Linear(4, 1), torch.nn.Softplus(beta=beta)
+
+    def forward(self, x):
+        return self.b(self.act(self.a(x)))
+
+
+def test_reports_about_a_converted_module_are_bound_to_its_weights_and_code():
+    """Follow-up of issue 25: a function from from_torch was 'unbound'. Now it is tagged with a
+    hash of the module's state_dict, class and traced code: the same module gives the same
+    report hash, other weights or another layer argument another one."""
+    from lyapcert.verify.report_base import binding
+
+    torch.manual_seed(0)
+    m1, m2 = TwoLayer(), TwoLayer()
+    m3 = copy.deepcopy(m1)
+    m3.act = torch.nn.Softplus(beta=2.0)
+    h = [binding(from_torch(m, 2))["model_sha256"] for m in (m1, m2, m3, copy.deepcopy(m1))]
+    assert None not in h and len(set(h[:3])) == 3 and h[3] == h[0]
+    rep = certify(from_torch(m1, 2), None, domain=([-1.0, -1.0], [1.0, 1.0]), time_limit=2, max_boxes=500)
+    assert rep.model_sha256 == h[0] and "torch module's weights" in rep.model_hash_of
+    pair = [binding(from_torch(KinkFarOut(), 2), from_torch(f, 2))["model_sha256"] for f in (minus_identity(), TwoLayer())]
+    assert None not in pair and pair[0] != pair[1]

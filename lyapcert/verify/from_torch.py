@@ -57,6 +57,7 @@ from .from_torch_ops import (
     softplus,
 )
 from .problem import faithful_sx
+from .report_base import tag_source
 
 #: Relative tolerance of the check against the module: ``|module - twin| <= RTOL (|twin| + scale)``.
 RTOL = 1e-9
@@ -118,7 +119,24 @@ def from_torch(module: Any, dim: int, name: str = "torch_module", check_box: Any
         _check(m64, fn, int(dim), box, n, seed)
 
     check(check_box)
-    return attach_recheck(fn, check)
+    return tag_source(attach_recheck(fn, check), module_bytes(module, graph, int(dim)),
+                      "the torch module's weights and code (state_dict, class, traced graph)")
+
+
+def module_bytes(module: Any, graph: Any, dim: int) -> bytes:
+    """A canonical serialisation of what ``module`` computes, for binding the reports about its
+    conversion (:func:`~lyapcert.verify.report_base.tag_source`): the class's qualified name,
+    ``dim``, the module's ``repr`` (layer arguments such as a Softplus ``beta``), the traced
+    graph's code (the calls, their keyword arguments and Python constants) and every entry of
+    the ``state_dict`` as name, dtype, shape and raw little-endian bytes, in sorted order."""
+    cls = type(module)
+    parts = [f"lyapcert-torch-module/1;{cls.__module__}.{cls.__qualname__};dim={dim}".encode(),
+             repr(module).encode(), graph.code.encode()]
+    for name, t in sorted(module.state_dict().items()):
+        a = t.detach().cpu().contiguous().numpy()
+        parts.append(f"{name}:{a.dtype.str}:{a.shape}".encode())
+        parts.append(a.astype(a.dtype.newbyteorder("<"), copy=False).tobytes())
+    return b"".join(len(p).to_bytes(8, "little") + p for p in parts)
 
 
 class _Converter:
