@@ -191,6 +191,12 @@ def test_a_box_starting_with_a_minus_sign_is_accepted_and_the_help_says_how(tmp_
     assert "--box=-1,-1,1,1" in build_parser()._subparsers._group_actions[0].choices["audit"].format_help()
 
 
+def test_data_units_without_a_box_is_refused(tmp_path, capsys):
+    """Old: ``--data-units`` without ``--box`` was ignored and the audit ran (exit 0)."""
+    assert main(["audit", str(saved_run(tmp_path)), "--data-units", *QUICK]) == 2
+    assert "no --box was given" in one_line_error(capsys, "audit") and not (tmp_path / "audit.json").exists()
+
+
 def test_an_unknown_curated_set_lists_the_curated_names(tmp_path, capsys):
     assert main(["fit", "--curated", "hooks", "--out", str(tmp_path / "o")]) == 2
     err = one_line_error(capsys, "fit")
@@ -201,7 +207,8 @@ def test_an_unknown_curated_set_lists_the_curated_names(tmp_path, capsys):
     ["fit", "--epochs", str(10**23)], ["fit", "--threads", str(10**11)], ["fit", "--restarts", str(10**11)],
     ["fit", "--seed", str(10**23)], ["fit", "--hidden", "100000"], ["audit", "RUN", "--seed", "-1"],
     ["audit", "RUN", "--budget", str(10**11)], ["audit", "RUN", "--random-starts", str(10**11)],
-    ["audit", "RUN", "--max-iter", str(10**14)],
+    ["audit", "RUN", "--max-iter", str(10**14)], ["bench", "--seeds", str(10**14)], ["bench", "--seeds", "0,-5"],
+    ["fit", "--energy-option", "terms=100000000000"], ["fit", "--energy-option", "hidden=[10,100000000]"],
 ])
 def test_counts_beyond_what_fits_are_usage_errors(argv, capsys):
     """Old: accepted, then a traceback (overflow, MemoryError) or a run without end."""
@@ -209,7 +216,7 @@ def test_counts_beyond_what_fits_are_usage_errors(argv, capsys):
         build_parser().parse_args(argv)
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "expected" in err
+    assert err.count("\n") == 0 and "got" in err and "error: argument" in err
 
 
 def test_every_command_documents_its_exit_statuses():

@@ -61,6 +61,7 @@ def check_demos(load, path, **kw) -> None:
     arrays = d.positions + d.velocities + d.times + (d.target, *d.stacked(), d.starts())
     assert all(np.isfinite(a).all() for a in arrays)
     assert np.isfinite(d.scale) and d.scale > 0
+    assert all(c.isprintable() or c == " " for c in d.name)  # a file's name never drives a terminal
 
 
 @st.composite
@@ -114,7 +115,8 @@ def npz_contents(draw) -> dict[str, np.ndarray]:
         out["scale"] = np.array(draw(st.sampled_from([1.0, 0.0, -1.0, np.nan, 1e-308, 1e308])))
     if sometimes(draw, False, True):
         key = draw(st.sampled_from(["name", "velocity", "t", "positions_x", "scale"]))
-        out[key] = draw(st.sampled_from([np.array("demo"), np.array(3), np.zeros(2), np.array(["a", "b"])]))
+        out[key] = draw(st.sampled_from([np.array("demo"), np.array("a\x1b[2Jb\r\u202e"), np.array(3), np.zeros(2),
+                                         np.array(["a", "b"])]))
     return out
 
 
@@ -295,3 +297,69 @@ def test_unedited_base_models_load(tmp_path, family):
     path.write_bytes(torch_bytes(BASES[family]))
     model, extra = load_model(path)
     assert extra == {"scale": 1.0} and model.energy.family == family
+
+
+# ----------------------------------------------------------------------------- the command line
+#: Values that break naive option parsers: empty, signs, huge, non-finite, non-numeric, lists.
+NASTY_VALUES = ["", "-1", "0", "1e23", str(10**23), "nan", "inf", "-inf", "1e-320", "abc", "1,2", "-1,-1,1,1", ",",
+                "0x10", " 3 ", "٣", "1_000", "[1]", "=", "--x"]
+#: Options that take a value, per sub-command (the parsers' own lists would include the paths).
+VALUED_OPTIONS = {
+    "fit": ["--epochs", "--polish-iterations", "--restarts", "--energy-iterations", "--seed", "--threads", "--lr",
+            "--rho-scale", "--gamma", "--hidden", "--downsample", "--dt", "--target", "--target-tol", "--max-samples",
+            "--energy-option", "--figure-format", "--curated"],
+    "audit": ["--box", "--margin", "--budget", "--top-k", "--random-starts", "--max-iter", "--r-min", "--seed",
+              "--certify-r-min", "--certify-max-boxes", "--certify-time"],
+    "diagnose": ["--rel-tol", "--downsample", "--target", "--max-samples"],
+    "export": ["--check-points"],
+    "bench": ["--seeds", "--workers", "--epochs", "--audit-budget"],
+}
+
+
+@FUZZ
+@given(command=st.sampled_from(sorted(VALUED_OPTIONS)), data=st.data(),
+       value=st.one_of(st.sampled_from(NASTY_VALUES), st.text(max_size=12)))
+def test_fuzz_option_values(capsys, command, data, value):
+    """Any value of any option either parses, within the option's bounds, or is a one-line usage
+    error (SystemExit 2): never a traceback from a converter."""
+    from lyapcert.cli import build_parser
+    from lyapcert.cli import common
+
+    option = data.draw(st.sampled_from(VALUED_OPTIONS[command]))
+    argv = [command] + (["RUN"] if command in ("audit", "export") else []) + [option, value]
+    try:
+        args = build_parser().parse_args(getattr(common, "join_number_lists", list)(argv))
+    except SystemExit as exc:
+        assert exc.code == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "error:" in err
+        event("usage error")
+        return
+    event("parsed")
+    parsed = getattr(args, option.lstrip("-").replace("-", "_"), None)
+    for v in parsed if isinstance(parsed, list) else [parsed]:
+        if isinstance(v, float):
+            assert np.isfinite(v)
+        if isinstance(v, int) and not isinstance(v, bool):
+            assert 0 <= v <= 2**32  # every count and seed is bounded (a larger one overflows C integers)
+
+
+@FUZZ
+@given(dim=st.integers(2, 4),
+       scale=st.one_of(st.sampled_from([None, 1.0, -1.0, 0.0, np.nan, np.inf, 1e-300, "2", True, [1.0]]), st.floats()),
+       target=st.one_of(st.none(), st.lists(st.one_of(st.floats(), st.text(max_size=2)), max_size=5),
+                        st.sampled_from([[[0.0, 0.0]], "00", 0.0, {"a": 1}])))
+def test_fuzz_the_run_frame(dim, scale, target):
+    """A run's ``scale`` and ``target``, however edited: a finite positive scale and a finite
+    target of the model's length, or an InvalidInputError naming the file."""
+    from lyapcert.cli.audit import run_frame
+    from lyapcert.errors import InvalidInputError
+
+    info = {k: v for k, v in (("scale", scale), ("target", target)) if v is not None}
+    try:
+        s, t = run_frame(info, dim, "RUN/model.pt")
+    except InvalidInputError as exc:
+        assert str(exc).startswith("RUN/model.pt: ") and "\n" not in str(exc)
+        return
+    assert np.isfinite(s) and s > 0 and t.shape == (dim,) and np.isfinite(t).all()
+

@@ -201,6 +201,9 @@ def run(args: argparse.Namespace) -> int:
     formats = figure_formats(args)
     if args.global_proof and not args.certify:
         raise InvalidInputError("--global needs --certify (lyapcert audit RUN --certify --global)")
+    if args.data_units and args.box is None:
+        raise InvalidInputError("--data-units says what units --box is in, and no --box was given "
+                                "(lyapcert audit RUN --box=LO1,...,HI1,... --data-units)")
     if args.out is not None:
         check_out_dir(args.out)
     model, info = load_model(args.run_dir)

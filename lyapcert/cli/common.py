@@ -80,9 +80,14 @@ def run_command(command: str, handler: Callable[[argparse.Namespace], int], args
 
 # ----------------------------------------------------------------------------- type converters
 
+#: Largest integer an ``--energy-option`` takes (alone or in a list): the options that are
+#: integers are sizes (terms, units, a degree, layer widths), and ``terms=1e11`` asked torch for 24 TB.
+MAX_OPTION_SIZE = 10_000
+
+
 def key_value(text: str) -> tuple[str, Any]:
     """``KEY=VALUE`` -> ``(key, value)``: VALUE parsed as JSON (else kept as a string), dashes
-    in KEY read as underscores."""
+    in KEY read as underscores; an integer above :data:`MAX_OPTION_SIZE` is refused."""
     if "=" not in text:
         raise argparse.ArgumentTypeError(f"expected KEY=VALUE (VALUE in JSON, e.g. terms=5 or hidden=[10,10]), got {text!r}")
     key, raw = text.split("=", 1)
@@ -90,6 +95,11 @@ def key_value(text: str) -> tuple[str, Any]:
         value = json.loads(raw)
     except json.JSONDecodeError:
         value = raw
+    sizes = value if isinstance(value, list) else [value]
+    big = [v for v in sizes if isinstance(v, int) and not isinstance(v, bool) and v > MAX_OPTION_SIZE]
+    if big:
+        raise argparse.ArgumentTypeError(f"{key.strip()}={raw}: sizes (terms, units, degrees, layer widths) of at most "
+                                         f"{MAX_OPTION_SIZE} are accepted here (memory), got {big[0]}")
     return key.strip().replace("-", "_"), value
 
 
@@ -230,16 +240,27 @@ def readable(value: float) -> str:
     return f"{v:.4g}"
 
 
+#: Most seeds ``--seeds`` takes (a sweep runs one cell per energy, shape and seed).
+MAX_SEEDS = 10_000
+
+
 def seeds(text: str) -> int | list[int]:
-    """``3`` -> 3 (seeds 0, 1, 2); ``0,5,7`` -> ``[0, 5, 7]``."""
+    """``3`` -> 3 (seeds 0, 1, 2); ``0,5,7`` -> ``[0, 5, 7]``: a count in ``[1, MAX_SEEDS]`` or
+    up to :data:`MAX_SEEDS` seeds in ``[0, MAX_SEED]``."""
     try:
         if "," in text:
-            return [int(v) for v in text.split(",") if v.strip()]
+            vals = [int(v) for v in text.split(",") if v.strip()]
+            if not vals or len(vals) > MAX_SEEDS or not all(0 <= v <= MAX_SEED for v in vals):
+                raise argparse.ArgumentTypeError(
+                    f"--seeds as a list takes 1 to {MAX_SEEDS} seeds in [0, {MAX_SEED}], got {text[:80]!r}")
+            return vals
         n = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"--seeds takes a count (3) or a list (0,5,7), got {text!r}") from None
     if n < 1:
         raise argparse.ArgumentTypeError("--seeds must be at least 1")
+    if n > MAX_SEEDS:
+        raise argparse.ArgumentTypeError(f"--seeds takes a count of at most {MAX_SEEDS} (one cell per seed), got {n}")
     return n
 
 
