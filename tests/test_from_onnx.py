@@ -407,6 +407,7 @@ def test_recheck_on_the_certification_box_catches_a_misread_that_vanishes_on_the
     box to be certified refuses it; a function built otherwise has nothing to recheck."""
     import casadi as ca
 
+    from lyapcert.verify import certify
     from lyapcert.verify.conversion_check import recheck
 
     model = graph_model([helper.make_node("Relu", ["x"], ["y"])], {}, dim=2)
@@ -415,5 +416,10 @@ def test_recheck_on_the_certification_box_catches_a_misread_that_vanishes_on_the
     V = from_onnx(model)
     with pytest.raises(InvalidInputError, match="differs from ONNX Runtime"):
         recheck(V, ([-3.0, -3.0], [3.0, 3.0]))
+    x = ca.SX.sym("x", 2)
+    quadratic = ca.Function("V", [x], [ca.dot(x, x)])
+    with pytest.raises(InvalidInputError, match=r"certify: the converted field was re-checked .* before any proof: "
+                                                r"from_onnx: .*differs from ONNX Runtime"):
+        certify(quadratic, V, domain=([-3.0, -3.0], [3.0, 3.0]), time_limit=5)
     x = ca.SX.sym("x", 2)
     assert recheck(ca.Function("f", [x], [x]), ([-3.0, -3.0], [3.0, 3.0])) is False

@@ -399,3 +399,19 @@ def test_reports_about_a_converted_module_are_bound_to_its_weights_and_code():
     assert rep.model_sha256 == h[0] and "torch module's weights" in rep.model_hash_of
     pair = [binding(from_torch(KinkFarOut(), 2), from_torch(f, 2))["model_sha256"] for f in (minus_identity(), TwoLayer())]
     assert None not in pair and pair[0] != pair[1]
+
+
+def test_certify_global_rechecks_a_converted_pair_and_never_proves_it_on_r_n(monkeypatch):
+    """A converted function is checked by samples on boxes; certify_global re-checks it on cubes
+    from rho0 to rho_inf (a mismatch is a refusal) and keeps the 'conversion' obligation open."""
+    import sys
+
+    from lyapcert.verify.certify_global import certify_global
+
+    V, f = from_torch(KinkFarOut(), 2), from_torch(minus_identity(), 2)
+    cert = certify_global((V, f), time_limit=1, falsifier_samples=0, rho_inf=1e3)
+    conv = cert.obligation("conversion")
+    assert conv.status == "open" and "energy and field" in conv.method and not cert.proved
+    monkeypatch.setitem(sys.modules["lyapcert.verify.from_torch_ops"].UNARY, "relu", lambda v: 0 * ca.fmax(v, 0))
+    with pytest.raises(InvalidInputError, match="certify_global: the converted energy was re-checked"):
+        certify_global((from_torch(KinkFarOut(), 2), f), time_limit=1, falsifier_samples=0, rho_inf=1e3)

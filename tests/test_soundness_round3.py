@@ -225,6 +225,12 @@ def test_a_field_on_a_c0_energy_is_refused_where_the_proof_needs_c1():
     for route in ("auto", "direct"):
         with pytest.raises(MissingCapabilityError, match=r"only C0 .*activation='tanh'"):
             certify(model.energy, model, domain=BOX, route=route, time_limit=5)
+    from lyapcert.verify import SublevelSet, largest_sublevel
+
+    for run in (lambda: largest_sublevel(model.energy, model, BOX, time_limit=5),
+                lambda: certify(model.energy, model, domain=SublevelSet(0.1, within=BOX), time_limit=5)):
+        with pytest.raises(MissingCapabilityError, match="only C0"):
+            run()
     rep = certify(model.energy, None, domain=BOX, time_limit=5, max_boxes=2000)
     assert rep.conditions == ["positivity"]
     cert = certify_global(model, time_limit=1, falsifier_samples=0)
