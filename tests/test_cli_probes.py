@@ -160,6 +160,24 @@ def test_a_directory_as_data_says_it_is_a_directory(tmp_path, capsys):
         assert "is a directory" in err and ".npz or .csv file" in err and "no such file" not in err
 
 
+@pytest.mark.parametrize("command", ["fit", "diagnose"])
+def test_an_out_under_a_file_is_refused_before_any_work(tmp_path, capsys, command, monkeypatch):
+    """Old: diagnose ended in a NotADirectoryError traceback; fit trained, then failed to write."""
+    (tmp_path / "f").write_text("x")
+    trained = []
+    monkeypatch.setattr("lyapcert.cli.fit.fit_model", lambda *a, **k: trained.append(1))
+    argv = [command, "--shape", "Line", *(FIT if command == "fit" else []), "--out", str(tmp_path / "f" / "sub")]
+    assert main(argv) == 2
+    assert "is an existing file, so no directory can be made under it" in one_line_error(capsys, command) and not trained
+
+
+def test_a_run_written_into_the_current_directory(tmp_path, capsys, monkeypatch):
+    """Old: ``lyapcert fit --out .`` trained, then ``ValueError: PosixPath('.') has an empty name``."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["fit", "--shape", "Line", "--downsample", "50", *FIT, "--out", "."]) in (0, 1)
+    assert (tmp_path / "model.pt").is_file() and not list(tmp_path.glob(".*tmp*"))
+
+
 # ------------------------------------------------------------------ printing
 @pytest.mark.parametrize("value, text", [(3.08661234, "3.0866"), (2.18, "2.1800"), (1.234e137, "1.234e+137"),
                                          (4.2e-9, "4.2e-09"), (0.0, "0.0000"), (12345678.9, "1.235e+07")])

@@ -399,5 +399,8 @@ def check_out_dir(out: Path, what: str = "--out") -> None:
     if out.exists() and not out.is_dir():
         raise InvalidInputError(f"{what} {out} is an existing file; expected a directory (new or existing) to write into")
     parent = next((p for p in [out, *out.parents] if p.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise InvalidInputError(f"{what} {out}: {parent} is an existing file, so no directory can be made under it; "
+                                "give a folder outside it")
     if parent is not None and not os.access(parent, os.W_OK):
         raise InvalidInputError(f"{what} {out}: {parent} is not writable")

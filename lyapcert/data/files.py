@@ -57,7 +57,8 @@ What is inferred
 * velocities, when absent: ``np.gradient(positions, times, axis=0)`` per demo;
 * ``target``, when neither stored nor passed: the mean of the demos' final points;
 * ``scale``, when neither stored nor passed: ``max |x - target|`` over all samples;
-* ``name``: the file stem (or the stored ``name``);
+* ``name``: the file stem (or the stored ``name``), characters that are not printable kept
+  as their escapes (``\\x1b``);
 * ``units``: the stored ``units``, else none (a CSV has no place for it: pass ``units=``).
 
 Keyword arguments ``target=``, ``target_tol=``, ``scale=``, ``name=`` and ``units=`` take
@@ -75,8 +76,11 @@ What is refused
 * wrong shapes, fewer than 2 samples per demo, state dimension below 2
   (:class:`~lyapcert.errors.DimensionError`);
 * NaN, inf, entries larger than :data:`~lyapcert.data.validation.MAX_ABS` (``1e150``) in
-  magnitude, and data whose finite-difference velocities or scaled coordinates would
-  overflow float64 (:class:`~lyapcert.errors.InvalidInputError`);
+  magnitude, positions whose extent around the target is below ``1e-150`` (their squares
+  underflow), outliers (a sample more than ``1e6`` times the data's typical distance from
+  the target or speed, named by demo and sample), and data whose finite-difference
+  velocities or scaled coordinates would overflow float64
+  (:class:`~lyapcert.errors.InvalidInputError`);
 * times not strictly increasing, and demos not ending at a common target within
   ``target_tol * max |x - target|`` (:class:`DataError`).
 """

@@ -119,7 +119,7 @@ def write_run(out: str | Path, write: Callable[[Path], dict[str, Path]], overwri
         FileWriteError: a file or the folder cannot be written (the old run is kept).
     """
     out = check_run_target(out, overwrite)
-    tmp = temporary_name(out)
+    tmp = temporary_name(Path(os.path.abspath(out)))  # --out . has no name of its own
     try:
         tmp.mkdir(parents=True)
         paths = write(tmp)
