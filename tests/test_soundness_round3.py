@@ -236,6 +236,8 @@ def test_a_field_on_a_c0_energy_is_refused_where_the_proof_needs_c1():
     cert = certify_global(model, time_limit=1, falsifier_samples=0)
     assert cert.obligation("smoothness").status == "refuted" and not cert.proved
     assert cert.verdict.startswith("not proved: smoothness refuted") and "activation = 'relu'" in cert.verdict
+    other = certify_global((make("qf", 2), model), time_limit=1, falsifier_samples=0)  # Eq. 5 on the C0 energy
+    assert other.obligation("smoothness").status == "refuted" and "the field jumps" in other.obligation("smoothness").evidence
 
 
 def test_a_smooth_energy_s_claim_is_proved_and_reported():

@@ -212,6 +212,11 @@ def _smoothness(prob: Problem) -> Obligation:
     """``V`` in C1 away from the target, as the energy itself claims it (derived from its options)."""
     s, said = smoothness_of(prob.energy)
     statement = "V is C1 away from the target (Lyapunov's theorem; Eq. 5's field contains gradV)"
+    if prob.torch_field and prob.field.energy is not prob.energy:  # Eq. 5 on another energy: its gradient is in f
+        fs, fsaid = smoothness_of(prob.field.energy)
+        if fs is not None and not at_least(fs, "C1"):
+            return Obligation("smoothness", statement, "refuted", "the field's own energy",
+                              f"the field projects onto an energy that is only {fs} ({fsaid}), so the field jumps")
     if s is None:
         return Obligation("smoothness", statement, "open", "no claim", said)
     if at_least(s, "C1"):
