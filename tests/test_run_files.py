@@ -151,7 +151,7 @@ def test_an_unwritable_run_folder_is_refused_before_the_audit_runs(tmp_path, mon
     monkeypatch.setattr(lyapcert.cli.audit, "audit", lambda *a, **k: pytest.fail("the audit ran"))
     assert main(["audit", str(run), "--out", str(tmp_path / "a_file" / "out")]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("lyapcert audit: error: cannot write into") and err.count("\n") == 1
+    assert err.startswith("lyapcert audit: error: --out ") and "is an existing file" in err and err.count("\n") == 1
     real_open = open
 
     def read_only(path, mode="r", *args, **kwargs):  # the run folder refuses new files (as a read-only mount)
