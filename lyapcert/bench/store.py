@@ -17,6 +17,11 @@ row has the key columns with the right types, it is the cell its name says, and 
 :class:`InvalidCellsError` naming the files and why. Temporary files of interrupted writes
 (:func:`lyapcert.atomic.is_temporary`) are skipped.
 
+Several directories are pooled by :func:`load_result_dirs` (:func:`pool_cells`), each
+experiment once: a cell in two directories with the same training settings must have the
+same metrics and is merged into one row (the verification columns of whichever copy has them);
+the same cell with other metrics is refused (:class:`DuplicateCellError`).
+
 In JSON, NaN is ``null`` and infinities are the strings ``"inf"`` / ``"-inf"``.
 """
 
@@ -30,15 +35,16 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import filelock
 
 from ..atomic import is_temporary, write_json, write_text
 from ..errors import InvalidInputError, SweepInUseError
-from .cells import BOOL_COLUMNS, COLUMNS, FLOAT_COLUMNS, INT_COLUMNS, STATUSES, STR_COLUMNS, row_settings_diff, settings_diff
+from .cells import (BOOL_COLUMNS, COLUMNS, FLOAT_COLUMNS, INT_COLUMNS, NOT_RECORDED, STATUSES, STR_COLUMNS, row_settings_diff,
+                    settings_diff)
 from .record import jsonable, options_error, read_sweep_record
-from .tables import summary_markdown
+from .tables import IDENTITY_COLUMNS, VERIFICATION_GROUPS, cell_label, first_metric_difference, summary_markdown
 
 
 class InvalidCellsError(InvalidInputError):
@@ -203,6 +209,7 @@ class CellScan:
     invalid: dict[Path, str]
     other_settings: dict[Path, list[tuple[str, Any, Any]]]
     others: list[Path]  # files in cells/ that are not JSON files (nor temporary ones)
+    settings: dict[Path, dict[str, Any] | None] = dataclasses.field(default_factory=dict)  # of the valid rows' files
 
 
 def scan_cells(out: str | Path, settings: dict[str, Any] | None) -> CellScan:
@@ -230,6 +237,7 @@ def scan_cells(out: str | Path, settings: dict[str, Any] | None) -> CellScan:
                 scan.other_settings[p] = diffs
                 continue
         scan.rows[p] = cell["row"]
+        scan.settings[p] = cell["settings"]
     return scan
 
 
@@ -239,9 +247,15 @@ def describe_invalid(invalid: dict[Path, str], limit: int = 5) -> str:
     return shown + (f", and {len(invalid) - limit} more" if len(invalid) > limit else "")
 
 
-def load_rows(out: str | Path) -> list[dict[str, Any]]:
-    """Every cell row of ``out/cells``, sorted by (energy, shape, seed), each file checked
-    (:func:`scan_cells`, against the settings of ``out/sweep.json`` when it records them).
+def _row_order(item: tuple[Path, dict[str, Any]]) -> tuple[str, str, int]:
+    r = item[1]
+    return str(r["energy"]), str(r["shape"]), int(r["seed"])
+
+
+def load_cells(out: str | Path) -> list[tuple[Path, dict[str, Any], dict[str, Any] | None]]:
+    """``[(file, row, settings)]`` for every cell of ``out/cells``, sorted by (energy, shape,
+    seed), each file checked (:func:`scan_cells`, against the settings of ``out/sweep.json``
+    when it records them); ``settings`` is the cell file's, else the sweep's, else ``None``.
 
     Raises:
         InvalidCellsError: a cell file is invalid (every one named, with why).
@@ -249,7 +263,8 @@ def load_rows(out: str | Path) -> list[dict[str, Any]]:
     """
     out = Path(out)
     recorded = read_sweep_record(out).get("settings")
-    scan = scan_cells(out, recorded if isinstance(recorded, dict) else None)
+    recorded = recorded if isinstance(recorded, dict) else None
+    scan = scan_cells(out, recorded)
     if scan.invalid:
         raise InvalidCellsError(
             f"{out / 'cells'} holds {len(scan.invalid)} invalid cell file(s): {describe_invalid(scan.invalid)}; no table "
@@ -258,30 +273,183 @@ def load_rows(out: str | Path) -> list[dict[str, Any]]:
     if scan.other_settings:
         p, diffs = next(iter(scan.other_settings.items()))
         raise options_error(out, f"{p.name} against {out / 'sweep.json'}", diffs)
-    return sorted(scan.rows.values(), key=lambda r: (str(r["energy"]), str(r["shape"]), int(r["seed"])))
+    return [(p, row, scan.settings.get(p) or recorded) for p, row in sorted(scan.rows.items(), key=_row_order)]
 
 
-def load_result_dirs(dirs: Sequence[str | Path]) -> list[dict[str, Any]]:
-    """The rows of several sweep output directories (:func:`load_rows`), concatenated in the
-    order given.
+def load_rows(out: str | Path) -> list[dict[str, Any]]:
+    """Every cell row of ``out/cells``, sorted by (energy, shape, seed), each file checked
+    (:func:`load_cells`).
+
+    Raises:
+        InvalidCellsError: a cell file is invalid (every one named, with why).
+        SweepOptionsError: a cell file was run with other settings than the sweep's.
+    """
+    return [row for _, row, _ in load_cells(out)]
+
+
+def load_result_dirs(dirs: Sequence[str | Path], *, allow_different: str | None = None,
+                     note: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+    """The rows of several sweep output directories (:func:`load_cells`), in the order given,
+    each experiment counted once (:func:`pool_cells`: a cell found in several directories is
+    merged into its first copy). ``note`` receives the one-line notes of :class:`PoolReport`
+    (default: printed to stderr).
 
     Raises:
         InvalidInputError: a directory has no ``cells/`` (it is not a sweep output), or no cell file.
         InvalidCellsError: a directory holds an invalid cell file.
+        DuplicateCellError: one cell, with the same training settings, has other metrics in two
+            directories (unless ``allow_different="first"``).
     """
-    rows: list[dict[str, Any]] = []
+    sources = []
     for d in dirs:
         cells = Path(d) / "cells"
         if not cells.is_dir():
             raise InvalidInputError(f"{d} has no cells/ directory (expected a lyapcert bench output directory)")
-        found = load_rows(d)
+        found = load_cells(d)
         if not found:
             others = sorted(p.name for p in cells.iterdir() if not is_temporary(p))
             what = f"only {len(others)} other file(s): {', '.join(others[:5])}" if others else "nothing"
             raise InvalidInputError(f"{cells} holds no cell file ({what}); expected <energy>__<shape>__<seed>.json "
                                     "files written by lyapcert bench: run the sweep first, or pass its output directory")
-        rows += found
+        sources.append((str(d), found))
+    rows, report = pool_cells(sources, allow_different=allow_different)
+    for line in report.lines():
+        (note or (lambda text: print(f"lyapcert: note: {text}", file=sys.stderr)))(line)
     return rows
+
+
+# ----------------------------------------------------------------------------- pooling directories
+
+#: Settings that decide only the verification columns: a sweep with ``--certify`` trains and
+#: measures the same models as one without.
+VERIFICATION_SETTINGS: tuple[str, ...] = ("certify", "certify_global", "certify_time_limit", "certify_max_boxes")
+
+#: The values of ``allow_different`` (``lyapcert tables --allow-duplicate-cells``).
+ALLOW_DIFFERENT: tuple[str, ...] = ("first",)
+
+
+class DuplicateCellError(InvalidInputError):
+    """Two directories hold the same cell, trained with the same settings, with other metrics:
+    not the same experiment after all (a code change between the sweeps?), so neither copy is
+    picked silently."""
+
+
+def training_difference(a: dict[str, Any] | None, b: dict[str, Any] | None) -> tuple[str, Any, Any] | None:
+    """``(setting, a's value, b's value)`` for the first setting that can change a cell's
+    metrics (all but :data:`~lyapcert.bench.cells.RESULT_NEUTRAL_SETTINGS` and
+    :data:`VERIFICATION_SETTINGS`) on which two cells' settings differ; ``None`` when they
+    agree, or when either is unknown (``None``). A setting only one of them records is not
+    compared: the metrics then decide."""
+    if a is None or b is None:
+        return None
+    for name, x, y in settings_diff(a, b):
+        if name not in VERIFICATION_SETTINGS and not (x == NOT_RECORDED or y == NOT_RECORDED):
+            return name, x, y
+    return None
+
+
+@dataclasses.dataclass
+class PoolReport:
+    """What :func:`pool_cells` merged, and how."""
+
+    merged: dict[tuple[str, str], int] = dataclasses.field(default_factory=dict)  # (first dir, later dir) -> cells
+    filled: int = 0  # merged cells whose verification columns came from the later directory (the first had none)
+    conflicts: list[str] = dataclasses.field(default_factory=list)  # verification columns disagree: the first kept
+    kept_first: list[str] = dataclasses.field(default_factory=list)  # other metrics, allow_different="first"
+    distinct: list[str] = dataclasses.field(default_factory=list)  # same cell, other training settings: both kept
+
+    def lines(self) -> list[str]:
+        """The notes, one line each (none when nothing was found twice)."""
+        def some(items: list[str]) -> str:
+            return items[0] + (f"; and {len(items) - 1} more" if len(items) > 1 else "")
+
+        out = []
+        if self.merged:
+            where = ", ".join(f"{k} in both {a} and {b}" for (a, b), k in self.merged.items())
+            out.append(f"merged {sum(self.merged.values())} duplicate cell(s), each counted once (the same cell, training "
+                       f"settings and metrics): {where}" + (f"; the verification columns of {self.filled} taken from the "
+                                                            "later directory (the first had none)" if self.filled else ""))
+        if self.conflicts:
+            out.append(f"the verification columns of {len(self.conflicts)} merged cell(s) disagree, kept those of the first "
+                       f"directory given: {some(self.conflicts)}")
+        if self.kept_first:
+            out.append(f"{len(self.kept_first)} merged cell(s) have other metrics in a later directory, kept the first "
+                       f"given (--allow-duplicate-cells first): {some(self.kept_first)}")
+        if self.distinct:
+            out.append(f"{len(self.distinct)} cell(s) are in several directories with other training settings, pooled as "
+                       f"distinct cells: {some(self.distinct)}")
+        return out
+
+
+Cell = tuple[Path, dict[str, Any], "dict[str, Any] | None"]
+
+
+def pool_cells(sources: Sequence[tuple[str, Sequence[Cell]]], *,
+               allow_different: str | None = None) -> tuple[list[dict[str, Any]], PoolReport]:
+    """Pool the cells (:func:`load_cells`) of several directories ``[(name, cells)]``, each
+    experiment once. A cell is named by :data:`~lyapcert.bench.tables.IDENTITY_COLUMNS`
+    (energy, shape, seed, fit, epochs) and its training settings (:func:`training_difference`:
+    timings, host, threads and the certify settings are not part of it). A later copy of a
+    cell is merged into the first: its rows must agree on every
+    :data:`~lyapcert.bench.tables.METRIC_COLUMNS`; the merged row keeps each proof's
+    verification columns (:data:`~lyapcert.bench.tables.VERIFICATION_GROUPS`) from whichever
+    copy has them, the first given's when both do (a disagreement is noted). The same cell
+    name with other training settings is another experiment: both rows are kept (noted).
+
+    Returns:
+        The rows, in the order given with later copies dropped, and the :class:`PoolReport`.
+
+    Raises:
+        DuplicateCellError: a cell has other metrics in two directories, naming the two files
+            and the first differing metric (``allow_different="first"``: the first kept, noted).
+    """
+    if allow_different not in (None, *ALLOW_DIFFERENT):
+        raise InvalidInputError(f"allow_different is {allow_different!r}, expected None or one of {', '.join(ALLOW_DIFFERENT)}")
+    report = PoolReport()
+    kept: list[dict[str, Any]] = []
+    by_name: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
+    for d, cells in sources:
+        for path, row, settings in cells:
+            same = by_name.setdefault(tuple(row.get(c) for c in IDENTITY_COLUMNS), [])
+            match = next((e for e in same if training_difference(e["settings"], settings) is None), None)
+            if match is not None:
+                _merge(match, (d, path, row), allow_different, report)
+                continue
+            if same:
+                name, a, b = training_difference(same[0]["settings"], settings) or ("?", None, None)
+                report.distinct.append(f"{cell_label(row)}: {name} {a!r} in {same[0]['dir']}, {b!r} in {d}")
+            entry = {"dir": d, "path": path, "row": dict(row), "settings": settings}
+            same.append(entry)
+            kept.append(entry)
+    return [e["row"] for e in kept], report
+
+
+def _merge(first: dict[str, Any], later: tuple[str, Path, dict[str, Any]], allow_different: str | None,
+           report: PoolReport) -> None:
+    """Merge ``later`` (directory, file, row) into the ``first`` copy of its cell (:func:`pool_cells`)."""
+    d, path, row = later
+    label = cell_label(row)
+    diff = first_metric_difference(first["row"], row)
+    if diff is not None:
+        col, a, b = diff
+        if allow_different is None:
+            raise DuplicateCellError(
+                f"{first['path']} and {path} hold the same cell, {label}, trained with the same settings, with other "
+                f"results: {col} {a!r} in the first, {b!r} in the second (expected identical metrics, as one experiment "
+                "gives: a code change between the two sweeps?); pass only one of the directories, or add "
+                "--allow-duplicate-cells first to keep the first given")
+        report.kept_first.append(f"{label}: {col} {a!r} in {first['dir']}, {b!r} in {d}")
+    filled = False
+    for group in VERIFICATION_GROUPS.values():
+        if row.get(group[0]) is None:
+            continue
+        if first["row"].get(group[0]) is None:
+            first["row"].update({c: row.get(c) for c in group})
+            filled = True
+        elif (vd := first_metric_difference(first["row"], row, group[:-1])) is not None:
+            report.conflicts.append(f"{label}: {vd[0]} {vd[1]!r} in {first['dir']}, {vd[2]!r} in {d}")
+    report.filled += filled
+    report.merged[(first["dir"], d)] = report.merged.get((first["dir"], d), 0) + 1
 
 
 def write_tables(out: str | Path, rows: list[dict[str, Any]]) -> dict[str, Path]:

@@ -9,7 +9,9 @@
   families (:func:`sea_ordering`).
 
 Every statistic is over the rows with ``status == "ok"`` and over finite values only
-(:func:`finite_values`). lyapcert's SEA is :func:`lyapcert.analysis.swept_error_area` in
+(:func:`finite_values`), and each experiment counts once: rows holding one cell twice with the
+same results are refused (:func:`check_counted_once`; pool directories with
+:func:`lyapcert.bench.store.load_result_dirs`). lyapcert's SEA is :func:`lyapcert.analysis.swept_error_area` in
 data units² (mm² for LASA) and V_rmse is in data units per second.
 """
 
@@ -22,7 +24,7 @@ import numpy as np
 
 from ..analysis.curated import SELF_CROSSING, SETS, label
 from ..errors import InvalidInputError
-from .cells import CERT_VERDICTS
+from .cells import CERT_VERDICTS, COLUMNS
 from .paper import NAMES, PAPER_ENERGIES, PAPER_TABLE_ONE, PAPER_TABLE_THREE, PAPER_TABLE_TWO, table_three_inconsistencies
 
 Row = dict[str, Any]
@@ -40,8 +42,72 @@ def finite_mean(vals: Iterable[Any]) -> float:
     return float(a.mean()) if a.size else float("nan")
 
 
+# ----------------------------------------------------------------------------- one cell, counted once
+
+#: The columns that name a cell: (energy, shape, seed) is its file, fit and epochs its training.
+IDENTITY_COLUMNS: tuple[str, ...] = ("energy", "shape", "seed", "fit", "epochs")
+
+#: Wall times: the machine's and its load's, not the cell's result.
+TIMING_COLUMNS: tuple[str, ...] = ("train_s", "eval_s", "audit_s", "cert_s", "global_s", "total_s")
+
+#: The verification columns of each proof (verdict first), with its time: a sweep with
+#: ``--certify`` has them, one without has ``None``, for the same trained model.
+VERIFICATION_GROUPS: dict[str, tuple[str, ...]] = {
+    "box": ("cert_verdict", "cert_proved", "cert_boxes", "cert_s"), "global": ("global_verdict", "global_s")}
+
+#: What two copies of one experiment agree on: every column but its name, the timings, the
+#: verification columns and the error text (which may quote times or paths).
+METRIC_COLUMNS: tuple[str, ...] = tuple(
+    c for c in COLUMNS if c not in IDENTITY_COLUMNS + TIMING_COLUMNS + ("error",)
+    and not any(c in g for g in VERIFICATION_GROUPS.values()))
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return bool(a == b) and isinstance(a, bool) == isinstance(b, bool)
+
+
+def first_metric_difference(a: Row, b: Row, columns: Sequence[str] = METRIC_COLUMNS) -> tuple[str, Any, Any] | None:
+    """``(column, a's value, b's value)`` for the first of ``columns`` on which two rows differ
+    (NaN equals NaN; missing is ``None``), ``None`` when they agree on all of them."""
+    for c in columns:
+        if not _same(a.get(c), b.get(c)):
+            return c, a.get(c), b.get(c)
+    return None
+
+
+def cell_label(r: Row) -> str:
+    """``ref / Snake / seed 0 (joint fit, 600 epochs)``."""
+    return f"{r['energy']} / {r['shape']} / seed {r['seed']} ({r.get('fit')} fit, {r.get('epochs')} epochs)"
+
+
+def check_counted_once(rows: Iterable[Row]) -> None:
+    """Refuse rows that hold one experiment twice: two rows with the same
+    :data:`IDENTITY_COLUMNS` and the same :data:`METRIC_COLUMNS` (e.g. two sweep directories
+    concatenated, each with the cell), which every mean, count and spread would count twice.
+    :func:`lyapcert.bench.store.load_result_dirs` pools directories counting each cell once.
+
+    Raises:
+        InvalidInputError: naming the first cell found twice.
+    """
+    seen: set[tuple[Any, ...]] = set()
+    for r in rows:
+        key = tuple(r.get(c) for c in IDENTITY_COLUMNS) + tuple(
+            "nan" if isinstance(v := r.get(c), float) and math.isnan(v) else v for c in METRIC_COLUMNS)
+        if key in seen:
+            raise InvalidInputError(
+                f"the rows hold the cell {cell_label(r)} twice with identical results (expected each experiment once): "
+                "every mean, count and spread would count it twice; pool sweep directories with "
+                "lyapcert.bench.store.load_result_dirs (or lyapcert tables DIR ...), which merges such duplicates")
+        seen.add(key)
+
+
 def _ok_by_cell(rows: Iterable[Row]) -> dict[tuple[str, str], list[Row]]:
-    """The rows with ``status == "ok"`` grouped by (energy, shape), in the order of ``rows``."""
+    """The rows with ``status == "ok"`` grouped by (energy, shape), in the order of ``rows``
+    (refused if one experiment is among them twice, :func:`check_counted_once`)."""
+    rows = list(rows)
+    check_counted_once(rows)
     by: dict[tuple[str, str], list[Row]] = {}
     for r in rows:
         if r.get("status") == "ok":
@@ -187,6 +253,7 @@ def measure_table_one(rows: Sequence[Row]) -> dict[str, dict[str, Any]]:
       follows the fit method with the highest share: a tick at share >= :data:`RESOLVED_TICK`,
       "partly" above 0. A radially increasing energy resolves none by construction.
     """
+    check_counted_once(rows)
     contradictory = {name for name in SETS if label(name) and name not in SELF_CROSSING}
     table: dict[str, dict[str, Any]] = {}
     for fam in dict.fromkeys(r["energy"] for r in rows):
@@ -258,6 +325,7 @@ def chosen_restarts(rows: Sequence[Row]) -> list[Row]:
         v = float(v) if v is not None else math.nan
         return v if math.isfinite(v) else math.inf
 
+    check_counted_once(rows)
     groups: dict[tuple[str, str], list[Row]] = {}
     for r in rows:
         groups.setdefault((str(r["shape"]), str(r.get("fit"))), []).append(r)

@@ -11,16 +11,21 @@
   (:func:`lyapcert.bench.compare.compare_markdown`): did a change move the results beyond
   seed noise?
 
-The rows of all the directories are pooled, in the order given.
+The rows of all the directories are pooled, in the order given, each experiment counted once
+(:func:`lyapcert.bench.store.load_result_dirs`): a cell found in several directories (the same
+energy, shape, seed, fit, epochs and training settings, with the same metrics) is merged, keeping
+the verification columns of whichever copy has them; one line on stderr says how many and from
+where. The same cell with other metrics is refused, unless ``--allow-duplicate-cells first``.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 
 from ..bench.compare import compare_markdown
 from ..bench.expressiveness import expressiveness_markdown
-from ..bench.store import load_result_dirs
+from ..bench.store import ALLOW_DIFFERENT, load_result_dirs
 from ..errors import InvalidInputError
 from ..bench.tables import paper_tables_markdown, table_one_markdown
 
@@ -32,7 +37,11 @@ DESCRIPTION = ("paper: Tables II and III of the cells beside the paper's, and th
 
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("table", choices=("paper", "table-one", "expressiveness", "compare"), help="which table")
-    p.add_argument("dirs", nargs="+", metavar="RESULTS_DIR", help="lyapcert bench output directories (holding cells/)")
+    p.add_argument("dirs", nargs="+", metavar="RESULTS_DIR", help="lyapcert bench output directories (holding cells/); "
+                   "a cell in several of them is counted once")
+    p.add_argument("--allow-duplicate-cells", choices=ALLOW_DIFFERENT, default=None, metavar="first",
+                   help="when the same cell (same training settings) has other metrics in two directories, keep the copy of "
+                        "the first directory given (default: refuse, naming the two files and the first differing metric)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -43,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
         rows_a, rows_b = load_result_dirs(args.dirs[:1]), load_result_dirs(args.dirs[1:])
         print(compare_markdown(rows_a, rows_b, args.dirs[0], args.dirs[1]))
         return 0
-    rows = load_result_dirs(args.dirs)
+    rows = load_result_dirs(args.dirs, allow_different=args.allow_duplicate_cells,
+                            note=lambda line: print(f"lyapcert tables: note: {line}", file=sys.stderr))
     if args.table == "expressiveness":
         print(expressiveness_markdown(rows))
     else:
