@@ -160,3 +160,24 @@ def test_pooling_two_directories_gives_the_tables_of_their_union(spec):
         for r in pooled:
             want = next(w for w in whole if key(w) == key(r))
             assert r["cert_verdict"] == want["cert_verdict"] and math.isclose(r["sea_mean"], want["sea_mean"])
+
+
+def test_tables_two_and_three_refuse_cells_of_other_trainings_as_seeds(tmp_path, capsys):
+    """A joint sweep pooled with an energy-first one (results/hardest6 with
+    results/lasa_radial_energy_first) averaged both fits as seeds: NEUM DoubleBendedLine read
+    6420204.93 (12839299.41), 'mean (std) over seeds'."""
+    joint = write(tmp_path / "joint", grid())
+    first = write(tmp_path / "ef", [row("neum", SHAPES[1], 0, fit="energy-first", epochs=20, sea_mean=1e7)])
+    rows = load_result_dirs([joint, first], note=lambda line: None)
+    assert len(rows) == len(grid()) + 1  # both kept: other experiments
+    for table in (paper_tables_markdown, summary_markdown):
+        with pytest.raises(InvalidInputError, match="neum / DoubleBendedLine are not the seeds of one training"):
+            table(rows)
+    measure_table_one(rows)  # Table I counts models, per fit: fine
+    assert main(["tables", "paper", joint, first]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "joint fit, 10 epochs, energy-first fit, 20 epochs" in err
+    a = write(tmp_path / "a", [row("ref", SHAPES[0])], SweepSettings(hidden=[200, 200]).as_dict())
+    b = write(tmp_path / "b", [row("ref", SHAPES[0], sea_mean=99.0)], SweepSettings(hidden=[32, 32]).as_dict())
+    with pytest.raises(InvalidInputError, match=r"seed 0 twice"):
+        paper_tables_markdown(load_result_dirs([a, b], note=lambda line: None))

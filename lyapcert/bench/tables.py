@@ -104,14 +104,29 @@ def check_counted_once(rows: Iterable[Row]) -> None:
 
 
 def _ok_by_cell(rows: Iterable[Row]) -> dict[tuple[str, str], list[Row]]:
-    """The rows with ``status == "ok"`` grouped by (energy, shape), in the order of ``rows``
-    (refused if one experiment is among them twice, :func:`check_counted_once`)."""
+    """The rows with ``status == "ok"`` grouped by (energy, shape), in the order of ``rows``:
+    the seeds of one training, whose mean and spread Tables II and III show.
+
+    Raises:
+        InvalidInputError: one experiment is among the rows twice (:func:`check_counted_once`),
+            or the rows of one (energy, shape) are not seeds of one training: several fit
+            methods or epochs, or one seed twice (other training settings).
+    """
     rows = list(rows)
     check_counted_once(rows)
     by: dict[tuple[str, str], list[Row]] = {}
     for r in rows:
         if r.get("status") == "ok":
             by.setdefault((r["energy"], r["shape"]), []).append(r)
+    for (energy, shape), rs in by.items():
+        trainings = list(dict.fromkeys(f"{r.get('fit')} fit, {r.get('epochs')} epochs" for r in rs))
+        seeds = [r["seed"] for r in rs]
+        if len(trainings) > 1 or len(set(seeds)) < len(seeds):
+            what = ", ".join(trainings) if len(trainings) > 1 else f"seed {next(s for s in seeds if seeds.count(s) > 1)} twice"
+            raise InvalidInputError(
+                f"the cells of {energy} / {shape} are not the seeds of one training ({what}), so a mean over seeds of "
+                "them would mix experiments; make these tables from the directories of one training (one fit method, "
+                "epochs and settings), e.g. not an energy-first sweep with a joint one")
     return by
 
 
