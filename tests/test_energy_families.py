@@ -396,3 +396,61 @@ def test_ref_with_relu_is_only_c0_and_its_gradient_jumps():
     assert make("ref_paper", 2, activation="relu").smoothness == "C0"
     assert max(_largest_gradient_jump(relu, 2, k) for k in range(3)) > 0.5
     assert max(_largest_gradient_jump(random_energy("ref", 2, 0, 1.0), 2, k) for k in range(3)) < 0.2
+
+
+# ------------------------------------------------------------------ sizes: declared upper bounds
+def sizing_options(name):
+    return [opt for opt in family(name).option_spec if getattr(opt, "size", None) is not None]
+
+
+#: A value of each sizing option far beyond memory in 2-D (SOS degree=1000 hung building 5e5 monomials).
+HUGE = {"degree": 1000, "terms": 10**9, "units": 10**9, "hidden": [10**5, 10**5], "rotation_hidden": [10**5, 10**5]}
+
+
+@pytest.mark.parametrize("name", FAMILIES)
+def test_every_sizing_option_is_bounded_by_what_it_allocates(name):
+    """Each option that sizes memory (a degree, terms, units, layer widths) declares what it
+    allocates; a value beyond MAX_ENTRIES is refused at once in one line naming the option,
+    the family, the dimension and why. Old: ``make("sos", 2, degree=1000)`` hung."""
+    from lyapcert.energies.option_spec import MAX_ENTRIES
+
+    assert {o.name for o in family(name).option_spec} & set(HUGE) == {o.name for o in sizing_options(name)}
+    for opt in sizing_options(name):
+        with pytest.raises(InvalidInputError) as err:
+            make(name, 2, **{opt.name: HUGE[opt.name]})
+        text = str(err.value)
+        assert "\n" not in text and text.startswith(f"option {opt.name!r} of {name!r} in 2-D ")
+        assert f"{MAX_ENTRIES:.0e} (80 MB)" in text and opt.size.what in text and f"got {HUGE[opt.name]}" in text
+
+
+@pytest.mark.parametrize("name, option", [(n, o.name) for n in FAMILIES for o in sizing_options(n) if o.name != "hidden"
+                                          and o.name != "rotation_hidden"])
+def test_the_named_limit_of_an_integer_option_is_exact_and_holds_its_allocation(name, option):
+    """The largest value the message names builds, and what it builds (parameters and buffers)
+    fits in MAX_ENTRIES; one more is refused. In 8-D SOS stops at degree 4 (M = 494)."""
+    from lyapcert.energies.option_spec import MAX_ENTRIES
+
+    with pytest.raises(InvalidInputError, match=r" is at most (\d+) ") as err:
+        make(name, 2, **{option: HUGE[option]})
+    limit = int(str(err.value).split(" is at most ")[1].split()[0])
+    built = make(name, 2, **{option: limit})
+    held = sum(t.numel() for t in [*built.parameters(), *built.buffers()])
+    assert held <= MAX_ENTRIES
+    with pytest.raises(InvalidInputError, match=f"is at most {limit} "):
+        make(name, 2, **{option: limit + 1})
+
+
+def test_sos_degree_bound_follows_the_monomial_count():
+    """C(n+d, d) - 1 monomials and (2d+1) M^2 entries: degree 28 in 2-D (M = 434, 1.1e7
+    entries) was built before, and refused now; 8-D allows degree 4, not 5."""
+    with pytest.raises(InvalidInputError, match=r"^option 'degree' of 'sos' in 2-D is at most 27 \(M = C\(n\+d, d\)"):
+        make("sos", 2, degree=28)
+    assert make("sos", 8, degree=4).size == 494
+    with pytest.raises(InvalidInputError, match=r"in 8-D is at most 4 .*got 5$"):
+        make("sos", 8, degree=5)
+    with pytest.raises(InvalidInputError, match=r"'hidden' of 'icnn' in 2-D is too large .*use fewer or narrower layers"):
+        make("icnn", 2, hidden=[3200, 3200])  # 1.0e7 entries of U_2 alone: built (80 MB) before
+    with pytest.raises(InvalidInputError, match=r"'terms' of 'ref' in 2-D is at most"):  # the option set is named
+        make("ref", 2, terms=10**7)
+    with pytest.raises(InvalidInputError, match=r"expects a non-empty list of integers >= 1 \(layer widths, at most 64"):
+        make("icnn", 2, hidden=[1] * 65)

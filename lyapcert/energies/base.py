@@ -150,7 +150,7 @@ class Energy(torch.nn.Module, ABC):
             raise InvalidInputError(f"dtype must be torch.float64 or torch.float32, got {dtype}")
         self.dim = int(dim)
         self._dtype = dtype
-        self._config = resolve(self.option_spec, self.family or type(self).__name__, options)
+        self._config = resolve(self.option_spec, self.family or type(self).__name__, options, self.dim)
         for name, value in self._config.items():
             setattr(self, name, tuple(value) if isinstance(value, list) else value)
 

@@ -82,8 +82,15 @@ import torch
 from ..nets import casadi_activation, softplus
 from .base import Energy, EnergyProperties, numpy_weights
 from .far import mul_pow2, sum_pow2
-from .option_spec import Real, Widths
+from .option_spec import Real, Size, Widths
 from .registry import register
+
+
+def _layer_entries(dim: int, config: Any) -> int:
+    """``sum_k out_k (n + 1 + in_k)``: the skip weights ``W_k``, the biases and ``U_k`` of every layer."""
+    widths = config["hidden"]
+    outs, ins = [*widths, 1], [0, *widths]
+    return sum(out * (dim + 1 + prev) for out, prev in zip(outs, ins))
 
 
 def softplus_increment(p: torch.Tensor, D: torch.Tensor) -> torch.Tensor:
@@ -152,7 +159,7 @@ class ICNNEnergy(Energy):
 
     properties = EnergyProperties.convex_positive_definite(smoothness="C1")
     option_spec = (
-        Widths("hidden", (64, 64), non_empty=True),
+        Widths("hidden", (64, 64), non_empty=True, size=Size(_layer_entries, "W_k, b_k and U_k hold sum_k w_k (n + 1 + w_(k-1))")),
         Real("eps", 1e-3, above=0),
         Real("smoothing", 0.1, above=0),
     )

@@ -72,7 +72,7 @@ import torch
 
 from .base import Energy, EnergyProperties, numpy_weights
 from .far import mul_pow2, sum_pow2
-from .option_spec import Integer, Real
+from .option_spec import Integer, Real, Size
 from .registry import register
 
 #: Added to ``softplus`` so that ``w`` and ``c`` stay strictly positive in floating point.
@@ -110,7 +110,7 @@ class NEUMEnergy(Energy):
         smoothness="Cinf",
     )
     option_spec = (
-        Integer("units", 10, minimum=1),
+        Integer("units", 10, minimum=1, size=Size(lambda n, c: c["units"] * (n + 4), "A = [A_0, A_1], b, w and c hold m (n + 4)")),
         Real("e", 0.1, above=0, at_most=1),
         Real("alpha", 1e-3, above=0),
         Real("scale", 1.0, above=0),

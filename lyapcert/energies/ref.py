@@ -75,11 +75,27 @@ import casadi as ca
 import torch
 
 from ..errors import InvalidInputError
-from ..nets import ACTIVATIONS, MLP, ParallelMLP, casadi_activation, softplus
+from ..nets import ACTIVATIONS, MLP, ParallelMLP, casadi_activation, layer_shapes, softplus
 from .base import Energy, EnergyProperties
 from .far import clamp_finite, mul_pow2, sum_pow2_parts
-from .option_spec import Choice, Integer, Real, Widths
+from .option_spec import Choice, Integer, Real, Size, Widths
 from .registry import register
+
+
+def _direction_entries(dim: int, config: Any) -> int:
+    """The three direction networks ``n -> hidden -> terms`` as evaluated (stacked: their first
+    layers side by side, the others block-diagonal, ``9 a b`` for an ``a x b`` layer)."""
+    shapes = layer_shapes(dim, config["hidden"], config["terms"])
+    return sum((3 if i == 0 else 9) * a * b + 3 * b for i, (a, b) in enumerate(shapes))
+
+
+def _rotation_entries(dim: int, config: Any) -> int:
+    """The ``n - 1`` rotation networks ``1 -> rotation_hidden -> 1``."""
+    return (dim - 1) * sum(a * b + b for a, b in layer_shapes(1, config["rotation_hidden"], 1))
+
+
+#: What ``hidden`` and ``terms`` allocate: the direction networks.
+DIRECTION_SIZE = Size(_direction_entries, "the 3 direction networks n -> hidden -> terms, stacked block-diagonally")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,9 +170,9 @@ class ReshapedEnergyBase(Energy):
     """
 
     option_spec = (
-        Widths("hidden", (10, 10)),
-        Integer("terms", 5, minimum=1),
-        Widths("rotation_hidden", (10, 10)),
+        Widths("hidden", (10, 10), size=DIRECTION_SIZE),
+        Integer("terms", 5, minimum=1, size=DIRECTION_SIZE),
+        Widths("rotation_hidden", (10, 10), size=Size(_rotation_entries, "the n-1 rotation networks 1 -> rotation_hidden -> 1")),
         Choice("activation", "tanh", choices=ACTIVATIONS),
         Real("tiny", 1e-100, above=0, below=1e-10),
         Real("lambda_min", 0.0, at_least=0),

@@ -43,7 +43,7 @@ import torch
 from ..errors import DimensionError, InvalidInputError
 from .base import Energy, EnergyProperties, definiteness_issue, gram_factor, numpy_weights
 from .far import sum_pow2
-from .option_spec import Integer, Real
+from .option_spec import Integer, Real, Size
 from .registry import register
 
 
@@ -74,6 +74,17 @@ def monomial_exponents(dim: int, degree: int) -> np.ndarray:
     return exps
 
 
+def _gram_entries(dim: int, config: Any) -> int:
+    """``(2d + 1) M^2``: ``L``, ``Q`` and the ``2d - 1`` masks of ``Q`` by pair degree, for the
+    ``M = C(n + d, d) - 1`` monomials of degree ``1..d``."""
+    degree = config["degree"]
+    return (2 * degree + 1) * (math.comb(dim + degree, degree) - 1) ** 2
+
+
+#: What ``degree`` allocates (its upper bound).
+DEGREE_SIZE = Size(_gram_entries, "M = C(n+d, d) - 1 monomials, L, Q and the 2d-1 masks of Q by degree hold (2d+1) M^2")
+
+
 @register("sos")
 class SOSEnergy(Energy):
     """``V(x) = m(x)^T Q m(x)``, ``m`` = monomials of degree ``1..degree``, ``Q = L L^T + eps I``.
@@ -97,7 +108,7 @@ class SOSEnergy(Energy):
         convex=False,
         smoothness="Cinf",
     )
-    option_spec = (Integer("degree", 2, minimum=1), Real("eps", 1e-3, above=0))
+    option_spec = (Integer("degree", 2, minimum=1, size=DEGREE_SIZE), Real("eps", 1e-3, above=0))
     has_closed_form_grad = True
     fit_methods = ("joint", "energy-first", "convex")
 

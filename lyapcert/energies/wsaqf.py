@@ -42,7 +42,7 @@ import torch
 
 from .base import Energy, EnergyProperties, definiteness_issue, numpy_weights
 from .far import mul_pow2, sum_pow2
-from .option_spec import Integer, Real
+from .option_spec import Integer, Real, Size
 from .registry import register
 
 
@@ -62,7 +62,10 @@ class WSAQFEnergy(Energy):
     """
 
     properties = EnergyProperties.convex_positive_definite(smoothness="C1")
-    option_spec = (Integer("terms", 2, minimum=1), Real("eps", 1e-3, above=0))
+    option_spec = (
+        Integer("terms", 2, minimum=1, size=Size(lambda n, c: c["terms"] * (2 * n * n + n), "L_l, P_l and mu_l hold L (2n^2 + n)")),
+        Real("eps", 1e-3, above=0),
+    )
     has_closed_form_grad = True
     has_gradient_norm_bound = True
     far_power = 4  # a_l ~ |x|^2, V ~ |x|^4
