@@ -471,3 +471,53 @@ def test_take_concat_and_the_queue_keep_rows_aligned(boxes, seed):
     assert_rows_are(got, boxes, order)
     np.testing.assert_array_equal(status, np.where(mask[order], 2, 1))
     assert reasons == ["depth" if m else "" for m in mask[order]]
+
+
+# ------------------------------------------------------------------ r_min: one rule for every entry point
+NOT_A_RADIUS = [True, np.bool_(True), float("inf"), float("nan"), 10**400, "0.1", 0, -0.5, np.int64(0), [0.1]]
+
+
+def linear_model():
+    return StableDynamics(make("qf", 2), hidden=(4,))
+
+
+@pytest.mark.parametrize("r_min", NOT_A_RADIUS, ids=lambda v: repr(v)[:20])
+def test_an_r_min_that_is_not_a_positive_finite_number_is_refused_by_every_entry_point(r_min):
+    """Old: ``r_min=True`` was the radius 1.0 for certify and audit; ``10**400`` an
+    OverflowError in audit; the message of a huge integer printed all its digits."""
+    from lyapcert.verify import audit, largest_sublevel
+
+    model = linear_model()
+    calls = [lambda: certify(model.energy, model, BOX, r_min=r_min, max_boxes=50),
+             lambda: audit(model.energy, model, domain=BOX, r_min=r_min, budget=16, top_k=0, random_starts=0),
+             lambda: largest_sublevel(model.energy, model, BOX, r_min=r_min, max_boxes=50)]
+    for call in calls:
+        with pytest.raises(InvalidInputError, match=r"r_min must be a finite number > 0") as err:
+            call()
+        assert "\n" not in str(err.value) and len(str(err.value)) < 200
+
+
+@given(excess=st.floats(1.0, 1e6), width=st.floats(1e-3, 1e3))
+def test_an_r_min_beyond_the_box_radius_is_refused_by_every_entry_point(excess, width):
+    """Old: certify ran its search on nothing and crashed ("cannot reshape tensor of 0
+    elements", or CasADi's degenerate map) instead of saying why."""
+    from lyapcert.verify import Box, audit, largest_sublevel
+
+    model = linear_model()
+    box = Box(lo=[-width, -width / 2], hi=[width / 3, width])
+    radius = math.hypot(width, width)
+    r = radius * excess
+    for call in (lambda: certify(model.energy, model, box, r_min=r, max_boxes=50),
+                 lambda: audit(model.energy, model, domain=box, r_min=r, budget=16, top_k=0, random_starts=0),
+                 lambda: largest_sublevel(model.energy, model, box, r_min=r, max_boxes=50)):
+        with pytest.raises(InvalidInputError, match=r"is not less than the box's radius .* covers the whole box"):
+            call()
+
+
+def test_an_r_min_just_inside_the_box_radius_certifies_the_corners_without_crashing():
+    """Old: r_min = 0.99999 R left no sample outside the ball for the binding check, and certify
+    crashed after its search (``cannot reshape tensor of 0 elements``)."""
+    model = linear_model()
+    rep = certify(model.energy, model, BOX, r_min=0.99999 * math.sqrt(2), max_boxes=2000)
+    assert rep.verdict == VERDICT_CERTIFIED
+    assert any(note.startswith("binding: the model as called and its CasADi twin were compared at") for note in rep.notes)

@@ -152,11 +152,7 @@ def _prepare(energy: Any, field: Any, domain: Any, opt: dict[str, Any]) -> _Audi
     rng = np.random.default_rng(opt["seed"])
     prob = Problem(energy, field)
     lo, hi, domain_rule = resolve_domain(domain, prob.n, energy, field)
-    if opt["r_min"] is None:
-        r_min, r_rule = 0.01 * float(np.linalg.norm(hi - lo)), "default: 0.01 x box diameter"
-    else:
-        r_min, r_rule = float(opt["r_min"]), "given"
-    check_r_min(r_min, lo, hi)
+    r_min, r_rule = check_r_min(opt["r_min"], lo, hi)
     notes = []
     if np.any(lo > 0) or np.any(hi < 0):
         notes.append("the box does not contain the target (origin); the audit still treats the origin as the target")

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..errors import InvalidInputError, UnknownNameError
 from . import conditions as C
+from .excluded_ball import as_radius, checked_r_min
 
 DEFAULTS: dict[str, Any] = {
     "budget": 100_000,
@@ -60,8 +61,8 @@ def check_options(options: dict[str, Any]) -> dict[str, Any]:
         raise InvalidInputError(
             f"audit option far_factor_max must be >= far_factor ({opt['far_factor']}), got {opt['far_factor_max']}"
         )
-    if opt["r_min"] is not None and not (isinstance(opt["r_min"], (int, float)) and opt["r_min"] > 0):
-        raise InvalidInputError(f"audit option r_min must be a number > 0, got {opt['r_min']!r}")
+    if opt["r_min"] is not None and not (as_radius(opt["r_min"]) or 0) > 0:  # a bool is not a radius, nor inf
+        raise InvalidInputError(f"audit option r_min must be a finite number > 0, got {str(opt['r_min'])[:40]}")
     if opt["local_mode"] not in ("loop", "thread"):
         raise InvalidInputError(f"audit option local_mode must be 'loop' or 'thread', got {opt['local_mode']!r}")
     if opt["nlp_symbol"] not in ("auto", "SX", "MX"):
@@ -74,21 +75,12 @@ def check_options(options: dict[str, Any]) -> dict[str, Any]:
 MIN_R_MIN_RATIO = 1e-12
 
 
-def check_r_min(r_min: float, lo: np.ndarray, hi: np.ndarray) -> None:
-    """InvalidInputError unless ``1e-12 R <= r_min < R``, ``R`` the box's radius (its farthest
-    point from the target): a larger ball covers the box and leaves nothing to search."""
-    radius = float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))))
-    if not r_min < radius:
-        raise InvalidInputError(
-            f"r_min {r_min:.4g} is not less than the box's radius {radius:.4g} (its farthest point from the target): the "
-            f"excluded ball |x| < r_min covers the whole box and leaves nothing to search; give a smaller r_min "
-            f"(lyapcert audit --r-min; default 0.01 x box diameter)"
-        )
-    if r_min < MIN_R_MIN_RATIO * radius:
-        raise InvalidInputError(
-            f"r_min {r_min:.4g} is below {MIN_R_MIN_RATIO:g} x the box's radius {radius:.4g}: the local positivity shells "
-            f"down to r_min/100 would lie where V is rounding noise next to V(0); give r_min >= {MIN_R_MIN_RATIO * radius:.3g}"
-        )
+def check_r_min(r_min: Any, lo: np.ndarray, hi: np.ndarray) -> tuple[float, str]:
+    """``(r_min, rule)``, the given or default radius checked by the verifiers' one rule
+    (:func:`~lyapcert.verify.excluded_ball.checked_r_min`: a finite number > 0 less than the
+    box's radius ``R``, its farthest point from the target), and ``r_min >= 1e-12 R``."""
+    return checked_r_min(r_min, lo, hi, min_ratio=MIN_R_MIN_RATIO,
+                         fix="give a smaller r_min (lyapcert audit --r-min; default 0.01 x box diameter)")
 
 
 def select_conditions(requested: Any, prob: Any) -> list[str]:

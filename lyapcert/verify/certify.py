@@ -132,7 +132,8 @@ from .certify_search import EXCLUDED, PROVED, UNDECIDED, BranchAndBound, SearchR
 from .domain import SublevelSet, resolve_domain
 from .equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
 from .equilibrium import equilibrium
-from .norms import outside_ball, scaled_diameter, uniform_in_boxes
+from .excluded_ball import checked_r_min
+from .norms import outside_ball, uniform_in_boxes
 from .binding import float64_margin, nonfinite_tensors, twin_mismatch
 from .preconditions import RHO_SCALE_MIN, projected_field_check, recheck_conversions, smoothness_check
 from .problem import Guard, Problem, faithful_sx
@@ -256,6 +257,8 @@ def _bind(inputs: _Inputs, plan: _Plan, res: SearchResult) -> None:
         proved = rng.choice(proved, cap, replace=False)
     pts = [uniform_in_boxes(rng, leaves.lo[proved], leaves.hi[proved])] if proved.size else []
     pts.append(uniform_in_boxes(rng, inputs.lo, inputs.hi, size=(BINDING_SAMPLES // 4, inputs.prob.n)))
+    # and the box's farthest corner, outside the ball by the rule on r_min: never no point at all
+    pts.append(np.where(np.abs(inputs.lo) > np.abs(inputs.hi), inputs.lo, inputs.hi)[None, :])
     X = np.concatenate(pts)
     X = X[outside_ball(X, inputs.r_min)]
     inputs.binding = twin_mismatch(inputs.prob, X, eq5=plan.route == "eq9")
@@ -291,14 +294,7 @@ def _resolve_inputs(energy: Any, field: Any, domain: Any, r_min: float | None, o
     prob = Problem(energy, field)
     refuse_nonfinite_weights(prob)
     lo, hi, domain_rule = resolve_domain(domain, prob.n, energy, field)
-    if r_min is None:
-        r_min, r_rule = scaled_diameter(lo, hi, 0.01), "default: 0.01 x box diameter"
-        if not r_min > 0:
-            raise InvalidInputError(f"the default r_min (0.01 x the box diameter) underflows to 0 for the box {lo.tolist()} .. {hi.tolist()}; give r_min")
-    else:
-        if not (isinstance(r_min, (int, float, np.floating)) and r_min > 0 and np.isfinite(r_min)):
-            raise InvalidInputError(f"r_min must be a number > 0, got {r_min!r}")
-        r_min, r_rule = float(r_min), "given"
+    r_min, r_rule = checked_r_min(r_min, lo, hi)  # a ball covering the box would "certify" the empty set
     notes: list[str] = []
     if domain_rule != "given":
         notes.append(f"domain: {domain_rule}")

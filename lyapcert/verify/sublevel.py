@@ -43,7 +43,8 @@ from .certify_bounds import ROUTE_NAMES, Bounders
 from .domain import SublevelSet, resolve_domain
 from .equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
 from .equilibrium import equilibrium
-from .norms import scaled_diameter, uniform_in_boxes
+from .excluded_ball import checked_r_min
+from .norms import uniform_in_boxes
 from .preconditions import projected_field_check, recheck_conversions, smoothness_check
 from .problem import Problem
 from .report_base import binding
@@ -207,16 +208,7 @@ def _resolve(energy: Any, field: Any, box: Any, r_min: float | None) -> tuple[Pr
         raise InvalidInputError(f"the model has non-finite weights ({', '.join(bad[:5])}); a certificate of it would "
                                 "be about numbers it does not compute")
     lo, hi, _ = resolve_domain(box, prob.n, energy, field)
-    if r_min is None:
-        r_min, r_rule = scaled_diameter(lo, hi, 0.01), "default: 0.01 x box diameter"
-    else:
-        if isinstance(r_min, bool) or not isinstance(r_min, (int, float, np.floating)) or not (r_min > 0 and np.isfinite(r_min)):
-            raise InvalidInputError(f"r_min must be a number > 0, got {r_min!r}")
-        r_min, r_rule = float(r_min), "given"
-    if not (np.all(lo < -r_min) and np.all(hi > r_min)):
-        raise InvalidInputError(
-            f"the cube [-r_min, r_min]^n around the target (r_min = {r_min:.4g}) must lie inside the box "
-            f"lo = {lo.tolist()}, hi = {hi.tolist()}: a sublevel set is certified around the target (the origin)")
+    r_min, r_rule = checked_r_min(r_min, lo, hi, ball_inside=True)
     return prob, lo, hi, r_min, r_rule
 
 
