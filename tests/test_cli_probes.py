@@ -270,3 +270,84 @@ def audit_points(box, budget, seed):
     from lyapcert.verify.points import grid_points
 
     return grid_points(box[0], box[1], budget, seed)[0]
+
+
+# ------------------------------------------------------------------ energy options that size memory
+def test_an_energy_option_beyond_memory_is_one_line_naming_the_option_and_its_limit(tmp_path, capsys, monkeypatch):
+    """Old: the CLI's generic cap (10 000) let ``degree=1000`` through and the fit hung building
+    the monomials; ``degree=28`` (1.1e7 entries) was built and trained."""
+    trained = []
+    monkeypatch.setattr("lyapcert.cli.fit.fit_model", lambda *a, **k: trained.append(1))
+    for degree in (28, 1000):
+        argv = ["fit", "--shape", "Line", "--energy", "sos", "--energy-option", f"degree={degree}", *FIT,
+                "--out", str(tmp_path / "o")]
+        assert main(argv) == 2
+        err = one_line_error(capsys, "fit")
+        assert f"option 'degree' of 'sos' in 2-D is at most 27 (M = C(n+d, d) - 1 monomials" in err and f"got {degree}" in err
+    assert not trained
+
+
+# ------------------------------------------------------------------ matplotlib's backend
+@pytest.fixture
+def restore_backend():
+    import matplotlib
+
+    before = matplotlib.get_backend()
+    yield
+    matplotlib.use(before)
+
+
+def test_main_in_process_keeps_the_callers_backend(tmp_path, restore_backend):
+    """Old: ``matplotlib.use("Agg")`` in fit/audit/diagnose switched a Jupyter kernel away from
+    its inline backend, and every later figure of the notebook vanished."""
+    import matplotlib
+
+    matplotlib.use("svg")
+    assert main(["diagnose", "--shape", "Line", "--out", str(tmp_path / "d")]) == 0
+    assert matplotlib.get_backend() == "svg" and (tmp_path / "d" / "alignment_map.png").is_file()
+    run = saved_run(tmp_path)
+    assert main(["audit", str(run), *QUICK, "--out", str(tmp_path / "a")]) in (0, 1)
+    assert matplotlib.get_backend() == "svg"
+
+
+def test_the_lyapcert_program_draws_with_agg(tmp_path, monkeypatch, restore_backend):
+    """As the program (``main()`` reading sys.argv: the console script, ``python -m lyapcert.cli``)
+    the figures go to files through Agg, whatever backend a matplotlibrc names."""
+    import matplotlib
+
+    matplotlib.use("svg")
+    monkeypatch.setattr("sys.argv", ["lyapcert", "diagnose", "--shape", "Line", "--out", str(tmp_path / "d")])
+    assert main() == 0
+    assert matplotlib.get_backend().lower() == "agg" and (tmp_path / "d" / "alignment_map.png").is_file()
+
+
+# ------------------------------------------------------------------ counts bounded by memory and CPUs
+def test_workers_beyond_a_multiple_of_the_cpus_are_a_usage_error(capsys):
+    """Old: ``--workers`` took up to 10^9 (a sweep that forks a million torch processes)."""
+    import os
+
+    from lyapcert.cli.common import WORKERS_PER_CPU
+
+    most = WORKERS_PER_CPU * (os.cpu_count() or 1)
+    assert build_parser().parse_args(["bench", "--workers", str(most)]).workers == most
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["bench", "--workers", str(most + 1)])
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and f"[1, {most}]" in err and f"the {os.cpu_count()} CPUs" in err
+
+
+def test_check_points_beyond_memory_are_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    """Old: ``--check-points`` took up to 10^9 (the check's arrays: 10^9 x 2-D states, f, gradV
+    of the artefact and the model, ~200 GB) and began exporting."""
+    from lyapcert.cli.export import CHECK_BYTES
+
+    exported = []
+    monkeypatch.setattr("lyapcert.cli.export.export_run", lambda *a, **k: exported.append(1))
+    run = saved_run(tmp_path)
+    per_point = (6 * 2 + 4 + 2 * 4) * 8
+    assert main(["export", str(run), "--check-points", str(CHECK_BYTES // per_point + 1)]) == 2
+    err = one_line_error(capsys, "export")
+    assert f"give at most --check-points {CHECK_BYTES // per_point}" in err and "GiB" in err
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["export", str(run), "--check-points", str(10**8)])
+    assert "(memory)" in capsys.readouterr().err and not exported

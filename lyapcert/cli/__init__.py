@@ -110,7 +110,10 @@ def _exit_on_interrupt() -> object:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``lyapcert ARGV...`` (default ``sys.argv[1:]``) and return its exit status; the
-    handler sees ``args.command_line``, the command as typed."""
+    handler sees ``args.command_line``, the command as typed, and ``args.as_program``: whether
+    this is the ``lyapcert`` program (``argv`` not given: the console script, ``python -m
+    lyapcert.cli``), not a call ``main([...])`` inside a notebook or a script."""
+    as_program = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     previous = _exit_on_interrupt()
     try:
@@ -129,4 +132,5 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help (0) or a usage error (2, one line already printed)
         return int(exc.code or 0) if not isinstance(exc.code, str) else 2
     args.command_line = " ".join(["lyapcert", *argv])
+    args.as_program = as_program
     return run_command(args.command, args.handler, args)

@@ -35,7 +35,6 @@ import argparse
 from pathlib import Path
 from typing import Any, Sequence
 
-import matplotlib
 import numpy as np
 
 from ..analysis.curated import SETS, curated
@@ -48,7 +47,7 @@ from ..verify.certify import certify
 from ..verify.norms import scaled_diameter
 from ..verify.certify_global import certify_global
 from .common import (HelpFormatter, add_figure_format, box_bounds, check_out_dir, count, figure_formats,
-                     join_number_lists, nonnegative, positive, run_command, seed)
+                     join_number_lists, nonnegative, positive, run_command, seed, use_file_backend)
 
 #: Most grid points ``--budget`` takes, and the memory the grid's terms may take (``V``,
 #: ``gradV``, ``f``, ``Vdot`` and the points: about ``budget x (3n + 2) x 8`` bytes).
@@ -197,7 +196,7 @@ def _check_sizes(args: argparse.Namespace, lo: np.ndarray, hi: np.ndarray, dim: 
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``lyapcert audit``; returns the exit status."""
-    matplotlib.use("Agg")
+    use_file_backend(args)
     formats = figure_formats(args)
     if args.global_proof and not args.certify:
         raise InvalidInputError("--global needs --certify (lyapcert audit RUN --certify --global)")

@@ -28,7 +28,7 @@ from ..bench.shapes import shape_groups
 from ..bench.sweep import run_sweep
 from ..errors import InvalidInputError, LyapcertError
 from ..fit import FIT_METHODS
-from .common import check_out_dir, count, positive, seeds, widths
+from .common import check_out_dir, count, positive, seeds, widths, workers
 
 HELP = "sweep energies x shapes x seeds: train, measure, audit; resumable, parallel"
 DESCRIPTION = ("Train and evaluate every (energy, shape, seed) cell, write one JSON file per cell as it "
@@ -59,7 +59,8 @@ def configure(p: argparse.ArgumentParser) -> None:
                         "minus a 1%% ball; 'global' also runs lyapcert.verify.certify_global (all of R^n)")
     p.add_argument("--certify-time-limit", type=positive, default=None, help="seconds per cell for --certify (default 30)")
     p.add_argument("--small", action="store_true", help="CI-sized settings (30 epochs, o = [32, 32], downsample 20, tiny audit)")
-    p.add_argument("--workers", type=count(1), default=1, help="local worker processes (1: inline)")
+    p.add_argument("--workers", type=workers, default=1,
+                   help="local worker processes (1: inline; at most 4 x the CPUs, os.cpu_count())")
     p.add_argument("--dask", default=None, metavar="ADDRESS", help="run the cells on a Dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--retry-errors", action="store_true", help="rerun cells whose recorded status is error")
     p.add_argument("--new-sweep", action="store_true",

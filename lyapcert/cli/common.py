@@ -14,6 +14,8 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+import matplotlib
+
 from .. import data
 from ..analysis.curated import SETS
 from ..bench.shapes import load_shape
@@ -76,6 +78,17 @@ def run_command(command: str, handler: Callable[[argparse.Namespace], int], args
         detail = " ".join(str(exc).split())
         print(f"lyapcert {command}: interrupted" + (f"; {detail}" if detail else ""), file=sys.stderr)
         return 130
+
+
+def use_file_backend(args: argparse.Namespace) -> None:
+    """Matplotlib's Agg backend (files, no window) when the command runs as the ``lyapcert``
+    program (``args.as_program``, set by :func:`lyapcert.cli.main` when it reads ``sys.argv``).
+    Called in-process, ``lyapcert.cli.main([...])`` in a notebook or a script, the caller's
+    backend is kept: the figures are drawn with ``plt.figure``, saved and closed, which any
+    backend does, and switching a Jupyter kernel away from its inline backend hid every later
+    figure of the notebook."""
+    if getattr(args, "as_program", False):
+        matplotlib.use("Agg")
 
 
 # ----------------------------------------------------------------------------- type converters
@@ -217,6 +230,23 @@ def count(minimum: int, maximum: int = MAX_COUNT, why: str = "") -> Callable[[st
         return v
     parse.__name__ = f"integer {bounds}"
     return parse
+
+
+#: Local worker processes per CPU that ``--workers`` accepts: each worker is a process holding torch
+#: (a few hundred MB), and more workers than CPUs only share them.
+WORKERS_PER_CPU = 4
+
+
+def max_workers() -> int:
+    """The most ``--workers`` on this machine: :data:`WORKERS_PER_CPU` x ``os.cpu_count()``."""
+    return WORKERS_PER_CPU * (os.cpu_count() or 1)
+
+
+def workers(text: str) -> int:
+    """``--workers``: an integer in ``[1, max_workers()]``."""
+    cpus = os.cpu_count() or 1
+    return count(1, max_workers(), f"{WORKERS_PER_CPU} x the {cpus} CPUs of this machine: each worker is a process "
+                                   f"holding torch, and more only share the CPUs")(text)
 
 
 #: Upper bounds of the training counts (``lyapcert fit``): at a few milliseconds an epoch, a

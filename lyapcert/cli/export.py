@@ -31,10 +31,27 @@ import argparse
 import shlex
 from pathlib import Path
 
+from ..dynamics import load_model
+from ..errors import InvalidInputError
 from ..export.c_build import DEFAULT_FLAGS
 from ..export.exporter import DEFAULT_NAME, FORMATS, export_run
 from ..export.metadata import summary_lines
 from .common import check_out_dir, count
+
+#: Most ``--check-points`` at parse time, and the memory the check's arrays may take: per point
+#: the state, the artefact's and the model's ``f`` and ``gradV`` and their differences (about
+#: ``6n + 4`` float64) and the field network's two widest activations.
+MAX_CHECK_POINTS, CHECK_BYTES = 10**7, 2**30
+
+
+def check_points_fit(points: int, model) -> None:
+    """InvalidInputError unless ``points`` check points of ``model`` fit in :data:`CHECK_BYTES`."""
+    per_point = (6 * model.dim + 4 + 2 * max(model.config["hidden"], default=0)) * 8
+    if points * per_point > CHECK_BYTES:
+        raise InvalidInputError(
+            f"--check-points {points} in {model.dim} dimensions needs about {points * per_point / 2**30:.1f} GiB for the "
+            f"check's arrays ({per_point} bytes a point: the states, f and gradV of the artefact and of the model, the "
+            f"field network's activations); give at most --check-points {CHECK_BYTES // per_point}")
 
 HELP = "write the learned field, V, gradV and Vdot as C source, ONNX or a CasADi file, checked against the model"
 DESCRIPTION = ("Export a saved model in the data's units: C (CasADi's code generator), ONNX (torch.onnx, float64) or a "
@@ -49,7 +66,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=None, help="where to write the files (default RUN_DIR/export)")
     p.add_argument("--name", default=DEFAULT_NAME, help="the files' stem and the C functions' prefix (a C identifier)")
     p.add_argument("--no-check", action="store_true", help="do not evaluate the artefact against the model")
-    p.add_argument("--check-points", type=count(2), default=500, help="points of the check")
+    p.add_argument("--check-points", type=count(2, MAX_CHECK_POINTS, "memory"), default=500,
+                   help="points of the check (at most what fits in 1 GiB: about 10^5 to 10^6)")
     p.add_argument("--cflags", default=" ".join(DEFAULT_FLAGS), metavar="FLAGS",
                    help="C compiler flags of the check (--format c); write --cflags=-O3 for flags that start with a dash")
 
@@ -58,6 +76,8 @@ def run(args: argparse.Namespace) -> int:
     """Handler of ``lyapcert export``; returns the exit status."""
     if args.out is not None:
         check_out_dir(args.out)
+    if not args.no_check:
+        check_points_fit(args.check_points, load_model(args.run_dir)[0])  # before any work (the model loads in ms)
     result = export_run(args.run_dir, args.export_format, args.out, name=args.name, check=not args.no_check,
                         check_points=args.check_points, cflags=shlex.split(args.cflags))
     for line in summary_lines(result.metadata):

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import matplotlib
 import torch
 
 from ..energies import family, names
@@ -25,7 +24,7 @@ from ..fit import FIT_METHODS, TrainSettings, build_model, check_fit_method, fit
 from ..fit.run_dir import check_run_target
 from .common import (MAX_EPOCHS, MAX_ITERATIONS, MAX_RESTARTS, MAX_THREADS, add_data_source, add_figure_format,
                      check_out_dir, count, figure_formats, key_value, load_demos, readable, seed,
-                     positive, widths)
+                     positive, use_file_backend, widths)
 
 HELP = "train a stable field on demonstrations and save it"
 DESCRIPTION = ("Train energy V and network o jointly (paper Eq. 2) on LASA or your own data; "
@@ -93,7 +92,7 @@ def _validated(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    matplotlib.use("Agg")
+    use_file_backend(args)
     demos, settings = _validated(args)
     if args.threads:
         torch.set_num_threads(args.threads)
