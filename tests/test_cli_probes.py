@@ -227,6 +227,8 @@ def test_an_unknown_curated_set_lists_the_curated_names(tmp_path, capsys):
     ["audit", "RUN", "--budget", str(10**11)], ["audit", "RUN", "--random-starts", str(10**11)],
     ["audit", "RUN", "--max-iter", str(10**14)], ["bench", "--seeds", str(10**14)], ["bench", "--seeds", "0,-5"],
     ["fit", "--energy-option", "terms=100000000000"], ["fit", "--energy-option", "hidden=[10,100000000]"],
+    ["fit", "--hidden", "4000,4000"], ["bench", "--hidden", "1000," * 20], ["bench", "--workers", "100000"],
+    ["export", "RUN", "--check-points", str(10**8)],
 ])
 def test_counts_beyond_what_fits_are_usage_errors(argv, capsys):
     """Old: accepted, then a traceback (overflow, MemoryError) or a run without end."""

@@ -20,6 +20,7 @@ from .. import data
 from ..analysis.curated import SETS
 from ..bench.shapes import load_shape
 from ..data.validation import printable
+from ..energies.option_spec import MAX_ENTRIES
 from ..errors import InvalidInputError, LyapcertError, UnknownNameError
 
 
@@ -132,6 +133,11 @@ def widths(text: str) -> list[int]:
     if max(vals) > MAX_WIDTH or len(vals) > MAX_LAYERS:
         raise argparse.ArgumentTypeError(f"expected at most {MAX_LAYERS} layers of at most {MAX_WIDTH} units each "
                                          f"(memory), got {len(vals)} layers, the widest {max(vals)}")
+    weights = sum(a * b for a, b in zip(vals, vals[1:]))
+    if weights > MAX_ENTRIES:
+        raise argparse.ArgumentTypeError(f"the hidden-to-hidden weights are {weights:.3g} float64 numbers, above "
+                                         f"the {MAX_ENTRIES:.0e} (80 MB) a network may hold (memory); give narrower or "
+                                         f"fewer layers, got {text[:40]}")
     return vals
 
 
