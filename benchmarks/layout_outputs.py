@@ -145,10 +145,13 @@ def _quick_start() -> dict[str, Any]:
     import subprocess
 
     with tempfile.TemporaryDirectory() as tmp:
-        res = subprocess.run([sys.executable, "-m", "lyapcert", "fit", "--shape", "Snake", "--energy", "ref",
+        res = subprocess.run([sys.executable, "-m", "lyapcert.cli", "fit", "--shape", "Snake", "--energy", "ref",
                               "--out", str(Path(tmp) / "snake"), "--quiet"], capture_output=True, text=True)
         lines = [ln for ln in res.stdout.splitlines() if "V_rmse" in ln]
-        summary = json.loads((Path(tmp) / "snake" / "summary.json").read_text()) if res.returncode in (0, 1) else {}
+        summary_path = Path(tmp) / "snake" / "summary.json"
+        if not summary_path.is_file():
+            raise RuntimeError(f"the quick start wrote no summary.json (exit {res.returncode}): {res.stderr[-2000:]}")
+        summary = json.loads(summary_path.read_text())
     return {"quick_start": {"rc": res.returncode, "printed": lines, "v_rmse": repr(summary.get("v_rmse"))}}
 
 
