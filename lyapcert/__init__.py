@@ -10,6 +10,10 @@ The public API, re-exported here:
   :class:`FittedModel`), :func:`build_model`, :func:`fit_joint` (Eq. 2; returns a
   :class:`FitResult`);
 * reproduction (:mod:`lyapcert.rollout`): :func:`rollout`, returning :class:`Rollouts`;
+* run directories (:mod:`lyapcert.run`): :class:`Run` (save, load, its metadata
+  :class:`RunInfo`, demonstrations, default audit box and reports);
+* datasets by name or path (:mod:`lyapcert.datasets`): :func:`load_dataset` (a LASA shape, a
+  curated set, a ``.npz`` / ``.csv`` file);
 * the subpackages :mod:`~lyapcert.data`, :mod:`~lyapcert.energies` (``make(name, dim,
   **options)``, ``names()``), :mod:`~lyapcert.fit`, :mod:`~lyapcert.analysis` and
   :mod:`~lyapcert.verify`.
@@ -29,9 +33,11 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:  # what the lazy loader below provides, for type checkers and docs tools
     from . import analysis, data, energies, fit, verify
     from .data import Demonstrations, from_arrays, load_csv, load_lasa, load_npz
+    from .datasets import load_dataset
     from .dynamics import StableDynamics, load_model
     from .fit import FitResult, FittedModel, build_model, fit_joint, fit_model
     from .rollout import Rollouts, rollout
+    from .run import Run, RunInfo
 
 __version__ = "0.1.0"
 
@@ -53,6 +59,9 @@ _NAMES = {
     "fit_model": ".fit",
     "Rollouts": ".rollout",
     "rollout": ".rollout",
+    "Run": ".run",
+    "RunInfo": ".run",
+    "load_dataset": ".datasets",
 }
 
 __all__ = [
@@ -60,6 +69,8 @@ __all__ = [
     "FitResult",
     "FittedModel",
     "Rollouts",
+    "Run",
+    "RunInfo",
     "StableDynamics",
     "analysis",
     "build_model",
@@ -70,6 +81,7 @@ __all__ = [
     "fit_model",
     "from_arrays",
     "load_csv",
+    "load_dataset",
     "load_lasa",
     "load_model",
     "load_npz",

@@ -56,11 +56,12 @@ from .energies import Energy, from_file_dict, make
 from .energies import family as energy_family
 from .energies import names as energy_names
 from .energies import options as energy_options
-from .energies.base import FILE_FORMAT as ENERGY_FORMAT
 from .energies.base import numpy_weights
 from .errors import InvalidInputError, LyapcertError, MissingCapabilityError, ModelFileError, UnknownNameError
 from .nets import MLP, layer_shapes
-from .torch_files import few, read_weights_only, state_dict_diff
+from .model_files import MODEL_FORMAT as FILE_FORMAT
+from .model_files import inconsistent, read_model_file
+from .torch_files import state_dict_diff
 
 RHO_MODES = ("energy", "quadratic")
 GUARD_MODES = ("relative", "absolute")
@@ -69,7 +70,6 @@ GRAD_METHODS = ("auto", "autograd")
 #: float64; a float32 model (the trainer's Adam stage) uses float32's smallest normal number,
 #: since 1e-300 rounds to 0 there and ``0 / sqrt(0)`` is NaN at the target.
 RADIUS_SQ_FLOOR = 1e-300
-FILE_FORMAT = "lyapcert-model/1"
 
 
 def _finite_real(value: Any) -> bool:
@@ -331,100 +331,13 @@ class StableDynamics(torch.nn.Module):
         return path
 
 
-#: The entries of a model file (:meth:`StableDynamics.to_file_dict`) and of its energy
-#: (:meth:`Energy.to_file_dict`), with their types.
-_MODEL_ENTRIES = {"format": str, "energy": dict, "config_json": str, "net_state_dict": dict, "extra_json": str}
-_ENERGY_ENTRIES = {"format": str, "family": str, "dim": int, "dtype": str, "config_json": str, "state_dict": dict}
-_ENERGY_DTYPES = ("float32", "float64")
 #: What :func:`load_model` turns into a :class:`ModelFileError` when rebuilding from a file.
 _REBUILD_ERRORS = (LyapcertError, TypeError, ValueError, RuntimeError)
-
-
-def _not_a_model(path: Path, found: str) -> ModelFileError:
-    """The error for a file that is no lyapcert model at all; ``found`` says what it holds."""
-    return ModelFileError(f"{path} is not a lyapcert model file: {found}")
-
-
-def _inconsistent(path: Path, found: str) -> ModelFileError:
-    """The error for a lyapcert model file whose entries do not fit together."""
-    return ModelFileError(f"{path} is not a consistent lyapcert model: {found}")
 
 
 def _one_line(exc: BaseException) -> str:
     """The message of ``exc`` with its whitespace (newlines, tabs) collapsed."""
     return " ".join(str(exc).split())
-
-
-def _describe(obj: Any) -> str:
-    """A short description of a loaded object that is not a model dict."""
-    if isinstance(obj, torch.Tensor):
-        return f"a tensor of shape {tuple(obj.shape)}"
-    if isinstance(obj, (list, tuple)):
-        return f"a {type(obj).__name__} of {len(obj)} items"
-    return f"a {type(obj).__name__}"
-
-
-def _check_entries(d: dict[Any, Any], spec: dict[str, type], where: str, path: Path) -> None:
-    """ModelFileError unless ``d`` has every entry of ``spec`` with its type."""
-    missing = [k for k in spec if k not in d]
-    if missing:
-        raise _inconsistent(path, f"{where}entries {missing} are missing (found {sorted(map(str, d))})")
-    wrong = [
-        f"{k!r} is {type(d[k]).__name__}, expected {t.__name__}"
-        for k, t in spec.items()
-        if not isinstance(d[k], t) or (t is int and isinstance(d[k], bool))
-    ]
-    if wrong:
-        raise _inconsistent(path, f"{where}entries have the wrong type: {'; '.join(wrong)}")
-
-
-def _json_object(text: str, what: str, path: Path) -> dict[str, Any]:
-    """The JSON object stored as ``text``; ModelFileError if it is not one."""
-    try:
-        value = json.loads(text)
-    except (ValueError, RecursionError):
-        raise _inconsistent(path, f"its {what} is not valid JSON (starts {text[:40]!r})") from None
-    if not isinstance(value, dict):
-        raise _inconsistent(path, f"its {what} holds a JSON {type(value).__name__}, expected an object")
-    return value
-
-
-def _check_weights(sd: dict[Any, Any], what: str, path: Path) -> None:
-    """ModelFileError unless every entry of ``sd`` is a finite floating dense tensor named by a str."""
-    for k, t in sd.items():
-        if not isinstance(k, str) or not isinstance(t, torch.Tensor):
-            raise _inconsistent(path, f"its {what} weights hold {k!r}: {type(t).__name__}, expected named tensors")
-        if t.layout != torch.strided or not t.is_floating_point():
-            raise _inconsistent(path, f"its {what} weight {k!r} has dtype {t.dtype} ({t.layout}), expected a dense floating tensor")
-        n_bad = int((~torch.isfinite(t)).sum())
-        if n_bad:
-            raise _inconsistent(path, f"its {what} weight {k!r} holds {n_bad} NaN or infinite entries (of {t.numel()})")
-
-
-def _model_entries(obj: Any, path: Path) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any], dict[str, Any]]:
-    """``(energy entry, field config, field weights, extra)`` of a loaded file, checked."""
-    if not isinstance(obj, dict):
-        raise _not_a_model(path, f"it holds {_describe(obj)}; expected the dict lyapcert writes (format {FILE_FORMAT!r})")
-    if "format" not in obj:
-        raise _not_a_model(
-            path, f"it holds a dict with keys {few(sorted(map(str, obj)), 8)} and no 'format' entry; expected format {FILE_FORMAT!r}"
-        )
-    if obj["format"] != FILE_FORMAT:
-        raise ModelFileError(f"{path} is not a lyapcert model file (expected format {FILE_FORMAT!r}, got {obj['format']!r})")
-    _check_entries(obj, _MODEL_ENTRIES, "its ", path)
-    config = _json_object(obj["config_json"], "field config_json", path)
-    extra = _json_object(obj["extra_json"], "extra_json", path)
-    _check_weights(obj["net_state_dict"], "field network", path)
-    entry = obj["energy"]
-    _check_entries(entry, _ENERGY_ENTRIES, "its energy's ", path)
-    if entry["format"] != ENERGY_FORMAT:
-        raise _inconsistent(path, f"its energy has format {entry['format']!r}, expected {ENERGY_FORMAT!r}")
-    if entry["dim"] < 1 or entry["dtype"] not in _ENERGY_DTYPES:
-        raise _inconsistent(
-            path, f"its energy has dim {entry['dim']} and dtype {entry['dtype']!r}, expected dim >= 1 and one of {_ENERGY_DTYPES}"
-        )
-    _check_weights(entry["state_dict"], "energy", path)
-    return entry, config, obj["net_state_dict"], extra
 
 
 def _energy_mismatch(entry: dict[str, Any], config: dict[str, Any], exc: BaseException) -> str:
@@ -444,13 +357,13 @@ def _model_energy(entry: dict[str, Any], path: Path) -> Energy:
     """The energy of a model file, rebuilt by :func:`from_file_dict` after checking that its
     family exists and declares every saved option."""
     name = entry["family"]
-    config = _json_object(entry["config_json"], "energy config_json", path)
+    config = json.loads(entry["config_json"])  # checked by read_model_file
     if name not in energy_names():
-        raise _inconsistent(path, f"its energy family {name!r} is not a registered family {sorted(energy_names())}")
+        raise inconsistent(path, f"its energy family {name!r} is not a registered family {sorted(energy_names())}")
     declared = sorted(energy_options(name))
     unknown = sorted(set(config) - set(declared))
     if unknown:
-        raise _inconsistent(
+        raise inconsistent(
             path,
             f"its energy is saved as family {name!r}, whose options are {declared}, but its saved options "
             f"include {unknown} (the family or its options were edited, or the family changed since the file was written)",
@@ -458,7 +371,7 @@ def _model_energy(entry: dict[str, Any], path: Path) -> Energy:
     try:
         return from_file_dict(entry, path)
     except _REBUILD_ERRORS as exc:
-        raise _inconsistent(path, _energy_mismatch(entry, config, exc)) from None
+        raise inconsistent(path, _energy_mismatch(entry, config, exc)) from None
 
 
 def _field_size_matches(config: dict[str, Any], dim: int, net_sd: dict[str, torch.Tensor], path: Path) -> None:
@@ -467,11 +380,11 @@ def _field_size_matches(config: dict[str, Any], dim: int, net_sd: dict[str, torc
     allocate a huge network)."""
     hidden = config.get("hidden", list(inspect.signature(StableDynamics).parameters["hidden"].default))
     if not isinstance(hidden, list) or not all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in hidden):
-        raise _inconsistent(path, f"its field config has hidden {hidden!r}, expected a list of positive integers")
+        raise inconsistent(path, f"its field config has hidden {hidden!r}, expected a list of positive integers")
     implied = sum(a * b + b for a, b in layer_shapes(dim, hidden, dim))
     saved = sum(t.numel() for t in net_sd.values())
     if implied != saved:
-        raise _inconsistent(
+        raise inconsistent(
             path,
             f"its field config (dimension {dim}, hidden {hidden}) describes a network of {implied} weights, "
             f"but the file holds {saved}",
@@ -484,14 +397,14 @@ def _model_field(energy: Energy, config: dict[str, Any], net_sd: dict[str, torch
     allowed = set(inspect.signature(StableDynamics).parameters) - {"energy"}
     unknown = sorted(set(config) - allowed)
     if unknown:
-        raise _inconsistent(path, f"its field config sets unknown option(s) {unknown}; the options are {sorted(allowed)}")
+        raise inconsistent(path, f"its field config sets unknown option(s) {unknown}; the options are {sorted(allowed)}")
     try:
         model = StableDynamics(energy, **config)
     except _REBUILD_ERRORS as exc:
-        raise _inconsistent(path, f"its field config is not valid: {_one_line(exc)}") from None
+        raise inconsistent(path, f"its field config is not valid: {_one_line(exc)}") from None
     diff = state_dict_diff(model.net.state_dict(), net_sd)
     if diff:
-        raise _inconsistent(path, f"its saved field-network weights do not fit its config (hidden {config['hidden']}): {diff}")
+        raise inconsistent(path, f"its saved field-network weights do not fit its config (hidden {config['hidden']}): {diff}")
     model.net.load_state_dict(net_sd)
     return model
 
@@ -499,9 +412,10 @@ def _model_field(energy: Energy, config: dict[str, Any], net_sd: dict[str, torch
 def load_model(path: str | Path) -> tuple[StableDynamics, dict[str, Any]]:
     """Load a model saved with :meth:`StableDynamics.save`; returns ``(model, extra)``.
 
-    ``path`` is the file or a run directory holding ``model.pt``. The file is read with
-    ``torch.load(weights_only=True)`` (tensors and plain containers only, nothing else is
-    unpickled) and checked entry by entry before anything is built.
+    ``path`` is the file or a run directory holding ``model.pt``. The file is read and checked
+    entry by entry before anything is built by :func:`lyapcert.model_files.read_model_file`
+    (``torch.load(weights_only=True)``: tensors and plain containers only, nothing else is
+    unpickled); then the energy and the field are rebuilt from it.
 
     Raises:
         ModelFileError: no such file; a file that is not a lyapcert model (empty, truncated,
@@ -510,12 +424,7 @@ def load_model(path: str | Path) -> tuple[StableDynamics, dict[str, Any]]:
             weights whose keys or shapes do not fit the saved configuration, non-finite
             weights). The one-line message says what was found.
     """
-    path = Path(path)
-    if path.is_dir():
-        path = path / "model.pt"
-    if not path.is_file():
-        raise ModelFileError(f"no lyapcert model at {path}" + (" (it is a directory)" if path.is_dir() else ""))
-    entry, config, net_sd, extra = _model_entries(read_weights_only(path, "model"), path)
+    path, (entry, config, net_sd, extra) = read_model_file(path)
     _field_size_matches(config, entry["dim"], net_sd, path)
     model = _model_field(_model_energy(entry, path), config, net_sd, path)
     return model, extra

@@ -238,8 +238,8 @@ def test_energy_files_that_are_not_energies(saved_energy, tmp_path):
     [
         (lambda o: o.pop("dim"), "entries ['dim'] are missing"),
         (lambda o: o.update(dim="2"), "'dim' is str, expected int"),
-        (lambda o: o.update(config_json="{not json"), "its config_json is not JSON"),
-        (lambda o: o.update(config_json="[1, 2]"), "its config_json holds a list, expected a JSON object"),
+        (lambda o: o.update(config_json="{not json"), "its config_json is not valid JSON (starts '{not json')"),
+        (lambda o: o.update(config_json="[1, 2]"), "its config_json holds a JSON list, expected an object"),
         (lambda o: o.update(family="reff"), "its family 'reff' is not a registered family"),
         (lambda o: o["state_dict"].update({"scales": torch.zeros(3, dtype=torch.int64)}), "expected a dense floating tensor"),
         (lambda o: next(iter(o["state_dict"].values())).view(-1).__setitem__(0, float("nan")), "NaN or infinite"),

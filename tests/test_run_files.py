@@ -19,6 +19,7 @@ import lyapcert.cli.fit
 import lyapcert.data.files
 import lyapcert.dynamics
 import lyapcert.export.exporter
+import lyapcert.run.folder
 import lyapcert.verify.certificate_report
 from lyapcert.cli import main
 from lyapcert.data import from_arrays
@@ -103,7 +104,7 @@ def test_ctrl_c_while_a_run_is_saved_leaves_the_old_run(tmp_path, monkeypatch):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(lyapcert.fit.pipeline, "save_npz", interrupted)  # after model.pt, summary.json, loss.json
+    monkeypatch.setattr(lyapcert.run.folder, "save_npz", interrupted)  # after model.pt, summary.json, loss.json
     with pytest.raises(KeyboardInterrupt):
         small_run(tmp_path, 1).save(out, figure=False, overwrite=True)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before and leftovers(tmp_path) == []

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from ..analysis.curated import SETS, curated
-from ..data import LASA_HARDEST6, LASA_NAMES, Demonstrations, load_lasa
+from ..analysis.curated import SETS
+from ..data import LASA_HARDEST6, LASA_NAMES, Demonstrations
+from ..datasets import load_dataset, resolve_kind
 
 _MULTI = "Multi_Models"
 
@@ -40,12 +41,10 @@ def resolve_shapes(spec: str | Sequence[str]) -> list[str]:
 
 def load_shape(name: str, downsample: int = 5, curated_downsample: int = 1) -> Demonstrations:
     """Demonstrations of a curated set (every ``curated_downsample``-th sample) or of a LASA
-    shape (every ``downsample``-th sample).
+    shape (every ``downsample``-th sample), by :func:`lyapcert.datasets.load_dataset`.
 
     Raises:
-        UnknownNameError: ``name`` is neither (raised by :func:`lyapcert.data.load_lasa`).
+        UnknownNameError: ``name`` is neither (the message lists the names of both).
     """
-    if name in SETS:
-        demos = curated(name)
-        return demos.downsample(curated_downsample) if curated_downsample > 1 else demos
-    return load_lasa(name, downsample=downsample)
+    kind = resolve_kind(name)
+    return load_dataset(name, kind=kind, downsample=curated_downsample if kind == "curated" else downsample)

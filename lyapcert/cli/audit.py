@@ -1,6 +1,7 @@
 """``lyapcert audit RUN_DIR``: falsification audit of a saved model.
 
-Loads ``RUN_DIR/model.pt`` (:func:`lyapcert.dynamics.load_model`), takes the audit box from
+Loads the run ``RUN_DIR`` (:meth:`lyapcert.Run.load`: a run whose files disagree is refused,
+naming the file), takes the audit box (:meth:`lyapcert.Run.default_domain`) from
 
 1. ``--box lo1,...,lon,hi1,...,hin`` if given (model coordinates: scaled, target at 0; with
    ``--data-units`` in the data's units, converted with the run's ``scale`` and ``target``);
@@ -37,15 +38,13 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..analysis.curated import SETS, curated
 from ..atomic import check_writable
-from ..data import LASA_NAMES, Demonstrations, load_lasa, load_npz, pad_box
-from ..dynamics import load_model
+from ..data import Demonstrations
 from ..errors import InvalidInputError
-from ..verify.audit import audit
-from ..verify.certify import certify
+from ..run import Run, RunInfo
+from ..run.folder import demonstrations_of, domain_from_info, read_demonstrations, run_folder
+from ..verify import audit, certify, certify_global
 from ..verify.norms import scaled_diameter
-from ..verify.certify_global import certify_global
 from .common import (HelpFormatter, add_figure_format, box_bounds, check_out_dir, count, figure_formats,
                      join_number_lists, nonnegative, positive, run_command, seed, use_file_backend)
 
@@ -93,87 +92,35 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def run_frame(info: dict[str, Any], dim: int, source: str = "the run") -> tuple[float, np.ndarray]:
     """``(scale, target)`` of a saved run: how its model coordinates map to the data's units
-    (``x = target + scale * x_s``), read strictly. A run without them (a model saved from
-    Python without ``extra``) is in its own coordinates: scale 1, target 0. ``source`` (the
-    model file) names the run in the error.
+    (``x = target + scale * x_s``), read strictly by :class:`lyapcert.RunInfo`. A run without
+    them (a model saved from Python without ``extra``) is in its own coordinates: scale 1,
+    target 0. ``source`` (the model file) names the run in the error.
 
     Raises:
-        InvalidInputError: a ``scale`` that is not one finite number > 0, or a ``target``
-            that is not ``dim`` finite numbers (a run edited by hand, or another model's).
+        InvalidInputError: (a :class:`~lyapcert.run.RunFileError`) a ``scale`` that is not
+            one finite number > 0, or a ``target`` that is not ``dim`` finite numbers (a run
+            edited by hand, or another model's).
     """
-    scale, target = info.get("scale", 1.0), info.get("target", [0.0] * dim)
-    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (np.isfinite(scale) and scale > 0):
-        raise InvalidInputError(f"{source}: the run's 'scale' must be one finite number > 0 (the length of its model "
-                                f"coordinates in data units); got {scale!r}: re-fit the run (lyapcert fit) or repair its file")
-    try:
-        vec = np.asarray(target, dtype=float)
-    except (TypeError, ValueError):
-        vec = None
-    if vec is None or vec.shape != (dim,) or not np.all(np.isfinite(vec)):
-        got = f"{np.size(target)} entries: {target!r}" if vec is not None and vec.ndim == 1 else repr(target)
-        raise InvalidInputError(f"{source}: the run's 'target' must be {dim} finite numbers for its {dim}-D model; got "
-                                f"{got[:200]}: re-fit the run (lyapcert fit) or repair its file")
-    return float(scale), vec
+    frame = RunInfo.from_dict({k: info[k] for k in ("scale", "target") if k in info}, dim, source)
+    return frame.scale, frame.target_array
 
 
 def domain_for_run(info: dict[str, Any], dim: int, box: Sequence[float] | None = None,
                    data_units: bool = False, margin: float = 0.1, source: str = "the run") -> tuple[np.ndarray, np.ndarray, str]:
-    """The audit box of a saved run (see the module docstring for the order of the sources);
-    the run's ``scale`` and ``target`` are read by :func:`run_frame`."""
-    scale, target = run_frame(info, dim, source)
-    if box is not None:
-        vals = np.asarray(box, dtype=float)
-        if vals.size != 2 * dim:
-            raise InvalidInputError(f"--box needs {2 * dim} numbers for a {dim}-D model (lo1..lo{dim}, hi1..hi{dim}); got {vals.size}")
-        lo, hi = vals[:dim], vals[dim:]
-        if data_units:
-            return (lo - target) / scale, (hi - target) / scale, "--box (data units, converted with the run's scale and target)"
-        return lo, hi, "--box"
-    name = info.get("data")
-    if isinstance(name, str) and name in LASA_NAMES:
-        demos = load_lasa(name, downsample=1)
-        lo, hi = demos.bounding_box(scaled=False, margin=margin)
-        return (lo - target) / scale, (hi - target) / scale, f"bounding box of LASA {name!r} (margin {margin:g})"
-    extent = info.get("data_box")
-    if isinstance(extent, dict) and "lo" in extent and "hi" in extent:
-        lo, hi = pad_box(extent["lo"], extent["hi"], margin)
-        if lo.size == dim and hi.size == dim:
-            return lo, hi, f"bounding box of the run's demonstrations {name!r} (margin {margin:g})"
-    for key in ("domain", "bounding_box", "box"):
-        saved = info.get(key)
-        if saved is None:
-            continue
-        try:
-            lo, hi = (saved["lo"], saved["hi"]) if isinstance(saved, dict) else saved
-            lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
-        except (KeyError, TypeError, ValueError):
-            raise InvalidInputError(f"the run's {key!r} is not a box {{'lo': [...], 'hi': [...]}} or [lo, hi]; got {saved!r}") from None
-        return lo, hi, f"box saved in the run ({key!r})"
-    raise InvalidInputError(
-        f"the run's data ({name!r}) is not a LASA shape and the run holds no bounding box; "
-        f"give the audit box with --box lo1,...,lo{dim},hi1,...,hi{dim}"
-    )
+    """The audit box of a run's metadata ``info`` (see the module docstring for the order of
+    the sources): :meth:`lyapcert.Run.default_domain`, the metadata read by :class:`lyapcert.RunInfo`."""
+    return domain_from_info(RunInfo.from_dict(info, dim, source), box, data_units, margin)
 
 
 def demos_for_run(run_dir: Path, info: dict[str, Any], dim: int) -> Demonstrations | None:
-    """The demonstrations a saved run was trained on, for its figures: the run's
-    ``demonstrations.npz`` (every ``lyapcert fit`` run writes it), else the LASA shape or the
-    curated set named in ``info["data"]``; None when there is neither. The run's own
-    ``scale`` and ``target`` (:func:`run_frame`) are kept, so the figures map its coordinates
-    exactly."""
-    folder = run_dir if run_dir.is_dir() else run_dir.parent
-    scale, target = run_frame(info, dim, str(folder / "model.pt"))
-    name = info.get("data")
-    demos = None
-    if (folder / "demonstrations.npz").is_file():
-        demos = load_npz(folder / "demonstrations.npz", target_tol=None)
-    elif isinstance(name, str) and name in LASA_NAMES:
-        demos = load_lasa(name)
-    elif isinstance(name, str) and name in SETS:
-        demos = curated(name)
-    if demos is None or demos.dim != dim:
-        return None
-    return Demonstrations(demos.positions, demos.velocities, demos.times, target, scale, demos.name, demos.units)
+    """The demonstrations a saved run was trained on, for its figures
+    (:meth:`lyapcert.Run.demonstrations`): the run's ``demonstrations.npz`` (every
+    ``lyapcert fit`` run writes it), else the LASA shape or the curated set named in
+    ``info["data"]``; None when there is neither. The run's own ``scale`` and ``target`` are
+    kept, so the figures map its coordinates exactly."""
+    folder = run_folder(run_dir)
+    meta = RunInfo.from_dict(info, dim, str(folder / "model.pt"))
+    return demonstrations_of(meta, read_demonstrations(folder / "demonstrations.npz", dim))
 
 
 def _check_sizes(args: argparse.Namespace, lo: np.ndarray, hi: np.ndarray, dim: int) -> None:
@@ -205,10 +152,10 @@ def run(args: argparse.Namespace) -> int:
                                 "(lyapcert audit RUN --box=LO1,...,HI1,... --data-units)")
     if args.out is not None:
         check_out_dir(args.out)
-    model, info = load_model(args.run_dir)
-    check_writable(args.out if args.out is not None else (args.run_dir if args.run_dir.is_dir() else args.run_dir.parent))
-    model_file = args.run_dir / "model.pt" if args.run_dir.is_dir() else args.run_dir
-    lo, hi, rule = domain_for_run(info, model.dim, args.box, args.data_units, args.margin, str(model_file))
+    saved = Run.load(args.run_dir)
+    model = saved.model
+    check_writable(args.out if args.out is not None else saved.folder)
+    lo, hi, rule = saved.default_domain(args.box, args.data_units, args.margin)
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
         raise InvalidInputError(f"the audit box needs finite lo < hi on every axis; got lo = {np.asarray(lo).tolist()}, "
                                 f"hi = {np.asarray(hi).tolist()} ({rule})")
@@ -220,9 +167,9 @@ def run(args: argparse.Namespace) -> int:
     )
     report.notes.append(f"domain: {rule}")
     print(report.to_text())
-    out = args.out if args.out is not None else (args.run_dir if args.run_dir.is_dir() else args.run_dir.parent)
+    out = args.out if args.out is not None else saved.folder
     drawn = not args.no_figure and model.dim == 2
-    demos = demos_for_run(args.run_dir, info, model.dim) if drawn else None
+    demos = saved.demonstrations() if drawn else None
     if drawn:
         print(f"figures: in the data's units with the demonstrations of {demos.name!r}" if demos is not None else
               "figures: in the model's training coordinates (the run holds no demonstrations)")

@@ -18,7 +18,7 @@ import matplotlib
 
 from .. import data
 from ..analysis.curated import SETS
-from ..bench.shapes import load_shape
+from ..datasets import load_dataset
 from ..data.validation import printable
 from ..energies.option_spec import MAX_ENTRIES
 from ..errors import InvalidInputError, LyapcertError, UnknownNameError
@@ -415,9 +415,9 @@ def load_demos(args: argparse.Namespace) -> data.Demonstrations:
     if getattr(args, "curated", None) is not None:
         if args.curated not in SETS:  # a caller that skipped the parser's choices
             raise UnknownNameError(f"unknown curated set {args.curated!r}; valid names: {', '.join(SETS)}")
-        return load_shape(args.curated, curated_downsample=step or 1)
+        return load_dataset(args.curated, kind="curated", downsample=step or None)
     if args.data is None:
-        return data.load_lasa(args.shape, downsample=step or 5)
+        return load_dataset(args.shape, kind="lasa", downsample=step or None)
     _check_data_path(args.data, limit, step or 1)
     loader = data.load_npz if args.data.suffix.lower() == ".npz" else data.load_csv
     options = {k: getattr(args, k) for k in USER_DATA_OPTIONS if getattr(args, k, None) is not None}

@@ -1,6 +1,6 @@
 """``lyapcert export RUN_DIR --format c|onnx|casadi``: the learned field outside Python.
 
-Loads ``RUN_DIR/model.pt`` and writes, into ``--out`` (default ``RUN_DIR/export``):
+Loads the run ``RUN_DIR`` (:meth:`lyapcert.Run.load`) and writes, into ``--out`` (default ``RUN_DIR/export``):
 
 * ``--format c``: ``NAME.c`` and ``NAME.h`` (CasADi's code generator; the entry point
   ``int NAME_eval(const double *x, double *f, double *V, double *gradV, double *Vdot)``) and
@@ -31,11 +31,11 @@ import argparse
 import shlex
 from pathlib import Path
 
-from ..dynamics import load_model
 from ..errors import InvalidInputError
 from ..export.c_build import DEFAULT_FLAGS
 from ..export.exporter import DEFAULT_NAME, FORMATS, export_run
 from ..export.metadata import summary_lines
+from ..run import Run
 from .common import check_out_dir, count
 
 #: Most ``--check-points`` at parse time, and the memory the check's arrays may take: per point
@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_out_dir(args.out)
     if not args.no_check:
-        check_points_fit(args.check_points, load_model(args.run_dir)[0])  # before any work (the model loads in ms)
+        check_points_fit(args.check_points, Run.load(args.run_dir).model)  # before any work (the run loads in ms)
     result = export_run(args.run_dir, args.export_format, args.out, name=args.name, check=not args.no_check,
                         check_points=args.check_points, cflags=shlex.split(args.cflags))
     for line in summary_lines(result.metadata):

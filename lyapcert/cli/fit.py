@@ -6,7 +6,7 @@ demonstration's rollout converged, and writes the figure (``field.png``,
 :func:`lyapcert.plotting.field_figure`: in 2-D the energy's level sets and the field's
 streamlines, in 3-D the paths beside the energy on the planes through the target; in the
 data's units; ``--figure-format pdf,svg`` for vector files). The run is written as one unit
-(:mod:`lyapcert.fit.run_dir`); an ``--out`` that already holds a run is refused before training
+(:mod:`lyapcert.run.directory`); an ``--out`` that already holds a run is refused before training
 unless ``--force``, which replaces it and removes its reports and exports. Exit status 0 when
 every rollout converged, 1 otherwise, 2 on an error.
 """
@@ -21,7 +21,7 @@ import torch
 from ..energies import family, names
 from ..errors import InvalidInputError
 from ..fit import FIT_METHODS, TrainSettings, build_model, check_fit_method, fit_model
-from ..fit.run_dir import check_run_target
+from ..run.directory import check_run_target
 from .common import (MAX_EPOCHS, MAX_ITERATIONS, MAX_RESTARTS, MAX_THREADS, add_data_source, add_figure_format,
                      check_out_dir, count, figure_formats, key_value, load_demos, readable, seed,
                      positive, use_file_backend, widths)

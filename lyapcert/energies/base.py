@@ -40,11 +40,13 @@ import numpy as np
 import torch
 
 from ..atomic import atomic_path
-from ..errors import DimensionError, InvalidInputError, MissingCapabilityError, ModelFileError, UnknownNameError
+from ..errors import DimensionError, InvalidInputError, MissingCapabilityError, UnknownNameError
+from ..model_files import ENERGY_ENTRIES as FILE_ENTRIES
+from ..model_files import ENERGY_FORMAT as FILE_FORMAT
+from ..model_files import check_energy_dict
 from .far import FarValue, far_threshold, mul_pow2, scale_rows
 from .option_spec import Option, resolve
 
-FILE_FORMAT = "lyapcert-energy/1"
 GRAD_METHODS = ("autograd", "closed_form", "auto")
 
 
@@ -520,36 +522,9 @@ def gram_factor(G: np.ndarray, eps: float, size: int) -> np.ndarray:
         raise InvalidInputError(f"the Gram matrix must have eigenvalues > eps = {eps}; its smallest is {low:.3g}") from None
 
 
-#: The entries of an energy file (:meth:`Energy.to_file_dict`) and their types.
-FILE_ENTRIES = {"format": str, "family": str, "dim": int, "dtype": str, "config_json": str, "state_dict": dict}
-
-
 def check_file_dict(obj: Any, path: Path | str) -> dict[str, Any]:
-    """Validate the dict read from an energy file: its format, and every entry of
-    :data:`FILE_ENTRIES` present with its type (``config_json`` a JSON object), raising
-    :class:`ModelFileError` with what was found."""
-    if not isinstance(obj, dict) or obj.get("format") != FILE_FORMAT:
-        got = obj.get("format") if isinstance(obj, dict) else type(obj).__name__
-        raise ModelFileError(f"{path} is not a lyapcert energy file (expected format {FILE_FORMAT!r}, got {got!r})")
-    missing = [k for k in FILE_ENTRIES if k not in obj]
-    wrong = [f"{k!r} is {type(obj[k]).__name__}, expected {t.__name__}" for k, t in FILE_ENTRIES.items()
-             if k in obj and (not isinstance(obj[k], t) or isinstance(obj[k], bool))]
-    if missing or wrong:
-        found = (f"entries {missing} are missing" if missing else "") + ("; " if missing and wrong else "") + "; ".join(wrong)
-        raise ModelFileError(f"{path} is not a consistent lyapcert energy file: {found}")
-    try:
-        config = json.loads(obj["config_json"])
-    except json.JSONDecodeError as exc:
-        raise ModelFileError(f"{path} is not a consistent lyapcert energy file: its config_json is not JSON ({exc.msg})") from None
-    if not isinstance(config, dict):
-        raise ModelFileError(f"{path} is not a consistent lyapcert energy file: its config_json holds a "
-                             f"{type(config).__name__}, expected a JSON object")
-    for k, t in obj["state_dict"].items():
-        if not (isinstance(t, torch.Tensor) and t.is_floating_point() and t.layout == torch.strided):
-            got = f"dtype {t.dtype}" if isinstance(t, torch.Tensor) else f"a {type(t).__name__}"
-            raise ModelFileError(f"{path} is not a consistent lyapcert energy file: its weight {k!r} is {got}, "
-                                 "expected a dense floating tensor")
-        if not bool(torch.isfinite(t).all()):
-            raise ModelFileError(f"{path} is not a consistent lyapcert energy file: its weight {k!r} holds "
-                                 f"{int((~torch.isfinite(t)).sum())} NaN or infinite entries")
+    """Validate the dict read from an energy file (:func:`lyapcert.model_files.check_energy_dict`,
+    the one validator of model and energy files); returns ``obj``. The entries and their types
+    are :data:`FILE_ENTRIES` (:data:`lyapcert.model_files.ENERGY_ENTRIES`)."""
+    check_energy_dict(obj, path)
     return obj

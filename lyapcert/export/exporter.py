@@ -27,8 +27,9 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from .. import atomic
-from ..dynamics import StableDynamics, load_model
+from ..dynamics import StableDynamics
 from ..errors import FileWriteError, InvalidInputError, UnknownNameError
+from ..run import Run
 from .c_build import DEFAULT_FLAGS, CExport, compile_shared, find_compiler
 from .c_code import check_name, generate_c
 from .casadi_export import casadi_evaluator, data_units_function, save_casadi
@@ -180,11 +181,11 @@ def export_run(run: str | Path, fmt: str, out_dir: str | Path | None = None, **o
     metadata and verification reports go into the export; ``out_dir`` defaults to ``<run>/export``.
 
     Raises:
-        ModelFileError: ``run`` holds no lyapcert model (or not a readable one).
+        ModelFileError: ``run`` holds no lyapcert model (or not a readable one), or its files
+            disagree (:meth:`lyapcert.Run.load`).
     """
     check_format(fmt)
     check_name(options.get("name", DEFAULT_NAME))
-    model, info = load_model(run)
-    run_dir = Path(run) if Path(run).is_dir() else Path(run).parent
-    out = Path(out_dir) if out_dir is not None else run_dir / "export"
-    return export_model(model, fmt, out, info=info, run_dir=run_dir, **options)
+    saved = Run.load(run)
+    out = Path(out_dir) if out_dir is not None else saved.folder / "export"
+    return export_model(saved.model, fmt, out, info=saved.info.as_dict(), run_dir=saved.folder, **options)

@@ -27,7 +27,6 @@ from __future__ import annotations
 import hashlib
 import importlib.metadata
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +36,7 @@ import torch
 from ..dynamics import StableDynamics
 from ..errors import ModelFileError
 from ..fingerprint import model_sha256, short
+from ..run import RunInfo
 from ..verify.audit_report import VERDICT_FOUND, AuditReport
 from ..verify.certificate_report import CertificateReport
 from ..verify.certify_global import GlobalCertificate
@@ -75,26 +75,15 @@ def weights_sha256(model: torch.nn.Module) -> str:
 
 def data_scaling(info: dict[str, Any], dim: int) -> tuple[np.ndarray, float, bool]:
     """``(target, scale, recorded)`` of a run: the run's ``target`` and ``scale``, or the
-    identity (``0``, ``1``, ``recorded=False``) when the run saved neither.
+    identity (``0``, ``1``, ``recorded=False``) when the run saved neither; read by
+    :class:`lyapcert.RunInfo`, the rule every reader of a run follows.
 
     Raises:
-        ModelFileError: a saved ``scale`` that is not a finite number > 0, or a ``target`` that
-            is not ``dim`` finite numbers.
+        ModelFileError: (a :class:`~lyapcert.run.RunFileError`) a saved ``scale`` that is not
+            one finite number > 0, or a ``target`` that is not ``dim`` finite numbers.
     """
-    has_target, has_scale = info.get("target") is not None, info.get("scale") is not None
-    if not (has_target or has_scale):
-        return np.zeros(dim), 1.0, False
-    try:
-        scale = float(info.get("scale", 1.0))
-        target = np.asarray(info.get("target", np.zeros(dim)), dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ModelFileError(f"the run's scale and target must be numbers; got scale={info.get('scale')!r}, "
-                             f"target={info.get('target')!r}") from None
-    if not (math.isfinite(scale) and scale > 0):
-        raise ModelFileError(f"the run's scale must be a finite number > 0, got {info.get('scale')!r}")
-    if target.size != dim or not np.all(np.isfinite(target)):
-        raise ModelFileError(f"the run's target must be {dim} finite numbers for a {dim}-D model, got {info.get('target')!r}")
-    return target, scale, True
+    frame = RunInfo.from_dict({k: info[k] for k in ("scale", "target") if k in info}, dim, "the run")
+    return frame.target_array, frame.scale, frame.recorded
 
 
 def valid_input(model: StableDynamics, target: np.ndarray, scale: float) -> dict[str, Any]:

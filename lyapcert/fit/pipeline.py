@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -20,19 +19,17 @@ from typing import Any
 import numpy as np
 import torch
 
-from .. import atomic
 from ..analysis.metrics import velocity_rmse
-from ..data import Demonstrations, save_npz
+from ..data import Demonstrations
 from ..dynamics import StableDynamics, load_model
 from ..energies import family, make
 from ..errors import InvalidInputError, MissingCapabilityError, UnknownNameError
-from ..fingerprint import model_sha256
 from ..rollout import Rollouts, rollout
+from ..run import Run
 from .alignment import fit_energy_alignment
 from .converge import TrainSettings, fit_converged
 from .convex import fit_convex
 from .joint import FitResult, fit_joint
-from .run_dir import write_run
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,7 +101,8 @@ class FittedModel:
         (:func:`lyapcert.plotting.field_figure`; or each of ``figure_formats``, such as
         ``"png,pdf"``); returns the paths by kind.
 
-        The run is written as one unit (:func:`lyapcert.fit.run_dir.write_run`): into a
+        The run is written by :meth:`lyapcert.Run.save`, as one unit
+        (:func:`lyapcert.run.directory.write_run`): into a
         temporary sibling folder, then moved into place, so that an interrupted save leaves the
         old run (or none), not half of the new one. A folder that already holds a run is
         refused unless ``overwrite``; then the old run's reports and exports are removed.
@@ -117,23 +115,18 @@ class FittedModel:
             from ..plotting import figure_formats as parse_formats
 
             figure_formats = parse_formats(figure_formats)
-        return write_run(out_dir, lambda out: self._write_files(out, figure, figure_formats), overwrite=overwrite)
+        run = Run.from_model(self.model, self.info, self.demos)
+        loss = self.fit.loss_history if self.fit is not None else None
+        return run.save(out_dir, summary=self.summary(), loss=loss, overwrite=overwrite,
+                        figures=(lambda out: self._write_figures(out, figure_formats)) if figure else None)
 
-    def _write_files(self, out: Path, figure: bool, figure_formats: Any) -> dict[str, Path]:
-        """Every file of the run, into the (new, temporary) folder ``out``."""
-        paths = {"model": self.model.save(out / "model.pt", extra=self.info)}
-        summary = {**self.summary(), "model_sha256": model_sha256(self.model)}
-        paths["summary"] = atomic.write_text(out / "summary.json", json.dumps(summary, indent=2))
-        if self.fit is not None:
-            paths["loss"] = atomic.write_text(out / "loss.json", json.dumps(self.fit.loss_history))
-        paths["demonstrations"] = save_npz(self.demos, out / "demonstrations.npz")
-        if figure:
-            from ..plotting import field_figure, save_figure
-            from ..plotting.save import figure_paths
+    def _write_figures(self, out: Path, figure_formats: Any) -> dict[str, Path]:
+        """The run's figure(s) of the learned field, into the (new, temporary) folder ``out``."""
+        from ..plotting import field_figure, save_figure
+        from ..plotting.save import figure_paths
 
-            fig = field_figure(self.model, self.demos, self.rollouts)
-            paths.update(figure_paths(save_figure(fig, out / "field.png", figure_formats)))
-        return paths
+        fig = field_figure(self.model, self.demos, self.rollouts)
+        return figure_paths(save_figure(fig, out / "field.png", figure_formats))
 
 
 def data_info(demos: Demonstrations) -> dict[str, Any]:

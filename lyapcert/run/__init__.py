@@ -1,0 +1,8 @@
+"""Run directories: :class:`Run` (save and load a run, its typed metadata :class:`RunInfo`,
+its demonstrations, its default audit box, its reports) and the machinery that writes a run
+whole or not at all (:mod:`.directory`)."""
+
+from .info import RunFileError, RunInfo
+from .folder import Run
+
+__all__ = ["Run", "RunFileError", "RunInfo"]
