@@ -41,8 +41,8 @@ import torch
 from lyapcert.data import load_lasa
 from lyapcert.fit.pipeline import build_model, fit_model
 from lyapcert.verify import audit, domain_from_demos
-from lyapcert.verify.local import LocalSearch, ipopt_options
-from lyapcert.verify.problem import Problem
+from lyapcert.verify.core.local import LocalSearch, ipopt_options
+from lyapcert.verify.core.problem import Problem
 
 
 def best_of(repeats, fn):

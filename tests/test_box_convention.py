@@ -10,7 +10,7 @@ from scipy.optimize import Bounds
 
 from lyapcert.errors import DimensionError, InvalidInputError
 from lyapcert.verify import Box
-from lyapcert.verify.domain import resolve_domain
+from lyapcert.verify.core.domain import resolve_domain
 
 
 def corners(domain, n):

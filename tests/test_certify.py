@@ -20,7 +20,7 @@ from lyapcert.energies import make
 from lyapcert.errors import InvalidInputError, UnknownNameError
 from lyapcert.verify import VERDICT_CERTIFIED, CertificateReport, certify, domain_from_demos
 from lyapcert.cli.audit import main_audit
-from lyapcert.verify.boxes import Boxes, BoxQueue, Leaves
+from lyapcert.verify.core.boxes import Boxes, BoxQueue, Leaves
 
 BOX = ([-1.0, -1.0], [1.0, 1.0])
 

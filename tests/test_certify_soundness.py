@@ -15,8 +15,8 @@ from lyapcert.energies import make
 from lyapcert.energies.qf import QuadraticEnergy
 from lyapcert.errors import InvalidInputError
 from lyapcert.verify import Box, certify
-from lyapcert.verify.boxes import Boxes
-from lyapcert.verify.norms import box_far_norm, outside_ball, row_norms
+from lyapcert.verify.core.boxes import Boxes
+from lyapcert.verify.core.norms import box_far_norm, outside_ball, row_norms
 
 
 def sx(n=2):

@@ -269,7 +269,7 @@ def test_a_12d_audit_fills_its_budget_with_sobol_points_and_says_so():
 
 
 def audit_points(box, budget, seed):
-    from lyapcert.verify.points import grid_points
+    from lyapcert.verify.falsify.points import grid_points
 
     return grid_points(box[0], box[1], budget, seed)[0]
 

@@ -232,7 +232,7 @@ def test_the_verifiers_see_no_nan_up_to_their_box_limit_and_refuse_beyond_it(nam
     form): up to ``magnitude_limit`` nothing is non-finite; beyond it the box is refused."""
     from lyapcert.dynamics import StableDynamics
     from lyapcert.verify import audit, certify
-    from lyapcert.verify.domain import magnitude_limit
+    from lyapcert.verify.core.domain import magnitude_limit
 
     torch.manual_seed(0)
     energy = make(name, 2)

@@ -132,7 +132,7 @@ def test_shapes_that_are_not_covered_are_refused():
 def test_a_misread_op_is_caught_by_the_check_against_onnx_runtime(monkeypatch):
     rng = np.random.default_rng(3)
     model = mlp_around([helper.make_node("Tanh", ["h"], ["a"])], rng)
-    monkeypatch.setitem(sys.modules["lyapcert.verify.from_onnx_ops"].ELEMENTWISE, "Tanh", lambda v: v - v ** 3 / 3)
+    monkeypatch.setitem(sys.modules["lyapcert.verify.convert.onnx_ops"].ELEMENTWISE, "Tanh", lambda v: v - v ** 3 / 3)
     with pytest.raises(InvalidInputError, match="differs from ONNX Runtime"):
         from_onnx(model)
 
@@ -260,7 +260,7 @@ def test_reduce_sum_with_noop_and_no_axes_is_the_identity():
 
 def _schemas(op):
     """Every distinct schema of ``op`` from MIN_OPSET to the newest opset onnx knows."""
-    from lyapcert.verify.from_onnx_spec import MIN_OPSET
+    from lyapcert.verify.convert.onnx_spec import MIN_OPSET
 
     seen = {}
     for opset in range(MIN_OPSET, onnx.defs.onnx_opset_version() + 1):
@@ -272,7 +272,7 @@ def _schemas(op):
 def test_every_attribute_and_input_of_every_covered_op_is_handled_or_refused():
     """The converter's table against the ONNX spec: every attribute and every input that any
     covered op's schema defines (from MIN_OPSET on) is listed as handled or refused."""
-    from lyapcert.verify.from_onnx_spec import COVERED, SPEC
+    from lyapcert.verify.convert.onnx_spec import COVERED, SPEC
 
     missing = []
     for op in COVERED:
@@ -373,7 +373,7 @@ def test_slice_of_the_state_follows_the_onnx_clamping_rules(params):
 def test_an_infinite_reference_value_does_not_widen_the_tolerance():
     """One infinite reference value used to make the scale (and so the tolerance) infinite for
     its whole column, letting any misread elsewhere through."""
-    from lyapcert.verify.conversion_check import first_mismatch
+    from lyapcert.verify.core.conversion_check import first_mismatch
 
     ref = np.array([[np.inf], [1.0], [-np.inf]])
     assert first_mismatch(ref, np.array([[np.inf], [2.0], [-np.inf]]), 1e-9) == 1
@@ -408,10 +408,10 @@ def test_recheck_on_the_certification_box_catches_a_misread_that_vanishes_on_the
     import casadi as ca
 
     from lyapcert.verify import certify
-    from lyapcert.verify.conversion_check import recheck
+    from lyapcert.verify.core.conversion_check import recheck
 
     model = graph_model([helper.make_node("Relu", ["x"], ["y"])], {}, dim=2)
-    monkeypatch.setitem(sys.modules["lyapcert.verify.from_onnx_ops"].ELEMENTWISE, "Relu",
+    monkeypatch.setitem(sys.modules["lyapcert.verify.convert.onnx_ops"].ELEMENTWISE, "Relu",
                         lambda v: ca.fmax(v, 0) + ca.fmax(v - 1, 0))
     V = from_onnx(model)
     with pytest.raises(InvalidInputError, match="differs from ONNX Runtime"):

@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from lyapcert.errors import DimensionError, InvalidInputError, UnsupportedTorchError
-from lyapcert.verify import SublevelSet, certify, from_torch, largest_sublevel
+from lyapcert.verify import SublevelSet, certify, certify_sublevel, from_torch, largest_sublevel
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -133,7 +133,7 @@ def test_a_misread_op_is_caught_by_the_check_against_the_module(monkeypatch):
 
     torch.manual_seed(2)
     net = torch.nn.Sequential(torch.nn.Linear(2, 8), torch.nn.Tanh(), torch.nn.Linear(8, 1)).eval()
-    monkeypatch.setitem(sys.modules["lyapcert.verify.from_torch_ops"].UNARY, "tanh", lambda v: v - v ** 3 / 3)
+    monkeypatch.setitem(sys.modules["lyapcert.verify.convert.torch_ops"].UNARY, "tanh", lambda v: v - v ** 3 / 3)
     with pytest.raises(InvalidInputError, match="differs from the module"):
         from_torch(FunctionalTanh(net), 2)
 
@@ -170,7 +170,7 @@ def test_a_torch_energy_and_field_certify_a_sublevel_set():
     box = ([-1.0, -1.0], [1.0, 1.0])
     rep = largest_sublevel(V, f, box, time_limit=10)
     assert rep.certified and rep.c == pytest.approx(rep.boundary_min["sampled"], rel=2e-3)
-    assert certify(V, f, domain=SublevelSet(0.5 * rep.c, within=box), time_limit=10).certified
+    assert certify_sublevel(V, f, domain=SublevelSet(0.5 * rep.c, within=box), time_limit=10).certified
 
 
 class AddAlpha(torch.nn.Module):
@@ -249,7 +249,7 @@ class Call(torch.nn.Module):
 
 
 def test_every_covered_call_is_rebuilt_as_torch_computes_it_or_refused_by_name():
-    from lyapcert.verify.from_torch_ops import ARGUMENTS
+    from lyapcert.verify.convert.torch_ops import ARGUMENTS
 
     assert set(CALLS) == set(ARGUMENTS)  # a newly covered op needs its calls here
     torch.manual_seed(0)
@@ -273,7 +273,7 @@ def test_the_argument_table_names_every_parameter_of_torch_s_signatures():
 
     from torch.fx.operator_schemas import get_signature_for_torch_op
 
-    from lyapcert.verify.from_torch_ops import ARGUMENTS, FUNCTIONS
+    from lyapcert.verify.convert.torch_ops import ARGUMENTS, FUNCTIONS
 
     missing = []
     for target, op in FUNCTIONS.items():
@@ -363,12 +363,12 @@ def test_a_misread_invisible_on_the_check_box_is_refused_on_the_certified_box(mo
     assert not rep.certified and rep.n_counterexamples  # the module's V < 0 near (2.5, 0): found
     assert any(n.startswith("conversion: the converted energy equals its source at 1024 random points of the box [-3, -3]")
                for n in rep.notes)
-    monkeypatch.setitem(sys.modules["lyapcert.verify.from_torch_ops"].UNARY, "relu", lambda v: 0 * ca.fmax(v, 0))
+    monkeypatch.setitem(sys.modules["lyapcert.verify.convert.torch_ops"].UNARY, "relu", lambda v: 0 * ca.fmax(v, 0))
     V = from_torch(KinkFarOut(), 2)  # passes its own check on [-1, 1]^2
     for run in (lambda: certify(V, None, domain=box, time_limit=10),
                 lambda: certify(V, f, domain=box, time_limit=10),
                 lambda: largest_sublevel(V, f, box, time_limit=10),
-                lambda: certify(V, f, domain=SublevelSet(4.0, within=box), time_limit=10)):
+                lambda: certify_sublevel(V, f, domain=SublevelSet(4.0, within=box), time_limit=10)):
         with pytest.raises(InvalidInputError, match=r"re-checked against its source on the box \[-3, -3\] .. \[3, 3\] "
                                                     r"before any proof: from_torch: .* differs from the module at x = "):
             run()
@@ -387,7 +387,7 @@ def test_reports_about_a_converted_module_are_bound_to_its_weights_and_code():
     """Follow-up of issue 25: a function from from_torch was 'unbound'. Now it is tagged with a
     hash of the module's state_dict, class and traced code: the same module gives the same
     report hash, other weights or another layer argument another one."""
-    from lyapcert.verify.report_base import binding
+    from lyapcert.verify.core.report_base import binding
 
     torch.manual_seed(0)
     m1, m2 = TwoLayer(), TwoLayer()
@@ -406,12 +406,12 @@ def test_certify_global_rechecks_a_converted_pair_and_never_proves_it_on_r_n(mon
     from rho0 to rho_inf (a mismatch is a refusal) and keeps the 'conversion' obligation open."""
     import sys
 
-    from lyapcert.verify.certify_global import certify_global
+    from lyapcert.verify.globally.proof import certify_global
 
     V, f = from_torch(KinkFarOut(), 2), from_torch(minus_identity(), 2)
     cert = certify_global((V, f), time_limit=1, falsifier_samples=0, rho_inf=1e3)
     conv = cert.obligation("conversion")
     assert conv.status == "open" and "energy and field" in conv.method and not cert.proved
-    monkeypatch.setitem(sys.modules["lyapcert.verify.from_torch_ops"].UNARY, "relu", lambda v: 0 * ca.fmax(v, 0))
+    monkeypatch.setitem(sys.modules["lyapcert.verify.convert.torch_ops"].UNARY, "relu", lambda v: 0 * ca.fmax(v, 0))
     with pytest.raises(InvalidInputError, match="certify_global: the converted energy was re-checked"):
         certify_global((from_torch(KinkFarOut(), 2), f), time_limit=1, falsifier_samples=0, rho_inf=1e3)

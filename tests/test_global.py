@@ -21,8 +21,8 @@ from lyapcert.dynamics import StableDynamics, load_model
 from lyapcert.energies import Energy, EnergyProperties, make, names
 from lyapcert.errors import InvalidInputError
 from lyapcert.verify import certify
-from lyapcert.verify.certify_global import VERDICT_GLOBAL, certify_global
-from lyapcert.verify.global_families import prove_guard_inactive
+from lyapcert.verify.globally.proof import VERDICT_GLOBAL, certify_global
+from lyapcert.verify.globally.families import prove_guard_inactive
 
 FAMILIES = [n for n in names() if n != "ref_paper"]
 PROVABLE = ("qf", "wsaqf", "icnn", "ref", "neum")
@@ -136,8 +136,8 @@ def test_sos_with_a_spurious_minimum_is_refuted():
 
 
 def test_the_global_falsifier_finds_the_spurious_critical_points_by_ipopt():
-    from lyapcert.verify.global_falsifier import falsify_global
-    from lyapcert.verify.problem import Problem
+    from lyapcert.verify.globally.falsifier import falsify_global
+    from lyapcert.verify.core.problem import Problem
 
     V = make("sos", 2)
     Q = np.eye(V.size)
@@ -275,8 +275,8 @@ def test_by_construction_needs_the_family_as_built():
 def test_the_compactified_search_proves_only_what_its_intervals_bound():
     """Without samples nothing can be refuted: the annulus must be proved for a quadratic bowl
     and stay unproved around the spurious minimum of ``bump`` (its guard is active there)."""
-    from lyapcert.verify.global_search import search
-    from lyapcert.verify.problem import Problem
+    from lyapcert.verify.globally.search import search
+    from lyapcert.verify.core.problem import Problem
 
     bowl = search(Problem(UserEnergy(2, sq), None), ["positivity", "guard"], 1e-8, 1e-2, 1e3, samples=0, time_limit=10)
     assert bowl.status == {"positivity": "proved", "guard": "proved"}

@@ -191,7 +191,7 @@ def test_energy_and_field_graphs_are_enclosed():
 
     from lyapcert.dynamics import StableDynamics
     from lyapcert.energies import make, names
-    from lyapcert.verify.problem import Problem
+    from lyapcert.verify.core.problem import Problem
 
     rng = np.random.default_rng(0)
     for name in names():

@@ -22,9 +22,9 @@ from lyapcert.errors import ModelFileError, StaleReportError
 from lyapcert.export import export_run
 from lyapcert.fingerprint import model_sha256
 from lyapcert.verify import audit, certify, certify_global
-from lyapcert.verify.audit_report import AuditReport
-from lyapcert.verify.certificate_report import CertificateReport
-from lyapcert.verify.report_base import binding
+from lyapcert.verify.falsify.report import AuditReport
+from lyapcert.verify.boxproof.report import CertificateReport
+from lyapcert.verify.core.report_base import binding
 
 FIT = ["--energy", "qf", "--hidden", "8", "--trainer", "adam", "--epochs", "3", "--no-figure", "--quiet"]
 AUDIT = ["--budget", "200", "--top-k", "1", "--random-starts", "1", "--max-iter", "3", "--no-figure", "--certify",

@@ -20,7 +20,7 @@ import lyapcert.data.files
 import lyapcert.dynamics
 import lyapcert.export.exporter
 import lyapcert.run.folder
-import lyapcert.verify.certificate_report
+import lyapcert.verify.boxproof.report
 from lyapcert.cli import main
 from lyapcert.data import from_arrays
 from lyapcert.dynamics import StableDynamics, load_model
@@ -190,7 +190,7 @@ def test_save_npz_and_figures_write_atomically(tmp_path, monkeypatch):
 def test_a_large_certificate_keeps_its_leaves_in_a_sidecar_bound_by_its_hash(tmp_path):
     from lyapcert.errors import InvalidInputError, ModelFileError
     from lyapcert.verify import certify
-    from lyapcert.verify.certificate_report import INLINE_LEAVES, CertificateReport
+    from lyapcert.verify.boxproof.report import INLINE_LEAVES, CertificateReport
 
     model = tiny()
     report = certify(model.energy, model, domain=([-1, -1], [1, 1]), max_boxes=300, time_limit=5)
@@ -206,7 +206,7 @@ def test_a_large_certificate_keeps_its_leaves_in_a_sidecar_bound_by_its_hash(tmp
     with pytest.raises(InvalidInputError, match="CertificateReport.load"):
         CertificateReport.from_json(paths["json"].read_text())  # the JSON alone does not hold the leaves
     other = dict(report.leaves, status=np.zeros(n, dtype=np.int8))
-    paths["leaves"].write_bytes(lyapcert.verify.certificate_report.leaves_npz(other))  # another certificate's leaves
+    paths["leaves"].write_bytes(lyapcert.verify.boxproof.report.leaves_npz(other))  # another certificate's leaves
     with pytest.raises(ModelFileError, match="not the sidecar its certificate was written with"):
         CertificateReport.load(paths["json"])
     report.leaves = {k: v[:10] for k, v in report.leaves.items()}  # small again: inline, the old sidecar removed

@@ -17,11 +17,11 @@ from lyapcert.energies.ref import FREE_BETA
 from lyapcert.errors import InvalidInputError, LyapcertError, UnknownNameError
 from lyapcert.fingerprint import model_sha256
 from lyapcert.verify import certify
-from lyapcert.verify.certify_global import certify_global
-from lyapcert.verify.global_falsifier import falsify_global
-from lyapcert.verify.global_families import exact_family, prove_guard_inactive
+from lyapcert.verify.globally.proof import certify_global
+from lyapcert.verify.globally.falsifier import falsify_global
+from lyapcert.verify.globally.families import exact_family, prove_guard_inactive
 from lyapcert.verify.interval import IntervalFunction, smooth_softplus
-from lyapcert.verify.problem import Guard, Problem, faithful_sx
+from lyapcert.verify.core.problem import Guard, Problem, faithful_sx
 
 BOX = ([-1.0, -1.0], [1.0, 1.0])
 
@@ -225,10 +225,10 @@ def test_a_field_on_a_c0_energy_is_refused_where_the_proof_needs_c1():
     for route in ("auto", "direct"):
         with pytest.raises(MissingCapabilityError, match=r"only C0 .*activation='tanh'"):
             certify(model.energy, model, domain=BOX, route=route, time_limit=5)
-    from lyapcert.verify import SublevelSet, largest_sublevel
+    from lyapcert.verify import SublevelSet, certify_sublevel, largest_sublevel
 
     for run in (lambda: largest_sublevel(model.energy, model, BOX, time_limit=5),
-                lambda: certify(model.energy, model, domain=SublevelSet(0.1, within=BOX), time_limit=5)):
+                lambda: certify_sublevel(model.energy, model, domain=SublevelSet(0.1, within=BOX), time_limit=5)):
         with pytest.raises(MissingCapabilityError, match="only C0"):
             run()
     rep = certify(model.energy, None, domain=BOX, time_limit=5, max_boxes=2000)

@@ -1,4 +1,4 @@
-"""Sublevel-set certificates (lyapcert.verify.sublevel) and the second-order form behind them.
+"""Sublevel-set certificates (lyapcert.verify.sublevel.proof) and the second-order form behind them.
 
 Sound: a sublevel set that leaves the box, one that holds a needle of ``Vdot > 0``, and an
 energy that is NaN on part of the set are never proved, and whatever is proved holds at random
@@ -20,11 +20,11 @@ from hypothesis import strategies as st
 from scipy.linalg import solve_continuous_lyapunov
 
 from lyapcert.errors import InvalidInputError, UnknownNameError
-from lyapcert.verify import (VERDICT_CERTIFIED, VERDICT_SUBLEVEL, SublevelReport, SublevelSet, certify,
+from lyapcert.verify import (VERDICT_CERTIFIED, VERDICT_SUBLEVEL, SublevelReport, SublevelSet, certify, certify_sublevel,
                              largest_sublevel)
-from lyapcert.verify.certify_bounds import second_order_lower, second_order_upper
+from lyapcert.verify.core.bounds import second_order_lower, second_order_upper
 from lyapcert.verify.interval import IntervalFunction
-from lyapcert.verify.problem import faithful_sx
+from lyapcert.verify.core.problem import faithful_sx
 
 BOX2 = ([-1.0, -1.0], [1.0, 1.0])
 
@@ -89,7 +89,7 @@ def assert_holds(rep, V, f, seed=0, m=20000):
 def test_a_sublevel_set_that_leaves_the_box_is_not_certified():
     V = quadratic(np.diag([1.0, 0.01]))  # {V <= 0.5} reaches x2 = +-7
     f = linear(-np.eye(2))
-    rep = certify(V, f, domain=SublevelSet(0.5, within=BOX2), time_limit=10)
+    rep = certify_sublevel(V, f, domain=SublevelSet(0.5, within=BOX2), time_limit=10)
     assert isinstance(rep, SublevelReport) and not rep.certified
     assert rep.verdict.startswith("not certified") and "boundary" in rep.verdict
     assert rep.boundary_min["sampled"] <= 0.5 and rep.c_refuted <= 0.5
@@ -108,7 +108,7 @@ def needle_field(a=50.0, s=0.005, p=(0.3, 0.2)):
 
 def test_a_needle_of_increasing_v_inside_the_set_is_never_proved():
     V, f = quadratic(np.eye(2)), needle_field()
-    rep = certify(V, f, domain=SublevelSet(0.5, within=BOX2), time_limit=8, max_boxes=40000)
+    rep = certify_sublevel(V, f, domain=SublevelSet(0.5, within=BOX2), time_limit=8, max_boxes=40000)
     assert not rep.certified and rep.verdict.split(":")[0] in ("not certified", "undecided")
     # no proved leaf holds a point of the needle
     P = np.random.default_rng(1).normal([0.3, 0.2], 0.006, size=(4000, 2))
@@ -131,7 +131,7 @@ def test_an_energy_that_is_nan_on_part_of_the_set_is_not_certified():
     V = ca.Function("V", [x], [expr])
     f = linear(-np.eye(2))
     box = ([-2.0, -2.0], [2.0, 2.0])
-    rep = certify(V, f, domain=SublevelSet(3.0, within=box), time_limit=8)
+    rep = certify_sublevel(V, f, domain=SublevelSet(3.0, within=box), time_limit=8)
     assert not rep.certified
     best = largest_sublevel(V, f, box, time_limit=8)
     assert not best.certified or best.c < 1.5**2
@@ -143,7 +143,7 @@ def test_levels_below_float64_resolution_are_not_claimed():
     V, f = quadratic(np.eye(2)), linear(-np.eye(2))
     box = ([-1e-300, -1e-300], [1e-300, 1e-300])
     assert not largest_sublevel(V, f, box, time_limit=5).certified
-    assert not certify(V, f, domain=SublevelSet(1e-305, within=box), time_limit=5).certified
+    assert not certify_sublevel(V, f, domain=SublevelSet(1e-305, within=box), time_limit=5).certified
 
 
 # =============================================================== complete
@@ -164,9 +164,9 @@ def test_van_der_pol_quadratic_largest_level_matches_the_sampled_one():
     assert vol["lower"] > 6.4  # the brief's sampled area at c ~ 2.3 is 6.46
     assert_holds(rep, V, f)
     # the level itself, decided by certify; a larger one is refuted
-    ok = certify(V, f, domain=SublevelSet(0.98 * rep.c, within=box), time_limit=20)
+    ok = certify_sublevel(V, f, domain=SublevelSet(0.98 * rep.c, within=box), time_limit=20)
     assert ok.certified and ok.mode == "level" and ok.c == pytest.approx(0.98 * rep.c)
-    bad = certify(V, f, domain=SublevelSet(1.02 * rep.c_refuted, within=box), time_limit=20)
+    bad = certify_sublevel(V, f, domain=SublevelSet(1.02 * rep.c_refuted, within=box), time_limit=20)
     assert bad.verdict.startswith("not certified") and bad.counterexamples
 
 
@@ -240,7 +240,7 @@ def test_whatever_is_proved_holds_at_random_points_at_every_scale(seed, exponent
     rep = largest_sublevel(V, f, box, time_limit=8, max_boxes=20000, volume_boxes=2000)
     if rep.certified:
         assert_holds(rep, V, f, seed=seed)
-        level = certify(V, f, domain=SublevelSet(0.9 * rep.c, within=box), time_limit=8, volume_boxes=2000)
+        level = certify_sublevel(V, f, domain=SublevelSet(0.9 * rep.c, within=box), time_limit=8, volume_boxes=2000)
         assert level.certified
         assert_holds(level, V, f, seed=seed + 1)
     else:
@@ -250,7 +250,7 @@ def test_whatever_is_proved_holds_at_random_points_at_every_scale(seed, exponent
 # =============================================================== report and options
 def test_report_text_json_and_plot(tmp_path):
     V, f = van_der_pol()
-    rep = certify(V, f, domain=SublevelSet(1.5, within=([-3.0, -3.0], [3.0, 3.0])), time_limit=10, volume_boxes=5000)
+    rep = certify_sublevel(V, f, domain=SublevelSet(1.5, within=([-3.0, -3.0], [3.0, 3.0])), time_limit=10, volume_boxes=5000)
     assert rep.certified
     text = rep.to_text()
     assert "statement: S = {x in X : V(x) <= 1.5}" in text and rep.verdict in text and "volume" in text
@@ -263,11 +263,11 @@ def test_report_text_json_and_plot(tmp_path):
 def test_options_and_inputs_are_checked():
     V, f = van_der_pol()
     with pytest.raises(UnknownNameError, match="unknown sublevel option"):
-        certify(V, f, domain=SublevelSet(1.0, within=BOX2), bogus=1)
+        certify_sublevel(V, f, domain=SublevelSet(1.0, within=BOX2), bogus=1)
     with pytest.raises(InvalidInputError, match="second_order"):
         largest_sublevel(V, f, BOX2, second_order="yes")
     with pytest.raises(InvalidInputError, match="finite level"):
-        certify(V, f, domain=SublevelSet(float("nan"), within=BOX2))
+        certify_sublevel(V, f, domain=SublevelSet(float("nan"), within=BOX2))
     with pytest.raises(InvalidInputError, match="needs a field"):
         largest_sublevel(V, None, BOX2)
     with pytest.raises(InvalidInputError, match="takes the box itself"):
@@ -276,7 +276,7 @@ def test_options_and_inputs_are_checked():
         largest_sublevel(V, f, ([0.1, -1.0], [1.0, 1.0]))
     cut = largest_sublevel(V, f, ([-3.0, -3.0], [3.0, 3.0]), max_boxes=10)
     assert cut.verdict.startswith("undecided: the boxes budget") and cut.boxes["evaluated"] <= 10
-    tiny_ball = certify(V, f, domain=SublevelSet(1e-9, within=BOX2), r_min=0.5)
+    tiny_ball = certify_sublevel(V, f, domain=SublevelSet(1e-9, within=BOX2), r_min=0.5)
     assert tiny_ball.verdict.startswith("undecided") and "smaller r_min" in tiny_ball.verdict
 
 
@@ -289,9 +289,18 @@ def test_a_field_whose_target_is_not_an_equilibrium_has_no_region_of_attraction(
     V = quadratic(np.eye(2))
     shifted = ca.Function("f", [x], [-x + ca.DM([1e-3, 0.0])])
     for rep in (largest_sublevel(V, shifted, BOX2, time_limit=10),
-                certify(V, shifted, domain=SublevelSet(0.5, within=BOX2), time_limit=10)):
+                certify_sublevel(V, shifted, domain=SublevelSet(0.5, within=BOX2), time_limit=10)):
         assert not rep.certified and "the target is not an equilibrium (f(0) = [ 0.001" in rep.verdict
         assert any(n.startswith("equilibrium (refuted)") for n in rep.notes)
     good = largest_sublevel(V, linear(-np.eye(2)), BOX2, time_limit=10)
     assert good.certified and "The target is an equilibrium (f(0) = 0, f continuous at 0)" in good.statement
     assert any(n.startswith("equilibrium (proved)") for n in good.notes)
+
+
+def test_certify_returns_one_report_type_and_names_certify_sublevel_for_a_sublevel_set():
+    """certify(V, f, SublevelSet(...)) returned a SublevelReport; it is refused now, naming the
+    entry point that proves a region of attraction (issue 26: one report type per entry point)."""
+    V, f = quadratic(np.eye(2)), linear(-np.eye(2))
+    with pytest.raises(InvalidInputError, match=r"certify_sublevel\(V, f, SublevelSet\(c, within=box\)\)"):
+        certify(V, f, domain=SublevelSet(0.5, within=BOX2), time_limit=5)
+    assert isinstance(certify_sublevel(V, f, domain=SublevelSet(0.5, within=BOX2), time_limit=5), SublevelReport)

@@ -3,8 +3,8 @@
 A cell trains with :func:`~lyapcert.fit.fit_model`, rolls out from every demonstration start
 and measures SEA (2-D only), DTW, final distance, convergence, reach-time ratio, V_rmse, E1/E2
 (:mod:`lyapcert.analysis.alignment`) and the share of radial-contradiction witness pairs the
-energy resolves; it then runs a small falsification audit (:func:`lyapcert.verify.audit.audit`) and, when asked, the
-interval proof (:func:`lyapcert.verify.certify.certify`). Its result is one row of
+energy resolves; it then runs a small falsification audit (:func:`lyapcert.verify.falsify.audit.audit`) and, when asked, the
+interval proof (:func:`lyapcert.verify.boxproof.proof.certify`). Its result is one row of
 :data:`COLUMNS` and a dict of per-demonstration details.
 
 :func:`run_cell` is a top-level function of a plain dict returning a plain dict, so any
@@ -28,10 +28,10 @@ from ..analysis import demo_contradictions, dtw_distance, energy_alignment, fina
 from ..data import Demonstrations
 from ..errors import MissingCapabilityError
 from ..fit import FittedModel, RolloutSettings, TrainSettings, check_fit_method, fit_model
-from ..verify.audit import audit
-from ..verify.certify import certify
-from ..verify.certify_global import certify_global
-from ..verify.conditions import CONDITIONS
+from ..verify import audit
+from ..verify import certify
+from ..verify import certify_global
+from ..verify.falsify.conditions import CONDITIONS
 from .shapes import load_shape
 
 #: Columns of a cell's row (and of ``cells.csv`` / ``cells.json``), in order.

@@ -44,7 +44,7 @@ from ..errors import InvalidInputError
 from ..run import Run, RunInfo
 from ..run.folder import demonstrations_of, domain_from_info, read_demonstrations, run_folder
 from ..verify import audit, certify, certify_global
-from ..verify.norms import scaled_diameter
+from ..verify.core.norms import scaled_diameter
 from .common import (HelpFormatter, add_figure_format, box_bounds, check_out_dir, count, figure_formats,
                      join_number_lists, nonnegative, positive, run_command, seed, use_file_backend)
 

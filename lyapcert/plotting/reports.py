@@ -2,7 +2,7 @@
 (``audit.png``) and the certificate (``certificate.png``) that ``lyapcert audit`` writes.
 
 Both are drawn by the report's own ``plot`` method (:meth:`lyapcert.verify.AuditReport.plot`,
-:meth:`lyapcert.verify.CertificateReport.plot`; the drawing is :mod:`lyapcert.verify.plot`):
+:meth:`lyapcert.verify.CertificateReport.plot`; the drawing is :mod:`lyapcert.verify.core.plot`):
 with ``demos=`` in the data's units with the demonstrations drawn (the verification itself
 ran in training coordinates; only the drawing is mapped), without it in the training
 coordinates ``(x - target) / scale``, target at 0.

@@ -2,7 +2,7 @@
 
 :data:`STYLE` holds the Matplotlib ``rcParams`` of every figure (fonts, sizes, dpi, the
 colour map, how PDF and SVG store text); :func:`figure_style` applies them inside a ``with``
-block, and every figure function of :mod:`lyapcert.plotting` and :mod:`lyapcert.verify.plot`
+block, and every figure function of :mod:`lyapcert.plotting` and :mod:`lyapcert.verify.core.plot`
 draws and saves inside it. Nothing is changed globally: ``import lyapcert.plotting`` leaves
 ``matplotlib.rcParams`` as it was. :data:`COLOURS` and the ``*_STYLE`` dicts give the
 demonstrations, rollouts, target and field the same look in every figure.

@@ -1,25 +1,29 @@
-"""Falsification of Lyapunov certificates: search hard for counterexamples.
+"""Verification of Lyapunov certificates: falsify, prove on a box, on a region of attraction and on R^n, convert.
 
-``audit(energy, field, domain)`` evaluates the conditions of a Lyapunov certificate on a
-dense grid, refines the worst points with IPOPT, re-checks every counterexample in float64
-with the original model and returns an :class:`AuditReport`. It is a search, not a proof:
-when nothing is found the verdict says exactly that.
+The package is cut into rooms, one activity each; ``lyapcert.verify`` gathers their public
+functions (import from here, not from the rooms):
 
-``certify(energy, field, domain, r_min)`` is the proof: interval branch and bound over the
-CasADi graph (:class:`IntervalFunction`, outward rounded), box by box over the domain minus
-the ball ``|x| < r_min``; it returns a :class:`CertificateReport` whose verdict is
-"certified on D minus B(r_min)" only when every box was proved.
-
-``certify(V, f, domain=SublevelSet(c, within=box))`` proves ``{x in box : V(x) <= c}`` a region
-of attraction (invariant, ``V > 0`` and ``Vdot < 0`` on it minus the ball), and
-``largest_sublevel(V, f, box)`` finds the largest such ``c`` with the set's volume; both return
-a :class:`SublevelReport`. ``from_torch(module, dim)`` turns a plain ``torch.nn.Module`` (the
-peers' networks), and ``from_onnx(path)`` an ONNX file, into the CasADi function these take.
-
-``certify_global(model)`` proves a projected field (Eq. 5 with the relative guard) globally
-asymptotically stable on all of ``R^n``: it returns a :class:`GlobalCertificate` that lists
-every obligation and how it was discharged, and says "globally asymptotically stable
-(proved)" only when all were.
+* ``falsify/`` -- ``audit(energy, field, domain)`` evaluates the conditions of a Lyapunov
+  certificate on a dense grid, refines the worst points with IPOPT, re-checks every
+  counterexample in float64 and returns an :class:`AuditReport`. A search, not a proof: when
+  nothing is found the verdict says exactly that.
+* ``boxproof/`` -- ``certify(energy, field, domain, r_min)`` is the proof on a box: interval
+  branch and bound over the CasADi graph (:class:`IntervalFunction`, outward rounded) over
+  the domain minus the ball ``|x| < r_min``; it returns a :class:`CertificateReport` whose
+  verdict is "certified on D minus B(r_min)" only when every box was proved.
+* ``sublevel/`` -- ``certify_sublevel(V, f, SublevelSet(c, within=box))`` proves
+  ``{x in box : V(x) <= c}`` a region of attraction and ``largest_sublevel(V, f, box)`` finds
+  the largest such ``c`` with the set's volume; both return a :class:`SublevelReport`.
+* ``globally/`` -- ``certify_global(model)`` proves a projected field (Eq. 5 with the relative
+  guard) globally asymptotically stable on all of ``R^n``: a :class:`GlobalCertificate` lists
+  every obligation and how it was discharged (each family's declared ``global_argument``, or
+  the general search).
+* ``convert/`` -- ``from_torch(module, dim)`` and ``from_onnx(path)`` turn a plain
+  ``torch.nn.Module`` or an ONNX file into the CasADi function the verifiers take.
+* ``core/`` -- what they share (problem, domain, binding, norms, boxes, bounders, report
+  base, guards, preconditions of Eq. 9); ``interval/`` -- the outward-rounded arithmetic.
+  ``core`` imports only ``interval``; the activities import only ``core`` and ``interval``
+  (tests/test_layout.py holds them to it).
 
 ::
 
@@ -32,19 +36,19 @@ every obligation and how it was discharged, and says "globally asymptotically st
     print(report.to_text())
 """
 
-from .audit import audit
-from .audit_options import DEFAULTS
-from .audit_report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
-from .certificate_report import VERDICT_CERTIFIED, CertificateReport
-from .certify import certify
-from .certify_global import VERDICT_GLOBAL, GlobalCertificate, Obligation, certify_global
-from .conditions import CONDITIONS
-from .domain import Box, SublevelSet, domain_from_demos
-from .from_onnx import from_onnx
-from .from_torch import from_torch
+from .falsify.audit import audit
+from .falsify.options import DEFAULTS
+from .falsify.report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
+from .boxproof.report import VERDICT_CERTIFIED, CertificateReport
+from .boxproof.proof import certify
+from .globally.proof import VERDICT_GLOBAL, GlobalCertificate, Obligation, certify_global
+from .falsify.conditions import CONDITIONS
+from .core.domain import Box, SublevelSet, domain_from_demos
+from .convert.from_onnx import from_onnx
+from .convert.from_torch import from_torch
 from .interval import COVERED_OPS, IntervalFunction, UnsupportedOpError, interval_eval
-from .sublevel import certify_sublevel, largest_sublevel
-from .sublevel_report import VERDICT_SUBLEVEL, SublevelReport
+from .sublevel.proof import certify_sublevel, largest_sublevel
+from .sublevel.report import VERDICT_SUBLEVEL, SublevelReport
 
 __all__ = [
     "Box",

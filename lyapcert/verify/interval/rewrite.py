@@ -5,7 +5,7 @@ Each rewrite states its identity and when it holds, in real arithmetic (what the
 evaluator encloses), in IEEE float64 and for undefined (NaN) or infinite inputs; a rewrite
 must keep every operand it reads, so that the evaluator's *defined* flags of the rebuilt
 graph are those of the original. The rebuilt graph is built with CasADi's on-the-fly
-simplification off (:func:`~lyapcert.verify.problem.faithful_sx`), whatever the caller's
+simplification off (:func:`~lyapcert.verify.interval.graph.faithful_sx`), whatever the caller's
 setting: with it on, rebuilding ``l - l`` gives the constant 0 and ``l * 0`` gives 0, and the
 rebuilt function would be defined where the original is NaN. (The compiler's own pattern
 refinements are justified in :mod:`lyapcert.verify.interval.evaluator`.)
@@ -18,7 +18,7 @@ from typing import Any
 import casadi as ca
 
 from ...errors import InvalidInputError
-from ..problem import faithful_sx
+from .graph import faithful_sx
 from .evaluator import OP_NAMES
 
 

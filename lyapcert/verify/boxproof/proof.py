@@ -1,0 +1,551 @@
+"""``certify(energy, field, domain, r_min)``: prove a Lyapunov certificate box by box.
+
+Branch and bound over the domain box ``D`` minus the open ball ``B(r_min)`` around the
+target (the origin in model coordinates). Each box is
+
+1. *excluded* when it lies entirely inside the ball;
+2. otherwise *proved* for a condition when a sound interval bound of it holds on the whole box
+   (:mod:`lyapcert.verify.interval`: the CasADi SX graph evaluated in interval arithmetic with
+   outward rounding);
+3. otherwise *sampled*: its centre and ``samples_per_box - 1`` uniform random points outside
+   the ball are re-checked in float64 with the original model (``Problem.recheck``, as the
+   falsifier re-checks its points); a point where a condition fails is a *counterexample*,
+   and the box holding it is never proved;
+4. otherwise bisected across its widest side, until it is proved, refuted, or the budget
+   (``max_boxes`` evaluations, ``max_depth`` bisections, ``time_limit`` seconds) runs out.
+   Undecided boxes are reported and never counted as proved.
+
+The stages: :func:`certify` resolves its inputs and options, chooses the conditions and the
+route of the decrease, builds the interval functions (:class:`~lyapcert.verify.core.bounds.
+Bounders`), cuts the domain into an initial grid of :class:`~lyapcert.verify.core.boxes.Boxes` and
+runs the branch and bound (:class:`~lyapcert.verify.boxproof.search.BranchAndBound`), then
+assembles the :class:`~lyapcert.verify.CertificateReport` from the leaves.
+
+**Conditions.** ``positivity``: ``V > 0``; ``decrease`` (with a field): ``Vdot = gradV . f < 0``.
+Both on the boxes of ``D`` not inside the ball (a box that meets the ball is proved on all of
+it). What the ball holds is not covered; the falsifier's ``local_positivity`` check samples it.
+
+**Bounds of V and gradV.** One vectorised pass of :class:`~lyapcert.verify.IntervalFunction`
+over a batch of boxes bounds ``V`` and ``gradV = casadi.gradient(V)``, by interval arithmetic
+intersected with first-order affine forms (``affine=True``; the plain interval extension of
+a REF graph is much wider at the box sizes that matter, because the same inputs reach the
+output through many paths -- the dependency problem). Before differentiating, lyapcert's
+stable softplus is rewritten as ``log1p(exp(z))`` (:func:`~lyapcert.verify.interval.
+smooth_softplus`, the same function): CasADi's derivative of the stable form has two jumps
+that cancel only in exact arithmetic, and leave the gradient's enclosure of a trained REF
+model loose along whole curves.
+Without affine forms, the mean-value (centred) form ``V(c) + gradV(X) . (X - c)`` is used
+too (``mean_value``), on boxes where the evaluator proves ``V`` continuous and its gradient
+defined there (no undecided comparison or ``if_else`` in ``V``'s graph), where it follows
+from Lebourg's mean-value theorem (``V`` is Lipschitz and piecewise smooth through ``fmax``
+and ``fabs``, and the interval of CasADi's gradient holds Clarke's gradient). The domain is
+first cut into a grid of ``initial_boxes`` boxes, so that the first passes are not nearly empty.
+
+**Decrease for lyapcert's projected fields, by Eq. 9.** For a
+:class:`~lyapcert.dynamics.StableDynamics` field built on the certified energy, write
+``a = o . gradV`` and ``rho > 0``. Where ``|gradV|^2 >= G`` (the field's guard,
+``gamma V^2 / |x|^2`` or a constant; :mod:`lyapcert.dynamics`) the field of Eq. 5 is
+``f = o - ReLU(a + rho) / |gradV|^2 gradV``, so
+
+    Vdot = gradV . f = a - ReLU(a + rho) <= -rho < 0
+
+exactly, in real arithmetic: ``Vdot = a <= -rho`` where the projection is inactive and
+``Vdot = -rho`` (Eq. 9) where it is active. ``rho = rho_scale V`` is positive where ``V > 0``;
+``rho = rho_scale |x|^2`` where the box excludes the origin. So proving ``V > 0`` and
+``|gradV|^2 > G`` on a box (with ``G`` bounded above on the box from the upper bound of ``V``
+and the box's distance to the target) -- both depend on the energy alone, whose graph is small and
+whose intervals are much tighter than those of the full ``Vdot`` graph through the network
+``o`` -- proves ``Vdot < 0`` on it (route ``"eq9"``). The identity is about the real-arithmetic
+field; the float64 torch field computes it up to rounding (``Vdot = -rho`` becomes ``-rho +
+O(1e-16 |a|)``). It needs ``V`` in C1 (``gradV`` continuous, so is the field): the energy's own
+claim (``V.smoothness``, derived from its options) is read first, and a field built on an energy
+that is only C0 (REF with ``activation="relu"``) is refused by either route
+(:mod:`lyapcert.verify.core.preconditions`, which also re-checks a converted energy or field against
+its source on the box before any proof).
+
+**The guard test.** ``|gradV|^2`` is bounded below in two ways, and either suffices:
+
+* by ``sum_i mig(gradV_i)^2`` (``mig``: the smallest ``|.|`` over the interval) from the
+  enclosure of ``casadi.gradient(V)``, i.e. by the per-component sign test: sound because
+  each ``gradV_i`` lies in its interval, so ``gradV_i^2 >= mig(gradV_i)^2``. The guard is tiny
+  (1e-12), but this enclosure loosens much faster with the box width than that of ``V`` (the
+  reverse-mode graph's affine remainders compound through the networks), so it can need far
+  more boxes than ``V > 0`` alone;
+* by the energy's own *structural* bound, for a lyapcert :class:`~lyapcert.energies.Energy`
+  that declares one (``has_gradient_norm_bound``; option ``structural_grad_bound``):
+  ``gradient_norm_lower_bound_casadi(x)`` returns ``(lb, cond)`` with ``|gradV| >= lb``
+  wherever ``cond >= 0``, proved for the family. REF: ``lb = 2 lambda^2 |x| / prod_i (1 + 2
+  |theta_i'| r_s,i)``, ``cond = lambda``, from Eq. 24 and Cauchy-Schwarz (see
+  :meth:`~lyapcert.energies.ReshapedEnergy.gradient_norm_lower_bound_casadi`); families
+  declared convex and positive definite (QF, WSAQF, ICNN): ``lb = V / |x|``, since convexity
+  and ``V(0) = 0`` give ``gradV . x >= V`` (:meth:`~lyapcert.energies.Energy.
+  gradient_norm_lower_bound_casadi`). A box counts only where the interval of ``cond`` is
+  ``>= 0`` and that of ``lb`` is ``> 0`` on all of it. These intervals hold no reverse-mode
+  graph and stay tight; with them the gradient's enclosure is not needed, and ``affine="auto"``
+  turns the affine forms off.
+
+(``x . gradV > sqrt(guard) |x|`` would also do for radially increasing energies, but REF
+increases along rays of ``f_R(x)``, not of ``x``.)
+
+**Other fields** (a ``casadi.Function``, an object with ``to_casadi``, a StableDynamics on
+another energy, or ``route="direct"``): ``Vdot < 0`` is proved from the enclosure of the
+``Vdot`` graph (and, with ``mean_value``, its mean-value form through ``gradient(Vdot)``).
+
+**The second-order form** (``second_order``): ``F(c) + gradF(c) . d + d^T [H] d / 2`` with the
+Hessian ``[H]`` of ``F`` enclosed over the box (Taylor's theorem, where the evaluator proves
+``F``, its gradient and its Hessian defined and continuous on the box), for ``V`` and, on the
+direct route, ``Vdot``; the quadratic term is maximised coordinate by coordinate in the axes
+of ``x`` and in the eigenbasis of the box's Hessian (the coordinates of ``F``'s local quadratic
+form), with the rotation's rounding kept as an interval remainder
+(:func:`~lyapcert.verify.core.bounds.second_order_upper`). An ill-conditioned quadratic
+``V`` or ``Vdot`` is then bounded about as tightly as ``|x|^2``: fossil's ``hi_ord_4``
+(``cond(P) = 1.8e5``) takes under a thousand boxes instead of millions.
+
+**What is proved** is the statement for the function the CasADi twin computes in real
+arithmetic, with the model's weights as the float64 numbers they are; the counterexamples are
+float64 evaluations of the original model. The twin is bound to the model
+(:mod:`lyapcert.verify.core.binding`): non-finite weights are refused; Eq. 9 is used only for a
+field without instance overrides or hooks; the graphs are built without CasADi's on-the-fly
+simplification (:func:`~lyapcert.verify.core.problem.faithful_sx`); and after the search the model
+as called is compared with its twin at samples of the proved leaves and of the domain, a
+mismatch being the verdict. On Eq. 9 the report also states the float64 margin the proof
+leaves (:func:`~lyapcert.verify.core.binding.float64_margin`); Eq. 9 is not used for ``rho_scale <
+1e-10``. Ball tests use scaled norms (:mod:`lyapcert.verify.core.norms`), exact down to 1e-300. Assumptions of the interval evaluator (rounding,
+libm accuracy) are listed in :mod:`lyapcert.verify.interval`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ...energies import Energy
+from ...errors import InvalidInputError, UnknownNameError
+from ..core.boxes import Boxes
+from .report import STATUS, VERDICT_CERTIFIED, CertificateReport, OpenBox
+from ..core.bounds import ROUTE_NAMES, Bounders
+from .search import EXCLUDED, PROVED, UNDECIDED, BranchAndBound, SearchResult, SearchSpec
+from ..core.domain import SublevelSet, resolve_domain
+from ..core.equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
+from ..core.equilibrium import equilibrium
+from ..core.excluded_ball import checked_r_min
+from ..core.norms import outside_ball, uniform_in_boxes
+from ..core.binding import float64_margin, twin_mismatch
+from ..core.preconditions import (RHO_SCALE_MIN, projected_field_check, recheck_conversions, refuse_nonfinite_weights,
+                                  smoothness_check)
+from ..core.problem import Guard, Problem, faithful_sx
+from ..core.report_base import binding
+
+DEFAULTS: dict[str, Any] = {
+    "max_boxes": 200_000,
+    "max_depth": 60,
+    "time_limit": 120.0,
+    "samples_per_box": 3,
+    "seed": 0,
+    "batch": 1024,
+    "route": "auto",
+    "mean_value": "auto",
+    "affine": "auto",
+    "initial_boxes": 256,
+    "smooth_softplus": True,
+    "split": "widest",
+    "max_report": 20,
+    "keep_leaves": True,
+    "structural_grad_bound": True,
+    "second_order": "auto",
+}
+#: ``second_order="auto"`` is on up to this dimension, for an ill-conditioned quadratic ``V`` or
+#: ``Vdot`` (a constant Hessian whose eigenvalues' magnitudes span more than this ratio).
+SECOND_ORDER_MAX_DIM = 6
+SECOND_ORDER_CONDITION = 100.0
+SECOND_ORDER_GRAPH_MAX = 5000
+
+ROUTES = ("auto", "eq9", "direct")
+#: Points at which the model is held equal to its twin after a search: one in each proved leaf
+#: (at most this many on the direct route, whose twin is the whole graph of f; on Eq. 9 only
+#: V and gradV are the twin's, and every proved leaf up to BINDING_LEAVES_EQ9 is sampled), then
+#: BINDING_SAMPLES / 4 over the domain.
+BINDING_SAMPLES = 4096
+BINDING_LEAVES_EQ9 = 200_000
+SPLITS = ("widest", "relative")
+
+
+def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | None = None,
+            **options: Any) -> CertificateReport:
+    """Prove ``V > 0`` and ``Vdot < 0`` on ``domain`` minus the ball ``|x| < r_min``.
+
+    Args:
+        energy: a lyapcert :class:`~lyapcert.energies.Energy`, an object with
+            ``to_casadi(x)``, or a ``casadi.Function`` ``R^n -> R``; ``None`` (or a
+            StableDynamics / FittedModel here with ``field=None``) takes the field's energy.
+        field: a :class:`~lyapcert.dynamics.StableDynamics`, a FittedModel, an object with
+            ``to_casadi(x)``, a ``casadi.Function`` ``R^n -> R^n``, or ``None`` (positivity only).
+        domain: the box ``(lo, hi)`` in model coordinates, or Demonstrations (their bounding
+            box with a 10% margin, as :func:`~lyapcert.verify.audit`). Required unless the field
+            is a FittedModel, which carries its data.
+        r_min: radius of the excluded open ball around the target (default 0.01 x the box
+            diameter, as the audit).
+
+    Options (keyword):
+        max_boxes (200000): box evaluations before the remaining boxes are left undecided.
+        max_depth (60): bisections of one box before it is left undecided.
+        time_limit (120 s): wall-time budget (checked between batches).
+        samples_per_box (3): points re-checked in an unproved box (its centre plus random ones).
+        seed (0): of the random samples.
+        batch (1024): boxes evaluated together (one vectorised interval pass).
+        route ("auto" | "eq9" | "direct"): how ``Vdot < 0`` is proved (module docstring);
+            ``auto`` takes ``eq9`` for lyapcert's projected fields, ``direct`` otherwise.
+        affine ("auto" | True | False): propagate first-order affine forms besides the
+            intervals (:class:`~lyapcert.verify.IntervalFunction`): tighter bounds of ``V``
+            and ``gradV``, at a higher cost per pass. ``auto``: on, unless the energy's
+            structural bound of ``|gradV|`` is used (then the gradient's enclosure is not
+            needed, and plain intervals are faster).
+        mean_value ("auto" = not affine): also use the centred form (module docstring).
+        initial_boxes (256): the domain is first cut into a uniform grid of about this many
+            boxes (one batch instead of ~log2(256) nearly empty ones).
+        smooth_softplus (True): bound ``V`` rewritten by
+            :func:`~lyapcert.verify.interval.smooth_softplus` (the same function, a smooth
+            CasADi derivative); without it a REF model's gradient stays loose along curves.
+        split ("widest" | "relative"): bisect the widest side, in absolute units or relative
+            to the domain's sides.
+        max_report (20): open boxes and counterexamples listed in the report (all are counted).
+        keep_leaves (True): keep every leaf box in the report (for plots and JSON).
+        second_order ("auto" | True | False): also use the second-order form (module
+            docstring) on the boxes the first-order bounds leave open; ``auto``: on where
+            first-order bounds are known to need millions of boxes, an ill-conditioned
+            quadratic ``V`` or ``Vdot`` (constant Hessian, eigenvalue magnitudes spanning more
+            than 100x; at most 6 dimensions). It costs a Hessian graph per box.
+        structural_grad_bound (True): on the Eq. 9 route, where the enclosure of ``gradV``
+            does not prove ``|gradV|^2 > guard``, also try the energy's own lower bound of
+            ``|gradV|`` (``gradient_norm_lower_bound_casadi``, e.g. REF's from Eq. 24), for
+            an energy that declares one (``has_gradient_norm_bound``).
+
+    A ``SublevelSet`` domain is refused: ``certify_sublevel(V, f, SublevelSet(c, within=box))``
+    (:func:`~lyapcert.verify.certify_sublevel`) proves a region of attraction and returns a
+    :class:`~lyapcert.verify.SublevelReport`; each entry point returns one report type.
+
+    Returns:
+        a :class:`~lyapcert.verify.CertificateReport`.
+    """
+    if isinstance(domain, SublevelSet):
+        raise InvalidInputError("certify proves a box minus a ball and returns a CertificateReport; got a "
+                                f"SublevelSet domain (c={domain.c!r}): call certify_sublevel(V, f, "
+                                "SublevelSet(c, within=box)) for a region of attraction")
+    t_start = time.perf_counter()
+    timings = {"setup": 0.0, "intervals": 0.0, "samples": 0.0, "bookkeeping": 0.0}
+    inputs = _resolve_inputs(energy, field, domain, r_min, options)
+    plan = _plan(inputs)
+    bounders = _interval_functions(inputs, plan)
+    timings["setup"] = time.perf_counter() - t_start
+    spec, grid = _search_setup(inputs, plan, bounders)
+    result = BranchAndBound(spec, timings).run(grid, t_start)
+    t0 = time.perf_counter()
+    _bind(inputs, plan, result)
+    timings["binding"] = time.perf_counter() - t0
+    return _report(inputs, plan, result, t_start, timings)
+
+
+def _bind(inputs: _Inputs, plan: _Plan, res: SearchResult) -> None:
+    """Hold the model equal to its twin on samples of the proved leaves and of the domain;
+    on Eq. 9 also measure the float64 margin. A mismatch becomes the verdict."""
+    rng = np.random.default_rng(inputs.opt["seed"] + 7)
+    leaves = res.leaves
+    proved = np.flatnonzero(res.status == PROVED)
+    cap = BINDING_LEAVES_EQ9 if plan.route == "eq9" else BINDING_SAMPLES  # the direct route's twin is the whole f graph
+    if proved.size > cap:
+        proved = rng.choice(proved, cap, replace=False)
+    pts = [uniform_in_boxes(rng, leaves.lo[proved], leaves.hi[proved])] if proved.size else []
+    pts.append(uniform_in_boxes(rng, inputs.lo, inputs.hi, size=(BINDING_SAMPLES // 4, inputs.prob.n)))
+    # and the box's farthest corner, outside the ball by the rule on r_min: never no point at all
+    pts.append(np.where(np.abs(inputs.lo) > np.abs(inputs.hi), inputs.lo, inputs.hi)[None, :])
+    X = np.concatenate(pts)
+    X = X[outside_ball(X, inputs.r_min)]
+    inputs.binding = twin_mismatch(inputs.prob, X, eq5=plan.route == "eq9")
+    inputs.notes.append(f"binding: the model as called and its CasADi twin were compared at {X.shape[0]} points "
+                        f"({proved.size} in proved leaves){'' if inputs.binding is None else ': they differ'}")
+    if plan.route == "eq9" and inputs.binding is None:
+        inputs.notes.append(float64_margin(inputs.prob, X))
+    if inputs.prob.has_field and np.all(inputs.lo <= 0) and np.all(inputs.hi >= 0):  # the target is in the box
+        eq = inputs.equilibrium = equilibrium(inputs.prob, plan.route == "eq9")
+        inputs.notes.append(f"equilibrium ({eq.status}): {EQUILIBRIUM_STATEMENT}; {eq.method}" + (f"; {eq.evidence}" if eq.evidence else ""))
+
+
+# ------------------------------------------------------------------ 1. inputs and options
+@dataclasses.dataclass
+class _Inputs:
+    """What certify was given, checked: the problem, the options, the box ``[lo, hi]`` and the
+    ball's radius (with the rules they came from), and the notes for the report."""
+
+    prob: Problem
+    opt: dict[str, Any]
+    lo: np.ndarray
+    hi: np.ndarray
+    domain_rule: str
+    r_min: float
+    r_rule: str
+    notes: list[str]
+    binding: Any = None
+    equilibrium: Any = None
+
+
+def _resolve_inputs(energy: Any, field: Any, domain: Any, r_min: float | None, options: dict[str, Any]) -> _Inputs:
+    opt = _check_options(options)
+    prob = Problem(energy, field)
+    refuse_nonfinite_weights(prob)
+    lo, hi, domain_rule = resolve_domain(domain, prob.n, energy, field)
+    r_min, r_rule = checked_r_min(r_min, lo, hi)  # a ball covering the box would "certify" the empty set
+    notes: list[str] = []
+    if domain_rule != "given":
+        notes.append(f"domain: {domain_rule}")
+    if np.any(lo > 0) or np.any(hi < 0):
+        notes.append("the box does not contain the target (origin); the ball is still taken around the origin")
+    if prob.torch_energy and str(prob.energy.dtype) != "torch.float64":
+        notes.append(f"the energy's dtype is {prob.energy.dtype}: samples are re-checked in that precision; the proof is of the CasADi twin (float64 weights)")
+    notes += smoothness_check(prob, "certify") + recheck_conversions(prob, lo, hi, "certify")  # before any proof
+    return _Inputs(prob, opt, lo, hi, domain_rule, r_min, r_rule, notes)
+
+
+
+def _check_options(opt: dict[str, Any]) -> dict[str, Any]:
+    unknown = sorted(set(opt) - set(DEFAULTS))
+    if unknown:
+        raise UnknownNameError(f"unknown certify option(s) {unknown}; valid options: {sorted(DEFAULTS)}")
+    o = {**DEFAULTS, **opt}
+    for key in ("max_boxes", "max_depth", "samples_per_box", "batch", "max_report"):
+        v = o[key]
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise InvalidInputError(f"certify option {key} must be an integer >= 0, got {v!r}")
+    if o["batch"] < 1 or o["max_boxes"] < 1:
+        raise InvalidInputError("certify options batch and max_boxes must be >= 1")
+    t = o["time_limit"]
+    if not isinstance(t, (int, float)) or not t > 0:
+        raise InvalidInputError(f"certify option time_limit must be a number of seconds > 0, got {t!r}")
+    if o["route"] not in ROUTES:
+        raise UnknownNameError(f"unknown certify route {o['route']!r}; expected one of {ROUTES}")
+    for key in ("affine", "mean_value", "second_order"):
+        if o[key] not in (True, False, "auto"):
+            raise InvalidInputError(f"certify option {key} must be True, False or 'auto', got {o[key]!r}")
+    if not isinstance(o["initial_boxes"], (int, np.integer)) or o["initial_boxes"] < 1:
+        raise InvalidInputError(f"certify option initial_boxes must be an integer >= 1, got {o['initial_boxes']!r}")
+    if o["split"] not in SPLITS:
+        raise UnknownNameError(f"unknown certify split {o['split']!r}; expected one of {SPLITS}")
+    return o
+
+
+# ------------------------------------------------------------------ 2. conditions and route
+@dataclasses.dataclass
+class _Plan:
+    """What is proved and how: the conditions, the route of the decrease (``"eq9"`` or
+    ``"direct"``; ``"direct"`` also without a field), its text per condition, the field's guard
+    and ``rho`` (Eq. 9 only) and the energy's structural ``(lb, cond)`` expressions or ``None``."""
+
+    conditions: list[str]
+    route: str
+    routes: dict[str, str]
+    guard: Guard | None
+    rho_quadratic: bool
+    structural: tuple[Any, Any] | None
+
+
+def _plan(inputs: _Inputs) -> _Plan:
+    """Choose the route (and resolve the ``auto`` options ``affine`` and ``mean_value`` in place)."""
+    prob, opt = inputs.prob, inputs.opt
+    conditions = ["positivity"] + (["decrease"] if prob.has_field else [])
+    eq9_ok, eq9_why = projected_field_check(prob)
+    route = opt["route"]
+    if route == "eq9" and not eq9_ok:
+        raise InvalidInputError(f"route='eq9' needs a lyapcert StableDynamics field on the certified energy: {eq9_why}")
+    if route == "auto":
+        route = "eq9" if eq9_ok else "direct"
+    structural = None
+    if prob.has_field and route == "eq9" and opt["structural_grad_bound"]:
+        structural = _structural_grad_bound(prob)
+    if opt["affine"] == "auto":  # affine forms tighten the gradient's enclosure, unneeded with a structural bound
+        opt["affine"] = structural is None
+    if opt["mean_value"] == "auto":
+        opt["mean_value"] = not opt["affine"]
+    if opt["second_order"] == "auto":
+        opt["second_order"] = prob.n <= SECOND_ORDER_MAX_DIM and any(
+            ill_conditioned_quadratic(e, prob.x) for e in (prob.V, prob.Vdot if route == "direct" else None) if e is not None)
+    guard = prob.guard if eq9_ok else None
+    rho_quadratic = bool(eq9_ok and prob.field.rho_mode == "quadratic")
+    if prob.has_field and route == "direct" and prob.torch_field and not eq9_ok:
+        inputs.notes.append(f"decrease: Eq. 9 does not apply ({eq9_why}); Vdot is bounded directly")
+    routes = _route_texts(prob, route, guard, rho_quadratic, structural is not None, opt["mean_value"],
+                          opt["second_order"])
+    return _Plan(conditions, route, routes, guard, rho_quadratic, structural)
+
+
+def ill_conditioned_quadratic(expr: Any, x: Any) -> bool:
+    """Whether the SX expression ``expr`` of ``x`` has a constant Hessian (a quadratic) whose
+    eigenvalues' magnitudes span more than :data:`SECOND_ORDER_CONDITION` (or hold a 0).
+
+    A heuristic that chooses a bound, not a bound: the Hessian is built with CasADi's
+    simplification on, which folds the ``0 * x`` terms of the faithful graph's derivative. A
+    graph longer than :data:`SECOND_ORDER_GRAPH_MAX` instructions is not a quadratic worth it
+    (and its Hessian would take seconds to build), so it is not looked at."""
+    if ca.Function("expr", [x], [expr]).n_instructions() > SECOND_ORDER_GRAPH_MAX:
+        return False
+    H, _ = ca.hessian(expr, x)
+    if ca.depends_on(H, x):
+        return False
+    Hn = np.array(ca.Function("hessian", [x], [H])(np.zeros(x.numel())), dtype=float)
+    if not np.all(np.isfinite(Hn)):
+        return False
+    ev = np.abs(np.linalg.eigvalsh(0.5 * (Hn + Hn.T)))
+    return bool(ev.max() > SECOND_ORDER_CONDITION * ev.min())
+
+
+def _structural_grad_bound(prob: Problem) -> tuple[Any, Any] | None:
+    """The energy's ``(lb, cond)``, ``|gradV| >= lb`` where ``cond >= 0``, as expressions of
+    ``prob.x``: only for a lyapcert Energy that declares it (``has_gradient_norm_bound``)."""
+    energy = prob.energy
+    if isinstance(energy, Energy) and energy.has_gradient_norm_bound:
+        with faithful_sx():
+            return energy.gradient_norm_lower_bound_casadi(prob.x)
+    return None
+
+
+def _route_texts(prob: Problem, route: str, guard: Guard | None, rho_quadratic: bool, structural: bool,
+                 mean_value: bool, second_order: bool = False) -> dict[str, str]:
+    """How each condition is proved, for the report."""
+    with_mv = (" and its mean-value form" if mean_value else "") + (" and its second-order form" if second_order else "")
+    routes = {"positivity": "V > 0 from the interval of V" + with_mv}
+    if not prob.has_field:
+        return routes
+    if route == "eq9":
+        routes["decrease"] = (
+            f"Eq. 9: V > 0 and |gradV|^2 > G ({guard.describe()}) give Vdot = a - ReLU(a + rho) <= -rho < 0 "
+            f"(rho = {prob.field.rho_scale:g} {'|x|^2' if rho_quadratic else 'V'})"
+        )
+    else:
+        routes["decrease"] = "Vdot < 0 from the interval of Vdot = gradV . f" + with_mv
+    if structural:
+        routes["decrease"] += (
+            "; |gradV| is also bounded below by the energy's structural bound "
+            f"({type(prob.energy).__name__}.gradient_norm_lower_bound_casadi)"
+        )
+    return routes
+
+
+# ------------------------------------------------------------------ 3. interval functions, 4. the initial grid
+def _interval_functions(inputs: _Inputs, plan: _Plan) -> Bounders:
+    prob, opt = inputs.prob, inputs.opt
+    bounders, n_softplus = Bounders.build(
+        prob, plan.structural, direct=prob.has_field and plan.route == "direct", affine=opt["affine"],
+        mean_value=opt["mean_value"], smooth=opt["smooth_softplus"], second_order=opt["second_order"],
+        domain=(inputs.lo, inputs.hi))
+    if n_softplus:
+        inputs.notes.append(f"bounds use V with its {n_softplus} softplus term(s) written as log1p(exp(z)) (the same function; its CasADi derivative is smooth)")
+    return bounders
+
+
+def _search_setup(inputs: _Inputs, plan: _Plan, bounders: Bounders) -> tuple[SearchSpec, Boxes]:
+    """The branch and bound's settings and its first boxes: the domain cut into a grid."""
+    opt = inputs.opt
+    scale = inputs.hi - inputs.lo if opt["split"] == "relative" else None
+    spec = SearchSpec(
+        problem=inputs.prob, bounders=bounders, decrease=plan.route if inputs.prob.has_field else None,
+        guard=plan.guard, rho_quadratic=plan.rho_quadratic, r_min=inputs.r_min, split_scale=scale,
+        max_boxes=opt["max_boxes"], max_depth=opt["max_depth"], time_limit=opt["time_limit"],
+        samples_per_box=opt["samples_per_box"], batch=opt["batch"], seed=opt["seed"])
+    grid = Boxes.grid(inputs.lo, inputs.hi, opt["initial_boxes"], len(plan.conditions), scale)
+    return spec, grid
+
+
+# ------------------------------------------------------------------ 5. the report
+def _report(inputs: _Inputs, plan: _Plan, res: SearchResult, t_start: float, timings: dict[str, float]) -> CertificateReport:
+    opt, lo, hi = inputs.opt, inputs.lo, inputs.hi
+    vols = res.leaves.volumes(relative_to=(lo, hi))
+    fractions = {name: float(vols[res.status == code].sum()) for code, name in enumerate(STATUS)}
+    counts = {name: int((res.status == code).sum()) for code, name in enumerate(STATUS)}
+    proved_fraction, route_counts = _proved_per_condition(res, plan.conditions, vols)
+    open_idx = np.flatnonzero(res.status == UNDECIDED)
+    if open_idx.size:  # largest first: they say most about what is missing
+        open_idx = open_idx[np.argsort(-vols[open_idx], kind="stable")]
+    open_boxes = [_open_box(res, i, plan) for i in open_idx[: opt["max_report"]]]
+    verdict = _verdict(len(res.counterexamples), open_idx.size, fractions["undecided"])
+    if inputs.binding is not None:
+        verdict = f"not certified: {inputs.binding.describe()}"
+    elif inputs.equilibrium is not None and inputs.equilibrium.status == "refuted":
+        verdict = f"not certified: the target is not an equilibrium ({inputs.equilibrium.evidence})"
+    notes = inputs.notes
+    if res.stop_reason:
+        notes.append(f"the {'box' if res.stop_reason == 'boxes' else 'time'} budget ran out ({opt['max_boxes']} boxes, {opt['time_limit']:g} s)")
+    settings = dict(opt)
+    settings.update(route_used=plan.route, domain_rule=inputs.domain_rule, guard=None if plan.guard is None else plan.guard.describe(), libm_ulps=8)
+    leaves = res.leaves
+    return CertificateReport(
+        verdict=verdict,
+        certified=verdict == VERDICT_CERTIFIED,
+        conditions=plan.conditions,
+        routes=plan.routes,
+        dim=inputs.prob.n,
+        lo=lo.tolist(),
+        hi=hi.tolist(),
+        r_min=inputs.r_min,
+        r_min_rule=inputs.r_rule,
+        fractions=fractions,
+        proved_fraction=proved_fraction,
+        boxes={"evaluated": int(res.evaluated), "leaves": int(res.status.size), **counts, "max_depth": int(res.max_depth),
+               "samples": int(res.samples)},
+        route_counts=route_counts,
+        open_boxes=open_boxes,
+        n_open=int(open_idx.size),
+        counterexamples=res.counterexamples[: opt["max_report"]],
+        n_counterexamples=len(res.counterexamples),
+        energy=inputs.prob.energy_description,
+        field=inputs.prob.field_description,
+        **binding(inputs.prob.energy, inputs.prob.field),
+        seconds=time.perf_counter() - t_start,
+        timings={k: float(v) for k, v in timings.items()},
+        settings=settings,
+        notes=notes,
+        leaves={"lo": leaves.lo, "hi": leaves.hi, "status": res.status, "depth": leaves.depth, "proved": leaves.proved}
+        if opt["keep_leaves"] else None,
+    )
+
+
+def _proved_per_condition(res: SearchResult, conditions: list[str], vols: np.ndarray):
+    """Per condition: the volume fraction of the leaves (outside the ball) where it was proved,
+    and how many of them each route proved."""
+    counted = res.status != EXCLUDED
+    proved_fraction: dict[str, float] = {}
+    route_counts: dict[str, dict[str, int]] = {}
+    for k, c in enumerate(conditions):
+        on = res.leaves.proved[:, k] & counted
+        proved_fraction[c] = float(vols[on].sum())
+        r = res.leaves.routes[:, k][on]
+        route_counts[c] = {name: int((r == code).sum()) for code, name in ROUTE_NAMES.items() if (r == code).any()}
+    return proved_fraction, route_counts
+
+
+def _verdict(n_counterexamples: int, n_open: int, undecided_fraction: float) -> str:
+    if n_counterexamples:
+        return f"not certified: {n_counterexamples} counterexample{'s' if n_counterexamples != 1 else ''}"
+    if n_open:
+        return f"undecided: {n_open} box{'es' if n_open != 1 else ''} open (volume fraction {undecided_fraction:.3g})"
+    return VERDICT_CERTIFIED
+
+
+def _open_box(res: SearchResult, i: int, plan: _Plan) -> OpenBox:
+    """Leaf ``i`` as an open box: the conditions it failed and their last bounds."""
+    b = res.leaves
+    failed = [c for k, c in enumerate(plan.conditions) if not b.proved[i, k]]
+    bounds: dict[str, float] = {}
+    if "positivity" in failed or ("decrease" in failed and plan.route == "eq9"):
+        if not np.isnan(b.v_lo[i]):
+            bounds["V >="] = float(b.v_lo[i])
+    if "decrease" in failed:
+        if plan.route == "eq9" and not np.isnan(b.grad_sq_lo[i]):
+            bounds["|gradV|^2 >="] = float(b.grad_sq_lo[i])
+            if plan.guard.mode == "absolute":
+                bounds["guard"] = float(plan.guard.value)
+        elif plan.route == "direct" and not np.isnan(b.vdot_hi[i]):
+            bounds["Vdot <="] = float(b.vdot_hi[i])
+    return OpenBox(lo=b.lo[i].tolist(), hi=b.hi[i].tolist(), depth=int(b.depth[i]), failed=failed, bounds=bounds,
+                   reason=res.reasons[i])

@@ -1,0 +1,427 @@
+"""Interval bounds of a batch of boxes for :func:`lyapcert.verify.certify`.
+
+:class:`Bounders` holds the three interval functions of a run (:class:`~lyapcert.verify.
+IntervalFunction`, outward rounded) and turns one vectorised pass of each over a batch of
+boxes into what the proof needs: a lower bound of ``V``, of ``|gradV|^2`` (from the
+enclosure of ``casadi.gradient(V)``, or from the energy's structural bound ``|gradV| >= lb``
+where ``cond >= 0``) and an upper bound of ``Vdot``. With ``mean_value``, the centred form
+``F(c) + gradF(X) . (X - c)`` is also tried where the evaluator proves ``F`` continuous and
+its gradient defined on the box (Lebourg's mean-value theorem; see the module docstring of
+:mod:`lyapcert.verify.certify`), and the tighter bound is kept. With ``second_order``, so is
+the second-order Taylor form ``F(c) + gradF(c) . d + d^T [H] d / 2`` (:func:`second_order_upper`),
+bounded both in the axes of ``x`` and in the eigenbasis of each box's Hessian (the coordinates
+of ``F``'s local quadratic form), where the evaluator proves ``F``, its gradient and its
+Hessian defined and continuous on the box.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..interval import IntervalFunction, i_add, i_dot, i_sq, i_sub, round_down_sum, round_up_sum, smooth_softplus
+from ..interval.ops import i_mul
+from ..interval.rounding import round_up
+from .norms import box_near_norm, midpoints
+from .problem import Guard, Problem, faithful_sx
+
+#: Codes of the bound that proved a condition on a box (:attr:`Boxes.routes`; 0: not proved).
+ROUTE_ENCLOSURE, ROUTE_MEAN_VALUE, ROUTE_EQ9, ROUTE_SECOND_ORDER = 1, 2, 3, 4
+ROUTE_NAMES = {ROUTE_ENCLOSURE: "enclosure", ROUTE_MEAN_VALUE: "mean_value", ROUTE_EQ9: "eq9",
+               ROUTE_SECOND_ORDER: "second_order"}
+#: ``second_order="auto"`` keeps a second-order form whose program is at most this many times
+#: longer than the first-order function's, plus :data:`SECOND_ORDER_SIZE_SLACK` instructions (a
+#: quadratic's constant Hessian is enclosed once and costs nothing per box; a network's third
+#: derivatives cost ~20x its gradient, for little over the mean-value form).
+SECOND_ORDER_SIZE_RATIO = 3.0
+SECOND_ORDER_SIZE_SLACK = 2000
+#: ... and is not even built (the Hessian graph of a long function takes seconds) for a
+#: first-order function longer than this.
+SECOND_ORDER_AUTO_MAX = 5000
+#: A Hessian entry whose enclosure over the whole domain is this narrow (relative) is taken as a
+#: constant (:class:`TaylorFunction`).
+CONSTANT_WIDTH = 1e-9
+
+
+@dataclasses.dataclass(frozen=True)
+class Bounders:
+    """The interval functions of one certify run.
+
+    Attributes:
+        energy: ``x -> (V, gradV)``.
+        grad_norm: ``x -> (lb, cond)``, the energy's structural bound (``|gradV| >= lb`` where
+            ``cond >= 0``), or ``None``.
+        vdot: ``x -> Vdot`` (and ``gradient(Vdot)`` with ``mean_value``) for the direct route,
+            or ``None``.
+        mean_value: whether the centred form is tried.
+        energy2, vdot2: ``x -> (F, gradF, hessF)`` of ``V`` and of ``Vdot`` for the
+            second-order form, or ``None``.
+        value: ``x -> V`` alone (for :meth:`value_bounds`), or ``None``.
+    """
+
+    energy: IntervalFunction
+    grad_norm: IntervalFunction | None
+    vdot: IntervalFunction | None
+    mean_value: bool
+    energy2: TaylorFunction | None = None
+    vdot2: TaylorFunction | None = None
+    value: IntervalFunction | None = None
+
+    @classmethod
+    def build(cls, prob: Problem, structural: tuple[Any, Any] | None, direct: bool, affine: bool, mean_value: bool,
+              smooth: bool, second_order: bool | str = False, value: bool = False,
+              domain: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[Bounders, int]:
+        """The interval functions of ``prob``, and how many softplus terms of ``V`` were
+        rewritten as ``log1p(exp(z))`` (``smooth``; the same function, a smooth derivative).
+
+        ``structural``: the energy's ``(lb, cond)`` expressions of ``prob.x``, bounded with
+        plain intervals (the bound is a product of sums, and the affine evaluator's interval
+        of a sum is its affine form's range, much wider on wide boxes than the interval
+        sum). ``direct``: also bound ``Vdot``. ``second_order``: also build the functions of the
+        second-order form (of ``V``, and of ``Vdot`` with ``direct``); ``"auto"``: each only
+        where its program is at most :data:`SECOND_ORDER_SIZE_RATIO` times the first-order
+        one's (plus :data:`SECOND_ORDER_SIZE_SLACK`). ``value``: also build ``x -> V`` alone (with
+        ``affine``). ``domain``: the box ``(lo, hi)`` every bounded box lies in (lets the
+        second-order form enclose the Hessian entries constant on it once, see
+        :class:`TaylorFunction`).
+        """
+        with faithful_sx():
+            return cls._build(prob, structural, direct, affine, mean_value, smooth, second_order, value, domain)
+
+    @classmethod
+    def _build(cls, prob: Problem, structural: tuple[Any, Any] | None, direct: bool, affine: bool, mean_value: bool,
+               smooth: bool, second_order: bool | str, value: bool, domain: Any) -> tuple[Bounders, int]:
+        x = prob.x
+        V_expr, grad_expr = prob.V, prob.gradV
+        n_softplus = 0
+        if smooth:
+            V_smooth, n_softplus = smooth_softplus(ca.Function("V", [x], [prob.V]))
+            if n_softplus:
+                V_expr = V_smooth(x)
+                grad_expr = ca.gradient(V_expr, x)
+        energy = IntervalFunction(ca.Function("certify_V", [x], [V_expr, grad_expr]), affine=affine)
+        grad_norm = None
+        if structural is not None:
+            lb_expr, cond_expr = structural
+            grad_norm = IntervalFunction(ca.Function("certify_grad_lb", [x], [lb_expr, cond_expr]), affine=False)
+        vdot = None
+        if direct:
+            outs = [prob.Vdot] + ([ca.gradient(prob.Vdot, x)] if mean_value else [])
+            vdot = IntervalFunction(ca.Function("certify_Vdot", [x], outs), affine=affine)
+        energy2 = _taylor("certify_V2", V_expr, x, second_order, energy, domain)
+        vdot2 = _taylor("certify_Vdot2", prob.Vdot, x, second_order, vdot, domain) if direct else None
+        value_fn = IntervalFunction(ca.Function("certify_V_value", [x], [V_expr]), affine=affine) if value else None
+        return cls(energy, grad_norm, vdot, mean_value, energy2, vdot2, value_fn), n_softplus
+
+    def value_bounds(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds of ``V`` on the boxes ``(B, n)`` from ``x -> V`` alone (``value``;
+        ``-inf`` / ``inf`` where not defined), tightened by the second-order form (``energy2``)
+        on the boxes where ``V > 0`` is not proved."""
+        r = self.value(lo.T, hi.T)
+        ok = r.defined[0][0]
+        v_lo, v_hi = np.where(ok, r.lo[0][0], -np.inf), np.where(ok, r.hi[0][0], np.inf)
+        rows = np.flatnonzero(~(v_lo > 0))
+        if self.energy2 is not None and rows.size:
+            l2, h2 = self.energy2.bounds(lo[rows], hi[rows])
+            v_lo[rows], v_hi[rows] = np.maximum(v_lo[rows], l2), np.minimum(v_hi[rows], h2)
+        return v_lo, v_hi
+
+    def energy_bounds(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, ...]:
+        """On the boxes ``(B, n)``: a lower bound of ``V`` (``-inf`` where not defined), its
+        route code, a lower bound of ``|gradV|^2`` from the gradient's enclosure, whether
+        ``gradV`` is defined on each box, and an upper bound of ``V`` (``inf`` where not
+        defined). The second-order form (``energy2``) is only evaluated on the boxes where the
+        cheaper bounds do not prove ``V > 0``."""
+        B = lo.shape[0]
+        r, c = self._evaluate(self.energy, lo, hi)
+        v_lo = r.lo[0][0, :B]
+        v_def = r.defined[0][0, :B]
+        G_lo, G_hi = r.lo[1][:, :B], r.hi[1][:, :B]
+        g_def = r.defined[1][:, :B].all(axis=0)
+        route = np.full(B, ROUTE_ENCLOSURE, dtype=np.int8)
+        if self.mean_value:
+            mv_ok = v_def & r.continuous[0][0, :B] & g_def & r.defined[0][0, B:]
+            ml, _ = _mean_value_form(r.lo[0][0, B:], r.hi[0][0, B:], G_lo, G_hi, lo, hi, c)
+            better = mv_ok & (ml > v_lo)
+            v_lo = np.where(better, ml, v_lo)
+            route[better] = ROUTE_MEAN_VALUE
+        v_hi = np.where(v_def, r.hi[0][0, :B], np.inf)
+        v_lo = np.where(v_def, v_lo, -np.inf)
+        rows = np.flatnonzero(~(v_lo > 0))  # the second-order form where the others leave V > 0 open
+        if self.energy2 is not None and rows.size:
+            l2, h2 = self.energy2.bounds(lo[rows], hi[rows])
+            better = l2 > v_lo[rows]
+            v_lo[rows[better]] = l2[better]
+            route[rows[better]] = ROUTE_SECOND_ORDER
+            v_hi[rows] = np.minimum(v_hi[rows], h2)
+        return v_lo, route, _grad_sq_lower(G_lo, G_hi), g_def, v_hi
+
+    def structural_grad_sq_lower(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``|gradV|^2 >= lb^2`` from the energy's ``(lb, cond)``: the lower bound, rounded
+        down, and where it applies on the whole box (``cond >= 0`` and ``lb > 0`` there)."""
+        r = self.grad_norm(lo.T, hi.T)
+        lb_lo, cond_lo = r.lo[0][0], r.lo[1][0]
+        ok = r.defined[0][0] & r.defined[1][0] & (cond_lo >= 0) & (lb_lo > 0)
+        sq_lo, _ = i_sq(np.where(ok, lb_lo, 0.0), np.where(ok, lb_lo, 0.0))
+        return np.where(ok, sq_lo, 0.0), ok
+
+    def vdot_upper(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """On the boxes: an upper bound of ``Vdot`` (``inf`` where not defined) and its route code
+        (the second-order form only where the cheaper bounds do not prove ``Vdot < 0``)."""
+        B = lo.shape[0]
+        r, c = self._evaluate(self.vdot, lo, hi)
+        d_hi = r.hi[0][0, :B]
+        d_def = r.defined[0][0, :B]
+        route = np.full(B, ROUTE_ENCLOSURE, dtype=np.int8)
+        if self.mean_value:
+            g_def = r.defined[1][:, :B].all(axis=0)
+            valid = d_def & r.continuous[0][0, :B] & g_def & r.defined[0][0, B:]
+            _, mh = _mean_value_form(r.lo[0][0, B:], r.hi[0][0, B:], r.lo[1][:, :B], r.hi[1][:, :B], lo, hi, c)
+            better = valid & (mh < d_hi)
+            d_hi = np.where(better, mh, d_hi)
+            route[better] = ROUTE_MEAN_VALUE
+        d_hi = np.where(d_def, d_hi, np.inf)
+        rows = np.flatnonzero(~(d_hi < 0))  # the second-order form where the others leave Vdot < 0 open
+        if self.vdot2 is not None and rows.size:
+            _, h2 = self.vdot2.bounds(lo[rows], hi[rows])
+            better = h2 < d_hi[rows]
+            d_hi[rows[better]] = h2[better]
+            route[rows[better]] = ROUTE_SECOND_ORDER
+        return d_hi, route
+
+    def _evaluate(self, F: IntervalFunction, lo: np.ndarray, hi: np.ndarray) -> tuple[Any, np.ndarray | None]:
+        """One interval pass of ``F`` over the boxes ``(B, n)`` -- followed, with the mean-value
+        form, by their centres as degenerate boxes (columns ``B:``); returns the result and the
+        centres (``None`` without the mean-value form)."""
+        if not self.mean_value:
+            return F(lo.T, hi.T), None
+        c = midpoints(lo, hi)
+        return F(np.concatenate([lo, c]).T, np.concatenate([hi, c]).T), c
+
+
+def _mean_value_form(fc_lo, fc_hi, G_lo, G_hi, lo, hi, c):
+    """``f(c) + G . (X - c)`` as an interval; ``G``: ``(n, B)`` gradient bounds on the box."""
+    dl, dh = i_sub(lo.T, hi.T, c.T, c.T)
+    sl, sh = i_dot(G_lo, G_hi, dl, dh)
+    return i_add(fc_lo, fc_hi, sl, sh)
+
+
+def _grad_sq_lower(G_lo: np.ndarray, G_hi: np.ndarray) -> np.ndarray:
+    """``|g|^2 >= sum_i mig(g_i)^2``, rounded down."""
+    g2 = np.zeros(G_lo.shape[1])
+    for i in range(G_lo.shape[0]):
+        sq_lo, _ = i_sq(G_lo[i], G_hi[i])
+        g2 = round_down_sum(g2 + sq_lo)
+    return g2
+
+
+# ------------------------------------------------------------------ the second-order form
+def _taylor(name: str, F: Any, x: Any, second_order: bool | str, first: IntervalFunction | None,
+            domain: Any) -> TaylorFunction | None:
+    """The second-order form's functions of ``F`` (``second_order`` True), none (False), or
+    (``"auto"``) those whose program is short beside ``first``'s."""
+    if not second_order:
+        return None
+    if second_order == "auto" and first is not None and sum(first.op_counts.values()) > SECOND_ORDER_AUTO_MAX:
+        return None
+    t = TaylorFunction(name, F, x, domain)
+    if second_order == "auto" and first is not None and \
+            t.size > SECOND_ORDER_SIZE_RATIO * sum(first.op_counts.values()) + SECOND_ORDER_SIZE_SLACK:
+        return None
+    return t
+
+
+class TaylorFunction:
+    """The interval functions of the second-order form of ``F`` (an SX expression of ``x``,
+    built under :func:`~lyapcert.verify.core.problem.faithful_sx`): ``x -> (F, gradF)`` at the
+    centres and the Hessian over the boxes, in plain intervals (the form itself removes the
+    first-order dependency; affine forms of the large Hessian graph cost more than they
+    tighten).
+
+    Hessian entries that are constant on the whole ``domain`` (all of them for a quadratic) are
+    enclosed once, over the domain box itself, when built: an enclosure over the domain holds on
+    every box inside it, so this is sound whatever the graph; an entry is taken as constant
+    where that enclosure is defined, continuous and narrower than :data:`CONSTANT_WIDTH`
+    relative to its magnitude. (Without on-the-fly simplification a quadratic's Hessian is a
+    long graph of ``0 * x`` terms, the same on every box.) Without a domain, only entries that
+    do not depend on ``x`` at all are.
+    """
+
+    def __init__(self, name: str, F: Any, x: Any, domain: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        H, g = ca.hessian(F, x)
+        H = ca.densify(H)
+        self.n = n = x.numel()
+        entries = [H[i, j] for j in range(n) for i in range(n)]  # column-major, as (n, n) order="F"
+        self.varying = np.ones(n * n, dtype=bool)
+        self.const_lo = self.const_hi = None
+        if domain is not None:
+            r = IntervalFunction(ca.Function(name + "_domain", [x], [ca.vertcat(*entries)]))(
+                np.asarray(domain[0], dtype=float), np.asarray(domain[1], dtype=float))
+            lo, hi = r.lo[0][:, 0], r.hi[0][:, 0]
+            ok = r.defined[0][:, 0] & r.continuous[0][:, 0] & np.isfinite(lo) & np.isfinite(hi)
+            self.varying = ~(ok & (hi - lo <= CONSTANT_WIDTH * np.maximum(1.0, np.maximum(np.abs(lo), np.abs(hi)))))
+            self.const_lo, self.const_hi = lo[~self.varying], hi[~self.varying]
+        else:
+            self.varying = np.array([bool(ca.depends_on(e, x)) for e in entries])
+            constant = [e for e, v in zip(entries, self.varying) if not v]
+            if constant:
+                r = IntervalFunction(ca.Function(name + "_const", [x], [ca.vertcat(*constant)])).point(np.zeros((n, 1)))
+                ok = r.defined[0][:, 0] & r.continuous[0][:, 0]
+                self.varying[np.flatnonzero(~self.varying)[~ok]] = True
+                self.const_lo, self.const_hi = r.lo[0][ok, 0], r.hi[0][ok, 0]
+        varying = [e for e, v in zip(entries, self.varying) if v]
+        self.fn = IntervalFunction(ca.Function(name, [x], [F, g, ca.vertcat(*varying) if varying else ca.SX(0, 1)]))
+        self.size = int(sum(self.fn.op_counts.values()))  # instructions evaluated per box
+
+    def bounds(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds of ``F`` on the boxes ``(B, n)`` from its second-order form,
+        the tighter of the two coordinate choices (``-inf`` / ``inf`` where ``F``, its gradient
+        or its Hessian may be undefined or discontinuous on the box)."""
+        B, n = lo.shape
+        c = midpoints(lo, hi)
+        r = self.fn(np.concatenate([lo, c]).T, np.concatenate([hi, c]).T)
+        ok = r.defined[0][0, B:] & r.defined[1][:, B:].all(axis=0)
+        for k in range(3):
+            ok &= r.defined[k][:, :B].all(axis=0) & r.continuous[k][:, :B].all(axis=0)
+        H_lo, H_hi = np.empty((n * n, B)), np.empty((n * n, B))
+        H_lo[self.varying], H_hi[self.varying] = r.lo[2][:, :B], r.hi[2][:, :B]
+        if not self.varying.all():
+            H_lo[~self.varying], H_hi[~self.varying] = self.const_lo[:, None], self.const_hi[:, None]
+        H_lo, H_hi = H_lo.reshape(n, n, B, order="F"), H_hi.reshape(n, n, B, order="F")
+        fc_lo, fc_hi = r.lo[0][0, B:], r.hi[0][0, B:]
+        g_lo, g_hi = r.lo[1][:, B:], r.hi[1][:, B:]
+        d_lo, d_hi = i_sub(lo.T, hi.T, c.T, c.T)
+        lower = np.maximum(*(second_order_lower(fc_lo, g_lo, g_hi, H_lo, H_hi, d_lo, d_hi, rot) for rot in (False, True)))
+        upper = np.minimum(*(second_order_upper(fc_hi, g_lo, g_hi, H_lo, H_hi, d_lo, d_hi, rot) for rot in (False, True)))
+        return np.where(ok, lower, -np.inf), np.where(ok, upper, np.inf)
+
+
+def second_order_upper(fc_hi: np.ndarray, g_lo: np.ndarray, g_hi: np.ndarray, H_lo: np.ndarray, H_hi: np.ndarray,
+                       d_lo: np.ndarray, d_hi: np.ndarray, rotate: bool) -> np.ndarray:
+    """An upper bound of ``F`` on each box ``c + [d]`` from its second-order Taylor form.
+
+    Arguments: ``fc_hi`` ``(B,)``, an upper bound of ``F(c)`` at the box's centre ``c``; ``g``
+    ``(n, B)``, bounds of ``gradF(c)``; ``H`` ``(n, n, B)``, bounds of the Hessian of ``F``
+    over the whole box; ``d`` ``(n, B)``, bounds of ``x - c`` over the box; ``rotate``: work
+    in the eigenbasis of each box's midpoint Hessian rather than in the axes of ``x``.
+
+    For ``F`` twice continuously differentiable on the box, Taylor's theorem with the integral
+    remainder gives ``F(c + d) = F(c) + g . d + d^T H d / 2`` with ``H`` in the convex hull of
+    the Hessians on the segment, so in ``[H]``. For any float matrix ``Q`` (``I``, or the
+    eigenvectors of ``mid [H]``) and floats ``lambda_i``, with ``z = Q^T d``,
+
+        g . d   = (Q^T g) . z + g^T E d,            E = I - Q Q^T (an interval matrix, ~1e-16),
+        d^T H d = sum_i lambda_i z_i^2 + d^T R d,   R = [H] - Q diag(lambda) Q^T,
+
+    exactly, without inverting ``Q``; ``z_i`` lies in ``[-zeta_i, zeta_i]``, ``zeta = |Q|^T w``
+    (``w = max |d|``). Each coordinate's ``h_i z_i + lambda_i z_i^2 / 2`` (``h = Q^T g``) is
+    maximised exactly over its interval (a parabola), and ``g^T E d + d^T R d / 2`` is bounded
+    by interval arithmetic. For a quadratic ``F`` and ``Q`` its eigenbasis, ``E`` and ``R`` are
+    rounding-sized and the bound is the maximum of ``F`` over the box ``Q^T [d]`` around
+    ``Q^T c``: an ill-conditioned quadratic needs no smaller boxes than ``|x|^2``. Every step
+    is rounded outward; the result is ``inf`` where an input is not finite.
+    """
+    n, B = g_lo.shape
+    w = np.maximum(np.abs(d_lo), np.abs(d_hi))
+    Q, lam = _rotation(H_lo, H_hi, rotate)
+    h_lo, h_hi, zeta = np.zeros((n, B)), np.zeros((n, B)), np.zeros((n, B))
+    for j in range(n):  # h = Q^T g, zeta = |Q|^T w
+        pl, ph = i_mul(Q[j], Q[j], g_lo[j], g_hi[j])
+        h_lo, h_hi = i_add(h_lo, h_hi, pl, ph)
+        zeta = round_up_sum(zeta + round_up(np.abs(Q[j]) * w[j]))
+    a = 0.5 * lam
+    with np.errstate(all="ignore"):
+        total = np.asarray(fc_hi, dtype=float) + 0.0
+        for i in range(n):
+            total = round_up_sum(total + np.maximum(_parabola_max(h_hi[i], a[i], zeta[i]),
+                                                    _parabola_max(-h_lo[i], a[i], zeta[i])))
+        total = round_up_sum(total + _remainder_upper(g_lo, g_hi, H_lo, H_hi, d_lo, d_hi, Q, 2.0 * a, rotate))
+    return np.where(np.isnan(total), np.inf, total)
+
+
+def second_order_lower(fc_lo: np.ndarray, g_lo: np.ndarray, g_hi: np.ndarray, H_lo: np.ndarray, H_hi: np.ndarray,
+                       d_lo: np.ndarray, d_hi: np.ndarray, rotate: bool) -> np.ndarray:
+    """A lower bound of ``F`` on each box: minus :func:`second_order_upper` of ``-F``."""
+    return -second_order_upper(-fc_lo, -g_hi, -g_lo, -H_hi, -H_lo, d_lo, d_hi, rotate)
+
+
+def _rotation(H_lo: np.ndarray, H_hi: np.ndarray, rotate: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``Q`` ``(n, n, B)`` and ``lambda`` ``(n, B)``, floats (any choice is sound: the remainders
+    absorb it): the eigen-decomposition of each symmetrised midpoint Hessian, or ``I`` and its
+    diagonal."""
+    n, _, B = H_lo.shape
+    with np.errstate(all="ignore"):
+        M = 0.5 * H_lo + 0.5 * H_hi
+    M = np.where(np.isfinite(M), M, 0.0)
+    if not rotate:
+        return np.broadcast_to(np.eye(n)[:, :, None], (n, n, B)), np.stack([M[i, i] for i in range(n)])
+    lam, vecs = np.linalg.eigh(np.moveaxis(0.5 * M + 0.5 * M.transpose(1, 0, 2), 2, 0))  # (B, n), (B, n, n)
+    return np.ascontiguousarray(np.moveaxis(vecs, 0, 2)), np.ascontiguousarray(lam.T)
+
+
+def _parabola_max(k: np.ndarray, a: np.ndarray, zeta: np.ndarray) -> np.ndarray:
+    """An upper bound of ``max_{t in [0, zeta]} k t + a t^2`` (floats ``k``, ``a``; ``zeta >= 0``):
+    the value at ``t = zeta`` when ``a >= 0`` (convex) or when the vertex ``t* = k / (2|a|)``
+    lies beyond ``zeta``, else the vertex value ``k^2 / (4|a|)``; 0 (at ``t = 0``) at least."""
+    _, kz_hi = i_mul(k, k, zeta, zeta)
+    z2_lo, z2_hi = i_sq(zeta, zeta)
+    _, az_hi = i_mul(a, a, z2_lo, z2_hi)
+    at_end = round_up_sum(kz_hi + az_hi)
+    m_lo, m_hi = i_mul(-2.0 * a, -2.0 * a, zeta, zeta)  # 2|a| zeta where a < 0 (doubling is exact)
+    slope_lo, _ = i_sub(k, k, m_lo, m_hi)
+    _, k2_hi = i_sq(k, k)
+    vertex = round_up(k2_hi / (-4.0 * a))
+    concave = np.where(k <= 0, 0.0, np.where(slope_lo >= 0, at_end, vertex))
+    out = np.where(a >= 0, at_end, concave)
+    finite = np.isfinite(k) & np.isfinite(-4.0 * a) & np.isfinite(zeta)
+    return np.where(finite & ~np.isnan(out), np.maximum(out, 0.0), np.inf)
+
+
+def _remainder_upper(g_lo, g_hi, H_lo, H_hi, d_lo, d_hi, Q, lam, rotate: bool) -> np.ndarray:
+    """An upper bound of ``g^T E d + d^T R d / 2`` (:func:`second_order_upper`), by intervals;
+    arrays ``(n, n, B)`` indexed ``[i, j]``."""
+    n, B = g_lo.shape
+    dd_lo, dd_hi = i_mul(d_lo[:, None], d_hi[:, None], d_lo[None, :], d_hi[None, :])
+    sq_lo, sq_hi = i_sq(d_lo, d_hi)
+    diag = np.arange(n)
+    dd_lo[diag, diag], dd_hi[diag, diag] = sq_lo, sq_hi
+    if rotate:
+        s_lo, s_hi = np.zeros((n, n, B)), np.zeros((n, n, B))  # Q diag(lambda) Q^T
+        e_lo, e_hi = np.zeros((n, n, B)), np.zeros((n, n, B))  # Q Q^T
+        for k in range(n):
+            ql, qh = i_mul(Q[:, None, k], Q[:, None, k], Q[None, :, k], Q[None, :, k])
+            e_lo, e_hi = i_add(e_lo, e_hi, ql, qh)
+            s_lo, s_hi = i_add(s_lo, s_hi, *i_mul(ql, qh, lam[k], lam[k]))
+        eye = np.eye(n)[:, :, None]
+        e_lo, e_hi = i_sub(eye, eye, e_lo, e_hi)
+        ge_lo, ge_hi = i_mul(g_lo[:, None], g_hi[:, None], e_lo, e_hi)
+        _, ged_hi = i_mul(ge_lo, ge_hi, d_lo[None, :], d_hi[None, :])
+    else:
+        s_lo = s_hi = np.zeros((n, n, B))
+        s_lo[diag, diag] = lam
+        ged_hi = np.zeros((n, n, B))
+    r_lo, r_hi = i_sub(H_lo, H_hi, s_lo, s_hi)
+    _, rdd_hi = i_mul(r_lo, r_hi, dd_lo, dd_hi)
+    acc = np.zeros(B)
+    for i in range(n):
+        for j in range(n):
+            acc = round_up_sum(acc + round_up(0.5 * rdd_hi[i, j]))
+            acc = round_up_sum(acc + ged_hi[i, j])
+    return acc
+
+def guard_upper_bound(guard: Guard, lo: np.ndarray, hi: np.ndarray, v_hi: np.ndarray) -> np.ndarray:
+    """An upper bound of the guard ``G`` on each box, given an upper bound ``v_hi`` of ``V``:
+    the constant, or ``gamma v_hi^2 / min |x|^2`` for the relative guard (``inf`` on boxes
+    that hold the origin or where ``V`` is unbounded), inflated by ``1e-12`` relative
+    against the rounding of its four operations."""
+    if guard.mode == "absolute":
+        return np.full(lo.shape[0], guard.value)
+    near = box_near_norm(lo, hi)
+    vpos = np.maximum(v_hi, 0.0)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        q = vpos / near
+        g = guard.value * q * q * (1.0 + 1e-12)
+    return np.where((near > 0) & np.isfinite(g), g, np.inf)

@@ -1,0 +1,191 @@
+"""The boxes of :func:`lyapcert.verify.certify`'s branch and bound, in one structure.
+
+A :class:`Boxes` holds one row per axis-aligned box ``[lo, hi]`` of ``R^n``: its corners, its
+depth and what is known on it (the conditions proved, by which bound, the last bounds seen).
+Every operation keeps the rows of all fields aligned: ``take`` selects rows, ``bisect`` cuts
+each box in two halves whose union is the box (so the leaves of the search always tile the
+domain), ``concat`` joins sets; they are :class:`Rows`' and :class:`BoxRows`', shared with
+the sublevel search's boxes and the global search's cells. :class:`BoxQueue` is
+the first-in first-out queue of boxes waiting to be evaluated; :class:`Leaves` collects the
+boxes decided for good, with their status.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import deque
+from typing import Any, Sequence, TypeVar
+
+import numpy as np
+
+from .norms import box_far_norm, half_widths, midpoints
+
+
+class Rows:
+    """A batch of items, one row each, in the array fields of a dataclass subclass: what the
+    searches' box sets (:class:`Boxes`, the sublevel search's ``LevelBoxes``, the global
+    search's ``Cells``) share. Every operation keeps the rows of all fields aligned."""
+
+    def __len__(self) -> int:
+        return getattr(self, dataclasses.fields(self)[0].name).shape[0]
+
+    def take(self: R, rows: Any) -> R:
+        """The items ``rows`` (a boolean mask, indices or a slice), every field alike."""
+        return type(self)(**{f.name: getattr(self, f.name)[rows] for f in dataclasses.fields(self)})
+
+    @classmethod
+    def concat(cls: type[R], parts: Sequence[R]) -> R:
+        """The rows of ``parts`` (at least one), in order."""
+        return cls(**{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(cls)})
+
+
+@dataclasses.dataclass
+class BoxRows(Rows):
+    """Axis-aligned boxes ``[lo, hi]`` (``(B, n)`` corners) at a ``depth`` (``(B,)`` bisections),
+    with whatever else a subclass knows on each box in its other fields."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    depth: np.ndarray
+
+    def widest_axes(self, scale: np.ndarray | None = None) -> np.ndarray:
+        """Per box, the axis of its widest side (widths divided by ``scale`` when given)."""
+        w = half_widths(self.lo, self.hi)
+        return np.argmax(w if scale is None else w / scale, axis=1)
+
+    def bisect(self: B, axes: np.ndarray | None = None) -> B:
+        """Box ``i`` cut at the midpoint of its side ``axes[i]`` (default: its widest side): the
+        lower halves (rows ``i``), then the upper halves (rows ``B + i``), one level deeper.
+        Both halves inherit every other field of the parent (what holds on a box holds on
+        each part of it); their union is the parent."""
+        axes = self.widest_axes() if axes is None else axes
+        rows = np.arange(len(self))
+        mid = midpoints(self.lo[rows, axes], self.hi[rows, axes])
+        halves = type(self).concat([self, self])
+        halves.hi[rows, axes] = mid
+        halves.lo[len(self) + rows, axes] = mid
+        halves.depth += 1
+        return halves
+
+    def centres(self) -> np.ndarray:
+        return midpoints(self.lo, self.hi)
+
+
+R = TypeVar("R", bound=Rows)
+B = TypeVar("B", bound=BoxRows)
+
+
+@dataclasses.dataclass
+class Boxes(BoxRows):
+    """Boxes ``[lo, hi]``, one per row, with what the branch and bound knows on each.
+
+    Attributes:
+        lo, hi: ``(B, n)`` corners, ``lo <= hi``.
+        depth: ``(B,)`` int16: bisections from the domain.
+        proved: ``(B, K)`` bool: condition ``k`` is proved on the whole box. Halves inherit
+            their parent's row: what holds on a box holds on every part of it.
+        routes: ``(B, K)`` int8: the code of the bound that proved condition ``k`` (0: none).
+        v_lo, grad_sq_lo, vdot_hi: ``(B,)``: the last bounds seen on the box or, before it
+            is evaluated, on its parent: ``V >= v_lo``, ``|gradV|^2 >= grad_sq_lo``,
+            ``Vdot <= vdot_hi`` (NaN: not bounded yet).
+    """
+
+    proved: np.ndarray
+    routes: np.ndarray
+    v_lo: np.ndarray
+    grad_sq_lo: np.ndarray
+    vdot_hi: np.ndarray
+
+    @classmethod
+    def domain(cls, lo: np.ndarray, hi: np.ndarray, n_conditions: int) -> Boxes:
+        """The single box ``[lo, hi]`` at depth 0, with nothing proved or bounded."""
+        return cls(
+            lo=np.asarray(lo, dtype=float)[None, :].copy(),
+            hi=np.asarray(hi, dtype=float)[None, :].copy(),
+            depth=np.zeros(1, dtype=np.int16),
+            proved=np.zeros((1, n_conditions), dtype=bool),
+            routes=np.zeros((1, n_conditions), dtype=np.int8),
+            v_lo=np.full(1, np.nan),
+            grad_sq_lo=np.full(1, np.nan),
+            vdot_hi=np.full(1, np.nan),
+        )
+
+    @classmethod
+    def grid(cls, lo: np.ndarray, hi: np.ndarray, count: int, n_conditions: int, scale: np.ndarray | None = None) -> Boxes:
+        """The box ``[lo, hi]`` bisected breadth-first, as the branch and bound would
+        (:meth:`widest_axes` with ``scale``), into the largest power of two ``<= count`` boxes."""
+        boxes = cls.domain(lo, hi, n_conditions)
+        while 2 * len(boxes) <= count:
+            boxes = boxes.bisect(boxes.widest_axes(scale))
+        return boxes
+
+    def volumes(self, relative_to: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """Box volumes; with ``relative_to = (lo, hi)``, as fractions of that box's volume
+        (computed side by side, so that it neither overflows nor underflows)."""
+        w = half_widths(self.lo, self.hi)
+        if relative_to is not None:
+            w = w / half_widths(*relative_to)
+        return np.prod(w if relative_to is not None else 2 * w, axis=1)
+
+    def inside_ball(self, r: float) -> np.ndarray:
+        """Boxes entirely inside the open ball ``|x| < r``: their farthest corner is closer than
+        ``r``, by a scaled norm (:mod:`lyapcert.verify.core.norms`: no underflow below 1e-162) with a
+        relative margin of 1e-9 against its rounding."""
+        return box_far_norm(self.lo, self.hi) < r
+
+    def contain_origin(self) -> np.ndarray:
+        return np.all((self.lo <= 0) & (self.hi >= 0), axis=1)
+
+    def mark_proved(self, k: int, rows: np.ndarray, ok: np.ndarray, route: Any) -> None:
+        """Condition ``k`` is proved on the boxes ``rows[ok]`` by ``route`` (a code, or one per
+        row); a box that already had it keeps the route it was proved by."""
+        newly = ok & ~self.proved[rows, k]
+        self.routes[rows[newly], k] = np.broadcast_to(route, ok.shape)[newly]
+        self.proved[rows, k] |= ok
+
+
+class BoxQueue:
+    """First in, first out: the boxes waiting to be evaluated, popped in batches."""
+
+    def __init__(self) -> None:
+        self._chunks: deque[Boxes] = deque()
+        self.size = 0
+
+    def push(self, boxes: Boxes) -> None:
+        if len(boxes):
+            self._chunks.append(boxes)
+            self.size += len(boxes)
+
+    def pop(self, m: int) -> Boxes:
+        """The ``min(m, size)`` boxes that have waited longest (``size >= 1``)."""
+        parts = []
+        got = 0
+        while self._chunks and got < m:
+            chunk = self._chunks[0]
+            take = min(m - got, len(chunk))
+            parts.append(chunk.take(slice(0, take)))
+            if take == len(chunk):
+                self._chunks.popleft()
+            else:
+                self._chunks[0] = chunk.take(slice(take, None))
+            got += take
+        self.size -= got
+        return Boxes.concat(parts)
+
+
+class Leaves:
+    """The boxes decided for good, each with a status code and (for undecided ones) a reason."""
+
+    def __init__(self) -> None:
+        self._parts: list[tuple[Boxes, int, str]] = []
+
+    def add(self, boxes: Boxes, status: int, reason: str = "") -> None:
+        if len(boxes):
+            self._parts.append((boxes, status, reason))
+
+    def collect(self) -> tuple[Boxes, np.ndarray, list[str]]:
+        """``(boxes, status, reasons)``: every leaf in the order added (at least one)."""
+        boxes = Boxes.concat([b for b, _, _ in self._parts])
+        status = np.concatenate([np.full(len(b), s, dtype=np.int8) for b, s, _ in self._parts])
+        reasons = [r for b, _, r in self._parts for _ in range(len(b))]
+        return boxes, status, reasons

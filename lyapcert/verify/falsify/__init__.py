@@ -1,0 +1,2 @@
+"""The audit (:func:`lyapcert.verify.audit`): a search for counterexamples, not a proof.
+"""

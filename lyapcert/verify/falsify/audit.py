@@ -1,0 +1,588 @@
+"""``audit(energy, field, domain)``: search hard for counterexamples to a Lyapunov certificate.
+
+The audit is a pipeline of stages over one :class:`_AuditState`:
+
+1. *grid* -- ``V``, ``gradV``, ``f`` and ``Vdot`` on a dense grid of the box (a point budget,
+   default 1e5: 316^2 in 2-D, 46^3 in 3-D; where the grid would have fewer than 3 points per
+   axis, from 11-D at the default budget, as many scrambled Sobol points instead, see
+   :func:`~lyapcert.verify.falsify.points.grid_points`); the normalising scales of
+   :mod:`lyapcert.verify.falsify.conditions` are measured there;
+2. *exact* -- ``V(0) = 0``, ``f(0) = 0`` and finiteness on the grid;
+3. *samples* -- the shell ``r_min/100 <= |x| <= r_min`` (local positivity) and the far shell
+   of the growth condition, pushed out until ``V`` on it exceeds twice the box maximum;
+4. *local* -- IPOPT from the ``top_k`` worst grid (or shell) points of each condition
+   (spread out: no two within three grid spacings) plus ``random_starts`` random points,
+   maximising the score under ``lo <= x <= hi`` and ``|x|^2 >= r_min^2``;
+5. *re-check* -- every candidate (the worst violating grid points and every final iterate)
+   re-evaluated in float64 with the original model, deduplicated (points closer than
+   ``dedup_rtol`` times the box diameter are one) and counted;
+6. *report* -- an :class:`~lyapcert.verify.AuditReport`.
+
+This is falsification: a counterexample is a point where a condition fails; finding none is
+not a proof.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any, Callable
+
+import casadi as ca
+import numpy as np
+
+from . import conditions as C
+from .options import check_options, check_r_min, select_conditions
+from .report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
+from ..core.domain import resolve_domain
+from ..core.local import LocalRun, LocalSearch, empty_run, ipopt_options, newton_polish
+from .points import dedup, directions, grid_points, into_box_outside_ball, onto_shell, random_in_box, spread_top
+from ..core.problem import Problem
+from ..core.report_base import binding
+
+#: Most violating grid points re-checked per condition (all violating ones are counted).
+GRID_RECHECK = 200
+
+
+def audit(energy: Any, field: Any = None, domain: Any = None, **options: Any) -> AuditReport:
+    """Search for counterexamples to ``V`` being a Lyapunov function of ``f`` on a box.
+
+    Args:
+        energy: a lyapcert :class:`~lyapcert.energies.Energy` (any subclass), an object with
+            ``to_casadi(x)``, or a ``casadi.Function`` ``R^n -> R``. ``None`` (or a
+            StableDynamics / FittedModel passed here with ``field=None``) takes the field's
+            own energy.
+        field: a :class:`~lyapcert.dynamics.StableDynamics`, a ``FittedModel``, any object
+            with ``to_casadi(x)``, a ``casadi.Function`` ``R^n -> R^n``, or ``None`` (only the
+            energy's conditions are searched).
+        domain: the box ``(lo, hi)`` in the model's coordinates (target at 0), or
+            Demonstrations (their bounding box, see :func:`domain_from_demos`). Required
+            unless the field is a FittedModel, which carries its data.
+
+    Options (keyword):
+        budget (1e5): grid points; ``floor(budget^(1/n))`` per axis, or ``budget`` scrambled
+            Sobol points (seeded with ``seed``) when that is fewer than 3; the report's
+            ``grid`` says which (``sampling``, ``resolution``).
+        r_min (0.01 x box diameter): radius of the ball around the target excluded from the
+            positivity, decrease, critical-point and guard searches (checked by
+            ``local_positivity`` instead); it must lie in ``[1e-12 R, R)`` with ``R`` the box's
+            radius, its farthest point from the target (InvalidInputError otherwise).
+        top_k (10), random_starts (20): IPOPT starts per condition; ``local=False`` (or both
+            0) runs the grid stage only.
+        max_iter (100): IPOPT iterations per start; ``ipopt_options``: more IPOPT options.
+        local_mode ("loop" | "thread"), nlp_symbol ("auto" | "SX" | "MX"),
+        grid_backend ("auto" | "torch" | "casadi"): how the stages run (see the modules).
+        conditions: names to search (default every applicable one of
+            :data:`~lyapcert.verify.CONDITIONS`).
+        sphere_samples (2000), far_factor (10), far_factor_max (1e6), far_directions (2000):
+            local positivity and growth checks (the far shell starts at far_factor x the
+            farthest box corner and moves out by factors of 10, up to far_factor_max, until V
+            on it exceeds twice the box maximum); seed (0): random starts and directions.
+        max_report (10): counterexamples listed per condition (all are counted);
+        dedup_rtol (1e-3), pos_rtol, dec_rtol (1e-9), crit_rtol (1e-6), zero_rtol (1e-9):
+            tolerances, see :mod:`lyapcert.verify.falsify.conditions`.
+
+    Returns:
+        an :class:`~lyapcert.verify.AuditReport`.
+    """
+    t_start = time.perf_counter()
+    st = _prepare(energy, field, domain, check_options(options))
+    st.timings["setup"] = time.perf_counter() - t_start
+    _evaluate_grid(st)
+    for stage, run in (("exact", _exact_checks), ("samples", _sample_shells), ("local", _local_searches),
+                       ("recheck", _recheck)):
+        t0 = time.perf_counter()
+        run(st)
+        st.timings[stage] = time.perf_counter() - t0
+    return _report(st, time.perf_counter() - t_start)
+
+
+# =============================================================== state and setup
+@dataclasses.dataclass
+class _Grid:
+    """The grid stage's points and terms (``V``, ``gradV``, ``f``, ``Vdot`` by row)."""
+
+    X: np.ndarray
+    terms: dict[str, np.ndarray]
+    outside: np.ndarray  # |x| >= r_min
+    finite: np.ndarray  # every term finite
+    spacing: float
+    start_distance: float  # least distance between two IPOPT starts taken from these points
+
+
+@dataclasses.dataclass
+class _AuditState:
+    """What the stages of one audit share: the checked options, the problem and its box, and
+    what the stages add -- the grid and its scales, the shell samples, the grid scores and each
+    condition's final IPOPT iterates."""
+
+    opt: dict[str, Any]
+    tol: C.Tolerances
+    rng: np.random.Generator
+    prob: Problem
+    lo: np.ndarray
+    hi: np.ndarray
+    domain_rule: str
+    r_min: float
+    r_min_rule: str
+    far_radius: float
+    results: dict[str, ConditionResult]
+    notes: list[str]
+    timings: dict[str, float] = dataclasses.field(default_factory=dict)
+    grid: _Grid | None = None
+    grid_info: dict[str, Any] = dataclasses.field(default_factory=dict)
+    sc: C.Scales | None = None
+    #: the points of a shell condition and their scores
+    samples: dict[str, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
+    #: the far shell's points and V there (scored once Vmax is final)
+    far_shell: tuple[np.ndarray, np.ndarray] | None = None
+    grid_scores: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    finals: dict[str, LocalRun] = dataclasses.field(default_factory=dict)
+    do_local: bool = False
+    ipopts: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    @property
+    def diameter(self) -> float:
+        return float(np.linalg.norm(self.hi - self.lo))
+
+
+def _prepare(energy: Any, field: Any, domain: Any, opt: dict[str, Any]) -> _AuditState:
+    """The problem, the box, ``r_min``, the far radius and an empty result per condition."""
+    tol = C.Tolerances(opt["pos_rtol"], opt["dec_rtol"], opt["crit_rtol"], opt["zero_rtol"])
+    rng = np.random.default_rng(opt["seed"])
+    prob = Problem(energy, field)
+    lo, hi, domain_rule = resolve_domain(domain, prob.n, energy, field)
+    r_min, r_rule = check_r_min(opt["r_min"], lo, hi)
+    notes = []
+    if np.any(lo > 0) or np.any(hi < 0):
+        notes.append("the box does not contain the target (origin); the audit still treats the origin as the target")
+    if prob.torch_energy and str(prob.energy.dtype) != "torch.float64":
+        notes.append(f"the energy's dtype is {prob.energy.dtype}: the grid and the re-checks run in that precision, not float64")
+    if domain_rule != "given":
+        notes.append(f"domain: {domain_rule}")
+    far_radius = opt["far_factor"] * float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))))  # farthest corner
+    results = {c: ConditionResult(name=c, **C.describe(c, tol, r_min, opt["far_factor"], prob.guard))
+               for c in select_conditions(opt["conditions"], prob)}
+    return _AuditState(opt, tol, rng, prob, lo, hi, domain_rule, r_min, r_rule, far_radius, results, notes)
+
+
+def _all_finite(terms: dict[str, np.ndarray], has_field: bool) -> np.ndarray:
+    """Rows where ``V``, ``gradV`` (and ``f``, ``Vdot``) are all finite."""
+    finite = np.isfinite(terms["V"]) & np.all(np.isfinite(terms["gradV"]), axis=1)
+    if has_field:
+        finite &= np.all(np.isfinite(terms["f"]), axis=1) & np.isfinite(terms["Vdot"])
+    return finite
+
+
+# =============================================================== stage 1: grid
+def _evaluate_grid(st: _AuditState) -> None:
+    """The grid, its terms, the scales measured on it and (torch) the twin's deviation."""
+    prob = st.prob
+    t0 = time.perf_counter()
+    X, cover = grid_points(st.lo, st.hi, st.opt["budget"], st.opt["seed"])
+    terms, backend = prob.grid_terms(X, st.opt["grid_backend"])
+    seconds = st.timings["grid"] = time.perf_counter() - t0
+    outside = np.linalg.norm(X, axis=1) >= st.r_min
+    finite = _all_finite(terms, prob.has_field)
+    st.grid = _Grid(X, terms, outside, finite, cover["spacing"], cover["start_distance"])
+    st.sc = C.measure_scales(X[finite], {k: v[finite] for k, v in terms.items()}, outside[finite])
+    st.grid_info = {"points": int(X.shape[0]), **{k: v for k, v in cover.items() if k != "start_distance"},
+                    "backend": backend, "seconds": seconds, "points_per_second": X.shape[0] / max(seconds, 1e-12),
+                    "outside_ball": int(outside.sum())}
+    if cover["sampling"] == "sobol":
+        m = int(np.floor(st.opt["budget"] ** (1.0 / prob.n) + 1e-9))
+        st.notes.append(f"grid stage: {X.shape[0]} scrambled Sobol points (seed {st.opt['seed']}) instead of a regular "
+                        f"grid, which would have {m} point(s) per axis in {prob.n} dimensions (only the box's corners)")
+    if backend == "torch":
+        twin_diff = _twin_difference(st)
+        st.grid_info["twin_max_rel_diff"] = twin_diff
+        if twin_diff > 1e-8:
+            st.notes.append(f"the CasADi twin differs from the torch model by up to {twin_diff:.2g} (relative); IPOPT searches the twin, every reported point is re-checked with the torch model")
+
+
+def _twin_difference(st: _AuditState) -> float:
+    """Largest relative difference of ``V`` (and ``Vdot``) between the CasADi twin, which
+    IPOPT searches, and the torch model, at up to 64 random grid points."""
+    X, terms = st.grid.X, st.grid.terms
+    idx = st.rng.choice(X.shape[0], size=min(64, X.shape[0]), replace=False)
+    twin = st.prob.casadi_terms(X[idx], chunk=len(idx), mode="serial")
+    diffs = []
+    for k in ("V", "Vdot") if st.prob.has_field else ("V",):
+        a, b = terms[k][idx], twin[k]
+        ok = np.isfinite(a) & np.isfinite(b)
+        if ok.any():
+            diffs.append(float(np.max(np.abs(a[ok] - b[ok]) / (np.abs(a[ok]) + np.median(np.abs(a[ok])) + 1e-300))))
+    return max(diffs) if diffs else 0.0
+
+
+# =============================================================== stage 2: exact checks
+def _exact_checks(st: _AuditState) -> None:
+    """``|V(0)| <= zero_rtol Vtyp``, ``|f(0)| <= zero_rtol F`` and finiteness on the grid."""
+    n, sc, res = st.prob.n, st.sc, st.results
+    at0 = st.prob.recheck(np.zeros((1, n)))
+    if "positivity" in res:
+        V0 = float(at0["V"][0])
+        res["positivity"].extra["V(0)"] = V0
+        s0 = abs(V0) / sc.Vtyp if np.isfinite(V0) else np.inf
+        if not s0 <= st.tol.zero_rtol:
+            res["positivity"].counterexamples.append(Counterexample("positivity", [0.0] * n, V0, float(s0), "exact"))
+    if "equilibrium" in res:
+        f0 = float(np.linalg.norm(at0["f"][0]))
+        s0 = f0 / sc.F if np.isfinite(f0) else np.inf
+        res["equilibrium"].margin, res["equilibrium"].margin_point = float(s0), [0.0] * n
+        res["equilibrium"].extra["|f(0)|"] = f0
+        if not s0 <= st.tol.zero_rtol:
+            res["equilibrium"].counterexamples.append(Counterexample("equilibrium", [0.0] * n, f0, float(s0), "exact"))
+    if "finite" in res:
+        _check_finite(st, res["finite"])
+
+
+def _check_finite(st: _AuditState, res: ConditionResult) -> None:
+    """Count the grid points with a non-finite term; those still non-finite when re-checked
+    (at most ``GRID_RECHECK``) are counterexamples."""
+    X = st.grid.X
+    res.grid_points = int(X.shape[0])
+    bad = np.flatnonzero(~st.grid.finite)
+    res.grid_violations = int(bad.size)
+    res.margin = float(bad.size / X.shape[0])
+    if bad.size:
+        still = ~_all_finite(st.prob.recheck(X[bad[:GRID_RECHECK]]), st.prob.has_field)
+        for i in np.flatnonzero(still):
+            res.counterexamples.append(Counterexample("finite", X[bad[i]].tolist(), float("nan"), 1.0, "grid"))
+
+
+# =============================================================== stage 3: shells
+def _sample_shells(st: _AuditState) -> None:
+    """Points on the spheres ``|x| = r_min, r_min/10, r_min/100`` (local positivity) and on
+    the far shell (growth; scored in the local stage, once ``Vmax`` is final)."""
+    opt, n = st.opt, st.prob.n
+    if "local_positivity" in st.results:
+        D = directions(n, max(opt["sphere_samples"], 2), st.rng)
+        P = np.vstack([rho * D for rho in st.r_min * np.array([1.0, 0.1, 0.01])])
+        t_s = st.prob.grid_terms(P, opt["grid_backend"])[0]
+        st.samples["local_positivity"] = (P, C.scores("local_positivity", P, t_s, st.sc, st.prob.guard))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            st.results["local_positivity"].extra["c_sampled"] = float(np.nanmin(t_s["V"] / np.einsum("ij,ij->i", P, P)))
+    if "growth" in st.results:
+        st.far_shell = _push_far_shell(st)
+
+
+def _push_far_shell(st: _AuditState) -> tuple[np.ndarray, np.ndarray]:
+    """The far shell, from ``far_factor`` x the farthest corner out by factors of 10 (up to
+    ``far_factor_max``) until ``min V`` on it exceeds ``2 Vmax``: a radially unbounded ``V``
+    that grows slowly (``eps |x|^2`` with a small ``eps``) passes, a bounded ``V`` does not.
+    Returns the shell's points and ``V`` there; sets ``st.far_radius``."""
+    opt = st.opt
+    D = directions(st.prob.n, max(opt["far_directions"], 2), st.rng)
+    corner = st.far_radius / opt["far_factor"]
+    while True:
+        P = st.far_radius * D
+        t_s = st.prob.grid_terms(P, opt["grid_backend"])[0]
+        vmin = float(np.nanmin(t_s["V"])) if np.isfinite(t_s["V"]).any() else -np.inf
+        if vmin > 2 * st.sc.Vmax or st.far_radius * 10 > opt["far_factor_max"] * corner * (1 + 1e-12):
+            break
+        st.far_radius *= 10
+    st.results["growth"].extra["far_factor_used"] = st.far_radius / corner
+    return P, t_s["V"]
+
+
+# =============================================================== stage 4: local searches
+def _local_searches(st: _AuditState) -> None:
+    """IPOPT from the worst points of each condition (see the module docstring)."""
+    opt, prob, grid = st.opt, st.prob, st.grid
+    st.do_local = opt["local"] and (opt["top_k"] + opt["random_starts"]) > 0
+    st.ipopts = ipopt_options(opt["max_iter"], opt["ipopt_options"])
+    st.finals = {c: empty_run(prob.n) for c in st.results}
+    rand = random_in_box(st.lo, st.hi, st.r_min, opt["random_starts"], st.rng)
+    r2 = ca.dot(prob.x, prob.x)
+    _score_grid(st)
+    if st.do_local:
+        for name, s in st.grid_scores.items():
+            starts = np.vstack([grid.X[spread_top(grid.X, s, opt["top_k"], grid.start_distance)], rand])
+            st.results[name].starts = starts.shape[0]
+            if name == "decrease":
+                _search_decrease(st, starts, r2)
+            else:
+                _search(st, name, _box_objective(st, name, r2), [(r2, st.r_min**2, np.inf)], starts, st.lo, st.hi)
+        if "critical_point" in st.results and st.finals["critical_point"].points.size:
+            _polish_critical_points(st)
+        if "local_positivity" in st.results:
+            _search_small_shell(st, r2)
+        if "growth" in st.results:
+            _sharpen_vmax(st)
+    if "growth" in st.results:
+        _search_far_shell(st, r2)
+
+
+def _score_grid(st: _AuditState) -> None:
+    """Scores of the box conditions on the grid (NaN inside the ball and where not finite)."""
+    grid = st.grid
+    for name in ("positivity", "decrease", "critical_point", "guard"):
+        if name in st.results:
+            s = C.scores(name, grid.X, grid.terms, st.sc, st.prob.guard)
+            s[~grid.outside | ~grid.finite] = np.nan
+            st.grid_scores[name] = s
+            st.results[name].grid_points = int((grid.outside & grid.finite).sum())
+            st.results[name].grid_violations = int(C.violates(name, s[grid.outside & grid.finite], st.tol).sum())
+
+
+def _box_objective(st: _AuditState, name: str, r2: Any) -> Any:
+    """What IPOPT minimises for a box condition other than decrease: minus its score, up to
+    a monotone change (squares, where the score has a norm)."""
+    prob, sc = st.prob, st.sc
+    if name == "positivity":
+        return prob.V / (sc.kappa * r2)
+    if name == "critical_point":
+        return ca.dot(prob.gradV, prob.gradV) / (sc.kappa**2 * r2)
+    if prob.guard.mode == "relative":  # guard: |gradV|^2 / G, up to the constant gamma
+        return ca.dot(prob.gradV, prob.gradV) * r2 / (prob.V * prob.V + 1e-300)
+    return ca.dot(prob.gradV, prob.gradV) / sc.G**2
+
+
+def _search(st: _AuditState, name: str, objective: Any, constraints: list[tuple[Any, float, float]],
+            starts: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, x: Any = None) -> None:
+    """One NLP in ``x`` (default the problem's symbol) from ``starts``; its final iterates
+    join the condition's."""
+    if not starts.shape[0]:  # nothing to start from (e.g. every start on the other piece of Eq. 5)
+        return
+    t = time.perf_counter()
+    search = LocalSearch(st.prob.x if x is None else x, objective, constraints, st.ipopts, f"audit_{name}")
+    out = search.run(starts, lbx, ubx, st.opt["local_mode"])
+    st.finals[name] = st.finals[name].merge(out)
+    st.results[name].seconds += time.perf_counter() - t
+
+
+def _search_decrease(st: _AuditState, starts: np.ndarray, r2: Any) -> None:
+    """Maximise ``Vdot / (nu |x|^2)``: for a StableDynamics field on the smooth piece of Eq. 5
+    each start lies in (the pieces share their boundary), else ``Vdot`` itself."""
+    prob, nu, r_min, lo, hi = st.prob, st.sc.nu, st.r_min, st.lo, st.hi
+    symbol = "MX" if st.opt["nlp_symbol"] in ("auto", "MX") else "SX"
+    pieces = prob.stable_dynamics_pieces(symbol)
+    if pieces is None:
+        _search(st, "decrease", -prob.Vdot / (nu * r2), [(r2, r_min**2, np.inf)], starts, lo, hi)
+        if prob.torch_field:
+            st.notes.append("decrease: the StableDynamics structure could not be rebuilt; searched Vdot directly (kinked at the projection switch)")
+        return
+    xp = pieces["x"]
+    r2p = ca.dot(xp, xp)
+    ball = [(r2p, r_min**2, np.inf)]
+    if not starts.shape[0]:
+        return
+    sw = ca.Function("switch", [xp], [pieces["switch"]])
+    active = np.array(sw.map(starts.shape[0])(np.clip(starts, lo, hi).T), dtype=float).ravel() >= 0
+    _search(st, "decrease", -pieces["inactive"] / (nu * r2p), ball + [(pieces["switch"], -np.inf, 0.0)], starts[~active], lo, hi, xp)
+    _search(st, "decrease", -pieces["active"] / (nu * r2p), ball + [(pieces["switch"], 0.0, np.inf)], starts[active], lo, hi, xp)
+    st.results["decrease"].extra["search"] = (
+        f"the smooth piece of Eq. 5 each start lies in (projection active: {int(active.sum())}, "
+        f"inactive: {int((~active).sum())} starts), {symbol} NLP"
+    )
+
+
+def _polish_critical_points(st: _AuditState) -> None:
+    """Newton steps on ``gradV = 0`` from the near-critical iterates, so that ``|gradV|``
+    really reaches ~0; the polished points join the iterates."""
+    prob, run = st.prob, st.finals["critical_point"]
+    P = run.points
+    tP = prob.casadi_terms(P, chunk=max(1, P.shape[0]), mode="serial")
+    near = C.scores("critical_point", P, tP, st.sc, prob.guard) >= -1e-3
+    if near.any():
+        H, _ = ca.hessian(prob.V, prob.x)
+        gh = ca.Function("gh", [prob.x], [prob.gradV, H])
+        run.points = np.vstack([P, newton_polish(gh, P[near])])
+
+
+def _search_small_shell(st: _AuditState, r2: Any) -> None:
+    """Minimise ``V / (kappa |x|^2)`` on the shell ``r_min/100 <= |x| <= r_min``."""
+    opt, r_min, n = st.opt, st.r_min, st.prob.n
+    P, s = st.samples["local_positivity"]
+    k = opt["random_starts"]
+    shell = directions(n, max(k, 2), st.rng)[:k] * st.rng.uniform(0.01 * r_min, r_min, size=(k, 1))
+    starts = np.vstack([P[spread_top(P, s, opt["top_k"], 0.3 * r_min)], shell])
+    st.results["local_positivity"].starts = starts.shape[0]
+    inf = np.full(n, np.inf)
+    _search(st, "local_positivity", st.prob.V / (st.sc.kappa * r2), [(r2, (0.01 * r_min) ** 2, r_min**2)], starts, -inf, inf)
+
+
+def _sharpen_vmax(st: _AuditState) -> None:
+    """Raise ``Vmax`` (the largest ``V`` on the box) by maximising ``V`` from the three
+    highest grid points; the solves count to the growth condition."""
+    grid, prob, lo, hi = st.grid, st.prob, st.lo, st.hi
+    top = np.argsort(-np.where(grid.finite, grid.terms["V"], -np.inf))[:3]
+    t = time.perf_counter()
+    s_max = LocalSearch(prob.x, -prob.V / max(abs(st.sc.Vmax), 1e-300), [], st.ipopts, "audit_growth_vmax")
+    run_max = s_max.run(grid.X[top], lo, hi, st.opt["local_mode"])
+    if run_max.points.size:
+        vm = prob.recheck(np.clip(run_max.points, lo, hi))["V"]
+        vm = vm[np.isfinite(vm)]
+        if vm.size and vm.max() > st.sc.Vmax:
+            st.sc.Vmax = float(vm.max())
+    solves = LocalRun(np.zeros((0, prob.n)), run_max.successes, run_max.failures, run_max.statuses)
+    st.finals["growth"] = st.finals["growth"].merge(solves)
+    st.results["growth"].seconds += time.perf_counter() - t
+
+
+def _search_far_shell(st: _AuditState, r2: Any) -> None:
+    """Score the far shell against the final ``Vmax`` and minimise ``V`` on it."""
+    opt, n, R = st.opt, st.prob.n, st.far_radius
+    P, V = st.far_shell
+    s = C.scores("growth", P, {"V": V}, st.sc, st.prob.guard)
+    st.samples["growth"] = (P, s)
+    if st.do_local:
+        starts = np.vstack([P[spread_top(P, s, opt["top_k"], 0.05 * R)],
+                            R * directions(n, max(opt["random_starts"], 1), st.rng)[: opt["random_starts"]]])
+        st.results["growth"].starts = starts.shape[0]
+        inf = np.full(n, np.inf)
+        _search(st, "growth", st.prob.V / max(abs(st.sc.Vmax), 1e-300), [(r2, R**2, R**2)], starts, -inf, inf)
+
+
+# =============================================================== stage 5: re-check
+def _recheck(st: _AuditState) -> None:
+    """Re-check every candidate with the original model, record margins and counterexamples,
+    then keep the ``max_report`` worst of each condition (all are counted)."""
+    for name, res in st.results.items():
+        if name not in ("equilibrium", "finite"):
+            _recheck_condition(st, name, res)
+    for res in st.results.values():
+        res.counterexamples.sort(key=lambda c: -c.score if np.isfinite(c.score) else -np.inf)
+        res.n_counterexamples = len(res.counterexamples)
+        res.counterexamples = res.counterexamples[: st.opt["max_report"]] if st.opt["max_report"] else []
+
+
+def _worst_and_violating(name: str, s: np.ndarray, tol: C.Tolerances) -> np.ndarray:
+    """Sorted indices of the best finite score and of the ``GRID_RECHECK`` worst violating ones."""
+    ok = np.flatnonzero(np.isfinite(s))
+    if not ok.size:
+        return ok
+    best = ok[np.argsort(-s[ok], kind="stable")]
+    viol = best[C.violates(name, s[best], tol)][:GRID_RECHECK]
+    return np.unique(np.concatenate([best[:1], viol]))
+
+
+def _project(st: _AuditState, name: str, P: np.ndarray) -> np.ndarray:
+    """Put final iterates exactly into their region (IPOPT satisfies bounds to ~1e-8)."""
+    if name == "growth":
+        return onto_shell(P, st.far_radius, st.far_radius)
+    if name == "local_positivity":
+        return onto_shell(P, 0.01 * st.r_min, st.r_min)
+    return into_box_outside_ball(P, st.lo, st.hi, st.r_min)
+
+
+def _candidates(st: _AuditState, name: str, res: ConditionResult) -> tuple[list[np.ndarray], list[str]]:
+    """The points to re-check for ``name`` (grid or shell, then final iterates) and their sources."""
+    cand: list[np.ndarray] = []
+    src: list[str] = []
+    if name in st.grid_scores:
+        points, s, source = st.grid.X, st.grid_scores[name], "grid"
+    elif name in st.samples:
+        (points, s), source = st.samples[name], "sphere"
+        res.grid_points = int(points.shape[0])
+        res.grid_violations = int(C.violates(name, s[np.isfinite(s)], st.tol).sum())
+    else:
+        points = None
+    if points is not None:
+        pick = _worst_and_violating(name, s, st.tol)
+        if pick.size:
+            cand.append(points[pick])
+            src += [source] * pick.size
+    run = st.finals[name]
+    if run.points.size:
+        cand.append(_project(st, name, run.points))
+        src += ["local"] * run.points.shape[0]
+    return cand, src
+
+
+def _recheck_condition(st: _AuditState, name: str, res: ConditionResult) -> None:
+    """Solver outcomes, margin and the distinct re-checked counterexamples of ``name``."""
+    run = st.finals[name]
+    res.solver_successes, res.solver_failures, res.statuses = run.successes, run.failures, dict(run.statuses)
+    cand, src = _candidates(st, name, res)
+    if not cand:
+        return
+    P = np.vstack(cand)
+    chk = st.prob.recheck(P)
+    s = C.scores(name, P, chk, st.sc, st.prob.guard)
+    if name == "growth":
+        res.extra.update({"far_radius": st.far_radius, "Vmax_on_box": st.sc.Vmax})
+    valid = np.isfinite(s)
+    if valid.any():
+        _record_margin(name, res, P, s, chk, valid)
+    bad = np.flatnonzero(valid & C.violates(name, s, st.tol))
+    if bad.size:
+        scale = {"growth": 2 * st.far_radius, "local_positivity": 2 * st.r_min}.get(name, st.diameter)
+        keep = [bad[j] for j in dedup(P[bad], s[bad], st.opt["dedup_rtol"] * scale)]
+        vals = C.values(name, P, chk)
+        res.counterexamples.extend(
+            Counterexample(name, P[i].tolist(), float(vals[i]), float(s[i]), src[i]) for i in keep
+        )
+
+
+def _record_margin(name: str, res: ConditionResult, P: np.ndarray, s: np.ndarray, chk: dict[str, np.ndarray],
+                   valid: np.ndarray) -> None:
+    """The largest valid score, where it is, and the condition's extra numbers."""
+    i = int(np.flatnonzero(valid)[np.argmax(s[valid])])
+    res.margin, res.margin_point = float(s[i]), P[i].tolist()
+    if name == "local_positivity":
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c_all = chk["V"][valid] / np.einsum("ij,ij->i", P[valid], P[valid])
+        res.extra["c"] = float(np.min(c_all))
+    if name == "growth":
+        res.extra["min_V_far"] = float(np.min(chk["V"][valid]))
+    if name == "guard":
+        g2 = np.einsum("ij,ij->i", chk["gradV"], chk["gradV"])[valid]
+        res.extra["min_|gradV|^2"] = float(np.min(g2))
+
+
+# =============================================================== stage 6: report
+def _report(st: _AuditState, seconds: float) -> AuditReport:
+    """The report of the finished stages; ``seconds``: the audit's wall time."""
+    opt, prob, results = st.opt, st.prob, st.results
+    found = any(r.n_counterexamples for r in results.values())
+    settings = {k: v for k, v in opt.items() if k != "ipopt_options"}
+    settings["ipopt_options"] = dict(st.ipopts)
+    settings["domain_rule"] = st.domain_rule
+    sc = st.sc
+    return AuditReport(
+        verdict=VERDICT_FOUND if found else VERDICT_NONE,
+        conditions=list(results),
+        results=results,
+        dim=prob.n,
+        lo=st.lo.tolist(),
+        hi=st.hi.tolist(),
+        r_min=st.r_min,
+        r_min_rule=st.r_min_rule,
+        far_radius=st.far_radius if "growth" in results else None,
+        grid=st.grid_info,
+        local=_local_info(st),
+        scales={"kappa": sc.kappa, "nu": sc.nu, "G": sc.G, "F": sc.F, "Vtyp": sc.Vtyp, "Vmax": sc.Vmax},
+        energy=prob.energy_description,
+        field=prob.field_description,
+        **binding(prob.energy, prob.field),
+        seconds=seconds,
+        timings=st.timings,
+        settings=settings,
+        notes=st.notes,
+        model_terms=_terms_at(prob, opt["grid_backend"]),
+    )
+
+
+def _terms_at(prob: Problem, backend: str) -> Callable[[np.ndarray], dict[str, np.ndarray]]:
+    """The audited model's terms at the rows of an array, for the report's figure."""
+    return lambda P: prob.grid_terms(P, backend)[0]
+
+
+def _local_info(st: _AuditState) -> dict[str, Any]:
+    """The local stage's settings and its solver outcomes summed over the conditions."""
+    opt, results = st.opt, st.results.values()
+    solves = sum(r.solver_successes + r.solver_failures for r in results)
+    statuses: dict[str, int] = {}
+    for r in results:
+        for k, v in r.statuses.items():
+            statuses[k] = statuses.get(k, 0) + v
+    return {
+        "enabled": bool(st.do_local), "top_k": opt["top_k"] if st.do_local else 0,
+        "random_starts": opt["random_starts"] if st.do_local else 0, "max_iter": opt["max_iter"],
+        "mode": opt["local_mode"], "nlp_symbol": opt["nlp_symbol"], "solves": solves,
+        "successes": sum(r.solver_successes for r in results),
+        "failures": sum(r.solver_failures for r in results), "statuses": statuses,
+        "seconds": st.timings["local"], "solves_per_second": solves / max(st.timings["local"], 1e-12),
+    }

@@ -1,0 +1,308 @@
+"""Sublevel-set certificates: regions of attraction ``{V <= c}`` inside a box, and the largest ``c``.
+
+``certify_sublevel(V, f, SublevelSet(c, within=X))`` proves, for
+``S = {x in X : V(x) <= c}`` and the open ball ``B = B(r_min)`` around the target,
+
+1. ``V > 0`` and ``Vdot = gradV . f < 0`` on ``S`` minus ``B``;
+2. ``V > c`` on the boundary ``dX`` of the box (face by face, by interval bounds), so ``S`` lies
+   inside the box and is compact; the proved lower bound of ``min V`` on ``dX`` is reported;
+3. ``V < c`` on the closed ball (its cube ``[-r_min, r_min]^n``), so that ``S`` contains it.
+
+Then ``S`` is forward invariant (a trajectory could only leave it through a point with ``V =
+c``, which lies outside the ball and off ``dX``, where ``V`` strictly decreases), ``Vdot <=
+-m < 0`` on the compact ``S`` minus ``B`` brings every trajectory from ``S`` into ``B`` in finite
+time, and it stays in ``{x in S : V <= max_B V}`` afterwards: ``S`` is a region of attraction
+of that small set (of the target once the target attracts it, e.g. by its linearisation).
+
+:func:`largest_sublevel` finds the largest such ``c`` for a box, by one best-first branch and
+bound (:mod:`lyapcert.verify.sublevel.search`) that is a bisection on ``c`` reusing the box
+tree: boxes are refined smallest lower bound of ``V`` first, a box whose lower bound of ``V``
+reaches the smallest refuted level is dropped, and the proved level rises until it is within
+``rtol`` of the refuted one. Both report the volume (area in 2-D) of ``S``: proved lower and
+upper bounds from the leaves, and an estimate (:mod:`lyapcert.verify.sublevel.area`).
+
+The bounds are those of :func:`~lyapcert.verify.certify`'s direct route (:class:`~lyapcert.
+verify.certify_bounds.Bounders`: outward-rounded intervals over the SX graph built without
+on-the-fly simplification, affine forms, and here by default the second-order form of ``V``
+and ``Vdot``); failing points are re-checked in float64 with the original model, and the
+model is compared with its CasADi twin at samples of the proved leaves afterwards
+(:mod:`lyapcert.verify.core.binding`). A torch ``nn.Module`` ``V`` or ``f`` goes through
+:func:`~lyapcert.verify.from_torch` first.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from ...errors import InvalidInputError, UnknownNameError
+from ..core.binding import nonfinite_tensors, twin_mismatch
+from ..core.bounds import ROUTE_NAMES, Bounders
+from ..core.domain import SublevelSet, resolve_domain
+from ..core.equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
+from ..core.equilibrium import equilibrium
+from ..core.excluded_ball import checked_r_min
+from ..core.norms import uniform_in_boxes
+from ..core.preconditions import projected_field_check, recheck_conversions, smoothness_check
+from ..core.problem import Problem
+from ..core.report_base import binding
+from .area import ball_upper_bound, volume_bounds
+from .boxes import LevelBoxes, initial_boxes
+from .report import VERDICT_SUBLEVEL, SublevelReport
+from .search import LEVEL_STATUS, PROVED, LevelResult, LevelSearch, LevelSpec
+
+DEFAULTS: dict[str, Any] = {
+    "max_boxes": 2_000_000,
+    "max_depth": 60,
+    "time_limit": 120.0,
+    "samples_per_box": 3,
+    "seed": 0,
+    "batch": 1024,
+    "affine": True,
+    "mean_value": True,
+    "second_order": "auto",
+    "smooth_softplus": True,
+    "initial_boxes": 256,
+    "rtol": 1e-3,
+    "volume_boxes": 100_000,
+    "volume_rtol": 2e-3,
+    "max_report": 20,
+    "keep_leaves": True,
+}
+#: Points at which the model is compared with its twin after a search (proved leaves, then the box).
+BINDING_SAMPLES = 4096
+
+
+def certify_sublevel(energy: Any, field: Any, domain: SublevelSet, r_min: float | None = None,
+                     **options: Any) -> SublevelReport:
+    """Prove ``{x in X : V(x) <= c}`` a region of attraction (module docstring), ``domain =
+    SublevelSet(c, within=X)``; :func:`~lyapcert.verify.certify` refuses such a domain.
+
+    Args:
+        energy: as for :func:`~lyapcert.verify.certify` (a ``casadi.Function``, an object
+            with ``to_casadi`` and ``dim``, a lyapcert model).
+        field: the same kinds of object as ``energy``; a field is required.
+        domain: the level ``c`` and the box ``X`` (``lo``, ``hi`` in any accepted form).
+        r_min: radius of the open ball left out (default 0.01 x the box diameter); the cube
+            ``[-r_min, r_min]^n`` must lie inside the box.
+
+    Options: see :data:`DEFAULTS` and :func:`largest_sublevel`.
+
+    Returns:
+        a :class:`~lyapcert.verify.SublevelReport` (``mode="level"``).
+    """
+    if not isinstance(domain, SublevelSet):
+        raise InvalidInputError(f"certify_sublevel needs domain=SublevelSet(c, within=box); got {type(domain).__name__}")
+    c = domain.c
+    if isinstance(c, bool) or not isinstance(c, (int, float, np.floating)) or not np.isfinite(c):
+        raise InvalidInputError(f"SublevelSet needs a finite level c; got {c!r}")
+    return _run(energy, field, domain.within, r_min, float(c), options)
+
+
+def largest_sublevel(energy: Any, field: Any, domain: Any, r_min: float | None = None, **options: Any) -> SublevelReport:
+    """The largest level ``c`` with ``{x in X : V(x) <= c}`` proved a region of attraction
+    (module docstring) for the box ``domain = X``, and its volume.
+
+    Options (keyword):
+        max_boxes (2000000), max_depth (60), time_limit (120 s), samples_per_box (3), seed (0),
+            batch (1024), initial_boxes (256), smooth_softplus (True): as for certify; the
+            budget stops the search with the level proved so far.
+        affine (True), mean_value (True), second_order ("auto"): the bounds used (certify's
+            options of the same names, here together: affine forms, the mean-value form with
+            the affine enclosure of ``gradVdot``, and the second-order form of ``V`` and ``Vdot``
+            where the others leave a box open; ``auto`` keeps a second-order form only where
+            its Hessian program is short, e.g. a quadratic's, not a network's third derivatives).
+        rtol (1e-3): stop once the proved level is within ``rtol`` (relative) of the smallest
+            level refuted by a sampled point.
+        volume_boxes (100000), volume_rtol (2e-3): the volume refinement's budget (boxes) and
+            target (straddling volume over the proved lower bound).
+        max_report (20): failing points listed; keep_leaves (True): keep the leaf boxes.
+
+    Returns:
+        a :class:`~lyapcert.verify.SublevelReport` (``mode="largest"``): ``c`` the level proved
+        (``c_refuted``: the smallest refuted one), the volume of ``{V <= c}``.
+    """
+    if isinstance(domain, SublevelSet):
+        raise InvalidInputError("largest_sublevel takes the box itself (domain=(lo, hi)); SublevelSet fixes c, "
+                                "which is what certify_sublevel(V, f, SublevelSet(c, within=box)) decides")
+    return _run(energy, field, domain, r_min, None, options)
+
+
+# ------------------------------------------------------------------ the run
+def _run(energy: Any, field: Any, box: Any, r_min: float | None, target: float | None,
+         options: dict[str, Any]) -> SublevelReport:
+    t_start = time.perf_counter()
+    timings = {"setup": 0.0, "intervals": 0.0, "samples": 0.0, "bookkeeping": 0.0}
+    opt = _check_options(options)
+    prob, lo, hi, r_min, r_rule = _resolve(energy, field, box, r_min)
+    who = "largest_sublevel" if target is None else "certify_sublevel"
+    notes = smoothness_check(prob, who) + recheck_conversions(prob, lo, hi, who)  # before any proof
+    eq = equilibrium(prob, projected_field_check(prob)[0])  # the target in the set: an equilibrium?
+    notes.append(f"equilibrium ({eq.status}): {EQUILIBRIUM_STATEMENT}; {eq.method}" + (f"; {eq.evidence}" if eq.evidence else ""))
+    bounders, _ = Bounders.build(prob, None, direct=True, affine=opt["affine"], mean_value=opt["mean_value"],
+                                 smooth=opt["smooth_softplus"], second_order=opt["second_order"], value=True,
+                                 domain=(lo, hi))
+    ball = ball_upper_bound(bounders, r_min, prob.n)
+    timings["setup"] = time.perf_counter() - t_start
+    spec = LevelSpec(problem=prob, bounders=bounders, r_min=r_min, target=target, rtol=opt["rtol"], floor=ball,
+                     max_boxes=opt["max_boxes"], max_depth=opt["max_depth"], time_limit=opt["time_limit"],
+                     samples_per_box=opt["samples_per_box"], batch=opt["batch"], seed=opt["seed"])
+    inner, faces = initial_boxes(lo, hi, opt["initial_boxes"])
+    res = LevelSearch(spec, timings).run(LevelBoxes.concat([inner, faces]), t_start)
+    c, verdict = _verdict(res, target, ball)
+    t0 = time.perf_counter()
+    mismatch = _bind(prob, res, lo, hi, opt["seed"])
+    timings["binding"] = time.perf_counter() - t0
+    if mismatch is not None:
+        verdict = f"not certified: {mismatch.describe()}"
+    elif eq.status == "refuted":
+        verdict = f"not certified: the target is not an equilibrium ({eq.evidence}), so {{V <= c}} is no region of attraction of it"
+    volume = None
+    if verdict == VERDICT_SUBLEVEL:
+        t0 = time.perf_counter()
+        volume = volume_bounds(bounders, prob, res.leaves, res.status, c, opt["volume_boxes"], opt["volume_rtol"],
+                               np.random.default_rng(opt["seed"] + 11))
+        volume["box"] = float(np.prod(hi - lo))
+        timings["volume"] = time.perf_counter() - t0
+    rep = _report(prob, bounders, opt, (lo, hi, r_min, r_rule), target, c, verdict, ball, res, volume, t_start, timings)
+    rep.notes[:0] = notes
+    if rep.certified:
+        rep.statement += (" The target is an equilibrium (f(0) = 0, f continuous at 0): S is a region of attraction of it."
+                          if eq.status == "proved" else f" That the target is an equilibrium is open ({eq.evidence or eq.method}): "
+                          "S is proved a region of attraction of the small set above only.")
+    return rep
+
+
+def _check_options(options: dict[str, Any]) -> dict[str, Any]:
+    unknown = sorted(set(options) - set(DEFAULTS))
+    if unknown:
+        raise UnknownNameError(f"unknown sublevel option(s) {unknown}; valid options: {sorted(DEFAULTS)}")
+    o = {**DEFAULTS, **options}
+    for key in ("max_boxes", "max_depth", "samples_per_box", "batch", "initial_boxes", "volume_boxes", "max_report"):
+        v = o[key]
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise InvalidInputError(f"sublevel option {key} must be an integer >= 0, got {v!r}")
+    if o["batch"] < 1 or o["max_boxes"] < 1 or o["initial_boxes"] < 1:
+        raise InvalidInputError("sublevel options batch, max_boxes and initial_boxes must be >= 1")
+    for key in ("time_limit", "rtol", "volume_rtol"):
+        v = o[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0 or not np.isfinite(v):
+            raise InvalidInputError(f"sublevel option {key} must be a number > 0, got {v!r}")
+    for key in ("affine", "mean_value", "smooth_softplus", "keep_leaves"):
+        if not isinstance(o[key], bool):
+            raise InvalidInputError(f"sublevel option {key} must be True or False, got {o[key]!r}")
+    if o["second_order"] not in (True, False, "auto"):
+        raise InvalidInputError(f"sublevel option second_order must be True, False or 'auto', got {o['second_order']!r}")
+    return o
+
+
+def _resolve(energy: Any, field: Any, box: Any, r_min: float | None) -> tuple[Problem, np.ndarray, np.ndarray, float, str]:
+    """The problem, the box, the ball's radius and its rule, checked."""
+    if field is None:
+        raise InvalidInputError("a sublevel-set certificate needs a field f (it proves Vdot < 0 on the set); got field=None")
+    prob = Problem(energy, field)
+    bad = nonfinite_tensors(prob.energy, prob.field)
+    if bad:
+        raise InvalidInputError(f"the model has non-finite weights ({', '.join(bad[:5])}); a certificate of it would "
+                                "be about numbers it does not compute")
+    lo, hi, _ = resolve_domain(box, prob.n, energy, field)
+    r_min, r_rule = checked_r_min(r_min, lo, hi, ball_inside=True)
+    return prob, lo, hi, r_min, r_rule
+
+
+def _verdict(res: LevelResult, target: float | None, ball: float) -> tuple[float, str]:
+    """The level and the verdict of a search."""
+    if target is None:
+        c = float(np.nextafter(min(res.c_lo, res.c_hi), -np.inf))
+        if np.isfinite(c) and c > ball:
+            return c, VERDICT_SUBLEVEL
+        if res.c_hi == -np.inf:
+            p = res.boundary_point if np.isnan(res.boundary_value) else (res.counterexamples[0].point if res.counterexamples else None)
+            return float("nan"), f"not certified: V is NaN at x = {_pt(p)}, so no level can be certified"
+        if res.c_hi > ball and res.stop_reason:
+            return float("nan"), (f"undecided: the {res.stop_reason} budget ran out before a level above the bound of V "
+                                  f"on the ball ({ball:.4g}) was proved (proved below {res.c_lo:.6g}, refuted from "
+                                  f"{res.c_hi:.6g})")
+        return float("nan"), (f"not certified: no level above the bound of V on the ball ({ball:.4g}) was proved "
+                              f"(proved below {res.c_lo:.6g}, refuted from {res.c_hi:.6g})")
+    if res.c_hi <= target:
+        if res.boundary_min <= target and res.boundary_min == res.c_hi:
+            where = f"at x = {_pt(res.boundary_point)} on the boundary of the box"
+            if np.isnan(res.boundary_value):
+                return target, f"not certified: V is NaN {where}"
+            return target, f"not certified: V = {res.boundary_value:.6g} <= c {where}: {{V <= c}} leaves it"
+        cx = res.counterexamples[0]
+        return target, (f"not certified: {cx.condition} fails at x = {_pt(cx.point)} in {{V <= c}} (V = {cx.V:.6g}"
+                        + ("" if cx.Vdot is None else f", Vdot = {cx.Vdot:.6g}") + ")")
+    if not ball < target:
+        return target, (f"undecided: V on the ball |x| <= r_min is bounded by {ball:.4g} only, not below c; "
+                        "give a smaller r_min")
+    if res.open_min > target:
+        return target, VERDICT_SUBLEVEL
+    return target, (f"undecided: the {res.stop_reason or 'search'} budget ran out with levels below {res.c_lo:.6g} "
+                    "proved")
+
+
+def _pt(p: Any) -> str:
+    return "(" + ", ".join(f"{v:.6g}" for v in (p or [])) + ")"
+
+
+def _bind(prob: Problem, res: LevelResult, lo: np.ndarray, hi: np.ndarray, seed: int) -> Any:
+    """The model as called against its twin at samples of the proved leaves and of the box."""
+    rng = np.random.default_rng(seed + 7)
+    proved = np.flatnonzero(res.status == PROVED)
+    if proved.size > BINDING_SAMPLES:
+        proved = rng.choice(proved, BINDING_SAMPLES, replace=False)
+    X = [uniform_in_boxes(rng, res.leaves.lo[proved], res.leaves.hi[proved])] if proved.size else []
+    X.append(uniform_in_boxes(rng, lo, hi, size=(BINDING_SAMPLES // 4, lo.size)))
+    return twin_mismatch(prob, np.concatenate(X))
+
+
+def _report(prob: Problem, bounders: Bounders, opt: dict[str, Any], where: tuple, target: float | None, c: float,
+            verdict: str, ball: float, res: LevelResult, volume: dict[str, float] | None, t_start: float,
+            timings: dict[str, float]) -> SublevelReport:
+    lo, hi, r_min, r_rule = where
+    leaves, status = res.leaves, res.status
+    face_lo = leaves.v_lo[leaves.face]
+    boundary = {"lower": float(face_lo.min()) if face_lo.size else float("inf"), "sampled": res.boundary_min}
+    counts = {name: int(((status == code) & ~leaves.face).sum()) for code, name in enumerate(LEVEL_STATUS)}
+    proved = status == PROVED
+    routes = {ROUTE_NAMES.get(int(k), str(k)): int((leaves.route[proved] == k).sum()) for k in np.unique(leaves.route[proved])}
+    notes = []
+    if res.stop_reason:
+        notes.append(f"the search stopped on its {res.stop_reason} budget ({opt['max_boxes']} boxes, "
+                     f"{opt['time_limit']:g} s, depth {opt['max_depth']})")
+    return SublevelReport(
+        verdict=verdict, certified=verdict == VERDICT_SUBLEVEL, mode="largest" if target is None else "level", c=c,
+        dim=prob.n, lo=lo.tolist(), hi=hi.tolist(), r_min=r_min, r_min_rule=r_rule,
+        statement=_statement(verdict, c, boundary, ball, volume),
+        routes=_routes(opt, bounders),
+        c_proved=res.c_lo, c_refuted=res.c_hi, boundary_min=boundary, ball_max=ball, volume=volume,
+        boxes={"evaluated": res.evaluated, "leaves": int((~leaves.face).sum()), **counts, "max_depth": res.max_depth,
+               "samples": res.samples},
+        route_counts=routes, counterexamples=res.counterexamples[: opt["max_report"]],
+        n_counterexamples=res.n_counterexamples, energy=prob.energy_description, field=prob.field_description,
+        **binding(prob.energy, prob.field),
+        seconds=time.perf_counter() - t_start, timings={k: float(v) for k, v in timings.items()},
+        settings={**opt, "target": target}, notes=notes,
+        leaves={"lo": leaves.lo, "hi": leaves.hi, "status": status, "face": leaves.face, "v_lo": leaves.v_lo,
+                "v_hi": leaves.v_hi} if opt["keep_leaves"] else None)
+
+
+def _routes(opt: dict[str, Any], bounders: Bounders) -> dict[str, str]:
+    aff = " with affine forms" if opt["affine"] else ""
+    return {"V": "interval enclosure of V" + aff + (" and its second-order form" if bounders.energy2 is not None else ""),
+            "Vdot": "interval enclosure of Vdot = gradV . f" + aff + (" and its mean-value form" if opt["mean_value"] else "")
+            + (" and its second-order form" if bounders.vdot2 is not None else "")}
+
+
+def _statement(verdict: str, c: float, boundary: dict[str, float], ball: float, volume: dict[str, float] | None) -> str:
+    if verdict != VERDICT_SUBLEVEL:
+        return "nothing is proved about the level c (see the verdict)"
+    vol = "" if volume is None else (f" S has volume {volume['estimate']:.6g} (estimate; proved within "
+                                     f"[{volume['lower']:.6g}, {volume['upper']:.6g}]).")
+    return (f"S = {{x in X : V(x) <= {c:.6g}}} is compact and forward invariant: V > 0 and Vdot < 0 on S minus "
+            f"B(r_min), V >= {boundary['lower']:.6g} > c on the boundary of X, V <= {ball:.4g} < c on B(r_min). Every "
+            f"trajectory from S enters B(r_min) in finite time and then stays in {{x in S : V(x) <= {ball:.4g}}}." + vol)
