@@ -127,6 +127,12 @@ class Energy(torch.nn.Module, ABC):
     family: ClassVar[str] = ""
     #: What holds by construction; every concrete family must declare it.
     properties: ClassVar[EnergyProperties]
+    #: The family's argument that the relative guard of Eq. 5 is never active on ``R^n``
+    #: (:mod:`lyapcert.verify.globally.families` holds the proofs, keyed by this name): one
+    #: of :data:`GLOBAL_ARGUMENTS`, or ``None`` to send the global proof to the general
+    #: search. Every concrete family must declare it (no default), checked by
+    #: :func:`check_declarations`; the proof re-checks the claim on the object.
+    global_argument: ClassVar[str | None]
     #: Whether the family writes ``gradV`` out in closed form (``_energy_and_grad``); the
     #: closed form is differentiable by autograd at first order, which makes training through
     #: ``gradV`` cheaper than autograd's double backward. Tests hold it equal to autograd.
@@ -443,6 +449,12 @@ class Energy(torch.nn.Module, ABC):
         return f"dim={self.dim}" + (f", {opts}" if opts else "")
 
 
+#: The global arguments a family may declare (``global_argument``): ``"convex"`` (convex and
+#: ``V(0) = 0`` give ``gradV . x >= V``), ``"ref_rotation"`` (REF's structural gradient bound
+#: and its rotation networks), ``"neum_rays"`` (NEUM along rays).
+GLOBAL_ARGUMENTS = ("convex", "ref_rotation", "neum_rays")
+
+
 def check_declarations(cls: type[Energy]) -> None:
     """Raise ``TypeError`` unless a family's declarations agree with what it implements.
 
@@ -455,6 +467,7 @@ def check_declarations(cls: type[Energy]) -> None:
     """
     if not isinstance(getattr(cls, "properties", None), EnergyProperties):
         raise TypeError(f"{cls.__name__} must declare class-level `properties`")
+    _check_global_argument(cls)
     names = [opt.name for opt in cls.option_spec]
     clash = sorted(n for n in names if hasattr(Energy, n) or n in ("dim", "dtype") or names.count(n) > 1)
     if clash:
@@ -475,6 +488,19 @@ def check_declarations(cls: type[Energy]) -> None:
                 f"{cls.__name__}: {flag} is {declared}, but the family "
                 f"{'does not implement' if declared else 'implements'} that capability"
             )
+
+
+def _check_global_argument(cls: type[Energy]) -> None:
+    """``global_argument`` declared, known, and ``"convex"`` only for a convex, positive definite family."""
+    if not hasattr(cls, "global_argument"):
+        raise TypeError(f"{cls.__name__} must declare class-level `global_argument`: one of {GLOBAL_ARGUMENTS}, "
+                        "or None for the general search of certify_global")
+    arg = cls.global_argument
+    if arg is not None and arg not in GLOBAL_ARGUMENTS:
+        raise TypeError(f"{cls.__name__}: global_argument is {arg!r}; expected one of {GLOBAL_ARGUMENTS} or None")
+    if arg == "convex" and not (cls.properties.convex and cls.properties.positive_definite):
+        raise TypeError(f"{cls.__name__}: global_argument is 'convex', but the family does not declare itself "
+                        "convex and positive definite (its properties)")
 
 
 def numpy_weights(t: torch.Tensor) -> np.ndarray:

@@ -158,6 +158,7 @@ class ICNNEnergy(Energy):
     """
 
     properties = EnergyProperties.convex_positive_definite(smoothness="C1")
+    global_argument = "convex"
     option_spec = (
         Widths("hidden", (64, 64), non_empty=True, size=Size(_layer_entries, "W_k, b_k and U_k hold sum_k w_k (n + 1 + w_(k-1))")),
         Real("eps", 1e-3, above=0),

@@ -109,6 +109,7 @@ class NEUMEnergy(Energy):
         convex=False,
         smoothness="Cinf",
     )
+    global_argument = "neum_rays"
     option_spec = (
         Integer("units", 10, minimum=1, size=Size(lambda n, c: c["units"] * (n + 4), "A = [A_0, A_1], b, w and c hold m (n + 4)")),
         Real("e", 0.1, above=0, at_most=1),

@@ -30,6 +30,7 @@ class QuadraticEnergy(Energy):
     """
 
     properties = EnergyProperties.convex_positive_definite()
+    global_argument = "convex"
     option_spec = (Real("eps", 1e-3, above=0),)
     has_closed_form_grad = True
     has_gradient_norm_bound = True

@@ -455,6 +455,7 @@ class ReshapedEnergy(ReshapedEnergyBase):
         convex=False,
         smoothness="C0",  # for every activation; an instance derives its own (_smoothness)
     )
+    global_argument = "ref_rotation"
     beta = SOFTPLUS_BETA
 
 
@@ -477,4 +478,5 @@ class PaperReshapedEnergy(ReshapedEnergyBase):
         convex=False,
         smoothness="C0",  # for every activation; an instance derives its own (_smoothness)
     )
+    global_argument = None  # not one of the families the global argument covers: the general search
     beta = FREE_BETA

@@ -109,6 +109,7 @@ class SOSEnergy(Energy):
         smoothness="Cinf",
     )
     option_spec = (Integer("degree", 2, minimum=1, size=DEGREE_SIZE), Real("eps", 1e-3, above=0))
+    global_argument = None  # no family argument: the general search
     has_closed_form_grad = True
     fit_methods = ("joint", "energy-first", "convex")
 

@@ -62,6 +62,7 @@ class WSAQFEnergy(Energy):
     """
 
     properties = EnergyProperties.convex_positive_definite(smoothness="C1")
+    global_argument = "convex"
     option_spec = (
         Integer("terms", 2, minimum=1, size=Size(lambda n, c: c["terms"] * (2 * n * n + n), "L_l, P_l and mu_l hold L (2n^2 + n)")),
         Real("eps", 1e-3, above=0),

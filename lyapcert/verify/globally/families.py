@@ -38,6 +38,7 @@ side, far above their rounding.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import time
@@ -47,6 +48,7 @@ import casadi as ca
 import numpy as np
 import torch
 
+from ...energies.base import check_declarations
 from ...energies.icnn import ICNNEnergy
 from ...energies.neum import NEUMEnergy
 from ...energies.qf import QuadraticEnergy
@@ -105,21 +107,62 @@ def exact_family(energy: Any) -> type | None:
 
 
 def prove_guard_inactive(energy: Any, c: float, time_limit: float = 10.0) -> FamilyProof | None:
-    """(G) with ``c = sqrt(gamma)`` for a lyapcert family, or ``None`` if none applies."""
+    """(G) with ``c = sqrt(gamma)`` by the argument the family declares (``global_argument``),
+    or ``None`` if it declares none (the general search) or is not an exact lyapcert family.
+
+    The declaration is not taken on its word: the argument must be one this module proves
+    (:data:`ARGUMENTS`), made for the family's own class (:data:`DECLARED_FOR`) and, before
+    any proof, (G) is evaluated on :data:`CHECK_POINTS` points over many scales; a violation
+    leaves the obligation open, naming the point."""
     cls = exact_family(energy)
-    issues = energy.float64_construction_issues() if cls is not None else []
+    argument = getattr(cls, "global_argument", None) if cls is not None else None
+    if argument is None:
+        return None
+    try:
+        check_declarations(cls)  # the declaration again, as the class stands now
+    except TypeError as exc:
+        return FamilyProof("open", f"the declared global argument {argument!r}", str(exc))
+    if argument not in ARGUMENTS or cls not in DECLARED_FOR.get(argument, (cls,)):
+        return FamilyProof("open", f"the declared global argument {argument!r}",
+                           f"{cls.__name__} is not a family that argument is proved for here")
+    issues = energy.float64_construction_issues()
     if issues:
         return FamilyProof("open", "the family's argument needs what its float64 weights lose", "; ".join(issues))
-    if cls in CONVEX_FAMILIES:
-        if c <= 1:
-            return FamilyProof("proved", "by construction: convex and V(0) = 0 give gradV . x >= V (Cauchy-Schwarz)",
-                               f"c = sqrt(gamma) = {c:g} <= 1", 1.0)
-        return FamilyProof("open", "convexity gives only |gradV| |x| >= V", f"c = {c:g} > 1")
-    if cls is ReshapedEnergy:
-        return _ref_proof(energy, c, time_limit)
-    if cls is NEUMEnergy:
-        return _neum_proof(energy, c, time_limit)
-    return None
+    proof = ARGUMENTS[argument](energy, c, time_limit)
+    bad = _sampled_violation(energy, c) if proof.status == "proved" else None
+    if bad is not None:
+        return FamilyProof("open", proof.method, f"the declared argument fails on the object: {bad}")
+    return proof
+
+
+#: Points at which (G) is evaluated before a family's proof is accepted.
+CHECK_POINTS = 512
+
+
+def _sampled_violation(energy: Any, c: float) -> str | None:
+    """A point where ``|gradV| |x| < c V`` (by more than rounding), or ``None``: :data:`CHECK_POINTS`
+    random directions at radii ``1e-3 ... 1e3``, fixed seed, float64."""
+    rng = np.random.default_rng(0)
+    d = rng.standard_normal((CHECK_POINTS, energy.dim))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    x = torch.tensor(d * np.logspace(-3, 3, CHECK_POINTS)[:, None], dtype=torch.float64, requires_grad=True)
+    twin = copy.deepcopy(energy).to(torch.float64)
+    V = twin(x).reshape(-1)
+    (g,) = torch.autograd.grad(V.sum(), x)
+    lhs = (g.norm(dim=1) * x.detach().norm(dim=1)).numpy()
+    rhs = c * V.detach().numpy()
+    worse = np.flatnonzero(lhs < rhs * (1 - 1e-6) - 1e-300)
+    if not worse.size:
+        return None
+    i = int(worse[0])
+    return f"|gradV| |x| = {lhs[i]:.6g} < c V = {rhs[i]:.6g} at x = {np.round(x.detach().numpy()[i], 6).tolist()}"
+
+
+def _convex_proof(energy: Any, c: float, time_limit: float) -> FamilyProof:
+    if c <= 1:
+        return FamilyProof("proved", "by construction: convex and V(0) = 0 give gradV . x >= V (Cauchy-Schwarz)",
+                           f"c = sqrt(gamma) = {c:g} <= 1", 1.0)
+    return FamilyProof("open", "convexity gives only |gradV| |x| >= V", f"c = {c:g} > 1")
 
 
 # ------------------------------------------------------------------ REF
@@ -276,3 +319,11 @@ def _neum_middle(w, kmin, kmax, b, e, alpha, s, c, t0, T, deadline, max_cells=50
         mid = np.sqrt(lo * hi)
         lo, hi = np.concatenate([lo, mid]), np.concatenate([mid, hi])
     return True, cells
+
+
+#: The proofs of (G), keyed by the name a family declares as its ``global_argument``.
+ARGUMENTS = {"convex": _convex_proof, "ref_rotation": _ref_proof, "neum_rays": _neum_proof}
+#: The classes an argument that reads a family's own weights is about (REF's rotation networks,
+#: NEUM's A, b, w): a declaration by any other class is refused. ``"convex"`` reads nothing but
+#: the declared (and checked) convexity, so any exact family may declare it.
+DECLARED_FOR = {"ref_rotation": (ReshapedEnergy,), "neum_rays": (NEUMEnergy,)}
