@@ -23,7 +23,7 @@ MAX_FUNCTION_LINES = 80
 #: ``torch._fused_adam_`` / ``torch._foreach_add_``: PyTorch's kernels behind ``torch.optim``,
 #: called directly by ``lyapcert.fit.adam`` (see its docstring).
 #: ``m._forward_hooks`` and friends: torch has no public way to see which hooks a module holds,
-#: and :mod:`lyapcert.verify.binding` must see them (a hook changes what the model computes).
+#: and :mod:`lyapcert.verify.core.binding` must see them (a hook changes what the model computes).
 #: ``os._exit``: the standard library's documented exit without clean-up, which
 #: :mod:`lyapcert.cli` needs on Ctrl-C during start-up (see ``_exit_on_interrupt``).
 ALLOWED_PRIVATE_ATTRIBUTES = {
@@ -140,6 +140,41 @@ def long_functions(root: Path, limit: int = MAX_FUNCTION_LINES) -> list[str]:
     return out
 
 
+#: The rooms of ``lyapcert.verify`` and the sibling rooms each may import (docs/development.md):
+#: ``interval`` (outward-rounded arithmetic) <- ``core`` (what the verifiers share) <- the five
+#: activities, which import no activity but themselves. ``verify/__init__.py`` gathers them.
+VERIFY_ROOMS: dict[str, set[str]] = {
+    "interval": set(),
+    "core": {"interval"},
+    "falsify": {"core", "interval"},
+    "boxproof": {"core", "interval"},
+    "sublevel": {"core", "interval"},
+    "globally": {"core", "interval"},
+    "convert": {"core", "interval"},
+}
+
+
+def room_violations(root: Path, house: str = "verify", rooms: dict[str, set[str]] = VERIFY_ROOMS) -> list[str]:
+    """Imports between the rooms of ``root.house`` that the room order does not allow, and
+    modules of ``house`` that live in no room (its ``__init__`` excepted)."""
+    known = modules(root)
+    prefix = f"{root.name}.{house}"
+    out = []
+    for name, path in known.items():
+        if not name.startswith(prefix + ".") :
+            continue
+        room = name[len(prefix) + 1:].split(".")[0]
+        if room not in rooms:
+            out.append(f"{name} is in no room of {prefix} ({sorted(rooms)})")
+            continue
+        for dep in sorted(imported_modules(name, path, known)[0]):
+            if dep.startswith(prefix + "."):
+                other = dep[len(prefix) + 1:].split(".")[0]
+                if other != room and other not in rooms[room]:
+                    out.append(f"{name} imports {dep}: {room} may import only {sorted(rooms[room]) or 'nothing'}")
+    return out
+
+
 def long_files(root: Path, limit: int = MAX_FILE_LINES) -> list[str]:
     return [
         f"{p.relative_to(root.parent)}: {n} lines"
@@ -171,6 +206,11 @@ def test_no_code_reaches_another_objects_private_attribute():
     assert private_attribute_uses(PACKAGE) == []
 
 
+def test_the_rooms_of_verify_import_in_the_documented_order():
+    assert room_violations(PACKAGE) == []
+    assert set(VERIFY_ROOMS) == {p.name for p in (PACKAGE / "verify").iterdir() if (p / "__init__.py").is_file()}
+
+
 # ----------------------------------------------------------------------------- the checkers fire
 
 
@@ -197,3 +237,22 @@ def test_the_checkers_find_what_is_planted(planted: Path):
     assert len(uses) == 1 and uses[0].endswith("obj._secret")
     assert [s.split(" ")[1] for s in long_functions(planted)] == ["long:"]
     assert long_files(planted) == [f"pkg/sub/c.py: {len((planted / 'sub' / 'c.py').read_text().splitlines())} lines"]
+
+
+def test_the_room_rule_finds_what_is_planted(tmp_path: Path):
+    root = tmp_path / "pkg"
+    for room in ("core", "certify", "sublevel"):
+        (root / "verify" / room).mkdir(parents=True)
+        (root / "verify" / room / "__init__.py").write_text("")
+    (root / "__init__.py").write_text("")
+    (root / "verify" / "__init__.py").write_text("from .certify.proof import certify\n")
+    (root / "verify" / "loose.py").write_text("")
+    (root / "verify" / "core" / "problem.py").write_text("from ..sublevel.proof import level\n")  # core upwards
+    (root / "verify" / "certify" / "proof.py").write_text("from ..core.problem import x\nfrom ..sublevel import proof\n")
+    (root / "verify" / "sublevel" / "proof.py").write_text("from ..core import problem\n")
+    rooms = {"core": set(), "certify": {"core"}, "sublevel": {"core"}}
+    assert room_violations(root, "verify", rooms) == [
+        "pkg.verify.certify.proof imports pkg.verify.sublevel.proof: certify may import only ['core']",
+        "pkg.verify.core.problem imports pkg.verify.sublevel.proof: core may import only nothing",
+        "pkg.verify.loose is in no room of pkg.verify (['certify', 'core', 'sublevel'])",
+    ]
