@@ -123,6 +123,8 @@ nav:
       - api/index.md
       - lyapcert: api/lyapcert.md
       - lyapcert.data: api/data.md
+      - lyapcert.datasets: api/datasets.md
+      - lyapcert.run: api/run.md
       - lyapcert.energies: api/energies.md
       - lyapcert.fit: api/fit.md
       - lyapcert.verify: api/verify.md

@@ -248,3 +248,18 @@ def test_energy_files_that_are_not_energies(saved_energy, tmp_path):
 )
 def test_inconsistent_energy_files(saved_energy, tmp_path, edit, fragment):
     energy_refused(edited(tmp_path, saved_energy[1], edit), fragment)
+
+
+@pytest.mark.parametrize("dtype", ["double", "float", "half"])
+def test_one_validator_an_energy_file_is_held_to_the_model_files_rule(saved_energy, tmp_path, dtype):
+    """An energy file and a model file's energy are checked by the same rule
+    (lyapcert.model_files): a dtype spelled 'double' (torch.double) was loaded from an
+    energy file by the laxer validator and refused inside a model file."""
+    energy_refused(edited(tmp_path, saved_energy[1], lambda o: o.update(dtype=dtype)),
+                   f"it has dim 2 and dtype {dtype!r}, expected dim >= 1 and one of ('float32', 'float64')")
+    model = StableDynamics(make("qf", 2), hidden=(4,))
+    obj = model.to_file_dict()
+    obj["energy"]["dtype"] = dtype
+    torch.save(obj, tmp_path / "m.pt")
+    with pytest.raises(ModelFileError, match=f"its energy has dim 2 and dtype '{dtype}'"):
+        load_model(tmp_path / "m.pt")
