@@ -28,6 +28,8 @@ import hashlib
 import io
 import json
 import math
+import os
+import re
 import sys
 import tempfile
 import time
@@ -39,13 +41,17 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 FAMILIES = ("qf", "wsaqf", "sos", "icnn", "neum", "ref")
 TIME_KEYS = ("seconds", "timings", "time_limit", "wall")
+#: A duration inside a report's text ("in 0.23 s", "1.5 ms"): replaced by "<t> s".
+DURATION = re.compile(r"\b\d+(?:\.\d+)?(?:e[-+]?\d+)? ?(s|ms)\b")
 
 
 def _strip_times(obj: Any) -> Any:
     """``obj`` without wall times (keys named in :data:`TIME_KEYS` or ending in ``_s``)."""
     if isinstance(obj, dict):
         return {k: _strip_times(v) for k, v in obj.items()
-                if not (k in TIME_KEYS or k.endswith("_s") or k.endswith("_seconds"))}
+                if not (k in TIME_KEYS or k.endswith("_s") or k.endswith("_seconds") or "per_second" in k)}
+    if isinstance(obj, str):
+        return DURATION.sub(r"<t> \1", obj)
     if isinstance(obj, list):
         return [_strip_times(v) for v in obj]
     if isinstance(obj, float) and not math.isfinite(obj):
@@ -132,12 +138,17 @@ def _table_cases() -> dict[str, Any]:
     from lyapcert.cli import main
 
     out: dict[str, Any] = {}
-    for d in sorted((ROOT / "results").iterdir()):
-        for kind in ("paper", "table-one"):
+    here = os.getcwd()
+    os.chdir(ROOT)  # the tables print their directories: the same relative paths in every checkout
+    try:
+        rows = [(d, kind) for d in sorted(Path("results").iterdir()) for kind in ("paper", "table-one")]
+        for d, kind in rows:
             buf = io.StringIO()
             with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
                 rc = main(["tables", kind, str(d)])
             out[f"tables/{d.name}/{kind}"] = {"rc": rc, "sha256": hashlib.sha256(buf.getvalue().encode()).hexdigest()}
+    finally:
+        os.chdir(here)
     return out
 
 
@@ -202,7 +213,7 @@ def _first_difference(a: Any, b: Any, where: str = "") -> str | None:
 
 
 def compare(old: Path, new: Path) -> int:
-    a, b = json.loads(old.read_text()), json.loads(new.read_text())
+    a, b = _strip_times(json.loads(old.read_text())), _strip_times(json.loads(new.read_text()))
     bad = 0
     for case in sorted(set(a) | set(b)):
         diff = _first_difference(a.get(case), b.get(case))
