@@ -134,7 +134,7 @@ from ..core.equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
 from ..core.equilibrium import equilibrium
 from ..core.excluded_ball import checked_r_min
 from ..core.norms import outside_ball, uniform_in_boxes
-from ..core.binding import float64_margin, twin_mismatch
+from ..core.binding import eq9_contradiction, float64_margin, twin_mismatch
 from ..core.preconditions import (RHO_SCALE_MIN, projected_field_check, recheck_conversions, refuse_nonfinite_weights,
                                   smoothness_check)
 from ..core.problem import Guard, Problem, faithful_sx
@@ -269,6 +269,8 @@ def _bind(inputs: _Inputs, plan: _Plan, res: SearchResult) -> None:
                         f"({proved.size} in proved leaves){'' if inputs.binding is None else ': they differ'}")
     if plan.route == "eq9" and inputs.binding is None:
         inputs.notes.append(float64_margin(inputs.prob, X))
+        in_proved = pts[0][outside_ball(pts[0], inputs.r_min)] if proved.size else pts[0][:0]
+        inputs.binding = eq9_contradiction(inputs.prob, in_proved)  # the float64 field must agree with the proof
     if inputs.prob.has_field and np.all(inputs.lo <= 0) and np.all(inputs.hi >= 0):  # the target is in the box
         eq = inputs.equilibrium = equilibrium(inputs.prob, plan.route == "eq9")
         inputs.notes.append(f"equilibrium ({eq.status}): {EQUILIBRIUM_STATEMENT}; {eq.method}" + (f"; {eq.evidence}" if eq.evidence else ""))

@@ -25,6 +25,7 @@ The certifiers sample every proved leaf and the whole domain; what was sampled i
 from __future__ import annotations
 
 import dataclasses
+import inspect
 from typing import Any
 
 import numpy as np
@@ -67,10 +68,20 @@ def nonfinite_tensors(*modules: Any) -> list[str]:
     return bad
 
 
+def _defined_by_lyapcert(method: Any, name: str) -> bool:
+    """Whether ``method`` (looked up on the field's class) is StableDynamics' own ``name``."""
+    fn = getattr(method, "__func__", method)
+    return getattr(fn, "__module__", None) == "lyapcert.dynamics" and getattr(fn, "__qualname__", None) == f"StableDynamics.{name}"
+
+
 def field_modifications(field: Any) -> list[str]:
-    """How a StableDynamics instance departs from its class: methods set on the instance and
-    forward (pre-)hooks on it, on any submodule, or registered globally."""
+    """How a StableDynamics instance departs from its class as lyapcert defines it: methods set
+    on the instance, methods of the class replaced (a subclass's override or a patch of
+    ``StableDynamics`` itself), and forward (pre-)hooks on it, on any submodule, or registered
+    globally."""
     out = [f"{name} replaced on the instance" for name in FIELD_METHODS if name in vars(field)]
+    out += [f"{name} of {type(field).__name__} is not StableDynamics' own" for name in FIELD_METHODS
+            if name not in vars(field) and not _defined_by_lyapcert(inspect.getattr_static(type(field), name, None), name)]
     for name, m in field.named_modules():
         hooks = len(m._forward_hooks) + len(m._forward_pre_hooks)
         if hooks:
@@ -151,19 +162,63 @@ def model_terms(prob: Problem, X: np.ndarray) -> dict[str, np.ndarray]:
 UNIT_ROUNDOFF = 2.0**-53
 
 
-def float64_margin(prob: Problem, X: np.ndarray) -> str:
-    """What Eq. 9 leaves in float64, measured at ``X``: the field computes ``Vdot = -rho + e``
-    with ``|e| <= 4 (n + 2) u (|o| |gradV| + |a| + rho)`` (``u = 2^-53``, ``a = o . gradV``;
-    a standard bound for the two dot products and the update ``o - p gradV``). Returns a note
-    with the largest ``e / rho`` bound and the largest float64 ``(Vdot + rho) / rho`` seen."""
+def _eq9_terms(prob: Problem, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(Vdot + rho, the rounding bound e of Vdot + rho, rho)`` of the float64 field at ``X``
+    (:func:`float64_margin` states the bound)."""
     field = prob.field
     with torch.no_grad():
         t = field.terms(torch.as_tensor(X, dtype=field.dtype))
     o, g, rho, vdot = (t[k].to(torch.float64).numpy() for k in ("o", "gradV", "rho", "Vdot"))
     a = np.einsum("ij,ij->i", o, g)
     err = 4 * (prob.n + 2) * UNIT_ROUNDOFF * (np.linalg.norm(o, axis=1) * np.linalg.norm(g, axis=1) + np.abs(a) + rho)
+    return vdot + rho, err, rho
+
+
+def float64_margin(prob: Problem, X: np.ndarray) -> str:
+    """What Eq. 9 leaves in float64, measured at ``X``: the field computes ``Vdot = -rho + e``
+    with ``|e| <= 4 (n + 2) u (|o| |gradV| + |a| + rho)`` (``u = 2^-53``, ``a = o . gradV``;
+    a standard bound for the two dot products and the update ``o - p gradV``). Returns a note
+    with the largest ``e / rho`` bound and the largest float64 ``(Vdot + rho) / rho`` seen."""
+    excess, err, rho = _eq9_terms(prob, X)
     with np.errstate(divide="ignore", invalid="ignore"):
         bound = float(np.nanmax(err / rho)) if X.shape[0] else float("nan")
-        seen = float(np.nanmax((vdot + rho) / rho)) if X.shape[0] else float("nan")
+        seen = float(np.nanmax(excess / rho)) if X.shape[0] else float("nan")
     return (f"float64 margin: Eq. 9 gives Vdot <= -rho in real arithmetic; the float64 field's rounding is at most "
             f"{bound:.2g} rho on {X.shape[0]} samples (largest (Vdot + rho) / rho seen: {seen:.2g})")
+
+
+@dataclasses.dataclass(frozen=True)
+class Eq9Contradiction:
+    """A sampled point of a leaf proved by Eq. 9 where the float64 field has ``Vdot + rho``
+    above what rounding can explain: the proof is about another field than the one computed."""
+
+    point: list[float]
+    excess: float
+    bound: float
+    rho: float
+    n_compared: int
+
+    def describe(self) -> str:
+        return (f"the proof contradicts the model: at x = {np.array2string(np.array(self.point), precision=6)} in a "
+                f"leaf proved by Eq. 9 the float64 field has Vdot + rho = {self.excess:.3g} (rho = {self.rho:.3g}), "
+                f"above its rounding bound {self.bound:.3g}; Eq. 9's guard or terms are not the field's "
+                f"({self.n_compared} proved points compared)")
+
+
+def eq9_contradiction(prob: Problem, X: np.ndarray) -> Eq9Contradiction | None:
+    """The first row of ``X`` (points of leaves proved by Eq. 9) where the float64 field's
+    ``Vdot + rho`` exceeds its rounding bound (:func:`float64_margin`), or None.
+
+    Eq. 9 proves ``Vdot <= -rho`` for the field as the certifier reads it (its guard, its
+    ``rho``); if the model computes something else -- a method patched on the class, a guard
+    the certifier misread -- the samples show it, and no verdict may rest on the proof."""
+    X = np.atleast_2d(np.asarray(X, dtype=np.float64))
+    if not X.shape[0]:
+        return None
+    excess, err, rho = _eq9_terms(prob, X)
+    with np.errstate(invalid="ignore"):
+        bad = np.flatnonzero(~(excess <= err))
+    if not bad.size:
+        return None
+    i = int(bad[np.argmax(np.nan_to_num(excess[bad] - err[bad], nan=np.inf))])
+    return Eq9Contradiction(X[i].tolist(), float(excess[i]), float(err[i]), float(rho[i]), int(X.shape[0]))
