@@ -43,8 +43,8 @@ import time
 import torch
 
 from lyapcert.data import load_lasa
-from lyapcert.energies import make
 from lyapcert.dynamics import StableDynamics
+from lyapcert.energies import make
 from lyapcert.fit.converge import TrainSettings, fit_converged
 from lyapcert.fit.joint import fit_joint
 

@@ -71,13 +71,13 @@ def grid_throughput(mods, lo, hi, repeats, quick):
         N = 20_000 if quick else 100_000
         X = rng.uniform(lo, hi, size=(N, 2))
         prob.grid_terms(X[:1000], "torch")
-        t_torch, _ = best_of(repeats, lambda: prob.grid_terms(X, "torch"))
+        t_torch, _ = best_of(repeats, lambda prob=prob, X=X: prob.grid_terms(X, "torch"))
         Nc = min(N, 20_000)
         Xc = X[:Nc]
         prob.casadi_terms(Xc[:2000], mode="serial")
         prob.casadi_terms(Xc[:2000], mode="thread")
-        t_ser, _ = best_of(repeats, lambda: prob.casadi_terms(Xc, mode="serial"))
-        t_thr, _ = best_of(repeats, lambda: prob.casadi_terms(Xc, mode="thread"))
+        t_ser, _ = best_of(repeats, lambda prob=prob, Xc=Xc: prob.casadi_terms(Xc, mode="serial"))
+        t_thr, _ = best_of(repeats, lambda prob=prob, Xc=Xc: prob.casadi_terms(Xc, mode="thread"))
         rows.append((name, prob.terms_function.n_instructions(), N / t_torch, Nc / t_ser, Nc / t_thr))
     print("\n### Grid throughput (V, gradV, f, Vdot; float64; points/s)\n")
     print(f"torch threads: {torch.get_num_threads()}\n")
@@ -114,9 +114,9 @@ def ipopt_rate(mods, lo, hi, repeats, quick):
         for label, (xs, obj, cons) in searches.items():
             s = LocalSearch(xs, obj, cons, opts, "bench")
             s.run(starts[:2], lo, hi, "loop")
-            t_loop, run_loop = best_of(repeats, lambda: s.run(starts, lo, hi, "loop"))
+            t_loop, run_loop = best_of(repeats, lambda s=s: s.run(starts, lo, hi, "loop"))
             s.run(starts[:2], lo, hi, "thread")
-            t_thr, run_thr = best_of(repeats, lambda: s.run(starts, lo, hi, "thread"))
+            t_thr, run_thr = best_of(repeats, lambda s=s: s.run(starts, lo, hi, "thread"))
             k = len(starts)
             rows.append((name, label, k / t_loop, k / t_thr, run_loop.successes, run_loop.failures, run_thr.successes))
     print(f"\n### IPOPT local searches per second (max_iter 100, {len(starts)} random starts)\n")

@@ -20,8 +20,9 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from .analysis.curated import SETS, curated
 from .data import LASA_NAMES, Demonstrations, load_csv, load_lasa, load_npz

@@ -44,8 +44,9 @@ from __future__ import annotations
 import inspect
 import json
 import math
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -57,10 +58,10 @@ from .energies import family as energy_family
 from .energies import names as energy_names
 from .energies import options as energy_options
 from .energies.base import numpy_weights
-from .errors import InvalidInputError, LyapcertError, MissingCapabilityError, ModelFileError, UnknownNameError
-from .nets import MLP, layer_shapes
+from .errors import InvalidInputError, LyapcertError, MissingCapabilityError, UnknownNameError
 from .model_files import MODEL_FORMAT as FILE_FORMAT
 from .model_files import inconsistent, read_model_file
+from .nets import MLP, layer_shapes
 from .torch_files import state_dict_diff
 
 RHO_MODES = ("energy", "quadratic")

@@ -35,7 +35,7 @@ def _feed(h: Any, key: str, value: Any) -> None:
         h.update(header.encode("utf-8"))
         h.update(t.numpy().astype(t.numpy().dtype.newbyteorder("<"), copy=False).tobytes())
     elif isinstance(value, dict):
-        h.update(f"dict:{len(value)}".encode("utf-8"))
+        h.update(f"dict:{len(value)}".encode())
         for k in sorted(value):
             _feed(h, str(k), value[k])
     elif isinstance(value, np.ndarray):

@@ -10,7 +10,8 @@ after another, in one operation a layer instead of ``k``.
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np

@@ -116,7 +116,7 @@ class Progress:
         else:
             self._draw(time.perf_counter(), end="\n")
 
-    def __enter__(self) -> "Progress":
+    def __enter__(self) -> Progress:
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:

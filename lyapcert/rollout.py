@@ -10,7 +10,7 @@ its ``time_to_target`` is the time it took (NaN when it did not converge).
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -49,7 +49,7 @@ class Rollouts:
         """``(L,)`` time each rollout took to come within ``tol`` (NaN where it did not)."""
         return np.array([t[-1] if ok else np.nan for t, ok in zip(self.times, self.converged)], dtype=float)
 
-    def map(self, fn: Callable[[np.ndarray], np.ndarray]) -> "Rollouts":
+    def map(self, fn: Callable[[np.ndarray], np.ndarray]) -> Rollouts:
         """The same rollouts with every path passed through ``fn`` (e.g. back to data units)."""
         return dataclasses.replace(self, paths=tuple(fn(p) for p in self.paths))
 

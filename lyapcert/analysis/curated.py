@@ -26,7 +26,7 @@ that ``tests/test_curated.py`` holds the diagnostic to):
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -23,7 +23,8 @@ from the target take part, since the direction is meaningless at the target itse
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch

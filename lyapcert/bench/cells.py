@@ -19,7 +19,8 @@ import math
 import os
 import time
 import traceback
-from typing import Any, Iterator
+from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 import torch
@@ -28,9 +29,7 @@ from ..analysis import demo_contradictions, dtw_distance, energy_alignment, fina
 from ..data import Demonstrations
 from ..errors import MissingCapabilityError
 from ..fit import FittedModel, RolloutSettings, TrainSettings, check_fit_method, fit_model
-from ..verify import audit
-from ..verify import certify
-from ..verify import certify_global
+from ..verify import audit, certify, certify_global
 from ..verify.falsify.conditions import CONDITIONS
 from .shapes import load_shape
 
@@ -105,7 +104,7 @@ class SweepSettings:
     threads: int | None = None  # torch threads inside the cell (None: leave as is)
 
     @classmethod
-    def small(cls, **overrides: Any) -> "SweepSettings":
+    def small(cls, **overrides: Any) -> SweepSettings:
         """CI-sized settings: 30 epochs, o = [32, 32], downsample 20, a tiny audit."""
         base = dict(epochs=30, polish_iterations=10, downsample=20, curated_downsample=4, hidden=[32, 32], energy_iterations=30,
                     horizon_factor=1.5, audit_budget=400, audit_top_k=1, audit_random_starts=1, audit_max_iter=20)

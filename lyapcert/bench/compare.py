@@ -9,7 +9,8 @@ cells is expected by chance, so the table also counts them.
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 

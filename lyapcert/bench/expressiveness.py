@@ -16,7 +16,8 @@ measures a pointwise proxy, not whether the motion can be certified.
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from ..analysis.curated import SELF_CROSSING
 from .tables import chosen_restarts

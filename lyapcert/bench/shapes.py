@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 from ..analysis.curated import SETS
 from ..data import LASA_HARDEST6, LASA_NAMES, Demonstrations

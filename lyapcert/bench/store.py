@@ -34,15 +34,25 @@ import io
 import json
 import math
 import sys
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any
 
 import filelock
 
 from ..atomic import is_temporary, write_json, write_text
 from ..errors import InvalidInputError, SweepInUseError
-from .cells import (BOOL_COLUMNS, COLUMNS, FLOAT_COLUMNS, INT_COLUMNS, NOT_RECORDED, STATUSES, STR_COLUMNS, row_settings_diff,
-                    settings_diff)
+from .cells import (
+    BOOL_COLUMNS,
+    COLUMNS,
+    FLOAT_COLUMNS,
+    INT_COLUMNS,
+    NOT_RECORDED,
+    STATUSES,
+    STR_COLUMNS,
+    row_settings_diff,
+    settings_diff,
+)
 from .record import jsonable, options_error, read_sweep_record
 from .tables import IDENTITY_COLUMNS, VERIFICATION_GROUPS, cell_label, first_metric_difference, summary_markdown
 

@@ -34,20 +34,31 @@ import sys
 import threading
 import time
 import traceback
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import Any
 
 import numpy as np
 
-from ..progress import Progress
-from .cells import SweepSettings, empty_row, run_cell
 from ..analysis.curated import SETS
 from ..data import LASA_NAMES
 from ..energies import names
 from ..errors import InvalidInputError, UnknownNameError
-from .shapes import resolve_shapes, shape_groups
+from ..progress import Progress
+from .cells import SweepSettings, empty_row, run_cell
 from .record import check_settings, finish_run, options_error, read_sweep_record, set_aside, start_run
-from .store import InvalidCellsError, cell_path, describe_invalid, load_rows, scan_cells, summarise, sweep_lock, write_cell, write_tables
+from .shapes import resolve_shapes, shape_groups
+from .store import (
+    InvalidCellsError,
+    cell_path,
+    describe_invalid,
+    load_rows,
+    scan_cells,
+    summarise,
+    sweep_lock,
+    write_cell,
+    write_tables,
+)
 
 
 def check_names(energies: Sequence[str], shapes: Sequence[str]) -> None:

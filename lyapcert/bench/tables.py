@@ -18,14 +18,22 @@ data units² (mm² for LASA) and V_rmse is in data units per second.
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable, Sequence
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
 from ..analysis.curated import SELF_CROSSING, SETS, label
 from ..errors import InvalidInputError
 from .cells import CERT_VERDICTS, COLUMNS
-from .paper import NAMES, PAPER_ENERGIES, PAPER_TABLE_ONE, PAPER_TABLE_THREE, PAPER_TABLE_TWO, table_three_inconsistencies
+from .paper import (
+    NAMES,
+    PAPER_ENERGIES,
+    PAPER_TABLE_ONE,
+    PAPER_TABLE_THREE,
+    PAPER_TABLE_TWO,
+    table_three_inconsistencies,
+)
 
 Row = dict[str, Any]
 

@@ -25,8 +25,8 @@ import os
 import signal
 import sys
 import threading
+from collections.abc import Sequence
 from types import ModuleType
-from typing import Sequence
 
 #: The sub-commands, in the order ``lyapcert --help`` lists them; each is the module of its name.
 COMMANDS = ("fit", "diagnose", "audit", "export", "bench", "tables")

@@ -20,8 +20,9 @@ import contextlib
 import dataclasses
 import signal
 import threading
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 from ..bench.cells import SweepSettings
 from ..bench.shapes import shape_groups

@@ -11,15 +11,16 @@ import math
 import os
 import re
 import sys
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import matplotlib
 
 from .. import data
 from ..analysis.curated import SETS
-from ..datasets import load_dataset
 from ..data.validation import printable
+from ..datasets import load_dataset
 from ..energies.option_spec import MAX_ENTRIES
 from ..errors import InvalidInputError, LyapcertError, UnknownNameError
 

@@ -17,12 +17,18 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-
 from ..analysis import demo_contradictions, demo_crossings, energy_alignment
 from ..energies import family, names
 from ..plotting import alignment_figure, radial_contradiction_figure, save_figure
-from .common import (add_data_source, add_figure_format, check_out_dir, figure_formats, load_demos, nonnegative,
-                     use_file_backend)
+from .common import (
+    add_data_source,
+    add_figure_format,
+    check_out_dir,
+    figure_formats,
+    load_demos,
+    nonnegative,
+    use_file_backend,
+)
 
 HELP = "radial-contradiction and alignment summary of demonstrations"
 DESCRIPTION = ("Find radial contradictions (pairs of times on one ray from the target, the later "

@@ -22,9 +22,24 @@ from ..energies import family, names
 from ..errors import InvalidInputError
 from ..fit import FIT_METHODS, TrainSettings, build_model, check_fit_method, fit_model
 from ..run.directory import check_run_target
-from .common import (MAX_EPOCHS, MAX_ITERATIONS, MAX_RESTARTS, MAX_THREADS, add_data_source, add_figure_format,
-                     check_out_dir, count, figure_formats, key_value, load_demos, readable, seed,
-                     positive, use_file_backend, widths)
+from .common import (
+    MAX_EPOCHS,
+    MAX_ITERATIONS,
+    MAX_RESTARTS,
+    MAX_THREADS,
+    add_data_source,
+    add_figure_format,
+    check_out_dir,
+    count,
+    figure_formats,
+    key_value,
+    load_demos,
+    positive,
+    readable,
+    seed,
+    use_file_backend,
+    widths,
+)
 
 HELP = "train a stable field on demonstrations and save it"
 DESCRIPTION = ("Train energy V and network o jointly (paper Eq. 2) on LASA or your own data; "

@@ -26,8 +26,8 @@ import sys
 from ..bench.compare import compare_markdown
 from ..bench.expressiveness import expressiveness_markdown
 from ..bench.store import ALLOW_DIFFERENT, load_result_dirs
-from ..errors import InvalidInputError
 from ..bench.tables import paper_tables_markdown, table_one_markdown
+from ..errors import InvalidInputError
 
 HELP = "print the paper's Tables II-III or Table I, measured from lyapcert bench output directories"
 DESCRIPTION = ("paper: Tables II and III of the cells beside the paper's, and the SEA ordering of the families; "

@@ -8,8 +8,9 @@ the scaled coordinates ``x_s = (x - target) / scale``, ``v_s = v / scale`` (see
 from __future__ import annotations
 
 import numbers
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 

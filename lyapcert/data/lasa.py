@@ -64,7 +64,7 @@ def lasa_dir() -> Path:
     return Path(list(spec.submodule_search_locations)[0]).joinpath(*_LASA_SUBDIR)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _lasa_raw(name: str) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]:
     """Full-resolution ``(pos (T, 2), vel (T, 2), t (T,))`` per demo, read-only."""
     from scipy.io import loadmat

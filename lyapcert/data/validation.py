@@ -8,7 +8,8 @@ Each ``check_*`` returns a float64 copy of what it was given, or raises the
 from __future__ import annotations
 
 import numbers
-from typing import Any, Iterable
+from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 

@@ -10,13 +10,15 @@ options (:mod:`lyapcert.energies.option_spec`) and its capabilities (``has_close
 from .base import SMOOTHNESS, Energy, EnergyProperties, at_least
 from .registry import family, from_file_dict, load_energy, make, names, options, register
 
-# Importing a family module registers it.
+# Importing a family module registers it, in this order: names() lists the families in registration order.
+# isort: off
 from .qf import QuadraticEnergy
 from .wsaqf import WSAQFEnergy
 from .sos import SOSEnergy
 from .icnn import ICNNEnergy
 from .neum import NEUMEnergy
 from .ref import PaperReshapedEnergy, ReshapedEnergy
+# isort: on
 
 __all__ = [
     "Energy",

@@ -41,7 +41,6 @@ import torch
 
 from ..atomic import atomic_path
 from ..errors import DimensionError, InvalidInputError, MissingCapabilityError, UnknownNameError
-from ..model_files import ENERGY_ENTRIES as FILE_ENTRIES
 from ..model_files import ENERGY_FORMAT as FILE_FORMAT
 from ..model_files import check_energy_dict
 from .far import FarValue, far_threshold, mul_pow2, scale_rows

@@ -69,7 +69,8 @@ from __future__ import annotations
 import dataclasses
 import math
 from abc import abstractmethod
-from typing import Any, Callable, NamedTuple, final
+from collections.abc import Callable
+from typing import Any, NamedTuple, final
 
 import casadi as ca
 import torch

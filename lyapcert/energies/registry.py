@@ -10,14 +10,15 @@ from __future__ import annotations
 
 import difflib
 import json
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable, TypeVar
+from typing import Any, TypeVar
 
 import torch
 
 from ..errors import DimensionError, InvalidInputError, ModelFileError, UnknownNameError
-from .base import Energy, check_declarations, check_file_dict
 from ..torch_files import read_weights_only, state_dict_diff
+from .base import Energy, check_declarations, check_file_dict
 from .option_spec import defaults
 
 _FAMILIES: dict[str, type[Energy]] = {}

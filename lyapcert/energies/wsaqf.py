@@ -134,13 +134,13 @@ class WSAQFEnergy(Energy):
         """``P_0`` and every ``P_l``, as the float64 matrices the energy and its twin use, must
         be positive definite (positivity and convexity rest on them)."""
         issues = [definiteness_issue("P_0 = L_0 L_0^T + eps I", self.P0)]
-        issues += [definiteness_issue(f"P_{l + 1} = L L^T + eps I", P) for l, P in enumerate(self.P)]
+        issues += [definiteness_issue(f"P_{j + 1} = L L^T + eps I", P) for j, P in enumerate(self.P)]
         return [i for i in issues if i]
 
     def _casadi(self, x: Any) -> Any:
         P, mu = numpy_weights(self.P), numpy_weights(self.mu)
         v = ca.bilin(ca.DM(numpy_weights(self.P0)), x, x)
-        for l in range(self.terms):
-            a = ca.dot(x, ca.mtimes(ca.DM(P[l]), x - ca.DM(mu[l])))
+        for j in range(self.terms):
+            a = ca.dot(x, ca.mtimes(ca.DM(P[j]), x - ca.DM(mu[j])))
             v = v + ca.fmax(0, a) ** 2
         return v

@@ -44,7 +44,8 @@ and CasADi exports, whose twin subtracts torch's ``N(0)`` as a constant.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import torch

@@ -37,10 +37,10 @@ from ..dynamics import StableDynamics
 from ..errors import ModelFileError
 from ..fingerprint import model_sha256, short
 from ..run import RunInfo
-from ..verify.falsify.report import VERDICT_FOUND, AuditReport
 from ..verify.boxproof.report import CertificateReport
-from ..verify.globally.proof import GlobalCertificate
 from ..verify.core.report_base import read_json_file
+from ..verify.falsify.report import VERDICT_FOUND, AuditReport
+from ..verify.globally.proof import GlobalCertificate
 
 FORMAT = "lyapcert-export/1"
 #: The exported quantities and their units.

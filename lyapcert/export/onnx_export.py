@@ -36,8 +36,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..dynamics import StableDynamics
 from ..atomic import atomic_path
+from ..dynamics import StableDynamics
 from ..errors import MissingCapabilityError
 from ..optional import require
 from .casadi_export import OUTPUTS

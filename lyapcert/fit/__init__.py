@@ -16,7 +16,16 @@ from .alignment import EnergyFitResult, fit_energy_alignment
 from .converge import TrainSettings, fit_converged
 from .convex import ConvexFitError, ConvexFitResult, fit_convex
 from .joint import FitResult, fit_joint
-from .pipeline import FIT_METHODS, TRAINERS, FittedModel, RolloutSettings, build_model, check_fit_method, fit_model, load_run
+from .pipeline import (
+    FIT_METHODS,
+    TRAINERS,
+    FittedModel,
+    RolloutSettings,
+    build_model,
+    check_fit_method,
+    fit_model,
+    load_run,
+)
 
 __all__ = [
     "ConvexFitError",

@@ -17,7 +17,7 @@ calling the kernel directly avoids. Where the fused kernel does not exist (older
 from __future__ import annotations
 
 import math
-from typing import Iterable
+from collections.abc import Iterable
 
 import torch
 

@@ -85,6 +85,7 @@ V_rmse of 2.21 mm/s (the paper's Table II: 126 +- 52 and 2.46).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import time
@@ -248,10 +249,8 @@ def _polish(model: StableDynamics, x, v, iterations: int, best: _Best, history: 
             bar.update(1 if bar.count < bar.total - 1 else 0, postfix=f"L-BFGS, loss {value:.4g}")
         return loss
 
-    try:
+    with contextlib.suppress(TrainingDivergedError):  # a line-search trial diverged: the best iterate is kept
         opt.step(closure)
-    except TrainingDivergedError:  # a line-search trial diverged: the best iterate is kept
-        pass
     state = opt.state_dict()["state"].get(0, {})
     return {"iterations": int(state.get("n_iter", 0)), "evaluations": evals[0]}
 

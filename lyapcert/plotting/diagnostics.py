@@ -16,8 +16,17 @@ from matplotlib.figure import Figure
 
 from ..analysis.alignment import energy_alignment
 from ..analysis.radial import demo_contradictions
-from .style import (COLOURS, axes_or_new, draw_demonstrations, draw_target, finish_figure, label_axes,
-                    legend_below, styled, units_of)
+from .style import (
+    COLOURS,
+    axes_or_new,
+    draw_demonstrations,
+    draw_target,
+    finish_figure,
+    label_axes,
+    legend_below,
+    styled,
+    units_of,
+)
 
 #: Size (inches) of the diagnose figures.
 DIAGNOSE_SIZE = (6.4, 5.4)

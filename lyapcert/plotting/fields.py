@@ -17,8 +17,19 @@ from matplotlib.figure import Figure
 
 from .energy import draw_energy, energy_colorbar, evaluate_on_grid
 from .paths3d import PATHS_3D_SIZE, plot_paths_3d
-from .style import (FIELD_STYLE, axes_or_new, draw_demonstrations, draw_rollouts, draw_target, field_legend_entry,
-                    finish_figure, label_axes, legend_below, styled, units_of)
+from .style import (
+    FIELD_STYLE,
+    axes_or_new,
+    draw_demonstrations,
+    draw_rollouts,
+    draw_target,
+    field_legend_entry,
+    finish_figure,
+    label_axes,
+    legend_below,
+    styled,
+    units_of,
+)
 
 #: Size (inches) of the 2-D field figure.
 FIELD_SIZE = (6.4, 5.6)

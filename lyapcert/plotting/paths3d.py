@@ -17,8 +17,17 @@ import numpy as np
 
 from ..errors import DimensionError
 from .energy import ENERGY_CMAP, energy_colorbar, energy_norm, model_terms, quantile_levels
-from .style import (COLOURS, axes_or_new, draw_demonstrations, draw_rollouts, draw_target,
-                    label_axes, legend_below, styled, units_of)
+from .style import (
+    COLOURS,
+    axes_or_new,
+    draw_demonstrations,
+    draw_rollouts,
+    draw_target,
+    label_axes,
+    legend_below,
+    styled,
+    units_of,
+)
 
 #: Size (inches) of the 3-D figure.
 PATHS_3D_SIZE = (7.0, 6.4)

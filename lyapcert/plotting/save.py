@@ -10,8 +10,9 @@ fonts), with the bounding box fitted to what is drawn (a legend below the axes i
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import matplotlib.pyplot as plt
 from matplotlib.figure import Figure

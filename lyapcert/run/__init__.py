@@ -2,7 +2,7 @@
 its demonstrations, its default audit box, its reports) and the machinery that writes a run
 whole or not at all (:mod:`.directory`)."""
 
-from .info import RunFileError, RunInfo
 from .folder import Run
+from .info import RunFileError, RunInfo
 
 __all__ = ["Run", "RunFileError", "RunInfo"]

@@ -31,8 +31,8 @@ import os
 import shutil
 import signal
 import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Callable, Iterator
 
 from ..atomic import is_temporary, temporary_name
 from ..errors import FileWriteError, InvalidInputError

@@ -21,8 +21,9 @@ model. Every command that reads a run (``lyapcert audit``, ``lyapcert export``) 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 

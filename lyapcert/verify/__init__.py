@@ -36,16 +36,16 @@ functions (import from here, not from the rooms):
     print(report.to_text())
 """
 
-from .falsify.audit import audit
-from .falsify.options import DEFAULTS
-from .falsify.report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
-from .boxproof.report import VERDICT_CERTIFIED, CertificateReport
 from .boxproof.proof import certify
-from .globally.proof import VERDICT_GLOBAL, GlobalCertificate, Obligation, certify_global
-from .falsify.conditions import CONDITIONS
-from .core.domain import Box, SublevelSet, domain_from_demos
+from .boxproof.report import VERDICT_CERTIFIED, CertificateReport
 from .convert.from_onnx import from_onnx
 from .convert.from_torch import from_torch
+from .core.domain import Box, SublevelSet, domain_from_demos
+from .falsify.audit import audit
+from .falsify.conditions import CONDITIONS
+from .falsify.options import DEFAULTS
+from .falsify.report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
+from .globally.proof import VERDICT_GLOBAL, GlobalCertificate, Obligation, certify_global
 from .interval import COVERED_OPS, IntervalFunction, UnsupportedOpError, interval_eval
 from .sublevel.proof import certify_sublevel, largest_sublevel
 from .sublevel.report import VERDICT_SUBLEVEL, SublevelReport

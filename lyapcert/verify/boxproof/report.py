@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import json
 import io
+import json
 import zipfile
 from pathlib import Path
 from typing import Any

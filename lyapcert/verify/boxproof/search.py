@@ -21,11 +21,11 @@ import time
 
 import numpy as np
 
-from ..core.boxes import Boxes, BoxQueue, Leaves
-from .report import STATUS, BoxCounterexample
 from ..core.bounds import ROUTE_EQ9, Bounders, guard_upper_bound
+from ..core.boxes import Boxes, BoxQueue, Leaves
 from ..core.norms import outside_ball, uniform_in_boxes
 from ..core.problem import Guard, Problem
+from .report import STATUS, BoxCounterexample
 
 #: Leaf status codes, indices into :data:`~lyapcert.verify.boxproof.report.STATUS`.
 PROVED, EXCLUDED, UNDECIDED, REFUTED = (STATUS.index(s) for s in ("proved", "excluded", "undecided", "refuted"))

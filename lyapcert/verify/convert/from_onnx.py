@@ -41,10 +41,10 @@ import numpy as np
 from ...errors import DimensionError, InvalidInputError, UnsupportedOnnxError
 from ...optional import require
 from ..core.conversion_check import attach_recheck, first_mismatch, sample_box
-from .onnx_ops import FLOAT_TYPES, as_constant, evaluate
-from .onnx_spec import COVERED, default_opset, node_attributes
 from ..core.problem import faithful_sx
 from ..core.report_base import tag_source
+from .onnx_ops import FLOAT_TYPES, as_constant, evaluate
+from .onnx_spec import COVERED, default_opset, node_attributes
 
 #: Relative tolerance of the check against ONNX Runtime, by element type (``onnx.TensorProto``
 #: codes: 1 float32, 10 float16, 11 float64, 16 bfloat16); the narrowest float type anywhere in

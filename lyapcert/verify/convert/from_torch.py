@@ -43,6 +43,8 @@ import torch
 
 from ...errors import DimensionError, InvalidInputError, UnsupportedTorchError
 from ..core.conversion_check import attach_recheck, first_mismatch, sample_box
+from ..core.problem import faithful_sx
+from ..core.report_base import tag_source
 from .torch_ops import (
     FUNCTIONS,
     METHODS,
@@ -56,8 +58,6 @@ from .torch_ops import (
     sigmoid,
     softplus,
 )
-from ..core.problem import faithful_sx
-from ..core.report_base import tag_source
 
 #: Relative tolerance of the check against the module: ``|module - twin| <= RTOL (|twin| + scale)``.
 RTOL = 1e-9

@@ -60,7 +60,7 @@ class TwinMismatch:
 def nonfinite_tensors(*modules: Any) -> list[str]:
     """Names of the parameters and buffers of the torch ``modules`` that hold NaN or inf."""
     bad = []
-    for k, m in enumerate(modules):
+    for m in modules:
         if not isinstance(m, torch.nn.Module):
             continue
         named = list(m.named_parameters()) + list(m.named_buffers())

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import dataclasses
 from collections import deque
-from typing import Any, Sequence, TypeVar
+from collections.abc import Sequence
+from typing import Any, TypeVar
 
 import numpy as np
 

@@ -15,7 +15,8 @@ The CLI's ``--box LO_1,...,LO_n,HI_1,...,HI_n`` is the same convention, flattene
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 

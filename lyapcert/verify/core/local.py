@@ -43,7 +43,7 @@ class LocalRun:
     failures: int = 0
     statuses: dict[str, int] = dataclasses.field(default_factory=dict)
 
-    def merge(self, other: "LocalRun") -> "LocalRun":
+    def merge(self, other: LocalRun) -> LocalRun:
         st = dict(self.statuses)
         for k, v in other.statuses.items():
             st[k] = st.get(k, 0) + v

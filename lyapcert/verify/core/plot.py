@@ -14,15 +14,25 @@ The look (fonts, colours, legend below the axes) is :mod:`lyapcert.plotting.styl
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from ...errors import DimensionError
 from ...plotting.energy import draw_energy, energy_colorbar
-from ...plotting.style import (COLOURS, FIELD_STYLE, axes_or_new, draw_demonstrations, draw_target,
-                              field_legend_entry, label_axes,
-                              legend_below, styled, units_of)
+from ...plotting.style import (
+    COLOURS,
+    FIELD_STYLE,
+    axes_or_new,
+    draw_demonstrations,
+    draw_target,
+    field_legend_entry,
+    label_axes,
+    legend_below,
+    styled,
+    units_of,
+)
 
 #: Marker and colour of each condition's counterexamples in the audit figure.
 STYLES = {

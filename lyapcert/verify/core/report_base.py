@@ -27,8 +27,9 @@ import dataclasses
 import hashlib
 import json
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable, ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -205,7 +206,7 @@ def binding(energy: Any, field: Any = None) -> dict[str, Any]:
     elif field is None:
         sha, of = _object_hash(energy)
     else:
-        (he, of_e), (hf, of_f) = _object_hash(energy), _object_hash(field)
+        (he, _), (hf, _) = _object_hash(energy), _object_hash(field)
         sha = None if he is None or hf is None else hashlib.sha256(f"energy:{he};field:{hf}".encode()).hexdigest()
         of = UNBOUND if sha is None else HASH_OF_PAIR
     return {"model_sha256": sha, "model_hash_of": of}

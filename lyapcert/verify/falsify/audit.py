@@ -26,19 +26,20 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from . import conditions as C
-from .options import check_options, check_r_min, select_conditions
-from .report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
 from ..core.domain import resolve_domain
 from ..core.local import LocalRun, LocalSearch, empty_run, ipopt_options, newton_polish
-from .points import dedup, directions, grid_points, into_box_outside_ball, onto_shell, random_in_box, spread_top
 from ..core.problem import Problem
 from ..core.report_base import binding
+from . import conditions as C
+from .options import check_options, check_r_min, select_conditions
+from .points import dedup, directions, grid_points, into_box_outside_ball, onto_shell, random_in_box, spread_top
+from .report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
 
 #: Most violating grid points re-checked per condition (all violating ones are counted).
 GRID_RECHECK = 200

@@ -44,9 +44,8 @@ REF's sphere, where ``|gradV|^2 / V`` would be ``0 / 0``).
 
 from __future__ import annotations
 
-from typing import Any
-
 import dataclasses
+from typing import Any
 
 import numpy as np
 

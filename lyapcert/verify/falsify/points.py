@@ -9,7 +9,6 @@ from typing import Any
 
 import numpy as np
 
-
 #: Fewest points per axis of the audit's regular grid: with fewer (``floor(budget^(1/n)) < 3``,
 #: e.g. 100 000 points in 12-D) the grid would be the box's corners only, and
 #: :func:`grid_points` samples the box with scrambled Sobol points instead.

@@ -34,10 +34,10 @@ import casadi as ca
 import numpy as np
 
 from ..core.local import LocalSearch, ipopt_options
-from .search import violations
 from ..core.norms import row_norms
 from ..core.problem import Problem, faithful_sx
 from ..core.report_base import Record, numbers
+from .search import violations
 
 
 @dataclasses.dataclass

@@ -56,8 +56,8 @@ from ...energies.ref import ReshapedEnergy
 from ...energies.sos import SOSEnergy
 from ...energies.wsaqf import WSAQFEnergy
 from ...nets import MLP
-from ..interval import IntervalFunction
 from ..core.problem import faithful_sx
+from ..interval import IntervalFunction
 
 #: Relative safety margin of the float64 scalar bounds.
 MARGIN = 1e-9

@@ -27,9 +27,9 @@ import numpy as np
 
 from ..core.bounds import Bounders, guard_upper_bound
 from ..core.boxes import Rows
-from ..interval.ops import i_mul
 from ..core.norms import row_norms
 from ..core.problem import Guard, Problem
+from ..interval.ops import i_mul
 
 
 @dataclasses.dataclass

@@ -24,7 +24,7 @@ each with at most a couple of roundings, inflated by ``_INFL`` (covering ~30 rou
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -70,7 +70,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -96,9 +97,45 @@ from .instructions import (
     ZeroOf,
 )
 from .ops import (
-    i_acos, i_acosh, i_add, i_and, i_asin, i_asinh, i_atan, i_atanh, i_ceil, i_cos, i_cosh, i_div, i_eq, i_exp,
-    i_expm1, i_fabs, i_floor, i_fmax, i_fmin, i_hypot, i_inv, i_le, i_log, i_log1p, i_lt, i_mul, i_ne, i_neg,
-    i_not, i_or, i_pow, i_sign, i_sin, i_sinh, i_sq, i_sqrt, i_sub, i_tanh, i_twice,
+    i_acos,
+    i_acosh,
+    i_add,
+    i_and,
+    i_asin,
+    i_asinh,
+    i_atan,
+    i_atanh,
+    i_ceil,
+    i_cos,
+    i_cosh,
+    i_div,
+    i_eq,
+    i_exp,
+    i_expm1,
+    i_fabs,
+    i_floor,
+    i_fmax,
+    i_fmin,
+    i_hypot,
+    i_inv,
+    i_le,
+    i_log,
+    i_log1p,
+    i_lt,
+    i_mul,
+    i_ne,
+    i_neg,
+    i_not,
+    i_or,
+    i_pow,
+    i_sign,
+    i_sin,
+    i_sinh,
+    i_sq,
+    i_sqrt,
+    i_sub,
+    i_tanh,
+    i_twice,
 )
 from .rounding import MAX, fpu_check
 

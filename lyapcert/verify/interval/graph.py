@@ -7,7 +7,7 @@ a graph simplified as it was built (``log(x) - log(x)`` to 0) is another functio
 from __future__ import annotations
 
 import contextlib
-from typing import Iterator
+from collections.abc import Iterator
 
 import casadi as ca
 

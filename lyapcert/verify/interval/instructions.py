@@ -20,7 +20,8 @@ discontinuous one (comparisons, ``sign``, ``floor``, an undecided ``if_else_zero
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 

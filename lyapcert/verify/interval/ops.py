@@ -25,7 +25,7 @@ callers use on its own, sets it itself).
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

@@ -18,8 +18,8 @@ from typing import Any
 import casadi as ca
 
 from ...errors import InvalidInputError
-from .graph import faithful_sx
 from .evaluator import OP_NAMES
+from .graph import faithful_sx
 
 
 def smooth_softplus(fn: Any) -> tuple[Any, int]:

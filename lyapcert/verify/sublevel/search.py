@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+
 import numpy as np
 
 from ..core.bounds import Bounders
