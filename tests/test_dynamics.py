@@ -12,7 +12,7 @@ from lyapcert.dynamics import StableDynamics, load_model
 from lyapcert.energies import make, names
 from lyapcert.errors import InvalidInputError, ModelFileError, UnknownNameError
 
-from helpers import random_energy, random_points, unit_directions
+from tests.helpers import random_energy, random_points, unit_directions
 
 FAMILIES = [n for n in names() if n != "ref_paper"]
 

@@ -13,7 +13,7 @@ import pytest
 import lyapcert.data as D
 from lyapcert.errors import DataError, DimensionError, InvalidInputError, LyapcertError
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "data"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "data"
 
 
 def demos(L=2, T=6, n=2):

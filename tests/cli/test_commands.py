@@ -42,7 +42,7 @@ def test_help_documents_the_data_formats_and_the_example_file_exists(command):
     for fragment in ("data formats for --data", "'positions' (L, T, n)", "demo,t,x,y[,z]", "--dt is required"):
         assert fragment in help_text, help_text
     example = help_text.split("Example: ")[1].split(" and ")[0]
-    assert (Path(__file__).parents[1] / example).is_file()
+    assert (Path(__file__).parents[2] / example).is_file()
 
 
 def test_a_typo_in_the_shape_lists_the_valid_names(tmp_path, capsys):

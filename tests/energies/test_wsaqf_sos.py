@@ -17,7 +17,7 @@ from lyapcert.energies.sos import SOSEnergy, monomial_exponents
 from lyapcert.energies.wsaqf import WSAQFEnergy
 from lyapcert.errors import InvalidInputError
 
-from helpers import random_energy, random_points, unit_directions
+from tests.helpers import random_energy, random_points, unit_directions
 
 seeds = st.integers(0, 2**20)
 f64 = torch.float64

@@ -17,7 +17,7 @@ from lyapcert import data as D
 from lyapcert.data.lasa import lasa_dir
 from lyapcert.errors import DataError, DimensionError, InvalidInputError, UnknownNameError
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def converging_demos(L=3, T=50, n=2, seed=0):

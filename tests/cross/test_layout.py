@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-PACKAGE = Path(__file__).resolve().parents[1] / "lyapcert"
+PACKAGE = Path(__file__).resolve().parents[2] / "lyapcert"
 MAX_FILE_LINES = 600
 MAX_FUNCTION_LINES = 80
 #: ``torch._fused_adam_`` / ``torch._foreach_add_``: PyTorch's kernels behind ``torch.optim``,

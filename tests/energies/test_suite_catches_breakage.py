@@ -18,7 +18,7 @@ from lyapcert.energies import QuadraticEnergy
 from lyapcert.energies import registry
 from lyapcert.energies.base import numpy_weights
 
-import test_energy_families as suite
+from tests.energies import test_families as suite
 
 
 class IndefiniteQF(QuadraticEnergy):

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from lyapcert.energies import make
 from lyapcert.errors import InvalidInputError
 
-from helpers import random_energy, random_points, unit_directions
+from tests.helpers import random_energy, random_points, unit_directions
 
 DIMS = (2, 3, 4)
 seeds = st.integers(0, 2**20)

@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from lyapcert.energies import family, make, names
 from lyapcert.errors import InvalidInputError
 
-from helpers import random_energy, random_points, unit_directions
+from tests.helpers import random_energy, random_points, unit_directions
 
 FAMILIES = names()
 DIMS = (2, 3)

@@ -22,7 +22,7 @@ from lyapcert.energies.icnn import ICNNEnergy, smoothed_relu, smoothed_relu_deri
 from lyapcert.energies.neum import NEUMEnergy
 from lyapcert.errors import InvalidInputError
 
-from helpers import random_points, unit_directions
+from tests.helpers import random_points, unit_directions
 
 seeds = st.integers(0, 2**20)
 DIMS = (2, 3)

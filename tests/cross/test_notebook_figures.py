@@ -21,7 +21,7 @@ import pytest
 
 from lyapcert.plotting import STYLE, figure_style
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 
 #: A call that makes (or draws on) a figure: pyplot's figures, any ``.plot(``

@@ -21,7 +21,7 @@ from lyapcert.energies import make, names, options, register
 from lyapcert.energies.option_spec import Real
 from lyapcert.errors import DimensionError, InvalidInputError, MissingCapabilityError, ModelFileError, UnknownNameError
 
-from helpers import random_energy, random_points, unit_directions
+from tests.helpers import random_energy, random_points, unit_directions
 
 FAMILIES = names()
 DIMS = (2, 3)

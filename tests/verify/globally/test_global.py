@@ -16,7 +16,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from helpers import random_energy
+from tests.helpers import random_energy
 from lyapcert.dynamics import StableDynamics, load_model
 from lyapcert.energies import Energy, EnergyProperties, make, names
 from lyapcert.errors import InvalidInputError

@@ -190,7 +190,7 @@ def test_the_c_caller_printed_in_the_docs_compiles_and_runs(tmp_path):
     import re
     from pathlib import Path
 
-    page = (Path(__file__).parents[1] / "docs" / "verification" / "export.md").read_text()
+    page = (Path(__file__).parents[2] / "docs" / "verification" / "export.md").read_text()
     caller = page.split("A C caller")[1].split("```c\n")[1].split("```")[0]
     model, info = tiny_model(), run_info(2)
     export_model(model, "c", tmp_path, info=info, check=False)
