@@ -1,8 +1,11 @@
-"""The package's layout rules, checked on the source tree (issue #12).
+"""The package's layout rules, checked on the source tree (issues #12, #26).
 
 * no file over 600 lines and no function over 80 lines in ``lyapcert/``;
 * no import cycle between modules (package ``__init__`` re-exports excluded: they only
   gather names);
+* imports run down the floors of :data:`FLOORS` (``cli`` -> ``bench`` -> ``fit`` / ``export`` ->
+  ``run`` -> ``verify`` -> the models floor -> the tools -> ``errors``), lazy imports inside
+  functions included, and the rooms of ``verify`` in the order of :data:`VERIFY_ROOMS`;
 * no module imports a private (``_name``) of another module, and no code reaches another
   object's private attribute (``obj._name`` with ``obj`` not ``self``/``cls``), except
   PyTorch's own fused-kernel entry points.
@@ -175,6 +178,57 @@ def room_violations(root: Path, house: str = "verify", rooms: dict[str, set[str]
     return out
 
 
+#: The floors of ``lyapcert`` (docs/development.md, "Rooms and floors"), bottom first: each unit (a
+#: subpackage or a top-level module) imports units of lower floors only, and units of its own floor
+#: only where the floor says so (``True``: its rooms share, the import-cycle test keeps that
+#: acyclic). Measured from the imports (issue 26); a new module fails
+#: :func:`test_every_module_imports_only_its_floor_or_below` until it is given a floor here.
+#: ``lyapcert/__init__.py`` is the lazy namespace of every public name: it is above every floor.
+FLOORS: list[tuple[str, set[str], bool]] = [
+    ("errors", {"errors"}, False),
+    ("tools", {"options", "atomic", "fingerprint", "progress", "nets", "optional", "rollout", "torch_files"}, False),
+    ("models", {"model_files", "data", "energies", "dynamics", "analysis", "datasets", "plotting"}, True),
+    ("verify", {"verify"}, False),
+    ("run", {"run"}, False),
+    ("workflows", {"fit", "export"}, False),
+    ("bench", {"bench"}, False),
+    ("cli", {"cli"}, False),
+]
+#: Upward imports the lead has accepted for now, ``(importing module, imported module)``, each with
+#: its reason. Empty: the code keeps the order above.
+ALLOWED_UPWARD: set[tuple[str, str]] = set()
+
+
+def floor_violations(
+    root: Path, floors: list[tuple[str, set[str], bool]] = FLOORS, allowed: set[tuple[str, str]] = ALLOWED_UPWARD
+) -> list[str]:
+    """Every import of a module of ``root`` that goes up the floors (or sideways on a floor whose
+    rooms do not share), naming the file and the import; and every unit in no floor."""
+    known = modules(root)
+    level = {unit: (i, name, peers) for i, (name, units, peers) in enumerate(floors) for unit in units}
+    out = []
+    for module, path in known.items():
+        if module == root.name:
+            continue
+        unit = module.split(".")[1]
+        if unit not in level:
+            out.append(f"{path.relative_to(root.parent)}: {root.name}.{unit} is on no floor ({[f[0] for f in floors]})")
+            continue
+        here, floor, peers = level[unit]
+        for dep in sorted(imported_modules(module, path, known)[0]):
+            other = dep.split(".")[1] if "." in dep else None
+            if other is None or other == unit or other not in level or (module, dep) in allowed:
+                continue
+            there = level[other][0]
+            if there > here or (there == here and not peers):
+                below = [f[0] for f in floors[:here]] + ([floor] if peers else [])
+                out.append(
+                    f"{path.relative_to(root.parent)} imports {dep}: {unit} (floor {floor}) may import only "
+                    f"{below or 'nothing'}, and {other} is on floor {floors[there][0]}"
+                )
+    return out
+
+
 def long_files(root: Path, limit: int = MAX_FILE_LINES) -> list[str]:
     return [
         f"{p.relative_to(root.parent)}: {n} lines"
@@ -209,6 +263,15 @@ def test_no_code_reaches_another_objects_private_attribute():
 def test_the_rooms_of_verify_import_in_the_documented_order():
     assert room_violations(PACKAGE) == []
     assert set(VERIFY_ROOMS) == {p.name for p in (PACKAGE / "verify").iterdir() if (p / "__init__.py").is_file()}
+
+
+def test_every_module_imports_only_its_floor_or_below():
+    assert floor_violations(PACKAGE) == []
+    units = {p.stem for p in PACKAGE.glob("*.py") if p.name != "__init__.py"} | {
+        p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file()
+    }
+    assert units == {u for _, floor, _ in FLOORS for u in floor}, "every unit on exactly one floor"
+    assert sum(len(floor) for _, floor, _ in FLOORS) == len(units)
 
 
 # ----------------------------------------------------------------------------- the checkers fire
@@ -256,3 +319,32 @@ def test_the_room_rule_finds_what_is_planted(tmp_path: Path):
         "pkg.verify.core.problem imports pkg.verify.sublevel.proof: core may import only nothing",
         "pkg.verify.loose is in no room of pkg.verify (['certify', 'core', 'sublevel'])",
     ]
+
+
+def test_the_floor_rule_finds_what_is_planted(tmp_path: Path):
+    root = tmp_path / "pkg"
+    (root / "low").mkdir(parents=True)
+    (root / "__init__.py").write_text("from .top import main\n")  # the namespace: above every floor
+    (root / "errors.py").write_text("")
+    (root / "tool.py").write_text("from .errors import E\nfrom .other_tool import t\n")  # sideways, no peers
+    (root / "other_tool.py").write_text("")
+    (root / "low" / "__init__.py").write_text("")
+    (root / "low" / "a.py").write_text("from ..errors import E\n\ndef f():\n    from ..top import main\n")
+    (root / "low" / "b.py").write_text("from . import a\nfrom .. import tool\n")
+    (root / "mid.py").write_text("from .low.b import g\nimport pkg.top\n")
+    (root / "top.py").write_text("from .mid import h\nfrom .low import a\n")
+    (root / "stray.py").write_text("")
+    floors = [("errors", {"errors"}, False), ("tools", {"tool", "other_tool"}, False), ("low", {"low"}, True),
+              ("mid", {"mid"}, True), ("top", {"top"}, False)]
+    assert floor_violations(root, floors, allowed=set()) == [
+        "pkg/low/a.py imports pkg.top: low (floor low) may import only ['errors', 'tools', 'low'], "
+        "and top is on floor top",
+        "pkg/mid.py imports pkg.top: mid (floor mid) may import only ['errors', 'tools', 'low', 'mid'], "
+        "and top is on floor top",
+        "pkg/stray.py: pkg.stray is on no floor (['errors', 'tools', 'low', 'mid', 'top'])",
+        "pkg/tool.py imports pkg.other_tool: tool (floor tools) may import only ['errors'], and other_tool is on "
+        "floor tools",
+    ]
+    assert floor_violations(root, floors, allowed={("pkg.low.a", "pkg.top"), ("pkg.mid", "pkg.top")})[0].startswith(
+        "pkg/stray.py"
+    )
