@@ -44,15 +44,21 @@ from ..errors import InvalidInputError
 from ..run import Run, RunInfo
 from ..run.folder import demonstrations_of, domain_from_info, read_demonstrations, run_folder
 from ..verify import audit, certify, certify_global
+from ..options import by_name
+from ..verify.boxproof.proof import CERTIFY_OPTIONS
 from ..verify.core.norms import scaled_diameter
-from .common import (HelpFormatter, add_figure_format, box_bounds, check_out_dir, count, figure_formats,
-                     join_number_lists, nonnegative, positive, run_command, seed, use_file_backend)
+from ..verify.falsify.options import AUDIT_OPTIONS
+from .common import (HelpFormatter, add_figure_format, box_bounds, check_out_dir, figure_formats,
+                     join_number_lists, nonnegative, positive, run_command, use_file_backend)
+from .declared import add_declared
 
-#: Most grid points ``--budget`` takes, and the memory the grid's terms may take (``V``,
-#: ``gradV``, ``f``, ``Vdot`` and the points: about ``budget x (3n + 2) x 8`` bytes).
-MAX_BUDGET, GRID_BYTES = 10**7, 2 * 2**30
+#: The declared options ``lyapcert audit`` exposes: the audit's, and certify's for ``--certify-*``.
+AUDIT, CERTIFY = by_name(AUDIT_OPTIONS), by_name(CERTIFY_OPTIONS)
+#: Most grid points ``--budget`` takes (declared by the audit), and the memory the grid's terms may
+#: take (``V``, ``gradV``, ``f``, ``Vdot`` and the points: about ``budget x (3n + 2) x 8`` bytes).
+MAX_BUDGET, GRID_BYTES = AUDIT["budget"].maximum, 2 * 2**30
 #: Most IPOPT starts per condition (``--top-k``, ``--random-starts``) and iterations per start.
-MAX_STARTS, MAX_ITER = 10_000, 100_000
+MAX_STARTS, MAX_ITER = AUDIT["top_k"].maximum, AUDIT["max_iter"].maximum
 
 HELP = "search for counterexamples to a saved model's Lyapunov certificate (falsification, not a proof)"
 DESCRIPTION = ("Grid search plus IPOPT local searches for points where V is not positive, does not "
@@ -67,16 +73,9 @@ def configure(p: argparse.ArgumentParser) -> None:
                         "e.g. --box=-1,-1,1,1 (--box -1,-1,1,1 works too)")
     p.add_argument("--data-units", action="store_true", help="--box is in the data's units (converted with the run's scale and target)")
     p.add_argument("--margin", type=nonnegative, default=0.1, help="margin of the demonstrations' bounding box (fraction of its width)")
-    p.add_argument("--budget", type=count(1, MAX_BUDGET, "memory"), default=100_000,
-                   help="points of the search's first stage: a regular grid with floor(budget^(1/n)) points per axis, "
-                        "or, when that is fewer than 3 (high dimensions), this many scrambled Sobol points")
-    p.add_argument("--top-k", type=count(0, MAX_STARTS, "time"), default=10, help="IPOPT starts from the worst grid points, per condition")
-    p.add_argument("--random-starts", type=count(0, MAX_STARTS, "time"), default=20, help="random IPOPT starts per condition")
-    p.add_argument("--max-iter", type=count(1, MAX_ITER, "time"), default=100, help="IPOPT iterations per start")
-    p.add_argument("--r-min", type=positive, default=None,
-                   help="radius of the excluded ball around the target, in model coordinates (default 0.01 x box "
-                        "diameter); less than the box's radius (its farthest point from the target)")
-    p.add_argument("--seed", type=seed, default=0, help="seed of the random starts and of the Sobol points")
+    for flag, name in (("--budget", "budget"), ("--top-k", "top_k"), ("--random-starts", "random_starts"),
+                       ("--max-iter", "max_iter"), ("--r-min", "r_min"), ("--seed", "seed")):
+        add_declared(p, flag, AUDIT[name])  # type, default and help: the audit's declarations
     p.add_argument("--out", type=Path, default=None, help="where to write audit.json / audit.png (default RUN_DIR)")
     p.add_argument("--no-figure", action="store_true", help="do not write audit.png (nor certificate.png)")
     add_figure_format(p, "the audit and certificate figures")
@@ -86,8 +85,8 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="with --certify, also prove global asymptotic stability on all of R^n (lyapcert.verify.certify_global)")
     p.add_argument("--certify-r-min", type=positive, default=0.01, metavar="FRACTION",
                    help="radius of the ball excluded by --certify, as a fraction of the box diameter")
-    p.add_argument("--certify-max-boxes", type=count(1), default=200_000, help="box evaluations allowed to --certify")
-    p.add_argument("--certify-time", type=positive, default=120.0, metavar="SECONDS", help="time allowed to --certify")
+    add_declared(p, "--certify-max-boxes", CERTIFY["max_boxes"], help="box evaluations allowed to --certify")
+    add_declared(p, "--certify-time", CERTIFY["time_limit"], metavar="SECONDS", help="time allowed to --certify")
 
 
 def run_frame(info: dict[str, Any], dim: int, source: str = "the run") -> tuple[float, np.ndarray]:

@@ -32,16 +32,19 @@ import shlex
 from pathlib import Path
 
 from ..errors import InvalidInputError
-from ..export.c_build import DEFAULT_FLAGS
-from ..export.exporter import DEFAULT_NAME, FORMATS, export_run
+from ..export.exporter import EXPORT_OPTIONS, export_run
 from ..export.metadata import summary_lines
+from ..options import by_name
 from ..run import Run
-from .common import check_out_dir, count
+from .common import check_out_dir
+from .declared import add_declared
 
 #: Most ``--check-points`` at parse time, and the memory the check's arrays may take: per point
 #: the state, the artefact's and the model's ``f`` and ``gradV`` and their differences (about
 #: ``6n + 4`` float64) and the field network's two widest activations.
-MAX_CHECK_POINTS, CHECK_BYTES = 10**7, 2**30
+MAX_CHECK_POINTS, CHECK_BYTES = by_name(EXPORT_OPTIONS)["check_points"].maximum, 2**30
+#: The declared options of :func:`lyapcert.export.export_model`, which build the flags.
+EXPORT = by_name(EXPORT_OPTIONS)
 
 
 def check_points_fit(points: int, model) -> None:
@@ -61,15 +64,13 @@ DESCRIPTION = ("Export a saved model in the data's units: C (CasADi's code gener
 
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="directory holding model.pt (as written by lyapcert fit)")
-    p.add_argument("--format", dest="export_format", default="c", metavar="FORMAT",
-                   help=f"one of {', '.join(FORMATS)}")
+    add_declared(p, "--format", EXPORT["format"], dest="export_format", metavar="FORMAT", type=str)
     p.add_argument("--out", type=Path, default=None, help="where to write the files (default RUN_DIR/export)")
-    p.add_argument("--name", default=DEFAULT_NAME, help="the files' stem and the C functions' prefix (a C identifier)")
+    add_declared(p, "--name", EXPORT["name"])
     p.add_argument("--no-check", action="store_true", help="do not evaluate the artefact against the model")
-    p.add_argument("--check-points", type=count(2, MAX_CHECK_POINTS, "memory"), default=500,
-                   help="points of the check (at most what fits in 1 GiB: about 10^5 to 10^6)")
-    p.add_argument("--cflags", default=" ".join(DEFAULT_FLAGS), metavar="FLAGS",
-                   help="C compiler flags of the check (--format c); write --cflags=-O3 for flags that start with a dash")
+    add_declared(p, "--check-points", EXPORT["check_points"])
+    add_declared(p, "--cflags", EXPORT["cflags"], default=" ".join(EXPORT["cflags"].default), metavar="FLAGS", type=str,
+                 help="C compiler flags of the check (--format c); write --cflags=-O3 for flags that start with a dash")
 
 
 def run(args: argparse.Namespace) -> int:

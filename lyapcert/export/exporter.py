@@ -29,6 +29,7 @@ from typing import Any, Sequence
 from .. import atomic
 from ..dynamics import StableDynamics
 from ..errors import FileWriteError, InvalidInputError, UnknownNameError
+from ..options import Choice, Flag, Integer, Option, Strings, Text, validate
 from ..run import Run
 from .c_build import DEFAULT_FLAGS, CExport, compile_shared, find_compiler
 from .c_code import check_name, generate_c
@@ -39,6 +40,17 @@ from .metadata import data_scaling, export_metadata
 #: The export formats: C source (CasADi's code generator), ONNX (torch.onnx), CasADi (Function.save).
 FORMATS = ("c", "onnx", "casadi")
 DEFAULT_NAME = "lyapcert_field"
+#: The options of :func:`export_model` (``fmt`` and the keywords), each declared once
+#: (:mod:`lyapcert.options`; the signature repeats the defaults for the reader, a test holds them
+#: equal, and ``lyapcert export`` builds its flags from them).
+EXPORT_OPTIONS: tuple[Option, ...] = (
+    Choice("format", "c", choices=FORMATS, names=True, help=f"one of {', '.join(FORMATS)}"),
+    Text("name", DEFAULT_NAME, help="the files' stem and the C functions' prefix (a C identifier)"),
+    Flag("check", True, help="evaluate the artefact against the model"),
+    Integer("check_points", 500, minimum=2, maximum=10**7, why="memory",
+            help="points of the check (at most what fits in 1 GiB: about 10^5 to 10^6)"),
+    Strings("cflags", tuple(DEFAULT_FLAGS), help="C compiler flags of the check (format c)"),
+)
 
 
 @dataclasses.dataclass
@@ -97,9 +109,10 @@ def export_model(model: StableDynamics, fmt: str, out_dir: str | Path, *, info: 
         MissingDependencyError: ONNX without the ``onnx`` package (or ``onnxruntime`` for the check).
         BuildError: the C check's compilation failed.
     """
-    fmt, name, info = check_format(fmt), check_name(name), dict(info or {})
-    if not (isinstance(check_points, int) and check_points >= 2):
-        raise InvalidInputError(f"check_points must be an integer >= 2, got {check_points!r}")
+    fmt = check_format(fmt)
+    validate(EXPORT_OPTIONS, {"format": fmt, "name": name, "check": check, "check_points": check_points,
+                              "cflags": cflags}, "export_model")
+    name, info = check_name(name), dict(info or {})
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise InvalidInputError(f"the export folder {out} is an existing file; expected a directory (new or existing)")

@@ -124,7 +124,8 @@ import casadi as ca
 import numpy as np
 
 from ...energies import Energy
-from ...errors import InvalidInputError, UnknownNameError
+from ...errors import InvalidInputError
+from ...options import Choice, Flag, Integer, Option, Real, defaults, validate
 from ..core.boxes import Boxes
 from .report import STATUS, VERDICT_CERTIFIED, CertificateReport, OpenBox
 from ..core.bounds import ROUTE_NAMES, Bounders
@@ -140,38 +141,47 @@ from ..core.preconditions import (RHO_SCALE_MIN, projected_field_check, recheck_
 from ..core.problem import Guard, Problem, faithful_sx
 from ..core.report_base import binding
 
-DEFAULTS: dict[str, Any] = {
-    "max_boxes": 200_000,
-    "max_depth": 60,
-    "time_limit": 120.0,
-    "samples_per_box": 3,
-    "seed": 0,
-    "batch": 1024,
-    "route": "auto",
-    "mean_value": "auto",
-    "affine": "auto",
-    "initial_boxes": 256,
-    "smooth_softplus": True,
-    "split": "widest",
-    "max_report": 20,
-    "keep_leaves": True,
-    "structural_grad_bound": True,
-    "second_order": "auto",
-}
+ROUTES = ("auto", "eq9", "direct")
+SPLITS = ("widest", "relative")
+_TRISTATE = (True, False, "auto")
+#: The options of :func:`certify`, each declared once (:mod:`lyapcert.options`; ``r_min``, a
+#: parameter of its own, is :data:`~lyapcert.verify.core.excluded_ball.R_MIN`).
+CERTIFY_OPTIONS: tuple[Option, ...] = (
+    Integer("max_boxes", 200_000, minimum=1, help="box evaluations before the remaining boxes are left undecided"),
+    Integer("max_depth", 60, minimum=0, help="bisections of one box before it is left undecided"),
+    Real("time_limit", 120.0, above=0, help="wall-time budget in seconds (checked between batches)"),
+    Integer("samples_per_box", 3, minimum=0, help="points re-checked in an unproved box (its centre plus random ones)"),
+    Integer("seed", 0, minimum=0, maximum=2**32 - 1, why="the random generators' seed range", help="of the random samples"),
+    Integer("batch", 1024, minimum=1, help="boxes evaluated together (one vectorised interval pass)"),
+    Choice("route", "auto", choices=ROUTES, names=True,
+           help="how Vdot < 0 is proved: auto takes eq9 for lyapcert's projected fields, direct otherwise"),
+    Choice("mean_value", "auto", choices=_TRISTATE, help="also use the centred form (auto: not affine)"),
+    Choice("affine", "auto", choices=_TRISTATE,
+           help="propagate first-order affine forms besides the intervals (auto: unless the structural bound is used)"),
+    Integer("initial_boxes", 256, minimum=1, maximum=10**6, why="memory",
+            help="the domain is first cut into a uniform grid of about this many boxes"),
+    Flag("smooth_softplus", True, help="bound V with its softplus terms written as log1p(exp(z)) (a smooth derivative)"),
+    Choice("split", "widest", choices=SPLITS, names=True,
+           help="bisect the widest side, in absolute units or relative to the domain's sides"),
+    Integer("max_report", 20, minimum=0, help="open boxes and counterexamples listed in the report (all are counted)"),
+    Flag("keep_leaves", True, help="keep every leaf box in the report (for plots and JSON)"),
+    Flag("structural_grad_bound", True, help="on the Eq. 9 route, also try the energy's own lower bound of |gradV|"),
+    Choice("second_order", "auto", choices=_TRISTATE,
+           help="also use the second-order form where first-order bounds leave boxes open (auto: ill-conditioned quadratics)"),
+)
+DEFAULTS: dict[str, Any] = defaults(CERTIFY_OPTIONS, normalise=False)
 #: ``second_order="auto"`` is on up to this dimension, for an ill-conditioned quadratic ``V`` or
 #: ``Vdot`` (a constant Hessian whose eigenvalues' magnitudes span more than this ratio).
 SECOND_ORDER_MAX_DIM = 6
 SECOND_ORDER_CONDITION = 100.0
 SECOND_ORDER_GRAPH_MAX = 5000
 
-ROUTES = ("auto", "eq9", "direct")
 #: Points at which the model is held equal to its twin after a search: one in each proved leaf
 #: (at most this many on the direct route, whose twin is the whole graph of f; on Eq. 9 only
 #: V and gradV are the twin's, and every proved leaf up to BINDING_LEAVES_EQ9 is sampled), then
 #: BINDING_SAMPLES / 4 over the domain.
 BINDING_SAMPLES = 4096
 BINDING_LEAVES_EQ9 = 200_000
-SPLITS = ("widest", "relative")
 
 
 def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | None = None,
@@ -313,29 +323,8 @@ def _resolve_inputs(energy: Any, field: Any, domain: Any, r_min: float | None, o
 
 
 def _check_options(opt: dict[str, Any]) -> dict[str, Any]:
-    unknown = sorted(set(opt) - set(DEFAULTS))
-    if unknown:
-        raise UnknownNameError(f"unknown certify option(s) {unknown}; valid options: {sorted(DEFAULTS)}")
-    o = {**DEFAULTS, **opt}
-    for key in ("max_boxes", "max_depth", "samples_per_box", "batch", "max_report"):
-        v = o[key]
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-            raise InvalidInputError(f"certify option {key} must be an integer >= 0, got {v!r}")
-    if o["batch"] < 1 or o["max_boxes"] < 1:
-        raise InvalidInputError("certify options batch and max_boxes must be >= 1")
-    t = o["time_limit"]
-    if not isinstance(t, (int, float)) or not t > 0:
-        raise InvalidInputError(f"certify option time_limit must be a number of seconds > 0, got {t!r}")
-    if o["route"] not in ROUTES:
-        raise UnknownNameError(f"unknown certify route {o['route']!r}; expected one of {ROUTES}")
-    for key in ("affine", "mean_value", "second_order"):
-        if o[key] not in (True, False, "auto"):
-            raise InvalidInputError(f"certify option {key} must be True, False or 'auto', got {o[key]!r}")
-    if not isinstance(o["initial_boxes"], (int, np.integer)) or o["initial_boxes"] < 1:
-        raise InvalidInputError(f"certify option initial_boxes must be an integer >= 1, got {o['initial_boxes']!r}")
-    if o["split"] not in SPLITS:
-        raise UnknownNameError(f"unknown certify split {o['split']!r}; expected one of {SPLITS}")
-    return o
+    """certify's options resolved by their declarations, :data:`CERTIFY_OPTIONS`."""
+    return validate(CERTIFY_OPTIONS, opt, "certify")
 
 
 # ------------------------------------------------------------------ 2. conditions and route

@@ -18,10 +18,17 @@ from typing import Any
 import numpy as np
 
 from ...errors import InvalidInputError
+from ...options import Real, refusal
 from .norms import MARGIN, row_norms, scaled_diameter
 
 #: What a default ``r_min`` is, as the reports say it.
 DEFAULT_RULE = "default: 0.01 x box diameter"
+#: ``r_min`` declared once (:mod:`lyapcert.options`): what every verifier accepts before the box
+#: is known; :func:`checked_r_min` adds the rules against the box.
+R_MIN = Real("r_min", None, optional=True, above=0,
+             refused="r_min must be a finite number > 0 (the radius of the ball left out around the target)",
+             help="radius of the excluded ball around the target, in model coordinates (default 0.01 x box "
+                  "diameter); less than the box's radius (its farthest point from the target)")
 
 
 def box_radius(lo: np.ndarray, hi: np.ndarray) -> float:
@@ -42,11 +49,6 @@ def as_radius(r_min: Any) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def _shown(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
 def checked_r_min(r_min: Any, lo: np.ndarray, hi: np.ndarray, *, ball_inside: bool = False,
                   min_ratio: float = 0.0, fix: str = "give a smaller r_min") -> tuple[float, str]:
     """``(r_min, rule)``: the given ``r_min`` checked against the box ``[lo, hi]``, or the default
@@ -59,9 +61,8 @@ def checked_r_min(r_min: Any, lo: np.ndarray, hi: np.ndarray, *, ball_inside: bo
                                     f"{np.asarray(lo).tolist()} .. {np.asarray(hi).tolist()}; give r_min")
     else:
         value, rule = as_radius(r_min), "given"
-        if value is None or not value > 0:
-            raise InvalidInputError(f"r_min must be a finite number > 0 (the radius of the ball left out around the "
-                                    f"target), got {_shown(r_min)}")
+        if value is None or not R_MIN.admits(r_min):
+            raise refusal(R_MIN, r_min, "the verifier")
     radius = box_radius(lo, hi)
     if not value <= radius * (1.0 - MARGIN):
         raise InvalidInputError(

@@ -8,65 +8,54 @@ from typing import Any
 import numpy as np
 
 from ...errors import InvalidInputError, UnknownNameError
+from ...options import Choice, Flag, Integer, Option, Real, Settings, Strings, by_name, defaults, validate
 from . import conditions as C
-from ..core.excluded_ball import as_radius, checked_r_min
+from ..core.excluded_ball import R_MIN, checked_r_min
 
-DEFAULTS: dict[str, Any] = {
-    "budget": 100_000,
-    "r_min": None,
-    "top_k": 10,
-    "random_starts": 20,
-    "max_iter": 100,
-    "seed": 0,
-    "conditions": None,
-    "grid_backend": "auto",
-    "local_mode": "thread",
-    "nlp_symbol": "auto",
-    "sphere_samples": 2000,
-    "far_factor": 10.0,
-    "far_factor_max": 1e6,
-    "far_directions": 2000,
-    "max_report": 10,
-    "dedup_rtol": 1e-3,
-    "pos_rtol": 1e-9,
-    "dec_rtol": 1e-9,
-    "crit_rtol": 1e-6,
-    "zero_rtol": 1e-9,
-    "ipopt_options": None,
-    "local": True,
-}
+_TOLERANCE = "a tolerance, see lyapcert.verify.falsify.conditions"
+
+#: The options of :func:`~lyapcert.verify.audit`, each declared once (:mod:`lyapcert.options`).
+AUDIT_OPTIONS: tuple[Option, ...] = (
+    Integer("budget", 100_000, minimum=4, maximum=10**7, why="memory",
+            help="points of the search's first stage: a regular grid with floor(budget^(1/n)) points per axis, or, "
+                 "when that is fewer than 3 (high dimensions), this many scrambled Sobol points"),
+    R_MIN,
+    Integer("top_k", 10, minimum=0, maximum=10_000, why="time", help="IPOPT starts from the worst grid points, per condition"),
+    Integer("random_starts", 20, minimum=0, maximum=10_000, why="time", help="random IPOPT starts per condition"),
+    Integer("max_iter", 100, minimum=1, maximum=100_000, why="time", help="IPOPT iterations per start"),
+    Integer("seed", 0, minimum=0, maximum=2**32 - 1, why="the random generators' seed range",
+            help="seed of the random starts and of the Sobol points"),
+    Strings("conditions", None, optional=True, single=True,
+            help="names of the conditions to search (None: every applicable one of lyapcert.verify.CONDITIONS)"),
+    Choice("grid_backend", "auto", choices=("auto", "torch", "casadi"), names=True, help="how the grid stage evaluates"),
+    Choice("local_mode", "thread", choices=("loop", "thread"), names=True, help="how the IPOPT starts run"),
+    Choice("nlp_symbol", "auto", choices=("auto", "SX", "MX"), names=True, help="CasADi symbols of the IPOPT problems"),
+    Integer("sphere_samples", 2000, minimum=0, help="points of each local positivity shell around the target"),
+    Real("far_factor", 10.0, above=1, help="the far growth shell starts at this factor x the farthest box corner"),
+    Real("far_factor_max", 1e6, at_least=0, help="the far shell moves out by factors of 10 up to this factor (>= far_factor)"),
+    Integer("far_directions", 2000, minimum=0, help="directions of the far growth shell"),
+    Integer("max_report", 10, minimum=0, help="counterexamples listed per condition (all are counted)"),
+    Real("dedup_rtol", 1e-3, at_least=0, help="counterexamples closer than this (relative) are one"),
+    Real("pos_rtol", 1e-9, at_least=0, help=_TOLERANCE + " (positivity)"),
+    Real("dec_rtol", 1e-9, at_least=0, help=_TOLERANCE + " (decrease)"),
+    Real("crit_rtol", 1e-6, at_least=0, help=_TOLERANCE + " (critical points)"),
+    Real("zero_rtol", 1e-9, at_least=0, help=_TOLERANCE + " (the target)"),
+    Settings("ipopt_options", None, optional=True, help="more IPOPT options"),
+    Flag("local", True, help="run the IPOPT local searches (False: the grid stage only)"),
+)
+#: ``{name: declaration}`` of :data:`AUDIT_OPTIONS`.
+AUDIT = by_name(AUDIT_OPTIONS)
+DEFAULTS: dict[str, Any] = defaults(AUDIT_OPTIONS, normalise=False)
 
 
 def check_options(options: dict[str, Any]) -> dict[str, Any]:
-    """``DEFAULTS`` updated with ``options``, each checked (type, range, allowed values)."""
-    unknown = sorted(set(options) - set(DEFAULTS))
-    if unknown:
-        raise UnknownNameError(f"unknown audit option(s) {unknown}; valid options: {sorted(DEFAULTS)}")
-    opt = {**DEFAULTS, **options}
-    for key in ("budget", "top_k", "random_starts", "max_iter", "sphere_samples", "far_directions", "max_report"):
-        v = opt[key]
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-            raise InvalidInputError(f"audit option {key} must be an integer >= 0, got {v!r}")
-    if opt["budget"] < 4:
-        raise InvalidInputError(f"audit option budget must be >= 4 grid points, got {opt['budget']}")
-    if opt["max_iter"] < 1:
-        raise InvalidInputError(f"audit option max_iter must be >= 1, got {opt['max_iter']}")
-    for key in ("far_factor", "far_factor_max", "dedup_rtol", "pos_rtol", "dec_rtol", "crit_rtol", "zero_rtol"):
-        v = opt[key]
-        if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
-            raise InvalidInputError(f"audit option {key} must be a finite number >= 0, got {v!r}")
-    if opt["far_factor"] <= 1:
-        raise InvalidInputError(f"audit option far_factor must be > 1, got {opt['far_factor']}")
+    """The audit's options resolved by their declarations (:func:`lyapcert.options.validate`),
+    then the one rule between two of them, ``far_factor_max >= far_factor``."""
+    opt = validate(AUDIT_OPTIONS, options, "audit")
     if opt["far_factor_max"] < opt["far_factor"]:
         raise InvalidInputError(
             f"audit option far_factor_max must be >= far_factor ({opt['far_factor']}), got {opt['far_factor_max']}"
         )
-    if opt["r_min"] is not None and not (as_radius(opt["r_min"]) or 0) > 0:  # a bool is not a radius, nor inf
-        raise InvalidInputError(f"audit option r_min must be a finite number > 0, got {str(opt['r_min'])[:40]}")
-    if opt["local_mode"] not in ("loop", "thread"):
-        raise InvalidInputError(f"audit option local_mode must be 'loop' or 'thread', got {opt['local_mode']!r}")
-    if opt["nlp_symbol"] not in ("auto", "SX", "MX"):
-        raise InvalidInputError(f"audit option nlp_symbol must be 'auto', 'SX' or 'MX', got {opt['nlp_symbol']!r}")
     return opt
 
 

@@ -51,6 +51,7 @@ import numpy as np
 from ...dynamics import StableDynamics
 from ...energies import at_least
 from ...errors import InvalidInputError
+from ...options import Integer, Option, Real, validate
 from ..core.binding import twin_mismatch
 from ..core.equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
 from ..core.equilibrium import equilibrium
@@ -63,6 +64,20 @@ from ..core.problem import Problem
 from ..core.report_base import Record, Report, binding, numbers, records
 
 VERDICT_GLOBAL = "globally asymptotically stable (proved)"
+
+#: The keyword options of :func:`certify_global`, each declared once (:mod:`lyapcert.options`;
+#: the signature repeats the defaults for the reader, and a test holds them equal).
+GLOBAL_OPTIONS: tuple[Option, ...] = (
+    Real("rho0", 1e-6, above=0, help="inner radius of the annulus rho0 <= |x|_inf <= rho_inf of the general search"),
+    Real("rho_inf", 1e6, above=0, help="outer radius of that annulus (> rho0)"),
+    Real("time_limit", 30.0, above=0, help="time budget of that search, in seconds"),
+    Integer("max_cells", 200_000, minimum=1, help="cell budget of that search"),
+    Integer("seed", 0, minimum=0, maximum=2**32 - 1, why="the random generators' seed range", help="of the samples"),
+    Integer("binding_samples", 2048, minimum=1, maximum=10**7, why="memory",
+            help="points at which the model is held equal to its twin"),
+    Integer("falsifier_samples", 20_000, minimum=0, maximum=10**7, why="memory",
+            help="points of the global falsifier (0: no falsifier)"),
+)
 
 
 @dataclasses.dataclass
@@ -141,6 +156,9 @@ def certify_global(model: Any, *, rho0: float = 1e-6, rho_inf: float = 1e6, time
             say, a float64 violation refutes its obligation (0: no falsifier).
     """
     t_start = time.perf_counter()
+    validate(GLOBAL_OPTIONS, {"rho0": rho0, "rho_inf": rho_inf, "time_limit": time_limit, "max_cells": max_cells,
+                              "seed": seed, "binding_samples": binding_samples,
+                              "falsifier_samples": falsifier_samples}, "certify_global")
     energy, field = _split(model)
     if not (0 < rho0 < rho_inf < math.inf):
         raise InvalidInputError(f"need 0 < rho0 < rho_inf < inf, got rho0 = {rho0!r}, rho_inf = {rho_inf!r}")

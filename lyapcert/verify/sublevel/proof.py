@@ -37,7 +37,8 @@ from typing import Any
 
 import numpy as np
 
-from ...errors import InvalidInputError, UnknownNameError
+from ...errors import InvalidInputError
+from ...options import Choice, Flag, Integer, Option, Real, defaults, validate
 from ..core.binding import nonfinite_tensors, twin_mismatch
 from ..core.bounds import ROUTE_NAMES, Bounders
 from ..core.domain import SublevelSet, resolve_domain
@@ -53,24 +54,29 @@ from .boxes import LevelBoxes, initial_boxes
 from .report import VERDICT_SUBLEVEL, SublevelReport
 from .search import LEVEL_STATUS, PROVED, LevelResult, LevelSearch, LevelSpec
 
-DEFAULTS: dict[str, Any] = {
-    "max_boxes": 2_000_000,
-    "max_depth": 60,
-    "time_limit": 120.0,
-    "samples_per_box": 3,
-    "seed": 0,
-    "batch": 1024,
-    "affine": True,
-    "mean_value": True,
-    "second_order": "auto",
-    "smooth_softplus": True,
-    "initial_boxes": 256,
-    "rtol": 1e-3,
-    "volume_boxes": 100_000,
-    "volume_rtol": 2e-3,
-    "max_report": 20,
-    "keep_leaves": True,
-}
+#: The options of :func:`largest_sublevel` and :func:`certify_sublevel`, each declared once
+#: (:mod:`lyapcert.options`; ``r_min``, a parameter of its own, is
+#: :data:`~lyapcert.verify.core.excluded_ball.R_MIN`).
+SUBLEVEL_OPTIONS: tuple[Option, ...] = (
+    Integer("max_boxes", 2_000_000, minimum=1, help="box evaluations; the budget stops the search with the level proved so far"),
+    Integer("max_depth", 60, minimum=0, help="bisections of one box"),
+    Real("time_limit", 120.0, above=0, help="wall-time budget in seconds"),
+    Integer("samples_per_box", 3, minimum=0, help="points re-checked in an unproved box"),
+    Integer("seed", 0, minimum=0, maximum=2**32 - 1, why="the random generators' seed range", help="of the random samples"),
+    Integer("batch", 1024, minimum=1, help="boxes evaluated together"),
+    Flag("affine", True, help="propagate first-order affine forms besides the intervals"),
+    Flag("mean_value", True, help="also use the mean-value form with the affine enclosure of gradVdot"),
+    Choice("second_order", "auto", choices=(True, False, "auto"),
+           help="also use the second-order form of V and Vdot (auto: where its Hessian program is short)"),
+    Flag("smooth_softplus", True, help="bound V with its softplus terms written as log1p(exp(z))"),
+    Integer("initial_boxes", 256, minimum=1, maximum=10**6, why="memory", help="the first grid of boxes"),
+    Real("rtol", 1e-3, above=0, help="stop once the proved level is within rtol (relative) of the smallest refuted one"),
+    Integer("volume_boxes", 100_000, minimum=0, help="the volume refinement's budget (boxes)"),
+    Real("volume_rtol", 2e-3, above=0, help="the volume refinement's target (straddling volume over the proved lower bound)"),
+    Integer("max_report", 20, minimum=0, help="failing points listed"),
+    Flag("keep_leaves", True, help="keep the leaf boxes in the report"),
+)
+DEFAULTS: dict[str, Any] = defaults(SUBLEVEL_OPTIONS, normalise=False)
 #: Points at which the model is compared with its twin after a search (proved leaves, then the box).
 BINDING_SAMPLES = 4096
 
@@ -176,26 +182,8 @@ def _run(energy: Any, field: Any, box: Any, r_min: float | None, target: float |
 
 
 def _check_options(options: dict[str, Any]) -> dict[str, Any]:
-    unknown = sorted(set(options) - set(DEFAULTS))
-    if unknown:
-        raise UnknownNameError(f"unknown sublevel option(s) {unknown}; valid options: {sorted(DEFAULTS)}")
-    o = {**DEFAULTS, **options}
-    for key in ("max_boxes", "max_depth", "samples_per_box", "batch", "initial_boxes", "volume_boxes", "max_report"):
-        v = o[key]
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-            raise InvalidInputError(f"sublevel option {key} must be an integer >= 0, got {v!r}")
-    if o["batch"] < 1 or o["max_boxes"] < 1 or o["initial_boxes"] < 1:
-        raise InvalidInputError("sublevel options batch, max_boxes and initial_boxes must be >= 1")
-    for key in ("time_limit", "rtol", "volume_rtol"):
-        v = o[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0 or not np.isfinite(v):
-            raise InvalidInputError(f"sublevel option {key} must be a number > 0, got {v!r}")
-    for key in ("affine", "mean_value", "smooth_softplus", "keep_leaves"):
-        if not isinstance(o[key], bool):
-            raise InvalidInputError(f"sublevel option {key} must be True or False, got {o[key]!r}")
-    if o["second_order"] not in (True, False, "auto"):
-        raise InvalidInputError(f"sublevel option second_order must be True, False or 'auto', got {o['second_order']!r}")
-    return o
+    """The options resolved by their declarations, :data:`SUBLEVEL_OPTIONS`."""
+    return validate(SUBLEVEL_OPTIONS, options, "sublevel")
 
 
 def _resolve(energy: Any, field: Any, box: Any, r_min: float | None) -> tuple[Problem, np.ndarray, np.ndarray, float, str]:
