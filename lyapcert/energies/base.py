@@ -145,9 +145,12 @@ class Energy(torch.nn.Module, ABC):
     has_gradient_norm_bound: ClassVar[bool] = False
     #: The family's keyword options, declared once (see :mod:`lyapcert.energies.option_spec`).
     option_spec: ClassVar[tuple[Option, ...]] = ()
-    #: ``p`` such that ``V`` and the intermediate quantities of ``gradV`` grow at most like
-    #: ``|x|^p``; it sets :attr:`far_threshold` (a family may compute it from its options).
-    far_power: int = 2
+    @property
+    def far_power(self) -> int:
+        """``p`` such that ``V`` and the intermediate quantities of ``gradV`` grow at most like
+        ``|x|^p``; it sets :attr:`far_threshold` (a family may compute it from its options, or
+        set it as a class attribute). 2 unless the family says otherwise."""
+        return 2
 
     def __init__(self, dim: int, *, dtype: torch.dtype = torch.float64, **options: Any) -> None:
         super().__init__()

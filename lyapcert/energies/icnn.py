@@ -158,6 +158,10 @@ class ICNNEnergy(Energy):
     """
 
     properties = EnergyProperties.convex_positive_definite(smoothness="C1")
+    # the options, set by Energy.__init__ from option_spec (annotated for the type checker)
+    hidden: tuple[int, ...]
+    eps: float
+    smoothing: float
     global_argument = "convex"
     option_spec = (
         Widths("hidden", (64, 64), non_empty=True, size=Size(_layer_entries, "W_k, b_k and U_k hold sum_k w_k (n + 1 + w_(k-1))")),

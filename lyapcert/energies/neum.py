@@ -109,6 +109,12 @@ class NEUMEnergy(Energy):
         convex=False,
         smoothness="Cinf",
     )
+    # the options, set by Energy.__init__ from option_spec (annotated for the type checker)
+    units: int
+    e: float
+    alpha: float
+    scale: float
+    _e1: torch.Tensor  # a buffer
     global_argument = "neum_rays"
     option_spec = (
         Integer("units", 10, minimum=1, size=Size(lambda n, c: c["units"] * (n + 4), "A = [A_0, A_1], b, w and c hold m (n + 4)")),

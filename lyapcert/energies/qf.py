@@ -32,6 +32,7 @@ class QuadraticEnergy(Energy):
     properties = EnergyProperties.convex_positive_definite()
     global_argument = "convex"
     option_spec = (Real("eps", 1e-3, above=0),)
+    eps: float  # the option, set by Energy.__init__ (annotated for the type checker)
     has_closed_form_grad = True
     has_gradient_norm_bound = True
     fit_methods = ("joint", "energy-first", "convex")

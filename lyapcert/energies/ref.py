@@ -70,7 +70,7 @@ import dataclasses
 import math
 from abc import abstractmethod
 from collections.abc import Callable
-from typing import Any, NamedTuple, final
+from typing import Any, NamedTuple, cast, final
 
 import casadi as ca
 import torch
@@ -178,6 +178,14 @@ class ReshapedEnergyBase(Energy):
         Real("tiny", 1e-100, above=0, below=1e-10),
         Real("lambda_min", 0.0, at_least=0),
     )
+    # the options, set by Energy.__init__ from option_spec (annotated for the type checker)
+    hidden: tuple[int, ...]
+    terms: int
+    rotation_hidden: tuple[int, ...]
+    activation: str
+    tiny: float
+    lambda_min: float
+    _e1: torch.Tensor  # a buffer
     has_closed_form_grad = True
     has_gradient_norm_bound = True
 
@@ -209,6 +217,10 @@ class ReshapedEnergyBase(Energy):
         self.register_buffer("_e1", e1, persistent=False)
 
     # ----------------------------------------------------------------- rotation f_R
+    def _rotation_net(self, i: int) -> MLP:
+        """The angle network ``f_theta_(i+1)`` (a ModuleList is typed as holding Modules)."""
+        return cast(MLP, self.rotation_nets[i])
+
     def rotation(self, x: torch.Tensor) -> torch.Tensor:
         """``y = f_R(x)`` (Algorithm 1) for ``x`` of shape ``(..., n)``."""
         flat, batch = self.as_points(x)
@@ -230,7 +242,7 @@ class ReshapedEnergyBase(Energy):
 
     def _angle_and_derivative(self, i: int, rs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(theta_i(r_s), theta_i'(r_s))`` in torch, by forward-mode differentiation."""
-        theta, dtheta = self.rotation_nets[i].forward_with_derivative(rs.unsqueeze(-1))
+        theta, dtheta = self._rotation_net(i).forward_with_derivative(rs.unsqueeze(-1))
         return theta.squeeze(-1), dtheta.squeeze(-1)
 
     # ----------------------------------------------------------------- scaling f_lambda
@@ -387,7 +399,7 @@ class ReshapedEnergyBase(Energy):
 
     def _casadi(self, x: Any) -> Any:
         cols = [x[i] for i in range(self.dim)]
-        rotate_pairs(cols, lambda i, rs: (self.rotation_nets[i].casadi(rs), None), ca)
+        rotate_pairs(cols, lambda i, rs: (self._rotation_net(i).casadi(rs), None), ca)
         y = ca.vertcat(*cols)
         r2 = ca.dot(y, y)
         away = r2 > self.tiny**2
@@ -422,8 +434,8 @@ class ReshapedEnergyBase(Energy):
         kind = ca.MX if isinstance(x, ca.MX) else ca.SX
 
         def angle(i: int, rs: Any) -> tuple[Any, Any]:
-            u = kind.sym("rs")
-            theta_u = self.rotation_nets[i].casadi(u)
+            u: Any = kind.sym("rs")  # SX or MX, as x: casadi types the two apart
+            theta_u = self._rotation_net(i).casadi(u)
             theta, dtheta = ca.Function("theta", [u], [theta_u, ca.jacobian(theta_u, u)])(rs)
             return theta, dtheta
 

@@ -91,7 +91,7 @@ def from_file_dict(obj: dict[str, Any], path: str | Path = "<dict>") -> Energy:
             f"{name!r} does not declare (its options are {sorted(defaults(cls.option_spec))}); the family was "
             "changed after the file was written"
         )
-    dtype = getattr(torch, str(obj["dtype"]), None)
+    dtype: Any = getattr(torch, str(obj["dtype"]), None)  # not a dtype: the constructor refuses it
     try:
         energy = cls(obj["dim"], dtype=dtype, **config)
     except (DimensionError, InvalidInputError) as exc:

@@ -108,6 +108,15 @@ class SOSEnergy(Energy):
         convex=False,
         smoothness="Cinf",
     )
+    # the options, set by Energy.__init__ from option_spec (annotated for the type checker)
+    degree: int
+    eps: float
+    # buffers (register_buffer in __init__)
+    _parent_idx: torch.Tensor
+    _var_idx: torch.Tensor
+    _deriv_idx: torch.Tensor
+    _deriv_coef: torch.Tensor
+    _pair_masks: torch.Tensor
     option_spec = (Integer("degree", 2, minimum=1, size=DEGREE_SIZE), Real("eps", 1e-3, above=0))
     global_argument = None  # no family argument: the general search
     has_closed_form_grad = True

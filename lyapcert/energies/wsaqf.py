@@ -62,6 +62,9 @@ class WSAQFEnergy(Energy):
     """
 
     properties = EnergyProperties.convex_positive_definite(smoothness="C1")
+    # the options, set by Energy.__init__ from option_spec (annotated for the type checker)
+    terms: int
+    eps: float
     global_argument = "convex"
     option_spec = (
         Integer("terms", 2, minimum=1, size=Size(lambda n, c: c["terms"] * (2 * n * n + n), "L_l, P_l and mu_l hold L (2n^2 + n)")),
