@@ -49,6 +49,8 @@ hooks:
   - docs/hooks/cli_reference.py
   # each energy family's declared properties, capabilities and options, from the registry
   - docs/hooks/energy_facts.py
+  # the declared options of audit, certify, the sublevel sets, certify_global and export_model
+  - docs/hooks/option_tables.py
   # notebooks/*.ipynb (where pytest runs them) as pages, with their committed outputs
   - docs/hooks/notebooks.py
   # API entries for functions that share their module's name (lyapcert.verify.audit, ...)

@@ -29,11 +29,8 @@ from __future__ import annotations
 from typing import Any, Mapping, Sequence
 
 from ..errors import UnknownNameError
-from ..options import (MAX_ENTRIES, MAX_LAYERS, Choice, Flag, Integer, Option, Real, Size, Widths, defaults,
-                       validate)
-
-__all__ = ["MAX_ENTRIES", "MAX_LAYERS", "Choice", "Flag", "Integer", "Option", "Real", "Size", "Widths", "defaults",
-           "resolve"]
+from ..options import (MAX_ENTRIES, MAX_LAYERS, Choice, Flag, Integer, Option, Real, Size, Widths,  # noqa: F401
+                       defaults, validate)  # re-exported: the families declare their options with them
 
 
 def resolve(spec: Sequence[Option], family: str, given: Mapping[str, Any], dim: int | None = None) -> dict[str, Any]:
