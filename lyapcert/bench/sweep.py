@@ -281,14 +281,13 @@ def _run_cells(specs: list[dict[str, Any]], finish: Callable[[dict[str, Any], di
     Ctrl-C themselves, are terminated."""
     own = executor is None
     children_before = set(mp.active_children())
-    if own:
-        executor = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
-                                          initargs=(os.getpid(),))
+    pool = executor if executor is not None else cf.ProcessPoolExecutor(
+        max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(os.getpid(),))
     futures: dict[cf.Future, dict[str, Any]] = {}
     try:
         with _sigint_ignored() if own else contextlib.nullcontext():  # our workers start with Ctrl-C ignored
             for spec in specs:
-                futures[executor.submit(run_cell, spec)] = spec
+                futures[pool.submit(run_cell, spec)] = spec
         for fut in cf.as_completed(futures):
             finish(futures[fut], _result_of(fut, futures[fut]))
     except BaseException:
@@ -299,7 +298,7 @@ def _run_cells(specs: list[dict[str, Any]], finish: Callable[[dict[str, Any], di
         raise
     finally:
         if own:
-            executor.shutdown(wait=True, cancel_futures=True)
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _result_of(fut: cf.Future, spec: dict[str, Any]) -> dict[str, Any]:

@@ -27,6 +27,7 @@ import sys
 import threading
 from collections.abc import Sequence
 from types import ModuleType
+from typing import Any, NoReturn
 
 #: The sub-commands, in the order ``lyapcert --help`` lists them; each is the module of its name.
 COMMANDS = ("fit", "diagnose", "audit", "export", "bench", "tables")
@@ -61,7 +62,7 @@ class OneLineParser(argparse.ArgumentParser):
     """An argparse parser whose usage errors are one line, ``<prog>: error: <message> (see
     <prog> --help)``, with exit status 2, like every other user mistake."""
 
-    def error(self, message: str):  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
@@ -90,7 +91,7 @@ def _interrupted_at_start_up(signum: int, frame: object) -> None:
     os._exit(130)
 
 
-def _exit_on_interrupt() -> object:
+def _exit_on_interrupt() -> Any:
     """Make SIGINT end the process at once (:func:`_interrupted_at_start_up`) while torch,
     CasADi and numpy are imported, and return the handler to restore (None off the main thread,
     where no handler can be set).

@@ -47,7 +47,7 @@ def run_folder(path: str | Path) -> Path:
     return path if path.is_dir() else path.parent
 
 
-def read_summary(path: Path, model_hash: str) -> dict[str, Any] | None:
+def read_summary(path: Path, model_hash: str | None) -> dict[str, Any] | None:
     """The run's ``summary.json`` (None when there is none), checked to be about the model
     hashed ``model_hash``.
 
@@ -65,7 +65,7 @@ def read_summary(path: Path, model_hash: str) -> dict[str, Any] | None:
         raise RunFileError(f"{path} holds a JSON {type(summary).__name__}, expected the object lyapcert fit writes")
     saved = summary.get("model_sha256")
     if saved is not None and saved != model_hash:
-        raise RunFileError(f"{path} is about the model {str(saved)[:12]}, but the run's model.pt is {model_hash[:12]} "
+        raise RunFileError(f"{path} is about the model {str(saved)[:12]}, but the run's model.pt is {str(model_hash)[:12]} "
                            f"(the files of two runs mixed?): re-fit the run (lyapcert fit --force) or remove it")
     return summary
 

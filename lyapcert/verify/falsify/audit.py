@@ -146,6 +146,16 @@ class _AuditState:
     def diameter(self) -> float:
         return float(np.linalg.norm(self.hi - self.lo))
 
+    @property
+    def grid_stage(self) -> _Grid:  # the grid and the scales, for the stages after the grid stage
+        assert self.grid is not None, "the audit's grid stage has not run"
+        return self.grid
+
+    @property
+    def scales(self) -> C.Scales:
+        assert self.sc is not None, "the audit's grid stage has not measured the scales"
+        return self.sc
+
 
 def _prepare(energy: Any, field: Any, domain: Any, opt: dict[str, Any]) -> _AuditState:
     """The problem, the box, ``r_min``, the far radius and an empty result per condition."""
@@ -204,7 +214,7 @@ def _evaluate_grid(st: _AuditState) -> None:
 def _twin_difference(st: _AuditState) -> float:
     """Largest relative difference of ``V`` (and ``Vdot``) between the CasADi twin, which
     IPOPT searches, and the torch model, at up to 64 random grid points."""
-    X, terms = st.grid.X, st.grid.terms
+    X, terms = st.grid_stage.X, st.grid_stage.terms
     idx = st.rng.choice(X.shape[0], size=min(64, X.shape[0]), replace=False)
     twin = st.prob.casadi_terms(X[idx], chunk=len(idx), mode="serial")
     diffs = []
@@ -219,7 +229,7 @@ def _twin_difference(st: _AuditState) -> float:
 # =============================================================== stage 2: exact checks
 def _exact_checks(st: _AuditState) -> None:
     """``|V(0)| <= zero_rtol Vtyp``, ``|f(0)| <= zero_rtol F`` and finiteness on the grid."""
-    n, sc, res = st.prob.n, st.sc, st.results
+    n, sc, res = st.prob.n, st.scales, st.results
     at0 = st.prob.recheck(np.zeros((1, n)))
     if "positivity" in res:
         V0 = float(at0["V"][0])
@@ -241,9 +251,9 @@ def _exact_checks(st: _AuditState) -> None:
 def _check_finite(st: _AuditState, res: ConditionResult) -> None:
     """Count the grid points with a non-finite term; those still non-finite when re-checked
     (at most ``GRID_RECHECK``) are counterexamples."""
-    X = st.grid.X
+    X = st.grid_stage.X
     res.grid_points = int(X.shape[0])
-    bad = np.flatnonzero(~st.grid.finite)
+    bad = np.flatnonzero(~st.grid_stage.finite)
     res.grid_violations = int(bad.size)
     res.margin = float(bad.size / X.shape[0])
     if bad.size:
@@ -261,7 +271,7 @@ def _sample_shells(st: _AuditState) -> None:
         D = directions(n, max(opt["sphere_samples"], 2), st.rng)
         P = np.vstack([rho * D for rho in st.r_min * np.array([1.0, 0.1, 0.01])])
         t_s = st.prob.grid_terms(P, opt["grid_backend"])[0]
-        st.samples["local_positivity"] = (P, C.scores("local_positivity", P, t_s, st.sc, st.prob.guard))
+        st.samples["local_positivity"] = (P, C.scores("local_positivity", P, t_s, st.scales, st.prob.guard))
         with np.errstate(divide="ignore", invalid="ignore"):
             st.results["local_positivity"].extra["c_sampled"] = float(np.nanmin(t_s["V"] / np.einsum("ij,ij->i", P, P)))
     if "growth" in st.results:
@@ -280,7 +290,7 @@ def _push_far_shell(st: _AuditState) -> tuple[np.ndarray, np.ndarray]:
         P = st.far_radius * D
         t_s = st.prob.grid_terms(P, opt["grid_backend"])[0]
         vmin = float(np.nanmin(t_s["V"])) if np.isfinite(t_s["V"]).any() else -np.inf
-        if vmin > 2 * st.sc.Vmax or st.far_radius * 10 > opt["far_factor_max"] * corner * (1 + 1e-12):
+        if vmin > 2 * st.scales.Vmax or st.far_radius * 10 > opt["far_factor_max"] * corner * (1 + 1e-12):
             break
         st.far_radius *= 10
     st.results["growth"].extra["far_factor_used"] = st.far_radius / corner
@@ -290,7 +300,7 @@ def _push_far_shell(st: _AuditState) -> tuple[np.ndarray, np.ndarray]:
 # =============================================================== stage 4: local searches
 def _local_searches(st: _AuditState) -> None:
     """IPOPT from the worst points of each condition (see the module docstring)."""
-    opt, prob, grid = st.opt, st.prob, st.grid
+    opt, prob, grid = st.opt, st.prob, st.grid_stage
     st.do_local = opt["local"] and (opt["top_k"] + opt["random_starts"]) > 0
     st.ipopts = ipopt_options(opt["max_iter"], opt["ipopt_options"])
     st.finals = {c: empty_run(prob.n) for c in st.results}
@@ -317,10 +327,10 @@ def _local_searches(st: _AuditState) -> None:
 
 def _score_grid(st: _AuditState) -> None:
     """Scores of the box conditions on the grid (NaN inside the ball and where not finite)."""
-    grid = st.grid
+    grid = st.grid_stage
     for name in ("positivity", "decrease", "critical_point", "guard"):
         if name in st.results:
-            s = C.scores(name, grid.X, grid.terms, st.sc, st.prob.guard)
+            s = C.scores(name, grid.X, grid.terms, st.scales, st.prob.guard)
             s[~grid.outside | ~grid.finite] = np.nan
             st.grid_scores[name] = s
             st.results[name].grid_points = int((grid.outside & grid.finite).sum())
@@ -330,7 +340,7 @@ def _score_grid(st: _AuditState) -> None:
 def _box_objective(st: _AuditState, name: str, r2: Any) -> Any:
     """What IPOPT minimises for a box condition other than decrease: minus its score, up to
     a monotone change (squares, where the score has a norm)."""
-    prob, sc = st.prob, st.sc
+    prob, sc = st.prob, st.scales
     if name == "positivity":
         return prob.V / (sc.kappa * r2)
     if name == "critical_point":
@@ -356,7 +366,7 @@ def _search(st: _AuditState, name: str, objective: Any, constraints: list[tuple[
 def _search_decrease(st: _AuditState, starts: np.ndarray, r2: Any) -> None:
     """Maximise ``Vdot / (nu |x|^2)``: for a StableDynamics field on the smooth piece of Eq. 5
     each start lies in (the pieces share their boundary), else ``Vdot`` itself."""
-    prob, nu, r_min, lo, hi = st.prob, st.sc.nu, st.r_min, st.lo, st.hi
+    prob, nu, r_min, lo, hi = st.prob, st.scales.nu, st.r_min, st.lo, st.hi
     symbol = "MX" if st.opt["nlp_symbol"] in ("auto", "MX") else "SX"
     pieces = prob.stable_dynamics_pieces(symbol)
     if pieces is None:
@@ -385,7 +395,7 @@ def _polish_critical_points(st: _AuditState) -> None:
     prob, run = st.prob, st.finals["critical_point"]
     P = run.points
     tP = prob.casadi_terms(P, chunk=max(1, P.shape[0]), mode="serial")
-    near = C.scores("critical_point", P, tP, st.sc, prob.guard) >= -1e-3
+    near = C.scores("critical_point", P, tP, st.scales, prob.guard) >= -1e-3
     if near.any():
         H, _ = ca.hessian(prob.V, prob.x)
         gh = ca.Function("gh", [prob.x], [prob.gradV, H])
@@ -401,22 +411,22 @@ def _search_small_shell(st: _AuditState, r2: Any) -> None:
     starts = np.vstack([P[spread_top(P, s, opt["top_k"], 0.3 * r_min)], shell])
     st.results["local_positivity"].starts = starts.shape[0]
     inf = np.full(n, np.inf)
-    _search(st, "local_positivity", st.prob.V / (st.sc.kappa * r2), [(r2, (0.01 * r_min) ** 2, r_min**2)], starts, -inf, inf)
+    _search(st, "local_positivity", st.prob.V / (st.scales.kappa * r2), [(r2, (0.01 * r_min) ** 2, r_min**2)], starts, -inf, inf)
 
 
 def _sharpen_vmax(st: _AuditState) -> None:
     """Raise ``Vmax`` (the largest ``V`` on the box) by maximising ``V`` from the three
     highest grid points; the solves count to the growth condition."""
-    grid, prob, lo, hi = st.grid, st.prob, st.lo, st.hi
+    grid, prob, lo, hi = st.grid_stage, st.prob, st.lo, st.hi
     top = np.argsort(-np.where(grid.finite, grid.terms["V"], -np.inf))[:3]
     t = time.perf_counter()
-    s_max = LocalSearch(prob.x, -prob.V / max(abs(st.sc.Vmax), 1e-300), [], st.ipopts, "audit_growth_vmax")
+    s_max = LocalSearch(prob.x, -prob.V / max(abs(st.scales.Vmax), 1e-300), [], st.ipopts, "audit_growth_vmax")
     run_max = s_max.run(grid.X[top], lo, hi, st.opt["local_mode"])
     if run_max.points.size:
         vm = prob.recheck(np.clip(run_max.points, lo, hi))["V"]
         vm = vm[np.isfinite(vm)]
-        if vm.size and vm.max() > st.sc.Vmax:
-            st.sc.Vmax = float(vm.max())
+        if vm.size and vm.max() > st.scales.Vmax:
+            st.scales.Vmax = float(vm.max())
     solves = LocalRun(np.zeros((0, prob.n)), run_max.successes, run_max.failures, run_max.statuses)
     st.finals["growth"] = st.finals["growth"].merge(solves)
     st.results["growth"].seconds += time.perf_counter() - t
@@ -426,14 +436,14 @@ def _search_far_shell(st: _AuditState, r2: Any) -> None:
     """Score the far shell against the final ``Vmax`` and minimise ``V`` on it."""
     opt, n, R = st.opt, st.prob.n, st.far_radius
     P, V = st.far_shell
-    s = C.scores("growth", P, {"V": V}, st.sc, st.prob.guard)
+    s = C.scores("growth", P, {"V": V}, st.scales, st.prob.guard)
     st.samples["growth"] = (P, s)
     if st.do_local:
         starts = np.vstack([P[spread_top(P, s, opt["top_k"], 0.05 * R)],
                             R * directions(n, max(opt["random_starts"], 1), st.rng)[: opt["random_starts"]]])
         st.results["growth"].starts = starts.shape[0]
         inf = np.full(n, np.inf)
-        _search(st, "growth", st.prob.V / max(abs(st.sc.Vmax), 1e-300), [(r2, R**2, R**2)], starts, -inf, inf)
+        _search(st, "growth", st.prob.V / max(abs(st.scales.Vmax), 1e-300), [(r2, R**2, R**2)], starts, -inf, inf)
 
 
 # =============================================================== stage 5: re-check
@@ -473,7 +483,7 @@ def _candidates(st: _AuditState, name: str, res: ConditionResult) -> tuple[list[
     cand: list[np.ndarray] = []
     src: list[str] = []
     if name in st.grid_scores:
-        points, s, source = st.grid.X, st.grid_scores[name], "grid"
+        points, s, source = st.grid_stage.X, st.grid_scores[name], "grid"
     elif name in st.samples:
         (points, s), source = st.samples[name], "sphere"
         res.grid_points = int(points.shape[0])
@@ -501,9 +511,9 @@ def _recheck_condition(st: _AuditState, name: str, res: ConditionResult) -> None
         return
     P = np.vstack(cand)
     chk = st.prob.recheck(P)
-    s = C.scores(name, P, chk, st.sc, st.prob.guard)
+    s = C.scores(name, P, chk, st.scales, st.prob.guard)
     if name == "growth":
-        res.extra.update({"far_radius": st.far_radius, "Vmax_on_box": st.sc.Vmax})
+        res.extra.update({"far_radius": st.far_radius, "Vmax_on_box": st.scales.Vmax})
     valid = np.isfinite(s)
     if valid.any():
         _record_margin(name, res, P, s, chk, valid)
@@ -541,7 +551,7 @@ def _report(st: _AuditState, seconds: float) -> AuditReport:
     settings = {k: v for k, v in opt.items() if k != "ipopt_options"}
     settings["ipopt_options"] = dict(st.ipopts)
     settings["domain_rule"] = st.domain_rule
-    sc = st.sc
+    sc = st.scales
     return AuditReport(
         verdict=VERDICT_FOUND if found else VERDICT_NONE,
         conditions=list(results),

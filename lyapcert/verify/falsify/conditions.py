@@ -74,8 +74,9 @@ class Tolerances:
     zero_rtol: float
 
 
-def describe(name: str, tol: Tolerances, r_min: float, far_factor: float, guard: Any) -> dict[str, str]:
-    """Human-readable description, score, criterion and value of a condition."""
+def describe(name: str, tol: Tolerances, r_min: float, far_factor: float, guard: Any) -> dict[str, Any]:
+    """Human-readable description, score, criterion and value of a condition (strings, typed Any: they
+    are :class:`ConditionResult`'s keywords)."""
     table = {
         "positivity": (
             "V(x) > 0 for x != 0 on the box outside the ball, and V(0) = 0",
