@@ -209,7 +209,7 @@ def test_critical_point_search_finds_a_planted_critical_point():
     """The unique-minimum check can fail: on a paper-faithful REF with lambda = 0 at r = 1 it
     finds gradV = 0 away from the target."""
     V = make("ref_paper", 2)
-    from test_ref_propositions import plant_vanishing_lambda
+    from tests.energies.test_ref import plant_vanishing_lambda
 
     plant_vanishing_lambda(V, radius=1.0)
     assert _min_gradient_ratio(V, 2, seed=0) < 1e-6

@@ -122,7 +122,7 @@ def test_needle_missed_by_coarse_grid_found_by_local_search():
 
 
 def plant_vanishing_lambda(V, radius):
-    """As tests/test_ref_propositions.py: omega = alpha = 1, beta = -radius, so that the
+    """As tests/energies/test_ref.py: omega = alpha = 1, beta = -radius, so that the
     paper-faithful REF has lambda = 5 tanh(r - radius) = 0 on the sphere |x| = radius."""
     with torch.no_grad():
         w, b = V.direction_nets.weights[-1], V.direction_nets.biases[-1]
