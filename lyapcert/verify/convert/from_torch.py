@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import copy
 import operator
+from collections.abc import Callable
 from typing import Any
 
 import casadi as ca
@@ -215,7 +216,7 @@ class _Converter:
         if isinstance(mod, torch.nn.Linear):
             y = ca.mtimes(x, ca.DM(mod.weight.detach().numpy().T))
             return y + _constant(mod.bias) if mod.bias is not None else y
-        simple = {"Tanh": ca.tanh, "ReLU": UNARY["relu"], "Sigmoid": sigmoid, "SiLU": UNARY["silu"],
+        simple: dict[str, Callable[[Any], Any]] = {"Tanh": ca.tanh, "ReLU": UNARY["relu"], "Sigmoid": sigmoid, "SiLU": UNARY["silu"],
                   "Softsign": UNARY["softsign"], "Identity": lambda v: v, "Flatten": lambda v: v, "Dropout": lambda v: v}
         if kind.__name__ in simple:
             return simple[kind.__name__](x)

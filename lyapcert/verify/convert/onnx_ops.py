@@ -279,12 +279,12 @@ def _slice(args: list, attrs: dict) -> Any:
     if not _symbolic(v):
         a = np.asarray(v)
         for st, en, ax, sp in zip(starts, ends, axes, steps):
-            a = np.take(a, slice_indices(a.shape[int(ax)], st, en, sp), axis=int(ax))
+            a = np.take(a, slice_indices(a.shape[int(ax)], int(st), int(en), int(sp)), axis=int(ax))
         return a
     if list(axes) not in ([1], [-1]):
         raise UnsupportedOnnxError(f"from_onnx: Slice over axes {axes.tolist()} of the state is not covered (only the "
                                    f"feature axis)")
-    cols = slice_indices(v.shape[1], starts[0], ends[0], steps[0])
+    cols = slice_indices(v.shape[1], int(starts[0]), int(ends[0]), int(steps[0]))
     if not cols:
         raise UnsupportedOnnxError("from_onnx: a Slice of the state that keeps no column is not covered")
     return v[0, cols]

@@ -157,6 +157,14 @@ def _number(v: Any, what: str) -> float | None:
     raise UnsupportedTorchError(f"from_torch: {what} must be a Python number; got {type(v).__name__}")
 
 
+def _real(v: Any, what: str) -> float:
+    """A parameter that must be a number (None too is refused, by name)."""
+    number = _number(v, what)
+    if number is None:
+        raise UnsupportedTorchError(f"from_torch: {what} must be a Python number; got NoneType")
+    return float(number)
+
+
 def times(a: Any, b: Any) -> Any:
     if isinstance(a, (int, float)) or isinstance(b, (int, float)):
         return a * b
@@ -177,7 +185,7 @@ def power(a: Any, p: Any) -> Any:
 
 def apply(op: str, b: dict[str, Any], what: str) -> Any:
     """The value of op ``op`` on bound arguments ``b``."""
-    x = b.get("input")
+    x: Any = b.get("input")  # None for cat (its operands are "tensors")
     if op in ("add", "sub"):
         other = b["other"] if b.get("alpha", 1) == 1 else times(_number(b["alpha"], "alpha"), b["other"])
         return x + other if op == "add" else x - other
@@ -195,11 +203,11 @@ def apply(op: str, b: dict[str, Any], what: str) -> Any:
     if op in UNARY:
         return UNARY[op](x)
     if op == "softplus":
-        return softplus(x, float(_number(b["beta"], "beta")), float(_number(b["threshold"], "threshold")))
+        return softplus(x, _real(b["beta"], "beta"), _real(b["threshold"], "threshold"))
     if op == "leaky_relu":
-        return leaky_relu(x, float(_number(b["negative_slope"], "negative_slope")))
+        return leaky_relu(x, _real(b["negative_slope"], "negative_slope"))
     if op == "elu":
-        return elu(x, float(_number(b["alpha"], "alpha")))
+        return elu(x, _real(b["alpha"], "alpha"))
     if op == "hardtanh":
         return clamp(x, _number(b["min_val"], "min_val"), _number(b["max_val"], "max_val"))
     if op == "clamp":

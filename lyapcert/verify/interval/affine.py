@@ -267,7 +267,8 @@ def _d_inv_of(g):
 
 
 def _one_plus_sq(l, h):
-    return i_add(*i_sq(l, h), 1.0, 1.0)
+    sl, sh = i_sq(l, h)
+    return i_add(sl, sh, 1.0, 1.0)
 
 
 def _one_minus_sq(l, h):

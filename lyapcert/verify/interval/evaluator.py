@@ -265,6 +265,10 @@ class _Compiler:
     def compile(self) -> Program:
         fn, prog, held, vid_of, origin, const_of = self.fn, self.prog, self.held, self.vid_of, self.origin, self.const_of
         op_id, op_inputs, op_outputs, counts = fn.instruction_id, fn.instruction_input, fn.instruction_output, self.op_counts
+        instr: Instruction | None
+        o: int | None
+        in_vids: tuple[int, ...]
+        value: float | None
         for k in range(fn.n_instructions()):
             op = op_id(k)
             name = OP_NAMES.get(op) or f"OP_<{op}>"
@@ -281,7 +285,8 @@ class _Compiler:
                 for j in instr.inputs:
                     if j in held:
                         prog.append(Constant(j, held.pop(j)))
-                held.pop(o, None)
+                if o is not None:  # (None, an output, is never a key of held)
+                    held.pop(o, None)
                 prog.append(instr)
             if o is None:
                 continue
@@ -289,13 +294,14 @@ class _Compiler:
             if name == "OP_ASSIGN":
                 new_const = const_of.get(ins[0])
             else:
-                new_const = value if name == "OP_CONST" and math.isfinite(value) else None
+                new_const = value if name == "OP_CONST" and value is not None and math.isfinite(value) else None
             vid = k
             if name == "OP_ASSIGN" and in_vids and in_vids[0] in origin:
                 vid = in_vids[0]  # a copy is the same value
             else:
                 origin[vid] = (name, (value,) if name == "OP_CONST" else in_vids)
                 if name == "OP_IF_ELSE_ZERO":
+                    assert isinstance(instr, IfElseZero)  # what _emit makes of OP_IF_ELSE_ZERO
                     self.ifz_of[vid] = instr
             vid_of[o] = vid
             if new_const is None:
@@ -317,8 +323,10 @@ class _Compiler:
             p = int(self.in_pos[ins[0]][ins[1]])
             return Input(o, ins[0], p, int(1 + self.offsets[ins[0]] + p))
         if name == "OP_CONST":
+            assert c is not None  # compile() passes the constant of every OP_CONST
             if math.isfinite(c):
-                return self._hold(o, c)
+                self._hold(o, c)
+                return None
             # e.g. 1/0 folded by casadi: not a real number; the box is flagged undefined
             return NonFiniteConstant(o, *_non_finite_bounds(c))
         if name == "OP_ASSIGN":
@@ -350,6 +358,7 @@ class _Compiler:
             return ZeroOf(o, a)
         if name == "OP_MUL" and (ca_ is not None) != (cb is not None):
             c, x = (ca_, b) if ca_ is not None else (cb, a)
+            assert c is not None  # exactly one operand is a constant
             return Scale(o, x, c, divide=False)
         if name == "OP_DIV" and cb is not None and ca_ is None and cb != 0.0:
             return Scale(o, a, cb, divide=True)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 
@@ -77,7 +77,7 @@ class Registers:
         self.out_hi = [np.zeros((m, boxes)) for m in out_numel]
         self.out_defined = [np.ones((m, boxes), dtype=bool) for m in out_numel]
         self.out_continuous = [np.ones((m, boxes), dtype=bool) for m in out_numel]
-        self.out_forms = None
+        self.out_forms: list[tuple[np.ndarray, np.ndarray]] | None = None
         if affine:
             self.out_forms = [(np.zeros((m, n_sym + 1, boxes)), np.zeros((m, boxes))) for m in out_numel]
         self.boxes, self.n_sym = boxes, n_sym
@@ -93,7 +93,7 @@ class Registers:
         self.materialise(regs)
         return tuple(v for j in regs for v in (self.lo[j], self.hi[j]))
 
-    def form_or_constant(self, j: int, value) -> tuple:
+    def form_or_constant(self, j: int, value) -> tuple[Any, Any]:
         """``(Z, r)`` of register ``j``; a constant (``value``) becomes a form with no noise terms."""
         if self.form[j] is not None:
             return self.form[j], self.radius[j]
@@ -132,6 +132,8 @@ class Instruction(ABC):
     """One SX instruction writing register ``out`` from the registers ``inputs``."""
 
     __slots__ = ("out", "inputs")
+    out: int  # typed here (slots carry no types); an Output writes no register: its out is None, never read
+    inputs: tuple[int, ...]
 
     @abstractmethod
     def interval(self, regs: Registers) -> None:
@@ -251,7 +253,7 @@ class Output(Instruction):
     __slots__ = ("k", "p")
 
     def __init__(self, a: int, k: int, p: int) -> None:
-        self.out, self.inputs, self.k, self.p = None, (a,), k, p
+        self.out, self.inputs, self.k, self.p = None, (a,), k, p  # type: ignore[assignment]  # no register written: out is never read
 
     def interval(self, regs: Registers) -> None:
         a, k, p = self.inputs[0], self.k, self.p
@@ -264,7 +266,7 @@ class Output(Instruction):
     def affine(self, regs: Registers) -> None:
         regs.materialise(self.inputs)
         self.interval(regs)
-        a, (Z, r) = self.inputs[0], regs.out_forms[self.k]
+        a, (Z, r) = self.inputs[0], cast("list", regs.out_forms)[self.k]  # a list: affine() runs on Registers(affine=True)
         if regs.form[a] is None:
             Z[self.p, 0] = regs.lo[a]
         else:
@@ -350,7 +352,7 @@ class LinearUnary(Unary):
         regs.set_form(self.out, *self.linear_map(regs.form[a], regs.radius[a]))
 
     @abstractmethod
-    def linear_map(self, Z, r) -> tuple:
+    def linear_map(self, Z, r) -> tuple[Any, Any]:
         """The operand's affine form ``(Z, r)`` mapped by this instruction's linear function."""
 
 
@@ -372,7 +374,7 @@ class Scale(LinearUnary):
         C = regs.continuous
         C[o] = C[a]
 
-    def linear_map(self, Z, r) -> tuple:
+    def linear_map(self, Z, r) -> tuple[Any, Any]:
         return af.divided_form(Z, r, self.c) if self.divide else af.scaled_form(Z, r, self.c)
 
 
@@ -385,7 +387,7 @@ class Negate(LinearUnary):
         super().__init__(out, a, f, False, False)
         self.double = double
 
-    def linear_map(self, Z, r) -> tuple:
+    def linear_map(self, Z, r) -> tuple[Any, Any]:
         return (2.0 * Z, 2.0 * r) if self.double else (-Z, r)
 
 
@@ -451,7 +453,7 @@ class Binary(Arithmetic):
         u, v = C[a], C[b]
         C[o] = v if u is None else u if v is None else u & v
 
-    def operands(self, regs: Registers, pre: tuple) -> tuple:
+    def operands(self, regs: Registers, pre: tuple) -> tuple[Any, Any, Any, Any]:
         """``(Za, ra, Zb, rb)``; a constant operand as a form with no noise terms."""
         return (*regs.form_or_constant(self.a, pre[0]), *regs.form_or_constant(self.b, pre[2]))
 
@@ -534,6 +536,7 @@ class IfElseZero(Instruction):
     what the selection needs)."""
 
     __slots__ = ("slot",)
+    slot: int | None
 
     def __init__(self, out: int, c: int, y: int) -> None:
         self.out, self.inputs, self.slot = out, (c, y), None

@@ -71,7 +71,7 @@ def _rebuild_smooth(fn: Any) -> tuple[Any, int]:
             continue
         if name == "OP_INPUT":
             e = ins_sym[i[0]].nz[i[1]]
-            org = (name, ())
+            org: tuple[str, tuple] = (name, ())
         elif name == "OP_CONST":
             c = float(fn.instruction_constant(k))
             e = ca.SX(c)

@@ -415,3 +415,20 @@ def test_certify_global_rechecks_a_converted_pair_and_never_proves_it_on_r_n(mon
     monkeypatch.setitem(sys.modules["lyapcert.verify.convert.torch_ops"].UNARY, "relu", lambda v: 0 * ca.fmax(v, 0))
     with pytest.raises(InvalidInputError, match="certify_global: the converted energy was re-checked"):
         certify_global((from_torch(KinkFarOut(), 2), f), time_limit=1, falsifier_samples=0, rho_inf=1e3)
+
+
+class NoneParameter(torch.nn.Module):
+    def __init__(self, fn, **kwargs):
+        super().__init__()
+        self.fn, self.kwargs = fn, kwargs
+
+    def forward(self, x):
+        return self.fn(x, **self.kwargs).sum(-1)
+
+
+@pytest.mark.parametrize("fn, name", [(torch.nn.functional.leaky_relu, "negative_slope"), (torch.nn.functional.elu, "alpha")])
+def test_a_number_parameter_given_as_none_is_refused_by_name(fn, name):
+    # torch.fx traces these calls without checking their arguments; float(None) used to surface as
+    # "cannot rebuild node ...: float() argument must be ..." (a DimensionError naming no parameter)
+    with pytest.raises(UnsupportedTorchError, match=f"{name} must be a Python number; got NoneType"):
+        from_torch(NoneParameter(fn, **{name: None}), 2)
