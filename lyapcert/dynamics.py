@@ -179,7 +179,7 @@ class StableDynamics(torch.nn.Module):
                  "center": center, "grad_method": grad_method}
         self.energy = energy
         self.dim = energy.dim
-        self.config = {"hidden": [int(h) for h in hidden], "activation": activation}
+        self.config: dict[str, Any] = {"hidden": [int(h) for h in hidden], "activation": activation}
         self.config.update({key: FIELD_OPTIONS[key](value) for key, value in given.items()})
         self.net = MLP(self.dim, self.config["hidden"], self.dim, activation, energy.dtype)
 

@@ -32,7 +32,7 @@ from .torch_files import few, read_weights_only
 MODEL_FORMAT = "lyapcert-model/1"
 ENERGY_FORMAT = "lyapcert-energy/1"
 #: The entries of a model file (:meth:`StableDynamics.to_file_dict`) and their types.
-MODEL_ENTRIES = {"format": str, "energy": dict, "config_json": str, "net_state_dict": dict, "extra_json": str}
+MODEL_ENTRIES: dict[str, type] = {"format": str, "energy": dict, "config_json": str, "net_state_dict": dict, "extra_json": str}
 #: The entries of an energy file (:meth:`Energy.to_file_dict`, also a model file's ``energy``).
 ENERGY_ENTRIES = {"format": str, "family": str, "dim": int, "dtype": str, "config_json": str, "state_dict": dict}
 #: The dtypes an energy is saved in.

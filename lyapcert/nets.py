@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import casadi as ca
 import numpy as np
@@ -119,6 +119,11 @@ class MLP(_Activated):
             x = self._act(layer(x))
         return self.layers[-1](x)
 
+    def linears(self) -> list[torch.nn.Linear]:
+        """:attr:`layers` typed: each is the ``nn.Linear`` built in ``__init__`` (a ``ModuleList``
+        reads as plain modules to a type checker)."""
+        return [cast(torch.nn.Linear, layer) for layer in self.layers]
+
     def forward_with_derivative(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(N(x), dN/dx)`` for a network of one input, ``x`` of shape ``(N, 1)``.
 
@@ -126,23 +131,24 @@ class MLP(_Activated):
         weight column itself (no product needed), so the derivative costs one extra matrix
         product per further layer. Used for the rotation-angle networks ``theta_i(r_s)``.
         """
-        if self.layers[0].in_features != 1:
-            raise DimensionError(f"forward_with_derivative needs a one-input network, got {self.layers[0].in_features} inputs")
+        layers = self.linears()
+        if layers[0].in_features != 1:
+            raise DimensionError(f"forward_with_derivative needs a one-input network, got {layers[0].in_features} inputs")
         act = self.activation
         dx = None
-        for layer in self.layers[:-1]:
+        for layer in layers[:-1]:
             z = layer(x)
             x = self._act(z)
             tangent = layer.weight.T if dx is None else dx @ layer.weight.T
             dx = tangent * _torch_activation_derivative(act, z, x)
-        last = self.layers[-1]
+        last = layers[-1]
         if dx is None:  # no hidden layer: an affine map
             return last(x), last.weight.T.expand(x.shape[0], -1)
         return last(x), dx @ last.weight.T
 
     def casadi(self, x: Any) -> Any:
         """The same network on a CasADi column ``x`` of shape ``(n_in, 1)``."""
-        for i, layer in enumerate(self.layers):
+        for i, layer in enumerate(self.linears()):
             x = ca.mtimes(ca.DM(_as_np(layer.weight)), x) + ca.DM(_as_np(layer.bias))
             if i < len(self.layers) - 1:
                 x = casadi_activation(self.activation, x)

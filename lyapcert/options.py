@@ -29,7 +29,8 @@ from __future__ import annotations
 import dataclasses
 import math
 from abc import ABC, abstractmethod
-from typing import Any, Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -81,7 +82,7 @@ class Size:
     what: str
 
 
-def _size_issue(opt: "Option", size: "Size | None", owner: str, dim: int, config: Mapping[str, Any]) -> str | None:
+def _size_issue(opt: Option, size: Size | None, owner: str, dim: int, config: Mapping[str, Any]) -> str | None:
     """The one-line refusal of ``config[opt.name]`` when its allocation exceeds :data:`MAX_ENTRIES`."""
     if size is None:
         return None
@@ -362,9 +363,10 @@ def validate(declarations: Sequence[Option], given: Mapping[str, Any], owner: st
         if not opt.accepts(value):
             raise refusal(opt, value, owner)
         config[opt.name] = opt.normalise(value) if normalise else value
-    # the options given first: of two that size the same tensors (REF's hidden and terms), the one set is named
-    for opt in sorted(declarations, key=lambda o: o.name not in given) if dim is not None else ():
-        issue = opt.size_issue(owner, dim, config)
-        if issue:
-            raise InvalidInputError(issue)
+    if dim is not None:
+        # the options given first: of two that size the same tensors (REF's hidden and terms), the one set is named
+        for opt in sorted(declarations, key=lambda o: o.name not in given):
+            issue = opt.size_issue(owner, dim, config)
+            if issue:
+                raise InvalidInputError(issue)
     return config

@@ -103,7 +103,7 @@ def rollout(
     traj = torch.stack(history).numpy()  # (S, L, n)
     paths, times = [], []
     for i in range(x0.shape[0]):
-        last = int(min(stop_step[i], len(history) - 1))
+        last = min(int(stop_step[i]), len(history) - 1)
         paths.append(traj[: last + 1, i].copy())
         times.append(np.arange(last + 1) * dt)
     final = np.array([np.linalg.norm(p[-1]) for p in paths])

@@ -106,7 +106,7 @@ class SweepSettings:
     @classmethod
     def small(cls, **overrides: Any) -> SweepSettings:
         """CI-sized settings: 30 epochs, o = [32, 32], downsample 20, a tiny audit."""
-        base = dict(epochs=30, polish_iterations=10, downsample=20, curated_downsample=4, hidden=[32, 32], energy_iterations=30,
+        base: dict[str, Any] = dict(epochs=30, polish_iterations=10, downsample=20, curated_downsample=4, hidden=[32, 32], energy_iterations=30,
                     horizon_factor=1.5, audit_budget=400, audit_top_k=1, audit_random_starts=1, audit_max_iter=20)
         base.update(overrides)
         return cls(**base)

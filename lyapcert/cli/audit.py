@@ -33,32 +33,44 @@ exit status 1.
 from __future__ import annotations
 
 import argparse
+import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
 from ..atomic import check_writable
 from ..data import Demonstrations
 from ..errors import InvalidInputError
+from ..options import by_name
 from ..run import Run, RunInfo
 from ..run.folder import demonstrations_of, domain_from_info, read_demonstrations, run_folder
 from ..verify import audit, certify, certify_global
-from ..options import by_name
 from ..verify.boxproof.proof import CERTIFY_OPTIONS
 from ..verify.core.norms import scaled_diameter
 from ..verify.falsify.options import AUDIT_OPTIONS
-from .common import (HelpFormatter, add_figure_format, box_bounds, check_out_dir, figure_formats,
-                     join_number_lists, nonnegative, positive, run_command, use_file_backend)
-from .declared import add_declared
+from .common import (
+    HelpFormatter,
+    add_figure_format,
+    box_bounds,
+    check_out_dir,
+    figure_formats,
+    join_number_lists,
+    nonnegative,
+    positive,
+    run_command,
+    use_file_backend,
+)
+from .declared import add_declared, declared_maximum
 
 #: The declared options ``lyapcert audit`` exposes: the audit's, and certify's for ``--certify-*``.
 AUDIT, CERTIFY = by_name(AUDIT_OPTIONS), by_name(CERTIFY_OPTIONS)
 #: Most grid points ``--budget`` takes (declared by the audit), and the memory the grid's terms may
 #: take (``V``, ``gradV``, ``f``, ``Vdot`` and the points: about ``budget x (3n + 2) x 8`` bytes).
-MAX_BUDGET, GRID_BYTES = AUDIT["budget"].maximum, 2 * 2**30
+MAX_BUDGET, GRID_BYTES = declared_maximum(AUDIT["budget"]), 2 * 2**30
 #: Most IPOPT starts per condition (``--top-k``, ``--random-starts``) and iterations per start.
-MAX_STARTS, MAX_ITER = AUDIT["top_k"].maximum, AUDIT["max_iter"].maximum
+MAX_STARTS, MAX_ITER = declared_maximum(AUDIT["top_k"]), declared_maximum(AUDIT["max_iter"])
 
 HELP = "search for counterexamples to a saved model's Lyapunov certificate (falsification, not a proof)"
 DESCRIPTION = ("Grid search plus IPOPT local searches for points where V is not positive, does not "
@@ -153,7 +165,9 @@ def run(args: argparse.Namespace) -> int:
         check_out_dir(args.out)
     saved = Run.load(args.run_dir)
     model = saved.model
-    check_writable(args.out if args.out is not None else saved.folder)
+    assert saved.folder is not None  # Run.load sets it (a Run from_model has none)
+    out: Path = args.out if args.out is not None else saved.folder
+    check_writable(out)
     lo, hi, rule = saved.default_domain(args.box, args.data_units, args.margin)
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
         raise InvalidInputError(f"the audit box needs finite lo < hi on every axis; got lo = {np.asarray(lo).tolist()}, "
@@ -166,13 +180,12 @@ def run(args: argparse.Namespace) -> int:
     )
     report.notes.append(f"domain: {rule}")
     print(report.to_text())
-    out = args.out if args.out is not None else saved.folder
     drawn = not args.no_figure and model.dim == 2
     demos = saved.demonstrations() if drawn else None
     if drawn:
         print(f"figures: in the data's units with the demonstrations of {demos.name!r}" if demos is not None else
               "figures: in the model's training coordinates (the run holds no demonstrations)")
-    figure = {"figure": not args.no_figure, "figure_formats": formats, "demos": demos}
+    figure: dict[str, Any] = {"figure": not args.no_figure, "figure_formats": formats, "demos": demos}
     paths = report.save(out, **figure)
     for kind, path in paths.items():
         print(f"wrote {kind}: {path}")
@@ -201,4 +214,4 @@ def main_audit(argv: Sequence[str] | None = None) -> int:
     """``lyapcert audit`` as a function: ``main_audit(["runs/snake"])`` is ``lyapcert audit runs/snake``."""
     parser = argparse.ArgumentParser(prog="lyapcert audit", description=DESCRIPTION, formatter_class=HelpFormatter)
     configure(parser)
-    return run_command("audit", run, parser.parse_args(join_number_lists(argv)))
+    return run_command("audit", run, parser.parse_args(join_number_lists(sys.argv[1:] if argv is None else argv)))

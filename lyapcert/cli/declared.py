@@ -5,7 +5,8 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from ..options import Integer, Option, Real, Text
 from .common import MAX_COUNT, count, nonnegative, positive
@@ -23,6 +24,13 @@ def parser_type(opt: Option) -> Callable[[str], Any]:
     if isinstance(opt, Text):
         return str
     raise TypeError(f"option {opt.name!r} ({type(opt).__name__}) has no command-line type; give type=")
+
+
+def declared_maximum(opt: Option) -> int:
+    """The ``maximum`` of the integer option ``opt``; TypeError if it declares none."""
+    if not isinstance(opt, Integer) or opt.maximum is None:
+        raise TypeError(f"option {opt.name!r} ({type(opt).__name__}) declares no integer maximum")
+    return opt.maximum
 
 
 def add_declared(p: argparse.ArgumentParser, flag: str, opt: Option, **overrides: Any) -> argparse.Action:

@@ -37,12 +37,12 @@ from ..export.metadata import summary_lines
 from ..options import by_name
 from ..run import Run
 from .common import check_out_dir
-from .declared import add_declared
+from .declared import add_declared, declared_maximum
 
 #: Most ``--check-points`` at parse time, and the memory the check's arrays may take: per point
 #: the state, the artefact's and the model's ``f`` and ``gradV`` and their differences (about
 #: ``6n + 4`` float64) and the field network's two widest activations.
-MAX_CHECK_POINTS, CHECK_BYTES = by_name(EXPORT_OPTIONS)["check_points"].maximum, 2**30
+MAX_CHECK_POINTS, CHECK_BYTES = declared_maximum(by_name(EXPORT_OPTIONS)["check_points"]), 2**30
 #: The declared options of :func:`lyapcert.export.export_model`, which build the flags.
 EXPORT = by_name(EXPORT_OPTIONS)
 

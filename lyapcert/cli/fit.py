@@ -129,11 +129,13 @@ def run(args: argparse.Namespace) -> int:
     paths = fitted.save(args.out, figure=not args.no_figure, figure_formats=args.figure_formats, overwrite=args.force)
     if "energy_fit_seconds" in fitted.info:
         print(f"energy {args.energy}: fitted by {args.fit} in {fitted.info['energy_fit_seconds']:.1f} s")
-    conv = fitted.fit.convergence
+    fit = fitted.fit
+    assert fit is not None  # fit_model trains: only load_run's FittedModel has no FitResult
+    conv = fit.convergence
     stages = (f"{conv['adam']['epochs']} Adam epochs + {conv['polish']['iterations']} L-BFGS iterations"
               if conv else f"{fitted.info['epochs']} Adam epochs")
-    print(f"energy {args.energy} ({args.fit}, {fitted.info['trainer']}): {stages} in {fitted.fit.seconds:.1f} s, "
-          f"loss {fitted.fit.best_loss:.4g} (kept) / {fitted.fit.final_loss:.4g} (last)")
+    print(f"energy {args.energy} ({args.fit}, {fitted.info['trainer']}): {stages} in {fit.seconds:.1f} s, "
+          f"loss {fit.best_loss:.4g} (kept) / {fit.final_loss:.4g} (last)")
     print(f"V_rmse = {readable(fitted.v_rmse)} (data units per second)")
     ratios = fitted.reach_time_ratio
     for i, (ok, dist) in enumerate(zip(fitted.rollouts.converged, fitted.rollouts.final_distance * demos.scale)):

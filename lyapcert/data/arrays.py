@@ -206,7 +206,7 @@ def from_arrays(
         vel = [check_velocities(v, k, pos[k].shape) for k, v in enumerate(vel_in)]
 
     given = target is not None
-    tgt = check_target(target, n) if given else np.mean([p[-1] for p in pos], axis=0)
+    tgt = check_target(target, pos[0].shape[1]) if given else np.mean([p[-1] for p in pos], axis=0)
     _check_extent(pos, tgt, scale is not None)
     _check_outliers(pos, vel, tgt)
 

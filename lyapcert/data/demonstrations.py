@@ -82,7 +82,7 @@ class Demonstrations:
         object.__setattr__(self, "positions", tuple(pos))
         object.__setattr__(self, "velocities", tuple(vel))
         object.__setattr__(self, "times", tuple(tim))
-        object.__setattr__(self, "target", readonly(check_target(self.target, n)))
+        object.__setattr__(self, "target", readonly(check_target(self.target, pos[0].shape[1])))  # demo_list: >= 1 demo
         object.__setattr__(self, "scale", check_scale(self.scale))
         object.__setattr__(self, "units", check_units(self.units))
 
@@ -199,7 +199,8 @@ class Demonstrations:
 
     def subset(self, indices: int | Sequence[int]) -> Demonstrations:
         """A new container with the demos ``indices`` (in that order; negatives allowed)."""
-        idx = [indices] if isinstance(indices, numbers.Integral) else list(indices)
+        # int spelled out for the type checker (it is an Integral already), which does not see int as one
+        idx = [indices] if isinstance(indices, (int, numbers.Integral)) else list(indices)
         if not idx:
             raise InvalidInputError("subset needs at least one demo index; got none")
         L = self.n_demos

@@ -316,6 +316,9 @@ def load_npz(
     _check_npz_keys(data, path)
     opts = _options(path.stem, _npz_options(data, path), target, target_tol, kw)
     with _about(path):
+        pos: np.ndarray | list[np.ndarray]
+        vel: np.ndarray | list[np.ndarray] | None
+        tim: np.ndarray | list[np.ndarray] | None
         if "positions" in data:
             pos, vel, tim = data["positions"], data.get("velocities"), data.get("times")
         else:
@@ -335,7 +338,7 @@ def save_npz(demos: Demonstrations, path: str | Path) -> Path:
     if not isinstance(demos, Demonstrations):
         raise InvalidInputError(f"save_npz needs a Demonstrations; got {type(demos).__name__}")
     path = Path(path)
-    arrays: dict[str, np.ndarray] = {
+    arrays: dict[str, Any] = {  # Any: np.savez's allow_pickle is a keyword of another type
         "target": demos.target,
         "scale": np.array(demos.scale),
         "name": np.array(demos.name),

@@ -79,7 +79,8 @@ def _lasa_raw(name: str) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...
     out = []
     for d in np.atleast_1d(mat["demos"]):
         arrays = (np.asarray(d.pos, float).T, np.asarray(d.vel, float).T, np.asarray(d.t, float).ravel())
-        out.append(tuple(readonly(np.ascontiguousarray(a)) for a in arrays))
+        pos, vel, t = (readonly(np.ascontiguousarray(a)) for a in arrays)
+        out.append((pos, vel, t))
     return tuple(out)
 
 

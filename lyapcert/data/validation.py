@@ -7,6 +7,7 @@ Each ``check_*`` returns a float64 copy of what it was given, or raises the
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Iterable
 from typing import Any
@@ -39,8 +40,14 @@ def printable(text: str) -> str:
 
 
 def is_finite_real(value: Any) -> bool:
-    """Whether ``value`` is a finite real number (``bool`` excluded)."""
-    return not isinstance(value, bool) and isinstance(value, numbers.Real) and bool(np.isfinite(value))
+    """Whether ``value`` is a finite real number (``bool`` excluded); an ``int`` beyond float's
+    range is not (it cannot be used as one)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return False
+    try:  # math, not numpy: np.isfinite raised TypeError on a Fraction or an int beyond float's range
+        return math.isfinite(value)
+    except OverflowError:  # an int beyond float's range
+        return False
 
 
 def as_float(a: Any, what: str) -> np.ndarray:

@@ -26,11 +26,25 @@ That declaration is the only source of
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 from ..errors import UnknownNameError
-from ..options import (MAX_ENTRIES, MAX_LAYERS, Choice, Flag, Integer, Option, Real, Size, Widths,  # noqa: F401
-                       defaults, validate)  # re-exported: the families declare their options with them
+
+# re-exported: the families declare their options with them
+from ..options import (  # noqa: F401
+    MAX_ENTRIES,
+    MAX_LAYERS,
+    Choice,
+    Flag,
+    Integer,
+    Option,
+    Real,
+    Size,
+    Widths,
+    defaults,
+    validate,
+)
 
 
 def resolve(spec: Sequence[Option], family: str, given: Mapping[str, Any], dim: int | None = None) -> dict[str, Any]:

@@ -23,8 +23,9 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from .. import atomic
 from ..dynamics import StableDynamics
@@ -200,5 +201,6 @@ def export_run(run: str | Path, fmt: str, out_dir: str | Path | None = None, **o
     check_format(fmt)
     check_name(options.get("name", DEFAULT_NAME))
     saved = Run.load(run)
+    assert saved.folder is not None  # Run.load sets it (a Run from_model has none)
     out = Path(out_dir) if out_dir is not None else saved.folder / "export"
     return export_model(saved.model, fmt, out, info=saved.info.as_dict(), run_dir=saved.folder, **options)

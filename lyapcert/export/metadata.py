@@ -38,7 +38,7 @@ from ..errors import ModelFileError
 from ..fingerprint import model_sha256, short
 from ..run import RunInfo
 from ..verify.boxproof.report import CertificateReport
-from ..verify.core.report_base import read_json_file
+from ..verify.core.report_base import Report, read_json_file
 from ..verify.falsify.report import VERDICT_FOUND, AuditReport
 from ..verify.globally.proof import GlobalCertificate
 
@@ -58,7 +58,7 @@ WEIGHTS_HASH_RECIPE = (
     "values as little-endian float64 in row-major (C) order"
 )
 #: Verification report -> (key in the metadata, its class).
-REPORTS = {"audit": AuditReport, "certify": CertificateReport, "global": GlobalCertificate}
+REPORTS: dict[str, type[Report]] = {"audit": AuditReport, "certify": CertificateReport, "global": GlobalCertificate}
 
 
 def weights_sha256(model: torch.nn.Module) -> str:
@@ -203,7 +203,7 @@ def export_metadata(model: StableDynamics, info: dict[str, Any], *, name: str, e
         "model_sha256": model_hash,
         "verdicts": run_verdicts(run_dir, model.dim, target, scale, model_hash),
         "source": {"run": None if run_dir is None else str(run_dir)},
-        "versions": {"lyapcert": lyapcert_version(), "torch": torch.__version__, "casadi": casadi.__version__},
+        "versions": {"lyapcert": lyapcert_version(), "torch": torch.__version__, "casadi": casadi.__version__},  # type: ignore[attr-defined]  # casadi's stubs omit it
     }
 
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -69,6 +70,8 @@ def closed_form_twin(model: StableDynamics) -> StableDynamics:
 class DataUnitsField(torch.nn.Module):
     """``x -> (f, V, gradV, Vdot)`` in the data's units around a model in scaled coordinates."""
 
+    target: torch.Tensor  # the registered buffer (annotated for the type checker)
+
     def __init__(self, model: StableDynamics, target: Any, scale: float) -> None:
         super().__init__()
         self.model = closed_form_twin(model)
@@ -107,7 +110,7 @@ def _softplus_symbolic(g: Any, x: Any, beta: Any, threshold: Any) -> Any:
     return g.op("Where", g.op("Greater", bx, const(t)), x, g.op("Div", log1p, const(b)))
 
 
-_SYMBOLICS = {"aten::block_diag": _block_diag_symbolic, "aten::softplus": _softplus_symbolic}
+_SYMBOLICS: dict[str, Callable[..., Any]] = {"aten::block_diag": _block_diag_symbolic, "aten::softplus": _softplus_symbolic}
 
 
 def _trace(module: DataUnitsField, example: torch.Tensor, path: Path) -> None:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from typing import cast
 
 import torch
 
@@ -82,7 +83,7 @@ class Adam:
             torch._foreach_add_(steps, 1)
             torch._fused_adam_(
                 [self.params[i] for i in idx],
-                [self.params[i].grad for i in idx],
+                [cast(torch.Tensor, self.params[i].grad) for i in idx],  # idx: the parameters with a gradient
                 [self.exp_avgs[i] for i in idx],
                 [self.exp_avg_sqs[i] for i in idx],
                 [],

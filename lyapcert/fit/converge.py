@@ -154,7 +154,8 @@ class _Best:
 
     def __init__(self, params: list[torch.nn.Parameter]) -> None:
         self.params = params
-        self.loss, self.where, self.state = math.inf, "", None
+        self.loss, self.where = math.inf, ""
+        self.state: list[torch.Tensor] | None = None
 
     def offer(self, loss: float, where: str) -> None:
         if loss < self.loss:
@@ -357,7 +358,7 @@ def _restarts(model: StableDynamics, x, v, s: TrainSettings, bar: Progress, seed
 def _reinitialise(model: StableDynamics) -> None:
     """Fresh weights for every parameter of ``model``: PyTorch's default initialisation where a
     submodule has ``reset_parameters``, else a small perturbation of the current value."""
-    done = set()
+    done: set[int] = set()
     for m in model.modules():
         if m is not model and hasattr(m, "reset_parameters") and isinstance(m, torch.nn.Linear):
             m.reset_parameters()

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from typing import cast
 
 import numpy as np
 import torch
@@ -83,7 +84,7 @@ def fit_convex(
     x, v = x[moving], v[moving] / speed[moving, None]
     phi, psi = gram_decrease_features(energy, x, v)
     k = phi.shape[1]
-    eps = float(energy.eps)
+    eps = float(energy.eps)  # type: ignore[arg-type]  # the Gram family's floor, a plain attribute (Module.__getattr__ types it Tensor | Module)
     start = time.perf_counter()
     G = cp.Variable((k, k), symmetric=True)
     s = cp.Variable(phi.shape[0], nonneg=True)
@@ -100,7 +101,8 @@ def fit_convex(
         raise ConvexFitError(f"{solver} failed on the {k}x{k} SDP with {phi.shape[0]} samples: {exc}") from exc
     if problem.status != cp.OPTIMAL:
         raise ConvexFitError(f"{solver} returned status {problem.status!r} (expected 'optimal') on the {k}x{k} SDP")
-    Gv = 0.5 * (G.value + G.value.T)
+    value = cast(np.ndarray, G.value)  # set: the solve above was optimal
+    Gv = 0.5 * (value + value.T)
     low = float(np.linalg.eigvalsh(Gv).min())
     if not low > eps:
         raise ConvexFitError(f"the SDP solution has smallest eigenvalue {low:.3g}, not above the floor eps = {eps:g}")

@@ -206,9 +206,9 @@ def _fit_energy_alone(model: StableDynamics, X: np.ndarray, Xdot: np.ndarray, fi
         res = fit_energy_alignment(model.energy, X, Xdot, iterations=iterations, progress=progress)
         return {"energy_fit_seconds": res.seconds, "energy_fit_e2": res.e2}
     if fit == "convex":
-        res = fit_convex(model.energy, X, Xdot)
-        return {"energy_fit_seconds": res.seconds, "sdp_total_slack": res.total_slack,
-                "sdp_min_eigenvalue": res.min_eigenvalue}
+        sdp = fit_convex(model.energy, X, Xdot)
+        return {"energy_fit_seconds": sdp.seconds, "sdp_total_slack": sdp.total_slack,
+                "sdp_min_eigenvalue": sdp.min_eigenvalue}
     return {}
 
 

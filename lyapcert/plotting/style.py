@@ -18,7 +18,7 @@ from __future__ import annotations
 import contextlib
 import functools
 from collections.abc import Callable, Iterator, Sequence
-from typing import Any
+from typing import Any, cast
 
 import matplotlib
 import matplotlib.patheffects as patheffects
@@ -98,7 +98,8 @@ def figure_style() -> Iterator[None]:
     inline backend sets ``interactive`` to True then; reset to False, it never shows a figure
     again, lyapcert's or anyone's (issue #25). A :data:`STYLE` key changed inside the block by
     someone else (such a backend's own ``rc``) keeps the new value."""
-    rc = matplotlib.rcParams
+    # the rcParams are a dict of str keys; their stubs' Literal keys refuse STYLE's str keys
+    rc = cast(dict[str, Any], matplotlib.rcParams)
     before = {key: rc[key] for key in STYLE}
     rc.update(STYLE)
     applied = {key: rc[key] for key in STYLE}

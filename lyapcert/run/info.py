@@ -56,6 +56,8 @@ def _data_box(info: Mapping[str, Any], dim: int, source: str) -> tuple[tuple[flo
     extent = info.get("data_box")
     if extent is None:
         return None
+    lo: np.ndarray | None
+    hi: np.ndarray | None
     try:
         lo, hi = np.asarray(extent["lo"], dtype=float), np.asarray(extent["hi"], dtype=float)
     except (KeyError, TypeError, ValueError, IndexError):

@@ -27,6 +27,16 @@ def test_fit_writes_model_summary_and_figure(tmp_path, capsys):
     assert info["data"] == "Angle" and model.energy.family == "ref"
 
 
+def test_main_audit_without_argv_reads_the_command_line(monkeypatch, capsys):
+    # main_audit(argv=None) handed None to join_number_lists (TypeError) instead of reading sys.argv[1:]
+    from lyapcert.cli.audit import main_audit
+
+    monkeypatch.setattr(sys, "argv", ["lyapcert-audit", "--help"])
+    with pytest.raises(SystemExit) as exited:
+        main_audit()
+    assert exited.value.code == 0 and "usage: lyapcert audit" in capsys.readouterr().out
+
+
 def test_help_documents_every_option():
     help_text = build_parser()._subparsers._group_actions[0].choices["fit"].format_help()
     for option in ("--shape", "--data", "--energy", "--energy-option", "--epochs", "--lr", "--seed",

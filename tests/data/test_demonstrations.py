@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -246,6 +247,15 @@ def test_empty_and_non_numeric_and_bad_times():
         D.from_arrays(pos, dt=1.0, scale=-1.0)
     with pytest.raises(InvalidInputError, match="scale= explicitly"):
         D.from_arrays([np.zeros((4, 2))], dt=1.0)
+
+
+def test_a_number_numpy_cannot_judge_is_judged_not_crashed_on():
+    # is_finite_real used np.isfinite, which raised TypeError on a Fraction and on an int beyond float's range
+    pos, _ = converging_demos(L=1, T=5)
+    with pytest.raises(InvalidInputError, match="dt must be a positive finite number"):
+        D.from_arrays(pos, dt=10**400)
+    d = D.from_arrays(pos, dt=Fraction(1, 4))
+    assert d.times[0].tolist() == [0.0, 0.25, 0.5, 0.75, 1.0]
 
 
 def test_direct_construction_validates():

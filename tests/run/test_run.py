@@ -19,6 +19,7 @@ from lyapcert.errors import InvalidInputError, ModelFileError, StaleReportError
 from lyapcert.fingerprint import model_sha256
 from lyapcert.fit import fit_model
 from lyapcert.run import Run, RunFileError, RunInfo
+from lyapcert.run.folder import read_summary
 
 
 @pytest.fixture(scope="module")
@@ -70,6 +71,16 @@ def test_a_summary_of_another_model_is_refused_naming_it(saved):
     (saved / "summary.json").write_text("[1, 2")
     with pytest.raises(RunFileError, match=r"summary.json is not a JSON file"):
         Run.load(saved)
+
+
+def test_a_summary_is_read_for_a_model_without_a_hash(tmp_path):
+    # model_sha256 is None for a model lyapcert cannot hash; the refusal sliced it (TypeError) instead of naming it
+    path = tmp_path / "summary.json"
+    path.write_text(json.dumps({"model_sha256": "a" * 64}))
+    with pytest.raises(RunFileError, match=r"about the model aaaaaaaaaaaa, but the run's model.pt is None"):
+        read_summary(path, None)
+    path.write_text(json.dumps({"v_rmse": 1.0}))
+    assert read_summary(path, None) == {"v_rmse": 1.0}
 
 
 def test_demonstrations_of_another_dimension_are_refused_naming_them(saved):
