@@ -126,20 +126,24 @@ import numpy as np
 from ...energies import Energy
 from ...errors import InvalidInputError
 from ...options import Choice, Flag, Integer, Option, Real, defaults, validate
-from ..core.boxes import Boxes
-from .report import STATUS, VERDICT_CERTIFIED, CertificateReport, OpenBox
+from ..core.binding import eq9_contradiction, float64_margin, twin_mismatch
 from ..core.bounds import ROUTE_NAMES, Bounders
-from .search import EXCLUDED, PROVED, UNDECIDED, BranchAndBound, SearchResult, SearchSpec
+from ..core.boxes import Boxes
 from ..core.domain import SublevelSet, resolve_domain
 from ..core.equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
 from ..core.equilibrium import equilibrium
 from ..core.excluded_ball import checked_r_min
 from ..core.norms import outside_ball, uniform_in_boxes
-from ..core.binding import eq9_contradiction, float64_margin, twin_mismatch
-from ..core.preconditions import (RHO_SCALE_MIN, projected_field_check, recheck_conversions, refuse_nonfinite_weights,
-                                  smoothness_check)
+from ..core.preconditions import (
+    projected_field_check,
+    recheck_conversions,
+    refuse_nonfinite_weights,
+    smoothness_check,
+)
 from ..core.problem import Guard, Problem, faithful_sx
 from ..core.report_base import binding
+from .report import STATUS, VERDICT_CERTIFIED, CertificateReport, OpenBox
+from .search import EXCLUDED, PROVED, UNDECIDED, BranchAndBound, SearchResult, SearchSpec
 
 ROUTES = ("auto", "eq9", "direct")
 SPLITS = ("widest", "relative")
@@ -409,6 +413,7 @@ def _route_texts(prob: Problem, route: str, guard: Guard | None, rho_quadratic: 
     if not prob.has_field:
         return routes
     if route == "eq9":
+        assert guard is not None  # the eq9 route is taken only with the field's guard (projected_field_check)
         routes["decrease"] = (
             f"Eq. 9: V > 0 and |gradV|^2 > G ({guard.describe()}) give Vdot = a - ReLU(a + rho) <= -rho < 0 "
             f"(rho = {prob.field.rho_scale:g} {'|x|^2' if rho_quadratic else 'V'})"
@@ -534,7 +539,7 @@ def _open_box(res: SearchResult, i: int, plan: _Plan) -> OpenBox:
     if "decrease" in failed:
         if plan.route == "eq9" and not np.isnan(b.grad_sq_lo[i]):
             bounds["|gradV|^2 >="] = float(b.grad_sq_lo[i])
-            if plan.guard.mode == "absolute":
+            if plan.guard is not None and plan.guard.mode == "absolute":  # not None on the eq9 route
                 bounds["guard"] = float(plan.guard.value)
         elif plan.route == "direct" and not np.isnan(b.vdot_hi[i]):
             bounds["Vdot <="] = float(b.vdot_hi[i])

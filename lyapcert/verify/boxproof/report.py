@@ -19,7 +19,6 @@ one the JSON was written with is refused. (Every leaf in JSON made a 4-D certifi
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import io
 import json
@@ -32,7 +31,7 @@ import numpy as np
 from ... import atomic
 from ...errors import InvalidInputError, ModelFileError, UnknownNameError
 from ..core.plot import plot_certificate
-from ..core.report_base import Record, Report, box_text, not_stored, numbers, records
+from ..core.report_base import Record, Report, box_text, not_stored, numbers, record, records
 
 VERDICT_CERTIFIED = "certified on D minus B(r_min)"
 #: Leaf status codes of :attr:`CertificateReport.leaves` ``["status"]``.
@@ -55,7 +54,9 @@ def sidecar_path(json_path: str | Path) -> Path:
 def leaves_npz(leaves: dict[str, Any]) -> bytes:
     """The sidecar's bytes: :data:`LEAF_ARRAYS` of ``leaves``, compressed ``.npz``."""
     buffer = io.BytesIO()
-    np.savez_compressed(buffer, **{k: np.ascontiguousarray(leaves[k], dtype=t) for k, t in LEAF_ARRAYS.items()})
+    # dict[str, Any]: np.savez_compressed types its **arrays as it types its allow_pickle: bool
+    arrays: dict[str, Any] = {k: np.ascontiguousarray(leaves[k], dtype=t) for k, t in LEAF_ARRAYS.items()}
+    np.savez_compressed(buffer, **arrays)
     return buffer.getvalue()
 
 
@@ -76,13 +77,13 @@ def read_sidecar(path: Path, sha256: str, fix: str) -> dict[str, np.ndarray]:
                              f"records {str(sha256)[:12]}); {fix}")
     try:
         with np.load(io.BytesIO(raw), allow_pickle=False) as z:
-            leaves = {k: np.asarray(z[k], dtype=t) for k, t in LEAF_ARRAYS.items()}
+            leaves: dict[str, np.ndarray] = {k: np.asarray(z[k], dtype=t) for k, t in LEAF_ARRAYS.items()}
     except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
         raise ModelFileError(f"{path} does not hold the certificate's leaf arrays ({type(exc).__name__}); {fix}") from None
     return leaves
 
 
-@dataclasses.dataclass
+@record
 class OpenBox(Record):
     """A box left undecided.
 
@@ -105,7 +106,7 @@ class OpenBox(Record):
     reason: str
 
 
-@dataclasses.dataclass
+@record
 class BoxCounterexample(Record):
     """A sampled point outside the ball where a condition fails (float64, original model).
 
@@ -126,7 +127,7 @@ class BoxCounterexample(Record):
     depth: int
 
 
-@dataclasses.dataclass
+@record
 class CertificateReport(Report):
     """The result of :func:`lyapcert.verify.certify`.
 
@@ -269,26 +270,28 @@ class CertificateReport(Report):
             }
         return report
 
-    def save_json(self, path: str | Path, leaves: bool | str | None = None) -> Path:
+    def save_json(self, path: str | Path, leaves: bool | str | None = None, **json_options: Any) -> Path:
         """Write :meth:`to_json` to ``path`` atomically. ``leaves``: ``None`` (default) writes the
         leaf boxes inline when there are at most :data:`INLINE_LEAVES`, else into the sidecar
         ``<stem>.leaves.npz`` (module docstring); ``"sidecar"`` always there, ``True`` always
         inline, ``False`` not at all. A sidecar left by an earlier certificate is removed
-        when none is written (after the JSON, so a reader never meets a JSON without its sidecar)."""
+        when none is written (after the JSON, so a reader never meets a JSON without its sidecar).
+        ``json_options``: passed on to :meth:`to_json` (it takes none besides ``leaves``)."""
         path, sidecar = Path(path), sidecar_path(path)
-        if self.leaves is None or leaves is False:
+        kept = self.leaves
+        if kept is None or leaves is False:
             leaves = False
         elif leaves is None:
-            leaves = "sidecar" if len(self.leaves["status"]) > INLINE_LEAVES else True
-        if leaves != "sidecar":
-            written = super().save_json(path, leaves=bool(leaves))
+            leaves = "sidecar" if len(kept["status"]) > INLINE_LEAVES else True
+        if kept is None or leaves != "sidecar":
+            written = super().save_json(path, leaves=bool(leaves), **json_options)
             sidecar.unlink(missing_ok=True)
             return written
-        data = leaves_npz(self.leaves)
+        data = leaves_npz(kept)
         atomic.write_bytes(sidecar, data)  # first: the JSON below names its hash
-        d = self.to_json(leaves=False)
+        d = self.to_json(leaves=False, **json_options)
         d["leaves"] = {"sidecar": sidecar.name, "sha256": hashlib.sha256(data).hexdigest(),
-                       "count": int(len(self.leaves["status"])), "arrays": {k: np.dtype(t).name for k, t in LEAF_ARRAYS.items()}}
+                       "count": int(len(kept["status"])), "arrays": {k: np.dtype(t).name for k, t in LEAF_ARRAYS.items()}}
         return atomic.write_json(path, d, indent=self.JSON_INDENT)
 
     def save(self, out_dir: str | Path, figure: bool = True, **options: Any) -> dict[str, Path]:

@@ -115,6 +115,7 @@ class BranchAndBound:
             self.max_depth = max(self.max_depth, int(batch.depth.max()))
             self._step(batch)
         if self.queue.size:
+            assert stop_reason is not None  # boxes are left only when a budget stopped the loop
             self.leaves.add(self.queue.pop(self.queue.size), UNDECIDED, stop_reason)
         leaves, status, reasons = self.leaves.collect()
         return SearchResult(leaves, status, reasons, self.counterexamples, self.evaluated, self.samples,
@@ -168,6 +169,7 @@ class BranchAndBound:
         if self.spec.decrease != "eq9":
             return
         positive = boxes.proved[rows, POSITIVITY]
+        assert self.spec.guard is not None  # the eq9 route is taken only with the field's guard
         guard_hi = guard_upper_bound(self.spec.guard, lo, hi, v_hi)
         if self.spec.bounders.grad_norm is not None:
             self._add_structural_bound(boxes, rows, positive & ~(g_ok & (g2_lo > guard_hi)), g2_lo, g_ok)

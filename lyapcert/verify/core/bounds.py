@@ -107,12 +107,14 @@ class Bounders:
         if structural is not None:
             lb_expr, cond_expr = structural
             grad_norm = IntervalFunction(ca.Function("certify_grad_lb", [x], [lb_expr, cond_expr]), affine=False)
+        vdot_expr = prob.Vdot
         vdot = None
         if direct:
-            outs = [prob.Vdot] + ([ca.gradient(prob.Vdot, x)] if mean_value else [])
+            assert vdot_expr is not None  # the callers ask for the direct route only with a field
+            outs = [vdot_expr] + ([ca.gradient(vdot_expr, x)] if mean_value else [])
             vdot = IntervalFunction(ca.Function("certify_Vdot", [x], outs), affine=affine)
         energy2 = _taylor("certify_V2", V_expr, x, second_order, energy, domain)
-        vdot2 = _taylor("certify_Vdot2", prob.Vdot, x, second_order, vdot, domain) if direct else None
+        vdot2 = _taylor("certify_Vdot2", vdot_expr, x, second_order, vdot, domain) if vdot is not None else None
         value_fn = IntervalFunction(ca.Function("certify_V_value", [x], [V_expr]), affine=affine) if value else None
         return cls(energy, grad_norm, vdot, mean_value, energy2, vdot2, value_fn), n_softplus
 
@@ -120,6 +122,7 @@ class Bounders:
         """Lower and upper bounds of ``V`` on the boxes ``(B, n)`` from ``x -> V`` alone (``value``;
         ``-inf`` / ``inf`` where not defined), tightened by the second-order form (``energy2``)
         on the boxes where ``V > 0`` is not proved."""
+        assert self.value is not None, "built without value=True"
         r = self.value(lo.T, hi.T)
         ok = r.defined[0][0]
         v_lo, v_hi = np.where(ok, r.lo[0][0], -np.inf), np.where(ok, r.hi[0][0], np.inf)
@@ -162,6 +165,7 @@ class Bounders:
     def structural_grad_sq_lower(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``|gradV|^2 >= lb^2`` from the energy's ``(lb, cond)``: the lower bound, rounded
         down, and where it applies on the whole box (``cond >= 0`` and ``lb > 0`` there)."""
+        assert self.grad_norm is not None, "built without the energy's structural bound"
         r = self.grad_norm(lo.T, hi.T)
         lb_lo, cond_lo = r.lo[0][0], r.lo[1][0]
         ok = r.defined[0][0] & r.defined[1][0] & (cond_lo >= 0) & (lb_lo > 0)
@@ -172,6 +176,7 @@ class Bounders:
         """On the boxes: an upper bound of ``Vdot`` (``inf`` where not defined) and its route code
         (the second-order form only where the cheaper bounds do not prove ``Vdot < 0``)."""
         B = lo.shape[0]
+        assert self.vdot is not None, "built without direct=True"
         r, c = self._evaluate(self.vdot, lo, hi)
         d_hi = r.hi[0][0, :B]
         d_def = r.defined[0][0, :B]
@@ -256,7 +261,8 @@ class TaylorFunction:
         self.n = n = x.numel()
         entries = [H[i, j] for j in range(n) for i in range(n)]  # column-major, as (n, n) order="F"
         self.varying = np.ones(n * n, dtype=bool)
-        self.const_lo = self.const_hi = None
+        # the enclosures of the entries not varying (none: empty)
+        self.const_lo, self.const_hi = np.zeros(0), np.zeros(0)
         if domain is not None:
             r = IntervalFunction(ca.Function(name + "_domain", [x], [ca.vertcat(*entries)]))(
                 np.asarray(domain[0], dtype=float), np.asarray(domain[1], dtype=float))

@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 from collections import deque
 from collections.abc import Sequence
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
@@ -26,6 +26,9 @@ class Rows:
     """A batch of items, one row each, in the array fields of a dataclass subclass: what the
     searches' box sets (:class:`Boxes`, the sublevel search's ``LevelBoxes``, the global
     search's ``Cells``) share. Every operation keeps the rows of all fields aligned."""
+
+    # what dataclasses.dataclass sets on every subclass (declared for the type checker)
+    __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]
 
     def __len__(self) -> int:
         return getattr(self, dataclasses.fields(self)[0].name).shape[0]

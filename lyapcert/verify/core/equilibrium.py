@@ -58,6 +58,7 @@ def equilibrium(prob: Problem, projected: bool) -> Equilibrium:
         return Equilibrium("refuted", "the model evaluated at x = 0 in float64", f"f(0) = {np.array2string(f_model, precision=6)}")
     if projected and prob.field.center:  # structural (module docstring): the twin's interval is not needed
         return _projected(prob, None, None, False, "the twin subtracts N(0) as its float64 value, exact up to that rounding")
+    assert prob.f is not None  # recheck gave f above: there is a field
     F = IntervalFunction(ca.Function("f_at_target", [prob.x], [prob.f]))
     at0 = F(zero.T, zero.T)
     lo, hi, defined = at0.lo[0][:, 0], at0.hi[0][:, 0], bool(at0.defined[0].all())

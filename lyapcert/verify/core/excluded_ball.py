@@ -60,9 +60,10 @@ def checked_r_min(r_min: Any, lo: np.ndarray, hi: np.ndarray, *, ball_inside: bo
             raise InvalidInputError(f"the default r_min (0.01 x the box diameter) underflows to 0 for the box "
                                     f"{np.asarray(lo).tolist()} .. {np.asarray(hi).tolist()}; give r_min")
     else:
-        value, rule = as_radius(r_min), "given"
-        if value is None or not R_MIN.admits(r_min):
+        given, rule = as_radius(r_min), "given"
+        if given is None or not R_MIN.admits(r_min):
             raise refusal(R_MIN, r_min, "the verifier")
+        value = given
     radius = box_radius(lo, hi)
     if not value <= radius * (1.0 - MARGIN):
         raise InvalidInputError(

@@ -67,7 +67,7 @@ class LocalSearch:
         self.ubg = np.array([ub for _, _, ub in constraints], dtype=float)
         self.solver = ca.nlpsol(name, "ipopt", {"x": x, "f": objective, "g": g}, options)
         self._x, self._f, self._g = x, objective, g
-        self._kkt = None
+        self._kkt: ca.Function | None = None  # the KKT residual, built on the first mapped run
 
     def run(self, starts: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, mode: str = "loop") -> LocalRun:
         starts = np.atleast_2d(np.asarray(starts, dtype=float))
@@ -80,7 +80,9 @@ class LocalSearch:
         return self._run_loop(starts, lbx, ubx)
 
     def _run_loop(self, starts: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> LocalRun:
-        pts, statuses, ok, bad = [], {}, 0, 0
+        pts: list[np.ndarray] = []
+        statuses: dict[str, int] = {}
+        ok, bad = 0, 0
         for x0 in starts:
             try:
                 res = self.solver(x0=x0, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
@@ -123,7 +125,7 @@ class LocalSearch:
                       (g <= self.ubg[:, None] + 1e-6 * (1 + np.abs(self.ubg[:, None]))), axis=0) if g.size else np.ones(N, bool)
         conv = np.isfinite(kkt) & (kkt <= 1e-6 * np.maximum(1.0, gr)) & feas & np.all(np.isfinite(X), axis=1)
         ok = int(conv.sum())
-        statuses = {}
+        statuses: dict[str, int] = {}
         if ok:
             statuses["converged (KKT check)"] = ok
         if N - ok:

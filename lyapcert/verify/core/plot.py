@@ -76,6 +76,11 @@ class Frame:
         label_axes(ax, units_of(self.demos), scaled=self.demos is None)
 
 
+def _xy(p: np.ndarray) -> tuple[float, float]:
+    """A 2-D point as matplotlib's patches take it."""
+    return float(p[0]), float(p[1])
+
+
 def _axes(report: Any, ax: Any, what: str) -> tuple[Any, np.ndarray, np.ndarray]:
     """``(ax, lo, hi)``: ``ax`` or a new figure's axes, after checking the report is 2-D."""
     if report.dim != 2:
@@ -88,10 +93,10 @@ def _draw_domain(ax: Any, frame: Frame, lo: np.ndarray, hi: np.ndarray, r_min: f
     import matplotlib.patches as mpatches
 
     blo, bhi = frame.points(lo), frame.points(hi)
-    ax.add_patch(mpatches.Rectangle(blo, *(bhi - blo), fill=False, ec=COLOURS["box"], lw=0.8))
+    ax.add_patch(mpatches.Rectangle(_xy(blo), *(bhi - blo), fill=False, ec=COLOURS["box"], lw=0.8))
     ax.plot([], [], color=COLOURS["box"], lw=0.8, label="verified box")
     width, height = 2.0 * r_min * frame.scale
-    ax.add_patch(mpatches.Ellipse(frame.origin, width, height, fill=False, ec=ball, ls="--", lw=1.0, zorder=5))
+    ax.add_patch(mpatches.Ellipse(_xy(frame.origin), width, height, fill=False, ec=ball, ls="--", lw=1.0, zorder=5))
     if frame.demos is None:
         text = f"excluded ball r_min = {r_min:.3g}"
     else:
@@ -104,7 +109,7 @@ def _finish(ax: Any, frame: Frame, lo: np.ndarray, hi: np.ndarray, title: str) -
     """Demonstrations and target on top, limits, labels, title, the legend below."""
     if frame.demos is not None:
         draw_demonstrations(ax, frame.demos.positions)
-    draw_target(ax, frame.origin)
+    draw_target(ax, _xy(frame.origin))
     blo, bhi = frame.points(lo), frame.points(hi)
     pad = 0.02 * (bhi - blo)
     ax.set_xlim(blo[0] - pad[0], bhi[0] + pad[0])
@@ -176,7 +181,7 @@ def plot_certificate(report: Any, statuses: tuple[str, ...], ax: Any = None, dem
     else:
         for ob in report.open_boxes:
             blo, bhi = frame.points(ob.lo), frame.points(ob.hi)
-            ax.add_patch(mpatches.Rectangle(blo, *(bhi - blo), fc=STATUS_COLOURS["undecided"], ec="k", lw=0.2))
+            ax.add_patch(mpatches.Rectangle(_xy(blo), *(bhi - blo), fc=STATUS_COLOURS["undecided"], ec="k", lw=0.2))
     _draw_domain(ax, frame, lo, hi, report.r_min, ball="k", legend="k")
     if report.counterexamples:
         P = frame.points(np.array([c.point for c in report.counterexamples]))

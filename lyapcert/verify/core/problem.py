@@ -73,7 +73,7 @@ class Guard:
             return None
         mode = getattr(field, "guard_mode", "absolute")
         key = "gamma" if mode == "relative" else "guard"
-        value = getattr(field, key, None)
+        value: Any = getattr(field, key, None)  # whatever the field holds: checked below
         if mode in GUARD_MODES and isinstance(value, (int, float)) and not isinstance(value, bool):
             try:
                 return cls(mode, float(value))
@@ -220,6 +220,16 @@ class Problem:
     def has_field(self) -> bool:
         return self.f is not None
 
+    def vdot_expr(self) -> ca.SX:
+        """:attr:`Vdot`, for a stage that runs only with a field (``None`` there would be a bug)."""
+        assert self.Vdot is not None, "a stage that needs a field ran without one"
+        return self.Vdot
+
+    def field_guard(self) -> Guard:
+        """:attr:`guard`, for a stage that runs only with one (the guard condition, the Eq. 9 route)."""
+        assert self.guard is not None, "a stage that needs the field's guard ran without one"
+        return self.guard
+
     @property
     def torch_energy(self) -> bool:
         return _is_torch_energy(self.energy)
@@ -330,6 +340,7 @@ class Problem:
     def _recheck_casadi(self, which: str, X: np.ndarray) -> tuple[np.ndarray, ...]:
         if which not in self._recheck_fns:
             obj = self.energy if which == "energy" else self.field
+            xm: Any  # MX to call a casadi.Function, SX for to_casadi: ca.Function takes one kind or the other
             if _is_casadi_function(obj):
                 xm = ca.MX.sym("x", self.n, 1)
                 out = _call_function(obj, xm)

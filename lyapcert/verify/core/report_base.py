@@ -29,7 +29,7 @@ import json
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, dataclass_transform
 
 import numpy as np
 
@@ -102,8 +102,24 @@ def not_stored(**field_options: Any) -> Any:
     return dataclasses.field(metadata={_STORED: False}, **field_options)
 
 
+@dataclass_transform(field_specifiers=(dataclasses.field, numbers, records, not_stored))
+def record(cls: Any = None, /, **options: Any) -> Any:
+    """``dataclasses.dataclass`` (with the same ``options``) for a :class:`Record` subclass.
+
+    The same class at run time; it tells a type checker that :func:`numbers`, :func:`records`
+    and :func:`not_stored` make fields as ``dataclasses.field`` does (a field has a default only
+    when given ``default=`` or ``default_factory=``), which it cannot see through the helpers."""
+    if cls is None:
+        return lambda c: dataclasses.dataclass(c, **options)
+    return dataclasses.dataclass(cls, **options)
+
+
 class Record:
-    """Base of dataclasses stored as one JSON object (see the module docstring)."""
+    """Base of dataclasses stored as one JSON object (see the module docstring); a subclass is
+    declared with :func:`record`."""
+
+    # what dataclasses.dataclass sets on every subclass (declared for the type checker)
+    __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]
 
     def stored_fields(self) -> list[dataclasses.Field]:
         """The fields :meth:`as_dict` writes, in its order (here: declaration order)."""
@@ -228,7 +244,7 @@ def check_binding(report_sha: str | None, model_sha: str | None, source: Any, co
                            f"make a fresh report: {command}")
 
 
-@dataclasses.dataclass(kw_only=True)
+@record(kw_only=True)
 class Report(Record, ABC):
     """Base of the verification reports: the fields they share and their JSON, text and
     file scaffolding.
@@ -263,6 +279,15 @@ class Report(Record, ABC):
     notes: list[str] = dataclasses.field(default_factory=list)
     model_sha256: str | None = None
     model_hash_of: str = UNBOUND
+
+    if TYPE_CHECKING:  # fields of every subclass (class docstring), declared here for the type checker only:
+        # at run time they stay the subclass's own fields, first in its JSON
+
+        @property
+        def verdict(self) -> str: ...
+
+        @property
+        def dim(self) -> int: ...
 
     def stored_fields(self) -> list[dataclasses.Field]:
         """The subclass's own stored fields, then the shared ones above."""
@@ -321,9 +346,10 @@ class Report(Record, ABC):
 
     # ------------------------------------------------------------------ figure
     @abstractmethod
-    def plot(self, ax: Any = None) -> Any:
+    def plot(self, ax: Any = None, *, demos: Any = None) -> Any:
         """The 2-D figure of the report on ``ax`` (a new figure by default); returns the axes.
-        The audit and the certificates also take ``demos=`` (drawn in the data's units)."""
+        ``demos``: the model's demonstrations; the audit and the box certificates draw in the
+        data's units with them (a report without a state-space figure ignores them)."""
 
     # ------------------------------------------------------------------ files
     def save_json(self, path: str | Path, **json_options: Any) -> Path:

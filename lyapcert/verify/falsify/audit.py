@@ -345,7 +345,7 @@ def _box_objective(st: _AuditState, name: str, r2: Any) -> Any:
         return prob.V / (sc.kappa * r2)
     if name == "critical_point":
         return ca.dot(prob.gradV, prob.gradV) / (sc.kappa**2 * r2)
-    if prob.guard.mode == "relative":  # guard: |gradV|^2 / G, up to the constant gamma
+    if prob.field_guard().mode == "relative":  # guard: |gradV|^2 / G, up to the constant gamma
         return ca.dot(prob.gradV, prob.gradV) * r2 / (prob.V * prob.V + 1e-300)
     return ca.dot(prob.gradV, prob.gradV) / sc.G**2
 
@@ -370,7 +370,7 @@ def _search_decrease(st: _AuditState, starts: np.ndarray, r2: Any) -> None:
     symbol = "MX" if st.opt["nlp_symbol"] in ("auto", "MX") else "SX"
     pieces = prob.stable_dynamics_pieces(symbol)
     if pieces is None:
-        _search(st, "decrease", -prob.Vdot / (nu * r2), [(r2, r_min**2, np.inf)], starts, lo, hi)
+        _search(st, "decrease", -prob.vdot_expr() / (nu * r2), [(r2, r_min**2, np.inf)], starts, lo, hi)
         if prob.torch_field:
             st.notes.append("decrease: the StableDynamics structure could not be rebuilt; searched Vdot directly (kinked at the projection switch)")
         return
@@ -435,6 +435,7 @@ def _sharpen_vmax(st: _AuditState) -> None:
 def _search_far_shell(st: _AuditState, r2: Any) -> None:
     """Score the far shell against the final ``Vmax`` and minimise ``V`` on it."""
     opt, n, R = st.opt, st.prob.n, st.far_radius
+    assert st.far_shell is not None  # pushed out by the local-positivity stage, which runs before
     P, V = st.far_shell
     s = C.scores("growth", P, {"V": V}, st.scales, st.prob.guard)
     st.samples["growth"] = (P, s)

@@ -9,8 +9,8 @@ import numpy as np
 
 from ...errors import InvalidInputError, UnknownNameError
 from ...options import Choice, Flag, Integer, Option, Real, Settings, Strings, by_name, defaults, validate
-from . import conditions as C
 from ..core.excluded_ball import R_MIN, checked_r_min
+from . import conditions as C
 
 _TOLERANCE = "a tolerance, see lyapcert.verify.falsify.conditions"
 

@@ -14,13 +14,13 @@ from typing import Any
 import numpy as np
 
 from ..core.plot import plot_audit
-from ..core.report_base import Record, Report, box_text, not_stored, numbers, records
+from ..core.report_base import Record, Report, box_text, not_stored, numbers, record, records
 
 VERDICT_FOUND = "counterexamples found"
 VERDICT_NONE = "no counterexample found by falsification (not a proof)"
 
 
-@dataclasses.dataclass
+@record
 class Counterexample(Record):
     """One point where a condition fails, re-checked with the original model.
 
@@ -42,7 +42,7 @@ class Counterexample(Record):
     source: str = "grid"
 
 
-@dataclasses.dataclass
+@record
 class ConditionResult(Record):
     """The search of one condition.
 
@@ -87,7 +87,7 @@ class ConditionResult(Record):
     extra: dict[str, Any] = numbers(default_factory=dict)
 
 
-@dataclasses.dataclass
+@record
 class AuditReport(Report):
     """The result of :func:`lyapcert.verify.audit`.
 

@@ -36,11 +36,11 @@ import numpy as np
 from ..core.local import LocalSearch, ipopt_options
 from ..core.norms import row_norms
 from ..core.problem import Problem, faithful_sx
-from ..core.report_base import Record, numbers
+from ..core.report_base import Record, numbers, record
 from .search import violations
 
 
-@dataclasses.dataclass
+@record
 class GlobalFalsification(Record):
     """What :func:`falsify_global` searched and found, per obligation: the counterexamples
     (points, at most ``keep``), how many there were, and the worst score seen."""
@@ -177,7 +177,7 @@ def _refine(prob: Problem, names: list[str], starts_by: dict[str, np.ndarray], g
         V, g = ca.substitute([prob.V, prob.gradV], [prob.x], [x])
         r2 = ca.exp(2 * z[0])
         objectives = {"positive_definite": V / r2, "guard_inactive": ca.dot(g, g) * r2 / (V * V + 1e-300)}
-        if prob.has_field and not projected:
+        if prob.Vdot is not None and not projected:  # Vdot is None exactly without a field (has_field)
             objectives["decrease"] = -ca.substitute(prob.Vdot, prob.x, x) / (ca.fabs(V) + 1e-300)
     lbx = np.concatenate([[math.log(r_lo)], -np.ones(n) * 1.5])
     ubx = np.concatenate([[math.log(r_hi)], np.ones(n) * 1.5])

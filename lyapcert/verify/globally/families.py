@@ -48,7 +48,7 @@ import casadi as ca
 import numpy as np
 import torch
 
-from ...energies.base import check_declarations
+from ...energies.base import Energy, check_declarations
 from ...energies.icnn import ICNNEnergy
 from ...energies.neum import NEUMEnergy
 from ...energies.qf import QuadraticEnergy
@@ -80,7 +80,7 @@ class FamilyProof:
     ratio_lower_bound: float | None = None
 
 
-def exact_family(energy: Any) -> type | None:
+def exact_family(energy: Any) -> type[Energy] | None:
     """The registered lyapcert family ``energy`` is exactly an instance of, or ``None``.
 
     The arguments "by construction" are about a family's code and its validated options, so
@@ -116,7 +116,7 @@ def prove_guard_inactive(energy: Any, c: float, time_limit: float = 10.0) -> Fam
     leaves the obligation open, naming the point."""
     cls = exact_family(energy)
     argument = getattr(cls, "global_argument", None) if cls is not None else None
-    if argument is None:
+    if cls is None or argument is None:
         return None
     try:
         check_declarations(cls)  # the declaration again, as the class stands now

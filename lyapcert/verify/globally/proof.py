@@ -41,7 +41,6 @@ proved; otherwise ``"not proved: ..."`` names the first refuted or open one.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from typing import Any
@@ -55,13 +54,19 @@ from ...options import Integer, Option, Real, validate
 from ..core.binding import twin_mismatch
 from ..core.equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
 from ..core.equilibrium import equilibrium
-from ..core.preconditions import (RHO_SCALE_MIN, converted, projected_field_check, recheck_conversions,
-                                  refuse_nonfinite_weights, smoothness_of)
-from .families import PROPERTY_TESTS, exact_family, prove_guard_inactive
-from .falsifier import falsify_global, log_radius_points
-from .search import search
+from ..core.preconditions import (
+    RHO_SCALE_MIN,
+    converted,
+    projected_field_check,
+    recheck_conversions,
+    refuse_nonfinite_weights,
+    smoothness_of,
+)
 from ..core.problem import Problem
-from ..core.report_base import Record, Report, binding, numbers, records
+from ..core.report_base import Record, Report, binding, numbers, record, records
+from .falsifier import falsify_global, log_radius_points
+from .families import PROPERTY_TESTS, exact_family, prove_guard_inactive
+from .search import search
 
 VERDICT_GLOBAL = "globally asymptotically stable (proved)"
 
@@ -80,7 +85,7 @@ GLOBAL_OPTIONS: tuple[Option, ...] = (
 )
 
 
-@dataclasses.dataclass
+@record
 class Obligation(Record):
     """One obligation of the global proof: its statement, ``status`` (``proved``, ``refuted``,
     ``open``), how it was discharged and the evidence (numbers, boxes, counterexamples)."""
@@ -92,7 +97,7 @@ class Obligation(Record):
     evidence: str = ""
 
 
-@dataclasses.dataclass
+@record
 class GlobalCertificate(Report):
     """The result of :func:`certify_global`."""
 
@@ -120,7 +125,8 @@ class GlobalCertificate(Report):
                 lines.append(f"            evidence: {o.evidence}")
         return lines
 
-    def plot(self, ax: Any = None) -> Any:
+    def plot(self, ax: Any = None, demos: Any = None) -> Any:
+        """The obligations as coloured bars (no state-space figure: ``demos`` changes nothing)."""
         import matplotlib.pyplot as plt
 
         if ax is None:
@@ -165,7 +171,8 @@ def certify_global(model: Any, *, rho0: float = 1e-6, rho_inf: float = 1e6, time
     prob = Problem(energy, field)
     refuse_nonfinite_weights(prob)
     projected, why = projected_field_check(prob)
-    gamma = prob.guard.value if projected and prob.guard.mode == "relative" else 0.0  # Guard: a checked mode
+    guard = prob.guard if projected else None  # projected: the field has a guard (projected_field_check)
+    gamma = guard.value if guard is not None and guard.mode == "relative" else 0.0  # Guard: a checked mode
     rng = np.random.default_rng(seed)
     eq = equilibrium(prob, projected)
     obligations = _conversion(prob, rho0, rho_inf) + [
@@ -250,6 +257,7 @@ def _guard_obligation(prob: Problem, projected: bool, why: str) -> Obligation:
     if not projected:
         return Obligation("guard", statement, "open", "not lyapcert's projected field", why)
     f, guard = prob.field, prob.guard
+    assert guard is not None  # projected: the field has a guard (projected_field_check)
     if guard.mode == "absolute":  # Guard checks its mode: "relative" or "absolute", nothing else
         return Obligation("guard", statement, "refuted", "the absolute guard max(|gradV|^2, guard) lapses where |gradV|^2 < guard, "
                           "always around the target", f"guard_mode = {guard.mode!r}; refit with guard_mode='relative'")
@@ -283,6 +291,7 @@ def _energy_obligations(prob: Problem, projected: bool, gamma: float, rho0: floa
         out.append(Obligation("radially_unbounded", ru_stmt, "open", "no family proof", "intervals cannot bound V at infinity"))
     if projected:
         if guard_by_family:
+            assert family_guard is not None  # guard_by_family: it was proved
             out.append(Obligation("guard_inactive", g_stmt, "proved", family_guard.method, family_guard.evidence))
         elif gamma > 0:
             extra = "" if family_guard is None else f"family bound: {family_guard.evidence}; "

@@ -17,20 +17,19 @@ The verdict is exactly one of
 
 from __future__ import annotations
 
-import dataclasses
 import types
 from typing import Any
 
 import numpy as np
 
 from ..core.plot import plot_certificate
-from ..core.report_base import Report, box_text, not_stored, numbers, records
+from ..core.report_base import Report, box_text, not_stored, numbers, record, records
 from .search import LEVEL_STATUS, LevelCounterexample
 
 VERDICT_SUBLEVEL = "certified: {V <= c} in X is invariant, with V > 0 and Vdot < 0 on it minus B(r_min)"
 
 
-@dataclasses.dataclass
+@record
 class SublevelReport(Report):
     """The result of :func:`~lyapcert.verify.certify` with a
     :class:`~lyapcert.verify.SublevelSet` domain, or of :func:`~lyapcert.verify.largest_sublevel`.

@@ -284,3 +284,14 @@ def test_the_compactified_search_proves_only_what_its_intervals_bound():
                   max_depth=14)
     assert dent.status["guard"] == "open" and not dent.counterexamples
     assert all(c["rho_inf_norm"][1] >= 50 for c in dent.open_cells)  # only near the dent at (100, 0)
+
+
+def test_a_global_certificate_in_2d_saves_its_figure_when_given_demonstrations(tmp_path):
+    """Report.save passes ``demos=`` on to every report's plot; the global certificate's took
+    no ``demos`` and raised TypeError (its figure has no state space: it ignores them)."""
+    from lyapcert.verify.globally.proof import GlobalCertificate, Obligation
+
+    cert = GlobalCertificate(energy="qf", field="none", seconds=0.0, timings={}, settings={}, verdict="open", dim=2,
+                             obligations=[Obligation("growth", "V -> inf", "open", "not run")])
+    paths = cert.save(tmp_path, demos=object())  # any demonstrations: this figure does not draw them
+    assert paths["figure"].is_file() and paths["json"].is_file()
