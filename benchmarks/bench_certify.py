@@ -44,9 +44,11 @@ def train(demos, epochs: int):
 
 def row(name, rep):
     b = rep.boxes
-    return (f"| {name} | {rep.seconds:.1f} | {b['evaluated']} | {b['leaves']} | {b['max_depth']} | "
-            f"{rep.proved_fraction.get('decrease', rep.proved_fraction['positivity']):.6f} | "
-            f"{rep.fractions['excluded']:.2e} | {rep.verdict} |")
+    return (
+        f"| {name} | {rep.seconds:.1f} | {b['evaluated']} | {b['leaves']} | {b['max_depth']} | "
+        f"{rep.proved_fraction.get('decrease', rep.proved_fraction['positivity']):.6f} | "
+        f"{rep.fractions['excluded']:.2e} | {rep.verdict} |"
+    )
 
 
 def main() -> None:
@@ -54,7 +56,9 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=None, help="training epochs (default 1000, --quick 200)")
     ap.add_argument("--quick", action="store_true", help="200 epochs, 2-D only, shorter budgets")
     ap.add_argument("--no-3d", action="store_true", help="skip the 3-D model")
-    ap.add_argument("--time-limit", type=float, default=None, help="certify time budget per row (default 120 s, 3-D 600 s)")
+    ap.add_argument(
+        "--time-limit", type=float, default=None, help="certify time budget per row (default 120 s, 3-D 600 s)"
+    )
     ap.add_argument("--threads", type=int, default=1, help="torch threads (training and re-checks)")
     ap.add_argument("--compare-3d", action="store_true", help="also run the 3-D model without the structural bound")
     args = ap.parse_args()
@@ -81,7 +85,10 @@ def main() -> None:
         if not three or args.compare_3d:
             variants += [
                 ("no structural bound, affine forms", {"structural_grad_bound": False}),
-                ("no structural bound, plain intervals + mean value", {"structural_grad_bound": False, "affine": False}),
+                (
+                    "no structural bound, plain intervals + mean value",
+                    {"structural_grad_bound": False, "affine": False},
+                ),
             ]
         for vname, opts in variants:
             rep = certify(run.model.energy, run.model, domain=dom, time_limit=limit, max_boxes=2_000_000, **opts)
@@ -90,8 +97,10 @@ def main() -> None:
     print()
     for label, vname, t_fit, rep in details:
         t = ", ".join(f"{k} {v:.1f} s" for k, v in rep.timings.items())
-        print(f"{label} / {vname}: trained in {t_fit:.0f} s; certify {t}; "
-              f"route counts {rep.route_counts}; open boxes {rep.n_open}, counterexamples {rep.n_counterexamples}")
+        print(
+            f"{label} / {vname}: trained in {t_fit:.0f} s; certify {t}; "
+            f"route counts {rep.route_counts}; open boxes {rep.n_open}, counterexamples {rep.n_counterexamples}"
+        )
     print(f"load average at end: {', '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 

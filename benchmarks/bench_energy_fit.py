@@ -42,7 +42,9 @@ def main() -> None:
     parser.add_argument("--energies", default=default)
     parser.add_argument("--shapes", default="Snake,Leaf_1")
     parser.add_argument("--iterations", type=int, default=500)
-    parser.add_argument("--lr", type=float, default=None, help="initial step (L-BFGS, default 1) or Adam lr (default 0.02)")
+    parser.add_argument(
+        "--lr", type=float, default=None, help="initial step (L-BFGS, default 1) or Adam lr (default 0.02)"
+    )
     parser.add_argument("--optimizer", default="lbfgs", choices=["lbfgs", "adam"])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--worker", nargs=2, default=None, help=argparse.SUPPRESS)
@@ -53,14 +55,29 @@ def main() -> None:
     print(f"energy-only fit, {args.iterations} {args.optimizer} iterations, beta 10, float64, seed {args.seed}\n")
     print("| energy | " + " | ".join(f"{s} E2 | {s} s" for s in args.shapes.split(",")) + " |")
     print("|---|" + "---|---|" * len(args.shapes.split(",")))
-    ref_row = " | ".join(f"{REFERENCE[s][0]} | {REFERENCE[s][1]:.0f}" if s in REFERENCE else "- | -" for s in args.shapes.split(","))
+    ref_row = " | ".join(
+        f"{REFERENCE[s][0]} | {REFERENCE[s][1]:.0f}" if s in REFERENCE else "- | -" for s in args.shapes.split(",")
+    )
     print(f"| public NEUM code (reference) | {ref_row} |")
     for energy in args.energies.split(","):
         cells = []
         for shape in args.shapes.split(","):
-            cmd = [sys.executable, __file__, "--worker", energy, shape, "--iterations", str(args.iterations),
-                   "--seed", str(args.seed), "--optimizer", args.optimizer] + (["--lr", str(args.lr)] if args.lr else [])
-            out = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.strip().splitlines()[-1])
+            cmd = [
+                sys.executable,
+                __file__,
+                "--worker",
+                energy,
+                shape,
+                "--iterations",
+                str(args.iterations),
+                "--seed",
+                str(args.seed),
+                "--optimizer",
+                args.optimizer,
+            ] + (["--lr", str(args.lr)] if args.lr else [])
+            out = json.loads(
+                subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.strip().splitlines()[-1]
+            )
             cells.append(f"{out['e2']:.4f} | {out['seconds']:.1f}")
         print(f"| {energy} | " + " | ".join(cells) + " |", flush=True)
 

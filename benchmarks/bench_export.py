@@ -86,7 +86,9 @@ def c_loop(source: Path, name: str, flags: list[str], tmp: Path, calls: int, rep
     driver = tmp / f"driver_{name}.c"
     driver.write_text(DRIVER.replace("NAME", name))
     exe = compile_shared([driver, source], tmp / f"driver_{name}_{abs(hash(tuple(flags)))}", flags, shared=False)
-    out = subprocess.run([str(exe), str(calls), str(repeats)], capture_output=True, text=True, check=True).stdout.split()
+    out = subprocess.run(
+        [str(exe), str(calls), str(repeats)], capture_output=True, text=True, check=True
+    ).stdout.split()
     return float(out[0]), float(out[1])
 
 
@@ -113,7 +115,9 @@ def bench_dim(n: int, calls: int, repeats: int, tmp: Path) -> dict[str, float]:
         rows[f"C export, C-side loop, {' '.join(flags)}"] = cpu
         rows[f"  (wall clock, {' '.join(flags)})"] = wall
     ref_source = reference_kernel_copy(result.paths, tmp, name)
-    rows["C export with CasADi's own dense kernel, C-side loop, -O3"] = c_loop(ref_source, name, ["-O3"], ref_source.parent, calls, repeats)[0]
+    rows["C export with CasADi's own dense kernel, C-side loop, -O3"] = c_loop(
+        ref_source, name, ["-O3"], ref_source.parent, calls, repeats
+    )[0]
     lib = CExport(compile_shared([result.paths["source"]], tmp / f"lib{name}.so", ["-O3"]), name)
     x = np.full(n, 0.3)
     out = {"f": np.zeros(n), "V": np.zeros(1), "gradV": np.zeros(n), "Vdot": np.zeros(1)}
@@ -162,8 +166,10 @@ def main() -> None:
         print(f"| {row} | {results[2][row]:.2f} | {results[3][row]:.2f} |")
     for n in (2, 3):
         r = results[n]
-        print(f"\n{n}-D: torch / C (-O3, C-side loop) = {r['torch, model.terms (1 thread)'] / r['C export, C-side loop, -O3']:.0f}x; "
-              f"torch / C (-O3 -march=native) = {r['torch, model.terms (1 thread)'] / r['C export, C-side loop, -O3 -march=native']:.0f}x")
+        print(
+            f"\n{n}-D: torch / C (-O3, C-side loop) = {r['torch, model.terms (1 thread)'] / r['C export, C-side loop, -O3']:.0f}x; "
+            f"torch / C (-O3 -march=native) = {r['torch, model.terms (1 thread)'] / r['C export, C-side loop, -O3 -march=native']:.0f}x"
+        )
 
 
 if __name__ == "__main__":

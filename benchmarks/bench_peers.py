@@ -74,7 +74,7 @@ def linear(A: np.ndarray) -> ca.Function:
 
 def poly_1() -> tuple[ca.Function, ca.Function]:
     x = ca.SX.sym("x", 3)
-    f = ca.vertcat(-x[0] ** 3 - x[0] * x[2] ** 2, -x[1] - x[0] ** 2 * x[1], -x[2] + 3 * x[0] ** 2 * x[2] - 3 * x[2])
+    f = ca.vertcat(-(x[0] ** 3) - x[0] * x[2] ** 2, -x[1] - x[0] ** 2 * x[1], -x[2] + 3 * x[0] ** 2 * x[2] - 3 * x[2])
     return ca.Function("V", [x], [ca.dot(x, x)]), ca.Function("poly_1", [x], [f])
 
 
@@ -149,8 +149,10 @@ def cost_to_go(X: np.ndarray, dt: float = 0.01, horizon: float = 40.0, blow: flo
 
 def limit_cycle(dt: float = 0.001) -> np.ndarray:
     """Points of the Van der Pol limit cycle (the forward system, integrated onto it)."""
+
     def fwd(X):
         return np.stack([X[:, 1], -X[:, 0] + (1 - X[:, 0] ** 2) * X[:, 1]], -1)
+
     X = np.array([[2.0, 0.0]])
     for _ in range(30000):
         X = rk4(fwd, X, dt)
@@ -166,8 +168,9 @@ class LearnedV(torch.nn.Module):
 
     def __init__(self) -> None:
         super().__init__()
-        self.net = torch.nn.Sequential(torch.nn.Linear(2, 30), torch.nn.Tanh(), torch.nn.Linear(30, 30), torch.nn.Tanh(),
-                                       torch.nn.Linear(30, 1))
+        self.net = torch.nn.Sequential(
+            torch.nn.Linear(2, 30), torch.nn.Tanh(), torch.nn.Linear(30, 30), torch.nn.Tanh(), torch.nn.Linear(30, 1)
+        )
         self.register_buffer("zero", torch.zeros(1, 2))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -219,7 +222,11 @@ def _stage1(model, X, Jc, T, inside, steps: int) -> None:
         _, vd = v_and_vdot(model, Xin[j])
         q = (Xin[j] ** 2).sum(-1)
         rate = -q / (1 + Jin[j])
-        loss = fit + 0.3 * (((vd - rate) / (q + 0.05)) ** 2).mean() + 3.0 * ((torch.relu(vd - 0.3 * rate) / (q + 0.05)) ** 2).mean()
+        loss = (
+            fit
+            + 0.3 * (((vd - rate) / (q + 0.05)) ** 2).mean()
+            + 3.0 * ((torch.relu(vd - 0.3 * rate) / (q + 0.05)) ** 2).mean()
+        )
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -258,13 +265,17 @@ def sublevel_row(name: str, rep, extra: str = "") -> str:
     proof_s = rep.seconds - rep.timings.get("volume", 0.0)
     if not rep.certified:
         return f"| {name} | {rep.verdict} | | | {rep.seconds:.1f} | {extra} |"
-    return (f"| {name} | c = {rep.c:.5g} (refuted from {rep.c_refuted:.5g}) | {area_text(rep)} | "
-            f"{rep.boxes['evaluated']} | {proof_s:.1f} + {rep.timings.get('volume', 0.0):.1f} | {extra} |")
+    return (
+        f"| {name} | c = {rep.c:.5g} (refuted from {rep.c_refuted:.5g}) | {area_text(rep)} | "
+        f"{rep.boxes['evaluated']} | {proof_s:.1f} + {rep.timings.get('volume', 0.0):.1f} | {extra} |"
+    )
 
 
 def box_row(name: str, rep, extra: str = "") -> str:
-    return (f"| {name} | {rep.verdict} | box {rep.lo} .. {rep.hi} minus B({rep.r_min:.3g}) | {rep.boxes['evaluated']} | "
-            f"{rep.seconds:.1f} | {extra} |")
+    return (
+        f"| {name} | {rep.verdict} | box {rep.lo} .. {rep.hi} minus B({rep.r_min:.3g}) | {rep.boxes['evaluated']} | "
+        f"{rep.seconds:.1f} | {extra} |"
+    )
 
 
 def run_vdp_quadratic(rows: list[str], tl: float) -> None:
@@ -275,9 +286,13 @@ def run_vdp_quadratic(rows: list[str], tl: float) -> None:
     box = ([-3.0, -3.0], [3.0, 3.0])
     rep = largest_sublevel(V, f, box, time_limit=tl)
     sampled = sampled_level(V, f, box, rep.r_min)
-    rows.append(sublevel_row("VdP, quadratic V, largest sublevel set in [-3, 3]^2", rep,
-                             f"sampled level {sampled:.5g}: c is {100 * rep.c / sampled:.2f}% of it; "
-                             + sampled_check(V, f, rep)))
+    rows.append(
+        sublevel_row(
+            "VdP, quadratic V, largest sublevel set in [-3, 3]^2",
+            rep,
+            f"sampled level {sampled:.5g}: c is {100 * rep.c / sampled:.2f}% of it; " + sampled_check(V, f, rep),
+        )
+    )
 
 
 def run_vdp_learned(rows: list[str], tl: float, quick: bool) -> None:
@@ -288,9 +303,14 @@ def run_vdp_learned(rows: list[str], tl: float, quick: bool) -> None:
     t_conv = time.perf_counter() - t0
     rep = largest_sublevel(V, vdp_field(), VDP_BOX, time_limit=tl)
     train = ", ".join(f"{k} {v:.0f} s" for k, v in secs.items())
-    rows.append(sublevel_row("VdP, learned 2 x 30 tanh V (lyapcert)", rep,
-                             f"true region 13.72; training {train}; conversion and its check at 20000 points "
-                             f"{t_conv:.2f} s; {sampled_check(V, vdp_field(), rep)}; {LYZNET}"))
+    rows.append(
+        sublevel_row(
+            "VdP, learned 2 x 30 tanh V (lyapcert)",
+            rep,
+            f"true region 13.72; training {train}; conversion and its check at 20000 points "
+            f"{t_conv:.2f} s; {sampled_check(V, vdp_field(), rep)}; {LYZNET}",
+        )
+    )
     rows.append(onnx_row(model, tl))
 
 
@@ -302,16 +322,26 @@ def onnx_row(model: LearnedV, tl: float) -> str:
     except ImportError:
         return "| VdP, learned V read from ONNX | skipped: the export extra (onnx) is not installed | | | | |"
     buf = io.BytesIO()
-    torch.onnx.export(model.float().eval(), torch.zeros(1, 2), buf, dynamo=False, input_names=["x"],
-                      output_names=["V"], dynamic_axes={"x": {0: "N"}})
+    torch.onnx.export(
+        model.float().eval(),
+        torch.zeros(1, 2),
+        buf,
+        dynamo=False,
+        input_names=["x"],
+        output_names=["V"],
+        dynamic_axes={"x": {0: "N"}},
+    )
     proto = onnx.load_from_string(buf.getvalue())
     t0 = time.perf_counter()
     V = from_onnx(proto, name="learned_V_onnx", check_box=VDP_BOX, check_points=2000)
     t_conv = time.perf_counter() - t0
     rep = largest_sublevel(V, vdp_field(), VDP_BOX, time_limit=tl)
-    return sublevel_row("VdP, the learned V read from an ONNX file (float32)", rep,
-                        f"ops {sorted({n.op_type for n in proto.graph.node})}; "
-                        f"conversion and its check against ONNX Runtime at 2000 points {t_conv:.2f} s")
+    return sublevel_row(
+        "VdP, the learned V read from an ONNX file (float32)",
+        rep,
+        f"ops {sorted({n.op_type for n in proto.graph.node})}; "
+        f"conversion and its check against ONNX Runtime at 2000 points {t_conv:.2f} s",
+    )
 
 
 def run_fossil(rows: list[str], tl: float, quick: bool) -> None:
@@ -321,15 +351,29 @@ def run_fossil(rows: list[str], tl: float, quick: bool) -> None:
     rows.append(sublevel_row("fossil poly_1, V = |x|^2, largest sublevel set in [-3, 3]^3", rep, "analytic c* = 7.464"))
     V, f, cond = hi_ord_4()
     box4 = ([-2.0] * 4, [2.0] * 4)
-    rows.append(box_row("fossil hi_ord_4, Lyapunov-equation V", certify(V, f, domain=box4, time_limit=tl),
-                        f"cond(P) = {cond:.3g}; second-order form (auto)"))
+    rows.append(
+        box_row(
+            "fossil hi_ord_4, Lyapunov-equation V",
+            certify(V, f, domain=box4, time_limit=tl),
+            f"cond(P) = {cond:.3g}; second-order form (auto)",
+        )
+    )
     budget = 200_000 if quick else 3_000_000
-    rows.append(box_row("fossil hi_ord_4, first-order bounds only", certify(V, f, domain=box4, time_limit=min(tl, 60.0),
-                                                                           max_boxes=budget, second_order=False),
-                        "second_order=False (main's bounds)"))
+    rows.append(
+        box_row(
+            "fossil hi_ord_4, first-order bounds only",
+            certify(V, f, domain=box4, time_limit=min(tl, 60.0), max_boxes=budget, second_order=False),
+            "second_order=False (main's bounds)",
+        )
+    )
     rep = largest_sublevel(V, f, box4, r_min=1e-3, time_limit=tl)
-    rows.append(sublevel_row("fossil hi_ord_4, largest sublevel set in [-2, 2]^4 (r_min = 1e-3)", rep,
-                             "min V on the box boundary is 5.0e-4 (the x4 direction)"))
+    rows.append(
+        sublevel_row(
+            "fossil hi_ord_4, largest sublevel set in [-2, 2]^4 (r_min = 1e-3)",
+            rep,
+            "min V on the box boundary is 5.0e-4 (the x4 direction)",
+        )
+    )
 
 
 NOTES = """notes:

@@ -110,13 +110,28 @@ def main() -> None:
     print(f"{args.shape}, energy {args.energy}, {args.epochs} epochs, float64, torch {torch.__version__}")
     for rep in range(args.repeats):
         for v in variants:
-            cmd = [sys.executable, __file__, "--worker", v, "--shape", args.shape, "--energy", args.energy,
-                   "--epochs", str(args.epochs)] + (["--threads", str(args.threads)] if args.threads else [])
-            out = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.strip().splitlines()[-1])
+            cmd = [
+                sys.executable,
+                __file__,
+                "--worker",
+                v,
+                "--shape",
+                args.shape,
+                "--energy",
+                args.energy,
+                "--epochs",
+                str(args.epochs),
+            ] + (["--threads", str(args.threads)] if args.threads else [])
+            out = json.loads(
+                subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.strip().splitlines()[-1]
+            )
             times[v].append(out["seconds"])
             losses[v] = out["loss"]
-            print(f"  repeat {rep}: {v:13s} {out['seconds']:7.2f} s  ({out['points']} points, {out['threads']} threads, "
-                  f"final loss {out['loss']:.6g})", flush=True)
+            print(
+                f"  repeat {rep}: {v:13s} {out['seconds']:7.2f} s  ({out['points']} points, {out['threads']} threads, "
+                f"final loss {out['loss']:.6g})",
+                flush=True,
+            )
     print("\n| variant | min s | median s | s per 1000 epochs (min) | final loss |\n|---|---|---|---|---|")
     for v in variants:
         mn, md = min(times[v]), statistics.median(times[v])

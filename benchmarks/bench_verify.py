@@ -57,7 +57,9 @@ def best_of(repeats, fn):
 def models(quick: bool):
     torch.manual_seed(0)
     t = time.perf_counter()
-    run = fit_model(load_lasa("Angle", downsample=10), "ref", field_options={"hidden": [64, 64]}, epochs=150, progress=False)
+    run = fit_model(
+        load_lasa("Angle", downsample=10), "ref", field_options={"hidden": [64, 64]}, epochs=150, progress=False
+    )
     print(f"(trained REF + DS 2x64 on Angle in {time.perf_counter() - t:.1f} s)")
     big = build_model(2, "ref")  # default DS 2 x 200
     return {"REF + DS 2x64 (trained)": run.model, "REF + DS 2x200 (fresh)": big}, domain_from_demos(run.demos)
@@ -109,8 +111,16 @@ def ipopt_rate(mods, lo, hi, repeats, quick):
             pieces = prob.stable_dynamics_pieces(sym)
             xp = pieces["x"]
             r2p = ca.dot(xp, xp)
-            searches[f"decrease, piece inactive ({sym})"] = (xp, -pieces["inactive"] / r2p, [(r2p, r_min**2, np.inf), (pieces["switch"], -np.inf, 0.0)])
-            searches[f"decrease, piece active ({sym})"] = (xp, -pieces["active"] / r2p, [(r2p, r_min**2, np.inf), (pieces["switch"], 0.0, np.inf)])
+            searches[f"decrease, piece inactive ({sym})"] = (
+                xp,
+                -pieces["inactive"] / r2p,
+                [(r2p, r_min**2, np.inf), (pieces["switch"], -np.inf, 0.0)],
+            )
+            searches[f"decrease, piece active ({sym})"] = (
+                xp,
+                -pieces["active"] / r2p,
+                [(r2p, r_min**2, np.inf), (pieces["switch"], 0.0, np.inf)],
+            )
         for label, (xs, obj, cons) in searches.items():
             s = LocalSearch(xs, obj, cons, opts, "bench")
             s.run(starts[:2], lo, hi, "loop")
@@ -120,7 +130,9 @@ def ipopt_rate(mods, lo, hi, repeats, quick):
             k = len(starts)
             rows.append((name, label, k / t_loop, k / t_thr, run_loop.successes, run_loop.failures, run_thr.successes))
     print(f"\n### IPOPT local searches per second (max_iter 100, {len(starts)} random starts)\n")
-    print("| model | search | loop, solves/s | map thread (2), solves/s | loop: converged / not | thread: converged (KKT) |")
+    print(
+        "| model | search | loop, solves/s | map thread (2), solves/s | loop: converged / not | thread: converged (KKT) |"
+    )
     print("|---|---|---:|---:|---:|---:|")
     for name, label, a, b, ok, bad, okt in rows:
         print(f"| {name} | {label} | {a:.0f} | {b:.0f} | {ok} / {bad} | {okt} |")
@@ -133,8 +145,10 @@ def whole_audit(mods, lo, hi):
     for name, m in mods.items():
         rep = audit(m, domain=(lo, hi))
         g, L = rep.grid, rep.local
-        print(f"| {name} | {g['seconds']:.2f} | {g['points_per_second']:,.0f} | {L['seconds']:.2f} | {L['solves']} | "
-              f"{L['solves_per_second']:.0f} | {L['successes']} | {rep.seconds:.2f} | {rep.verdict} |")
+        print(
+            f"| {name} | {g['seconds']:.2f} | {g['points_per_second']:,.0f} | {L['seconds']:.2f} | {L['solves']} | "
+            f"{L['solves_per_second']:.0f} | {L['successes']} | {rep.seconds:.2f} | {rep.verdict} |"
+        )
 
 
 def needle_field(c, rho, s=0.1):
@@ -166,12 +180,27 @@ def needle(quick):
             if grid.seconds >= 0.8 * T:
                 break
         found_grid = grid.results["decrease"].n_counterexamples > 0
-        rows.append((rho, T, found_both, both.results["decrease"].margin, grid.grid["points"], grid.grid["spacing"], grid.seconds, found_grid))
+        rows.append(
+            (
+                rho,
+                T,
+                found_both,
+                both.results["decrease"].margin,
+                grid.grid["points"],
+                grid.grid["spacing"],
+                grid.seconds,
+                found_grid,
+            )
+        )
     print("\n### Needle: grid + local (21 x 21 grid) vs grid alone at the same wall time\n")
-    print("| disc radius rho | grid+local s | grid+local found | margin | grid-alone points | spacing | grid-alone s | grid alone found |")
+    print(
+        "| disc radius rho | grid+local s | grid+local found | margin | grid-alone points | spacing | grid-alone s | grid alone found |"
+    )
     print("|---:|---:|---|---:|---:|---:|---:|---|")
     for rho, T, fb, mg, pts, sp, tg, fg in rows:
-        print(f"| {rho:g} | {T:.3f} | {'yes' if fb else 'no'} | {mg:.3g} | {pts:,} | {sp:.2g} | {tg:.3f} | {'yes' if fg else 'no'} |")
+        print(
+            f"| {rho:g} | {T:.3f} | {'yes' if fb else 'no'} | {mg:.3g} | {pts:,} | {sp:.2g} | {tg:.3f} | {'yes' if fg else 'no'} |"
+        )
 
 
 def main():
@@ -182,7 +211,9 @@ def main():
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
-    print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores); casadi {ca.__version__}, torch {torch.__version__}")
+    print(
+        f"load average before: {os.getloadavg()[0]:.2f} (2 cores); casadi {ca.__version__}, torch {torch.__version__}"
+    )
     mods, (lo, hi) = models(args.quick)
     grid_throughput(mods, lo, hi, args.repeats, args.quick)
     ipopt_rate(mods, lo, hi, max(1, args.repeats - 1), args.quick)

@@ -49,8 +49,11 @@ DURATION = re.compile(r"\b\d+(?:\.\d+)?(?:e[-+]?\d+)? ?(s|ms)\b")
 def _strip_times(obj: Any) -> Any:
     """``obj`` without wall times (keys named in :data:`TIME_KEYS` or ending in ``_s``)."""
     if isinstance(obj, dict):
-        return {k: _strip_times(v) for k, v in obj.items()
-                if not (k in TIME_KEYS or k.endswith("_s") or k.endswith("_seconds") or "per_second" in k)}
+        return {
+            k: _strip_times(v)
+            for k, v in obj.items()
+            if not (k in TIME_KEYS or k.endswith("_s") or k.endswith("_seconds") or "per_second" in k)
+        }
     if isinstance(obj, str):
         return DURATION.sub(r"<t> \1", obj)
     if isinstance(obj, list):
@@ -68,8 +71,9 @@ def _report(rep: Any) -> dict[str, Any]:
 def _fitted(energy: str, demos: Any, seed: int = 0) -> Any:
     from lyapcert import fit_model
 
-    return fit_model(demos, energy=energy, epochs=25, seed=seed, progress=False,
-                     field_options={"hidden": (16, 16)}).model
+    return fit_model(
+        demos, energy=energy, epochs=25, seed=seed, progress=False, field_options={"hidden": (16, 16)}
+    ).model
 
 
 def _verify_cases(model: Any, label: str, demos: Any) -> dict[str, Any]:
@@ -100,9 +104,12 @@ def _planted_cases() -> dict[str, Any]:
     off = StableDynamics(energies.make("qf", 2), hidden=(8,), center=False)
     with torch.no_grad():
         off.net.layers[-1].bias.fill_(1.0)  # o(0) = (1, 1): f(0) != 0
-    for name, call in {"off_target/global": lambda: verify.certify_global(off, time_limit=1e6, max_cells=5000),
-                       "off_target/certify": lambda: verify.certify(off.energy, off, verify.Box([-1, -1], [1, 1]),
-                                                                    max_boxes=5000, time_limit=1e6)}.items():
+    for name, call in {
+        "off_target/global": lambda: verify.certify_global(off, time_limit=1e6, max_cells=5000),
+        "off_target/certify": lambda: verify.certify(
+            off.energy, off, verify.Box([-1, -1], [1, 1]), max_boxes=5000, time_limit=1e6
+        ),
+    }.items():
         try:
             out[name] = _report(call())
         except Exception as exc:
@@ -128,8 +135,11 @@ def _export_cases(model: Any) -> dict[str, Any]:
         with tempfile.TemporaryDirectory() as tmp:
             try:
                 export_model(model, fmt, tmp, check=False)
-                out[f"export/{fmt}"] = {p.name: _sha(p) for p in sorted(Path(tmp).rglob("*")) if p.is_file()
-                                        and not p.name.endswith(".json")}
+                out[f"export/{fmt}"] = {
+                    p.name: _sha(p)
+                    for p in sorted(Path(tmp).rglob("*"))
+                    if p.is_file() and not p.name.endswith(".json")
+                }
             except Exception as exc:
                 out[f"export/{fmt}"] = {"error": f"{type(exc).__name__}: {exc}"}
     return out
@@ -157,8 +167,23 @@ def _quick_start() -> dict[str, Any]:
     import subprocess
 
     with tempfile.TemporaryDirectory() as tmp:
-        res = subprocess.run([sys.executable, "-m", "lyapcert.cli", "fit", "--shape", "Snake", "--energy", "ref",
-                              "--out", str(Path(tmp) / "snake"), "--quiet"], capture_output=True, text=True)
+        res = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "lyapcert.cli",
+                "fit",
+                "--shape",
+                "Snake",
+                "--energy",
+                "ref",
+                "--out",
+                str(Path(tmp) / "snake"),
+                "--quiet",
+            ],
+            capture_output=True,
+            text=True,
+        )
         lines = [ln for ln in res.stdout.splitlines() if "V_rmse" in ln]
         summary_path = Path(tmp) / "snake" / "summary.json"
         if not summary_path.is_file():

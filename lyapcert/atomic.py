@@ -44,9 +44,13 @@ def is_temporary(path: str | Path) -> bool:
 
 
 def _write_error(path: Path, exc: OSError) -> FileWriteError:
-    reason = {errno.ENOSPC: "no space left on the device", errno.EDQUOT: "disk quota exceeded",
-              errno.EACCES: "permission denied", errno.EPERM: "permission denied",
-              errno.EROFS: "read-only file system"}.get(exc.errno or 0, exc.strerror or str(exc))
+    reason = {
+        errno.ENOSPC: "no space left on the device",
+        errno.EDQUOT: "disk quota exceeded",
+        errno.EACCES: "permission denied",
+        errno.EPERM: "permission denied",
+        errno.EROFS: "read-only file system",
+    }.get(exc.errno or 0, exc.strerror or str(exc))
     kept = "the previous file was kept" if path.exists() else "nothing was written"
     return FileWriteError(f"cannot write {path}: {reason}; {kept}")
 

@@ -88,8 +88,9 @@ def resolve_kind(name: str) -> str:
     raise _unknown(name)
 
 
-def load_dataset(source: str | Path, *, kind: str | None = None, downsample: int | None = None,
-                 **file_options: Any) -> Demonstrations:
+def load_dataset(
+    source: str | Path, *, kind: str | None = None, downsample: int | None = None, **file_options: Any
+) -> Demonstrations:
     """The demonstrations ``source`` names (module docstring): a file, a curated set or a LASA
     shape. ``kind`` (a key of :data:`KINDS`) restricts the name to one kind, with that kind's
     own error; ``downsample`` keeps every k-th sample (default: the kind's own step, 5 for

@@ -74,8 +74,11 @@ RADIUS_SQ_FLOOR = 1e-300
 
 
 def _finite_real(value: Any) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_)) \
+    return (
+        isinstance(value, (int, float, np.integer, np.floating))
+        and not isinstance(value, (bool, np.bool_))
         and math.isfinite(value)
+    )
 
 
 def _choice(key: str, choices: tuple[str, ...]) -> Callable[[Any], str]:
@@ -83,6 +86,7 @@ def _choice(key: str, choices: tuple[str, ...]) -> Callable[[Any], str]:
         if not isinstance(value, str) or value not in choices:
             raise UnknownNameError(f"unknown {key} {value!r}; expected one of {choices}")
         return value
+
     return check
 
 
@@ -92,6 +96,7 @@ def _positive(key: str, why: str, at_most: float = math.inf) -> Callable[[Any], 
             span = "> 0" if at_most == math.inf else f"in (0, {at_most:g}]"
             raise InvalidInputError(f"{key} must be {span}{why}, a finite number, got {value!r}")
         return float(value)
+
     return check
 
 
@@ -100,6 +105,7 @@ def _flag(key: str) -> Callable[[Any], bool]:
         if isinstance(value, (bool, np.bool_)) or (isinstance(value, (int, np.integer)) and value in (0, 1)):
             return bool(value)
         raise InvalidInputError(f"{key} must be True or False, got {value!r}")
+
     return check
 
 
@@ -175,8 +181,15 @@ class StableDynamics(torch.nn.Module):
         super().__init__()
         if not isinstance(energy, Energy):
             raise InvalidInputError(f"energy must be a lyapcert Energy, got {type(energy).__name__}")
-        given = {"rho": rho, "rho_scale": rho_scale, "guard": guard, "guard_mode": guard_mode, "gamma": gamma,
-                 "center": center, "grad_method": grad_method}
+        given = {
+            "rho": rho,
+            "rho_scale": rho_scale,
+            "guard": guard,
+            "guard_mode": guard_mode,
+            "gamma": gamma,
+            "center": center,
+            "grad_method": grad_method,
+        }
         self.energy = energy
         self.dim = energy.dim
         self.config: dict[str, Any] = {"hidden": [int(h) for h in hidden], "activation": activation}
@@ -209,7 +222,11 @@ class StableDynamics(torch.nn.Module):
                 energy is not a registered family.
         """
         name = getattr(self.energy, "family", None)
-        if type(self) is not StableDynamics or name not in energy_names() or type(self.energy) is not energy_family(name):
+        if (
+            type(self) is not StableDynamics
+            or name not in energy_names()
+            or type(self.energy) is not energy_family(name)
+        ):
             raise MissingCapabilityError(
                 f"with_dtype copies a plain StableDynamics around a registered energy family; got "
                 f"{type(self).__name__} around {type(self.energy).__name__}"
@@ -380,7 +397,9 @@ def _field_size_matches(config: dict[str, Any], dim: int, net_sd: dict[str, torc
     weights as ``net_sd`` holds (checked before building it, so an edited width cannot
     allocate a huge network)."""
     hidden = config.get("hidden", list(inspect.signature(StableDynamics).parameters["hidden"].default))
-    if not isinstance(hidden, list) or not all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in hidden):
+    if not isinstance(hidden, list) or not all(
+        isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in hidden
+    ):
         raise inconsistent(path, f"its field config has hidden {hidden!r}, expected a list of positive integers")
     implied = sum(a * b + b for a, b in layer_shapes(dim, hidden, dim))
     saved = sum(t.numel() for t in net_sd.values())
@@ -398,14 +417,18 @@ def _model_field(energy: Energy, config: dict[str, Any], net_sd: dict[str, torch
     allowed = set(inspect.signature(StableDynamics).parameters) - {"energy"}
     unknown = sorted(set(config) - allowed)
     if unknown:
-        raise inconsistent(path, f"its field config sets unknown option(s) {unknown}; the options are {sorted(allowed)}")
+        raise inconsistent(
+            path, f"its field config sets unknown option(s) {unknown}; the options are {sorted(allowed)}"
+        )
     try:
         model = StableDynamics(energy, **config)
     except _REBUILD_ERRORS as exc:
         raise inconsistent(path, f"its field config is not valid: {_one_line(exc)}") from None
     diff = state_dict_diff(model.net.state_dict(), net_sd)
     if diff:
-        raise inconsistent(path, f"its saved field-network weights do not fit its config (hidden {config['hidden']}): {diff}")
+        raise inconsistent(
+            path, f"its saved field-network weights do not fit its config (hidden {config['hidden']}): {diff}"
+        )
     model.net.load_state_dict(net_sd)
     return model
 

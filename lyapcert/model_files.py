@@ -32,7 +32,13 @@ from .torch_files import few, read_weights_only
 MODEL_FORMAT = "lyapcert-model/1"
 ENERGY_FORMAT = "lyapcert-energy/1"
 #: The entries of a model file (:meth:`StableDynamics.to_file_dict`) and their types.
-MODEL_ENTRIES: dict[str, type] = {"format": str, "energy": dict, "config_json": str, "net_state_dict": dict, "extra_json": str}
+MODEL_ENTRIES: dict[str, type] = {
+    "format": str,
+    "energy": dict,
+    "config_json": str,
+    "net_state_dict": dict,
+    "extra_json": str,
+}
 #: The entries of an energy file (:meth:`Energy.to_file_dict`, also a model file's ``energy``).
 ENERGY_ENTRIES = {"format": str, "family": str, "dim": int, "dtype": str, "config_json": str, "state_dict": dict}
 #: The dtypes an energy is saved in.
@@ -100,11 +106,16 @@ def check_weights(sd: dict[Any, Any], what: str, path: Path | str, kind: str = "
         if not isinstance(k, str) or not isinstance(t, torch.Tensor):
             raise inconsistent(path, f"its {what} weights hold {k!r}: {type(t).__name__}, expected named tensors", kind)
         if t.layout != torch.strided or not t.is_floating_point():
-            raise inconsistent(path, f"its {what} weight {k!r} has dtype {t.dtype} ({t.layout}), expected a dense "
-                                     f"floating tensor", kind)
+            raise inconsistent(
+                path,
+                f"its {what} weight {k!r} has dtype {t.dtype} ({t.layout}), expected a dense floating tensor",
+                kind,
+            )
         n_bad = int((~torch.isfinite(t)).sum())
         if n_bad:
-            raise inconsistent(path, f"its {what} weight {k!r} holds {n_bad} NaN or infinite entries (of {t.numel()})", kind)
+            raise inconsistent(
+                path, f"its {what} weight {k!r} holds {n_bad} NaN or infinite entries (of {t.numel()})", kind
+            )
 
 
 def check_energy_entries(entry: dict[str, Any], path: Path | str, in_model: bool = False) -> dict[str, Any]:
@@ -115,8 +126,12 @@ def check_energy_entries(entry: dict[str, Any], path: Path | str, in_model: bool
     if entry["format"] != ENERGY_FORMAT:
         raise inconsistent(path, f"{subject} has format {entry['format']!r}, expected {ENERGY_FORMAT!r}", kind)
     if entry["dim"] < 1 or entry["dtype"] not in ENERGY_DTYPES:
-        raise inconsistent(path, f"{subject} has dim {entry['dim']} and dtype {entry['dtype']!r}, expected dim >= 1 "
-                                 f"and one of {ENERGY_DTYPES}", kind)
+        raise inconsistent(
+            path,
+            f"{subject} has dim {entry['dim']} and dtype {entry['dtype']!r}, expected dim >= 1 "
+            f"and one of {ENERGY_DTYPES}",
+            kind,
+        )
     config = json_object(entry["config_json"], "energy config_json" if in_model else "config_json", path, kind)
     check_weights(entry["state_dict"], "energy", path, kind)
     return config
@@ -143,13 +158,18 @@ def check_model_dict(obj: Any, path: Path | str) -> ModelEntries:
             missing, mistyped or out of range, its energy's included (the message says which).
     """
     if not isinstance(obj, dict):
-        raise not_a_model(path, f"it holds {describe(obj)}; expected the dict lyapcert writes (format {MODEL_FORMAT!r})")
+        raise not_a_model(
+            path, f"it holds {describe(obj)}; expected the dict lyapcert writes (format {MODEL_FORMAT!r})"
+        )
     if "format" not in obj:
         raise not_a_model(
-            path, f"it holds a dict with keys {few(sorted(map(str, obj)), 8)} and no 'format' entry; expected format {MODEL_FORMAT!r}"
+            path,
+            f"it holds a dict with keys {few(sorted(map(str, obj)), 8)} and no 'format' entry; expected format {MODEL_FORMAT!r}",
         )
     if obj["format"] != MODEL_FORMAT:
-        raise ModelFileError(f"{path} is not a lyapcert model file (expected format {MODEL_FORMAT!r}, got {obj['format']!r})")
+        raise ModelFileError(
+            f"{path} is not a lyapcert model file (expected format {MODEL_FORMAT!r}, got {obj['format']!r})"
+        )
     check_entries(obj, MODEL_ENTRIES, "its ", path)
     config = json_object(obj["config_json"], "field config_json", path)
     extra = json_object(obj["extra_json"], "extra_json", path)

@@ -133,7 +133,9 @@ class MLP(_Activated):
         """
         layers = self.linears()
         if layers[0].in_features != 1:
-            raise DimensionError(f"forward_with_derivative needs a one-input network, got {layers[0].in_features} inputs")
+            raise DimensionError(
+                f"forward_with_derivative needs a one-input network, got {layers[0].in_features} inputs"
+            )
         act = self.activation
         dx = None
         for layer in layers[:-1]:

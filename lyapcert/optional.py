@@ -32,7 +32,9 @@ def require(*modules: str, purpose: str, alternative: str = "", install: str = I
         except ImportError:
             missing.append(name)
     if missing:
-        raise MissingDependencyError(f"{purpose} needs the package{'s' if len(missing) > 1 else ''} "
-                                     f"{', '.join(missing)}, which {'are' if len(missing) > 1 else 'is'} not installed; "
-                                     f"{install}" + (f"; {alternative}" if alternative else ""))
+        raise MissingDependencyError(
+            f"{purpose} needs the package{'s' if len(missing) > 1 else ''} "
+            f"{', '.join(missing)}, which {'are' if len(missing) > 1 else 'is'} not installed; "
+            f"{install}" + (f"; {alternative}" if alternative else "")
+        )
     return found

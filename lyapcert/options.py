@@ -92,8 +92,10 @@ def _size_issue(opt: Option, size: Size | None, owner: str, dim: int, config: Ma
         return None
     why = f"{size.what}: {entries:.3g} float64 entries, above the {MAX_ENTRIES:.0e} (80 MB) one option may allocate"
     if not isinstance(value, int):
-        return (f"option {opt.name!r} of {owner} in {dim}-D is too large ({why}), got {value!r}; use fewer or "
-                f"narrower layers")
+        return (
+            f"option {opt.name!r} of {owner} in {dim}-D is too large ({why}), got {value!r}; use fewer or "
+            f"narrower layers"
+        )
     lo, hi = getattr(opt, "minimum", 1), value  # entries(lo) may fit, entries(hi) does not
     if size.entries(dim, {**config, opt.name: lo}) > MAX_ENTRIES:
         return f"option {opt.name!r} of {owner} in {dim}-D: no value fits ({why} at {opt.name}={lo}), got {value!r}"
@@ -340,9 +342,14 @@ def refusal(opt: Option, value: Any, owner: str) -> Exception:
     return error(f"option {opt.name!r} of {owner} expects {opt.expects}, got {shown(value)}")
 
 
-
-def validate(declarations: Sequence[Option], given: Mapping[str, Any], owner: str, *, normalise: bool = False,
-             dim: int | None = None) -> dict[str, Any]:
+def validate(
+    declarations: Sequence[Option],
+    given: Mapping[str, Any],
+    owner: str,
+    *,
+    normalise: bool = False,
+    dim: int | None = None,
+) -> dict[str, Any]:
     """The resolved options: every declared option, in declaration order, as given or its
     default (``normalise``: as its JSON value; otherwise the value as given, which a report
     records); with ``dim``, every sizing option's allocation in ``dim`` dimensions checked

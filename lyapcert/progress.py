@@ -92,7 +92,13 @@ class Progress:
     def _write_line(self, now: float) -> None:
         """Plain mode: one newline-terminated line, no control characters."""
         share = 100.0 * self.count / self.total if self.total > 0 else 100.0
-        parts = (self.label, f"{self.count}/{self.total}", f"({share:.0f}%)", self._timing(now, padded=False), self.postfix)
+        parts = (
+            self.label,
+            f"{self.count}/{self.total}",
+            f"({share:.0f}%)",
+            self._timing(now, padded=False),
+            self.postfix,
+        )
         self.stream.write(" ".join(p for p in parts if p) + "\n")
         self.stream.flush()
         self._last_line = (now, self.count)

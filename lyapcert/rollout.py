@@ -80,7 +80,9 @@ def rollout(
     x = x0.clone()
     active = x.norm(dim=1) > tol
     history = [x.clone()]
-    stop_step = torch.where(active, torch.full_like(active, n_steps, dtype=torch.long), torch.zeros_like(active, dtype=torch.long))
+    stop_step = torch.where(
+        active, torch.full_like(active, n_steps, dtype=torch.long), torch.zeros_like(active, dtype=torch.long)
+    )
     with torch.no_grad():
         for step in range(1, n_steps + 1):
             if not bool(active.any()):

@@ -74,8 +74,10 @@ def self_crossings(path: Any, target: Any = None, demo: int = 0) -> list[Crossin
     """Every point where the polyline ``path`` crosses itself (non-adjacent segments)."""
     p = _planar(path, "path")
     c = np.zeros(2) if target is None else np.asarray(target, dtype=float)
-    return [Crossing(demo, i, demo, j, (float(x[0]), float(x[1])), float(np.linalg.norm(x - c)))
-            for i, j, x in segment_intersections(p, p, same=True)]
+    return [
+        Crossing(demo, i, demo, j, (float(x[0]), float(x[1])), float(np.linalg.norm(x - c)))
+        for i, j, x in segment_intersections(p, p, same=True)
+    ]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,8 +101,10 @@ class DemoCrossings:
             head = "no demonstration crosses itself"
         else:
             radii = [c.radius for k in bad for c in self.self_crossing[k]]
-            head = (f"{len(bad)}/{len(self.self_crossing)} demonstrations cross themselves (at radius "
-                    f"{min(radii):.3g}-{max(radii):.3g}): no energy of any family decreases along them")
+            head = (
+                f"{len(bad)}/{len(self.self_crossing)} demonstrations cross themselves (at radius "
+                f"{min(radii):.3g}-{max(radii):.3g}): no energy of any family decreases along them"
+            )
         return f"{head}; {len(self.between)} crossing(s) between different demonstrations"
 
 
@@ -114,6 +118,14 @@ def demo_crossings(demos: Any) -> DemoCrossings:
     for a in range(len(paths)):
         for b in range(a + 1, len(paths)):
             for i, j, x in segment_intersections(paths[a], paths[b], same=False):
-                between.append(Crossing(a, i, b, j, (float(x[0]), float(x[1])),
-                                        float(np.linalg.norm(x - np.asarray(demos.target, dtype=float)))))
+                between.append(
+                    Crossing(
+                        a,
+                        i,
+                        b,
+                        j,
+                        (float(x[0]), float(x[1])),
+                        float(np.linalg.norm(x - np.asarray(demos.target, dtype=float))),
+                    )
+                )
     return DemoCrossings(own, tuple(between))

@@ -118,7 +118,9 @@ def radial_contradictions(
 def _planar(x, t, r, keep, rel_tol, n_rays):
     """2-D: the worst witness pair on each ray examined, and the share of the even rays affected."""
     phi = np.unwrap(np.arctan2(x[:, 1], x[:, 0]))
-    rays = np.concatenate([np.linspace(-np.pi, np.pi, n_rays, endpoint=False), np.mod(phi[keep] + np.pi, 2 * np.pi) - np.pi])
+    rays = np.concatenate(
+        [np.linspace(-np.pi, np.pi, n_rays, endpoint=False), np.mod(phi[keep] + np.pi, 2 * np.pi) - np.pi]
+    )
     # Segments between consecutive kept samples.
     idx = np.flatnonzero(keep[:-1] & keep[1:])
     p0, p1 = phi[idx], phi[idx + 1]
@@ -199,9 +201,7 @@ class DemoContradictions:
 
 def demo_contradictions(demos, **options) -> DemoContradictions:
     """:func:`radial_contradictions` for every demonstration of a :class:`Demonstrations`."""
-    results = tuple(
-        radial_contradictions(p - demos.target, t, **options) for p, t in zip(demos.positions, demos.times)
-    )
+    results = tuple(radial_contradictions(p - demos.target, t, **options) for p, t in zip(demos.positions, demos.times))
     return DemoContradictions(demos.name, results)
 
 

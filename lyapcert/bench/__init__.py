@@ -17,4 +17,13 @@ from .shapes import resolve_shapes
 from .store import load_result_dirs, load_rows, summarise
 from .sweep import run_sweep
 
-__all__ = ["COLUMNS", "SweepSettings", "load_result_dirs", "load_rows", "resolve_shapes", "run_cell", "run_sweep", "summarise"]
+__all__ = [
+    "COLUMNS",
+    "SweepSettings",
+    "load_result_dirs",
+    "load_rows",
+    "resolve_shapes",
+    "run_cell",
+    "run_sweep",
+    "summarise",
+]

@@ -35,33 +35,96 @@ from .shapes import load_shape
 
 #: Columns of a cell's row (and of ``cells.csv`` / ``cells.json``), in order.
 COLUMNS: tuple[str, ...] = (
-    "energy", "shape", "seed", "fit", "epochs", "status", "error",
-    "dim", "n_demos",
-    "sea_mean", "sea_median", "v_rmse", "v_rmse_coord", "v_rmse_rel", "dtw_mean", "final_distance_max", "all_converged", "n_converged",
-    "train_loss", "adam_epochs", "polish_iterations",
-    "reach_time_ratio_max", "e1", "e2", "radial_witnesses", "radial_resolved_share",
-    "audit_verdict", "audit_found",
+    "energy",
+    "shape",
+    "seed",
+    "fit",
+    "epochs",
+    "status",
+    "error",
+    "dim",
+    "n_demos",
+    "sea_mean",
+    "sea_median",
+    "v_rmse",
+    "v_rmse_coord",
+    "v_rmse_rel",
+    "dtw_mean",
+    "final_distance_max",
+    "all_converged",
+    "n_converged",
+    "train_loss",
+    "adam_epochs",
+    "polish_iterations",
+    "reach_time_ratio_max",
+    "e1",
+    "e2",
+    "radial_witnesses",
+    "radial_resolved_share",
+    "audit_verdict",
+    "audit_found",
     *(f"audit_{c}" for c in CONDITIONS),
-    "cert_verdict", "cert_proved", "cert_boxes", "global_verdict",
-    "train_s", "eval_s", "audit_s", "cert_s", "global_s", "total_s",
+    "cert_verdict",
+    "cert_proved",
+    "cert_boxes",
+    "global_verdict",
+    "train_s",
+    "eval_s",
+    "audit_s",
+    "cert_s",
+    "global_s",
+    "total_s",
 )
 
 #: Columns that hold floats (NaN when not computed).
 FLOAT_COLUMNS: tuple[str, ...] = (
-    "sea_mean", "sea_median", "v_rmse", "v_rmse_coord", "v_rmse_rel", "dtw_mean", "final_distance_max", "reach_time_ratio_max",
-    "e1", "e2", "radial_resolved_share", "train_loss",
-    "cert_proved", "train_s", "eval_s", "audit_s", "cert_s", "global_s", "total_s",
+    "sea_mean",
+    "sea_median",
+    "v_rmse",
+    "v_rmse_coord",
+    "v_rmse_rel",
+    "dtw_mean",
+    "final_distance_max",
+    "reach_time_ratio_max",
+    "e1",
+    "e2",
+    "radial_resolved_share",
+    "train_loss",
+    "cert_proved",
+    "train_s",
+    "eval_s",
+    "audit_s",
+    "cert_s",
+    "global_s",
+    "total_s",
 )
 
 #: Columns that hold integers (or ``None`` when not computed).
 INT_COLUMNS: tuple[str, ...] = (
-    "seed", "epochs", "dim", "n_demos", "n_converged", "adam_epochs", "polish_iterations", "radial_witnesses", "cert_boxes",
+    "seed",
+    "epochs",
+    "dim",
+    "n_demos",
+    "n_converged",
+    "adam_epochs",
+    "polish_iterations",
+    "radial_witnesses",
+    "cert_boxes",
     *(f"audit_{c}" for c in CONDITIONS),
 )
 
 #: Columns that hold booleans (or ``None``), and those that hold text (or ``None``).
 BOOL_COLUMNS: tuple[str, ...] = ("all_converged", "audit_found")
-STR_COLUMNS: tuple[str, ...] = ("energy", "shape", "fit", "status", "error", "audit_verdict", "cert_verdict", "global_verdict")
+STR_COLUMNS: tuple[str, ...] = (
+    "energy",
+    "shape",
+    "fit",
+    "status",
+    "error",
+    "audit_verdict",
+    "cert_verdict",
+    "global_verdict",
+)
 
 #: ``status`` values: the cell ran; it raised (``error`` says what); its (energy, fit) pair is not supported.
 STATUSES: tuple[str, ...] = ("ok", "error", "skipped")
@@ -106,8 +169,19 @@ class SweepSettings:
     @classmethod
     def small(cls, **overrides: Any) -> SweepSettings:
         """CI-sized settings: 30 epochs, o = [32, 32], downsample 20, a tiny audit."""
-        base: dict[str, Any] = dict(epochs=30, polish_iterations=10, downsample=20, curated_downsample=4, hidden=[32, 32], energy_iterations=30,
-                    horizon_factor=1.5, audit_budget=400, audit_top_k=1, audit_random_starts=1, audit_max_iter=20)
+        base: dict[str, Any] = dict(
+            epochs=30,
+            polish_iterations=10,
+            downsample=20,
+            curated_downsample=4,
+            hidden=[32, 32],
+            energy_iterations=30,
+            horizon_factor=1.5,
+            audit_budget=400,
+            audit_top_k=1,
+            audit_random_starts=1,
+            audit_max_iter=20,
+        )
         base.update(overrides)
         return cls(**base)
 
@@ -120,6 +194,7 @@ def settings_diff(recorded: dict[str, Any], wanted: dict[str, Any]) -> list[tupl
     :data:`RESULT_NEUTRAL_SETTINGS`, on which two settings dicts (:meth:`SweepSettings.as_dict`)
     differ; a setting one of them lacks shows as :data:`NOT_RECORDED` (never assumed to be a
     default that may have changed since)."""
+
     def norm(v: Any) -> Any:
         if isinstance(v, tuple):
             return [norm(x) for x in v]
@@ -156,8 +231,15 @@ def empty_row(spec: dict[str, Any]) -> dict[str, Any]:
     ``None`` elsewhere."""
     s = spec["settings"]
     row: dict[str, Any] = {c: None for c in COLUMNS}
-    row.update(energy=spec["energy"], shape=spec["shape"], seed=int(spec["seed"]), fit=s["fit"],
-               epochs=None if s["epochs"] is None else int(s["epochs"]), status="ok", error="")
+    row.update(
+        energy=spec["energy"],
+        shape=spec["shape"],
+        seed=int(spec["seed"]),
+        fit=s["fit"],
+        epochs=None if s["epochs"] is None else int(s["epochs"]),
+        status="ok",
+        error="",
+    )
     for c in FLOAT_COLUMNS:
         row[c] = math.nan
     return row
@@ -233,13 +315,21 @@ def _train(demos: Demonstrations, spec: dict[str, Any]) -> tuple[FittedModel, fl
     s, energy = spec["settings"], spec["energy"]
     t0 = time.perf_counter()
     run = fit_model(
-        demos, energy, fit=s["fit"],
+        demos,
+        energy,
+        fit=s["fit"],
         energy_options=dict(s["energy_options"].get(energy, {})),
         field_options={"hidden": list(s["hidden"])},
-        epochs=None if s["epochs"] is None else int(s["epochs"]), lr=float(s["lr"]),
-        energy_iterations=int(s["energy_iterations"]), trainer=s.get("trainer", "adam"),
-        train_settings=TrainSettings(polish_iterations=int(s.get("polish_iterations", 150)), restarts=int(s.get("restarts", 1))),
-        seed=int(spec["seed"]), progress=False, rollout_settings=RolloutSettings(horizon_factor=float(s["horizon_factor"])),
+        epochs=None if s["epochs"] is None else int(s["epochs"]),
+        lr=float(s["lr"]),
+        energy_iterations=int(s["energy_iterations"]),
+        trainer=s.get("trainer", "adam"),
+        train_settings=TrainSettings(
+            polish_iterations=int(s.get("polish_iterations", 150)), restarts=int(s.get("restarts", 1))
+        ),
+        seed=int(spec["seed"]),
+        progress=False,
+        rollout_settings=RolloutSettings(horizon_factor=float(s["horizon_factor"])),
     )
     train_s = run.fit.seconds if run.fit is not None else time.perf_counter() - t0
     train_s += float(run.info.get("energy_fit_seconds", 0.0) or 0.0)
@@ -285,21 +375,36 @@ def _measure(run: FittedModel, demos: Demonstrations, row: dict[str, Any], detai
         all_converged=bool(conv.all()),
         n_converged=int(conv.sum()),
         reach_time_ratio_max=float(np.max(run.reach_time_ratio)) if conv.all() else math.nan,
-        e1=_float_or_nan(al.e1), e2=_float_or_nan(al.e2),
+        e1=_float_or_nan(al.e1),
+        e2=_float_or_nan(al.e2),
         radial_witnesses=len(witnesses),
         radial_resolved_share=float(np.mean(res)) if len(witnesses) else math.nan,
         eval_s=float(eval_s),
     )
-    details.update(sea=[float(v) for v in sea], dtw=[float(v) for v in dtw], final_distance=[float(v) for v in fd],
-                   converged=conv.tolist(), final_loss=run.fit.final_loss if run.fit else None, convergence=conv_rec)
+    details.update(
+        sea=[float(v) for v in sea],
+        dtw=[float(v) for v in dtw],
+        final_distance=[float(v) for v in fd],
+        converged=conv.tolist(),
+        final_loss=run.fit.final_loss if run.fit else None,
+        convergence=conv_rec,
+    )
 
 
 def _audit(run: FittedModel, demos: Demonstrations, seed: int, s: dict[str, Any], row: dict[str, Any]) -> None:
     """The audit columns: verdict, whether anything was found, counterexamples per condition
     (``None`` for a condition the audit did not search)."""
     t0 = time.perf_counter()
-    rep = audit(run.model.energy, run.model, domain=demos, budget=int(s["audit_budget"]), top_k=int(s["audit_top_k"]),
-                random_starts=int(s["audit_random_starts"]), max_iter=int(s["audit_max_iter"]), seed=seed)
+    rep = audit(
+        run.model.energy,
+        run.model,
+        domain=demos,
+        budget=int(s["audit_budget"]),
+        top_k=int(s["audit_top_k"]),
+        random_starts=int(s["audit_random_starts"]),
+        max_iter=int(s["audit_max_iter"]),
+        seed=seed,
+    )
     row["audit_s"] = time.perf_counter() - t0
     row["audit_verdict"] = rep.verdict
     row["audit_found"] = rep.found
@@ -307,13 +412,21 @@ def _audit(run: FittedModel, demos: Demonstrations, seed: int, s: dict[str, Any]
         row[f"audit_{c}"] = int(rep.results[c].n_counterexamples) if c in rep.results else None
 
 
-def _certify(run: FittedModel, demos: Demonstrations, seed: int, s: dict[str, Any], row: dict[str, Any],
-             details: dict[str, Any]) -> None:
+def _certify(
+    run: FittedModel, demos: Demonstrations, seed: int, s: dict[str, Any], row: dict[str, Any], details: dict[str, Any]
+) -> None:
     """The certificate columns: one of :data:`CERT_VERDICTS`, the proved volume fraction of the
     decrease condition, the boxes evaluated; the certificate's text goes into the details."""
     t0 = time.perf_counter()
-    cert = certify(run.model.energy, run.model, domain=demos, time_limit=float(s["certify_time_limit"]),
-                   max_boxes=int(s["certify_max_boxes"]), seed=seed, keep_leaves=False)
+    cert = certify(
+        run.model.energy,
+        run.model,
+        domain=demos,
+        time_limit=float(s["certify_time_limit"]),
+        max_boxes=int(s["certify_max_boxes"]),
+        seed=seed,
+        keep_leaves=False,
+    )
     row["cert_s"] = time.perf_counter() - t0
     certified, refuted, undecided = CERT_VERDICTS
     row["cert_verdict"] = certified if cert.certified else (refuted if cert.n_counterexamples else undecided)
@@ -322,7 +435,9 @@ def _certify(run: FittedModel, demos: Demonstrations, seed: int, s: dict[str, An
     details["certificate"] = cert.to_text()
 
 
-def _certify_global(run: FittedModel, seed: int, s: dict[str, Any], row: dict[str, Any], details: dict[str, Any]) -> None:
+def _certify_global(
+    run: FittedModel, seed: int, s: dict[str, Any], row: dict[str, Any], details: dict[str, Any]
+) -> None:
     """``global_verdict``: ``proved``, ``refuted`` or ``open`` (the worst obligation), its seconds."""
     t0 = time.perf_counter()
     cert = certify_global(run.model, time_limit=float(s["certify_time_limit"]), seed=seed)

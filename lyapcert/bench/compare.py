@@ -37,8 +37,9 @@ def _by_cell(rows: Sequence[Row], metric: str) -> dict[tuple[str, str], np.ndarr
     return {k: finite_values(v) for k, v in out.items()}
 
 
-def compare_markdown(rows_a: Sequence[Row], rows_b: Sequence[Row], label_a: str, label_b: str,
-                     metrics: Sequence[str] = METRICS) -> str:
+def compare_markdown(
+    rows_a: Sequence[Row], rows_b: Sequence[Row], label_a: str, label_b: str, metrics: Sequence[str] = METRICS
+) -> str:
     """The per-(energy, shape) comparison of ``metrics`` between two sweeps, as Markdown."""
     lines = [f"Comparison: A = {label_a}, B = {label_b}; mean over seeds, Welch t of B - A.", ""]
     for metric in metrics:
@@ -52,9 +53,15 @@ def compare_markdown(rows_a: Sequence[Row], rows_b: Sequence[Row], label_a: str,
                 continue
             t = welch_t(xa, xb)
             ts.append(t)
-            lines.append(f"| {e} | {sh} | {xa.mean():.4g} ± {xa.std(ddof=1) if xa.size > 1 else 0:.2g} | "
-                         f"{xb.mean():.4g} ± {xb.std(ddof=1) if xb.size > 1 else 0:.2g} | {xb.mean() - xa.mean():+.3g} | {t:+.2f} |")
+            lines.append(
+                f"| {e} | {sh} | {xa.mean():.4g} ± {xa.std(ddof=1) if xa.size > 1 else 0:.2g} | "
+                f"{xb.mean():.4g} ± {xb.std(ddof=1) if xb.size > 1 else 0:.2g} | {xb.mean() - xa.mean():+.3g} | {t:+.2f} |"
+            )
         t_arr = np.array([t for t in ts if np.isfinite(t)])
-        lines += ["", f"{metric}: {t_arr.size} cells compared; |t| >= 2 in {int((np.abs(t_arr) >= 2).sum())}, "
-                  f"median |t| {np.median(np.abs(t_arr)) if t_arr.size else float('nan'):.2f}.", ""]
+        lines += [
+            "",
+            f"{metric}: {t_arr.size} cells compared; |t| >= 2 in {int((np.abs(t_arr) >= 2).sum())}, "
+            f"median |t| {np.median(np.abs(t_arr)) if t_arr.size else float('nan'):.2f}.",
+            "",
+        ]
     return "\n".join(lines)

@@ -42,10 +42,14 @@ def expressiveness_markdown(rows: Sequence[Row]) -> str:
     shapes = list(dict.fromkeys(str(r["shape"]) for r in ok))
     fits = list(dict.fromkeys(str(r.get("fit")) for r in ok))
     families = list(dict.fromkeys(str(r["energy"]) for r in ok))
-    lines = ["# Radial contradictions resolved, per set and fit", "",
-             "Each entry: share of witness pairs resolved (E1), for the fit method of the column; "
-             "[k]: k seeds, the one the training objective picks is shown (lowest training loss "
-             "for a joint fit, lowest E2 for an energy-first fit).", ""]
+    lines = [
+        "# Radial contradictions resolved, per set and fit",
+        "",
+        "Each entry: share of witness pairs resolved (E1), for the fit method of the column; "
+        "[k]: k seeds, the one the training objective picks is shown (lowest training loss "
+        "for a joint fit, lowest E2 for an energy-first fit).",
+        "",
+    ]
     head = "| set | pairs | family | " + " | ".join(fits) + " |"
     lines += [head, "|---|---|---|" + "---|" * len(fits)]
     for shape in shapes:

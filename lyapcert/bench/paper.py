@@ -20,18 +20,36 @@ PAPER_TABLE_ONE: dict[str, tuple[bool, bool, bool, bool]] = {
 
 #: Table II: shape -> energy -> ((SEA mean, std), (VMSE mean, std)).
 PAPER_TABLE_TWO: dict[str, dict[str, tuple[tuple[float, float], tuple[float, float]]]] = {
-    "BendedLine": {"ref": ((59.96, 40.63), (2.06, 0.69)), "neum": ((211.02, 127.24), (2.05, 0.59)),
-                   "wsaqf": ((59.32, 42.01), (1.70, 0.60))},
-    "DoubleBendedLine": {"ref": ((71.22, 45.19), (1.51, 0.17)), "neum": ((180.53, 107.18), (1.51, 0.17)),
-                         "wsaqf": ((67.76, 35.99), (1.41, 0.12))},
-    "JShape_2": {"ref": ((156.56, 65.12), (4.34, 0.26)), "neum": ((152.20, 66.67), (3.63, 0.44)),
-                 "wsaqf": ((160.96, 81.40), (3.76, 0.46))},
-    "Leaf_1": {"ref": ((130.61, 48.77), (2.73, 0.31)), "neum": ((131.84, 81.81), (2.31, 0.24)),
-               "wsaqf": ((142.39, 53.36), (2.21, 0.26))},
-    "Leaf_2": {"ref": ((74.51, 17.52), (2.75, 0.42)), "neum": ((80.54, 30.84), (2.63, 0.33)),
-               "wsaqf": ((87.90, 31.73), (2.64, 0.33))},
-    "Snake": {"ref": ((125.61, 51.82), (2.46, 0.27)), "neum": ((118.58, 34.62), (2.28, 0.23)),
-              "wsaqf": ((303.27, 246.03), (2.53, 0.31))},
+    "BendedLine": {
+        "ref": ((59.96, 40.63), (2.06, 0.69)),
+        "neum": ((211.02, 127.24), (2.05, 0.59)),
+        "wsaqf": ((59.32, 42.01), (1.70, 0.60)),
+    },
+    "DoubleBendedLine": {
+        "ref": ((71.22, 45.19), (1.51, 0.17)),
+        "neum": ((180.53, 107.18), (1.51, 0.17)),
+        "wsaqf": ((67.76, 35.99), (1.41, 0.12)),
+    },
+    "JShape_2": {
+        "ref": ((156.56, 65.12), (4.34, 0.26)),
+        "neum": ((152.20, 66.67), (3.63, 0.44)),
+        "wsaqf": ((160.96, 81.40), (3.76, 0.46)),
+    },
+    "Leaf_1": {
+        "ref": ((130.61, 48.77), (2.73, 0.31)),
+        "neum": ((131.84, 81.81), (2.31, 0.24)),
+        "wsaqf": ((142.39, 53.36), (2.21, 0.26)),
+    },
+    "Leaf_2": {
+        "ref": ((74.51, 17.52), (2.75, 0.42)),
+        "neum": ((80.54, 30.84), (2.63, 0.33)),
+        "wsaqf": ((87.90, 31.73), (2.64, 0.33)),
+    },
+    "Snake": {
+        "ref": ((125.61, 51.82), (2.46, 0.27)),
+        "neum": ((118.58, 34.62), (2.28, 0.23)),
+        "wsaqf": ((303.27, 246.03), (2.53, 0.31)),
+    },
 }
 
 #: Table III (all 26 single shapes): energy -> ((SEA mean, min, max), (V_rmse mean, min, max)).
@@ -66,6 +84,8 @@ def table_three_inconsistencies(n: int = TABLE_THREE_SHAPES) -> list[str]:
         for metric, (mean, lo, hi) in zip(("SEA", "V_rmse"), stats):
             a, b = feasible_mean(lo, hi, n)
             if not a <= mean <= b:
-                out.append(f"{NAMES[e]} {metric}: printed mean {mean} but {n} values in [{lo}, {hi}] have a mean "
-                           f"in [{a:.3f}, {b:.3f}] ((max + {n - 1} min) / {n} = {a:.3f})")
+                out.append(
+                    f"{NAMES[e]} {metric}: printed mean {mean} but {n} values in [{lo}, {hi}] have a mean "
+                    f"in [{a:.3f}, {b:.3f}] ((max + {n - 1} min) / {n} = {a:.3f})"
+                )
     return out

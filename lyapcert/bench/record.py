@@ -115,8 +115,10 @@ def read_sweep_record(out: str | Path, *, strict: bool = False) -> dict[str, Any
 
 def _damaged(path: Path, what: str, strict: bool) -> dict[str, Any]:
     if strict:
-        raise SweepRecordError(f"{path} {what}, so the sweep's settings and run history are unknown; restore it "
-                               f"(e.g. from git), or add --new-sweep to set the directory's sweep aside and start a new one")
+        raise SweepRecordError(
+            f"{path} {what}, so the sweep's settings and run history are unknown; restore it "
+            f"(e.g. from git), or add --new-sweep to set the directory's sweep aside and start a new one"
+        )
     return {}
 
 
@@ -152,7 +154,8 @@ def options_error(out: Path, where: str, diffs: list[tuple[str, Any, Any]]) -> S
     return SweepOptionsError(
         f"{out} holds a sweep run with other settings than this run's ({where}): {shown}{more}; resuming would "
         f"label its cells with settings they were not run with. Rerun with the sweep's settings to resume it, "
-        f"use a new --out, or add --new-sweep to move that sweep to {out / SUPERSEDED}/ and start a new one")
+        f"use a new --out, or add --new-sweep to move that sweep to {out / SUPERSEDED}/ and start a new one"
+    )
 
 
 def set_aside(out: str | Path) -> Path | None:
@@ -175,18 +178,22 @@ def set_aside(out: str | Path) -> Path | None:
     return dest
 
 
-def start_run(out: str | Path, record: dict[str, Any], run: dict[str, Any], grid: dict[str, Any],
-              settings: dict[str, Any]) -> str:
+def start_run(
+    out: str | Path, record: dict[str, Any], run: dict[str, Any], grid: dict[str, Any], settings: dict[str, Any]
+) -> str:
     """Record ``run`` (its command, grid, settings, start time, ``status: "started"``) in
     ``out/sweep.json`` before the run does any work; the earlier runs and the sweep's settings
     are kept (a record without settings takes these). Returns the run's id for
     :func:`finish_run`."""
     run_id = uuid.uuid4().hex[:12]
     runs = list(record.get("runs", []))
-    runs.append({"id": run_id, **run, **grid, "settings": settings, "started": now(), "pid": os.getpid(),
-                 "status": "started"})
+    runs.append(
+        {"id": run_id, **run, **grid, "settings": settings, "started": now(), "pid": os.getpid(), "status": "started"}
+    )
     sweep_settings = record["settings"] if isinstance(record.get("settings"), dict) else settings
-    write_sweep_record(out, {"format": FORMAT, "command": run.get("command"), **grid, "settings": sweep_settings, "runs": runs})
+    write_sweep_record(
+        out, {"format": FORMAT, "command": run.get("command"), **grid, "settings": sweep_settings, "runs": runs}
+    )
     return run_id
 
 

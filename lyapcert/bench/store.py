@@ -125,8 +125,11 @@ def write_cell(out: str | Path, result: dict[str, Any], settings: dict[str, Any]
     a resumed sweep checks against its own."""
     row = result["row"]
     path = cell_path(out, row["energy"], row["shape"], row["seed"])
-    data = {"row": result["row"], **({"settings": settings} if settings is not None else {}),
-            "details": result.get("details", {})}
+    data = {
+        "row": result["row"],
+        **({"settings": settings} if settings is not None else {}),
+        "details": result.get("details", {}),
+    }
     return write_json(path, jsonable(data), indent=1)
 
 
@@ -144,7 +147,9 @@ def _type_problem(column: str, v: Any) -> str | None:
     if column in INT_COLUMNS:
         ok = isinstance(v, int) and not isinstance(v, bool)
     elif column in FLOAT_COLUMNS:
-        ok = (isinstance(v, (int, float)) and not isinstance(v, bool)) or (isinstance(v, str) and v.lower() in _FLOAT_STRINGS)
+        ok = (isinstance(v, (int, float)) and not isinstance(v, bool)) or (
+            isinstance(v, str) and v.lower() in _FLOAT_STRINGS
+        )
     elif column in BOOL_COLUMNS:
         ok = isinstance(v, bool)
     elif column in STR_COLUMNS:
@@ -195,7 +200,9 @@ def read_cell(path: str | Path) -> dict[str, Any]:
     row = data["row"]
     expected = cell_path(".", row["energy"], row["shape"], row["seed"]).name
     if path.name != expected:
-        raise CellFileError(f"holds the cell {row['energy']} / {row['shape']} / seed {row['seed']}, whose file is {expected}")
+        raise CellFileError(
+            f"holds the cell {row['energy']} / {row['shape']} / seed {row['seed']}, whose file is {expected}"
+        )
     for key in ("settings", "details"):
         if data.get(key) is not None and not isinstance(data[key], dict):
             raise CellFileError(f"'{key}' is not an object")
@@ -241,8 +248,11 @@ def scan_cells(out: str | Path, settings: dict[str, Any] | None) -> CellScan:
             scan.invalid[p] = str(exc)
             continue
         if settings is not None:
-            diffs = (settings_diff(cell["settings"], settings) if cell["settings"] is not None
-                     else row_settings_diff(cell["row"], settings))
+            diffs = (
+                settings_diff(cell["settings"], settings)
+                if cell["settings"] is not None
+                else row_settings_diff(cell["row"], settings)
+            )
             if diffs:
                 scan.other_settings[p] = diffs
                 continue
@@ -279,7 +289,8 @@ def load_cells(out: str | Path) -> list[tuple[Path, dict[str, Any], dict[str, An
         raise InvalidCellsError(
             f"{out / 'cells'} holds {len(scan.invalid)} invalid cell file(s): {describe_invalid(scan.invalid)}; no table "
             "is made from a directory with invalid cells: rerun the lyapcert bench command of its sweep.json to "
-            "recompute them, or delete them")
+            "recompute them, or delete them"
+        )
     if scan.other_settings:
         p, diffs = next(iter(scan.other_settings.items()))
         raise options_error(out, f"{p.name} against {out / 'sweep.json'}", diffs)
@@ -297,8 +308,9 @@ def load_rows(out: str | Path) -> list[dict[str, Any]]:
     return [row for _, row, _ in load_cells(out)]
 
 
-def load_result_dirs(dirs: Sequence[str | Path], *, allow_different: str | None = None,
-                     note: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+def load_result_dirs(
+    dirs: Sequence[str | Path], *, allow_different: str | None = None, note: Callable[[str], None] | None = None
+) -> list[dict[str, Any]]:
     """The rows of several sweep output directories (:func:`load_cells`), in the order given,
     each experiment counted once (:func:`pool_cells`: a cell found in several directories is
     merged into its first copy). ``note`` receives the one-line notes of :class:`PoolReport`
@@ -319,8 +331,10 @@ def load_result_dirs(dirs: Sequence[str | Path], *, allow_different: str | None 
         if not found:
             others = sorted(p.name for p in cells.iterdir() if not is_temporary(p))
             what = f"only {len(others)} other file(s): {', '.join(others[:5])}" if others else "nothing"
-            raise InvalidInputError(f"{cells} holds no cell file ({what}); expected <energy>__<shape>__<seed>.json "
-                                    "files written by lyapcert bench: run the sweep first, or pass its output directory")
+            raise InvalidInputError(
+                f"{cells} holds no cell file ({what}); expected <energy>__<shape>__<seed>.json "
+                "files written by lyapcert bench: run the sweep first, or pass its output directory"
+            )
         sources.append((str(d), found))
     rows, report = pool_cells(sources, allow_different=allow_different)
     for line in report.lines():
@@ -370,32 +384,46 @@ class PoolReport:
 
     def lines(self) -> list[str]:
         """The notes, one line each (none when nothing was found twice)."""
+
         def some(items: list[str]) -> str:
             return items[0] + (f"; and {len(items) - 1} more" if len(items) > 1 else "")
 
         out = []
         if self.merged:
             where = ", ".join(f"{k} in both {a} and {b}" for (a, b), k in self.merged.items())
-            out.append(f"merged {sum(self.merged.values())} duplicate cell(s), each counted once (the same cell, training "
-                       f"settings and metrics): {where}" + (f"; the verification columns of {self.filled} taken from the "
-                                                            "later directory (the first had none)" if self.filled else ""))
+            out.append(
+                f"merged {sum(self.merged.values())} duplicate cell(s), each counted once (the same cell, training "
+                f"settings and metrics): {where}"
+                + (
+                    f"; the verification columns of {self.filled} taken from the later directory (the first had none)"
+                    if self.filled
+                    else ""
+                )
+            )
         if self.conflicts:
-            out.append(f"the verification columns of {len(self.conflicts)} merged cell(s) disagree, kept those of the first "
-                       f"directory given: {some(self.conflicts)}")
+            out.append(
+                f"the verification columns of {len(self.conflicts)} merged cell(s) disagree, kept those of the first "
+                f"directory given: {some(self.conflicts)}"
+            )
         if self.kept_first:
-            out.append(f"{len(self.kept_first)} merged cell(s) have other metrics in a later directory, kept the first "
-                       f"given (--allow-duplicate-cells first): {some(self.kept_first)}")
+            out.append(
+                f"{len(self.kept_first)} merged cell(s) have other metrics in a later directory, kept the first "
+                f"given (--allow-duplicate-cells first): {some(self.kept_first)}"
+            )
         if self.distinct:
-            out.append(f"{len(self.distinct)} cell(s) are in several directories with other training settings, pooled as "
-                       f"distinct cells: {some(self.distinct)}")
+            out.append(
+                f"{len(self.distinct)} cell(s) are in several directories with other training settings, pooled as "
+                f"distinct cells: {some(self.distinct)}"
+            )
         return out
 
 
 Cell = tuple[Path, dict[str, Any], "dict[str, Any] | None"]
 
 
-def pool_cells(sources: Sequence[tuple[str, Sequence[Cell]]], *,
-               allow_different: str | None = None) -> tuple[list[dict[str, Any]], PoolReport]:
+def pool_cells(
+    sources: Sequence[tuple[str, Sequence[Cell]]], *, allow_different: str | None = None
+) -> tuple[list[dict[str, Any]], PoolReport]:
     """Pool the cells (:func:`load_cells`) of several directories ``[(name, cells)]``, each
     experiment once. A cell is named by :data:`~lyapcert.bench.tables.IDENTITY_COLUMNS`
     (energy, shape, seed, fit, epochs) and its training settings (:func:`training_difference`:
@@ -414,7 +442,9 @@ def pool_cells(sources: Sequence[tuple[str, Sequence[Cell]]], *,
             and the first differing metric (``allow_different="first"``: the first kept, noted).
     """
     if allow_different not in (None, *ALLOW_DIFFERENT):
-        raise InvalidInputError(f"allow_different is {allow_different!r}, expected None or one of {', '.join(ALLOW_DIFFERENT)}")
+        raise InvalidInputError(
+            f"allow_different is {allow_different!r}, expected None or one of {', '.join(ALLOW_DIFFERENT)}"
+        )
     report = PoolReport()
     kept: list[dict[str, Any]] = []
     by_name: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
@@ -434,8 +464,9 @@ def pool_cells(sources: Sequence[tuple[str, Sequence[Cell]]], *,
     return [e["row"] for e in kept], report
 
 
-def _merge(first: dict[str, Any], later: tuple[str, Path, dict[str, Any]], allow_different: str | None,
-           report: PoolReport) -> None:
+def _merge(
+    first: dict[str, Any], later: tuple[str, Path, dict[str, Any]], allow_different: str | None, report: PoolReport
+) -> None:
     """Merge ``later`` (directory, file, row) into the ``first`` copy of its cell (:func:`pool_cells`)."""
     d, path, row = later
     label = cell_label(row)
@@ -447,7 +478,8 @@ def _merge(first: dict[str, Any], later: tuple[str, Path, dict[str, Any]], allow
                 f"{first['path']} and {path} hold the same cell, {label}, trained with the same settings, with other "
                 f"results: {col} {a!r} in the first, {b!r} in the second (expected identical metrics, as one experiment "
                 "gives: a code change between the two sweeps?); pass only one of the directories, or add "
-                "--allow-duplicate-cells first to keep the first given")
+                "--allow-duplicate-cells first to keep the first given"
+            )
         report.kept_first.append(f"{label}: {col} {a!r} in {first['dir']}, {b!r} in {d}")
     filled = False
     for group in VERIFICATION_GROUPS.values():

@@ -64,15 +64,21 @@ from .store import (
 def check_names(energies: Sequence[str], shapes: Sequence[str]) -> None:
     """Refuse, before any cell runs, an energy family or a shape that does not exist."""
     if not energies or not shapes:
-        raise InvalidInputError(f"a sweep needs at least one energy and one shape; got energies {list(energies)}, shapes {list(shapes)}")
+        raise InvalidInputError(
+            f"a sweep needs at least one energy and one shape; got energies {list(energies)}, shapes {list(shapes)}"
+        )
     bad = [e for e in energies if e not in names()]
     if bad:
-        raise UnknownNameError(f"unknown energy famil{'y' if len(bad) == 1 else 'ies'} {bad}; expected some of {names()}")
+        raise UnknownNameError(
+            f"unknown energy famil{'y' if len(bad) == 1 else 'ies'} {bad}; expected some of {names()}"
+        )
     known = {n.lower() for n in LASA_NAMES} | set(SETS)
     bad = [sh for sh in shapes if sh.lower() not in known and sh not in known]
     if bad:
-        raise UnknownNameError(f"unknown shape(s) {bad}; expected LASA shapes ({', '.join(LASA_NAMES)}), curated sets "
-                               f"({', '.join(SETS)}) or groups ({', '.join(shape_groups())})")
+        raise UnknownNameError(
+            f"unknown shape(s) {bad}; expected LASA shapes ({', '.join(LASA_NAMES)}), curated sets "
+            f"({', '.join(SETS)}) or groups ({', '.join(shape_groups())})"
+        )
 
 
 def resolve_seeds(seeds: int | Iterable[int]) -> list[int]:
@@ -142,8 +148,12 @@ def run_sweep(
         record = _prepare(out, sdict, new_sweep)
         specs, done = _pending_cells(out, keys, sdict, retry_errors)
         grid = {"energies": energy_list, "shapes": shape_list, "seeds": seed_list}
-        run = {"command": command if command is not None else record.get("command"),
-               "executor": _executor_name(executor, parallel), "workers": workers, "cpu_count": os.cpu_count()}
+        run = {
+            "command": command if command is not None else record.get("command"),
+            "executor": _executor_name(executor, parallel),
+            "workers": workers,
+            "cpu_count": os.cpu_count(),
+        }
         execute = functools.partial(_run_cells, executor=executor, workers=workers) if parallel else _run_inline
         run_id = start_run(out, record, run, grid, sdict)
         all_rows = _run_and_record(out, run_id, specs, done, execute, progress)
@@ -161,8 +171,10 @@ def _prepare(out: Path, sdict: dict[str, Any], new_sweep: bool) -> dict[str, Any
     record = read_sweep_record(out, strict=True)
     check_settings(out, record, sdict)
     if (out / "cells").exists() and not (out / "cells").is_dir():
-        raise InvalidInputError(f"{out / 'cells'} is a file, expected the folder of the sweep's cell files; move it "
-                                "away, or use another --out")
+        raise InvalidInputError(
+            f"{out / 'cells'} is a file, expected the folder of the sweep's cell files; move it "
+            "away, or use another --out"
+        )
     (out / "cells").mkdir(parents=True, exist_ok=True)
     return record
 
@@ -174,9 +186,14 @@ def _executor_name(executor: cf.Executor | None, parallel: bool) -> str:
     return type(executor).__name__ if executor is not None else cf.ProcessPoolExecutor.__name__
 
 
-def _run_and_record(out: Path, run_id: str, specs: list[dict[str, Any]], done: int,
-                    execute: Callable[[list[dict[str, Any]], Callable[[dict[str, Any], dict[str, Any]], None]], None],
-                    progress: bool) -> list[dict[str, Any]]:
+def _run_and_record(
+    out: Path,
+    run_id: str,
+    specs: list[dict[str, Any]],
+    done: int,
+    execute: Callable[[list[dict[str, Any]], Callable[[dict[str, Any], dict[str, Any]], None]], None],
+    progress: bool,
+) -> list[dict[str, Any]]:
     """Run ``specs`` through ``execute(specs, finish)``, writing each cell's file as it finishes
     and showing progress, then the tables; mark run ``run_id`` of ``sweep.json`` finished,
     interrupted or failed with its counts. Returns every row of ``out``.
@@ -188,8 +205,15 @@ def _run_and_record(out: Path, run_id: str, specs: list[dict[str, Any]], done: i
     tally = {"cells_run": 0, "errors": 0}
 
     def record(status: str, **extra: Any) -> None:
-        finish_run(out, run_id, status, wall_s=round(time.perf_counter() - t_start, 1), **tally,
-                   cells_already_done=done, **extra)
+        finish_run(
+            out,
+            run_id,
+            status,
+            wall_s=round(time.perf_counter() - t_start, 1),
+            **tally,
+            cells_already_done=done,
+            **extra,
+        )
 
     try:
         with Progress(done + len(specs), label="bench", enabled=progress, initial=done) as bar:
@@ -201,7 +225,11 @@ def _run_and_record(out: Path, run_id: str, specs: list[dict[str, Any]], done: i
                 tally["cells_run"] += 1
                 tally["errors"] += r["status"] == "error"
                 n_err = tally["errors"]
-                bar.update(1, postfix=f"{r['energy']} {r['shape']} s{r['seed']}: {r['status']}" + (f" ({n_err} errors)" if n_err else ""))
+                bar.update(
+                    1,
+                    postfix=f"{r['energy']} {r['shape']} s{r['seed']}: {r['status']}"
+                    + (f" ({n_err} errors)" if n_err else ""),
+                )
 
             execute(specs, finish)
         all_rows = load_rows(out)
@@ -209,8 +237,9 @@ def _run_and_record(out: Path, run_id: str, specs: list[dict[str, Any]], done: i
         summarise(out)
     except KeyboardInterrupt:
         record("interrupted")
-        raise SweepInterrupted(f"{done + tally['cells_run']} of {done + len(specs)} cells done, "
-                               "rerun the same command to resume") from None
+        raise SweepInterrupted(
+            f"{done + tally['cells_run']} of {done + len(specs)} cells done, rerun the same command to resume"
+        ) from None
     except BaseException as exc:
         with contextlib.suppress(Exception):  # the original error matters more than the record's
             record("failed", error=f"{type(exc).__name__}: {exc}"[:500])
@@ -229,8 +258,9 @@ def _settings_dict(settings: SweepSettings | dict[str, Any] | None, parallel: bo
     return sdict
 
 
-def _pending_cells(out: Path, keys: list[tuple[str, str, int]], sdict: dict[str, Any],
-                   retry_errors: bool) -> tuple[list[dict[str, Any]], int]:
+def _pending_cells(
+    out: Path, keys: list[tuple[str, str, int]], sdict: dict[str, Any], retry_errors: bool
+) -> tuple[list[dict[str, Any]], int]:
     """``(specs to run, number of cells already done)``, after checking every file of
     ``out/cells`` (:func:`~lyapcert.bench.store.scan_cells`). A cell is done when its file is
     valid (with ``retry_errors``: and records no error); an invalid file among ``keys`` is
@@ -243,19 +273,25 @@ def _pending_cells(out: Path, keys: list[tuple[str, str, int]], sdict: dict[str,
     scan = scan_cells(out, sdict)
     if scan.other_settings:
         p, diffs = next(iter(scan.other_settings.items()))
-        raise options_error(out, f"{p} and {len(scan.other_settings) - 1} other cell file(s)" if len(scan.other_settings) > 1
-                            else str(p), diffs)
+        raise options_error(
+            out,
+            f"{p} and {len(scan.other_settings) - 1} other cell file(s)" if len(scan.other_settings) > 1 else str(p),
+            diffs,
+        )
     paths = {cell_path(out, *key): key for key in keys}
     stray = {p: why for p, why in scan.invalid.items() if p not in paths}
     if stray:
         raise InvalidCellsError(
             f"{out / 'cells'} holds {len(stray)} invalid file(s) that are none of this run's cells: {describe_invalid(stray)}; "
             "nothing was run. Delete them (or move them out of cells/), or rerun with the energies, shapes and seeds they "
-            "are named for to recompute them")
+            "are named for to recompute them"
+        )
     redo = {p: why for p, why in scan.invalid.items() if p in paths}
     if redo:
-        print(f"lyapcert bench: note: recomputing {len(redo)} invalid cell file(s) in {out / 'cells'}: {describe_invalid(redo)}",
-              file=sys.stderr)
+        print(
+            f"lyapcert bench: note: recomputing {len(redo)} invalid cell file(s) in {out / 'cells'}: {describe_invalid(redo)}",
+            file=sys.stderr,
+        )
     specs, done = [], 0
     for path, (energy, shape, seed) in paths.items():
         row = scan.rows.get(path)
@@ -271,8 +307,12 @@ def _run_inline(specs: list[dict[str, Any]], finish: Callable[[dict[str, Any], d
         finish(spec, run_cell(spec))
 
 
-def _run_cells(specs: list[dict[str, Any]], finish: Callable[[dict[str, Any], dict[str, Any]], None],
-               executor: cf.Executor | None, workers: int) -> None:
+def _run_cells(
+    specs: list[dict[str, Any]],
+    finish: Callable[[dict[str, Any], dict[str, Any]], None],
+    executor: cf.Executor | None,
+    workers: int,
+) -> None:
     """Submit every cell to ``executor`` (``None``: a spawned ``ProcessPoolExecutor(workers)``
     whose workers die with this process, :func:`_init_worker`; shut down at the end) and pass
     each result to ``finish`` as it completes; a cell whose worker failed (died, could not
@@ -281,8 +321,13 @@ def _run_cells(specs: list[dict[str, Any]], finish: Callable[[dict[str, Any], di
     Ctrl-C themselves, are terminated."""
     own = executor is None
     children_before = set(mp.active_children())
-    pool = executor if executor is not None else cf.ProcessPoolExecutor(
-        max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(os.getpid(),))
+    pool = (
+        executor
+        if executor is not None
+        else cf.ProcessPoolExecutor(
+            max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(os.getpid(),)
+        )
+    )
     futures: dict[cf.Future, dict[str, Any]] = {}
     try:
         with _sigint_ignored() if own else contextlib.nullcontext():  # our workers start with Ctrl-C ignored

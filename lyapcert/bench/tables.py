@@ -61,13 +61,17 @@ TIMING_COLUMNS: tuple[str, ...] = ("train_s", "eval_s", "audit_s", "cert_s", "gl
 #: The verification columns of each proof (verdict first), with its time: a sweep with
 #: ``--certify`` has them, one without has ``None``, for the same trained model.
 VERIFICATION_GROUPS: dict[str, tuple[str, ...]] = {
-    "box": ("cert_verdict", "cert_proved", "cert_boxes", "cert_s"), "global": ("global_verdict", "global_s")}
+    "box": ("cert_verdict", "cert_proved", "cert_boxes", "cert_s"),
+    "global": ("global_verdict", "global_s"),
+}
 
 #: What two copies of one experiment agree on: every column but its name, the timings, the
 #: verification columns and the error text (which may quote times or paths).
 METRIC_COLUMNS: tuple[str, ...] = tuple(
-    c for c in COLUMNS if c not in IDENTITY_COLUMNS + TIMING_COLUMNS + ("error",)
-    and not any(c in g for g in VERIFICATION_GROUPS.values()))
+    c
+    for c in COLUMNS
+    if c not in IDENTITY_COLUMNS + TIMING_COLUMNS + ("error",) and not any(c in g for g in VERIFICATION_GROUPS.values())
+)
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -102,12 +106,14 @@ def check_counted_once(rows: Iterable[Row]) -> None:
     seen: set[tuple[Any, ...]] = set()
     for r in rows:
         key = tuple(r.get(c) for c in IDENTITY_COLUMNS) + tuple(
-            "nan" if isinstance(v := r.get(c), float) and math.isnan(v) else v for c in METRIC_COLUMNS)
+            "nan" if isinstance(v := r.get(c), float) and math.isnan(v) else v for c in METRIC_COLUMNS
+        )
         if key in seen:
             raise InvalidInputError(
                 f"the rows hold the cell {cell_label(r)} twice with identical results (expected each experiment once): "
                 "every mean, count and spread would count it twice; pool sweep directories with "
-                "lyapcert.bench.store.load_result_dirs (or lyapcert tables DIR ...), which merges such duplicates")
+                "lyapcert.bench.store.load_result_dirs (or lyapcert tables DIR ...), which merges such duplicates"
+            )
         seen.add(key)
 
 
@@ -130,15 +136,21 @@ def _ok_by_cell(rows: Iterable[Row]) -> dict[tuple[str, str], list[Row]]:
         trainings = list(dict.fromkeys(f"{r.get('fit')} fit, {r.get('epochs')} epochs" for r in rs))
         seeds = [r["seed"] for r in rs]
         if len(trainings) > 1 or len(set(seeds)) < len(seeds):
-            what = ", ".join(trainings) if len(trainings) > 1 else f"seed {next(s for s in seeds if seeds.count(s) > 1)} twice"
+            what = (
+                ", ".join(trainings)
+                if len(trainings) > 1
+                else f"seed {next(s for s in seeds if seeds.count(s) > 1)} twice"
+            )
             raise InvalidInputError(
                 f"the cells of {energy} / {shape} are not the seeds of one training ({what}), so a mean over seeds of "
                 "them would mix experiments; make these tables from the directories of one training (one fit method, "
-                "epochs and settings), e.g. not an energy-first sweep with a joint one")
+                "epochs and settings), e.g. not an energy-first sweep with a joint one"
+            )
     return by
 
 
 # ----------------------------------------------------------------------------- summary.md
+
 
 def _fmt(v: float) -> str:
     if v is None or not math.isfinite(v):
@@ -174,8 +186,11 @@ def summary_markdown(rows: list[Row], command: str | None = None) -> str:
     n_skip = sum(r["status"] == "skipped" for r in rows)
     fits = sorted({str(r["fit"]) for r in rows})
     epochs = sorted({int(r["epochs"]) for r in rows if r["epochs"] is not None})
-    lines += [f"{len(rows)} cells: {len(ok)} ok, {n_err} error, {n_skip} skipped; fit {', '.join(fits)}; "
-              f"epochs {', '.join(map(str, epochs))}. SEA in data units² (2-D shapes only), V_rmse in data units/s.", ""]
+    lines += [
+        f"{len(rows)} cells: {len(ok)} ok, {n_err} error, {n_skip} skipped; fit {', '.join(fits)}; "
+        f"epochs {', '.join(map(str, epochs))}. SEA in data units² (2-D shapes only), V_rmse in data units/s.",
+        "",
+    ]
 
     lines += ["## Table II: SEA and V_rmse per shape, mean (std) over seeds", ""]
     head = ["Shape"] + [f"{e} {m}" for e in energies for m in ("SEA", "V_rmse")]
@@ -194,26 +209,37 @@ def summary_markdown(rows: list[Row], command: str | None = None) -> str:
     return "\n".join(lines)
 
 
-def _summary_table_three(ok: list[Row], by: dict[tuple[str, str], list[Row]], energies: list[str],
-                         shapes: list[str]) -> list[str]:
+def _summary_table_three(
+    ok: list[Row], by: dict[tuple[str, str], list[Row]], energies: list[str], shapes: list[str]
+) -> list[str]:
     certified = any(r.get("cert_verdict") for r in ok)
     globally = any(r.get("global_verdict") for r in ok)
-    lines = ["| Energy | SEA | V_rmse | shapes | all converged |" + (" certified / refuted / undecided |" if certified else "")
-             + (" global: proved / refuted / open | box s, median | global s, median (max) |" if globally else ""),
-             "|---|---:|---:|---:|---:|" + ("---:|" if certified else "") + ("---:|---:|---:|" if globally else "")]
+    lines = [
+        "| Energy | SEA | V_rmse | shapes | all converged |"
+        + (" certified / refuted / undecided |" if certified else "")
+        + (" global: proved / refuted / open | box s, median | global s, median (max) |" if globally else ""),
+        "|---|---:|---:|---:|---:|" + ("---:|" if certified else "") + ("---:|---:|---:|" if globally else ""),
+    ]
     for e in energies:
         stats = []
         for key in ("sea_mean", "v_rmse"):
             per_shape = finite_values(finite_mean(r[key] for r in by[(e, sh)]) for sh in shapes if (e, sh) in by)
-            stats.append(f"{_fmt(float(per_shape.mean()))} [{_fmt(float(per_shape.min()))}-{_fmt(float(per_shape.max()))}]"
-                         if per_shape.size else "–")
+            stats.append(
+                f"{_fmt(float(per_shape.mean()))} [{_fmt(float(per_shape.min()))}-{_fmt(float(per_shape.max()))}]"
+                if per_shape.size
+                else "–"
+            )
         er = [r for r in ok if r["energy"] == e]
         conv = sum(bool(r["all_converged"]) for r in er)
         cert = ""
         if certified:
             cert = " " + " / ".join(str(sum(r.get("cert_verdict") == v for r in er)) for v in CERT_VERDICTS) + " |"
         if globally:
-            cert += " " + " / ".join(str(sum(r.get("global_verdict") == v for r in er)) for v in ("proved", "refuted", "open")) + " |"
+            cert += (
+                " "
+                + " / ".join(str(sum(r.get("global_verdict") == v for r in er)) for v in ("proved", "refuted", "open"))
+                + " |"
+            )
             box_s, glob_s = finite_values(r.get("cert_s") for r in er), finite_values(r.get("global_s") for r in er)
             cert += f" {_fmt(float(np.median(box_s))) if box_s.size else '–'} |"
             cert += f" {_fmt(float(np.median(glob_s)))} ({_fmt(float(glob_s.max()))}) |" if glob_s.size else " – |"
@@ -237,7 +263,12 @@ def _cells_not_run(rows: list[Row]) -> list[str]:
 # ----------------------------------------------------------------------------- Table I
 
 #: The columns of the paper's Table I.
-TABLE_ONE_COLUMNS = ("Unique minimum", "Multiple motions", "Single-step learning", "Non-radially-increasing trajectories")
+TABLE_ONE_COLUMNS = (
+    "Unique minimum",
+    "Multiple motions",
+    "Single-step learning",
+    "Non-radially-increasing trajectories",
+)
 
 #: Mean resolved share of witness pairs at or above which the last column is ticked.
 RESOLVED_TICK = 0.9
@@ -287,7 +318,8 @@ def measure_table_one(rows: Sequence[Row]) -> dict[str, dict[str, Any]]:
             "Multiple motions": _multiple_motions(fam_rows),
             "Single-step learning": _single_step_learning(fam_rows),
             "Non-radially-increasing trajectories": _non_radial(
-                [r for r in ok if r["shape"] in contradictory and (r.get("radial_witnesses") or 0) > 0]),
+                [r for r in ok if r["shape"] in contradictory and (r.get("radial_witnesses") or 0) > 0]
+            ),
         }
     return table
 
@@ -297,9 +329,17 @@ def _unique_minimum(ok: list[Row]) -> dict[str, Any]:
     if not audited:
         return {"tick": NO_DATA, "evidence": "no audited cell"}
     bad = [r for r in audited if _count(r, "audit_critical_point") + _count(r, "audit_positivity") > 0]
-    named = ": " + ", ".join(f"{r['shape']} s{r['seed']}" for r in bad[:4]) + (" ..." if len(bad) > 4 else "") if bad else ""
-    return {"tick": TICK if not bad else CROSS, "bad": len(bad), "n": len(audited),
-            "evidence": f"{len(bad)}/{len(audited)} audited models with a critical point or V <= 0" + named}
+    named = (
+        ": " + ", ".join(f"{r['shape']} s{r['seed']}" for r in bad[:4]) + (" ..." if len(bad) > 4 else "")
+        if bad
+        else ""
+    )
+    return {
+        "tick": TICK if not bad else CROSS,
+        "bad": len(bad),
+        "n": len(audited),
+        "evidence": f"{len(bad)}/{len(audited)} audited models with a critical point or V <= 0" + named,
+    }
 
 
 def _multiple_motions(fam_rows: list[Row]) -> dict[str, Any]:
@@ -309,11 +349,19 @@ def _multiple_motions(fam_rows: list[Row]) -> dict[str, Any]:
     multi = [r for r in multi_all if r.get("status") == "ok"]
     conv = sum(bool(r["all_converged"]) for r in multi)
     failed = [r for r in multi_all if not (r.get("status") == "ok" and r["all_converged"])]
-    named = "; not converged: " + ", ".join(f"{r['shape']} s{r['seed']} ({r.get('fit')} fit)" for r in failed) if failed else ""
-    return {"tick": TICK if conv == len(multi_all) else CROSS, "n": len(multi_all), "converged": conv,
-            "evidence": f"{conv}/{len(multi_all)} Multi_Models cells with every rollout converged, "
-                        + (f"mean SEA {sea:.3g}" if math.isfinite(sea := finite_mean(r['sea_mean'] for r in multi)) else "no SEA")
-                        + named}
+    named = (
+        "; not converged: " + ", ".join(f"{r['shape']} s{r['seed']} ({r.get('fit')} fit)" for r in failed)
+        if failed
+        else ""
+    )
+    return {
+        "tick": TICK if conv == len(multi_all) else CROSS,
+        "n": len(multi_all),
+        "converged": conv,
+        "evidence": f"{conv}/{len(multi_all)} Multi_Models cells with every rollout converged, "
+        + (f"mean SEA {sea:.3g}" if math.isfinite(sea := finite_mean(r["sea_mean"] for r in multi)) else "no SEA")
+        + named,
+    }
 
 
 def _single_step_learning(fam_rows: list[Row]) -> dict[str, Any]:
@@ -321,8 +369,12 @@ def _single_step_learning(fam_rows: list[Row]) -> dict[str, Any]:
     if not joint:
         return {"tick": NO_DATA, "evidence": "no joint-fit cell"}
     n_ok = sum(r["status"] == "ok" for r in joint)
-    return {"tick": TICK if n_ok == len(joint) else CROSS, "n": len(joint), "ok": n_ok,
-            "evidence": f"{n_ok}/{len(joint)} cells trained jointly (Eq. 2) without error"}
+    return {
+        "tick": TICK if n_ok == len(joint) else CROSS,
+        "n": len(joint),
+        "ok": n_ok,
+        "evidence": f"{n_ok}/{len(joint)} cells trained jointly (Eq. 2) without error",
+    }
 
 
 def _non_radial(cur: list[Row]) -> dict[str, Any]:
@@ -335,14 +387,24 @@ def _non_radial(cur: list[Row]) -> dict[str, Any]:
     best = max(per_fit, key=lambda k: per_fit[k][0])
     share, e1, _ = per_fit[best]
     tick = TICK if share >= RESOLVED_TICK else ("partly" if share > 0 else CROSS)
-    return {"tick": tick, "share": share, "e1": e1, "n": len(cur), "fit": best,
-            "evidence": "; ".join(f"{fit}: resolved share {sh:.2f}, E1 {e:.3f} over {len(rs)} cells "
-                                  f"({', '.join(sorted({r['shape'] for r in rs}))})" for fit, (sh, e, rs) in per_fit.items())}
+    return {
+        "tick": tick,
+        "share": share,
+        "e1": e1,
+        "n": len(cur),
+        "fit": best,
+        "evidence": "; ".join(
+            f"{fit}: resolved share {sh:.2f}, E1 {e:.3f} over {len(rs)} cells "
+            f"({', '.join(sorted({r['shape'] for r in rs}))})"
+            for fit, (sh, e, rs) in per_fit.items()
+        ),
+    }
 
 
 def chosen_restarts(rows: Sequence[Row]) -> list[Row]:
     """One row per shape and fit method: the seed the training would keep (lowest
     ``train_loss`` for a joint fit, lowest ``e2`` for an energy-first fit; NaN last)."""
+
     def objective(r: Row) -> float:
         v = r.get("e2") if r.get("fit") == "energy-first" else r.get("train_loss")
         v = float(v) if v is not None else math.nan
@@ -376,7 +438,11 @@ def table_one_markdown(rows: Sequence[Row], sources: Sequence[str] = ()) -> str:
         lines.append(f"| {NAMES.get(fam, fam)} | " + " | ".join(cells) + " |")
     lines += ["", "## Evidence", ""]
     for fam, cols in table.items():
-        lines.append(f"- **{NAMES.get(fam, fam)}**: " + "; ".join(f"{c.lower()}: {cols[c]['evidence']}" for c in TABLE_ONE_COLUMNS) + ".")
+        lines.append(
+            f"- **{NAMES.get(fam, fam)}**: "
+            + "; ".join(f"{c.lower()}: {cols[c]['evidence']}" for c in TABLE_ONE_COLUMNS)
+            + "."
+        )
     lines += ["", "## Where measured and claimed differ", ""]
     lines += diffs or ["- nowhere."]
     lines.append("")
@@ -384,6 +450,7 @@ def table_one_markdown(rows: Sequence[Row], sources: Sequence[str] = ()) -> str:
 
 
 # ----------------------------------------------------------------------------- Tables II and III beside the paper
+
 
 def _vals(rows: Iterable[Row], key: str) -> np.ndarray:
     return finite_values(r.get(key) for r in rows)
@@ -404,8 +471,12 @@ def table_two_comparison(rows: Sequence[Row], energies: Sequence[str] = PAPER_EN
     f_k(xi_i))^2)``, the root of the MSE the paper trains on (lyapcert's vector V_rmse over
     ``sqrt(n)``); the paper never defines its own, so which it printed is not known."""
     by = _ok_by_cell(rows)
-    head = ["Shape"] + [f"{NAMES[e]} SEA lyapcert / paper" for e in energies] + \
-        [f"{NAMES[e]} V_rmse per coordinate, lyapcert / paper" for e in energies] + ["best SEA lyapcert / paper"]
+    head = (
+        ["Shape"]
+        + [f"{NAMES[e]} SEA lyapcert / paper" for e in energies]
+        + [f"{NAMES[e]} V_rmse per coordinate, lyapcert / paper" for e in energies]
+        + ["best SEA lyapcert / paper"]
+    )
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 2) + ["---"]) + "|"]
     for shape, paper in PAPER_TABLE_TWO.items():
         sea = {e: _vals(by.get((e, shape), []), "sea_mean") for e in energies}
@@ -427,8 +498,10 @@ def table_three_comparison(rows: Sequence[Row], energies: Sequence[str] = PAPER_
     V_rmse, lyapcert beside the paper's Table III, the median SEA over shapes, and the number
     of shapes."""
     by = _ok_by_cell(rows)
-    lines = ["| Energy | SEA lyapcert | SEA paper | SEA median lyapcert | V_rmse lyapcert | V_rmse paper | shapes |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| Energy | SEA lyapcert | SEA paper | SEA median lyapcert | V_rmse lyapcert | V_rmse paper | shapes |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
     for e in energies:
         shapes = sorted({sh for (en, sh) in by if en == e})
         cells = [NAMES[e]]
@@ -476,17 +549,21 @@ def paper_tables_markdown(rows: Sequence[Row]) -> str:
     energies = [e for e in PAPER_ENERGIES if any(r["energy"] == e for r in rows)]
     families = list(dict.fromkeys(r["energy"] for r in rows))
     if not energies:
-        raise InvalidInputError(f"no cell of the paper's families ({', '.join(PAPER_ENERGIES)}) among the rows (found "
-                                f"{', '.join(families) or 'no cell'}): Tables II and III compare those; sweep at least one of them")
-    return "\n".join([
-        "## Table II (the paper's six shapes), lyapcert / paper\n",
-        table_two_comparison(rows, energies) + "\n",
-        "## Table III (every shape in the cells), lyapcert / paper\n",
-        table_three_comparison(rows, energies) + "\n",
-        "## Mean SEA over the shapes every family has, best first (shapes won)\n",
-        *_ordering_lines(sea_ordering(rows, families)),
-        "\n## About the paper's numbers\n",
-        "- The paper never defines V_rmse; lyapcert's Table II column is the per-coordinate root of the trained MSE "
-        "(its vector V_rmse is sqrt(n) times larger).",
-        *(f"- Table III is inconsistent: {line}." for line in table_three_inconsistencies()),
-    ])
+        raise InvalidInputError(
+            f"no cell of the paper's families ({', '.join(PAPER_ENERGIES)}) among the rows (found "
+            f"{', '.join(families) or 'no cell'}): Tables II and III compare those; sweep at least one of them"
+        )
+    return "\n".join(
+        [
+            "## Table II (the paper's six shapes), lyapcert / paper\n",
+            table_two_comparison(rows, energies) + "\n",
+            "## Table III (every shape in the cells), lyapcert / paper\n",
+            table_three_comparison(rows, energies) + "\n",
+            "## Mean SEA over the shapes every family has, best first (shapes won)\n",
+            *_ordering_lines(sea_ordering(rows, families)),
+            "\n## About the paper's numbers\n",
+            "- The paper never defines V_rmse; lyapcert's Table II column is the per-coordinate root of the trained MSE "
+            "(its vector V_rmse is sqrt(n) times larger).",
+            *(f"- Table III is inconsistent: {line}." for line in table_three_inconsistencies()),
+        ]
+    )

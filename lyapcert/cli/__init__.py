@@ -49,8 +49,11 @@ EXIT_ONE = {
 def exit_statuses(command: str) -> str:
     """The exit statuses of ``lyapcert COMMAND``, as its ``--help`` states them."""
     one = EXIT_ONE.get(command)
-    return ("Exit status: 0 done" + (f"; 1 {one}" if one else "")
-            + "; 2 a usage or input error (one line on stderr, nothing long run); 130 interrupted.")
+    return (
+        "Exit status: 0 done"
+        + (f"; 1 {one}" if one else "")
+        + "; 2 a usage or input error (one line on stderr, nothing long run); 130 interrupted."
+    )
 
 
 def command_modules() -> dict[str, ModuleType]:
@@ -73,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="lyapcert",
         description="Lyapunov certificates of stable dynamical systems learned from demonstrations.",
         epilog="Exit status: 0 done; 1 the command ran but what it checks failed (see COMMAND --help); 2 a usage or "
-               "input error (one line on stderr, nothing long run); 130 interrupted (Ctrl-C).",
+        "input error (one line on stderr, nothing long run); 130 interrupted (Ctrl-C).",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=OneLineParser)
     for name, module in command_modules().items():

@@ -73,30 +73,66 @@ MAX_BUDGET, GRID_BYTES = declared_maximum(AUDIT["budget"]), 2 * 2**30
 MAX_STARTS, MAX_ITER = declared_maximum(AUDIT["top_k"]), declared_maximum(AUDIT["max_iter"])
 
 HELP = "search for counterexamples to a saved model's Lyapunov certificate (falsification, not a proof)"
-DESCRIPTION = ("Grid search plus IPOPT local searches for points where V is not positive, does not "
-               "decrease along the field, has a spurious critical point, or where Eq. 5's guard is active; every "
-               "counterexample is re-checked in float64 with the saved model. Finding none is not a proof.")
+DESCRIPTION = (
+    "Grid search plus IPOPT local searches for points where V is not positive, does not "
+    "decrease along the field, has a spurious critical point, or where Eq. 5's guard is active; every "
+    "counterexample is re-checked in float64 with the saved model. Finding none is not a proof."
+)
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="directory holding model.pt (as written by lyapcert fit)")
-    p.add_argument("--box", type=box_bounds, default=None, metavar="LO1,...,HI1,...",
-                   help="audit box: n lower bounds then n upper bounds (model coordinates unless --data-units), "
-                        "e.g. --box=-1,-1,1,1 (--box -1,-1,1,1 works too)")
-    p.add_argument("--data-units", action="store_true", help="--box is in the data's units (converted with the run's scale and target)")
-    p.add_argument("--margin", type=nonnegative, default=0.1, help="margin of the demonstrations' bounding box (fraction of its width)")
-    for flag, name in (("--budget", "budget"), ("--top-k", "top_k"), ("--random-starts", "random_starts"),
-                       ("--max-iter", "max_iter"), ("--r-min", "r_min"), ("--seed", "seed")):
+    p.add_argument(
+        "run_dir", type=Path, metavar="RUN_DIR", help="directory holding model.pt (as written by lyapcert fit)"
+    )
+    p.add_argument(
+        "--box",
+        type=box_bounds,
+        default=None,
+        metavar="LO1,...,HI1,...",
+        help="audit box: n lower bounds then n upper bounds (model coordinates unless --data-units), "
+        "e.g. --box=-1,-1,1,1 (--box -1,-1,1,1 works too)",
+    )
+    p.add_argument(
+        "--data-units",
+        action="store_true",
+        help="--box is in the data's units (converted with the run's scale and target)",
+    )
+    p.add_argument(
+        "--margin",
+        type=nonnegative,
+        default=0.1,
+        help="margin of the demonstrations' bounding box (fraction of its width)",
+    )
+    for flag, name in (
+        ("--budget", "budget"),
+        ("--top-k", "top_k"),
+        ("--random-starts", "random_starts"),
+        ("--max-iter", "max_iter"),
+        ("--r-min", "r_min"),
+        ("--seed", "seed"),
+    ):
         add_declared(p, flag, AUDIT[name])  # type, default and help: the audit's declarations
     p.add_argument("--out", type=Path, default=None, help="where to write audit.json / audit.png (default RUN_DIR)")
     p.add_argument("--no-figure", action="store_true", help="do not write audit.png (nor certificate.png)")
     add_figure_format(p, "the audit and certificate figures")
-    p.add_argument("--certify", action="store_true",
-                   help="after the search, try to prove the certificate by interval branch and bound (lyapcert.verify.certify)")
-    p.add_argument("--global", dest="global_proof", action="store_true",
-                   help="with --certify, also prove global asymptotic stability on all of R^n (lyapcert.verify.certify_global)")
-    p.add_argument("--certify-r-min", type=positive, default=0.01, metavar="FRACTION",
-                   help="radius of the ball excluded by --certify, as a fraction of the box diameter")
+    p.add_argument(
+        "--certify",
+        action="store_true",
+        help="after the search, try to prove the certificate by interval branch and bound (lyapcert.verify.certify)",
+    )
+    p.add_argument(
+        "--global",
+        dest="global_proof",
+        action="store_true",
+        help="with --certify, also prove global asymptotic stability on all of R^n (lyapcert.verify.certify_global)",
+    )
+    p.add_argument(
+        "--certify-r-min",
+        type=positive,
+        default=0.01,
+        metavar="FRACTION",
+        help="radius of the ball excluded by --certify, as a fraction of the box diameter",
+    )
     add_declared(p, "--certify-max-boxes", CERTIFY["max_boxes"], help="box evaluations allowed to --certify")
     add_declared(p, "--certify-time", CERTIFY["time_limit"], metavar="SECONDS", help="time allowed to --certify")
 
@@ -116,8 +152,14 @@ def run_frame(info: dict[str, Any], dim: int, source: str = "the run") -> tuple[
     return frame.scale, frame.target_array
 
 
-def domain_for_run(info: dict[str, Any], dim: int, box: Sequence[float] | None = None,
-                   data_units: bool = False, margin: float = 0.1, source: str = "the run") -> tuple[np.ndarray, np.ndarray, str]:
+def domain_for_run(
+    info: dict[str, Any],
+    dim: int,
+    box: Sequence[float] | None = None,
+    data_units: bool = False,
+    margin: float = 0.1,
+    source: str = "the run",
+) -> tuple[np.ndarray, np.ndarray, str]:
     """The audit box of a run's metadata ``info`` (see the module docstring for the order of
     the sources): :meth:`lyapcert.Run.default_domain`, the metadata read by :class:`lyapcert.RunInfo`."""
     return domain_from_info(RunInfo.from_dict(info, dim, source), box, data_units, margin)
@@ -139,8 +181,10 @@ def _check_sizes(args: argparse.Namespace, lo: np.ndarray, hi: np.ndarray, dim: 
     some of the box outside the excluded ball (a ball covering the box leaves nothing to search)."""
     grid_bytes = args.budget * (3 * dim + 2) * 8
     if grid_bytes > GRID_BYTES:
-        raise InvalidInputError(f"--budget {args.budget} in {dim} dimensions needs about {grid_bytes / 2**30:.1f} GiB for "
-                                f"the grid's terms; give at most --budget {GRID_BYTES // ((3 * dim + 2) * 8)}")
+        raise InvalidInputError(
+            f"--budget {args.budget} in {dim} dimensions needs about {grid_bytes / 2**30:.1f} GiB for "
+            f"the grid's terms; give at most --budget {GRID_BYTES // ((3 * dim + 2) * 8)}"
+        )
     radius = float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))))
     r_cert = scaled_diameter(lo, hi, args.certify_r_min) if args.certify else None
     for option, r in (("--r-min", args.r_min), ("--certify-r-min", r_cert)):
@@ -159,8 +203,10 @@ def run(args: argparse.Namespace) -> int:
     if args.global_proof and not args.certify:
         raise InvalidInputError("--global needs --certify (lyapcert audit RUN --certify --global)")
     if args.data_units and args.box is None:
-        raise InvalidInputError("--data-units says what units --box is in, and no --box was given "
-                                "(lyapcert audit RUN --box=LO1,...,HI1,... --data-units)")
+        raise InvalidInputError(
+            "--data-units says what units --box is in, and no --box was given "
+            "(lyapcert audit RUN --box=LO1,...,HI1,... --data-units)"
+        )
     if args.out is not None:
         check_out_dir(args.out)
     saved = Run.load(args.run_dir)
@@ -170,21 +216,33 @@ def run(args: argparse.Namespace) -> int:
     check_writable(out)
     lo, hi, rule = saved.default_domain(args.box, args.data_units, args.margin)
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
-        raise InvalidInputError(f"the audit box needs finite lo < hi on every axis; got lo = {np.asarray(lo).tolist()}, "
-                                f"hi = {np.asarray(hi).tolist()} ({rule})")
+        raise InvalidInputError(
+            f"the audit box needs finite lo < hi on every axis; got lo = {np.asarray(lo).tolist()}, "
+            f"hi = {np.asarray(hi).tolist()} ({rule})"
+        )
     _check_sizes(args, np.asarray(lo, float), np.asarray(hi, float), model.dim)
     print(f"audit box: {rule}")
     report = audit(
-        model.energy, model, domain=(lo, hi), budget=args.budget, top_k=args.top_k,
-        random_starts=args.random_starts, max_iter=args.max_iter, r_min=args.r_min, seed=args.seed,
+        model.energy,
+        model,
+        domain=(lo, hi),
+        budget=args.budget,
+        top_k=args.top_k,
+        random_starts=args.random_starts,
+        max_iter=args.max_iter,
+        r_min=args.r_min,
+        seed=args.seed,
     )
     report.notes.append(f"domain: {rule}")
     print(report.to_text())
     drawn = not args.no_figure and model.dim == 2
     demos = saved.demonstrations() if drawn else None
     if drawn:
-        print(f"figures: in the data's units with the demonstrations of {demos.name!r}" if demos is not None else
-              "figures: in the model's training coordinates (the run holds no demonstrations)")
+        print(
+            f"figures: in the data's units with the demonstrations of {demos.name!r}"
+            if demos is not None
+            else "figures: in the model's training coordinates (the run holds no demonstrations)"
+        )
     figure: dict[str, Any] = {"figure": not args.no_figure, "figure_formats": formats, "demos": demos}
     paths = report.save(out, **figure)
     for kind, path in paths.items():
@@ -192,8 +250,14 @@ def run(args: argparse.Namespace) -> int:
     found = report.found
     if args.certify:
         r_min = scaled_diameter(np.asarray(lo, float), np.asarray(hi, float), args.certify_r_min)
-        cert = certify(model.energy, model, domain=(lo, hi), r_min=r_min, max_boxes=args.certify_max_boxes,
-                       time_limit=args.certify_time)
+        cert = certify(
+            model.energy,
+            model,
+            domain=(lo, hi),
+            r_min=r_min,
+            max_boxes=args.certify_max_boxes,
+            time_limit=args.certify_time,
+        )
         cert.notes.append(f"domain: {rule}; r_min = {args.certify_r_min:g} x box diameter")
         print()
         print(cert.to_text())

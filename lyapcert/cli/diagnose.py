@@ -31,8 +31,10 @@ from .common import (
 )
 
 HELP = "radial-contradiction and alignment summary of demonstrations"
-DESCRIPTION = ("Find radial contradictions (pairs of times on one ray from the target, the later "
-               "point farther out) and the alignment of V = x^T x with the demonstrations; write the figures.")
+DESCRIPTION = (
+    "Find radial contradictions (pairs of times on one ray from the target, the later "
+    "point farther out) and the alignment of V = x^T x with the demonstrations; write the figures."
+)
 
 
 def configure(p: argparse.ArgumentParser) -> None:
@@ -49,21 +51,29 @@ def run(args: argparse.Namespace) -> int:
     demos = load_demos(args)
     found = demo_contradictions(demos, rel_tol=args.rel_tol)
     print(f"{demos.name}: {demos.n_demos} demonstrations, dim {demos.dim}")
-    print(f"radial contradictions: {found.n_affected}/{demos.n_demos} demonstrations, worst ratio {found.worst_ratio:.3f}")
+    print(
+        f"radial contradictions: {found.n_affected}/{demos.n_demos} demonstrations, worst ratio {found.worst_ratio:.3f}"
+    )
     for i, r in enumerate(found.results):
         detail = f"worst ratio {r.worst_ratio:.3f}, {len(r.witnesses)} rays affected" if r.found else "none"
         print(f"  demo {i}: {detail}")
     X, Xdot = demos.stacked(scaled=True)
     al = energy_alignment(None, X, Xdot)
-    print(f"alignment with V = x^T x: E1 = {al.e1:.4f}, E2 = {al.e2:.4f}, violating share {al.violating_share:.3f} "
-          f"({al.n_excluded} samples with zero velocity excluded)")
+    print(
+        f"alignment with V = x^T x: E1 = {al.e1:.4f}, E2 = {al.e2:.4f}, violating share {al.violating_share:.3f} "
+        f"({al.n_excluded} samples with zero velocity excluded)"
+    )
     if found.n_affected:
         radial = ", ".join(n.upper() for n in names() if family(n).properties.radially_increasing)
         print(f"no radially increasing energy ({radial}) can decrease along the affected demonstrations")
     if demos.dim == 2:
         print(f"crossings: {demo_crossings(demos).summary()}")
     args.out.mkdir(parents=True, exist_ok=True)
-    written = save_figure(radial_contradiction_figure(demos), args.out / "radial_contradiction.png", formats) if demos.dim == 2 else []
+    written = (
+        save_figure(radial_contradiction_figure(demos), args.out / "radial_contradiction.png", formats)
+        if demos.dim == 2
+        else []
+    )
     written += save_figure(alignment_figure(demos), args.out / "alignment_map.png", formats)
     for path in written:
         print(f"wrote {path}")

@@ -54,23 +54,36 @@ def check_points_fit(points: int, model) -> None:
         raise InvalidInputError(
             f"--check-points {points} in {model.dim} dimensions needs about {points * per_point / 2**30:.1f} GiB for the "
             f"check's arrays ({per_point} bytes a point: the states, f and gradV of the artefact and of the model, the "
-            f"field network's activations); give at most --check-points {CHECK_BYTES // per_point}")
+            f"field network's activations); give at most --check-points {CHECK_BYTES // per_point}"
+        )
+
 
 HELP = "write the learned field, V, gradV and Vdot as C source, ONNX or a CasADi file, checked against the model"
-DESCRIPTION = ("Export a saved model in the data's units: C (CasADi's code generator), ONNX (torch.onnx, float64) or a "
-               "serialised CasADi Function, each carrying the model's metadata (energy, dimension, target, scale, "
-               "valid input, weights sha256, audit and certify verdicts), then check it against the torch model.")
+DESCRIPTION = (
+    "Export a saved model in the data's units: C (CasADi's code generator), ONNX (torch.onnx, float64) or a "
+    "serialised CasADi Function, each carrying the model's metadata (energy, dimension, target, scale, "
+    "valid input, weights sha256, audit and certify verdicts), then check it against the torch model."
+)
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="directory holding model.pt (as written by lyapcert fit)")
+    p.add_argument(
+        "run_dir", type=Path, metavar="RUN_DIR", help="directory holding model.pt (as written by lyapcert fit)"
+    )
     add_declared(p, "--format", EXPORT["format"], dest="export_format", metavar="FORMAT", type=str)
     p.add_argument("--out", type=Path, default=None, help="where to write the files (default RUN_DIR/export)")
     add_declared(p, "--name", EXPORT["name"])
     p.add_argument("--no-check", action="store_true", help="do not evaluate the artefact against the model")
     add_declared(p, "--check-points", EXPORT["check_points"])
-    add_declared(p, "--cflags", EXPORT["cflags"], default=" ".join(EXPORT["cflags"].default), metavar="FLAGS", type=str,
-                 help="C compiler flags of the check (--format c); write --cflags=-O3 for flags that start with a dash")
+    add_declared(
+        p,
+        "--cflags",
+        EXPORT["cflags"],
+        default=" ".join(EXPORT["cflags"].default),
+        metavar="FLAGS",
+        type=str,
+        help="C compiler flags of the check (--format c); write --cflags=-O3 for flags that start with a dash",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -79,8 +92,15 @@ def run(args: argparse.Namespace) -> int:
         check_out_dir(args.out)
     if not args.no_check:
         check_points_fit(args.check_points, Run.load(args.run_dir).model)  # before any work (the run loads in ms)
-    result = export_run(args.run_dir, args.export_format, args.out, name=args.name, check=not args.no_check,
-                        check_points=args.check_points, cflags=shlex.split(args.cflags))
+    result = export_run(
+        args.run_dir,
+        args.export_format,
+        args.out,
+        name=args.name,
+        check=not args.no_check,
+        check_points=args.check_points,
+        cflags=shlex.split(args.cflags),
+    )
     for line in summary_lines(result.metadata):
         print(line)
     for kind, path in result.paths.items():
@@ -91,8 +111,10 @@ def run(args: argparse.Namespace) -> int:
     c = result.check
     errors = ", ".join(f"{k} {v:.2e}" for k, v in c["max_relative_error"].items())
     verdict = "passed" if c["passed"] else "FAILED"
-    print(f"check {verdict}: largest error against the torch model on {c['points']} points in and around the data, "
-          f"relative to each quantity's scale (Vdot: its summands'): {errors} (tolerance {c['tolerance']:g})")
+    print(
+        f"check {verdict}: largest error against the torch model on {c['points']} points in and around the data, "
+        f"relative to each quantity's scale (Vdot: its summands'): {errors} (tolerance {c['tolerance']:g})"
+    )
     if not c["passed"]:
         print("nothing was written: the files of a failed check are removed (--no-check writes them unchecked)")
     return 0 if c["passed"] else 1

@@ -42,52 +42,106 @@ from .common import (
 )
 
 HELP = "train a stable field on demonstrations and save it"
-DESCRIPTION = ("Train energy V and network o jointly (paper Eq. 2) on LASA or your own data; "
-               "save the model, print V_rmse and rollout convergence, and write the figure.")
+DESCRIPTION = (
+    "Train energy V and network o jointly (paper Eq. 2) on LASA or your own data; "
+    "save the model, print V_rmse and rollout convergence, and write the figure."
+)
 
 
 def _fit_methods_help() -> str:
     convex = ", ".join(n for n in names() if "convex" in family(n).fit_methods)
-    return ("joint: V and o together (Eq. 2); energy-first: V by gradient alignment, then o; "
-            f"convex: V by an SDP ({convex}), then o")
+    return (
+        "joint: V and o together (Eq. 2); energy-first: V by gradient alignment, then o; "
+        f"convex: V by an SDP ({convex}), then o"
+    )
 
 
 def configure(p: argparse.ArgumentParser) -> None:
     add_data_source(p, default_shape="Snake")
     p.add_argument("--energy", default="ref", choices=names(), help="energy family")
     p.add_argument("--fit", default="joint", choices=FIT_METHODS, help=_fit_methods_help())
-    p.add_argument("--energy-iterations", type=count(1, MAX_ITERATIONS, "time"), default=500, help="iterations of the energy-first step")
-    p.add_argument("--energy-option", action="append", type=key_value, default=[], metavar="KEY=VALUE",
-                   help="an energy option (repeatable), VALUE in JSON, e.g. --energy-option terms=5")
+    p.add_argument(
+        "--energy-iterations",
+        type=count(1, MAX_ITERATIONS, "time"),
+        default=500,
+        help="iterations of the energy-first step",
+    )
+    p.add_argument(
+        "--energy-option",
+        action="append",
+        type=key_value,
+        default=[],
+        metavar="KEY=VALUE",
+        help="an energy option (repeatable), VALUE in JSON, e.g. --energy-option terms=5",
+    )
     p.add_argument("--hidden", type=widths, default=[200, 200], help="hidden widths of o, comma-separated")
     p.add_argument("--activation", default="tanh", help="hidden activation of o")
     p.add_argument("--rho", default="energy", choices=["energy", "quadratic"], help="rho = s*V or rho = s*|x|^2")
     p.add_argument("--rho-scale", type=positive, default=0.1, help="the factor s of rho")
-    p.add_argument("--guard-mode", default="relative", choices=["relative", "absolute"],
-                   help="Eq. 5's guard: relative (gamma V^2/|x|^2, provable globally) or absolute (the constant 1e-12 of earlier releases)")
+    p.add_argument(
+        "--guard-mode",
+        default="relative",
+        choices=["relative", "absolute"],
+        help="Eq. 5's guard: relative (gamma V^2/|x|^2, provable globally) or absolute (the constant 1e-12 of earlier releases)",
+    )
     p.add_argument("--gamma", type=positive, default=1e-8, help="the factor of the relative guard, in (0, 1]")
-    p.add_argument("--trainer", default="converged", choices=["converged", "adam"],
-                   help="converged (default): Adam with a nominal term against Eq. 5's dead gradient, a corrective tube of samples "
-                        "around the demonstrations, the best iterate and an L-BFGS polish (lyapcert.fit.converge); "
-                        "adam: the paper's loop of constant-rate Adam on Eq. 2's loss, last iterate")
-    p.add_argument("--epochs", type=count(1, MAX_EPOCHS, "time"), default=None, help="full-batch Adam epochs (default 600 with the converged trainer, 1000 with adam)")
-    p.add_argument("--polish-iterations", type=count(0, MAX_ITERATIONS, "time"), default=150, help="L-BFGS iterations after Adam (converged trainer)")
-    p.add_argument("--restarts", type=count(1, MAX_RESTARTS), default=1, help="short Adam starts, the best by training loss continued (converged trainer)")
+    p.add_argument(
+        "--trainer",
+        default="converged",
+        choices=["converged", "adam"],
+        help="converged (default): Adam with a nominal term against Eq. 5's dead gradient, a corrective tube of samples "
+        "around the demonstrations, the best iterate and an L-BFGS polish (lyapcert.fit.converge); "
+        "adam: the paper's loop of constant-rate Adam on Eq. 2's loss, last iterate",
+    )
+    p.add_argument(
+        "--epochs",
+        type=count(1, MAX_EPOCHS, "time"),
+        default=None,
+        help="full-batch Adam epochs (default 600 with the converged trainer, 1000 with adam)",
+    )
+    p.add_argument(
+        "--polish-iterations",
+        type=count(0, MAX_ITERATIONS, "time"),
+        default=150,
+        help="L-BFGS iterations after Adam (converged trainer)",
+    )
+    p.add_argument(
+        "--restarts",
+        type=count(1, MAX_RESTARTS),
+        default=1,
+        help="short Adam starts, the best by training loss continued (converged trainer)",
+    )
     p.add_argument("--lr", type=positive, default=0.01, help="Adam learning rate")
     p.add_argument("--seed", type=seed, default=0, help="random seed (weights are initialised from it)")
-    p.add_argument("--threads", type=count(1, MAX_THREADS), default=None, help="torch CPU threads (default: torch's choice)")
-    p.add_argument("--out", type=Path, default=Path("runs/lyapcert"), help="output directory (refused if it holds a run, unless --force)")
-    p.add_argument("--force", action="store_true",
-                   help="replace the run in --out: its model, and its reports and exports (audit.json, certificate.json, "
-                        "export/, ...), are removed")
+    p.add_argument(
+        "--threads", type=count(1, MAX_THREADS), default=None, help="torch CPU threads (default: torch's choice)"
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs/lyapcert"),
+        help="output directory (refused if it holds a run, unless --force)",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the run in --out: its model, and its reports and exports (audit.json, certificate.json, "
+        "export/, ...), are removed",
+    )
     p.add_argument("--no-figure", action="store_true", help="do not write the field figure (field.png)")
     add_figure_format(p, "the field figure (field.png, field.pdf, field.svg)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def _field_options(args: argparse.Namespace) -> dict:
-    return {"hidden": args.hidden, "activation": args.activation, "rho": args.rho, "rho_scale": args.rho_scale,
-            "guard_mode": args.guard_mode, "gamma": args.gamma}
+    return {
+        "hidden": args.hidden,
+        "activation": args.activation,
+        "rho": args.rho,
+        "rho_scale": args.rho_scale,
+        "guard_mode": args.guard_mode,
+        "gamma": args.gamma,
+    }
 
 
 def _validated(args: argparse.Namespace):
@@ -111,7 +165,9 @@ def run(args: argparse.Namespace) -> int:
     demos, settings = _validated(args)
     if args.threads:
         torch.set_num_threads(args.threads)
-    print(f"data: {demos.name}: {demos.n_demos} demonstrations, {demos.n_samples} samples, dim {demos.dim}, scale {demos.scale:.4g}")
+    print(
+        f"data: {demos.name}: {demos.n_demos} demonstrations, {demos.n_samples} samples, dim {demos.dim}, scale {demos.scale:.4g}"
+    )
     fitted = fit_model(
         demos,
         args.energy,
@@ -132,10 +188,15 @@ def run(args: argparse.Namespace) -> int:
     fit = fitted.fit
     assert fit is not None  # fit_model trains: only load_run's FittedModel has no FitResult
     conv = fit.convergence
-    stages = (f"{conv['adam']['epochs']} Adam epochs + {conv['polish']['iterations']} L-BFGS iterations"
-              if conv else f"{fitted.info['epochs']} Adam epochs")
-    print(f"energy {args.energy} ({args.fit}, {fitted.info['trainer']}): {stages} in {fit.seconds:.1f} s, "
-          f"loss {fit.best_loss:.4g} (kept) / {fit.final_loss:.4g} (last)")
+    stages = (
+        f"{conv['adam']['epochs']} Adam epochs + {conv['polish']['iterations']} L-BFGS iterations"
+        if conv
+        else f"{fitted.info['epochs']} Adam epochs"
+    )
+    print(
+        f"energy {args.energy} ({args.fit}, {fitted.info['trainer']}): {stages} in {fit.seconds:.1f} s, "
+        f"loss {fit.best_loss:.4g} (kept) / {fit.final_loss:.4g} (last)"
+    )
     print(f"V_rmse = {readable(fitted.v_rmse)} (data units per second)")
     ratios = fitted.reach_time_ratio
     for i, (ok, dist) in enumerate(zip(fitted.rollouts.converged, fitted.rollouts.final_distance * demos.scale)):

@@ -30,30 +30,46 @@ from ..bench.tables import paper_tables_markdown, table_one_markdown
 from ..errors import InvalidInputError
 
 HELP = "print the paper's Tables II-III or Table I, measured from lyapcert bench output directories"
-DESCRIPTION = ("paper: Tables II and III of the cells beside the paper's, and the SEA ordering of the families; "
-               "table-one: Table I measured from the cells (audit, Multi_Models, joint fit, curated sets) beside "
-               "the paper's; expressiveness: the radial contradictions each family resolves, per set and fit; compare A B: two sweeps side by side with Welch's t per cell. Markdown on stdout.")
+DESCRIPTION = (
+    "paper: Tables II and III of the cells beside the paper's, and the SEA ordering of the families; "
+    "table-one: Table I measured from the cells (audit, Multi_Models, joint fit, curated sets) beside "
+    "the paper's; expressiveness: the radial contradictions each family resolves, per set and fit; compare A B: two sweeps side by side with Welch's t per cell. Markdown on stdout."
+)
 
 
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("table", choices=("paper", "table-one", "expressiveness", "compare"), help="which table")
-    p.add_argument("dirs", nargs="+", metavar="RESULTS_DIR", help="lyapcert bench output directories (holding cells/); "
-                   "a cell in several of them is counted once")
-    p.add_argument("--allow-duplicate-cells", choices=ALLOW_DIFFERENT, default=None, metavar="first",
-                   help="when the same cell (same training settings) has other metrics in two directories, keep the copy of "
-                        "the first directory given (default: refuse, naming the two files and the first differing metric)")
+    p.add_argument(
+        "dirs",
+        nargs="+",
+        metavar="RESULTS_DIR",
+        help="lyapcert bench output directories (holding cells/); a cell in several of them is counted once",
+    )
+    p.add_argument(
+        "--allow-duplicate-cells",
+        choices=ALLOW_DIFFERENT,
+        default=None,
+        metavar="first",
+        help="when the same cell (same training settings) has other metrics in two directories, keep the copy of "
+        "the first directory given (default: refuse, naming the two files and the first differing metric)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``lyapcert tables``: print the table; a directory without ``cells/`` is an error."""
     if args.table == "compare":
         if len(args.dirs) != 2:
-            raise InvalidInputError(f"lyapcert tables compare needs exactly two directories (A B), got {len(args.dirs)}")
+            raise InvalidInputError(
+                f"lyapcert tables compare needs exactly two directories (A B), got {len(args.dirs)}"
+            )
         rows_a, rows_b = load_result_dirs(args.dirs[:1]), load_result_dirs(args.dirs[1:])
         print(compare_markdown(rows_a, rows_b, args.dirs[0], args.dirs[1]))
         return 0
-    rows = load_result_dirs(args.dirs, allow_different=args.allow_duplicate_cells,
-                            note=lambda line: print(f"lyapcert tables: note: {line}", file=sys.stderr))
+    rows = load_result_dirs(
+        args.dirs,
+        allow_different=args.allow_duplicate_cells,
+        note=lambda line: print(f"lyapcert tables: note: {line}", file=sys.stderr),
+    )
     if args.table == "expressiveness":
         print(expressiveness_markdown(rows))
     else:

@@ -60,9 +60,7 @@ def _times_list(times: Any, lengths: list[int], dt: Any) -> list[Any]:
         arr = as_float(times, "times")
         if arr.ndim == 1:  # one time vector shared by every demo
             if len(set(lengths)) > 1:
-                raise DimensionError(
-                    f"a single times vector needs demos of equal length; got lengths {lengths}"
-                )
+                raise DimensionError(f"a single times vector needs demos of equal length; got lengths {lengths}")
             return [arr] * len(lengths)
         if arr.ndim != 2:
             raise DimensionError(f"times must be (T,), (L, T) or a list of (T_i,); got shape {arr.shape}")
@@ -96,8 +94,10 @@ def _check_common_target(pos: list[np.ndarray], target: np.ndarray, target_tol: 
     bad = np.flatnonzero(ends > tol)
     if not bad.size:
         return
-    shown = [f"demo {k} ends at distance {ends[k]:.4g}" + (f" ({ends[k] / tol:.3g}x the tolerance)" if tol > 0 else "")
-             for k in bad[:SHOWN]]
+    shown = [
+        f"demo {k} ends at distance {ends[k]:.4g}" + (f" ({ends[k] / tol:.3g}x the tolerance)" if tol > 0 else "")
+        for k in bad[:SHOWN]
+    ]
     more = f", ... ({bad.size - SHOWN} more)" if bad.size > SHOWN else ""
     origin = "given target" if given else "target (mean of the final points)"
     raise DataError(
@@ -142,7 +142,9 @@ def _check_outliers(pos: list[np.ndarray], vel: list[np.ndarray], target: np.nda
         typical = float(np.percentile(np.concatenate(mags), 90))
         if typical <= 0:
             continue
-        hits = [(k, int(i), float(m[i])) for k, m in enumerate(mags) for i in np.flatnonzero(m > OUTLIER_RATIO * typical)]
+        hits = [
+            (k, int(i), float(m[i])) for k, m in enumerate(mags) for i in np.flatnonzero(m > OUTLIER_RATIO * typical)
+        ]
         if hits:
             shown = "; ".join(f"demo {k} sample {i}: {v:.4g}" for k, i, v in hits[:SHOWN])
             more = f"; ... ({len(hits) - SHOWN} more)" if len(hits) > SHOWN else ""

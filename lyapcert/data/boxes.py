@@ -30,4 +30,3 @@ def pad_box(lo: Any, hi: Any, margin: float, flat_width: float = 1.0) -> tuple[n
         widest = flat_width
     width = np.maximum(width, _MIN_RELATIVE_WIDTH * widest)
     return lo - margin * width, hi + margin * width
-

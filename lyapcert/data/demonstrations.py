@@ -89,8 +89,7 @@ class Demonstrations:
     def __repr__(self) -> str:
         return (
             f"Demonstrations(name={self.name!r}, n_demos={self.n_demos}, dim={self.dim}, "
-            f"n_samples={self.n_samples}, scale={self.scale:.6g}"
-            + (f", units={self.units!r})" if self.units else ")")
+            f"n_samples={self.n_samples}, scale={self.scale:.6g}" + (f", units={self.units!r})" if self.units else ")")
         )
 
     # -- sizes ----------------------------------------------------------------------------

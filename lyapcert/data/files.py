@@ -218,8 +218,7 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
         raise DataError(f"{path} cannot be read: {exc.strerror or type(exc).__name__}") from None
     except Exception as exc:  # a damaged archive fails in many ways (zlib, zipfile, numpy)
         raise DataError(
-            f"{path} is a zip archive but not a readable .npz archive (truncated or corrupt?): "
-            f"{type(exc).__name__}"
+            f"{path} is a zip archive but not a readable .npz archive (truncated or corrupt?): {type(exc).__name__}"
         ) from None
 
 
@@ -228,7 +227,9 @@ def _check_npz_keys(data: dict[str, np.ndarray], path: Path) -> None:
     if not data:
         raise DataError(f"{path} holds no arrays; expected {_NPZ_EXPECTED}")
     unknown = sorted(k for k in data if k not in _STACKED + _STORED_OPTIONS and not _PER_DEMO.match(k))
-    hints = [f"{k!r} -> {m[0]!r}" for k in unknown if (m := difflib.get_close_matches(k, _STACKED + _STORED_OPTIONS, 1))]
+    hints = [
+        f"{k!r} -> {m[0]!r}" for k in unknown if (m := difflib.get_close_matches(k, _STACKED + _STORED_OPTIONS, 1))
+    ]
     hint = f" (did you mean {', '.join(hints)}?)" if hints else ""
     per_demo = sorted(k for k in data if _PER_DEMO.match(k))
     stacked = [k for k in _STACKED if k in data]
@@ -279,7 +280,9 @@ def _per_demo_arrays(data: dict[str, np.ndarray], path: Path) -> tuple[list, lis
         have = sorted(int(m.group(2)) for k in data if (m := _PER_DEMO.match(k)) and m.group(1) == key)
         stray = [f"{key}_{k}" for k in have if k >= len(idx)]
         if stray:
-            raise DataError(f"{path}: {stray} belong to no demo; the positions are positions_0..positions_{len(idx) - 1}")
+            raise DataError(
+                f"{path}: {stray} belong to no demo; the positions are positions_0..positions_{len(idx) - 1}"
+            )
         if have and len(have) != len(idx):
             missing = [f"{key}_{k}" for k in idx if k not in have]
             raise DataError(f"{path}: give {key}_k for every demo or for none; missing {missing}")
@@ -410,7 +413,9 @@ def _check_header(path: Path, header: list[str] | None, dt: Any) -> list[str]:
     missing = [c for c in required if c not in header]
     if missing and any(_is_number(h) for h in header):
         n = len(header) - 2
-        example = f"; for {len(header)} columns e.g. 'demo,t,{','.join(f'x{i + 1}' for i in range(n))}'" if n >= 2 else ""
+        example = (
+            f"; for {len(header)} columns e.g. 'demo,t,{','.join(f'x{i + 1}' for i in range(n))}'" if n >= 2 else ""
+        )
         raise DataError(
             f"{path} has no header row: its first row {header} holds numbers; a header row is expected "
             f"naming the columns {_CSV_COLUMNS}{example}"
@@ -420,9 +425,13 @@ def _check_header(path: Path, header: list[str] | None, dt: Any) -> list[str]:
         raise DataError(f"{path}: duplicate column names {dup} in header {header}")
     if missing:
         alt = " (or pass dt=, lyapcert fit: --dt, for samples evenly spaced in time)" if "t" in missing else ""
-        raise DataError(f"{path}: missing required column(s) {missing}; header is {header}; expected {_CSV_COLUMNS}{alt}")
+        raise DataError(
+            f"{path}: missing required column(s) {missing}; header is {header}; expected {_CSV_COLUMNS}{alt}"
+        )
     if dt is not None and "t" in header:
-        raise InvalidInputError(f"{path} has a 't' column, so dt= must not be given (got dt={dt!r}); drop dt= or the column")
+        raise InvalidInputError(
+            f"{path} has a 't' column, so dt= must not be given (got dt={dt!r}); drop dt= or the column"
+        )
     return header
 
 

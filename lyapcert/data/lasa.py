@@ -96,7 +96,5 @@ def load_lasa(name: str, downsample: int = 5) -> Demonstrations:
     """
     canonical = _resolve_lasa_name(name)
     raw = _lasa_raw(canonical)
-    demos = from_arrays(
-        [r[0] for r in raw], [r[1] for r in raw], [r[2] for r in raw], name=canonical, units="mm"
-    )
+    demos = from_arrays([r[0] for r in raw], [r[1] for r in raw], [r[2] for r in raw], name=canonical, units="mm")
     return demos.downsample(downsample)

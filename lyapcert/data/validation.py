@@ -68,10 +68,7 @@ def _check_finite(arr: np.ndarray, what: str) -> None:
     if bad.any():
         n_nan = int(np.isnan(arr).sum())
         n_inf = int(bad.sum()) - n_nan
-        raise InvalidInputError(
-            f"{what} must be finite; got {n_nan} NaN and {n_inf} infinite entries "
-            f"(of {arr.size})"
-        )
+        raise InvalidInputError(f"{what} must be finite; got {n_nan} NaN and {n_inf} infinite entries (of {arr.size})")
     big = np.abs(arr) > MAX_ABS
     if big.any():
         raise InvalidInputError(
@@ -92,9 +89,7 @@ def demo_list(seq: Any, what: str, item_ndim: int) -> list[Any]:
             )
         items = list(seq)
     elif isinstance(seq, (str, bytes)) or not isinstance(seq, Iterable):
-        raise InvalidInputError(
-            f"{what} must be a list of arrays or a stacked array; got {type(seq).__name__}"
-        )
+        raise InvalidInputError(f"{what} must be a list of arrays or a stacked array; got {type(seq).__name__}")
     else:
         items = list(seq)
     if not items:
@@ -122,9 +117,7 @@ def check_velocities(v: Any, k: int, shape: tuple[int, ...]) -> np.ndarray:
     """Velocities of demo ``k``: shaped like its positions, finite."""
     arr = as_float(v, f"velocities of demo {k}")
     if arr.shape != shape:
-        raise DimensionError(
-            f"velocities of demo {k} must have the positions' shape {shape}; got {arr.shape}"
-        )
+        raise DimensionError(f"velocities of demo {k} must have the positions' shape {shape}; got {arr.shape}")
     _check_finite(arr, f"velocities of demo {k}")
     return arr
 
@@ -133,9 +126,7 @@ def check_times(t: Any, k: int, T: int) -> np.ndarray:
     """Times of demo ``k``: ``(T,)``, finite, strictly increasing."""
     arr = as_float(t, f"times of demo {k}")
     if arr.shape != (T,):
-        raise DimensionError(
-            f"times of demo {k} must have shape ({T},) to match its positions; got {arr.shape}"
-        )
+        raise DimensionError(f"times of demo {k} must have shape ({T},) to match its positions; got {arr.shape}")
     _check_finite(arr, f"times of demo {k}")
     dt = np.diff(arr)
     if (dt <= 0).any():
@@ -166,8 +157,10 @@ def check_units(units: Any) -> str | None:
         raise InvalidInputError(f"units must be a str such as 'mm' or None; got {type(units).__name__}")
     text = units.strip()
     if len(text) > 32 or printable(text) != text:
-        raise InvalidInputError(f"units must be a short one-line name of printable characters such as 'mm' (at most 32 "
-                                f"characters); got {units!r}")
+        raise InvalidInputError(
+            f"units must be a short one-line name of printable characters such as 'mm' (at most 32 "
+            f"characters); got {units!r}"
+        )
     return text or None
 
 
@@ -197,4 +190,3 @@ def readonly(arr: np.ndarray) -> np.ndarray:
     """``arr`` itself, made read-only."""
     arr.flags.writeable = False
     return arr
-

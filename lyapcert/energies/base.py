@@ -145,6 +145,7 @@ class Energy(torch.nn.Module, ABC):
     has_gradient_norm_bound: ClassVar[bool] = False
     #: The family's keyword options, declared once (see :mod:`lyapcert.energies.option_spec`).
     option_spec: ClassVar[tuple[Option, ...]] = ()
+
     @property
     def far_power(self) -> int:
         """``p`` such that ``V`` and the intermediate quantities of ``gradV`` grow at most like
@@ -173,7 +174,8 @@ class Energy(torch.nn.Module, ABC):
             raise InvalidInputError(
                 f"option {name!r} of {self.family or type(self).__name__!r} is fixed at construction (the energy, its "
                 f"saved config and its proofs rest on it); build a new one: make({self.family!r}, {self.dim}, "
-                f"**{{**energy.config, {name!r}: {value!r}}})")
+                f"**{{**energy.config, {name!r}: {value!r}}})"
+            )
         super().__setattr__(name, value)
 
     # ------------------------------------------------------------------ config / io
@@ -236,7 +238,9 @@ class Energy(torch.nn.Module, ABC):
             try:
                 arr = np.asarray(x, dtype=np.float64)
             except (TypeError, ValueError) as exc:
-                raise InvalidInputError(f"expected an array of shape (..., {self.dim}), got {type(x).__name__}") from exc
+                raise InvalidInputError(
+                    f"expected an array of shape (..., {self.dim}), got {type(x).__name__}"
+                ) from exc
             x = torch.as_tensor(arr, dtype=self._dtype)
         if x.ndim == 0 or x.shape[-1] != self.dim:
             raise DimensionError(
@@ -495,14 +499,18 @@ def check_declarations(cls: type[Energy]) -> None:
 def _check_global_argument(cls: type[Energy]) -> None:
     """``global_argument`` declared, known, and ``"convex"`` only for a convex, positive definite family."""
     if not hasattr(cls, "global_argument"):
-        raise TypeError(f"{cls.__name__} must declare class-level `global_argument`: one of {GLOBAL_ARGUMENTS}, "
-                        "or None for the general search of certify_global")
+        raise TypeError(
+            f"{cls.__name__} must declare class-level `global_argument`: one of {GLOBAL_ARGUMENTS}, "
+            "or None for the general search of certify_global"
+        )
     arg = cls.global_argument
     if arg is not None and arg not in GLOBAL_ARGUMENTS:
         raise TypeError(f"{cls.__name__}: global_argument is {arg!r}; expected one of {GLOBAL_ARGUMENTS} or None")
     if arg == "convex" and not (cls.properties.convex and cls.properties.positive_definite):
-        raise TypeError(f"{cls.__name__}: global_argument is 'convex', but the family does not declare itself "
-                        "convex and positive definite (its properties)")
+        raise TypeError(
+            f"{cls.__name__}: global_argument is 'convex', but the family does not declare itself "
+            "convex and positive definite (its properties)"
+        )
 
 
 def numpy_weights(t: torch.Tensor) -> np.ndarray:
@@ -529,8 +537,10 @@ def definiteness_issue(name: str, M: torch.Tensor) -> str | None:
     margin = DEFINITENESS_MARGIN * (n + 1) ** 2 * 2.0**-53 * float(np.linalg.norm(A))
     if lam > margin:
         return None
-    return (f"{name} is not positive definite in float64 (smallest eigenvalue {lam:.3g}, rounding margin "
-            f"{margin:.3g}): the float64 weights lose what holds by construction in real arithmetic")
+    return (
+        f"{name} is not positive definite in float64 (smallest eigenvalue {lam:.3g}, rounding margin "
+        f"{margin:.3g}): the float64 weights lose what holds by construction in real arithmetic"
+    )
 
 
 def gram_factor(G: np.ndarray, eps: float, size: int) -> np.ndarray:
@@ -547,7 +557,9 @@ def gram_factor(G: np.ndarray, eps: float, size: int) -> np.ndarray:
         return np.linalg.cholesky(sym - eps * np.eye(size))
     except np.linalg.LinAlgError:
         low = float(np.linalg.eigvalsh(sym).min())
-        raise InvalidInputError(f"the Gram matrix must have eigenvalues > eps = {eps}; its smallest is {low:.3g}") from None
+        raise InvalidInputError(
+            f"the Gram matrix must have eigenvalues > eps = {eps}; its smallest is {low:.3g}"
+        ) from None
 
 
 def check_file_dict(obj: Any, path: Path | str) -> dict[str, Any]:

@@ -164,7 +164,12 @@ class ICNNEnergy(Energy):
     smoothing: float
     global_argument = "convex"
     option_spec = (
-        Widths("hidden", (64, 64), non_empty=True, size=Size(_layer_entries, "W_k, b_k and U_k hold sum_k w_k (n + 1 + w_(k-1))")),
+        Widths(
+            "hidden",
+            (64, 64),
+            non_empty=True,
+            size=Size(_layer_entries, "W_k, b_k and U_k hold sum_k w_k (n + 1 + w_(k-1))"),
+        ),
         Real("eps", 1e-3, above=0),
         Real("smoothing", 0.1, above=0),
     )

@@ -117,7 +117,12 @@ class NEUMEnergy(Energy):
     _e1: torch.Tensor  # a buffer
     global_argument = "neum_rays"
     option_spec = (
-        Integer("units", 10, minimum=1, size=Size(lambda n, c: c["units"] * (n + 4), "A = [A_0, A_1], b, w and c hold m (n + 4)")),
+        Integer(
+            "units",
+            10,
+            minimum=1,
+            size=Size(lambda n, c: c["units"] * (n + 4), "A = [A_0, A_1], b, w and c hold m (n + 4)"),
+        ),
         Real("e", 0.1, above=0, at_most=1),
         Real("alpha", 1e-3, above=0),
         Real("scale", 1.0, above=0),
@@ -233,7 +238,9 @@ class NEUMEnergy(Energy):
         tanh_part, tu = self._tanh_part(a, w)
         bracket = self._bracket(tu, w, A0, u / rho.unsqueeze(-1))
         v = sum_pow2([(tanh_part, 0), (self.alpha * rho2, 2 * k)])
-        g = sum_pow2([((pt / self.scale).unsqueeze(-1) * bracket, q.unsqueeze(-1)), (2 * self.alpha * u, k.unsqueeze(-1))])
+        g = sum_pow2(
+            [((pt / self.scale).unsqueeze(-1) * bracket, q.unsqueeze(-1)), (2 * self.alpha * u, k.unsqueeze(-1))]
+        )
         return v, g
 
     # ----------------------------------------------------------------- CasADi twin

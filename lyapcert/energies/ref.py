@@ -130,7 +130,9 @@ class PairStep(NamedTuple):
     t2: Any
 
 
-def rotate_pairs(cols: list[Any], angle: Callable[[int, Any], tuple[Any, Any]], trig: Any, inverse: bool = False) -> list[PairStep]:
+def rotate_pairs(
+    cols: list[Any], angle: Callable[[int, Any], tuple[Any, Any]], trig: Any, inverse: bool = False
+) -> list[PairStep]:
     """Algorithm 1 on the coordinates ``cols``, replaced in place; returns the steps in order.
 
     For ``i = 1, ..., n-1`` the pair ``s = (cols_i, cols_{i+1})`` becomes
@@ -173,7 +175,11 @@ class ReshapedEnergyBase(Energy):
     option_spec = (
         Widths("hidden", (10, 10), size=DIRECTION_SIZE),
         Integer("terms", 5, minimum=1, size=DIRECTION_SIZE),
-        Widths("rotation_hidden", (10, 10), size=Size(_rotation_entries, "the n-1 rotation networks 1 -> rotation_hidden -> 1")),
+        Widths(
+            "rotation_hidden",
+            (10, 10),
+            size=Size(_rotation_entries, "the n-1 rotation networks 1 -> rotation_hidden -> 1"),
+        ),
         Choice("activation", "tanh", choices=ACTIVATIONS),
         Real("tiny", 1e-100, above=0, below=1e-10),
         Real("lambda_min", 0.0, at_least=0),
@@ -372,7 +378,9 @@ class ReshapedEnergyBase(Energy):
 
         return angle
 
-    def _far_pull_back(self, steps: list[PairStep], gy: torch.Tensor, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _far_pull_back(
+        self, steps: list[PairStep], gy: torch.Tensor, k: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """``grad_x V = m 2^e`` from ``grad_y V = 2^k gy`` and the scaled steps (``s = 2^k s_u``,
         ``t = 2^k t_u``): a step ``J^T p = R p + 2 theta' (p_1 t_2 - p_2 t_1) s`` becomes, for
         ``p = m 2^e``, ``2^e R m + 2^(e + 2k) 2 theta' (m_1 t_u2 - m_2 t_u1) s_u``. The vector is

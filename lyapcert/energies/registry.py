@@ -80,8 +80,10 @@ def from_file_dict(obj: dict[str, Any], path: str | Path = "<dict>") -> Energy:
     obj = check_file_dict(obj, path)
     name = obj["family"]
     if name not in _FAMILIES:
-        raise ModelFileError(f"{path} is not a consistent lyapcert energy file: its family {name!r} is not a "
-                             f"registered family {sorted(_FAMILIES)}")
+        raise ModelFileError(
+            f"{path} is not a consistent lyapcert energy file: its family {name!r} is not a "
+            f"registered family {sorted(_FAMILIES)}"
+        )
     cls = family(name)
     config = json.loads(obj["config_json"])
     unknown = sorted(set(config) - set(defaults(cls.option_spec)))

@@ -67,7 +67,12 @@ class WSAQFEnergy(Energy):
     eps: float
     global_argument = "convex"
     option_spec = (
-        Integer("terms", 2, minimum=1, size=Size(lambda n, c: c["terms"] * (2 * n * n + n), "L_l, P_l and mu_l hold L (2n^2 + n)")),
+        Integer(
+            "terms",
+            2,
+            minimum=1,
+            size=Size(lambda n, c: c["terms"] * (2 * n * n + n), "L_l, P_l and mu_l hold L (2n^2 + n)"),
+        ),
         Real("eps", 1e-3, above=0),
     )
     has_closed_form_grad = True

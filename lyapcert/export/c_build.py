@@ -42,8 +42,9 @@ def find_compiler() -> list[str] | None:
     return None
 
 
-def compile_shared(sources: Sequence[Path], output: Path, flags: Sequence[str] = DEFAULT_FLAGS,
-                   shared: bool = True) -> Path:
+def compile_shared(
+    sources: Sequence[Path], output: Path, flags: Sequence[str] = DEFAULT_FLAGS, shared: bool = True
+) -> Path:
     """Compile ``sources`` into ``output`` (a shared library, or an executable with ``shared=False``);
     the folder of every source is on the include path (``-I``), so a caller finds the export's header.
 
@@ -55,6 +56,7 @@ def compile_shared(sources: Sequence[Path], output: Path, flags: Sequence[str] =
         raise BuildError(f"no C compiler found (looked for $CC, {', '.join(COMPILERS)} on PATH); install one or set CC")
     kind = ["-shared", "-fPIC"] if shared else []
     includes = [f"-I{folder}" for folder in dict.fromkeys(str(Path(s).parent) for s in sources)]
+
     def command(out: Path) -> list[str]:
         return [*compiler, *flags, *kind, *includes, "-o", str(out), *map(str, sources), "-lm"]
 
@@ -104,10 +106,19 @@ class CExport:
         pts = np.asarray(points, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != self.dim:
             raise DimensionError(f"{self.name} takes points of shape (N, {self.dim}), got {pts.shape}")
-        out = {"f": np.full(pts.shape, np.nan), "V": np.full(len(pts), np.nan),
-               "gradV": np.full(pts.shape, np.nan), "Vdot": np.full(len(pts), np.nan)}
+        out = {
+            "f": np.full(pts.shape, np.nan),
+            "V": np.full(len(pts), np.nan),
+            "gradV": np.full(pts.shape, np.nan),
+            "Vdot": np.full(len(pts), np.nan),
+        }
         for i, x in enumerate(pts):
             status, one = self.eval_one(x)
             if status == 0:
-                out["f"][i], out["V"][i], out["gradV"][i], out["Vdot"][i] = one["f"], one["V"][0], one["gradV"], one["Vdot"][0]
+                out["f"][i], out["V"][i], out["gradV"][i], out["Vdot"][i] = (
+                    one["f"],
+                    one["V"][0],
+                    one["gradV"],
+                    one["Vdot"][0],
+                )
         return out

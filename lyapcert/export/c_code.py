@@ -69,14 +69,16 @@ _RESTRICT_MACRO = """#ifndef LYAPCERT_RESTRICT
 #endif
 #endif
 """
-_HEADER_END = "#ifdef __cplusplus\n} /* extern \"C\" */\n#endif"
+_HEADER_END = '#ifdef __cplusplus\n} /* extern "C" */\n#endif'
 
 
 def check_name(name: str) -> str:
     """``name`` if it can name the C functions of an export, else :class:`InvalidInputError`."""
     if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name) or name.lower().startswith("casadi"):
-        raise InvalidInputError(f"an export name must be a C identifier of at most 63 characters not starting with "
-                                f"'casadi' (letters, digits, '_'), got {name!r}")
+        raise InvalidInputError(
+            f"an export name must be a C identifier of at most 63 characters not starting with "
+            f"'casadi' (letters, digits, '_'), got {name!r}"
+        )
     return name
 
 
@@ -143,7 +145,7 @@ def comment_block(meta: dict[str, Any]) -> str:
 
 def _c_string(text: str) -> str:
     """``text`` (ASCII) as adjacent C string literals of at most 80 characters of ``text`` each."""
-    chunks = [text[i:i + 80] for i in range(0, len(text), 80)] or [""]
+    chunks = [text[i : i + 80] for i in range(0, len(text), 80)] or [""]
     return "\n".join('  "' + c.replace("\\", "\\\\").replace('"', '\\"').replace("?", "\\?") + '"' for c in chunks)
 
 
@@ -175,17 +177,17 @@ CASADI_SYMBOL_EXPORT const char* {name}_metadata(void) {{ return {name}_metadata
 
 CASADI_SYMBOL_EXPORT int {name}_eval(const casadi_real* x, casadi_real* f, casadi_real* V,
                                 casadi_real* gradV, casadi_real* Vdot) {{
-  const casadi_real* arg[{size['ARG']}];
-  casadi_real* res[{size['RES']}];
-  casadi_int iw[{size['IW']}];
-  casadi_real w[{size['W']}];
+  const casadi_real* arg[{size["ARG"]}];
+  casadi_real* res[{size["RES"]}];
+  casadi_int iw[{size["IW"]}];
+  casadi_real w[{size["W"]}];
   int i;
   for (i = 0; i < {n}; ++i) {{
     casadi_real d = x[i] - {name}_target[i];
     if (!(d >= -{limit} && d <= {limit})) return 1; /* NaN fails both */
   }}
-  for (i = 0; i < {size['ARG']}; ++i) arg[i] = 0;
-  for (i = 0; i < {size['RES']}; ++i) res[i] = 0;
+  for (i = 0; i < {size["ARG"]}; ++i) arg[i] = 0;
+  for (i = 0; i < {size["RES"]}; ++i) res[i] = 0;
   arg[0] = x;
   res[0] = f; res[1] = V; res[2] = gradV; res[3] = Vdot;
   return {name}(arg, res, iw, w, 0);
@@ -215,10 +217,13 @@ def generate_c(function: Any, meta: dict[str, Any], out_dir: Path) -> tuple[dict
     c_path, h_path = out_dir / f"{name}.c", out_dir / f"{name}.h"
     header = h_path.read_text()
     source, reordered = reorder_dense_kernel(c_path.read_text())
-    meta = {**meta, "dense_kernel": "lyapcert reordered (bit-identical to CasADi's)" if reordered else "casadi reference",
-            "files": {"source": c_path.name, "header": h_path.name}}
+    meta = {
+        **meta,
+        "dense_kernel": "lyapcert reordered (bit-identical to CasADi's)" if reordered else "casadi reference",
+        "files": {"source": c_path.name, "header": h_path.name},
+    }
     if header.count(_HEADER_END) != 1:
-        raise InvalidInputError(f"CasADi's header {h_path} does not end its extern \"C\" block as expected")
+        raise InvalidInputError(f'CasADi\'s header {h_path} does not end its extern "C" block as expected')
     comment = comment_block(meta)
     atomic.write_text(c_path, comment + source + _wrapper(name, meta, _work_sizes(header, name)))
     atomic.write_text(h_path, comment + header.replace(_HEADER_END, _header_additions(name, meta["dim"]) + _HEADER_END))

@@ -46,7 +46,9 @@ def data_units_function(model: StableDynamics, target: Any, scale: float, name: 
     return ca.Function(name, [x], [float(scale) * f_s, v, g_s / float(scale), vdot], list(INPUTS), list(OUTPUTS))
 
 
-def save_casadi(function: Any, meta: dict[str, Any], out_dir: Path, name: str) -> tuple[dict[str, Path], dict[str, Any]]:
+def save_casadi(
+    function: Any, meta: dict[str, Any], out_dir: Path, name: str
+) -> tuple[dict[str, Path], dict[str, Any]]:
     """Write ``<name>.casadi`` (``Function.save``; ``casadi.Function.load`` reads it back) and
     its metadata ``<name>.casadi.json`` into ``out_dir``; returns their paths and that metadata."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -65,7 +67,11 @@ def casadi_evaluator(path: Path) -> Any:
     def evaluate(points: np.ndarray) -> dict[str, np.ndarray]:
         pts = np.asarray(points, dtype=float)
         outs = function.map(pts.shape[0])(pts.T)
-        return {"f": np.array(outs[0]).T, "V": np.array(outs[1]).ravel(), "gradV": np.array(outs[2]).T,
-                "Vdot": np.array(outs[3]).ravel()}
+        return {
+            "f": np.array(outs[0]).T,
+            "V": np.array(outs[1]).ravel(),
+            "gradV": np.array(outs[2]).T,
+            "Vdot": np.array(outs[3]).ravel(),
+        }
 
     return evaluate

@@ -63,8 +63,9 @@ TOLERANCES = {"c": 1e-12, "casadi": 1e-12, "onnx": 1e-9}
 R_MIN = 1e-2
 
 
-def check_points(info: dict[str, Any], dim: int, target: np.ndarray, scale: float, n: int = 500,
-                 seed: int = 0) -> np.ndarray:
+def check_points(
+    info: dict[str, Any], dim: int, target: np.ndarray, scale: float, n: int = 500, seed: int = 0
+) -> np.ndarray:
     """``(n, dim)`` states in the data's units (module docstring)."""
     rng = np.random.default_rng(seed)
     extent = info.get("data_box")
@@ -79,13 +80,19 @@ def check_points(info: dict[str, Any], dim: int, target: np.ndarray, scale: floa
     return target + scale * np.vstack([box, near])
 
 
-def reference_terms(model: StableDynamics, points: np.ndarray, target: np.ndarray, scale: float) -> dict[str, np.ndarray]:
+def reference_terms(
+    model: StableDynamics, points: np.ndarray, target: np.ndarray, scale: float
+) -> dict[str, np.ndarray]:
     """``f, V, gradV, Vdot`` of the torch model at ``points`` (data units), in the data's units."""
     xs = torch.as_tensor((np.asarray(points, dtype=float) - target) / scale, dtype=model.dtype)
     with torch.no_grad():
         t = model.terms(xs)
-    return {"f": scale * t["f"].numpy(), "V": t["V"].numpy(), "gradV": t["gradV"].numpy() / scale,
-            "Vdot": t["Vdot"].numpy()}
+    return {
+        "f": scale * t["f"].numpy(),
+        "V": t["V"].numpy(),
+        "gradV": t["gradV"].numpy() / scale,
+        "Vdot": t["Vdot"].numpy(),
+    }
 
 
 def error_scales(ref: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -115,14 +122,26 @@ def relative_errors(got: dict[str, np.ndarray], ref: dict[str, np.ndarray]) -> d
     return out
 
 
-def check_export(evaluate: Callable[[np.ndarray], dict[str, np.ndarray]], model: StableDynamics,
-                 info: dict[str, Any], target: np.ndarray, scale: float, fmt: str, n: int = 500,
-                 seed: int = 0) -> dict[str, Any]:
+def check_export(
+    evaluate: Callable[[np.ndarray], dict[str, np.ndarray]],
+    model: StableDynamics,
+    info: dict[str, Any],
+    target: np.ndarray,
+    scale: float,
+    fmt: str,
+    n: int = 500,
+    seed: int = 0,
+) -> dict[str, Any]:
     """``evaluate`` (an export's ``x (N, n) -> {f, V, gradV, Vdot}``) against ``model`` on
     :func:`check_points`: the errors, the tolerance of ``fmt`` (:data:`TOLERANCES`) and whether
     every error is within it."""
     points = check_points(info, model.dim, target, scale, n, seed)
     errors = relative_errors(evaluate(points), reference_terms(model, points, target, scale))
     tol = TOLERANCES[fmt]
-    return {"points": int(len(points)), "seed": seed, "max_relative_error": errors, "tolerance": tol,
-            "passed": all(e <= tol for e in errors.values())}
+    return {
+        "points": int(len(points)),
+        "seed": seed,
+        "max_relative_error": errors,
+        "tolerance": tol,
+        "passed": all(e <= tol for e in errors.values()),
+    }

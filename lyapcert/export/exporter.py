@@ -48,8 +48,14 @@ EXPORT_OPTIONS: tuple[Option, ...] = (
     Choice("format", "c", choices=FORMATS, names=True, help=f"one of {', '.join(FORMATS)}"),
     Text("name", DEFAULT_NAME, help="the files' stem and the C functions' prefix (a C identifier)"),
     Flag("check", True, help="evaluate the artefact against the model"),
-    Integer("check_points", 500, minimum=2, maximum=10**7, why="memory",
-            help="points of the check (at most what fits in 1 GiB: about 10^5 to 10^6)"),
+    Integer(
+        "check_points",
+        500,
+        minimum=2,
+        maximum=10**7,
+        why="memory",
+        help="points of the check (at most what fits in 1 GiB: about 10^5 to 10^6)",
+    ),
     Strings("cflags", tuple(DEFAULT_FLAGS), help="C compiler flags of the check (format c)"),
 )
 
@@ -81,7 +87,9 @@ def check_format(fmt: str) -> str:
     return fmt
 
 
-def _check_c(paths: dict[str, Path], name: str, flags: Sequence[str], checker: Any) -> tuple[dict[str, Any] | None, str]:
+def _check_c(
+    paths: dict[str, Path], name: str, flags: Sequence[str], checker: Any
+) -> tuple[dict[str, Any] | None, str]:
     """Compile the C export in a temporary folder and check it; ``(None, note)`` without a compiler."""
     if find_compiler() is None:
         return None, "not checked: no C compiler found (looked for $CC, cc, gcc, clang)"
@@ -90,9 +98,18 @@ def _check_c(paths: dict[str, Path], name: str, flags: Sequence[str], checker: A
         return checker(CExport(library, name)), ""
 
 
-def export_model(model: StableDynamics, fmt: str, out_dir: str | Path, *, info: dict[str, Any] | None = None,
-                 run_dir: str | Path | None = None, name: str = DEFAULT_NAME, check: bool = True,
-                 check_points: int = 500, cflags: Sequence[str] = DEFAULT_FLAGS) -> ExportResult:
+def export_model(
+    model: StableDynamics,
+    fmt: str,
+    out_dir: str | Path,
+    *,
+    info: dict[str, Any] | None = None,
+    run_dir: str | Path | None = None,
+    name: str = DEFAULT_NAME,
+    check: bool = True,
+    check_points: int = 500,
+    cflags: Sequence[str] = DEFAULT_FLAGS,
+) -> ExportResult:
     """Export ``model`` in format ``fmt`` into ``out_dir``.
 
     Args:
@@ -111,8 +128,11 @@ def export_model(model: StableDynamics, fmt: str, out_dir: str | Path, *, info: 
         BuildError: the C check's compilation failed.
     """
     fmt = check_format(fmt)
-    validate(EXPORT_OPTIONS, {"format": fmt, "name": name, "check": check, "check_points": check_points,
-                              "cflags": cflags}, "export_model")
+    validate(
+        EXPORT_OPTIONS,
+        {"format": fmt, "name": name, "check": check, "check_points": check_points, "cflags": cflags},
+        "export_model",
+    )
     name, info = check_name(name), dict(info or {})
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
@@ -123,8 +143,11 @@ def export_model(model: StableDynamics, fmt: str, out_dir: str | Path, *, info: 
 
         require("onnx", purpose="the ONNX export")
         if check:
-            require("onnxruntime", purpose="checking the ONNX export against the model",
-                    alternative="or skip the check (lyapcert export --no-check, export_model(check=False))")
+            require(
+                "onnxruntime",
+                purpose="checking the ONNX export against the model",
+                alternative="or skip the check (lyapcert export --no-check, export_model(check=False))",
+            )
     created = not out.exists()
     atomic.check_writable(out)  # before any work
     staging, installed = atomic.temporary_name(out / name), False
@@ -145,9 +168,19 @@ def export_model(model: StableDynamics, fmt: str, out_dir: str | Path, *, info: 
             out.rmdir()  # a folder made for an export that did not happen
 
 
-def _write_and_check(model: StableDynamics, fmt: str, out: Path, meta: dict[str, Any], info: dict[str, Any],
-                     target: Any, scale: float, name: str, check: bool, check_points: int,
-                     cflags: Sequence[str]) -> ExportResult:
+def _write_and_check(
+    model: StableDynamics,
+    fmt: str,
+    out: Path,
+    meta: dict[str, Any],
+    info: dict[str, Any],
+    target: Any,
+    scale: float,
+    name: str,
+    check: bool,
+    check_points: int,
+    cflags: Sequence[str],
+) -> ExportResult:
     """The artefact of ``fmt`` written into ``out`` (the staging folder) and checked there."""
 
     def checker(evaluate: Any) -> dict[str, Any]:
@@ -171,7 +204,11 @@ def _record_check(result: ExportResult) -> None:
     """Add the check's outcome to the metadata file beside the artefact (C, CasADi)."""
     if "metadata" not in result.paths:
         return
-    outcome = result.check if result.check is not None else {"passed": None, "note": result.note or "not checked (check=False)"}
+    outcome = (
+        result.check
+        if result.check is not None
+        else {"passed": None, "note": result.note or "not checked (check=False)"}
+    )
     result.metadata = {**result.metadata, "check": outcome}
     atomic.write_text(result.paths["metadata"], json.dumps(result.metadata, indent=2, sort_keys=True) + "\n")
 

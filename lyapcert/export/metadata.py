@@ -97,7 +97,7 @@ def valid_input(model: StableDynamics, target: np.ndarray, scale: float) -> dict
         "lo": (target - radius).tolist(),
         "hi": (target + radius).tolist(),
         "beyond": "the model evaluates V by its scaled far form there; the exports hold the ordinary formulas "
-                  "only (the C entry point returns 1 and writes nothing)",
+        "only (the C entry point returns 1 and writes nothing)",
     }
 
 
@@ -118,9 +118,14 @@ def _report_summary(key: str, path: Path, d: dict[str, Any], model_hash: str | N
     reported = d.get("model_sha256")
     binding = "unbound" if not isinstance(reported, str) else ("bound" if reported == model_hash else "stale")
     bound = binding == "bound"
-    summary: dict[str, Any] = {"file": path.name, "binding": binding, "stale": binding == "stale",
-                               "report_model_sha256": reported if isinstance(reported, str) else None,
-                               "verdict": d.get("verdict") if bound else None, "report_verdict": d.get("verdict")}
+    summary: dict[str, Any] = {
+        "file": path.name,
+        "binding": binding,
+        "stale": binding == "stale",
+        "report_model_sha256": reported if isinstance(reported, str) else None,
+        "verdict": d.get("verdict") if bound else None,
+        "report_verdict": d.get("verdict"),
+    }
     if key == "audit":
         summary["counterexamples_found"] = d.get("verdict") == VERDICT_FOUND if bound else None
     elif key == "certify":
@@ -136,15 +141,18 @@ def verdict_text(summary: dict[str, Any] | None) -> str:
     if summary is None:
         return "not run"
     if summary["binding"] == "stale":
-        return (f"stale report (about model {short(summary['report_model_sha256'])}, not this one; it said: "
-                f"{summary['report_verdict']}); re-run lyapcert audit")
+        return (
+            f"stale report (about model {short(summary['report_model_sha256'])}, not this one; it said: "
+            f"{summary['report_verdict']}); re-run lyapcert audit"
+        )
     if summary["binding"] == "unbound":
         return "unbound report (it records no model hash, so it is no verdict on this model); re-run lyapcert audit"
     return str(summary["verdict"])
 
 
-def run_verdicts(run_dir: Path | None, dim: int, target: np.ndarray, scale: float,
-                 model_hash: str | None = None) -> dict[str, Any]:
+def run_verdicts(
+    run_dir: Path | None, dim: int, target: np.ndarray, scale: float, model_hash: str | None = None
+) -> dict[str, Any]:
     """The summaries of the run's verification reports (``None`` for a report not written),
     each bound to the model hashed ``model_hash`` (module docstring).
 
@@ -164,8 +172,10 @@ def run_verdicts(run_dir: Path | None, dim: int, target: np.ndarray, scale: floa
             got = d.get("format") if isinstance(d, dict) else type(d).__name__
             raise ModelFileError(f"{path} is not a lyapcert report (expected format {cls.FORMAT!r}, got {got!r})")
         if d.get("dim") != dim:
-            raise ModelFileError(f"{path} is about a {d.get('dim')}-D model, but the run's model is {dim}-D; "
-                                 f"re-run lyapcert audit or remove it")
+            raise ModelFileError(
+                f"{path} is about a {d.get('dim')}-D model, but the run's model is {dim}-D; "
+                f"re-run lyapcert audit or remove it"
+            )
         verdicts[key] = {**_report_summary(key, path, d, model_hash), **_box_in_data_units(d, target, scale)}
     return verdicts
 
@@ -178,8 +188,9 @@ def lyapcert_version() -> str:
         return "unknown"
 
 
-def export_metadata(model: StableDynamics, info: dict[str, Any], *, name: str, export_format: str,
-                    run_dir: Path | None = None) -> dict[str, Any]:
+def export_metadata(
+    model: StableDynamics, info: dict[str, Any], *, name: str, export_format: str, run_dir: Path | None = None
+) -> dict[str, Any]:
     """The metadata every export carries (see the module docstring)."""
     import casadi
 

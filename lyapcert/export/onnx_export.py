@@ -55,13 +55,17 @@ def closed_form_twin(model: StableDynamics) -> StableDynamics:
             subclass of :class:`StableDynamics` (which a copy might not reproduce).
     """
     if not model.energy.has_closed_form_grad:
-        raise MissingCapabilityError(f"the ONNX export needs a closed-form gradient; {type(model.energy).__name__} "
-                                     "has none (has_closed_form_grad is False)")
+        raise MissingCapabilityError(
+            f"the ONNX export needs a closed-form gradient; {type(model.energy).__name__} "
+            "has none (has_closed_form_grad is False)"
+        )
     if model.grad_method == "auto":
         return model
     if type(model) is not StableDynamics:
-        raise MissingCapabilityError(f"the ONNX export copies a plain StableDynamics with grad_method='auto'; got "
-                                     f"{type(model).__name__} with grad_method={model.grad_method!r}")
+        raise MissingCapabilityError(
+            f"the ONNX export copies a plain StableDynamics with grad_method='auto'; got "
+            f"{type(model).__name__} with grad_method={model.grad_method!r}"
+        )
     twin = StableDynamics(model.energy, **{**model.config, "grad_method": "auto"})
     twin.net.load_state_dict(model.net.state_dict())
     return twin
@@ -105,12 +109,19 @@ def _softplus_symbolic(g: Any, x: Any, beta: Any, threshold: Any) -> Any:
     bx = g.op("Mul", x, const(b))
     u = g.op("Exp", bx)
     w = g.op("Add", u, const(1.0))
-    log1p = g.op("Where", g.op("Equal", w, const(1.0)), u,
-                 g.op("Div", g.op("Mul", g.op("Log", w), u), g.op("Sub", w, const(1.0))))
+    log1p = g.op(
+        "Where",
+        g.op("Equal", w, const(1.0)),
+        u,
+        g.op("Div", g.op("Mul", g.op("Log", w), u), g.op("Sub", w, const(1.0))),
+    )
     return g.op("Where", g.op("Greater", bx, const(t)), x, g.op("Div", log1p, const(b)))
 
 
-_SYMBOLICS: dict[str, Callable[..., Any]] = {"aten::block_diag": _block_diag_symbolic, "aten::softplus": _softplus_symbolic}
+_SYMBOLICS: dict[str, Callable[..., Any]] = {
+    "aten::block_diag": _block_diag_symbolic,
+    "aten::softplus": _softplus_symbolic,
+}
 
 
 def _trace(module: DataUnitsField, example: torch.Tensor, path: Path) -> None:
@@ -124,8 +135,14 @@ def _trace(module: DataUnitsField, example: torch.Tensor, path: Path) -> None:
             warnings.simplefilter("ignore", DeprecationWarning)
             warnings.simplefilter("ignore", FutureWarning)
             torch.onnx.export(
-                module, (example,), str(path), input_names=["x"], output_names=list(OUTPUTS),
-                dynamic_axes={name: {0: "N"} for name in ("x", *OUTPUTS)}, opset_version=OPSET, dynamo=False,
+                module,
+                (example,),
+                str(path),
+                input_names=["x"],
+                output_names=list(OUTPUTS),
+                dynamic_axes={name: {0: "N"} for name in ("x", *OUTPUTS)},
+                opset_version=OPSET,
+                dynamo=False,
             )
     finally:
         for op in _SYMBOLICS:
@@ -163,9 +180,15 @@ def export_onnx(model: StableDynamics, meta: dict[str, Any], out_dir: Path) -> t
     offsets = np.linspace(0.1, 0.3, 2 * model.dim).reshape(2, model.dim) * meta["scale"]
     _trace(module, torch.as_tensor(target + offsets, dtype=model.dtype), path)
     proto = onnx.load(str(path))
-    meta = {**meta, "files": {"model": path.name}, "onnx": {"opset": OPSET, "dtype": str(model.dtype).removeprefix("torch.")}}
+    meta = {
+        **meta,
+        "files": {"model": path.name},
+        "onnx": {"opset": OPSET, "dtype": str(model.dtype).removeprefix("torch.")},
+    }
     onnx.helper.set_model_props(proto, metadata_props(meta))
-    proto.doc_string = f"lyapcert export {meta['name']!r}: f, V, gradV, Vdot of a learned stable field, in the data's units"
+    proto.doc_string = (
+        f"lyapcert export {meta['name']!r}: f, V, gradV, Vdot of a learned stable field, in the data's units"
+    )
     with atomic_path(path) as tmp:
         onnx.save(proto, str(tmp))
     return {"model": path}, meta

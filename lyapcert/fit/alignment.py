@@ -97,8 +97,14 @@ def _lbfgs_steps(
     the search backs off.
     """
     lbfgs = torch.optim.LBFGS(
-        params, lr=lr, max_iter=iterations, max_eval=int(1.25 * iterations) + 10,
-        history_size=50, tolerance_grad=1e-12, tolerance_change=1e-14, line_search_fn="strong_wolfe",
+        params,
+        lr=lr,
+        max_iter=iterations,
+        max_eval=int(1.25 * iterations) + 10,
+        history_size=50,
+        tolerance_grad=1e-12,
+        tolerance_change=1e-14,
+        line_search_fn="strong_wolfe",
     )
     history: list[float] = []
 

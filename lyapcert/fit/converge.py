@@ -126,14 +126,24 @@ class TrainSettings:
     adam_dtype: str = "float32"
 
     def check(self) -> TrainSettings:
-        ints = ("epochs", "plateau_window", "polish_iterations", "restarts", "restart_epochs", "tube_copies", "tube_stride")
+        ints = (
+            "epochs",
+            "plateau_window",
+            "polish_iterations",
+            "restarts",
+            "restart_epochs",
+            "tube_copies",
+            "tube_stride",
+        )
         for k in ints:
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise InvalidInputError(f"training setting {k} must be an integer >= 0, got {v!r}")
         if self.epochs < 1 or self.restarts < 1 or self.tube_stride < 1:
-            raise InvalidInputError(f"epochs, restarts and tube_stride must be >= 1, got {self.epochs}, {self.restarts} "
-                                    f"and {self.tube_stride}")
+            raise InvalidInputError(
+                f"epochs, restarts and tube_stride must be >= 1, got {self.epochs}, {self.restarts} "
+                f"and {self.tube_stride}"
+            )
         if not (math.isfinite(self.lr) and self.lr > 0):
             raise InvalidInputError(f"lr must be a finite number > 0, got {self.lr}")
         if self.lr_final is not None and not 0 < self.lr_final <= self.lr:
@@ -142,10 +152,19 @@ class TrainSettings:
             raise InvalidInputError(f"adam_dtype must be 'float32' or 'float64', got {self.adam_dtype!r}")
         if self.nominal not in ("correction", "velocity"):
             raise InvalidInputError(f"nominal must be 'correction' or 'velocity', got {self.nominal!r}")
-        if not (math.isfinite(self.tube_sigma) and self.tube_sigma >= 0 and math.isfinite(self.tube_rate) and self.tube_rate >= 0):
-            raise InvalidInputError(f"tube_sigma and tube_rate must be finite and >= 0, got {self.tube_sigma} and {self.tube_rate}")
+        if not (
+            math.isfinite(self.tube_sigma)
+            and self.tube_sigma >= 0
+            and math.isfinite(self.tube_rate)
+            and self.tube_rate >= 0
+        ):
+            raise InvalidInputError(
+                f"tube_sigma and tube_rate must be finite and >= 0, got {self.tube_sigma} and {self.tube_rate}"
+            )
         if not (self.nominal_weight >= 0 and 0 <= self.nominal_fraction <= 1 and self.plateau_rtol >= 0):
-            raise InvalidInputError("nominal_weight >= 0, nominal_fraction in [0, 1] and plateau_rtol >= 0 are required")
+            raise InvalidInputError(
+                "nominal_weight >= 0, nominal_fraction in [0, 1] and plateau_rtol >= 0 are required"
+            )
         return self
 
 
@@ -174,8 +193,9 @@ def _load(params: list[torch.nn.Parameter], state: list[torch.Tensor]) -> None:
             p.copy_(saved)
 
 
-def _losses(model: StableDynamics, x: torch.Tensor, v: torch.Tensor, beta: float,
-            nominal: str = "correction") -> tuple[torch.Tensor, float]:
+def _losses(
+    model: StableDynamics, x: torch.Tensor, v: torch.Tensor, beta: float, nominal: str = "correction"
+) -> tuple[torch.Tensor, float]:
     """The training objective (Eq. 2 plus ``beta`` times the nominal term) and Eq. 2's value."""
     t = model.terms_points(x, create_graph=True, with_vdot=False, track_nominal=True)
     fit = torch.mean((t["f"] - v) ** 2)
@@ -189,12 +209,23 @@ def _losses(model: StableDynamics, x: torch.Tensor, v: torch.Tensor, beta: float
     return fit, value
 
 
-def _adam_stage(model: StableDynamics, x, v, s: TrainSettings, epochs: int, best: _Best, history: list[float],
-                bar: Progress, label: str) -> dict[str, Any]:
+def _adam_stage(
+    model: StableDynamics,
+    x,
+    v,
+    s: TrainSettings,
+    epochs: int,
+    best: _Best,
+    history: list[float],
+    bar: Progress,
+    label: str,
+) -> dict[str, Any]:
     """Adam with the cosine rate and the nominal term; returns the stage's record."""
     params = list(model.parameters())
     opt = make_adam(params, s.lr)
-    nominal_until = s.nominal_fraction * epochs if s.nominal_weight > 0 else 0.0  # no term: the plateau rule applies at once
+    nominal_until = (
+        s.nominal_fraction * epochs if s.nominal_weight > 0 else 0.0
+    )  # no term: the plateau rule applies at once
     stop_epoch = None
     for epoch in range(epochs):
         if s.lr_final is not None:
@@ -228,15 +259,23 @@ def _set_lr(opt: Any, lr: float) -> None:
         opt.lr = lr
 
 
-def _polish(model: StableDynamics, x, v, iterations: int, best: _Best, history: list[float],
-            bar: Progress | None = None) -> dict[str, Any]:
+def _polish(
+    model: StableDynamics, x, v, iterations: int, best: _Best, history: list[float], bar: Progress | None = None
+) -> dict[str, Any]:
     """L-BFGS (strong Wolfe) on Eq. 2's loss; every evaluation is offered to ``best`` and
     counted on ``bar`` (which holds ``iterations`` steps for it: the line search can take a
     few evaluations more, which the bar does not count past its end)."""
     if iterations <= 0:
         return {"iterations": 0, "evaluations": 0}
-    opt = torch.optim.LBFGS(list(model.parameters()), lr=1.0, max_iter=iterations, history_size=20,
-                            tolerance_grad=1e-12, tolerance_change=1e-14, line_search_fn="strong_wolfe")
+    opt = torch.optim.LBFGS(
+        list(model.parameters()),
+        lr=1.0,
+        max_iter=iterations,
+        history_size=20,
+        tolerance_grad=1e-12,
+        tolerance_change=1e-14,
+        line_search_fn="strong_wolfe",
+    )
     evals = [0]
 
     def closure() -> torch.Tensor:
@@ -256,8 +295,15 @@ def _polish(model: StableDynamics, x, v, iterations: int, best: _Best, history: 
     return {"iterations": int(state.get("n_iter", 0)), "evaluations": evals[0]}
 
 
-def fit_converged(model: StableDynamics, positions: Any, velocities: Any, settings: TrainSettings = TrainSettings(),
-                  *, progress: bool = True, seed: int = 0) -> FitResult:
+def fit_converged(
+    model: StableDynamics,
+    positions: Any,
+    velocities: Any,
+    settings: TrainSettings = TrainSettings(),
+    *,
+    progress: bool = True,
+    seed: int = 0,
+) -> FitResult:
     """Train ``model`` (energy and ``o`` together) by the schedule of the module docstring.
 
     Returns a :class:`~lyapcert.fit.joint.FitResult` whose ``loss_history`` is Eq. 2's loss
@@ -266,8 +312,7 @@ def fit_converged(model: StableDynamics, positions: Any, velocities: Any, settin
     """
     s = settings.check()
     x_data, v_data = training_samples(positions, velocities, model.dim, model.dtype)
-    x, v = tube_samples(x_data, v_data, s.tube_sigma, s.tube_rate, s.tube_copies, seed=seed,
-                        stride=s.tube_stride)
+    x, v = tube_samples(x_data, v_data, s.tube_sigma, s.tube_rate, s.tube_copies, seed=seed, stride=s.tube_stride)
     start = time.perf_counter()
     record: dict[str, Any] = {"settings": dataclasses.asdict(s)}
     total = s.epochs + (s.restarts * s.restart_epochs if s.restarts > 1 else 0) + s.polish_iterations
@@ -293,13 +338,25 @@ def fit_converged(model: StableDynamics, positions: Any, velocities: Any, settin
         record["polish"]["seconds"] = time.perf_counter() - t0
         bar.update(bar.total - bar.count)  # the bar ends full whatever the line searches took
         best.restore()
-    record.update(best_loss=best.loss, best_at=best.where, last_loss=history[-1] if history else math.nan,
-                  samples=len(x), data_loss=_data_loss(model, x_data, v_data))
+    record.update(
+        best_loss=best.loss,
+        best_at=best.where,
+        last_loss=history[-1] if history else math.nan,
+        samples=len(x),
+        data_loss=_data_loss(model, x_data, v_data),
+    )
     return FitResult(history, time.perf_counter() - start, record)
 
 
-def _adam_part(work: StableDynamics, x: torch.Tensor, v: torch.Tensor, s: TrainSettings, bar: Progress, seed: int,
-               record: dict[str, Any]) -> list[float]:
+def _adam_part(
+    work: StableDynamics,
+    x: torch.Tensor,
+    v: torch.Tensor,
+    s: TrainSettings,
+    bar: Progress,
+    seed: int,
+    record: dict[str, Any],
+) -> list[float]:
     """Restarts (if any) and the Adam stage on ``work`` (the samples cast to its dtype); ``work``
     is left at its best iterate and ``record`` gets each stage's record. Returns the history."""
     xw, vw = x.to(work.dtype), v.to(work.dtype)
@@ -327,7 +384,10 @@ def _adam_model(model: StableDynamics, adam_dtype: str) -> tuple[StableDynamics,
     try:
         return model.with_dtype(dtype), adam_dtype
     except MissingCapabilityError:
-        return model, f"{str(model.dtype).removeprefix('torch.')} (a {type(model).__name__} around {type(model.energy).__name__} has no {adam_dtype} copy)"
+        return (
+            model,
+            f"{str(model.dtype).removeprefix('torch.')} (a {type(model).__name__} around {type(model.energy).__name__} has no {adam_dtype} copy)",
+        )
 
 
 def _data_loss(model: StableDynamics, x: torch.Tensor, v: torch.Tensor) -> float:
@@ -346,7 +406,9 @@ def _restarts(model: StableDynamics, x, v, s: TrainSettings, bar: Progress, seed
         start_state = [p.detach().clone() for p in model.parameters()]
         best = _Best(list(model.parameters()))
         hist: list[float] = []
-        _adam_stage(model, x, v, dataclasses.replace(s, plateau_window=0), s.restart_epochs, best, hist, bar, f"restart {k}")
+        _adam_stage(
+            model, x, v, dataclasses.replace(s, plateau_window=0), s.restart_epochs, best, hist, bar, f"restart {k}"
+        )
         inits.append((best.loss, start_state))
         _load(list(model.parameters()), start_state)  # back to this start's initial weights
     losses = [loss for loss, _ in inits]

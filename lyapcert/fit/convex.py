@@ -108,4 +108,6 @@ def fit_convex(
         raise ConvexFitError(f"the SDP solution has smallest eigenvalue {low:.3g}, not above the floor eps = {eps:g}")
     energy.set_gram_matrix(Gv)
     slack = np.asarray(s.value)
-    return ConvexFitResult(Gv, low, float(slack.sum()), float(np.mean(slack > 1e-9)), problem.status, time.perf_counter() - start)
+    return ConvexFitResult(
+        Gv, low, float(slack.sum()), float(np.mean(slack > 1e-9)), problem.status, time.perf_counter() - start
+    )

@@ -93,8 +93,9 @@ class FittedModel:
             "train_seconds": self.fit.seconds if self.fit else None,
         }
 
-    def save(self, out_dir: str | Path, figure: bool = True, figure_formats: Any = None, *,
-             overwrite: bool = False) -> dict[str, Path]:
+    def save(
+        self, out_dir: str | Path, figure: bool = True, figure_formats: Any = None, *, overwrite: bool = False
+    ) -> dict[str, Path]:
         """Write ``model.pt``, ``summary.json`` (with the model's ``model_sha256``), ``loss.json``,
         the demonstrations (``demonstrations.npz``, :func:`~lyapcert.data.save_npz`: ``lyapcert
         audit`` draws them in its figures) and, with ``figure``, ``field.png``
@@ -117,8 +118,13 @@ class FittedModel:
             figure_formats = parse_formats(figure_formats)
         run = Run.from_model(self.model, self.info, self.demos)
         loss = self.fit.loss_history if self.fit is not None else None
-        return run.save(out_dir, summary=self.summary(), loss=loss, overwrite=overwrite,
-                        figures=(lambda out: self._write_figures(out, figure_formats)) if figure else None)
+        return run.save(
+            out_dir,
+            summary=self.summary(),
+            loss=loss,
+            overwrite=overwrite,
+            figures=(lambda out: self._write_figures(out, figure_formats)) if figure else None,
+        )
 
     def _write_figures(self, out: Path, figure_formats: Any) -> dict[str, Path]:
         """The run's figure(s) of the learned field, into the (new, temporary) folder ``out``."""
@@ -196,19 +202,25 @@ def check_fit_method(energy: str, fit: str) -> None:
     if fit not in FIT_METHODS:
         raise UnknownNameError(f"unknown fit method {fit!r}; expected one of {list(FIT_METHODS)}")
     if fit not in supported:
-        raise MissingCapabilityError(f"energy {energy!r} cannot be learned with fit {fit!r}; it supports {list(supported)}")
+        raise MissingCapabilityError(
+            f"energy {energy!r} cannot be learned with fit {fit!r}; it supports {list(supported)}"
+        )
 
 
-def _fit_energy_alone(model: StableDynamics, X: np.ndarray, Xdot: np.ndarray, fit: str, iterations: int,
-                      progress: bool) -> dict[str, Any]:
+def _fit_energy_alone(
+    model: StableDynamics, X: np.ndarray, Xdot: np.ndarray, fit: str, iterations: int, progress: bool
+) -> dict[str, Any]:
     """Step 1 of the two-step routes (``V`` alone); what it reports. Nothing for ``"joint"``."""
     if fit == "energy-first":
         res = fit_energy_alignment(model.energy, X, Xdot, iterations=iterations, progress=progress)
         return {"energy_fit_seconds": res.seconds, "energy_fit_e2": res.e2}
     if fit == "convex":
         sdp = fit_convex(model.energy, X, Xdot)
-        return {"energy_fit_seconds": sdp.seconds, "sdp_total_slack": sdp.total_slack,
-                "sdp_min_eigenvalue": sdp.min_eigenvalue}
+        return {
+            "energy_fit_seconds": sdp.seconds,
+            "sdp_total_slack": sdp.total_slack,
+            "sdp_min_eigenvalue": sdp.min_eigenvalue,
+        }
     return {}
 
 
@@ -252,8 +264,12 @@ def fit_model(
         energy_step = _fit_energy_alone(model, X, Xdot, fit, energy_iterations, progress)
         if trainer == "converged" and fit == "joint":
             ts = train_settings or TrainSettings()
-            ts = dataclasses.replace(ts, lr=lr, epochs=ts.epochs if epochs is None else int(epochs),
-                                     lr_final=None if ts.lr_final is None else min(ts.lr_final, lr))
+            ts = dataclasses.replace(
+                ts,
+                lr=lr,
+                epochs=ts.epochs if epochs is None else int(epochs),
+                lr_final=None if ts.lr_final is None else min(ts.lr_final, lr),
+            )
             result = fit_converged(model, X, Xdot, ts, progress=progress, seed=seed)
             epochs = ts.epochs
         else:

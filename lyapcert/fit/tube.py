@@ -29,14 +29,19 @@ import torch
 from ..errors import InvalidInputError
 
 
-def tube_samples(x: torch.Tensor, v: torch.Tensor, sigma: float, rate: float, copies: int,
-                 seed: int = 0, stride: int = 1) -> tuple[torch.Tensor, torch.Tensor]:
+def tube_samples(
+    x: torch.Tensor, v: torch.Tensor, sigma: float, rate: float, copies: int, seed: int = 0, stride: int = 1
+) -> tuple[torch.Tensor, torch.Tensor]:
     """``(x, v)`` followed by ``copies`` corrective copies of every ``stride``-th sample
     (module docstring): ``N + copies * ceil(N / stride)`` rows."""
     if x.ndim != 2 or x.shape != v.shape:
-        raise InvalidInputError(f"expected positions and velocities of one shape (N, n), got {tuple(x.shape)} and {tuple(v.shape)}")
+        raise InvalidInputError(
+            f"expected positions and velocities of one shape (N, n), got {tuple(x.shape)} and {tuple(v.shape)}"
+        )
     if not (sigma >= 0 and rate >= 0) or copies < 0 or stride < 1:
-        raise InvalidInputError(f"need sigma >= 0, rate >= 0, copies >= 0 and stride >= 1, got {sigma}, {rate}, {copies}, {stride}")
+        raise InvalidInputError(
+            f"need sigma >= 0, rate >= 0, copies >= 0 and stride >= 1, got {sigma}, {rate}, {copies}, {stride}"
+        )
     if copies == 0 or sigma == 0:
         return x, v
     g = torch.Generator().manual_seed(int(seed) + 7919)

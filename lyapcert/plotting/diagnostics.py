@@ -49,13 +49,31 @@ def plot_alignment_map(demos: Any, energy: Any = None, *, ax: Any = None, title:
     al = energy_alignment(energy, X, Xdot)
     P = demos.from_scaled(X)
     bad = al.used & ~al.aligned
-    ax.scatter(*P[al.aligned].T[:2], s=5, color=COLOURS["aligned"], linewidths=0, zorder=3,
-               label=f"aligned, gradV . velocity < 0 ({100 * (1 - al.violating_share):.1f}%)")
-    ax.scatter(*P[bad].T[:2], s=5, color=COLOURS["violating"], linewidths=0, zorder=3,
-               label=f"violating ({100 * al.violating_share:.1f}%)")
+    ax.scatter(
+        *P[al.aligned].T[:2],
+        s=5,
+        color=COLOURS["aligned"],
+        linewidths=0,
+        zorder=3,
+        label=f"aligned, gradV . velocity < 0 ({100 * (1 - al.violating_share):.1f}%)",
+    )
+    ax.scatter(
+        *P[bad].T[:2],
+        s=5,
+        color=COLOURS["violating"],
+        linewidths=0,
+        zorder=3,
+        label=f"violating ({100 * al.violating_share:.1f}%)",
+    )
     if al.n_excluded:
-        ax.scatter(*P[~al.used].T[:2], s=5, color="0.6", linewidths=0, zorder=3,
-                   label=f"zero velocity, left out ({al.n_excluded})")
+        ax.scatter(
+            *P[~al.used].T[:2],
+            s=5,
+            color="0.6",
+            linewidths=0,
+            zorder=3,
+            label=f"zero velocity, left out ({al.n_excluded})",
+        )
     draw_target(ax, demos.target[:2])
     ax.set_aspect("equal", adjustable="datalim")
     label_axes(ax, units_of(demos))
@@ -98,8 +116,16 @@ def plot_radial_contradiction(demos: Any, demo: int | None = None, *, ax: Any = 
         for p, colour in ((p1, COLOURS["aligned"]), (p2, COLOURS["violating"])):
             ax.add_patch(mpatches.Circle(tgt, float(np.linalg.norm(p - tgt)), fill=False, ls=":", lw=0.8, ec=colour))
         ax.plot(*p1, "o", color=COLOURS["aligned"], ms=7, mec="k", mew=0.6, zorder=6, label=f"P_A at t = {w.t1:.2f}")
-        ax.plot(*p2, "o", color=COLOURS["violating"], ms=7, mec="k", mew=0.6, zorder=6,
-                label=f"P_B at t = {w.t2:.2f}: |P_B| / |P_A| = {w.ratio:.3f}")
+        ax.plot(
+            *p2,
+            "o",
+            color=COLOURS["violating"],
+            ms=7,
+            mec="k",
+            mew=0.6,
+            zorder=6,
+            label=f"P_B at t = {w.t2:.2f}: |P_B| / |P_A| = {w.ratio:.3f}",
+        )
     draw_target(ax, tgt)
     ax.set_aspect("equal", adjustable="datalim")
     label_axes(ax, units_of(demos))
@@ -118,4 +144,3 @@ def radial_contradiction_figure(demos: Any, demo: int | None = None, *, title: s
     """The figure of :func:`plot_radial_contradiction` (``radial_contradiction.png`` of
     ``lyapcert diagnose``)."""
     return finish_figure(plot_radial_contradiction(demos, demo, title=title).figure)
-

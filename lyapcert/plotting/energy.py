@@ -39,8 +39,9 @@ def energy_norm(levels: np.ndarray) -> mcolors.BoundaryNorm:
     return mcolors.BoundaryNorm(levels, ncolors=256)
 
 
-def draw_energy(ax: Any, X: np.ndarray, Y: np.ndarray, V: np.ndarray, levels: np.ndarray | None = None,
-                alpha: float = 1.0) -> Any:
+def draw_energy(
+    ax: Any, X: np.ndarray, Y: np.ndarray, V: np.ndarray, levels: np.ndarray | None = None, alpha: float = 1.0
+) -> Any:
     """Filled level sets of ``V`` on the grid ``(X, Y)`` (the coordinates they are drawn in)
     with thin contour lines at every other level; returns the filled contour set."""
     levels = quantile_levels(V) if levels is None else levels
@@ -55,8 +56,9 @@ def level_text(v: float) -> str:
     return f"{v:.0f}" if 100 <= abs(v) < 1e5 else f"{v:.2g}"
 
 
-def energy_colorbar(mappable: Any, ax: Any, label: str = ENERGY_LABEL, inset: bool | None = None,
-                    **options: Any) -> Any:
+def energy_colorbar(
+    mappable: Any, ax: Any, label: str = ENERGY_LABEL, inset: bool | None = None, **options: Any
+) -> Any:
     """A colour bar of ``mappable`` beside ``ax``, ticks at a few of its levels (``V`` values)
     and ``label``; returns it.
 

@@ -84,8 +84,9 @@ def plot_energy_and_field(
     return ax
 
 
-def field_figure(model: Any, demos: Any, rollouts: Any = None, *, resolution: int | None = None,
-                 title: str | None = None) -> Figure:
+def field_figure(
+    model: Any, demos: Any, rollouts: Any = None, *, resolution: int | None = None, title: str | None = None
+) -> Figure:
     """The figure ``lyapcert fit`` writes (``field.png``), as a Matplotlib Figure.
 
     2-D: :func:`plot_energy_and_field` (the energy's level sets and the field's streamlines

@@ -51,8 +51,7 @@ def _slices(model: Any, demos: Any, lo: np.ndarray, hi: np.ndarray, resolution: 
     return out
 
 
-def plot_energy_slices_3d(ax: Any, model: Any, demos: Any, lo: np.ndarray, hi: np.ndarray,
-                          resolution: int = 60) -> Any:
+def plot_energy_slices_3d(ax: Any, model: Any, demos: Any, lo: np.ndarray, hi: np.ndarray, resolution: int = 60) -> Any:
     """The energy of ``model`` on the three planes through the target, drawn on the walls of
     the box ``[lo, hi]`` (training coordinates) of the 3-D ``ax`` (data units), with one
     colour bar; returns the floor's contour set."""
@@ -65,8 +64,18 @@ def plot_energy_slices_3d(ax: Any, model: Any, demos: Any, lo: np.ndarray, hi: n
     for k, a, b, A, B, V in slices:
         args: list[Any] = [None, None, None]
         args[k], args[a], args[b] = np.where(np.isfinite(V), V, np.nan), A, B
-        sets.append(ax.contourf(*args, zdir="xyz"[k], offset=walls[k], levels=levels, cmap=ENERGY_CMAP,
-                                norm=energy_norm(levels), alpha=0.9, zorder=1))
+        sets.append(
+            ax.contourf(
+                *args,
+                zdir="xyz"[k],
+                offset=walls[k],
+                levels=levels,
+                cmap=ENERGY_CMAP,
+                norm=energy_norm(levels),
+                alpha=0.9,
+                zorder=1,
+            )
+        )
         shadow = np.array(demos.target[:3], dtype=float)
         shadow[k] = walls[k]
         ax.plot(*[[v] for v in shadow], zorder=2, **SHADOW_STYLE)
@@ -75,8 +84,16 @@ def plot_energy_slices_3d(ax: Any, model: Any, demos: Any, lo: np.ndarray, hi: n
 
 
 @styled
-def plot_paths_3d(demos: Any, rollouts: Any = None, *, model: Any = None, ax: Any = None,
-                  title: str | None = None, resolution: int = 60, margin: float = 0.1) -> Any:
+def plot_paths_3d(
+    demos: Any,
+    rollouts: Any = None,
+    *,
+    model: Any = None,
+    ax: Any = None,
+    title: str | None = None,
+    resolution: int = 60,
+    margin: float = 0.1,
+) -> Any:
     """Demonstrations (white, outlined) and rollouts (red) of a 3-D motion, in the data's units.
 
     With ``model``, the energy beside them: ``V`` on the three planes through the target,
@@ -89,7 +106,9 @@ def plot_paths_3d(demos: Any, rollouts: Any = None, *, model: Any = None, ax: An
         the 3-D axes (a new figure's when ``ax`` is None).
     """
     if ax is not None and not hasattr(ax, "zaxis"):
-        raise DimensionError(f"plot_paths_3d draws {demos.dim}-D data on a 3-D axes: pass ax=fig.add_subplot(projection='3d')")
+        raise DimensionError(
+            f"plot_paths_3d draws {demos.dim}-D data on a 3-D axes: pass ax=fig.add_subplot(projection='3d')"
+        )
     ax = axes_or_new(ax, PATHS_3D_SIZE, projection="3d")
     lo, hi = demos.bounding_box(scaled=True, margin=margin)
     if model is not None:

@@ -44,13 +44,17 @@ def figure_formats(spec: str | Iterable[str] | None) -> tuple[str, ...]:
         if not name:
             continue
         if name not in FIGURE_FORMATS:
-            raise UnknownNameError(f"unknown figure format {str(item).strip()!r}; expected one of {', '.join(FIGURE_FORMATS)} "
-                                   "or a comma list of them such as png,pdf")
+            raise UnknownNameError(
+                f"unknown figure format {str(item).strip()!r}; expected one of {', '.join(FIGURE_FORMATS)} "
+                "or a comma list of them such as png,pdf"
+            )
         if name not in names:
             names.append(name)
     if not names:
-        raise InvalidInputError(f"no figure format given ({spec!r}); expected one of {', '.join(FIGURE_FORMATS)} "
-                                "or a comma list of them such as png,pdf")
+        raise InvalidInputError(
+            f"no figure format given ({spec!r}); expected one of {', '.join(FIGURE_FORMATS)} "
+            "or a comma list of them such as png,pdf"
+        )
     return tuple(names)
 
 
@@ -64,8 +68,14 @@ def figure_of(fig_or_ax: Any) -> Figure:
     return fig
 
 
-def save_figure(fig_or_ax: Any, path: str | Path, formats: str | Iterable[str] | None = None, *,
-                dpi: float | None = None, close: bool = True) -> list[Path]:
+def save_figure(
+    fig_or_ax: Any,
+    path: str | Path,
+    formats: str | Iterable[str] | None = None,
+    *,
+    dpi: float | None = None,
+    close: bool = True,
+) -> list[Path]:
     """Write the figure of ``fig_or_ax`` to ``path`` in each of ``formats``; returns the paths.
 
     Args:

@@ -69,19 +69,29 @@ ENERGY_CMAP = "viridis"
 #: Line style of the demonstrations: white with a dark outline, visible on the energy's
 #: colours and on white alike (the paper's Figs. 6 and 8 draw them white).
 DEMO_STYLE: dict[str, Any] = {
-    "color": COLOURS["demonstrations"], "lw": 1.8, "solid_capstyle": "round",
+    "color": COLOURS["demonstrations"],
+    "lw": 1.8,
+    "solid_capstyle": "round",
     "path_effects": [patheffects.withStroke(linewidth=3.0, foreground=COLOURS["demonstrations_edge"])],
 }
 #: Line style of the rollouts (reproductions from the demonstrations' starts).
 ROLLOUT_STYLE: dict[str, Any] = {"color": COLOURS["rollouts"], "lw": 1.3}
 #: Marker of the target.
-TARGET_STYLE: dict[str, Any] = {"marker": "X", "ms": 9, "mfc": COLOURS["target"], "mec": COLOURS["target_edge"],
-                                "mew": 1.0, "ls": "none"}
+TARGET_STYLE: dict[str, Any] = {
+    "marker": "X",
+    "ms": 9,
+    "mfc": COLOURS["target"],
+    "mec": COLOURS["target_edge"],
+    "mew": 1.0,
+    "ls": "none",
+}
 #: Streamlines of the learned field.
 FIELD_STYLE: dict[str, Any] = {"color": COLOURS["field"], "density": 1.1, "linewidth": 0.6, "arrowsize": 0.6}
 #: Legend entry of the streamlines: white, outlined so that it shows on the white page.
 FIELD_LEGEND_STYLE: dict[str, Any] = {
-    "color": "white", "lw": 0.9, "path_effects": [patheffects.withStroke(linewidth=2.0, foreground="0.45")],
+    "color": "white",
+    "lw": 0.9,
+    "path_effects": [patheffects.withStroke(linewidth=2.0, foreground="0.45")],
 }
 
 #: Gap between the axes' decorations (ticks, x label) and a legend below them, in points.
@@ -111,10 +121,12 @@ def figure_style() -> Iterator[None]:
 
 def styled(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Decorator: run ``fn`` inside :func:`figure_style`."""
+
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         with figure_style():
             return fn(*args, **kwargs)
+
     return wrapper
 
 
@@ -140,6 +152,7 @@ def finish_figure(fig: Any) -> Any:
 
 
 # ----------------------------------------------------------------------------- labels
+
 
 def coordinate_label(i: int, units: str | None = None, scaled: bool = False) -> str:
     """The label of coordinate ``i`` (0-based): ``"x1 (mm)"`` in the data's ``units``,
@@ -169,6 +182,7 @@ def units_of(demos: Any) -> str | None:
 
 # ----------------------------------------------------------------------------- legend
 
+
 def _decoration_depth(ax: Any) -> float:
     """How far (points) the x axis' tick labels and label reach below the bottom of ``ax``."""
     fig = ax.figure
@@ -181,8 +195,13 @@ def _decoration_depth(ax: Any) -> float:
         if box is not None and np.isfinite(box.y0):
             return max(0.0, (ax.bbox.y0 - box.y0) * 72.0 / fig.dpi)
     rc = matplotlib.rcParams
-    return (rc["xtick.major.size"] + rc["xtick.major.pad"] + 1.3 * float(rc["xtick.labelsize"])
-            + rc["axes.labelpad"] + 1.3 * float(rc["axes.labelsize"]))
+    return (
+        rc["xtick.major.size"]
+        + rc["xtick.major.pad"]
+        + 1.3 * float(rc["xtick.labelsize"])
+        + rc["axes.labelpad"]
+        + 1.3 * float(rc["axes.labelsize"])
+    )
 
 
 @styled
@@ -195,15 +214,24 @@ def legend_below(ax: Any, ncol: int | None = None, max_columns: int = 4, **optio
         return None
     drop = (0.0 if hasattr(ax, "zaxis") else _decoration_depth(ax)) + LEGEND_GAP_PT
     offset = mtransforms.ScaledTranslation(0.0, -drop / 72.0, ax.figure.dpi_scale_trans)
-    return ax.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0),
-                     bbox_transform=ax.transAxes + offset, ncol=ncol or min(len(handles), max_columns),
-                     borderaxespad=0.0, **options)
+    return ax.legend(
+        handles,
+        labels,
+        loc="upper center",
+        bbox_to_anchor=(0.5, 0.0),
+        bbox_transform=ax.transAxes + offset,
+        ncol=ncol or min(len(handles), max_columns),
+        borderaxespad=0.0,
+        **options,
+    )
 
 
 # ----------------------------------------------------------------------------- what every figure draws
 
-def draw_demonstrations(ax: Any, paths: Sequence[np.ndarray], dims: Sequence[int] = (0, 1),
-                        label: str = "demonstrations") -> None:
+
+def draw_demonstrations(
+    ax: Any, paths: Sequence[np.ndarray], dims: Sequence[int] = (0, 1), label: str = "demonstrations"
+) -> None:
     """Each path (data units) as a line of :data:`DEMO_STYLE`; one legend entry."""
     for i, p in enumerate(paths):
         ax.plot(*np.asarray(p)[:, list(dims)].T, label=label if i == 0 else None, zorder=4, **DEMO_STYLE)

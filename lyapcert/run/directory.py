@@ -41,9 +41,23 @@ from ..errors import FileWriteError, InvalidInputError
 #: as glob patterns; a folder holding any of them is a run.
 RUN_FILES = ("model.pt", "summary.json", "loss.json", "demonstrations.npz", "field.*")
 #: What belongs to the verification and export of a run, removed when the run is replaced.
-STALE_ENTRIES = ("audit.json", "audit.png", "audit.pdf", "audit.svg", "certificate.json", "certificate.leaves.npz",
-                 "certificate.png", "certificate.pdf", "certificate.svg", "global_certificate.json",
-                 "sublevel.json", "sublevel.png", "sublevel.pdf", "sublevel.svg", "export")
+STALE_ENTRIES = (
+    "audit.json",
+    "audit.png",
+    "audit.pdf",
+    "audit.svg",
+    "certificate.json",
+    "certificate.leaves.npz",
+    "certificate.png",
+    "certificate.pdf",
+    "certificate.svg",
+    "global_certificate.json",
+    "sublevel.json",
+    "sublevel.png",
+    "sublevel.pdf",
+    "sublevel.svg",
+    "export",
+)
 #: The entry moved last into an existing folder (the commit point).
 COMMIT_ENTRY = "model.pt"
 
@@ -69,8 +83,10 @@ def check_run_target(out: str | Path, overwrite: bool, option: str = "overwrite=
     found = run_entries(out)
     if found and not overwrite:
         shown = ", ".join(found[:5]) + (f", ... ({len(found) - 5} more)" if len(found) > 5 else "")
-        raise InvalidInputError(f"{out} already holds a run ({shown}); pass {option} to replace it (its reports and "
-                                f"exports are removed with it) or write to another folder")
+        raise InvalidInputError(
+            f"{out} already holds a run ({shown}); pass {option} to replace it (its reports and "
+            f"exports are removed with it) or write to another folder"
+        )
     return out
 
 
@@ -131,7 +147,9 @@ def write_run(out: str | Path, write: Callable[[Path], dict[str, Path]], overwri
     except FileWriteError:
         raise
     except OSError as exc:
-        raise FileWriteError(f"cannot write the run {out}: {exc.strerror or exc}; the previous run, if any, was kept") from exc
+        raise FileWriteError(
+            f"cannot write the run {out}: {exc.strerror or exc}; the previous run, if any, was kept"
+        ) from exc
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)

@@ -59,22 +59,27 @@ def read_summary(path: Path, model_hash: str | None) -> dict[str, Any] | None:
     try:
         summary = json.loads(path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, ValueError, RecursionError):
-        raise RunFileError(f"{path} is not a JSON file (empty, truncated or damaged): re-fit the run "
-                           f"(lyapcert fit --force) or remove it") from None
+        raise RunFileError(
+            f"{path} is not a JSON file (empty, truncated or damaged): re-fit the run "
+            f"(lyapcert fit --force) or remove it"
+        ) from None
     if not isinstance(summary, dict):
         raise RunFileError(f"{path} holds a JSON {type(summary).__name__}, expected the object lyapcert fit writes")
     saved = summary.get("model_sha256")
     if saved is not None and saved != model_hash:
-        raise RunFileError(f"{path} is about the model {str(saved)[:12]}, but the run's model.pt is {str(model_hash)[:12]} "
-                           f"(the files of two runs mixed?): re-fit the run (lyapcert fit --force) or remove it")
+        raise RunFileError(
+            f"{path} is about the model {str(saved)[:12]}, but the run's model.pt is {str(model_hash)[:12]} "
+            f"(the files of two runs mixed?): re-fit the run (lyapcert fit --force) or remove it"
+        )
     return summary
 
 
 def reframe(demos: Demonstrations, info: RunInfo) -> Demonstrations:
     """``demos`` in the run's own frame (its ``scale`` and ``target``), so that figures map the
     run's coordinates exactly."""
-    return Demonstrations(demos.positions, demos.velocities, demos.times, info.target_array, info.scale,
-                          demos.name, demos.units)
+    return Demonstrations(
+        demos.positions, demos.velocities, demos.times, info.target_array, info.scale, demos.name, demos.units
+    )
 
 
 class Run:
@@ -85,8 +90,14 @@ class Run:
     :meth:`save`).
     """
 
-    def __init__(self, model: StableDynamics, info: RunInfo, folder: Path | None = None,
-                 summary: dict[str, Any] | None = None, demonstrations: Demonstrations | None = None) -> None:
+    def __init__(
+        self,
+        model: StableDynamics,
+        info: RunInfo,
+        folder: Path | None = None,
+        summary: dict[str, Any] | None = None,
+        demonstrations: Demonstrations | None = None,
+    ) -> None:
         self.model = model
         self.info = info
         self.folder = folder
@@ -102,8 +113,9 @@ class Run:
         return (self.folder or Path(".")) / MODEL_FILE
 
     @classmethod
-    def from_model(cls, model: StableDynamics, info: dict[str, Any] | None = None,
-                   demonstrations: Demonstrations | None = None) -> Run:
+    def from_model(
+        cls, model: StableDynamics, info: dict[str, Any] | None = None, demonstrations: Demonstrations | None = None
+    ) -> Run:
         """A run in memory: ``model`` with its metadata ``info`` (checked as :meth:`load` would)."""
         return cls(model, RunInfo.from_dict(info or {}, model.dim, "the run's metadata"), None, None, demonstrations)
 
@@ -129,8 +141,9 @@ class Run:
         when there is neither."""
         return demonstrations_of(self.info, self.saved_demonstrations)
 
-    def default_domain(self, box: Sequence[float] | None = None, data_units: bool = False,
-                       margin: float = 0.1) -> tuple[np.ndarray, np.ndarray, str]:
+    def default_domain(
+        self, box: Sequence[float] | None = None, data_units: bool = False, margin: float = 0.1
+    ) -> tuple[np.ndarray, np.ndarray, str]:
         """``(lo, hi, rule)``: the box ``lyapcert audit`` checks, in model coordinates, and the
         rule that chose it (first that applies): ``box`` (``lo1..lon, hi1..hin``; in the data's
         units with ``data_units``); the bounding box of the LASA shape the run names, padded by
@@ -161,8 +174,15 @@ class Run:
         """Every report of :meth:`report`, by kind (None for a report not written)."""
         return {kind: self.report(kind) for kind in report_classes()}
 
-    def save(self, out: str | Path, *, summary: dict[str, Any] | None = None, loss: list[float] | None = None,
-             figures: Callable[[Path], dict[str, Path]] | None = None, overwrite: bool = False) -> dict[str, Path]:
+    def save(
+        self,
+        out: str | Path,
+        *,
+        summary: dict[str, Any] | None = None,
+        loss: list[float] | None = None,
+        figures: Callable[[Path], dict[str, Path]] | None = None,
+        overwrite: bool = False,
+    ) -> dict[str, Path]:
         """Write the run into the folder ``out`` as one unit (:func:`lyapcert.run.directory.write_run`):
         ``model.pt`` (with the metadata as saved), ``summary.json`` (``summary`` with the model's
         ``model_sha256``), ``loss.json`` (when ``loss``), ``demonstrations.npz`` (when the run
@@ -172,6 +192,7 @@ class Run:
             InvalidInputError: ``out`` holds a run and ``overwrite`` is false.
             FileWriteError: a file cannot be written (the previous run is kept).
         """
+
         def write(folder: Path) -> dict[str, Path]:
             paths = {"model": self.model.save(folder / MODEL_FILE, extra=self.info.as_dict())}
             record = {**(summary or {}), "model_sha256": model_sha256(self.model)}
@@ -220,25 +241,36 @@ def read_demonstrations(path: Path, dim: int) -> Demonstrations | None:
     try:
         demos = load_npz(path, target_tol=None)
     except (ModelFileError, InvalidInputError, ValueError) as exc:
-        raise RunFileError(f"{path}: not the run's demonstrations ({' '.join(str(exc).split())[:300]}): re-fit the "
-                           f"run (lyapcert fit --force) or remove it") from None
+        raise RunFileError(
+            f"{path}: not the run's demonstrations ({' '.join(str(exc).split())[:300]}): re-fit the "
+            f"run (lyapcert fit --force) or remove it"
+        ) from None
     if demos.dim != dim:
-        raise RunFileError(f"{path} holds {demos.dim}-D demonstrations, but the run's model is {dim}-D (the files of "
-                           f"two runs mixed?): re-fit the run (lyapcert fit --force) or remove it")
+        raise RunFileError(
+            f"{path} holds {demos.dim}-D demonstrations, but the run's model is {dim}-D (the files of "
+            f"two runs mixed?): re-fit the run (lyapcert fit --force) or remove it"
+        )
     return demos
 
 
-def domain_from_info(info: RunInfo, box: Sequence[float] | None = None, data_units: bool = False,
-                     margin: float = 0.1) -> tuple[np.ndarray, np.ndarray, str]:
+def domain_from_info(
+    info: RunInfo, box: Sequence[float] | None = None, data_units: bool = False, margin: float = 0.1
+) -> tuple[np.ndarray, np.ndarray, str]:
     """:meth:`Run.default_domain` of a run's metadata ``info``."""
     dim, scale, target = info.dim, info.scale, info.target_array
     if box is not None:
         vals = np.asarray(box, dtype=float)
         if vals.size != 2 * dim:
-            raise InvalidInputError(f"--box needs {2 * dim} numbers for a {dim}-D model (lo1..lo{dim}, hi1..hi{dim}); got {vals.size}")
+            raise InvalidInputError(
+                f"--box needs {2 * dim} numbers for a {dim}-D model (lo1..lo{dim}, hi1..hi{dim}); got {vals.size}"
+            )
         lo, hi = vals[:dim], vals[dim:]
         if data_units:
-            return (lo - target) / scale, (hi - target) / scale, "--box (data units, converted with the run's scale and target)"
+            return (
+                (lo - target) / scale,
+                (hi - target) / scale,
+                "--box (data units, converted with the run's scale and target)",
+            )
         return lo, hi, "--box"
     name = info.data
     if name is not None and name in dataset_names()["lasa"]:
@@ -256,7 +288,9 @@ def domain_from_info(info: RunInfo, box: Sequence[float] | None = None, data_uni
             lo, hi = (saved["lo"], saved["hi"]) if isinstance(saved, dict) else saved
             lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
         except (KeyError, TypeError, ValueError):
-            raise InvalidInputError(f"the run's {key!r} is not a box {{'lo': [...], 'hi': [...]}} or [lo, hi]; got {saved!r}") from None
+            raise InvalidInputError(
+                f"the run's {key!r} is not a box {{'lo': [...], 'hi': [...]}} or [lo, hi]; got {saved!r}"
+            ) from None
         return lo, hi, f"box saved in the run ({key!r})"
     raise InvalidInputError(
         f"the run's data ({name!r}) is not a LASA shape and the run holds no bounding box; "

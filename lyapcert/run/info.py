@@ -39,16 +39,20 @@ class RunFileError(ModelFileError, InvalidInputError):
 def _frame(info: Mapping[str, Any], dim: int, source: str) -> tuple[float, np.ndarray]:
     scale, target = info.get("scale", 1.0), info.get("target", [0.0] * dim)
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (np.isfinite(scale) and scale > 0):
-        raise RunFileError(f"{source}: the run's 'scale' must be one finite number > 0 (the length of its model "
-                           f"coordinates in data units); got {scale!r}: re-fit the run (lyapcert fit) or repair its file")
+        raise RunFileError(
+            f"{source}: the run's 'scale' must be one finite number > 0 (the length of its model "
+            f"coordinates in data units); got {scale!r}: re-fit the run (lyapcert fit) or repair its file"
+        )
     try:
         vec = np.asarray(target, dtype=float)
     except (TypeError, ValueError):
         vec = None
     if vec is None or vec.shape != (dim,) or not np.all(np.isfinite(vec)):
         got = f"{np.size(target)} entries: {target!r}" if vec is not None and vec.ndim == 1 else repr(target)
-        raise RunFileError(f"{source}: the run's 'target' must be {dim} finite numbers for its {dim}-D model; got "
-                           f"{got[:200]}: re-fit the run (lyapcert fit) or repair its file")
+        raise RunFileError(
+            f"{source}: the run's 'target' must be {dim} finite numbers for its {dim}-D model; got "
+            f"{got[:200]}: re-fit the run (lyapcert fit) or repair its file"
+        )
     return float(scale), vec
 
 
@@ -62,19 +66,28 @@ def _data_box(info: Mapping[str, Any], dim: int, source: str) -> tuple[tuple[flo
         lo, hi = np.asarray(extent["lo"], dtype=float), np.asarray(extent["hi"], dtype=float)
     except (KeyError, TypeError, ValueError, IndexError):
         lo = hi = None
-    if lo is None or hi is None or lo.shape != (dim,) or hi.shape != (dim,) or not (
-            np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)):
-        raise RunFileError(f"{source}: the run's 'data_box' must be {{'lo': [...], 'hi': [...]}} of {dim} finite numbers "
-                           f"each with lo <= hi for its {dim}-D model; got {str(extent)[:200]}: re-fit the run "
-                           f"(lyapcert fit) or repair its file")
+    if (
+        lo is None
+        or hi is None
+        or lo.shape != (dim,)
+        or hi.shape != (dim,)
+        or not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi))
+    ):
+        raise RunFileError(
+            f"{source}: the run's 'data_box' must be {{'lo': [...], 'hi': [...]}} of {dim} finite numbers "
+            f"each with lo <= hi for its {dim}-D model; got {str(extent)[:200]}: re-fit the run "
+            f"(lyapcert fit) or repair its file"
+        )
     return tuple(lo.tolist()), tuple(hi.tolist())
 
 
 def _text(info: Mapping[str, Any], key: str, source: str) -> str | None:
     value = info.get(key)
     if value is not None and not isinstance(value, str):
-        raise RunFileError(f"{source}: the run's {key!r} must be a string or null; got {value!r}: re-fit the run "
-                           f"(lyapcert fit) or repair its file")
+        raise RunFileError(
+            f"{source}: the run's {key!r} must be a string or null; got {value!r}: re-fit the run "
+            f"(lyapcert fit) or repair its file"
+        )
     return value
 
 
@@ -118,17 +131,25 @@ class RunInfo:
             raise RunFileError(f"{source}: the run's metadata must be a JSON object; got {type(info).__name__}")
         saved_dim = info.get("dim", dim)
         if saved_dim != dim or isinstance(saved_dim, bool):
-            raise RunFileError(f"{source}: the run's metadata is about a {saved_dim!r}-D model but the model is {dim}-D "
-                               f"(another model's metadata?): re-fit the run (lyapcert fit) or repair its file")
+            raise RunFileError(
+                f"{source}: the run's metadata is about a {saved_dim!r}-D model but the model is {dim}-D "
+                f"(another model's metadata?): re-fit the run (lyapcert fit) or repair its file"
+            )
         scale, target = _frame(info, dim, source)
         box = _data_box(info, dim, source)
         energy = info.get("energy")
-        return cls(dim=dim, scale=scale, target=tuple(target.tolist()),
-                   recorded=info.get("scale") is not None or info.get("target") is not None, data_box=box,
-                   data=_text(info, "data", source), units=_text(info, "units", source),
-                   energy=energy if isinstance(energy, str) else None,
-                   options=types.MappingProxyType({k: v for k, v in info.items() if k not in TYPED_KEYS}),
-                   saved=types.MappingProxyType(dict(info)))
+        return cls(
+            dim=dim,
+            scale=scale,
+            target=tuple(target.tolist()),
+            recorded=info.get("scale") is not None or info.get("target") is not None,
+            data_box=box,
+            data=_text(info, "data", source),
+            units=_text(info, "units", source),
+            energy=energy if isinstance(energy, str) else None,
+            options=types.MappingProxyType({k: v for k, v in info.items() if k not in TYPED_KEYS}),
+            saved=types.MappingProxyType(dict(info)),
+        )
 
     @property
     def target_array(self) -> np.ndarray:

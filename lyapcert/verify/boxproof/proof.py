@@ -155,23 +155,51 @@ CERTIFY_OPTIONS: tuple[Option, ...] = (
     Integer("max_depth", 60, minimum=0, help="bisections of one box before it is left undecided"),
     Real("time_limit", 120.0, above=0, help="wall-time budget in seconds (checked between batches)"),
     Integer("samples_per_box", 3, minimum=0, help="points re-checked in an unproved box (its centre plus random ones)"),
-    Integer("seed", 0, minimum=0, maximum=2**32 - 1, why="the random generators' seed range", help="of the random samples"),
+    Integer(
+        "seed", 0, minimum=0, maximum=2**32 - 1, why="the random generators' seed range", help="of the random samples"
+    ),
     Integer("batch", 1024, minimum=1, help="boxes evaluated together (one vectorised interval pass)"),
-    Choice("route", "auto", choices=ROUTES, names=True,
-           help="how Vdot < 0 is proved: auto takes eq9 for lyapcert's projected fields, direct otherwise"),
+    Choice(
+        "route",
+        "auto",
+        choices=ROUTES,
+        names=True,
+        help="how Vdot < 0 is proved: auto takes eq9 for lyapcert's projected fields, direct otherwise",
+    ),
     Choice("mean_value", "auto", choices=_TRISTATE, help="also use the centred form (auto: not affine)"),
-    Choice("affine", "auto", choices=_TRISTATE,
-           help="propagate first-order affine forms besides the intervals (auto: unless the structural bound is used)"),
-    Integer("initial_boxes", 256, minimum=1, maximum=10**6, why="memory",
-            help="the domain is first cut into a uniform grid of about this many boxes"),
-    Flag("smooth_softplus", True, help="bound V with its softplus terms written as log1p(exp(z)) (a smooth derivative)"),
-    Choice("split", "widest", choices=SPLITS, names=True,
-           help="bisect the widest side, in absolute units or relative to the domain's sides"),
+    Choice(
+        "affine",
+        "auto",
+        choices=_TRISTATE,
+        help="propagate first-order affine forms besides the intervals (auto: unless the structural bound is used)",
+    ),
+    Integer(
+        "initial_boxes",
+        256,
+        minimum=1,
+        maximum=10**6,
+        why="memory",
+        help="the domain is first cut into a uniform grid of about this many boxes",
+    ),
+    Flag(
+        "smooth_softplus", True, help="bound V with its softplus terms written as log1p(exp(z)) (a smooth derivative)"
+    ),
+    Choice(
+        "split",
+        "widest",
+        choices=SPLITS,
+        names=True,
+        help="bisect the widest side, in absolute units or relative to the domain's sides",
+    ),
     Integer("max_report", 20, minimum=0, help="open boxes and counterexamples listed in the report (all are counted)"),
     Flag("keep_leaves", True, help="keep every leaf box in the report (for plots and JSON)"),
     Flag("structural_grad_bound", True, help="on the Eq. 9 route, also try the energy's own lower bound of |gradV|"),
-    Choice("second_order", "auto", choices=_TRISTATE,
-           help="also use the second-order form where first-order bounds leave boxes open (auto: ill-conditioned quadratics)"),
+    Choice(
+        "second_order",
+        "auto",
+        choices=_TRISTATE,
+        help="also use the second-order form where first-order bounds leave boxes open (auto: ill-conditioned quadratics)",
+    ),
 )
 DEFAULTS: dict[str, Any] = defaults(CERTIFY_OPTIONS, normalise=False)
 #: ``second_order="auto"`` is on up to this dimension, for an ill-conditioned quadratic ``V`` or
@@ -188,8 +216,9 @@ BINDING_SAMPLES = 4096
 BINDING_LEAVES_EQ9 = 200_000
 
 
-def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | None = None,
-            **options: Any) -> CertificateReport:
+def certify(
+    energy: Any, field: Any = None, domain: Any = None, r_min: float | None = None, **options: Any
+) -> CertificateReport:
     """Prove ``V > 0`` and ``Vdot < 0`` on ``domain`` minus the ball ``|x| < r_min``.
 
     Args:
@@ -246,9 +275,11 @@ def certify(energy: Any, field: Any = None, domain: Any = None, r_min: float | N
         a :class:`~lyapcert.verify.CertificateReport`.
     """
     if isinstance(domain, SublevelSet):
-        raise InvalidInputError("certify proves a box minus a ball and returns a CertificateReport; got a "
-                                f"SublevelSet domain (c={domain.c!r}): call certify_sublevel(V, f, "
-                                "SublevelSet(c, within=box)) for a region of attraction")
+        raise InvalidInputError(
+            "certify proves a box minus a ball and returns a CertificateReport; got a "
+            f"SublevelSet domain (c={domain.c!r}): call certify_sublevel(V, f, "
+            "SublevelSet(c, within=box)) for a region of attraction"
+        )
     t_start = time.perf_counter()
     timings = {"setup": 0.0, "intervals": 0.0, "samples": 0.0, "bookkeeping": 0.0}
     inputs = _resolve_inputs(energy, field, domain, r_min, options)
@@ -279,15 +310,20 @@ def _bind(inputs: _Inputs, plan: _Plan, res: SearchResult) -> None:
     X = np.concatenate(pts)
     X = X[outside_ball(X, inputs.r_min)]
     inputs.binding = twin_mismatch(inputs.prob, X, eq5=plan.route == "eq9")
-    inputs.notes.append(f"binding: the model as called and its CasADi twin were compared at {X.shape[0]} points "
-                        f"({proved.size} in proved leaves){'' if inputs.binding is None else ': they differ'}")
+    inputs.notes.append(
+        f"binding: the model as called and its CasADi twin were compared at {X.shape[0]} points "
+        f"({proved.size} in proved leaves){'' if inputs.binding is None else ': they differ'}"
+    )
     if plan.route == "eq9" and inputs.binding is None:
         inputs.notes.append(float64_margin(inputs.prob, X))
         in_proved = pts[0][outside_ball(pts[0], inputs.r_min)] if proved.size else pts[0][:0]
         inputs.binding = eq9_contradiction(inputs.prob, in_proved)  # the float64 field must agree with the proof
     if inputs.prob.has_field and np.all(inputs.lo <= 0) and np.all(inputs.hi >= 0):  # the target is in the box
         eq = inputs.equilibrium = equilibrium(inputs.prob, plan.route == "eq9")
-        inputs.notes.append(f"equilibrium ({eq.status}): {EQUILIBRIUM_STATEMENT}; {eq.method}" + (f"; {eq.evidence}" if eq.evidence else ""))
+        inputs.notes.append(
+            f"equilibrium ({eq.status}): {EQUILIBRIUM_STATEMENT}; {eq.method}"
+            + (f"; {eq.evidence}" if eq.evidence else "")
+        )
 
 
 # ------------------------------------------------------------------ 1. inputs and options
@@ -320,10 +356,11 @@ def _resolve_inputs(energy: Any, field: Any, domain: Any, r_min: float | None, o
     if np.any(lo > 0) or np.any(hi < 0):
         notes.append("the box does not contain the target (origin); the ball is still taken around the origin")
     if prob.torch_energy and str(prob.energy.dtype) != "torch.float64":
-        notes.append(f"the energy's dtype is {prob.energy.dtype}: samples are re-checked in that precision; the proof is of the CasADi twin (float64 weights)")
+        notes.append(
+            f"the energy's dtype is {prob.energy.dtype}: samples are re-checked in that precision; the proof is of the CasADi twin (float64 weights)"
+        )
     notes += smoothness_check(prob, "certify") + recheck_conversions(prob, lo, hi, "certify")  # before any proof
     return _Inputs(prob, opt, lo, hi, domain_rule, r_min, r_rule, notes)
-
 
 
 def _check_options(opt: dict[str, Any]) -> dict[str, Any]:
@@ -365,13 +402,17 @@ def _plan(inputs: _Inputs) -> _Plan:
         opt["mean_value"] = not opt["affine"]
     if opt["second_order"] == "auto":
         opt["second_order"] = prob.n <= SECOND_ORDER_MAX_DIM and any(
-            ill_conditioned_quadratic(e, prob.x) for e in (prob.V, prob.Vdot if route == "direct" else None) if e is not None)
+            ill_conditioned_quadratic(e, prob.x)
+            for e in (prob.V, prob.Vdot if route == "direct" else None)
+            if e is not None
+        )
     guard = prob.guard if eq9_ok else None
     rho_quadratic = bool(eq9_ok and prob.field.rho_mode == "quadratic")
     if prob.has_field and route == "direct" and prob.torch_field and not eq9_ok:
         inputs.notes.append(f"decrease: Eq. 9 does not apply ({eq9_why}); Vdot is bounded directly")
-    routes = _route_texts(prob, route, guard, rho_quadratic, structural is not None, opt["mean_value"],
-                          opt["second_order"])
+    routes = _route_texts(
+        prob, route, guard, rho_quadratic, structural is not None, opt["mean_value"], opt["second_order"]
+    )
     return _Plan(conditions, route, routes, guard, rho_quadratic, structural)
 
 
@@ -405,10 +446,19 @@ def _structural_grad_bound(prob: Problem) -> tuple[Any, Any] | None:
     return None
 
 
-def _route_texts(prob: Problem, route: str, guard: Guard | None, rho_quadratic: bool, structural: bool,
-                 mean_value: bool, second_order: bool = False) -> dict[str, str]:
+def _route_texts(
+    prob: Problem,
+    route: str,
+    guard: Guard | None,
+    rho_quadratic: bool,
+    structural: bool,
+    mean_value: bool,
+    second_order: bool = False,
+) -> dict[str, str]:
     """How each condition is proved, for the report."""
-    with_mv = (" and its mean-value form" if mean_value else "") + (" and its second-order form" if second_order else "")
+    with_mv = (" and its mean-value form" if mean_value else "") + (
+        " and its second-order form" if second_order else ""
+    )
     routes = {"positivity": "V > 0 from the interval of V" + with_mv}
     if not prob.has_field:
         return routes
@@ -432,11 +482,19 @@ def _route_texts(prob: Problem, route: str, guard: Guard | None, rho_quadratic: 
 def _interval_functions(inputs: _Inputs, plan: _Plan) -> Bounders:
     prob, opt = inputs.prob, inputs.opt
     bounders, n_softplus = Bounders.build(
-        prob, plan.structural, direct=prob.has_field and plan.route == "direct", affine=opt["affine"],
-        mean_value=opt["mean_value"], smooth=opt["smooth_softplus"], second_order=opt["second_order"],
-        domain=(inputs.lo, inputs.hi))
+        prob,
+        plan.structural,
+        direct=prob.has_field and plan.route == "direct",
+        affine=opt["affine"],
+        mean_value=opt["mean_value"],
+        smooth=opt["smooth_softplus"],
+        second_order=opt["second_order"],
+        domain=(inputs.lo, inputs.hi),
+    )
     if n_softplus:
-        inputs.notes.append(f"bounds use V with its {n_softplus} softplus term(s) written as log1p(exp(z)) (the same function; its CasADi derivative is smooth)")
+        inputs.notes.append(
+            f"bounds use V with its {n_softplus} softplus term(s) written as log1p(exp(z)) (the same function; its CasADi derivative is smooth)"
+        )
     return bounders
 
 
@@ -445,16 +503,28 @@ def _search_setup(inputs: _Inputs, plan: _Plan, bounders: Bounders) -> tuple[Sea
     opt = inputs.opt
     scale = inputs.hi - inputs.lo if opt["split"] == "relative" else None
     spec = SearchSpec(
-        problem=inputs.prob, bounders=bounders, decrease=plan.route if inputs.prob.has_field else None,
-        guard=plan.guard, rho_quadratic=plan.rho_quadratic, r_min=inputs.r_min, split_scale=scale,
-        max_boxes=opt["max_boxes"], max_depth=opt["max_depth"], time_limit=opt["time_limit"],
-        samples_per_box=opt["samples_per_box"], batch=opt["batch"], seed=opt["seed"])
+        problem=inputs.prob,
+        bounders=bounders,
+        decrease=plan.route if inputs.prob.has_field else None,
+        guard=plan.guard,
+        rho_quadratic=plan.rho_quadratic,
+        r_min=inputs.r_min,
+        split_scale=scale,
+        max_boxes=opt["max_boxes"],
+        max_depth=opt["max_depth"],
+        time_limit=opt["time_limit"],
+        samples_per_box=opt["samples_per_box"],
+        batch=opt["batch"],
+        seed=opt["seed"],
+    )
     grid = Boxes.grid(inputs.lo, inputs.hi, opt["initial_boxes"], len(plan.conditions), scale)
     return spec, grid
 
 
 # ------------------------------------------------------------------ 5. the report
-def _report(inputs: _Inputs, plan: _Plan, res: SearchResult, t_start: float, timings: dict[str, float]) -> CertificateReport:
+def _report(
+    inputs: _Inputs, plan: _Plan, res: SearchResult, t_start: float, timings: dict[str, float]
+) -> CertificateReport:
     opt, lo, hi = inputs.opt, inputs.lo, inputs.hi
     vols = res.leaves.volumes(relative_to=(lo, hi))
     fractions = {name: float(vols[res.status == code].sum()) for code, name in enumerate(STATUS)}
@@ -471,9 +541,16 @@ def _report(inputs: _Inputs, plan: _Plan, res: SearchResult, t_start: float, tim
         verdict = f"not certified: the target is not an equilibrium ({inputs.equilibrium.evidence})"
     notes = inputs.notes
     if res.stop_reason:
-        notes.append(f"the {'box' if res.stop_reason == 'boxes' else 'time'} budget ran out ({opt['max_boxes']} boxes, {opt['time_limit']:g} s)")
+        notes.append(
+            f"the {'box' if res.stop_reason == 'boxes' else 'time'} budget ran out ({opt['max_boxes']} boxes, {opt['time_limit']:g} s)"
+        )
     settings = dict(opt)
-    settings.update(route_used=plan.route, domain_rule=inputs.domain_rule, guard=None if plan.guard is None else plan.guard.describe(), libm_ulps=8)
+    settings.update(
+        route_used=plan.route,
+        domain_rule=inputs.domain_rule,
+        guard=None if plan.guard is None else plan.guard.describe(),
+        libm_ulps=8,
+    )
     leaves = res.leaves
     return CertificateReport(
         verdict=verdict,
@@ -487,8 +564,13 @@ def _report(inputs: _Inputs, plan: _Plan, res: SearchResult, t_start: float, tim
         r_min_rule=inputs.r_rule,
         fractions=fractions,
         proved_fraction=proved_fraction,
-        boxes={"evaluated": int(res.evaluated), "leaves": int(res.status.size), **counts, "max_depth": int(res.max_depth),
-               "samples": int(res.samples)},
+        boxes={
+            "evaluated": int(res.evaluated),
+            "leaves": int(res.status.size),
+            **counts,
+            "max_depth": int(res.max_depth),
+            "samples": int(res.samples),
+        },
         route_counts=route_counts,
         open_boxes=open_boxes,
         n_open=int(open_idx.size),
@@ -502,7 +584,8 @@ def _report(inputs: _Inputs, plan: _Plan, res: SearchResult, t_start: float, tim
         settings=settings,
         notes=notes,
         leaves={"lo": leaves.lo, "hi": leaves.hi, "status": res.status, "depth": leaves.depth, "proved": leaves.proved}
-        if opt["keep_leaves"] else None,
+        if opt["keep_leaves"]
+        else None,
     )
 
 
@@ -543,5 +626,11 @@ def _open_box(res: SearchResult, i: int, plan: _Plan) -> OpenBox:
                 bounds["guard"] = float(plan.guard.value)
         elif plan.route == "direct" and not np.isnan(b.vdot_hi[i]):
             bounds["Vdot <="] = float(b.vdot_hi[i])
-    return OpenBox(lo=b.lo[i].tolist(), hi=b.hi[i].tolist(), depth=int(b.depth[i]), failed=failed, bounds=bounds,
-                   reason=res.reasons[i])
+    return OpenBox(
+        lo=b.lo[i].tolist(),
+        hi=b.hi[i].tolist(),
+        depth=int(b.depth[i]),
+        failed=failed,
+        bounds=bounds,
+        reason=res.reasons[i],
+    )

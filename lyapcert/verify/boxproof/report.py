@@ -73,13 +73,17 @@ def read_sidecar(path: Path, sha256: str, fix: str) -> dict[str, np.ndarray]:
         raise ModelFileError(f"the certificate's leaves {path} cannot be read ({exc.strerror or exc}); {fix}") from None
     got = hashlib.sha256(raw).hexdigest()
     if got != sha256:
-        raise ModelFileError(f"{path} is not the sidecar its certificate was written with (sha256 {got[:12]}, the JSON "
-                             f"records {str(sha256)[:12]}); {fix}")
+        raise ModelFileError(
+            f"{path} is not the sidecar its certificate was written with (sha256 {got[:12]}, the JSON "
+            f"records {str(sha256)[:12]}); {fix}"
+        )
     try:
         with np.load(io.BytesIO(raw), allow_pickle=False) as z:
             leaves: dict[str, np.ndarray] = {k: np.asarray(z[k], dtype=t) for k, t in LEAF_ARRAYS.items()}
     except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
-        raise ModelFileError(f"{path} does not hold the certificate's leaf arrays ({type(exc).__name__}); {fix}") from None
+        raise ModelFileError(
+            f"{path} does not hold the certificate's leaf arrays ({type(exc).__name__}); {fix}"
+        ) from None
     return leaves
 
 
@@ -181,7 +185,9 @@ class CertificateReport(Report):
 
     # ------------------------------------------------------------------ text
     def text_body(self) -> list[str]:
-        lines = [f"domain: D = box {box_text(self.lo, self.hi)} (dim {self.dim}) minus the open ball |x| < r_min = {self.r_min:.4g} ({self.r_min_rule})"]
+        lines = [
+            f"domain: D = box {box_text(self.lo, self.hi)} (dim {self.dim}) minus the open ball |x| < r_min = {self.r_min:.4g} ({self.r_min_rule})"
+        ]
         lines += [f"  {c}: {self.routes.get(c, '')}" for c in self.conditions]
         b = self.boxes
         lines.append(
@@ -190,8 +196,13 @@ class CertificateReport(Report):
             f"counterexample; depth up to {b.get('max_depth', 0)}; {b.get('samples', 0)} points re-checked"
         )
         lines.append("volume of D: " + ", ".join(f"{k} {self.fractions.get(k, 0.0):.6g}" for k in STATUS))
-        lines.append("proved volume fraction per condition: " + ", ".join(f"{k} {v:.6g}" for k, v in self.proved_fraction.items()))
-        rc = "; ".join(f"{c}: " + ", ".join(f"{r} {n}" for r, n in d.items()) for c, d in self.route_counts.items() if d)
+        lines.append(
+            "proved volume fraction per condition: "
+            + ", ".join(f"{k} {v:.6g}" for k, v in self.proved_fraction.items())
+        )
+        rc = "; ".join(
+            f"{c}: " + ", ".join(f"{r} {n}" for r, n in d.items()) for c, d in self.route_counts.items() if d
+        )
         if rc:
             lines.append(f"leaves proved by route: {rc}")
         return lines + self._counterexample_lines() + self._open_box_lines()
@@ -199,7 +210,10 @@ class CertificateReport(Report):
     def _counterexample_lines(self) -> list[str]:
         if not self.counterexamples:
             return []
-        lines = ["", f"counterexamples ({self.n_counterexamples}, one per box, re-checked in float64 with the original model):"]
+        lines = [
+            "",
+            f"counterexamples ({self.n_counterexamples}, one per box, re-checked in float64 with the original model):",
+        ]
         for c in self.counterexamples:
             pt = ", ".join(f"{p:.6g}" for p in c.point)
             vd = "" if c.Vdot is None else f"  Vdot = {c.Vdot:.6g}"
@@ -214,7 +228,9 @@ class CertificateReport(Report):
         lines = ["", f"open boxes ({self.n_open}; not proved, not refuted):"]
         for ob in self.open_boxes:
             bd = ", ".join(f"{k} {v:.4g}" for k, v in ob.bounds.items())
-            lines.append(f"  {box_text(ob.lo, ob.hi, '.5g')}  depth {ob.depth}  open: {', '.join(ob.failed)}  ({bd})  [{ob.reason}]")
+            lines.append(
+                f"  {box_text(ob.lo, ob.hi, '.5g')}  depth {ob.depth}  open: {', '.join(ob.failed)}  ({bd})  [{ob.reason}]"
+            )
         if self.n_open > len(self.open_boxes):
             lines.append(f"  ... {self.n_open - len(self.open_boxes)} more")
         return lines
@@ -246,8 +262,10 @@ class CertificateReport(Report):
             ref = d.get("leaves")
             if isinstance(ref, dict) and "sidecar" in ref:
                 if folder is None:
-                    raise InvalidInputError(f"this certificate keeps its leaves in {ref['sidecar']}; read it with "
-                                            "CertificateReport.load(path), which reads both files")
+                    raise InvalidInputError(
+                        f"this certificate keeps its leaves in {ref['sidecar']}; read it with "
+                        "CertificateReport.load(path), which reads both files"
+                    )
                 path = Path(folder) / Path(str(ref["sidecar"])).name
                 report.leaves = read_sidecar(path, ref.get("sha256", ""), "re-run lyapcert audit RUN_DIR --certify")
                 n, c = report.dim, len(report.conditions)
@@ -290,8 +308,12 @@ class CertificateReport(Report):
         data = leaves_npz(kept)
         atomic.write_bytes(sidecar, data)  # first: the JSON below names its hash
         d = self.to_json(leaves=False, **json_options)
-        d["leaves"] = {"sidecar": sidecar.name, "sha256": hashlib.sha256(data).hexdigest(),
-                       "count": int(len(kept["status"])), "arrays": {k: np.dtype(t).name for k, t in LEAF_ARRAYS.items()}}
+        d["leaves"] = {
+            "sidecar": sidecar.name,
+            "sha256": hashlib.sha256(data).hexdigest(),
+            "count": int(len(kept["status"])),
+            "arrays": {k: np.dtype(t).name for k, t in LEAF_ARRAYS.items()},
+        }
         return atomic.write_json(path, d, indent=self.JSON_INDENT)
 
     def save(self, out_dir: str | Path, figure: bool = True, **options: Any) -> dict[str, Path]:

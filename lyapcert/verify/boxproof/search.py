@@ -81,7 +81,6 @@ class SearchResult:
     stop_reason: str | None
 
 
-
 class BranchAndBound:
     """One search over the boxes of :class:`SearchSpec`; :meth:`run` returns its result.
 
@@ -118,8 +117,9 @@ class BranchAndBound:
             assert stop_reason is not None  # boxes are left only when a budget stopped the loop
             self.leaves.add(self.queue.pop(self.queue.size), UNDECIDED, stop_reason)
         leaves, status, reasons = self.leaves.collect()
-        return SearchResult(leaves, status, reasons, self.counterexamples, self.evaluated, self.samples,
-                            self.max_depth, stop_reason)
+        return SearchResult(
+            leaves, status, reasons, self.counterexamples, self.evaluated, self.samples, self.max_depth, stop_reason
+        )
 
     def _step(self, batch: Boxes) -> None:
         """Exclude, prove, sample, bisect one batch; its leaves are collected, the rest queued."""
@@ -177,8 +177,9 @@ class BranchAndBound:
         rho_positive = ~boxes.contain_origin()[rows] if self.spec.rho_quadratic else positive
         boxes.mark_proved(DECREASE, rows, positive & g_ok & (g2_lo > guard_hi) & rho_positive, ROUTE_EQ9)
 
-    def _add_structural_bound(self, boxes: Boxes, rows: np.ndarray, short: np.ndarray, g2_lo: np.ndarray,
-                              g_ok: np.ndarray) -> None:
+    def _add_structural_bound(
+        self, boxes: Boxes, rows: np.ndarray, short: np.ndarray, g2_lo: np.ndarray, g_ok: np.ndarray
+    ) -> None:
         """Where ``short`` (aligned with ``rows``: ``V > 0`` proved, the gradient's enclosure
         short of the guard), raise ``g2_lo`` and ``g_ok`` (in place) to the energy's
         structural bound where it applies on the box."""
@@ -217,10 +218,17 @@ class BranchAndBound:
             if refuted[b]:
                 continue
             refuted[b] = True
-            self.counterexamples.append(BoxCounterexample(
-                condition="positivity" if bad_pos[j] else "decrease", point=P[j].tolist(), V=float(V[j]),
-                Vdot=None if Vdot is None else float(Vdot[j]), box_lo=boxes.lo[b].tolist(), box_hi=boxes.hi[b].tolist(),
-                depth=int(boxes.depth[b])))
+            self.counterexamples.append(
+                BoxCounterexample(
+                    condition="positivity" if bad_pos[j] else "decrease",
+                    point=P[j].tolist(),
+                    V=float(V[j]),
+                    Vdot=None if Vdot is None else float(Vdot[j]),
+                    box_lo=boxes.lo[b].tolist(),
+                    box_hi=boxes.hi[b].tolist(),
+                    depth=int(boxes.depth[b]),
+                )
+            )
         return refuted
 
     def _sample_points(self, boxes: Boxes) -> tuple[np.ndarray, np.ndarray]:

@@ -52,8 +52,15 @@ from .onnx_spec import COVERED, default_opset, node_attributes
 RTOL = {code: rtol for code, (_, rtol) in FLOAT_TYPES.items()}
 
 
-def from_onnx(model: Any, dim: int | None = None, output: str | None = None, name: str | None = None,
-              check_box: Any = None, check_points: int = 256, seed: int = 0) -> Any:
+def from_onnx(
+    model: Any,
+    dim: int | None = None,
+    output: str | None = None,
+    name: str | None = None,
+    check_box: Any = None,
+    check_points: int = 256,
+    seed: int = 0,
+) -> Any:
     """The ``casadi.Function`` ``R^dim -> R^m`` that the ONNX graph computes on a batch of one row.
 
     Args:
@@ -82,15 +89,21 @@ def from_onnx(model: Any, dim: int | None = None, output: str | None = None, nam
     weights = {t.name: as_constant(onnx.numpy_helper.to_array(t)) for t in graph.initializer}
     inputs = [i for i in graph.input if i.name not in weights]
     if len(inputs) != 1:
-        raise InvalidInputError(f"from_onnx needs a graph with one input (the state); got {len(inputs)}: "
-                                f"{[i.name for i in inputs]}")
+        raise InvalidInputError(
+            f"from_onnx needs a graph with one input (the state); got {len(inputs)}: {[i.name for i in inputs]}"
+        )
     x_info, out_name = inputs[0], _output_name(graph, output)
     dim = _dimension(x_info, dim)
-    uncovered = [f"{n.op_type} (node {n.name!r}{', domain ' + repr(n.domain) if n.domain not in ('', 'ai.onnx') else ''})"
-                 for n in graph.node if n.op_type not in COVERED or n.domain not in ("", "ai.onnx")]
+    uncovered = [
+        f"{n.op_type} (node {n.name!r}{', domain ' + repr(n.domain) if n.domain not in ('', 'ai.onnx') else ''})"
+        for n in graph.node
+        if n.op_type not in COVERED or n.domain not in ("", "ai.onnx")
+    ]
     if uncovered:
-        raise UnsupportedOnnxError(f"from_onnx: {len(uncovered)} node{'s' if len(uncovered) > 1 else ''} not covered: "
-                                   f"{', '.join(uncovered)}; covered op types: {', '.join(COVERED)}")
+        raise UnsupportedOnnxError(
+            f"from_onnx: {len(uncovered)} node{'s' if len(uncovered) > 1 else ''} not covered: "
+            f"{', '.join(uncovered)}; covered op types: {', '.join(COVERED)}"
+        )
     opset = default_opset(onnx, proto)
     with faithful_sx():
         x = ca.SX.sym("x", dim, 1)
@@ -122,8 +135,9 @@ def _load(onnx: Any, model: Any) -> Any:
         try:
             return onnx.load(str(path))
         except Exception as exc:  # onnx raises DecodeError and friends, not one class
-            raise InvalidInputError(f"from_onnx: {str(path)!r} is not a readable ONNX file ({type(exc).__name__}: "
-                                    f"{str(exc)[:200]})") from exc
+            raise InvalidInputError(
+                f"from_onnx: {str(path)!r} is not a readable ONNX file ({type(exc).__name__}: {str(exc)[:200]})"
+            ) from exc
     raise InvalidInputError(f"from_onnx needs a path or an onnx.ModelProto; got {type(model).__name__}")
 
 
@@ -143,8 +157,10 @@ def _dimension(x_info: Any, dim: int | None) -> int:
     shape = x_info.type.tensor_type.shape.dim
     fixed = int(shape[-1].dim_value) if len(shape) and shape[-1].HasField("dim_value") else None
     if x_info.type.tensor_type.elem_type not in FLOAT_TYPES:
-        raise InvalidInputError(f"from_onnx: the input {x_info.name!r} must be a float tensor; got ONNX element type "
-                                f"{x_info.type.tensor_type.elem_type}")
+        raise InvalidInputError(
+            f"from_onnx: the input {x_info.name!r} must be a float tensor; got ONNX element type "
+            f"{x_info.type.tensor_type.elem_type}"
+        )
     if dim is None:
         if fixed is None:
             raise DimensionError(f"from_onnx: the input {x_info.name!r} has no fixed last axis; pass dim=")
@@ -177,24 +193,35 @@ def _run(onnx: Any, node: Any, values: dict[str, Any], dim: int, opset: int) -> 
     except UnsupportedOnnxError as exc:
         raise UnsupportedOnnxError(f"{exc} (node {node.name!r})") from None
     except (RuntimeError, IndexError, TypeError, ValueError, KeyError) as exc:  # casadi's and numpy's shape checks
-        raise DimensionError(f"from_onnx: cannot rebuild node {node.name!r} ({node.op_type}) on a (1, {dim}) input: "
-                             f"{str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__}") from exc
+        raise DimensionError(
+            f"from_onnx: cannot rebuild node {node.name!r} ({node.op_type}) on a (1, {dim}) input: "
+            f"{str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__}"
+        ) from exc
     values[node.output[0]] = result
 
 
-def _check(proto: Any, x_name: str, out_name: str, elem: int, fn: Any, dim: int, check_box: Any, n: int, seed: int,
-           rtol: float) -> None:
+def _check(
+    proto: Any, x_name: str, out_name: str, elem: int, fn: Any, dim: int, check_box: Any, n: int, seed: int, rtol: float
+) -> None:
     """Refuse the conversion where it differs from ONNX Runtime at random points of the box."""
-    (ort,) = require("onnxruntime", purpose="checking an ONNX file's conversion against ONNX Runtime",
-                     alternative="or pass check_points=0 to skip the check")
+    (ort,) = require(
+        "onnxruntime",
+        purpose="checking an ONNX file's conversion against ONNX Runtime",
+        alternative="or pass check_points=0 to skip the check",
+    )
     session = ort.InferenceSession(proto.SerializeToString(), providers=["CPUExecutionProvider"])
     X = sample_box(dim, check_box, n, seed).astype(FLOAT_TYPES[elem][0] if elem != 16 else np.float32)
-    ref = np.array([np.asarray(session.run([out_name], {x_name: X[i:i + 1]})[0], dtype=float).ravel() for i in range(len(X))])
+    ref = np.array(
+        [np.asarray(session.run([out_name], {x_name: X[i : i + 1]})[0], dtype=float).ravel() for i in range(len(X))]
+    )
     got = np.array(fn.map(len(X))(X.astype(np.float64).T), dtype=float).T
     if ref.shape != got.shape:
-        raise InvalidInputError(f"from_onnx: ONNX Runtime gives {ref.shape[1]} numbers per row, the rebuilt function "
-                                f"{got.shape[1]}")
+        raise InvalidInputError(
+            f"from_onnx: ONNX Runtime gives {ref.shape[1]} numbers per row, the rebuilt function {got.shape[1]}"
+        )
     i = first_mismatch(ref, got, rtol)
     if i is not None:
-        raise InvalidInputError(f"from_onnx: the rebuilt function differs from ONNX Runtime at x = {X[i].tolist()}: "
-                                f"ONNX Runtime {ref[i].tolist()}, CasADi {got[i].tolist()} (tolerance {rtol:g} relative)")
+        raise InvalidInputError(
+            f"from_onnx: the rebuilt function differs from ONNX Runtime at x = {X[i].tolist()}: "
+            f"ONNX Runtime {ref[i].tolist()}, CasADi {got[i].tolist()} (tolerance {rtol:g} relative)"
+        )

@@ -65,22 +65,41 @@ RTOL = 1e-9
 #: The layers covered, by exact class, with what is done with each constructor argument
 #: (``None``: read or irrelevant to the value; a value: only that one is covered).
 LAYER_ARGUMENTS: dict[type, dict[str, Any]] = {
-    torch.nn.Linear: {}, torch.nn.modules.linear.NonDynamicallyQuantizableLinear: {}, torch.nn.Tanh: {},
-    torch.nn.ReLU: {}, torch.nn.Sigmoid: {}, torch.nn.Softplus: {}, torch.nn.LeakyReLU: {}, torch.nn.ELU: {},
-    torch.nn.SiLU: {}, torch.nn.Softsign: {}, torch.nn.Hardtanh: {}, torch.nn.ReLU6: {}, torch.nn.Identity: {},
-    torch.nn.Flatten: {"start_dim": 1, "end_dim": -1}, torch.nn.Dropout: {},
+    torch.nn.Linear: {},
+    torch.nn.modules.linear.NonDynamicallyQuantizableLinear: {},
+    torch.nn.Tanh: {},
+    torch.nn.ReLU: {},
+    torch.nn.Sigmoid: {},
+    torch.nn.Softplus: {},
+    torch.nn.LeakyReLU: {},
+    torch.nn.ELU: {},
+    torch.nn.SiLU: {},
+    torch.nn.Softsign: {},
+    torch.nn.Hardtanh: {},
+    torch.nn.ReLU6: {},
+    torch.nn.Identity: {},
+    torch.nn.Flatten: {"start_dim": 1, "end_dim": -1},
+    torch.nn.Dropout: {},
 }
 LAYERS = tuple(sorted({t.__name__ for t in LAYER_ARGUMENTS} - {"NonDynamicallyQuantizableLinear"})) + (
-    "Sequential (traced through)",)
+    "Sequential (traced through)",
+)
 #: The functions and methods covered, by name.
-FUNCTION_NAMES = tuple(sorted(set(FUNCTIONS.values()) | {op for op, _ in OPERATORS.values()} | set(METHODS) | {
-    "getitem", "unsqueeze", "reshape", "view", "flatten", "squeeze"}))
+FUNCTION_NAMES = tuple(
+    sorted(
+        set(FUNCTIONS.values())
+        | {op for op, _ in OPERATORS.values()}
+        | set(METHODS)
+        | {"getitem", "unsqueeze", "reshape", "view", "flatten", "squeeze"}
+    )
+)
 _SHAPES = ("unsqueeze", "reshape", "view", "flatten", "squeeze")
 _VIEWS = ("getitem", *_SHAPES, "Identity", "Flatten", "Dropout")
 
 
-def from_torch(module: Any, dim: int, name: str = "torch_module", check_box: Any = None,
-               check_points: int = 256, seed: int = 0) -> Any:
+def from_torch(
+    module: Any, dim: int, name: str = "torch_module", check_box: Any = None, check_points: int = 256, seed: int = 0
+) -> Any:
     """The ``casadi.Function`` ``R^dim -> R^m`` that ``module`` computes on a batch of one row.
 
     Args:
@@ -103,13 +122,17 @@ def from_torch(module: Any, dim: int, name: str = "torch_module", check_box: Any
     if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
         raise DimensionError(f"from_torch needs the state dimension dim >= 1; got {dim!r}")
     if module.training and any(isinstance(m, torch.nn.Dropout) for m in module.modules()):
-        raise InvalidInputError("from_torch: the module holds Dropout and is in training mode (random); call module.eval()")
+        raise InvalidInputError(
+            "from_torch: the module holds Dropout and is in training mode (random); call module.eval()"
+        )
     m64 = copy.deepcopy(module).to(torch.float64).eval()
     try:
         graph = torch.fx.symbolic_trace(m64)
     except Exception as exc:
-        raise InvalidInputError(f"from_torch: torch.fx cannot trace {type(module).__name__} ({type(exc).__name__}: "
-                                f"{exc}); data-dependent control flow is not covered") from exc
+        raise InvalidInputError(
+            f"from_torch: torch.fx cannot trace {type(module).__name__} ({type(exc).__name__}: "
+            f"{exc}); data-dependent control flow is not covered"
+        ) from exc
     with faithful_sx():
         x = ca.SX.sym("x", int(dim), 1)
         out = _Converter(graph, int(dim)).run(x.T)
@@ -120,8 +143,11 @@ def from_torch(module: Any, dim: int, name: str = "torch_module", check_box: Any
         _check(m64, fn, int(dim), box, n, seed)
 
     check(check_box)
-    return tag_source(attach_recheck(fn, check), module_bytes(module, graph, int(dim)),
-                      "the torch module's weights and code (state_dict, class, traced graph)")
+    return tag_source(
+        attach_recheck(fn, check),
+        module_bytes(module, graph, int(dim)),
+        "the torch module's weights and code (state_dict, class, traced graph)",
+    )
 
 
 def module_bytes(module: Any, graph: Any, dim: int) -> bytes:
@@ -131,8 +157,11 @@ def module_bytes(module: Any, graph: Any, dim: int) -> bytes:
     graph's code (the calls, their keyword arguments and Python constants) and every entry of
     the ``state_dict`` as name, dtype, shape and raw little-endian bytes, in sorted order."""
     cls = type(module)
-    parts = [f"lyapcert-torch-module/1;{cls.__module__}.{cls.__qualname__};dim={dim}".encode(),
-             repr(module).encode(), graph.code.encode()]
+    parts = [
+        f"lyapcert-torch-module/1;{cls.__module__}.{cls.__qualname__};dim={dim}".encode(),
+        repr(module).encode(),
+        graph.code.encode(),
+    ]
     for name, t in sorted(module.state_dict().items()):
         a = t.detach().cpu().contiguous().numpy()
         parts.append(f"{name}:{a.dtype.str}:{a.shape}".encode())
@@ -160,8 +189,10 @@ class _Converter:
                 try:
                     self.values[node.name] = getattr(self, "_" + node.op)(node)
                 except (RuntimeError, IndexError, TypeError) as exc:  # casadi's shape checks, mostly
-                    raise DimensionError(f"from_torch: cannot rebuild node {node.name!r} ({node.op} {node.target}) on a "
-                                         f"(1, {self.dim}) input: {str(exc).splitlines()[0][:200]}") from exc
+                    raise DimensionError(
+                        f"from_torch: cannot rebuild node {node.name!r} ({node.op} {node.target}) on a "
+                        f"(1, {self.dim}) input: {str(exc).splitlines()[0][:200]}"
+                    ) from exc
         raise InvalidInputError("from_torch: the traced graph has no output")  # pragma: no cover
 
     def _arg(self, a: Any) -> Any:
@@ -180,8 +211,10 @@ class _Converter:
             later = [u for u in target.users if u is not node and self.order[u] > self.order[node]]
             if later or target.op == "get_attr":
                 by = f"read afterwards by {later[0].name!r}" if later else "a parameter or buffer"
-                raise UnsupportedTorchError(f"from_torch: {what} mutates {target.name!r}, {by}; in-place ops are "
-                                            f"covered only on tensors nothing reads later")
+                raise UnsupportedTorchError(
+                    f"from_torch: {what} mutates {target.name!r}, {by}; in-place ops are "
+                    f"covered only on tensors nothing reads later"
+                )
             target = target.args[0] if self._aliases(target) and target.args else None
 
     def _aliases(self, node: Any) -> bool:
@@ -209,15 +242,24 @@ class _Converter:
             raise UnsupportedTorchError(f"from_torch: {what} is not covered; covered layers: {', '.join(LAYERS)}")
         for attr, only in LAYER_ARGUMENTS[kind].items():
             if getattr(mod, attr) != only:
-                raise UnsupportedTorchError(f"from_torch: {what} with {attr}={getattr(mod, attr)!r} is not covered "
-                                            f"(only {only!r})")
+                raise UnsupportedTorchError(
+                    f"from_torch: {what} with {attr}={getattr(mod, attr)!r} is not covered (only {only!r})"
+                )
         if getattr(mod, "inplace", False):
             self._mutates(node, what)
         if isinstance(mod, torch.nn.Linear):
             y = ca.mtimes(x, ca.DM(mod.weight.detach().numpy().T))
             return y + _constant(mod.bias) if mod.bias is not None else y
-        simple: dict[str, Callable[[Any], Any]] = {"Tanh": ca.tanh, "ReLU": UNARY["relu"], "Sigmoid": sigmoid, "SiLU": UNARY["silu"],
-                  "Softsign": UNARY["softsign"], "Identity": lambda v: v, "Flatten": lambda v: v, "Dropout": lambda v: v}
+        simple: dict[str, Callable[[Any], Any]] = {
+            "Tanh": ca.tanh,
+            "ReLU": UNARY["relu"],
+            "Sigmoid": sigmoid,
+            "SiLU": UNARY["silu"],
+            "Softsign": UNARY["softsign"],
+            "Identity": lambda v: v,
+            "Flatten": lambda v: v,
+            "Dropout": lambda v: v,
+        }
         if kind.__name__ in simple:
             return simple[kind.__name__](x)
         if isinstance(mod, torch.nn.Softplus):
@@ -236,8 +278,10 @@ class _Converter:
         if target is operator.getitem:
             return _columns(args[0], args[1], what)
         if target not in FUNCTIONS and target not in OPERATORS:
-            raise UnsupportedTorchError(f"from_torch: {what} is not covered; covered functions and methods: "
-                                        f"{', '.join(FUNCTION_NAMES)}; layers: {', '.join(LAYERS)}")
+            raise UnsupportedTorchError(
+                f"from_torch: {what} is not covered; covered functions and methods: "
+                f"{', '.join(FUNCTION_NAMES)}; layers: {', '.join(LAYERS)}"
+            )
         op, bound = bind(target, args, kwargs, what)
         if bound.get("inplace"):
             self._mutates(node, what)
@@ -248,11 +292,18 @@ class _Converter:
         name, what = node.target, f"method .{node.target}()"
         in_place = name.endswith("_") and not name.startswith("_")
         base = name[:-1] if in_place else name
-        if base in _SHAPES and not in_place and _numel(args[0]) == 1 and not any(isinstance(a, torch.dtype) for a in args):
+        if (
+            base in _SHAPES
+            and not in_place
+            and _numel(args[0]) == 1
+            and not any(isinstance(a, torch.dtype) for a in args)
+        ):
             return args[0]
         if base not in METHODS:
-            raise UnsupportedTorchError(f"from_torch: {what} (args {[type(a).__name__ for a in args]}) is not covered; "
-                                        f"covered functions and methods: {', '.join(FUNCTION_NAMES)}")
+            raise UnsupportedTorchError(
+                f"from_torch: {what} (args {[type(a).__name__ for a in args]}) is not covered; "
+                f"covered functions and methods: {', '.join(FUNCTION_NAMES)}"
+            )
         if in_place:
             self._mutates(node, what)
         op, bound = bind(base, args, kwargs, what)
@@ -272,8 +323,9 @@ def _columns(v: Any, index: Any, what: str) -> Any:
         if not -k <= col < k:
             raise UnsupportedTorchError(f"from_torch: {what}: column {col} out of range for {k} columns")
         return v[0, col % k]
-    if isinstance(col, slice) and all(s is None or (isinstance(s, int) and not isinstance(s, bool))
-                                      for s in (col.start, col.stop, col.step)):
+    if isinstance(col, slice) and all(
+        s is None or (isinstance(s, int) and not isinstance(s, bool)) for s in (col.start, col.stop, col.step)
+    ):
         cols = list(range(k))[col]
         if not cols:
             raise UnsupportedTorchError(f"from_torch: {what}: the slice {col} keeps no column")
@@ -300,13 +352,18 @@ def _check(m64: Any, fn: Any, dim: int, check_box: Any, n: int, seed: int) -> No
         with torch.no_grad():
             ref = m64(torch.as_tensor(X)).reshape(X.shape[0], -1).numpy()
     except RuntimeError as exc:
-        raise InvalidInputError(f"from_torch: the module fails on a ({X.shape[0]}, {dim}) batch: "
-                                f"{str(exc).splitlines()[0][:200]}") from exc
+        raise InvalidInputError(
+            f"from_torch: the module fails on a ({X.shape[0]}, {dim}) batch: {str(exc).splitlines()[0][:200]}"
+        ) from exc
     got = np.array(fn.map(X.shape[0])(X.T)).T
     if ref.shape != got.shape:
-        raise InvalidInputError(f"from_torch: the module's output has {ref.shape[1]} entries per row, the rebuilt "
-                                f"function {got.shape[1]}; expected (batch,), (batch, 1) or (batch, m)")
+        raise InvalidInputError(
+            f"from_torch: the module's output has {ref.shape[1]} entries per row, the rebuilt "
+            f"function {got.shape[1]}; expected (batch,), (batch, 1) or (batch, m)"
+        )
     i = first_mismatch(ref, got, RTOL)
     if i is not None:
-        raise InvalidInputError(f"from_torch: the rebuilt function differs from the module at x = {X[i].tolist()}: "
-                                f"module {ref[i].tolist()}, CasADi {got[i].tolist()}")
+        raise InvalidInputError(
+            f"from_torch: the rebuilt function differs from the module at x = {X[i].tolist()}: "
+            f"module {ref[i].tolist()}, CasADi {got[i].tolist()}"
+        )

@@ -31,14 +31,26 @@ def _softplus(x: Any) -> Any:
 
 #: Elementwise ops of one input, by ONNX op type (with attributes: :func:`evaluate`).
 ELEMENTWISE: dict[str, Callable[[Any], Any]] = {
-    "Tanh": UNARY["tanh"], "Relu": UNARY["relu"], "Sigmoid": UNARY["sigmoid"], "Softplus": _softplus,
-    "Softsign": UNARY["softsign"], "Exp": UNARY["exp"], "Log": UNARY["log"], "Sqrt": UNARY["sqrt"],
-    "Abs": UNARY["abs"], "Neg": UNARY["neg"], "Sin": UNARY["sin"], "Cos": UNARY["cos"],
+    "Tanh": UNARY["tanh"],
+    "Relu": UNARY["relu"],
+    "Sigmoid": UNARY["sigmoid"],
+    "Softplus": _softplus,
+    "Softsign": UNARY["softsign"],
+    "Exp": UNARY["exp"],
+    "Log": UNARY["log"],
+    "Sqrt": UNARY["sqrt"],
+    "Abs": UNARY["abs"],
+    "Neg": UNARY["neg"],
+    "Sin": UNARY["sin"],
+    "Cos": UNARY["cos"],
     "Reciprocal": lambda v: 1.0 / v,
 }
 #: Elementwise ops of two inputs, with ONNX (numpy) broadcasting of a constant.
 BINARY: dict[str, Callable[[Any, Any], Any]] = {
-    "Add": lambda a, b: a + b, "Sub": lambda a, b: a - b, "Mul": lambda a, b: a * b, "Div": lambda a, b: a / b,
+    "Add": lambda a, b: a + b,
+    "Sub": lambda a, b: a - b,
+    "Mul": lambda a, b: a * b,
+    "Div": lambda a, b: a / b,
 }
 
 
@@ -101,11 +113,14 @@ def _pass_through(op: str, args: list, attrs: dict) -> Any:
     if op == "Dropout":
         mode = _optional(args, 2, np.asarray(False))
         if _symbolic(mode) or np.asarray(mode).size != 1 or bool(np.asarray(mode).reshape(())):
-            raise UnsupportedOnnxError("from_onnx: Dropout with training_mode not a constant false is not covered (random)")
+            raise UnsupportedOnnxError(
+                "from_onnx: Dropout with training_mode not a constant false is not covered (random)"
+            )
     if op == "Cast":
         if attrs["to"] not in FLOAT_TYPES:
-            raise UnsupportedOnnxError(f"from_onnx: Cast with to={attrs['to']} is not covered (float types "
-                                       f"{sorted(FLOAT_TYPES)} only)")
+            raise UnsupportedOnnxError(
+                f"from_onnx: Cast with to={attrs['to']} is not covered (float types {sorted(FLOAT_TYPES)} only)"
+            )
         if not _symbolic(v):
             return np.asarray(np.asarray(v).astype(FLOAT_TYPES[attrs["to"]][0]), dtype=np.float64)
     if op == "Flatten":
@@ -114,8 +129,9 @@ def _pass_through(op: str, args: list, attrs: dict) -> Any:
             axis = attrs["axis"] + a.ndim if attrs["axis"] < 0 else attrs["axis"]
             return a.reshape(int(np.prod(a.shape[:axis], dtype=np.int64)), -1)
         if attrs["axis"] != 1:
-            raise UnsupportedOnnxError(f"from_onnx: Flatten with axis={attrs['axis']} on the state is not covered "
-                                       f"(only axis 1)")
+            raise UnsupportedOnnxError(
+                f"from_onnx: Flatten with axis={attrs['axis']} on the state is not covered (only axis 1)"
+            )
     return v
 
 
@@ -133,7 +149,9 @@ def _row(c: np.ndarray, width: int) -> Any:
     if c.size == 1 and c.ndim <= 2:
         return float(c.reshape(()))
     if c.ndim > 2 or (c.ndim == 2 and c.shape[0] != 1) or c.shape[-1] not in (1, width):
-        raise UnsupportedOnnxError(f"from_onnx: a constant of shape {c.shape} against a (batch, {width}) tensor is not covered")
+        raise UnsupportedOnnxError(
+            f"from_onnx: a constant of shape {c.shape} against a (batch, {width}) tensor is not covered"
+        )
     return ca.DM(np.broadcast_to(c.reshape(1, -1), (1, width)))
 
 
@@ -147,7 +165,9 @@ def _binary(op: str, a: Any, b: Any) -> Any:
         return f(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
     if _symbolic(a) and _symbolic(b):
         if a.shape != b.shape and a.numel() != 1 and b.numel() != 1:
-            raise UnsupportedOnnxError(f"from_onnx: broadcasting a {a.shape} tensor against a {b.shape} one is not covered")
+            raise UnsupportedOnnxError(
+                f"from_onnx: broadcasting a {a.shape} tensor against a {b.shape} one is not covered"
+            )
         return f(a, b)
     if _symbolic(a):
         return f(a, _row(b, a.shape[1]))
@@ -186,7 +206,9 @@ def _gemm(op: str, args: list, attrs: dict) -> Any:
             beta = float(attrs["beta"])
             if _symbolic(c):
                 if c.shape != y.shape and c.numel() != 1:
-                    raise UnsupportedOnnxError(f"from_onnx: Gemm's C of shape {c.shape} against {y.shape} is not covered")
+                    raise UnsupportedOnnxError(
+                        f"from_onnx: Gemm's C of shape {c.shape} against {y.shape} is not covered"
+                    )
                 return y + beta * c
             c = beta * np.asarray(c, dtype=float)
             y = y + (_row(c, y.shape[1]) if _symbolic(y) else c)
@@ -226,7 +248,9 @@ def _concat(args: list, attrs: dict) -> Any:
     if not any(_symbolic(a) for a in args):
         return np.concatenate([np.asarray(a, dtype=float) for a in args], axis=attrs["axis"])
     if attrs["axis"] not in (1, -1):
-        raise UnsupportedOnnxError(f"from_onnx: Concat with axis={attrs['axis']} is not covered (only the feature axis)")
+        raise UnsupportedOnnxError(
+            f"from_onnx: Concat with axis={attrs['axis']} is not covered (only the feature axis)"
+        )
     parts = [a if _symbolic(a) else ca.DM(np.asarray(a, dtype=float).reshape(1, -1)) for a in args]
     return ca.horzcat(*parts)
 
@@ -240,8 +264,10 @@ def _gather(args: list, attrs: dict) -> Any:
     if not _symbolic(v):
         return np.take(np.asarray(v), idx, axis=axis)
     if axis not in (1, -1) or idx.ndim > 1:
-        raise UnsupportedOnnxError(f"from_onnx: Gather with axis={axis} and indices of shape {idx.shape} on the state is "
-                                   f"not covered (only constant scalar or 1-D indices on the feature axis)")
+        raise UnsupportedOnnxError(
+            f"from_onnx: Gather with axis={axis} and indices of shape {idx.shape} on the state is "
+            f"not covered (only constant scalar or 1-D indices on the feature axis)"
+        )
     k = v.shape[1]
     if idx.size and (idx.min() < -k or idx.max() >= k):
         raise UnsupportedOnnxError(f"from_onnx: Gather indices {idx.ravel().tolist()} out of range for {k} columns")
@@ -256,8 +282,10 @@ def slice_indices(n: int, start: int, end: int, step: int) -> list[int]:
     if step == 0:
         raise UnsupportedOnnxError("from_onnx: Slice with a step of 0 is not defined")
     if step < 0 and int(end) == 2**63 - 1:
-        raise UnsupportedOnnxError("from_onnx: Slice with a negative step and end INT64_MAX is not covered (the spec "
-                                   "reads it as an empty slice, ONNX Runtime as one to the first element)")
+        raise UnsupportedOnnxError(
+            "from_onnx: Slice with a negative step and end INT64_MAX is not covered (the spec "
+            "reads it as an empty slice, ONNX Runtime as one to the first element)"
+        )
     start, end = (int(v) + n if int(v) < 0 else int(v) for v in (start, end))
     if step > 0:
         start, end = min(max(start, 0), n), min(max(end, 0), n)
@@ -272,7 +300,9 @@ def _slice(args: list, attrs: dict) -> Any:
     params = args[1:5] if len(args) > 1 else [attrs.get("starts"), attrs.get("ends"), attrs.get("axes"), None]
     params = list(params) + [None] * (4 - len(params))
     if any(_symbolic(p) for p in params):
-        raise UnsupportedOnnxError("from_onnx: Slice with starts, ends, axes or steps computed from the state is not covered")
+        raise UnsupportedOnnxError(
+            "from_onnx: Slice with starts, ends, axes or steps computed from the state is not covered"
+        )
     starts, ends = (np.asarray(p, dtype=np.int64).ravel() for p in params[:2])
     axes = np.asarray(params[2], dtype=np.int64).ravel() if params[2] is not None else np.arange(len(starts))
     steps = np.asarray(params[3], dtype=np.int64).ravel() if params[3] is not None else np.ones(len(starts), np.int64)
@@ -282,8 +312,9 @@ def _slice(args: list, attrs: dict) -> Any:
             a = np.take(a, slice_indices(a.shape[int(ax)], int(st), int(en), int(sp)), axis=int(ax))
         return a
     if list(axes) not in ([1], [-1]):
-        raise UnsupportedOnnxError(f"from_onnx: Slice over axes {axes.tolist()} of the state is not covered (only the "
-                                   f"feature axis)")
+        raise UnsupportedOnnxError(
+            f"from_onnx: Slice over axes {axes.tolist()} of the state is not covered (only the feature axis)"
+        )
     cols = slice_indices(v.shape[1], int(starts[0]), int(ends[0]), int(steps[0]))
     if not cols:
         raise UnsupportedOnnxError("from_onnx: a Slice of the state that keeps no column is not covered")
@@ -297,7 +328,9 @@ def _reshape(op: str, args: list, attrs: dict) -> Any:
     if _symbolic(v):
         if v.numel() == 1:
             return v
-        raise UnsupportedOnnxError(f"from_onnx: {op} of a (batch, {v.shape[1]}) tensor is not covered (only of one number)")
+        raise UnsupportedOnnxError(
+            f"from_onnx: {op} of a (batch, {v.shape[1]}) tensor is not covered (only of one number)"
+        )
     a = np.asarray(v)
     if op == "Reshape":
         shape = [int(s) for s in np.asarray(args[1]).ravel()]

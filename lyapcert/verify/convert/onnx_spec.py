@@ -23,20 +23,41 @@ MIN_OPSET = 7
 HANDLED, REFUSED = "handled", "refused"
 _ONE_INPUT = {"inputs": ("input", "X")}
 _TWO_INPUTS = {"inputs": ("A", "B")}
-_REDUCE = {"attributes": {"axes": HANDLED, "keepdims": HANDLED, "noop_with_empty_axes": HANDLED},
-           "inputs": ("data", "axes")}
+_REDUCE = {
+    "attributes": {"axes": HANDLED, "keepdims": HANDLED, "noop_with_empty_axes": HANDLED},
+    "inputs": ("data", "axes"),
+}
 
 #: For each covered op type: its attributes (``handled`` or ``refused``) and the inputs it reads.
 SPEC: dict[str, dict[str, Any]] = {
-    **{op: _ONE_INPUT for op in ("Tanh", "Relu", "Sigmoid", "Softplus", "Softsign", "Exp", "Log", "Sqrt", "Abs",
-                                 "Neg", "Sin", "Cos", "Reciprocal", "Identity")},
+    **{
+        op: _ONE_INPUT
+        for op in (
+            "Tanh",
+            "Relu",
+            "Sigmoid",
+            "Softplus",
+            "Softsign",
+            "Exp",
+            "Log",
+            "Sqrt",
+            "Abs",
+            "Neg",
+            "Sin",
+            "Cos",
+            "Reciprocal",
+            "Identity",
+        )
+    },
     **{op: _TWO_INPUTS for op in ("Add", "Sub", "Mul", "Div")},
     "Pow": {"inputs": ("X", "Y")},
     "LeakyRelu": {"attributes": {"alpha": HANDLED}, "inputs": ("X",)},
     "Elu": {"attributes": {"alpha": HANDLED}, "inputs": ("X",)},
     "Clip": {"attributes": {"min": HANDLED, "max": HANDLED}, "inputs": ("input", "min", "max")},
-    "Gemm": {"attributes": {"alpha": HANDLED, "beta": HANDLED, "transA": HANDLED, "transB": HANDLED},
-             "inputs": ("A", "B", "C")},
+    "Gemm": {
+        "attributes": {"alpha": HANDLED, "beta": HANDLED, "transA": HANDLED, "transB": HANDLED},
+        "inputs": ("A", "B", "C"),
+    },
     "MatMul": _TWO_INPUTS,
     "ReduceSum": _REDUCE,
     "ReduceMean": _REDUCE,
@@ -45,15 +66,27 @@ SPEC: dict[str, dict[str, Any]] = {
     "Flatten": {"attributes": {"axis": HANDLED}, "inputs": ("input",)},
     # saturate and round_mode act on float8/float4 targets only, which Cast refuses.
     "Cast": {"attributes": {"to": HANDLED, "saturate": HANDLED, "round_mode": HANDLED}, "inputs": ("input",)},
-    "Constant": {"attributes": {"value": HANDLED, "value_float": HANDLED, "value_floats": HANDLED,
-                                "value_int": HANDLED, "value_ints": HANDLED, "sparse_value": REFUSED,
-                                "value_string": REFUSED, "value_strings": REFUSED}, "inputs": ()},
+    "Constant": {
+        "attributes": {
+            "value": HANDLED,
+            "value_float": HANDLED,
+            "value_floats": HANDLED,
+            "value_int": HANDLED,
+            "value_ints": HANDLED,
+            "sparse_value": REFUSED,
+            "value_string": REFUSED,
+            "value_strings": REFUSED,
+        },
+        "inputs": (),
+    },
     "Reshape": {"attributes": {"allowzero": HANDLED}, "inputs": ("data", "shape")},
     "Squeeze": {"attributes": {"axes": HANDLED}, "inputs": ("data", "axes")},
     "Unsqueeze": {"attributes": {"axes": HANDLED}, "inputs": ("data", "axes")},
     "Gather": {"attributes": {"axis": HANDLED}, "inputs": ("data", "indices")},
-    "Slice": {"attributes": {"starts": HANDLED, "ends": HANDLED, "axes": HANDLED},
-              "inputs": ("data", "starts", "ends", "axes", "steps")},
+    "Slice": {
+        "attributes": {"starts": HANDLED, "ends": HANDLED, "axes": HANDLED},
+        "inputs": ("data", "starts", "ends", "axes", "steps"),
+    },
 }
 #: Every op type covered.
 COVERED = tuple(sorted(SPEC))
@@ -64,8 +97,10 @@ def default_opset(onnx: Any, proto: Any) -> int:
     versions = [int(o.version) for o in proto.opset_import if o.domain in ("", "ai.onnx")]
     opset = max(versions) if versions else onnx.defs.onnx_opset_version()
     if opset < MIN_OPSET:
-        raise UnsupportedOnnxError(f"from_onnx: the model imports ONNX opset {opset}; opsets {MIN_OPSET} and later are "
-                                   f"covered (upgrade it with onnx.version_converter.convert_version)")
+        raise UnsupportedOnnxError(
+            f"from_onnx: the model imports ONNX opset {opset}; opsets {MIN_OPSET} and later are "
+            f"covered (upgrade it with onnx.version_converter.convert_version)"
+        )
     return opset
 
 
@@ -76,13 +111,18 @@ def node_attributes(onnx: Any, node: Any, opset: int) -> dict[str, Any]:
     output but the first (Dropout's mask)."""
     schema = onnx.defs.get_schema(node.op_type, opset, "")
     spec, where = SPEC[node.op_type], f"{node.op_type}-{schema.since_version}"
-    values = {name: onnx.helper.get_attribute_value(a.default_value)
-              for name, a in schema.attributes.items() if a.default_value.name}
+    values = {
+        name: onnx.helper.get_attribute_value(a.default_value)
+        for name, a in schema.attributes.items()
+        if a.default_value.name
+    }
     for a in node.attribute:
         rule = spec.get("attributes", {}).get(a.name)
         if a.name not in schema.attributes:
-            raise UnsupportedOnnxError(f"from_onnx: {where} has no attribute {a.name!r} in the ONNX spec "
-                                       f"(it defines {sorted(schema.attributes) or 'none'}); remove it")
+            raise UnsupportedOnnxError(
+                f"from_onnx: {where} has no attribute {a.name!r} in the ONNX spec "
+                f"(it defines {sorted(schema.attributes) or 'none'}); remove it"
+            )
         value = onnx.helper.get_attribute_value(a)
         if rule != HANDLED:
             raise UnsupportedOnnxError(f"from_onnx: {where} with {a.name}={_short(value)} is not covered")
@@ -94,8 +134,10 @@ def node_attributes(onnx: Any, node: Any, opset: int) -> dict[str, Any]:
             continue
         which = formal[min(k, len(formal) - 1)] if formal and (k < len(formal) or variadic) else None
         if which is None or which not in spec["inputs"]:
-            raise UnsupportedOnnxError(f"from_onnx: {where} input {k} ({which or 'beyond the spec'}: {name!r}) is not "
-                                       f"covered; inputs read: {list(spec['inputs'])}")
+            raise UnsupportedOnnxError(
+                f"from_onnx: {where} input {k} ({which or 'beyond the spec'}: {name!r}) is not "
+                f"covered; inputs read: {list(spec['inputs'])}"
+            )
     extra = [o for o in node.output[1:] if o]
     if extra:
         raise UnsupportedOnnxError(f"from_onnx: {where} output(s) {extra} beyond the first are not covered")

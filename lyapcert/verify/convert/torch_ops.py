@@ -52,9 +52,20 @@ def clamp(x: Any, lo: Any = None, hi: Any = None) -> Any:
 
 #: Elementwise functions of one tensor without parameters, by torch's names.
 UNARY: dict[str, Callable[[Any], Any]] = {
-    "tanh": ca.tanh, "sigmoid": sigmoid, "relu": lambda x: ca.fmax(x, 0), "exp": ca.exp, "log": ca.log,
-    "log1p": ca.log1p, "sqrt": ca.sqrt, "abs": ca.fabs, "sin": ca.sin, "cos": ca.cos, "square": lambda x: x * x,
-    "neg": lambda x: -x, "silu": lambda x: x * sigmoid(x), "softsign": lambda x: x / (1.0 + ca.fabs(x)),
+    "tanh": ca.tanh,
+    "sigmoid": sigmoid,
+    "relu": lambda x: ca.fmax(x, 0),
+    "exp": ca.exp,
+    "log": ca.log,
+    "log1p": ca.log1p,
+    "sqrt": ca.sqrt,
+    "abs": ca.fabs,
+    "sin": ca.sin,
+    "cos": ca.cos,
+    "square": lambda x: x * x,
+    "neg": lambda x: -x,
+    "silu": lambda x: x * sigmoid(x),
+    "softsign": lambda x: x / (1.0 + ca.fabs(x)),
 }
 
 HANDLED = "handled"
@@ -64,7 +75,8 @@ _INPLACE = {"input": HANDLED, "inplace": HANDLED}  # inplace: see the converter'
 #: or ``("only", value)``.
 ARGUMENTS: dict[str, dict[str, Any]] = {
     **{name: _IN for name in UNARY if name not in ("relu", "silu")},
-    "relu": _INPLACE, "silu": _INPLACE,
+    "relu": _INPLACE,
+    "silu": _INPLACE,
     "add": {"input": HANDLED, "other": HANDLED, "alpha": HANDLED},
     "sub": {"input": HANDLED, "other": HANDLED, "alpha": HANDLED},
     "mul": {"input": HANDLED, "other": HANDLED},
@@ -84,17 +96,32 @@ ARGUMENTS: dict[str, dict[str, Any]] = {
 
 #: Covered functions, by identity (never by name: a user function called ``relu`` is not torch's).
 FUNCTIONS: dict[Any, str] = {
-    **{getattr(torch, n): n for n in (*UNARY, "add", "sub", "mul", "div", "pow", "matmul", "clamp", "sum", "mean", "cat")
-       if n not in ("silu", "softsign")},
-    torch.true_divide: "div", torch.clip: "clamp",
-    F.relu: "relu", F.tanh: "tanh", F.sigmoid: "sigmoid", F.silu: "silu", F.softsign: "softsign",
-    F.softplus: "softplus", F.leaky_relu: "leaky_relu", F.elu: "elu", F.hardtanh: "hardtanh", F.linear: "linear",
+    **{
+        getattr(torch, n): n
+        for n in (*UNARY, "add", "sub", "mul", "div", "pow", "matmul", "clamp", "sum", "mean", "cat")
+        if n not in ("silu", "softsign")
+    },
+    torch.true_divide: "div",
+    torch.clip: "clamp",
+    F.relu: "relu",
+    F.tanh: "tanh",
+    F.sigmoid: "sigmoid",
+    F.silu: "silu",
+    F.softsign: "softsign",
+    F.softplus: "softplus",
+    F.leaky_relu: "leaky_relu",
+    F.elu: "elu",
+    F.hardtanh: "hardtanh",
+    F.linear: "linear",
 }
 #: Python operators (bound by their own signature ``(a, b)``), as the op of that meaning.
 OPERATORS: dict[Any, tuple[str, tuple[str, ...]]] = {
-    operator.add: ("add", ("input", "other")), operator.sub: ("sub", ("input", "other")),
-    operator.mul: ("mul", ("input", "other")), operator.truediv: ("div", ("input", "other")),
-    operator.pow: ("pow", ("input", "exponent")), operator.matmul: ("matmul", ("input", "other")),
+    operator.add: ("add", ("input", "other")),
+    operator.sub: ("sub", ("input", "other")),
+    operator.mul: ("mul", ("input", "other")),
+    operator.truediv: ("div", ("input", "other")),
+    operator.pow: ("pow", ("input", "exponent")),
+    operator.matmul: ("matmul", ("input", "other")),
     operator.neg: ("neg", ("input",)),
 }
 #: Covered tensor methods (``x.add(y)`` binds as ``torch.add(x, y)``); a trailing ``_`` is in place.
@@ -126,12 +153,19 @@ def bind(target: Any, args: list, kwargs: dict, what: str) -> tuple[str, dict[st
         else:
             op = FUNCTIONS[target]
         try:
-            norm = normalize_function(target, tuple(args), dict(kwargs), arg_types=tuple(_type_of(a) for a in args),
-                                      kwarg_types={k: _type_of(v) for k, v in kwargs.items()},
-                                      normalize_to_only_use_kwargs=True)
+            norm = normalize_function(
+                target,
+                tuple(args),
+                dict(kwargs),
+                arg_types=tuple(_type_of(a) for a in args),
+                kwarg_types={k: _type_of(v) for k, v in kwargs.items()},
+                normalize_to_only_use_kwargs=True,
+            )
         except Exception as exc:  # noqa: BLE001 (torch raises RuntimeError, TypeError, ValueError, ...)
-            raise UnsupportedTorchError(f"from_torch: {what}: its arguments do not bind to torch's signature "
-                                        f"({type(exc).__name__}: {str(exc).splitlines()[0][:160]})") from None
+            raise UnsupportedTorchError(
+                f"from_torch: {what}: its arguments do not bind to torch's signature "
+                f"({type(exc).__name__}: {str(exc).splitlines()[0][:160]})"
+            ) from None
         if norm is None:
             raise UnsupportedTorchError(f"from_torch: {what}: its arguments do not bind to torch's signature")
         bound = dict(norm.kwargs)
@@ -148,7 +182,9 @@ def _feature_axis(dim: Any, what: str) -> None:
     if isinstance(dim, (tuple, list)) and len(dim) == 1:
         dim = dim[0]
     if isinstance(dim, bool) or dim not in (-1, 1):
-        raise UnsupportedTorchError(f"from_torch: {what} over dim={dim!r} is not covered (only the feature axis, -1 or 1)")
+        raise UnsupportedTorchError(
+            f"from_torch: {what} over dim={dim!r} is not covered (only the feature axis, -1 or 1)"
+        )
 
 
 def _number(v: Any, what: str) -> float | None:
@@ -197,8 +233,9 @@ def apply(op: str, b: dict[str, Any], what: str) -> Any:
         return power(x, b["exponent"])
     if op == "matmul":
         if isinstance(b["other"], (ca.SX, ca.MX)):
-            raise UnsupportedTorchError(f"from_torch: {what} with the state as its right operand is not covered "
-                                        f"(only x @ W, W a constant)")
+            raise UnsupportedTorchError(
+                f"from_torch: {what} with the state as its right operand is not covered (only x @ W, W a constant)"
+            )
         return ca.mtimes(x, b["other"])
     if op in UNARY:
         return UNARY[op](x)

@@ -52,9 +52,11 @@ class TwinMismatch:
     n_compared: int
 
     def describe(self) -> str:
-        return (f"twin mismatch: {self.quantity} at x = {np.array2string(np.array(self.point), precision=6)} is "
-                f"{np.array2string(np.array(self.model), precision=6)} for the model but "
-                f"{np.array2string(np.array(self.twin), precision=6)} for its CasADi twin")
+        return (
+            f"twin mismatch: {self.quantity} at x = {np.array2string(np.array(self.point), precision=6)} is "
+            f"{np.array2string(np.array(self.model), precision=6)} for the model but "
+            f"{np.array2string(np.array(self.twin), precision=6)} for its CasADi twin"
+        )
 
 
 def nonfinite_tensors(*modules: Any) -> list[str]:
@@ -71,7 +73,10 @@ def nonfinite_tensors(*modules: Any) -> list[str]:
 def _defined_by_lyapcert(method: Any, name: str) -> bool:
     """Whether ``method`` (looked up on the field's class) is StableDynamics' own ``name``."""
     fn = getattr(method, "__func__", method)
-    return getattr(fn, "__module__", None) == "lyapcert.dynamics" and getattr(fn, "__qualname__", None) == f"StableDynamics.{name}"
+    return (
+        getattr(fn, "__module__", None) == "lyapcert.dynamics"
+        and getattr(fn, "__qualname__", None) == f"StableDynamics.{name}"
+    )
 
 
 def field_modifications(field: Any) -> list[str]:
@@ -80,8 +85,11 @@ def field_modifications(field: Any) -> list[str]:
     ``StableDynamics`` itself), and forward (pre-)hooks on it, on any submodule, or registered
     globally."""
     out = [f"{name} replaced on the instance" for name in FIELD_METHODS if name in vars(field)]
-    out += [f"{name} of {type(field).__name__} is not StableDynamics' own" for name in FIELD_METHODS
-            if name not in vars(field) and not _defined_by_lyapcert(inspect.getattr_static(type(field), name, None), name)]
+    out += [
+        f"{name} of {type(field).__name__} is not StableDynamics' own"
+        for name in FIELD_METHODS
+        if name not in vars(field) and not _defined_by_lyapcert(inspect.getattr_static(type(field), name, None), name)
+    ]
     for name, m in field.named_modules():
         hooks = len(m._forward_hooks) + len(m._forward_pre_hooks)
         if hooks:
@@ -183,8 +191,10 @@ def float64_margin(prob: Problem, X: np.ndarray) -> str:
     with np.errstate(divide="ignore", invalid="ignore"):
         bound = float(np.nanmax(err / rho)) if X.shape[0] else float("nan")
         seen = float(np.nanmax(excess / rho)) if X.shape[0] else float("nan")
-    return (f"float64 margin: Eq. 9 gives Vdot <= -rho in real arithmetic; the float64 field's rounding is at most "
-            f"{bound:.2g} rho on {X.shape[0]} samples (largest (Vdot + rho) / rho seen: {seen:.2g})")
+    return (
+        f"float64 margin: Eq. 9 gives Vdot <= -rho in real arithmetic; the float64 field's rounding is at most "
+        f"{bound:.2g} rho on {X.shape[0]} samples (largest (Vdot + rho) / rho seen: {seen:.2g})"
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -199,10 +209,12 @@ class Eq9Contradiction:
     n_compared: int
 
     def describe(self) -> str:
-        return (f"the proof contradicts the model: at x = {np.array2string(np.array(self.point), precision=6)} in a "
-                f"leaf proved by Eq. 9 the float64 field has Vdot + rho = {self.excess:.3g} (rho = {self.rho:.3g}), "
-                f"above its rounding bound {self.bound:.3g}; Eq. 9's guard or terms are not the field's "
-                f"({self.n_compared} proved points compared)")
+        return (
+            f"the proof contradicts the model: at x = {np.array2string(np.array(self.point), precision=6)} in a "
+            f"leaf proved by Eq. 9 the float64 field has Vdot + rho = {self.excess:.3g} (rho = {self.rho:.3g}), "
+            f"above its rounding bound {self.bound:.3g}; Eq. 9's guard or terms are not the field's "
+            f"({self.n_compared} proved points compared)"
+        )
 
 
 def eq9_contradiction(prob: Problem, X: np.ndarray) -> Eq9Contradiction | None:

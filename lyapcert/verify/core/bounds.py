@@ -30,8 +30,12 @@ from .problem import Guard, Problem, faithful_sx
 
 #: Codes of the bound that proved a condition on a box (:attr:`Boxes.routes`; 0: not proved).
 ROUTE_ENCLOSURE, ROUTE_MEAN_VALUE, ROUTE_EQ9, ROUTE_SECOND_ORDER = 1, 2, 3, 4
-ROUTE_NAMES = {ROUTE_ENCLOSURE: "enclosure", ROUTE_MEAN_VALUE: "mean_value", ROUTE_EQ9: "eq9",
-               ROUTE_SECOND_ORDER: "second_order"}
+ROUTE_NAMES = {
+    ROUTE_ENCLOSURE: "enclosure",
+    ROUTE_MEAN_VALUE: "mean_value",
+    ROUTE_EQ9: "eq9",
+    ROUTE_SECOND_ORDER: "second_order",
+}
 #: ``second_order="auto"`` keeps a second-order form whose program is at most this many times
 #: longer than the first-order function's, plus :data:`SECOND_ORDER_SIZE_SLACK` instructions (a
 #: quadratic's constant Hessian is enclosed once and costs nothing per box; a network's third
@@ -71,9 +75,18 @@ class Bounders:
     value: IntervalFunction | None = None
 
     @classmethod
-    def build(cls, prob: Problem, structural: tuple[Any, Any] | None, direct: bool, affine: bool, mean_value: bool,
-              smooth: bool, second_order: bool | str = False, value: bool = False,
-              domain: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[Bounders, int]:
+    def build(
+        cls,
+        prob: Problem,
+        structural: tuple[Any, Any] | None,
+        direct: bool,
+        affine: bool,
+        mean_value: bool,
+        smooth: bool,
+        second_order: bool | str = False,
+        value: bool = False,
+        domain: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> tuple[Bounders, int]:
         """The interval functions of ``prob``, and how many softplus terms of ``V`` were
         rewritten as ``log1p(exp(z))`` (``smooth``; the same function, a smooth derivative).
 
@@ -92,8 +105,18 @@ class Bounders:
             return cls._build(prob, structural, direct, affine, mean_value, smooth, second_order, value, domain)
 
     @classmethod
-    def _build(cls, prob: Problem, structural: tuple[Any, Any] | None, direct: bool, affine: bool, mean_value: bool,
-               smooth: bool, second_order: bool | str, value: bool, domain: Any) -> tuple[Bounders, int]:
+    def _build(
+        cls,
+        prob: Problem,
+        structural: tuple[Any, Any] | None,
+        direct: bool,
+        affine: bool,
+        mean_value: bool,
+        smooth: bool,
+        second_order: bool | str,
+        value: bool,
+        domain: Any,
+    ) -> tuple[Bounders, int]:
         x = prob.x
         V_expr, grad_expr = prob.V, prob.gradV
         n_softplus = 0
@@ -224,8 +247,9 @@ def _grad_sq_lower(G_lo: np.ndarray, G_hi: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ the second-order form
-def _taylor(name: str, F: Any, x: Any, second_order: bool | str, first: IntervalFunction | None,
-            domain: Any) -> TaylorFunction | None:
+def _taylor(
+    name: str, F: Any, x: Any, second_order: bool | str, first: IntervalFunction | None, domain: Any
+) -> TaylorFunction | None:
     """The second-order form's functions of ``F`` (``second_order`` True), none (False), or
     (``"auto"``) those whose program is short beside ``first``'s."""
     if not second_order:
@@ -233,8 +257,11 @@ def _taylor(name: str, F: Any, x: Any, second_order: bool | str, first: Interval
     if second_order == "auto" and first is not None and sum(first.op_counts.values()) > SECOND_ORDER_AUTO_MAX:
         return None
     t = TaylorFunction(name, F, x, domain)
-    if second_order == "auto" and first is not None and \
-            t.size > SECOND_ORDER_SIZE_RATIO * sum(first.op_counts.values()) + SECOND_ORDER_SIZE_SLACK:
+    if (
+        second_order == "auto"
+        and first is not None
+        and t.size > SECOND_ORDER_SIZE_RATIO * sum(first.op_counts.values()) + SECOND_ORDER_SIZE_SLACK
+    ):
         return None
     return t
 
@@ -265,7 +292,8 @@ class TaylorFunction:
         self.const_lo, self.const_hi = np.zeros(0), np.zeros(0)
         if domain is not None:
             r = IntervalFunction(ca.Function(name + "_domain", [x], [ca.vertcat(*entries)]))(
-                np.asarray(domain[0], dtype=float), np.asarray(domain[1], dtype=float))
+                np.asarray(domain[0], dtype=float), np.asarray(domain[1], dtype=float)
+            )
             lo, hi = r.lo[0][:, 0], r.hi[0][:, 0]
             ok = r.defined[0][:, 0] & r.continuous[0][:, 0] & np.isfinite(lo) & np.isfinite(hi)
             self.varying = ~(ok & (hi - lo <= CONSTANT_WIDTH * np.maximum(1.0, np.maximum(np.abs(lo), np.abs(hi)))))
@@ -300,13 +328,25 @@ class TaylorFunction:
         fc_lo, fc_hi = r.lo[0][0, B:], r.hi[0][0, B:]
         g_lo, g_hi = r.lo[1][:, B:], r.hi[1][:, B:]
         d_lo, d_hi = i_sub(lo.T, hi.T, c.T, c.T)
-        lower = np.maximum(*(second_order_lower(fc_lo, g_lo, g_hi, H_lo, H_hi, d_lo, d_hi, rot) for rot in (False, True)))
-        upper = np.minimum(*(second_order_upper(fc_hi, g_lo, g_hi, H_lo, H_hi, d_lo, d_hi, rot) for rot in (False, True)))
+        lower = np.maximum(
+            *(second_order_lower(fc_lo, g_lo, g_hi, H_lo, H_hi, d_lo, d_hi, rot) for rot in (False, True))
+        )
+        upper = np.minimum(
+            *(second_order_upper(fc_hi, g_lo, g_hi, H_lo, H_hi, d_lo, d_hi, rot) for rot in (False, True))
+        )
         return np.where(ok, lower, -np.inf), np.where(ok, upper, np.inf)
 
 
-def second_order_upper(fc_hi: np.ndarray, g_lo: np.ndarray, g_hi: np.ndarray, H_lo: np.ndarray, H_hi: np.ndarray,
-                       d_lo: np.ndarray, d_hi: np.ndarray, rotate: bool) -> np.ndarray:
+def second_order_upper(
+    fc_hi: np.ndarray,
+    g_lo: np.ndarray,
+    g_hi: np.ndarray,
+    H_lo: np.ndarray,
+    H_hi: np.ndarray,
+    d_lo: np.ndarray,
+    d_hi: np.ndarray,
+    rotate: bool,
+) -> np.ndarray:
     """An upper bound of ``F`` on each box ``c + [d]`` from its second-order Taylor form.
 
     Arguments: ``fc_hi`` ``(B,)``, an upper bound of ``F(c)`` at the box's centre ``c``; ``g``
@@ -342,14 +382,23 @@ def second_order_upper(fc_hi: np.ndarray, g_lo: np.ndarray, g_hi: np.ndarray, H_
     with np.errstate(all="ignore"):
         total = np.asarray(fc_hi, dtype=float) + 0.0
         for i in range(n):
-            total = round_up_sum(total + np.maximum(_parabola_max(h_hi[i], a[i], zeta[i]),
-                                                    _parabola_max(-h_lo[i], a[i], zeta[i])))
+            total = round_up_sum(
+                total + np.maximum(_parabola_max(h_hi[i], a[i], zeta[i]), _parabola_max(-h_lo[i], a[i], zeta[i]))
+            )
         total = round_up_sum(total + _remainder_upper(g_lo, g_hi, H_lo, H_hi, d_lo, d_hi, Q, 2.0 * a, rotate))
     return np.where(np.isnan(total), np.inf, total)
 
 
-def second_order_lower(fc_lo: np.ndarray, g_lo: np.ndarray, g_hi: np.ndarray, H_lo: np.ndarray, H_hi: np.ndarray,
-                       d_lo: np.ndarray, d_hi: np.ndarray, rotate: bool) -> np.ndarray:
+def second_order_lower(
+    fc_lo: np.ndarray,
+    g_lo: np.ndarray,
+    g_hi: np.ndarray,
+    H_lo: np.ndarray,
+    H_hi: np.ndarray,
+    d_lo: np.ndarray,
+    d_hi: np.ndarray,
+    rotate: bool,
+) -> np.ndarray:
     """A lower bound of ``F`` on each box: minus :func:`second_order_upper` of ``-F``."""
     return -second_order_upper(-fc_lo, -g_hi, -g_lo, -H_hi, -H_lo, d_lo, d_hi, rotate)
 
@@ -417,6 +466,7 @@ def _remainder_upper(g_lo, g_hi, H_lo, H_hi, d_lo, d_hi, Q, lam, rotate: bool) -
             acc = round_up_sum(acc + round_up(0.5 * rdd_hi[i, j]))
             acc = round_up_sum(acc + ged_hi[i, j])
     return acc
+
 
 def guard_upper_bound(guard: Guard, lo: np.ndarray, hi: np.ndarray, v_hi: np.ndarray) -> np.ndarray:
     """An upper bound of the guard ``G`` on each box, given an upper bound ``v_hi`` of ``V``:

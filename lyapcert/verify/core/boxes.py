@@ -115,7 +115,9 @@ class Boxes(BoxRows):
         )
 
     @classmethod
-    def grid(cls, lo: np.ndarray, hi: np.ndarray, count: int, n_conditions: int, scale: np.ndarray | None = None) -> Boxes:
+    def grid(
+        cls, lo: np.ndarray, hi: np.ndarray, count: int, n_conditions: int, scale: np.ndarray | None = None
+    ) -> Boxes:
         """The box ``[lo, hi]`` bisected breadth-first, as the branch and bound would
         (:meth:`widest_axes` with ``scale``), into the largest power of two ``<= count`` boxes."""
         boxes = cls.domain(lo, hi, n_conditions)

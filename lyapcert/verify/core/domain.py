@@ -56,8 +56,11 @@ def _valid(lo: np.ndarray, hi: np.ndarray) -> bool:
 
 def _two_arrays(domain: Any) -> bool:
     """``(lo, hi)`` given as two array objects (what code computes), not as nested numbers."""
-    return (isinstance(domain, (tuple, list)) and len(domain) == 2
-            and all(hasattr(b, "shape") and getattr(b, "ndim", 0) == 1 for b in domain))
+    return (
+        isinstance(domain, (tuple, list))
+        and len(domain) == 2
+        and all(hasattr(b, "shape") and getattr(b, "ndim", 0) == 1 for b in domain)
+    )
 
 
 def _corners(domain: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -74,15 +77,23 @@ def _corners(domain: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
     if a.shape == (n, 2) and n != 2:
         raise InvalidInputError(
             f"domain looks like {n} per-axis (lo, hi) pairs; the convention is (lo, hi), two arrays of length {n}. "
-            f"Write domain=Box.from_axes({a.tolist()}) for per-axis pairs, or domain=({a[:, 0].tolist()}, {a[:, 1].tolist()})")
+            f"Write domain=Box.from_axes({a.tolist()}) for per-axis pairs, or domain=({a[:, 0].tolist()}, {a[:, 1].tolist()})"
+        )
     if a.shape != (2, n):
         raise DimensionError(f"domain (lo, hi) must hold two arrays of length {n}; got an array of shape {a.shape}")
     lo, hi = a[0].copy(), a[1].copy()
-    if n == 2 and not _two_arrays(domain) and _valid(lo, hi) and _valid(a[:, 0], a[:, 1]) and not (np.array_equal(lo, a[:, 0]) and np.array_equal(hi, a[:, 1])):
+    if (
+        n == 2
+        and not _two_arrays(domain)
+        and _valid(lo, hi)
+        and _valid(a[:, 0], a[:, 1])
+        and not (np.array_equal(lo, a[:, 0]) and np.array_equal(hi, a[:, 1]))
+    ):
         raise InvalidInputError(
             f"domain {a.tolist()} is ambiguous: as (lo, hi) it is the box lo = {lo.tolist()}, hi = {hi.tolist()}; as "
             f"per-axis pairs it is lo = {a[:, 0].tolist()}, hi = {a[:, 1].tolist()}. Write Box(lo={lo.tolist()}, "
-            f"hi={hi.tolist()}) or Box.from_axes({a.tolist()}) (lyapcert.verify.Box)")
+            f"hi={hi.tolist()}) or Box.from_axes({a.tolist()}) (lyapcert.verify.Box)"
+        )
     return lo, hi
 
 
@@ -116,7 +127,9 @@ def resolve_domain(domain: Any, n: int, energy: Any, field: Any) -> tuple[np.nda
         return lo, hi, f"bounding box of the demonstrations {getattr(domain, 'name', '')!r} (margin 0.1)"
     lo, hi = _corners(domain, n)
     if lo.shape != (n,) or hi.shape != (n,):
-        raise DimensionError(f"domain (lo, hi) must hold two arrays of length {n}; got shapes {lo.shape} and {hi.shape}")
+        raise DimensionError(
+            f"domain (lo, hi) must hold two arrays of length {n}; got shapes {lo.shape} and {hi.shape}"
+        )
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
         raise InvalidInputError("domain bounds must be finite")
     if np.any(hi <= lo):

@@ -55,9 +55,13 @@ def equilibrium(prob: Problem, projected: bool) -> Equilibrium:
     zero = np.zeros((1, n))
     f_model = np.asarray(prob.recheck(zero)["f"], dtype=np.float64).reshape(n)
     if not np.all(f_model == 0):
-        return Equilibrium("refuted", "the model evaluated at x = 0 in float64", f"f(0) = {np.array2string(f_model, precision=6)}")
+        return Equilibrium(
+            "refuted", "the model evaluated at x = 0 in float64", f"f(0) = {np.array2string(f_model, precision=6)}"
+        )
     if projected and prob.field.center:  # structural (module docstring): the twin's interval is not needed
-        return _projected(prob, None, None, False, "the twin subtracts N(0) as its float64 value, exact up to that rounding")
+        return _projected(
+            prob, None, None, False, "the twin subtracts N(0) as its float64 value, exact up to that rounding"
+        )
     assert prob.f is not None  # recheck gave f above: there is a field
     F = IntervalFunction(ca.Function("f_at_target", [prob.x], [prob.f]))
     at0 = F(zero.T, zero.T)
@@ -74,8 +78,17 @@ def equilibrium(prob: Problem, projected: bool) -> Equilibrium:
     how = "interval of the twin's f at x = 0 and its continuity flag on [-h, h]^n, h = " + f"{CONTINUITY_BOX:g}"
     if exact and continuous:
         return Equilibrium("proved", how, "f(0) = 0 exactly; f continuous on the box")
-    return Equilibrium("open", how, ("f(0) not exactly 0 in real arithmetic" if not exact else
-                                     "continuity on the box not proved (a comparison or if_else undecided there)") + "; " + twin)
+    return Equilibrium(
+        "open",
+        how,
+        (
+            "f(0) not exactly 0 in real arithmetic"
+            if not exact
+            else "continuity on the box not proved (a comparison or if_else undecided there)"
+        )
+        + "; "
+        + twin,
+    )
 
 
 def _projected(prob: Problem, lo: Any, hi: Any, defined: bool, twin: str) -> Equilibrium:
@@ -83,12 +96,19 @@ def _projected(prob: Problem, lo: Any, hi: Any, defined: bool, twin: str) -> Equ
     if field.guard_mode != "relative":
         return Equilibrium("open", "Eq. 5 at the target", "the absolute guard: continuity at 0 not covered")
     if field.rho_mode != "energy":
-        return Equilibrium("open", "Eq. 5 at the target", "rho = rho_scale |x|^2: continuity at 0 needs V >= m |x|^2 "
-                           "near the target, not proved; " + twin)
+        return Equilibrium(
+            "open",
+            "Eq. 5 at the target",
+            "rho = rho_scale |x|^2: continuity at 0 needs V >= m |x|^2 near the target, not proved; " + twin,
+        )
     cont = "continuous at 0: |f| <= 2 |o| + rho_scale |x| / sqrt(gamma) (relative guard, rho = rho_scale V)"
     if field.center:
-        return Equilibrium("proved", "by construction: center=True gives o(x) = N(x) - N(0), so f(0) = o(0) = 0 "
-                           "(float64 model: exactly 0); " + cont, twin)
+        return Equilibrium(
+            "proved",
+            "by construction: center=True gives o(x) = N(x) - N(0), so f(0) = o(0) = 0 "
+            "(float64 model: exactly 0); " + cont,
+            twin,
+        )
     if defined and np.all(lo == 0) and np.all(hi == 0):
         return Equilibrium("proved", "interval of the twin's f at x = 0 (center=False); " + cont, "f(0) = 0 exactly")
     return Equilibrium("open", "center=False: f(0) = N(0), not exactly 0 in real arithmetic", twin)

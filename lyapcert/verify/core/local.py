@@ -58,7 +58,9 @@ def empty_run(n: int) -> LocalRun:
 class LocalSearch:
     """One NLP (objective to minimise, constraints) and its IPOPT solver."""
 
-    def __init__(self, x: Any, objective: Any, constraints: list[tuple[Any, float, float]], options: dict[str, Any], name: str) -> None:
+    def __init__(
+        self, x: Any, objective: Any, constraints: list[tuple[Any, float, float]], options: dict[str, Any], name: str
+    ) -> None:
         self.n = int(x.numel())
         g = ca.vertcat(*[c for c, _, _ in constraints]) if constraints else ca.DM.zeros(0, 1)
         if not isinstance(g, type(x)):
@@ -104,8 +106,11 @@ class LocalSearch:
         N = starts.shape[0]
         try:
             res = self.solver.map(N, "thread", 2)(
-                x0=starts.T, lbx=np.tile(lbx[:, None], N), ubx=np.tile(ubx[:, None], N),
-                lbg=np.tile(self.lbg[:, None], N), ubg=np.tile(self.ubg[:, None], N),
+                x0=starts.T,
+                lbx=np.tile(lbx[:, None], N),
+                ubx=np.tile(ubx[:, None], N),
+                lbg=np.tile(self.lbg[:, None], N),
+                ubg=np.tile(self.ubg[:, None], N),
             )
         except Exception as exc:
             return LocalRun(np.zeros((0, self.n)), 0, N, {f"exception: {type(exc).__name__}": N})
@@ -121,8 +126,15 @@ class LocalSearch:
         kkt, gr, g = (np.array(o, dtype=float) for o in self._kkt.map(N)(X.T, lam_g, lam_x))
         kkt, gr = kkt.ravel(), gr.ravel()
         g = g.reshape(-1, N)
-        feas = np.all((g >= self.lbg[:, None] - 1e-6 * (1 + np.abs(self.lbg[:, None]))) &
-                      (g <= self.ubg[:, None] + 1e-6 * (1 + np.abs(self.ubg[:, None]))), axis=0) if g.size else np.ones(N, bool)
+        feas = (
+            np.all(
+                (g >= self.lbg[:, None] - 1e-6 * (1 + np.abs(self.lbg[:, None])))
+                & (g <= self.ubg[:, None] + 1e-6 * (1 + np.abs(self.ubg[:, None]))),
+                axis=0,
+            )
+            if g.size
+            else np.ones(N, bool)
+        )
         conv = np.isfinite(kkt) & (kkt <= 1e-6 * np.maximum(1.0, gr)) & feas & np.all(np.isfinite(X), axis=1)
         ok = int(conv.sum())
         statuses: dict[str, int] = {}

@@ -121,8 +121,14 @@ def _finish(ax: Any, frame: Frame, lo: np.ndarray, hi: np.ndarray, title: str) -
     return ax
 
 
-def _draw_model(ax: Any, frame: Frame, terms_at: Callable[[np.ndarray], dict[str, np.ndarray]], lo: np.ndarray,
-                hi: np.ndarray, resolution: int) -> None:
+def _draw_model(
+    ax: Any,
+    frame: Frame,
+    terms_at: Callable[[np.ndarray], dict[str, np.ndarray]],
+    lo: np.ndarray,
+    hi: np.ndarray,
+    resolution: int,
+) -> None:
     """Filled level sets of ``V`` at its quantiles and, with a field, its streamlines."""
     xs, ys = np.linspace(lo[0], hi[0], resolution), np.linspace(lo[1], hi[1], resolution)
     X, Y = np.meshgrid(xs, ys)
@@ -153,8 +159,17 @@ def plot_audit(report: Any, ax: Any = None, resolution: int = 150, demos: Any = 
             continue
         marker, colour = STYLES.get(name, ("o", "red"))
         P = frame.points(np.array([c.point for c in cexs]))
-        ax.scatter(P[:, 0], P[:, 1], marker=marker, c=colour, s=46, edgecolors="white", linewidths=0.8, zorder=7,
-                   label=f"{name} ({report.results[name].n_counterexamples})")
+        ax.scatter(
+            P[:, 0],
+            P[:, 1],
+            marker=marker,
+            c=colour,
+            s=46,
+            edgecolors="white",
+            linewidths=0.8,
+            zorder=7,
+            label=f"{name} ({report.results[name].n_counterexamples})",
+        )
     return _finish(ax, frame, lo, hi, f"audit: {report.verdict}")
 
 
@@ -176,7 +191,9 @@ def plot_certificate(report: Any, statuses: tuple[str, ...], ax: Any = None, dem
             if not sel.size:
                 continue
             rects = [mpatches.Rectangle(L[i], *(H[i] - L[i])) for i in sel]
-            ax.add_collection(PatchCollection(rects, facecolor=STATUS_COLOURS[name], edgecolor="k", linewidth=0.15, alpha=0.8))
+            ax.add_collection(
+                PatchCollection(rects, facecolor=STATUS_COLOURS[name], edgecolor="k", linewidth=0.15, alpha=0.8)
+            )
             ax.plot([], [], "s", color=STATUS_COLOURS[name], label=f"{name} ({sel.size} boxes)")
     else:
         for ob in report.open_boxes:
@@ -185,5 +202,7 @@ def plot_certificate(report: Any, statuses: tuple[str, ...], ax: Any = None, dem
     _draw_domain(ax, frame, lo, hi, report.r_min, ball="k", legend="k")
     if report.counterexamples:
         P = frame.points(np.array([c.point for c in report.counterexamples]))
-        ax.scatter(P[:, 0], P[:, 1], marker="x", c="k", s=30, zorder=7, label=f"counterexamples ({report.n_counterexamples})")
+        ax.scatter(
+            P[:, 0], P[:, 1], marker="x", c="k", s=30, zorder=7, label=f"counterexamples ({report.n_counterexamples})"
+        )
     return _finish(ax, frame, lo, hi, f"certify: {report.verdict}")

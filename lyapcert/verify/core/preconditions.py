@@ -64,8 +64,10 @@ def projected_field_check(prob: Problem) -> tuple[bool, str]:
     if prob.guard is None or not (f.rho_scale > 0 and f.guard > 0 and f.rho_mode in RHO_MODES):
         return False, "rho_scale and guard must be > 0"
     if f.rho_scale < RHO_SCALE_MIN:
-        return False, (f"rho_scale = {f.rho_scale:g} < {RHO_SCALE_MIN:g}: float64 rounding of Eq. 5 can exceed rho, so "
-                       "Eq. 9's real-arithmetic identity says little about the float64 field")
+        return False, (
+            f"rho_scale = {f.rho_scale:g} < {RHO_SCALE_MIN:g}: float64 rounding of Eq. 5 can exceed rho, so "
+            "Eq. 9's real-arithmetic identity says little about the float64 field"
+        )
     return True, ""
 
 
@@ -73,8 +75,10 @@ def smoothness_of(energy: Any) -> tuple[str | None, str]:
     """``(smoothness, who says so)`` of an energy: a lyapcert Energy's own claim, else ``(None, ...)``."""
     if isinstance(energy, Energy):
         act = energy.config.get("activation")
-        return energy.smoothness, (f"{type(energy).__name__}.smoothness = {energy.smoothness!r}, the instance's own claim "
-                                   "from its options" + ("" if act is None else f" (activation = {act!r})"))
+        return energy.smoothness, (
+            f"{type(energy).__name__}.smoothness = {energy.smoothness!r}, the instance's own claim "
+            "from its options" + ("" if act is None else f" (activation = {act!r})")
+        )
     return None, "no smoothness claim (not a lyapcert Energy)"
 
 
@@ -94,11 +98,14 @@ def smoothness_check(prob: Problem, who: str) -> list[str]:
             raise MissingCapabilityError(
                 f"{who}: the field is Eq. 5 on an energy that is only {s} ({said}): gradV jumps, so the field does, and "
                 "no decrease along its solutions follows from Eq. 9 or from gradV . f; certify V > 0 alone "
-                f"(field=None), or refit with a smooth activation (e.g. activation='tanh')")
+                f"(field=None), or refit with a smooth activation (e.g. activation='tanh')"
+            )
     s, said = smoothness_of(prob.energy)
     if s is not None and not at_least(s, "C1"):
-        notes.append(f"smoothness: V is only {s} ({said}); the decrease is proved for every element of the interval "
-                     "of gradV, which holds Clarke's generalised gradient (nonsmooth Lyapunov theorem, V locally Lipschitz)")
+        notes.append(
+            f"smoothness: V is only {s} ({said}); the decrease is proved for every element of the interval "
+            "of gradV, which holds Clarke's generalised gradient (nonsmooth Lyapunov theorem, V locally Lipschitz)"
+        )
     elif s is not None:
         notes.append(f"smoothness: V in C1 away from the target ({said})")
     return notes
@@ -106,12 +113,16 @@ def smoothness_check(prob: Problem, who: str) -> list[str]:
 
 def converted(prob: Problem) -> list[tuple[str, Any]]:
     """``(what, function)`` for the energy and field that carry a converter's check."""
-    return [(what, obj) for what, obj in (("energy", prob.energy), ("field", prob.field))
-            if obj is not None and getattr(obj, RECHECK_ATTRIBUTE, None) is not None]
+    return [
+        (what, obj)
+        for what, obj in (("energy", prob.energy), ("field", prob.field))
+        if obj is not None and getattr(obj, RECHECK_ATTRIBUTE, None) is not None
+    ]
 
 
-def recheck_conversions(prob: Problem, lo: np.ndarray, hi: np.ndarray, who: str,
-                        points: int = RECHECK_POINTS, seed: int = 1) -> list[str]:
+def recheck_conversions(
+    prob: Problem, lo: np.ndarray, hi: np.ndarray, who: str, points: int = RECHECK_POINTS, seed: int = 1
+) -> list[str]:
     """Re-check the converted energy and field on the box ``[lo, hi]`` (module docstring);
     the report's notes.
 
@@ -124,17 +135,24 @@ def recheck_conversions(prob: Problem, lo: np.ndarray, hi: np.ndarray, who: str,
         try:
             recheck(fn, (np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)), points=points, seed=seed)
         except LyapcertError as exc:
-            raise InvalidInputError(f"{who}: the converted {what} was re-checked against its source on the box {box} "
-                                    f"before any proof: {exc}; nothing is certified (convert it again with "
-                                    "check_box set to this box to see the point, and report the misread op)") from exc
-        notes.append(f"conversion: the converted {what} equals its source at {points} random points of the box {box} "
-                     "(a sample: the op-by-op reading is the argument)")
+            raise InvalidInputError(
+                f"{who}: the converted {what} was re-checked against its source on the box {box} "
+                f"before any proof: {exc}; nothing is certified (convert it again with "
+                "check_box set to this box to see the point, and report the misread op)"
+            ) from exc
+        notes.append(
+            f"conversion: the converted {what} equals its source at {points} random points of the box {box} "
+            "(a sample: the op-by-op reading is the argument)"
+        )
     return notes
+
 
 def refuse_nonfinite_weights(prob: Problem) -> None:
     """Raise if any weight of the energy or the field is NaN or inf (a diverged training)."""
     bad = nonfinite_tensors(prob.energy, prob.field)
     if bad:
         shown = ", ".join(bad[:5]) + (f" and {len(bad) - 5} more" if len(bad) > 5 else "")
-        raise InvalidInputError(f"the model has non-finite weights ({shown}); a certificate of it would be about "
-                                "numbers it does not compute")
+        raise InvalidInputError(
+            f"the model has non-finite weights ({shown}); a certificate of it would be about "
+            "numbers it does not compute"
+        )

@@ -120,7 +120,9 @@ def _describe(obj: Any) -> str:
 
 def _function_dim(fn: Any, what: str) -> int:
     if fn.n_in() != 1:
-        raise InvalidInputError(f"the {what} casadi.Function must have exactly one input x; {fn.name()!r} has {fn.n_in()}")
+        raise InvalidInputError(
+            f"the {what} casadi.Function must have exactly one input x; {fn.name()!r} has {fn.n_in()}"
+        )
     if fn.n_out() < 1:
         raise InvalidInputError(f"the {what} casadi.Function {fn.name()!r} has no output")
     return int(fn.numel_in(0))
@@ -184,7 +186,11 @@ class Problem:
         with faithful_sx():
             self.V = _output_expr(energy, x, 1, "energy", "a lyapcert Energy", "be scalar (R^n -> R)")
             self.gradV = ca.gradient(self.V, x)
-            self.f = _output_expr(field, x, n, "field", "a StableDynamics", f"map R^{n} -> R^{n}") if field is not None else None
+            self.f = (
+                _output_expr(field, x, n, "field", "a StableDynamics", f"map R^{n} -> R^{n}")
+                if field is not None
+                else None
+            )
             self.Vdot = ca.dot(self.gradV, self.f) if self.f is not None else None
         self.guard = Guard.of(field) if field is not None and not _is_casadi_function(field) else None
         outs = [self.V, self.gradV] + ([self.f, self.Vdot] if self.f is not None else [])
@@ -253,7 +259,9 @@ class Problem:
         if backend not in ("auto", "torch", "casadi"):
             raise InvalidInputError(f"grid backend must be 'auto', 'torch' or 'casadi', got {backend!r}")
         if backend == "torch" and not self.torch_available:
-            raise InvalidInputError("the torch grid backend needs a lyapcert Energy and a StableDynamics field (or none)")
+            raise InvalidInputError(
+                "the torch grid backend needs a lyapcert Energy and a StableDynamics field (or none)"
+            )
         if backend == "auto":
             backend = "torch" if self.torch_available else "casadi"
         if backend == "torch":
@@ -267,7 +275,9 @@ class Problem:
         chunk = max(1, min(chunk, N))
         key = (chunk, mode)
         if key not in self._maps:
-            self._maps[key] = self.terms_function.map(chunk, mode, 2) if mode == "thread" else self.terms_function.map(chunk, mode)
+            self._maps[key] = (
+                self.terms_function.map(chunk, mode, 2) if mode == "thread" else self.terms_function.map(chunk, mode)
+            )
         F = self._maps[key]
         parts: list[list[np.ndarray]] = [[] for _ in range(self.terms_function.n_out())]
         for start in range(0, N, chunk):

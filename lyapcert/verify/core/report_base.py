@@ -148,8 +148,11 @@ def text_footer(notes: list[str], seconds: float, timings: dict[str, float], ver
     lines: list[str] = []
     if notes:
         lines += ["", "notes:"] + [f"  - {n}" for n in notes]
-    lines += ["", f"wall time: {seconds:.2f} s ({', '.join(f'{k} {v:.2f} s' for k, v in timings.items())})",
-              f"verdict: {verdict}"]
+    lines += [
+        "",
+        f"wall time: {seconds:.2f} s ({', '.join(f'{k} {v:.2f} s' for k, v in timings.items())})",
+        f"verdict: {verdict}",
+    ]
     return lines
 
 
@@ -175,8 +178,10 @@ def read_json_file(path: str | Path, what: str = "report", fix: str = "re-run th
     try:
         return json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:
-        raise ModelFileError(f"the {what} {path} is not complete JSON ({len(raw)} bytes; "
-                             f"{' '.join(str(exc).split())[:120]}: truncated or corrupt?); {fix}") from None
+        raise ModelFileError(
+            f"the {what} {path} is not complete JSON ({len(raw)} bytes; "
+            f"{' '.join(str(exc).split())[:120]}: truncated or corrupt?); {fix}"
+        ) from None
 
 
 # ----------------------------------------------------------------------------- binding
@@ -237,11 +242,15 @@ def check_binding(report_sha: str | None, model_sha: str | None, source: Any, co
     if report_sha is not None and report_sha == model_sha:
         return
     if report_sha is None:
-        raise StaleReportError(f"{source} is not bound to any model (no model_sha256: written before lyapcert "
-                               f"recorded it, or about an object without weights), the model is {short(model_sha)}; "
-                               f"make a fresh report: {command}")
-    raise StaleReportError(f"{source} is about model {short(report_sha)}, not the model at hand ({short(model_sha)}); "
-                           f"make a fresh report: {command}")
+        raise StaleReportError(
+            f"{source} is not bound to any model (no model_sha256: written before lyapcert "
+            f"recorded it, or about an object without weights), the model is {short(model_sha)}; "
+            f"make a fresh report: {command}"
+        )
+    raise StaleReportError(
+        f"{source} is about model {short(report_sha)}, not the model at hand ({short(model_sha)}); "
+        f"make a fresh report: {command}"
+    )
 
 
 @record(kw_only=True)
@@ -379,14 +388,23 @@ class Report(Record, ABC):
     def save_text(self, path: str | Path) -> Path:
         return write_text(path, self.to_text() + "\n")
 
-    def save_plot(self, path: str | Path, formats: Any = None, dpi: float | None = None, demos: Any = None) -> list[Path]:
+    def save_plot(
+        self, path: str | Path, formats: Any = None, dpi: float | None = None, demos: Any = None
+    ) -> list[Path]:
         """Write :meth:`plot`'s figure (with ``demos``: in the data's units) to ``path`` in each
         of ``formats`` (:func:`lyapcert.plotting.save_figure`); returns the paths written."""
         figure = self.plot() if demos is None else self.plot(demos=demos)
         return save_figure(figure, path, formats, dpi=dpi)
 
-    def save(self, out_dir: str | Path, figure: bool = True, *, figure_formats: Any = None, demos: Any = None,
-             **json_options: Any) -> dict[str, Path]:
+    def save(
+        self,
+        out_dir: str | Path,
+        figure: bool = True,
+        *,
+        figure_formats: Any = None,
+        demos: Any = None,
+        **json_options: Any,
+    ) -> dict[str, Path]:
         """Write ``<FILE_STEM>.json`` (``json_options``: see :meth:`save_json`) and, in 2-D with
         ``figure``, the figure ``<FILE_STEM>.png`` (or each of ``figure_formats``, such as
         ``"png,pdf"``; drawn in the data's units with ``demos``) into ``out_dir``; returns the

@@ -1,2 +1,1 @@
-"""The audit (:func:`lyapcert.verify.audit`): a search for counterexamples, not a proof.
-"""
+"""The audit (:func:`lyapcert.verify.audit`): a search for counterexamples, not a proof."""

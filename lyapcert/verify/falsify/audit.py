@@ -90,8 +90,12 @@ def audit(energy: Any, field: Any = None, domain: Any = None, **options: Any) ->
     st = _prepare(energy, field, domain, check_options(options))
     st.timings["setup"] = time.perf_counter() - t_start
     _evaluate_grid(st)
-    for stage, run in (("exact", _exact_checks), ("samples", _sample_shells), ("local", _local_searches),
-                       ("recheck", _recheck)):
+    for stage, run in (
+        ("exact", _exact_checks),
+        ("samples", _sample_shells),
+        ("local", _local_searches),
+        ("recheck", _recheck),
+    ):
         t0 = time.perf_counter()
         run(st)
         st.timings[stage] = time.perf_counter() - t0
@@ -168,12 +172,16 @@ def _prepare(energy: Any, field: Any, domain: Any, opt: dict[str, Any]) -> _Audi
     if np.any(lo > 0) or np.any(hi < 0):
         notes.append("the box does not contain the target (origin); the audit still treats the origin as the target")
     if prob.torch_energy and str(prob.energy.dtype) != "torch.float64":
-        notes.append(f"the energy's dtype is {prob.energy.dtype}: the grid and the re-checks run in that precision, not float64")
+        notes.append(
+            f"the energy's dtype is {prob.energy.dtype}: the grid and the re-checks run in that precision, not float64"
+        )
     if domain_rule != "given":
         notes.append(f"domain: {domain_rule}")
     far_radius = opt["far_factor"] * float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))))  # farthest corner
-    results = {c: ConditionResult(name=c, **C.describe(c, tol, r_min, opt["far_factor"], prob.guard))
-               for c in select_conditions(opt["conditions"], prob)}
+    results = {
+        c: ConditionResult(name=c, **C.describe(c, tol, r_min, opt["far_factor"], prob.guard))
+        for c in select_conditions(opt["conditions"], prob)
+    }
     return _AuditState(opt, tol, rng, prob, lo, hi, domain_rule, r_min, r_rule, far_radius, results, notes)
 
 
@@ -197,18 +205,27 @@ def _evaluate_grid(st: _AuditState) -> None:
     finite = _all_finite(terms, prob.has_field)
     st.grid = _Grid(X, terms, outside, finite, cover["spacing"], cover["start_distance"])
     st.sc = C.measure_scales(X[finite], {k: v[finite] for k, v in terms.items()}, outside[finite])
-    st.grid_info = {"points": int(X.shape[0]), **{k: v for k, v in cover.items() if k != "start_distance"},
-                    "backend": backend, "seconds": seconds, "points_per_second": X.shape[0] / max(seconds, 1e-12),
-                    "outside_ball": int(outside.sum())}
+    st.grid_info = {
+        "points": int(X.shape[0]),
+        **{k: v for k, v in cover.items() if k != "start_distance"},
+        "backend": backend,
+        "seconds": seconds,
+        "points_per_second": X.shape[0] / max(seconds, 1e-12),
+        "outside_ball": int(outside.sum()),
+    }
     if cover["sampling"] == "sobol":
         m = int(np.floor(st.opt["budget"] ** (1.0 / prob.n) + 1e-9))
-        st.notes.append(f"grid stage: {X.shape[0]} scrambled Sobol points (seed {st.opt['seed']}) instead of a regular "
-                        f"grid, which would have {m} point(s) per axis in {prob.n} dimensions (only the box's corners)")
+        st.notes.append(
+            f"grid stage: {X.shape[0]} scrambled Sobol points (seed {st.opt['seed']}) instead of a regular "
+            f"grid, which would have {m} point(s) per axis in {prob.n} dimensions (only the box's corners)"
+        )
     if backend == "torch":
         twin_diff = _twin_difference(st)
         st.grid_info["twin_max_rel_diff"] = twin_diff
         if twin_diff > 1e-8:
-            st.notes.append(f"the CasADi twin differs from the torch model by up to {twin_diff:.2g} (relative); IPOPT searches the twin, every reported point is re-checked with the torch model")
+            st.notes.append(
+                f"the CasADi twin differs from the torch model by up to {twin_diff:.2g} (relative); IPOPT searches the twin, every reported point is re-checked with the torch model"
+            )
 
 
 def _twin_difference(st: _AuditState) -> float:
@@ -350,8 +367,16 @@ def _box_objective(st: _AuditState, name: str, r2: Any) -> Any:
     return ca.dot(prob.gradV, prob.gradV) / sc.G**2
 
 
-def _search(st: _AuditState, name: str, objective: Any, constraints: list[tuple[Any, float, float]],
-            starts: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, x: Any = None) -> None:
+def _search(
+    st: _AuditState,
+    name: str,
+    objective: Any,
+    constraints: list[tuple[Any, float, float]],
+    starts: np.ndarray,
+    lbx: np.ndarray,
+    ubx: np.ndarray,
+    x: Any = None,
+) -> None:
     """One NLP in ``x`` (default the problem's symbol) from ``starts``; its final iterates
     join the condition's."""
     if not starts.shape[0]:  # nothing to start from (e.g. every start on the other piece of Eq. 5)
@@ -372,7 +397,9 @@ def _search_decrease(st: _AuditState, starts: np.ndarray, r2: Any) -> None:
     if pieces is None:
         _search(st, "decrease", -prob.vdot_expr() / (nu * r2), [(r2, r_min**2, np.inf)], starts, lo, hi)
         if prob.torch_field:
-            st.notes.append("decrease: the StableDynamics structure could not be rebuilt; searched Vdot directly (kinked at the projection switch)")
+            st.notes.append(
+                "decrease: the StableDynamics structure could not be rebuilt; searched Vdot directly (kinked at the projection switch)"
+            )
         return
     xp = pieces["x"]
     r2p = ca.dot(xp, xp)
@@ -381,8 +408,26 @@ def _search_decrease(st: _AuditState, starts: np.ndarray, r2: Any) -> None:
         return
     sw = ca.Function("switch", [xp], [pieces["switch"]])
     active = np.array(sw.map(starts.shape[0])(np.clip(starts, lo, hi).T), dtype=float).ravel() >= 0
-    _search(st, "decrease", -pieces["inactive"] / (nu * r2p), ball + [(pieces["switch"], -np.inf, 0.0)], starts[~active], lo, hi, xp)
-    _search(st, "decrease", -pieces["active"] / (nu * r2p), ball + [(pieces["switch"], 0.0, np.inf)], starts[active], lo, hi, xp)
+    _search(
+        st,
+        "decrease",
+        -pieces["inactive"] / (nu * r2p),
+        ball + [(pieces["switch"], -np.inf, 0.0)],
+        starts[~active],
+        lo,
+        hi,
+        xp,
+    )
+    _search(
+        st,
+        "decrease",
+        -pieces["active"] / (nu * r2p),
+        ball + [(pieces["switch"], 0.0, np.inf)],
+        starts[active],
+        lo,
+        hi,
+        xp,
+    )
     st.results["decrease"].extra["search"] = (
         f"the smooth piece of Eq. 5 each start lies in (projection active: {int(active.sum())}, "
         f"inactive: {int((~active).sum())} starts), {symbol} NLP"
@@ -411,7 +456,15 @@ def _search_small_shell(st: _AuditState, r2: Any) -> None:
     starts = np.vstack([P[spread_top(P, s, opt["top_k"], 0.3 * r_min)], shell])
     st.results["local_positivity"].starts = starts.shape[0]
     inf = np.full(n, np.inf)
-    _search(st, "local_positivity", st.prob.V / (st.scales.kappa * r2), [(r2, (0.01 * r_min) ** 2, r_min**2)], starts, -inf, inf)
+    _search(
+        st,
+        "local_positivity",
+        st.prob.V / (st.scales.kappa * r2),
+        [(r2, (0.01 * r_min) ** 2, r_min**2)],
+        starts,
+        -inf,
+        inf,
+    )
 
 
 def _sharpen_vmax(st: _AuditState) -> None:
@@ -440,8 +493,12 @@ def _search_far_shell(st: _AuditState, r2: Any) -> None:
     s = C.scores("growth", P, {"V": V}, st.scales, st.prob.guard)
     st.samples["growth"] = (P, s)
     if st.do_local:
-        starts = np.vstack([P[spread_top(P, s, opt["top_k"], 0.05 * R)],
-                            R * directions(n, max(opt["random_starts"], 1), st.rng)[: opt["random_starts"]]])
+        starts = np.vstack(
+            [
+                P[spread_top(P, s, opt["top_k"], 0.05 * R)],
+                R * directions(n, max(opt["random_starts"], 1), st.rng)[: opt["random_starts"]],
+            ]
+        )
         st.results["growth"].starts = starts.shape[0]
         inf = np.full(n, np.inf)
         _search(st, "growth", st.prob.V / max(abs(st.scales.Vmax), 1e-300), [(r2, R**2, R**2)], starts, -inf, inf)
@@ -528,8 +585,9 @@ def _recheck_condition(st: _AuditState, name: str, res: ConditionResult) -> None
         )
 
 
-def _record_margin(name: str, res: ConditionResult, P: np.ndarray, s: np.ndarray, chk: dict[str, np.ndarray],
-                   valid: np.ndarray) -> None:
+def _record_margin(
+    name: str, res: ConditionResult, P: np.ndarray, s: np.ndarray, chk: dict[str, np.ndarray], valid: np.ndarray
+) -> None:
     """The largest valid score, where it is, and the condition's extra numbers."""
     i = int(np.flatnonzero(valid)[np.argmax(s[valid])])
     res.margin, res.margin_point = float(s[i]), P[i].tolist()
@@ -591,10 +649,16 @@ def _local_info(st: _AuditState) -> dict[str, Any]:
         for k, v in r.statuses.items():
             statuses[k] = statuses.get(k, 0) + v
     return {
-        "enabled": bool(st.do_local), "top_k": opt["top_k"] if st.do_local else 0,
-        "random_starts": opt["random_starts"] if st.do_local else 0, "max_iter": opt["max_iter"],
-        "mode": opt["local_mode"], "nlp_symbol": opt["nlp_symbol"], "solves": solves,
+        "enabled": bool(st.do_local),
+        "top_k": opt["top_k"] if st.do_local else 0,
+        "random_starts": opt["random_starts"] if st.do_local else 0,
+        "max_iter": opt["max_iter"],
+        "mode": opt["local_mode"],
+        "nlp_symbol": opt["nlp_symbol"],
+        "solves": solves,
         "successes": sum(r.solver_successes for r in results),
-        "failures": sum(r.solver_failures for r in results), "statuses": statuses,
-        "seconds": st.timings["local"], "solves_per_second": solves / max(st.timings["local"], 1e-12),
+        "failures": sum(r.solver_failures for r in results),
+        "statuses": statuses,
+        "seconds": st.timings["local"],
+        "solves_per_second": solves / max(st.timings["local"], 1e-12),
     }

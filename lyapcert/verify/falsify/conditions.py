@@ -98,7 +98,8 @@ def describe(name: str, tol: Tolerances, r_min: float, far_factor: float, guard:
         ),
         "guard": (
             f"|gradV|^2 >= G ({guard.describe()}) on the box outside the ball (Eq. 5's decrease guarantee holds)"
-            if guard is not None else "|gradV|^2 >= G",
+            if guard is not None
+            else "|gradV|^2 >= G",
             "log10(G / |gradV|^2)",
             "|gradV|^2 < G at |x| >= r_min",
             "|gradV|^2",

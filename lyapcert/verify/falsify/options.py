@@ -16,23 +16,54 @@ _TOLERANCE = "a tolerance, see lyapcert.verify.falsify.conditions"
 
 #: The options of :func:`~lyapcert.verify.audit`, each declared once (:mod:`lyapcert.options`).
 AUDIT_OPTIONS: tuple[Option, ...] = (
-    Integer("budget", 100_000, minimum=4, maximum=10**7, why="memory",
-            help="points of the search's first stage: a regular grid with floor(budget^(1/n)) points per axis, or, "
-                 "when that is fewer than 3 (high dimensions), this many scrambled Sobol points"),
+    Integer(
+        "budget",
+        100_000,
+        minimum=4,
+        maximum=10**7,
+        why="memory",
+        help="points of the search's first stage: a regular grid with floor(budget^(1/n)) points per axis, or, "
+        "when that is fewer than 3 (high dimensions), this many scrambled Sobol points",
+    ),
     R_MIN,
-    Integer("top_k", 10, minimum=0, maximum=10_000, why="time", help="IPOPT starts from the worst grid points, per condition"),
+    Integer(
+        "top_k",
+        10,
+        minimum=0,
+        maximum=10_000,
+        why="time",
+        help="IPOPT starts from the worst grid points, per condition",
+    ),
     Integer("random_starts", 20, minimum=0, maximum=10_000, why="time", help="random IPOPT starts per condition"),
     Integer("max_iter", 100, minimum=1, maximum=100_000, why="time", help="IPOPT iterations per start"),
-    Integer("seed", 0, minimum=0, maximum=2**32 - 1, why="the random generators' seed range",
-            help="seed of the random starts and of the Sobol points"),
-    Strings("conditions", None, optional=True, single=True,
-            help="names of the conditions to search (None: every applicable one of lyapcert.verify.CONDITIONS)"),
-    Choice("grid_backend", "auto", choices=("auto", "torch", "casadi"), names=True, help="how the grid stage evaluates"),
+    Integer(
+        "seed",
+        0,
+        minimum=0,
+        maximum=2**32 - 1,
+        why="the random generators' seed range",
+        help="seed of the random starts and of the Sobol points",
+    ),
+    Strings(
+        "conditions",
+        None,
+        optional=True,
+        single=True,
+        help="names of the conditions to search (None: every applicable one of lyapcert.verify.CONDITIONS)",
+    ),
+    Choice(
+        "grid_backend", "auto", choices=("auto", "torch", "casadi"), names=True, help="how the grid stage evaluates"
+    ),
     Choice("local_mode", "thread", choices=("loop", "thread"), names=True, help="how the IPOPT starts run"),
     Choice("nlp_symbol", "auto", choices=("auto", "SX", "MX"), names=True, help="CasADi symbols of the IPOPT problems"),
     Integer("sphere_samples", 2000, minimum=0, help="points of each local positivity shell around the target"),
     Real("far_factor", 10.0, above=1, help="the far growth shell starts at this factor x the farthest box corner"),
-    Real("far_factor_max", 1e6, at_least=0, help="the far shell moves out by factors of 10 up to this factor (>= far_factor)"),
+    Real(
+        "far_factor_max",
+        1e6,
+        at_least=0,
+        help="the far shell moves out by factors of 10 up to this factor (>= far_factor)",
+    ),
     Integer("far_directions", 2000, minimum=0, help="directions of the far growth shell"),
     Integer("max_report", 10, minimum=0, help="counterexamples listed per condition (all are counted)"),
     Real("dedup_rtol", 1e-3, at_least=0, help="counterexamples closer than this (relative) are one"),
@@ -68,13 +99,22 @@ def check_r_min(r_min: Any, lo: np.ndarray, hi: np.ndarray) -> tuple[float, str]
     """``(r_min, rule)``, the given or default radius checked by the verifiers' one rule
     (:func:`~lyapcert.verify.core.excluded_ball.checked_r_min`: a finite number > 0 less than the
     box's radius ``R``, its farthest point from the target), and ``r_min >= 1e-12 R``."""
-    return checked_r_min(r_min, lo, hi, min_ratio=MIN_R_MIN_RATIO,
-                         fix="give a smaller r_min (lyapcert audit --r-min; default 0.01 x box diameter)")
+    return checked_r_min(
+        r_min,
+        lo,
+        hi,
+        min_ratio=MIN_R_MIN_RATIO,
+        fix="give a smaller r_min (lyapcert audit --r-min; default 0.01 x box diameter)",
+    )
 
 
 def select_conditions(requested: Any, prob: Any) -> list[str]:
     """The conditions to search, in :data:`~lyapcert.verify.falsify.conditions.CONDITIONS` order."""
-    applicable = [c for c in C.CONDITIONS if (c not in C.NEEDS_FIELD or prob.has_field) and (c != "guard" or prob.guard is not None)]
+    applicable = [
+        c
+        for c in C.CONDITIONS
+        if (c not in C.NEEDS_FIELD or prob.has_field) and (c != "guard" or prob.guard is not None)
+    ]
     if requested is None:
         return applicable
     req = [requested] if isinstance(requested, str) else list(requested)

@@ -128,7 +128,9 @@ class AuditReport(Report):
     grid: dict[str, Any] = numbers()
     local: dict[str, Any] = numbers()
     scales: dict[str, float] = numbers()
-    model_terms: Callable[[np.ndarray], dict[str, np.ndarray]] | None = not_stored(default=None, repr=False, compare=False)
+    model_terms: Callable[[np.ndarray], dict[str, np.ndarray]] | None = not_stored(
+        default=None, repr=False, compare=False
+    )
 
     # ------------------------------------------------------------------ queries
     @property
@@ -155,9 +157,12 @@ class AuditReport(Report):
         status = ", ".join(f"{k}: {v}" for k, v in sorted(lo.get("statuses", {}).items()))
         return [
             f"domain: box {box_text(self.lo, self.hi)} (dim {self.dim}); excluded ball |x| < r_min = {self.r_min:.4g} ({self.r_min_rule})",
-            (f"grid:   {g.get('points', 0)} scrambled Sobol points (seed {g.get('seed')}; a regular grid would have "
-             f"fewer than 3 points per axis), " if g.get("sampling") == "sobol" else
-             f"grid:   {g.get('points', 0)} points ({res}, spacing {g.get('spacing', float('nan')):.3g}), ")
+            (
+                f"grid:   {g.get('points', 0)} scrambled Sobol points (seed {g.get('seed')}; a regular grid would have "
+                f"fewer than 3 points per axis), "
+                if g.get("sampling") == "sobol"
+                else f"grid:   {g.get('points', 0)} points ({res}, spacing {g.get('spacing', float('nan')):.3g}), "
+            )
             + f"backend {g.get('backend', '?')}, {g.get('seconds', 0.0):.2f} s",
             f"local:  IPOPT from the {lo.get('top_k', 0)} worst grid points + {lo.get('random_starts', 0)} random starts "
             f"per condition (max_iter {lo.get('max_iter', '?')}, {lo.get('mode', 'loop')}): {lo.get('solves', 0)} solves, "
@@ -189,7 +194,9 @@ class AuditReport(Report):
             r = self.results[name]
             for c in r.counterexamples:
                 pt = ", ".join(f"{p:.6g}" for p in c.point)
-                lines.append(f"  {name:<{w}}  x = ({pt})  {r.value} = {c.value:.6g}  score = {c.score:.4g}  [{c.source}]")
+                lines.append(
+                    f"  {name:<{w}}  x = ({pt})  {r.value} = {c.value:.6g}  score = {c.score:.4g}  [{c.source}]"
+                )
             if r.n_counterexamples > len(r.counterexamples):
                 lines.append(f"  {name:<{w}}  ... {r.n_counterexamples - len(r.counterexamples)} more distinct points")
         return lines

@@ -55,17 +55,32 @@ class GlobalFalsification(Record):
         if not self.counts.get(name):
             return None
         x = np.array(self.counterexamples[name][0])
-        return (f"falsified at {self.counts[name]} float64 point(s) ({self.searched}), e.g. x = "
-                f"{np.array2string(x, precision=6)} (|x| = {np.linalg.norm(x):.3g})")
+        return (
+            f"falsified at {self.counts[name]} float64 point(s) ({self.searched}), e.g. x = "
+            f"{np.array2string(x, precision=6)} (|x| = {np.linalg.norm(x):.3g})"
+        )
 
 
-def falsify_global(prob: Problem, gamma: float, projected: bool, *, samples: int = 20_000, r_lo: float = 1e-12,
-                   r_hi: float = 1e12, top_k: int = 4, max_iter: int = 60, seed: int = 0,
-                   keep: int = 5) -> GlobalFalsification:
+def falsify_global(
+    prob: Problem,
+    gamma: float,
+    projected: bool,
+    *,
+    samples: int = 20_000,
+    r_lo: float = 1e-12,
+    r_hi: float = 1e12,
+    top_k: int = 4,
+    max_iter: int = 60,
+    seed: int = 0,
+    keep: int = 5,
+) -> GlobalFalsification:
     """Search for the counterexamples of the module docstring; ``gamma = 0`` skips the guard."""
     X = log_radius_points(np.random.default_rng(seed), prob.n, samples, r_lo, r_hi)
-    names = ["positive_definite"] + (["guard_inactive"] if projected and gamma > 0 else []) + \
-        (["decrease"] if prob.has_field else [])
+    names = (
+        ["positive_definite"]
+        + (["guard_inactive"] if projected and gamma > 0 else [])
+        + (["decrease"] if prob.has_field else [])
+    )
     roots = circle_roots(prob, np.random.default_rng(seed + 1), r_lo, r_hi)
     X = np.vstack([X, roots])
     chk = prob.recheck(X)
@@ -77,9 +92,11 @@ def falsify_global(prob: Problem, gamma: float, projected: bool, *, samples: int
         more = prob.recheck(refined)
         chk = {k: np.concatenate([chk[k], more[k]]) for k in chk}
     bad = _violations(P, chk, gamma, names)
-    out = GlobalFalsification(searched=f"{samples} samples, |x| log-uniform in [{r_lo:g}, {r_hi:g}], "
-                                       f"{roots.shape[0]} roots of x . gradV on circles out to |x| = {FAR_RADIUS:g}, "
-                                       f"then IPOPT from the {top_k} worst per condition")
+    out = GlobalFalsification(
+        searched=f"{samples} samples, |x| log-uniform in [{r_lo:g}, {r_hi:g}], "
+        f"{roots.shape[0]} roots of x . gradV on circles out to |x| = {FAR_RADIUS:g}, "
+        f"then IPOPT from the {top_k} worst per condition"
+    )
     for name in names:
         hit = np.flatnonzero(bad[name])
         out.counts[name] = int(hit.size)
@@ -99,16 +116,28 @@ def log_radius_points(rng: np.random.Generator, n: int, m: int, r_lo: float, r_h
 FAR_RADIUS = 1e100
 
 
-def circle_roots(prob: Problem, rng: np.random.Generator, r_lo: float, r_hi: float, planes: int = 4,
-                 angles: int = 256, max_roots: int = 512, steps: int = 52) -> np.ndarray:
+def circle_roots(
+    prob: Problem,
+    rng: np.random.Generator,
+    r_lo: float,
+    r_hi: float,
+    planes: int = 4,
+    angles: int = 256,
+    max_roots: int = 512,
+    steps: int = 52,
+) -> np.ndarray:
     """Points where ``x . gradV`` changes sign on circles ``|x| = r`` in ``planes`` random 2-D
     planes, ``r`` geometric (6 per decade) from ``r_lo`` to ``r_hi`` then 2 per decade to
     :data:`FAR_RADIUS`, bracketed on ``angles`` angles and bisected ``steps`` times (both ends
     of each final bracket are returned; at most ``max_roots`` brackets, those whose ends come
     closest to an active guard)."""
     n = prob.n
-    radii = np.concatenate([np.geomspace(r_lo, r_hi, max(2, int(6 * math.log10(r_hi / r_lo)))),
-                            np.geomspace(r_hi, FAR_RADIUS, max(2, int(2 * math.log10(FAR_RADIUS / r_hi))))[1:]])
+    radii = np.concatenate(
+        [
+            np.geomspace(r_lo, r_hi, max(2, int(6 * math.log10(r_hi / r_lo)))),
+            np.geomspace(r_hi, FAR_RADIUS, max(2, int(2 * math.log10(FAR_RADIUS / r_hi))))[1:],
+        ]
+    )
     bases = [np.linalg.qr(rng.normal(size=(n, 2)))[0] for _ in range(planes)]
     plane = np.repeat(np.arange(planes), radii.size * angles)
     r = np.tile(np.repeat(radii, angles), planes)
@@ -167,8 +196,16 @@ def _violations(P: np.ndarray, chk: dict[str, np.ndarray], gamma: float, names: 
     return {n: bad[CONDITION_OF[n]] & (finite_dec if n == "decrease" else finite) for n in names}
 
 
-def _refine(prob: Problem, names: list[str], starts_by: dict[str, np.ndarray], gamma: float, projected: bool,
-            r_lo: float, r_hi: float, max_iter: int) -> np.ndarray:
+def _refine(
+    prob: Problem,
+    names: list[str],
+    starts_by: dict[str, np.ndarray],
+    gamma: float,
+    projected: bool,
+    r_lo: float,
+    r_hi: float,
+    max_iter: int,
+) -> np.ndarray:
     """IPOPT in ``(s, u)``, ``x = exp(s) u``, ``|u|^2 = 1``, from the given starts; the final points."""
     n = prob.n
     with faithful_sx():
@@ -188,8 +225,9 @@ def _refine(prob: Problem, names: list[str], starts_by: dict[str, np.ndarray], g
         P = starts_by[name]
         r = np.linalg.norm(P, axis=1)
         Z = np.column_stack([np.log(r), P / r[:, None]])
-        search = LocalSearch(z, objectives[name], [(ca.dot(z[1:], z[1:]), 1.0, 1.0)], ipopt_options(max_iter),
-                             f"global_{name}")
+        search = LocalSearch(
+            z, objectives[name], [(ca.dot(z[1:], z[1:]), 1.0, 1.0)], ipopt_options(max_iter), f"global_{name}"
+        )
         out = search.run(Z, lbx, ubx, mode="loop")
         if out.points.size:
             found.append(out.points[:, 1:] * np.exp(out.points[:, :1]))

@@ -123,8 +123,11 @@ def prove_guard_inactive(energy: Any, c: float, time_limit: float = 10.0) -> Fam
     except TypeError as exc:
         return FamilyProof("open", f"the declared global argument {argument!r}", str(exc))
     if argument not in ARGUMENTS or cls not in DECLARED_FOR.get(argument, (cls,)):
-        return FamilyProof("open", f"the declared global argument {argument!r}",
-                           f"{cls.__name__} is not a family that argument is proved for here")
+        return FamilyProof(
+            "open",
+            f"the declared global argument {argument!r}",
+            f"{cls.__name__} is not a family that argument is proved for here",
+        )
     issues = energy.float64_construction_issues()
     if issues:
         return FamilyProof("open", "the family's argument needs what its float64 weights lose", "; ".join(issues))
@@ -160,16 +163,22 @@ def _sampled_violation(energy: Any, c: float) -> str | None:
 
 def _convex_proof(energy: Any, c: float, time_limit: float) -> FamilyProof:
     if c <= 1:
-        return FamilyProof("proved", "by construction: convex and V(0) = 0 give gradV . x >= V (Cauchy-Schwarz)",
-                           f"c = sqrt(gamma) = {c:g} <= 1", 1.0)
+        return FamilyProof(
+            "proved",
+            "by construction: convex and V(0) = 0 give gradV . x >= V (Cauchy-Schwarz)",
+            f"c = sqrt(gamma) = {c:g} <= 1",
+            1.0,
+        )
     return FamilyProof("open", "convexity gives only |gradV| |x| >= V", f"c = {c:g} > 1")
 
 
 # ------------------------------------------------------------------ REF
 def _ref_proof(energy: ReshapedEnergy, c: float, time_limit: float) -> FamilyProof:
     t0 = time.perf_counter()
-    method = ("REF's bound |gradV| |x| >= 2 V / prod_i(1 + 2|theta_i'| r_s,i) (lambda > 0 by construction), "
-              "each rotation network bounded by 1-D interval branch and bound plus a tanh tail")
+    method = (
+        "REF's bound |gradV| |x| >= 2 V / prod_i(1 + 2|theta_i'| r_s,i) (lambda > 0 by construction), "
+        "each rotation network bounded by 1-D interval branch and bound plus a tanh tail"
+    )
     why = [_tail_refusal(net) for net in energy.rotation_nets]
     if any(why):
         return FamilyProof("open", method, "; ".join(w for w in why if w))
@@ -182,8 +191,10 @@ def _ref_proof(energy: ReshapedEnergy, c: float, time_limit: float) -> FamilyPro
         cells += k
     P = math.prod(1.0 + 2.0 * h for h in H) * (1 + MARGIN)
     ratio = 2.0 / P
-    evidence = (f"sup rho |theta_i'(rho)| <= {', '.join(f'{h:.4g}' for h in H)} ({cells} intervals); "
-                f"|gradV| |x| / V >= 2 / prod(1 + 2 H_i) = {ratio:.4g} vs c = {c:g}")
+    evidence = (
+        f"sup rho |theta_i'(rho)| <= {', '.join(f'{h:.4g}' for h in H)} ({cells} intervals); "
+        f"|gradV| |x| / V >= 2 / prod(1 + 2 H_i) = {ratio:.4g} vs c = {c:g}"
+    )
     return FamilyProof("proved" if ratio >= c else "open", method, evidence, ratio if ratio >= c else None)
 
 
@@ -228,8 +239,10 @@ def _tail_refusal(net: Any) -> str | None:
     if net.activation != "tanh":
         return f"the rotation network's activation is {net.activation!r}: the tail bound needs tanh"
     if len(net.layers) < 2:
-        return ("the rotation network has no hidden layer (rotation_hidden = ()): theta is affine in r_s, so "
-                "sup rho |theta'(rho)| is infinite and no family bound holds")
+        return (
+            "the rotation network has no hidden layer (rotation_hidden = ()): theta is affine in r_s, so "
+            "sup rho |theta'(rho)| is infinite and no family bound holds"
+        )
     return None
 
 
@@ -262,8 +275,10 @@ def _neum_proof(energy: NEUMEnergy, c: float, time_limit: float) -> FamilyProof:
         b = energy.b.detach().to(torch.float64).numpy()
     e, alpha, s = float(energy.e), float(energy.alpha), float(energy.scale)
     kmin, kmax = (A0 - a1) * (1 - MARGIN), (A0 + a1) * (1 + MARGIN)
-    method = ("NEUM along rays: t dV/dt >= c V from F(t) = sum w_i psi_i(a_i) + (2 - c) alpha t^2 >= 0 "
-              "(safe ranges near the target, alpha t^2 far out, interval branch and bound between)")
+    method = (
+        "NEUM along rays: t dV/dt >= c V from F(t) = sum w_i psi_i(a_i) + (2 - c) alpha t^2 >= 0 "
+        "(safe ranges near the target, alpha t^2 far out, interval branch and bound between)"
+    )
     if not np.all(kmin > 0):
         return FamilyProof("open", method, "some A_0i <= |A_1i| in float64")
     a_star = np.array([_safe_range(bi, e, c) for bi in b])
@@ -273,7 +288,9 @@ def _neum_proof(energy: NEUMEnergy, c: float, time_limit: float) -> FamilyProof:
     if t0 >= T:
         return FamilyProof("proved", method, evidence, c)
     ok, cells = _neum_middle(w, kmin, kmax, b, e, alpha, s, c, t0, T, time.perf_counter() + time_limit)
-    evidence += f"; between them F > 0 on {cells} t-intervals" if ok else f"; open between them after {cells} t-intervals"
+    evidence += (
+        f"; between them F > 0 on {cells} t-intervals" if ok else f"; open between them after {cells} t-intervals"
+    )
     return FamilyProof("proved" if ok else "open", method, evidence, c if ok else None)
 
 

@@ -78,10 +78,22 @@ GLOBAL_OPTIONS: tuple[Option, ...] = (
     Real("time_limit", 30.0, above=0, help="time budget of that search, in seconds"),
     Integer("max_cells", 200_000, minimum=1, help="cell budget of that search"),
     Integer("seed", 0, minimum=0, maximum=2**32 - 1, why="the random generators' seed range", help="of the samples"),
-    Integer("binding_samples", 2048, minimum=1, maximum=10**7, why="memory",
-            help="points at which the model is held equal to its twin"),
-    Integer("falsifier_samples", 20_000, minimum=0, maximum=10**7, why="memory",
-            help="points of the global falsifier (0: no falsifier)"),
+    Integer(
+        "binding_samples",
+        2048,
+        minimum=1,
+        maximum=10**7,
+        why="memory",
+        help="points at which the model is held equal to its twin",
+    ),
+    Integer(
+        "falsifier_samples",
+        20_000,
+        minimum=0,
+        maximum=10**7,
+        why="memory",
+        help="points of the global falsifier (0: no falsifier)",
+    ),
 )
 
 
@@ -141,9 +153,17 @@ class GlobalCertificate(Report):
         return ax
 
 
-def certify_global(model: Any, *, rho0: float = 1e-6, rho_inf: float = 1e6, time_limit: float = 30.0,
-                   max_cells: int = 200_000, seed: int = 0, binding_samples: int = 2048,
-                   falsifier_samples: int = 20_000) -> GlobalCertificate:
+def certify_global(
+    model: Any,
+    *,
+    rho0: float = 1e-6,
+    rho_inf: float = 1e6,
+    time_limit: float = 30.0,
+    max_cells: int = 200_000,
+    seed: int = 0,
+    binding_samples: int = 2048,
+    falsifier_samples: int = 20_000,
+) -> GlobalCertificate:
     """Prove ``model`` (a StableDynamics, a FittedModel, or a ``(energy, field)`` pair with a
     field that is not projected) globally asymptotically stable; see the module docstring.
 
@@ -162,9 +182,19 @@ def certify_global(model: Any, *, rho0: float = 1e-6, rho_inf: float = 1e6, time
             say, a float64 violation refutes its obligation (0: no falsifier).
     """
     t_start = time.perf_counter()
-    validate(GLOBAL_OPTIONS, {"rho0": rho0, "rho_inf": rho_inf, "time_limit": time_limit, "max_cells": max_cells,
-                              "seed": seed, "binding_samples": binding_samples,
-                              "falsifier_samples": falsifier_samples}, "certify_global")
+    validate(
+        GLOBAL_OPTIONS,
+        {
+            "rho0": rho0,
+            "rho_inf": rho_inf,
+            "time_limit": time_limit,
+            "max_cells": max_cells,
+            "seed": seed,
+            "binding_samples": binding_samples,
+            "falsifier_samples": falsifier_samples,
+        },
+        "certify_global",
+    )
     energy, field = _split(model)
     if not (0 < rho0 < rho_inf < math.inf):
         raise InvalidInputError(f"need 0 < rho0 < rho_inf < inf, got rho0 = {rho0!r}, rho_inf = {rho_inf!r}")
@@ -176,11 +206,19 @@ def certify_global(model: Any, *, rho0: float = 1e-6, rho_inf: float = 1e6, time
     rng = np.random.default_rng(seed)
     eq = equilibrium(prob, projected)
     obligations = _conversion(prob, rho0, rho_inf) + [
-        _binding(prob, rng, binding_samples, rho0, rho_inf, projected), _guard_obligation(prob, projected, why),
-        Obligation("equilibrium", EQUILIBRIUM_STATEMENT, eq.status, eq.method, eq.evidence), _smoothness(prob)]
+        _binding(prob, rng, binding_samples, rho0, rho_inf, projected),
+        _guard_obligation(prob, projected, why),
+        Obligation("equilibrium", EQUILIBRIUM_STATEMENT, eq.status, eq.method, eq.evidence),
+        _smoothness(prob),
+    ]
     obligations += _energy_obligations(prob, projected, gamma, rho0, rho_inf, time_limit, max_cells, seed)
-    found = falsify_global(prob, gamma, projected, samples=falsifier_samples, r_lo=rho0 * rho0, r_hi=rho_inf * rho_inf,
-                           seed=seed) if falsifier_samples > 0 else None
+    found = (
+        falsify_global(
+            prob, gamma, projected, samples=falsifier_samples, r_lo=rho0 * rho0, r_hi=rho_inf * rho_inf, seed=seed
+        )
+        if falsifier_samples > 0
+        else None
+    )
     for o in obligations:
         line = found.describe(o.name) if found is not None else None
         if line:
@@ -188,12 +226,20 @@ def certify_global(model: Any, *, rho0: float = 1e-6, rho_inf: float = 1e6, time
     _derive_decrease(obligations)
     verdict = _verdict(obligations)
     return GlobalCertificate(
-        energy=prob.energy_description, field=prob.field_description, seconds=time.perf_counter() - t_start, timings={},
+        energy=prob.energy_description,
+        field=prob.field_description,
+        seconds=time.perf_counter() - t_start,
+        timings={},
         **binding(prob.energy, prob.field),
         settings={"rho0": rho0, "rho_inf": rho_inf, "time_limit": time_limit, "max_cells": max_cells, "seed": seed},
         notes=[] if projected else [f"Eq. 9 does not apply: {why}"],
-        verdict=verdict, proved=verdict == VERDICT_GLOBAL, dim=prob.n, gamma=gamma, obligations=obligations,
-        falsifier={} if found is None else found.as_dict())
+        verdict=verdict,
+        proved=verdict == VERDICT_GLOBAL,
+        dim=prob.n,
+        gamma=gamma,
+        obligations=obligations,
+        falsifier={} if found is None else found.as_dict(),
+    )
 
 
 def _split(model: Any) -> tuple[Any, Any]:
@@ -203,17 +249,26 @@ def _split(model: Any) -> tuple[Any, Any]:
         model = model.model
     if isinstance(model, StableDynamics):
         return model.energy, model
-    raise InvalidInputError(f"certify_global needs a StableDynamics, a FittedModel or an (energy, field) pair, got {type(model).__name__}")
+    raise InvalidInputError(
+        f"certify_global needs a StableDynamics, a FittedModel or an (energy, field) pair, got {type(model).__name__}"
+    )
 
 
-def _binding(prob: Problem, rng: np.random.Generator, m: int, rho0: float, rho_inf: float, projected: bool) -> Obligation:
+def _binding(
+    prob: Problem, rng: np.random.Generator, m: int, rho0: float, rho_inf: float, projected: bool
+) -> Obligation:
     X = log_radius_points(rng, prob.n, m, rho0, rho_inf)
     bad = twin_mismatch(prob, X, eq5=projected)
     statement = "the model as called equals its CasADi twin (V, gradV, f), weights finite"
     if bad is not None:
         return Obligation("binding", statement, "refuted", "float64 comparison on samples", bad.describe())
-    return Obligation("binding", statement, "proved", f"compared at {X.shape[0]} points, |x| log-uniform in [{rho0:g}, {rho_inf:g}]",
-                      "by samples: a mismatch on a set the samples miss is not seen")
+    return Obligation(
+        "binding",
+        statement,
+        "proved",
+        f"compared at {X.shape[0]} points, |x| log-uniform in [{rho0:g}, {rho_inf:g}]",
+        "by samples: a mismatch on a set the samples miss is not seen",
+    )
 
 
 def _conversion(prob: Problem, rho0: float, rho_inf: float, boxes: int = 7, points: int = 256) -> list[Obligation]:
@@ -226,11 +281,17 @@ def _conversion(prob: Problem, rho0: float, rho_inf: float, boxes: int = 7, poin
     for k, r in enumerate(np.geomspace(rho0, rho_inf, boxes)):
         recheck_conversions(prob, -r * np.ones(n), r * np.ones(n), "certify_global", points=points, seed=k)
     what = " and ".join(w for w, _ in converted(prob))
-    return [Obligation("conversion", "the converted functions compute what their sources compute, on R^n", "open",
-                       f"the converted {what} re-checked against the source at {points} points in each cube [-r, r]^n, "
-                       f"r = {rho0:g} .. {rho_inf:g} ({boxes} cubes): all agree",
-                       "a sample on boxes, not R^n: the converter's op-by-op reading is the argument, and no global "
-                       "proof rests on it")]
+    return [
+        Obligation(
+            "conversion",
+            "the converted functions compute what their sources compute, on R^n",
+            "open",
+            f"the converted {what} re-checked against the source at {points} points in each cube [-r, r]^n, "
+            f"r = {rho0:g} .. {rho_inf:g} ({boxes} cubes): all agree",
+            "a sample on boxes, not R^n: the converter's op-by-op reading is the argument, and no global "
+            "proof rests on it",
+        )
+    ]
 
 
 def _smoothness(prob: Problem) -> Obligation:
@@ -240,16 +301,30 @@ def _smoothness(prob: Problem) -> Obligation:
     if prob.torch_field and prob.field.energy is not prob.energy:  # Eq. 5 on another energy: its gradient is in f
         fs, fsaid = smoothness_of(prob.field.energy)
         if fs is not None and not at_least(fs, "C1"):
-            return Obligation("smoothness", statement, "refuted", "the field's own energy",
-                              f"the field projects onto an energy that is only {fs} ({fsaid}), so the field jumps")
+            return Obligation(
+                "smoothness",
+                statement,
+                "refuted",
+                "the field's own energy",
+                f"the field projects onto an energy that is only {fs} ({fsaid}), so the field jumps",
+            )
     if s is None:
         return Obligation("smoothness", statement, "open", "no claim", said)
     if at_least(s, "C1"):
         if exact_family(prob.energy) is None:  # a subclass or a user's family: its own word, not checked here
-            return Obligation("smoothness", statement, "open", "the class's declaration, not a registered family's", said)
-        return Obligation("smoothness", statement, "proved", f"by construction of the family; checked by {PROPERTY_TESTS}", said)
-    return Obligation("smoothness", statement, "refuted", "by construction of the family",
-                      f"{said}: gradV jumps, so does the projected field; refit with a smooth activation (e.g. 'tanh')")
+            return Obligation(
+                "smoothness", statement, "open", "the class's declaration, not a registered family's", said
+            )
+        return Obligation(
+            "smoothness", statement, "proved", f"by construction of the family; checked by {PROPERTY_TESTS}", said
+        )
+    return Obligation(
+        "smoothness",
+        statement,
+        "refuted",
+        "by construction of the family",
+        f"{said}: gradV jumps, so does the projected field; refit with a smooth activation (e.g. 'tanh')",
+    )
 
 
 def _guard_obligation(prob: Problem, projected: bool, why: str) -> Obligation:
@@ -259,26 +334,48 @@ def _guard_obligation(prob: Problem, projected: bool, why: str) -> Obligation:
     f, guard = prob.field, prob.guard
     assert guard is not None  # projected: the field has a guard (projected_field_check)
     if guard.mode == "absolute":  # Guard checks its mode: "relative" or "absolute", nothing else
-        return Obligation("guard", statement, "refuted", "the absolute guard max(|gradV|^2, guard) lapses where |gradV|^2 < guard, "
-                          "always around the target", f"guard_mode = {guard.mode!r}; refit with guard_mode='relative'")
-    return Obligation("guard", statement, "proved", "by construction of StableDynamics (Eq. 5, Eq. 9)",
-                      f"gamma = {f.gamma:g}, rho = {f.rho_scale:g} {'V' if f.rho_mode == 'energy' else '|x|^2'}, "
-                      f"rho_scale >= {RHO_SCALE_MIN:g}")
+        return Obligation(
+            "guard",
+            statement,
+            "refuted",
+            "the absolute guard max(|gradV|^2, guard) lapses where |gradV|^2 < guard, always around the target",
+            f"guard_mode = {guard.mode!r}; refit with guard_mode='relative'",
+        )
+    return Obligation(
+        "guard",
+        statement,
+        "proved",
+        "by construction of StableDynamics (Eq. 5, Eq. 9)",
+        f"gamma = {f.gamma:g}, rho = {f.rho_scale:g} {'V' if f.rho_mode == 'energy' else '|x|^2'}, "
+        f"rho_scale >= {RHO_SCALE_MIN:g}",
+    )
 
 
-def _energy_obligations(prob: Problem, projected: bool, gamma: float, rho0: float, rho_inf: float, time_limit: float,
-                        max_cells: int, seed: int) -> list[Obligation]:
+def _energy_obligations(
+    prob: Problem,
+    projected: bool,
+    gamma: float,
+    rho0: float,
+    rho_inf: float,
+    time_limit: float,
+    max_cells: int,
+    seed: int,
+) -> list[Obligation]:
     family = exact_family(prob.energy) if prob.torch_energy else None
     pd_stmt, ru_stmt = "V(0) = 0 < V(x) for x != 0", "V(x) -> inf as |x| -> inf"
     g_stmt = f"|gradV| |x| >= sqrt(gamma) V for x != 0 (gamma = {gamma:g})"
     out: list[Obligation] = []
-    family_guard = prove_guard_inactive(prob.energy, math.sqrt(gamma), time_limit) if family and projected and gamma > 0 else None
+    family_guard = (
+        prove_guard_inactive(prob.energy, math.sqrt(gamma), time_limit) if family and projected and gamma > 0 else None
+    )
     issues = prob.energy.float64_construction_issues() if family is not None else []
     if family is not None:  # by construction, if the float64 weights keep what the construction gives
         how = f"by construction: {family.__name__} declares it; checked by {PROPERTY_TESTS}"
         status, how = ("open", how + ", but not in these float64 weights") if issues else ("proved", how)
-        out += [Obligation("positive_definite", pd_stmt, status, how, "; ".join(issues)),
-                Obligation("radially_unbounded", ru_stmt, status, how, "; ".join(issues))]
+        out += [
+            Obligation("positive_definite", pd_stmt, status, how, "; ".join(issues)),
+            Obligation("radially_unbounded", ru_stmt, status, how, "; ".join(issues)),
+        ]
     guard_by_family = family_guard is not None and family_guard.status == "proved"
     conditions = [] if family else ["positivity"]
     conditions += (["guard"] if not guard_by_family else []) if projected else ["decrease"]
@@ -288,7 +385,9 @@ def _energy_obligations(prob: Problem, projected: bool, gamma: float, rho0: floa
     ends = f"the ends |x|_inf < {rho0:g} and > {rho_inf:g} are not covered by a general search"
     if family is None:
         out.append(_from_search("positive_definite", pd_stmt, found, "positivity", ends))
-        out.append(Obligation("radially_unbounded", ru_stmt, "open", "no family proof", "intervals cannot bound V at infinity"))
+        out.append(
+            Obligation("radially_unbounded", ru_stmt, "open", "no family proof", "intervals cannot bound V at infinity")
+        )
     if projected:
         if guard_by_family:
             assert family_guard is not None  # guard_by_family: it was proved
@@ -332,7 +431,13 @@ def _from_search(name: str, statement: str, found: Any, condition: str, ends: st
     if status == "proved":
         status = "open"  # the annulus is proved, but the ends are not
         evidence += f"; proved on the annulus; {ends}"
-    return Obligation(name, statement, status, f"compactified branch and bound on {found.rho0:g} <= |x|_inf <= {found.rho_inf:g}", evidence)
+    return Obligation(
+        name,
+        statement,
+        status,
+        f"compactified branch and bound on {found.rho0:g} <= |x|_inf <= {found.rho_inf:g}",
+        evidence,
+    )
 
 
 def _verdict(obligations: list[Obligation]) -> str:

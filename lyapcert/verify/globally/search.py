@@ -55,8 +55,15 @@ class Cells(Rows):
         u_lo, u_hi = -np.ones((B, n)), np.ones((B, n))
         u_lo[np.arange(B), axis] = sign
         u_hi[np.arange(B), axis] = sign
-        return cls(axis=axis, sign=sign, u_lo=u_lo, u_hi=u_hi, s_lo=np.tile(edges[:-1], len(rows)),
-                   s_hi=np.tile(edges[1:], len(rows)), depth=np.zeros(B, dtype=np.int16))
+        return cls(
+            axis=axis,
+            sign=sign,
+            u_lo=u_lo,
+            u_hi=u_hi,
+            s_lo=np.tile(edges[:-1], len(rows)),
+            s_hi=np.tile(edges[1:], len(rows)),
+            depth=np.zeros(B, dtype=np.int16),
+        )
 
     def x_boxes(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis boxes enclosing the cells: ``[exp(s)] x [u]`` per coordinate, rounded outward."""
@@ -109,12 +116,25 @@ class GlobalSearch:
     rho_inf: float
 
 
-def search(prob: Problem, conditions: list[str], gamma: float, rho0: float, rho_inf: float, *,
-           time_limit: float = 30.0, max_cells: int = 200_000, samples: int = 2, seed: int = 0,
-           batch: int = 2048, max_depth: int = 40) -> GlobalSearch:
+def search(
+    prob: Problem,
+    conditions: list[str],
+    gamma: float,
+    rho0: float,
+    rho_inf: float,
+    *,
+    time_limit: float = 30.0,
+    max_cells: int = 200_000,
+    samples: int = 2,
+    seed: int = 0,
+    batch: int = 2048,
+    max_depth: int = 40,
+) -> GlobalSearch:
     """Branch and bound of ``conditions`` over the annulus ``rho0 <= |x|_inf <= rho_inf``."""
     t0 = time.perf_counter()
-    bounders, _ = Bounders.build(prob, None, direct="decrease" in conditions, affine=False, mean_value=True, smooth=True)
+    bounders, _ = Bounders.build(
+        prob, None, direct="decrease" in conditions, affine=False, mean_value=True, smooth=True
+    )
     rng = np.random.default_rng(seed)
     queue = Cells.initial(prob.n, rho0, rho_inf, 16)
     unproved: set[str] = set()
@@ -149,7 +169,9 @@ def search(prob: Problem, conditions: list[str], gamma: float, rho0: float, rho_
         if len(rest):
             queue = Cells.concat([queue, rest.bisect()])
     status = {c: "refuted" if c in refuted else ("open" if c in unproved else "proved") for c in conditions}
-    return GlobalSearch(status, counter[:20], open_cells[:20], evaluated, n_samples, time.perf_counter() - t0, rho0, rho_inf)
+    return GlobalSearch(
+        status, counter[:20], open_cells[:20], evaluated, n_samples, time.perf_counter() - t0, rho0, rho_inf
+    )
 
 
 def _prove(bounders: Bounders, cells: Cells, conditions: list[str], gamma: float) -> np.ndarray:
@@ -183,7 +205,13 @@ def violations(P: np.ndarray, chk: dict[str, np.ndarray], gamma: float, conditio
 
 
 def _describe(cells: Cells, reason: str) -> list[dict[str, Any]]:
-    return [{"rho_inf_norm": [float(np.exp(cells.s_lo[i])), float(np.exp(cells.s_hi[i]))],
-             "face": f"{'+' if cells.sign[i] > 0 else '-'}x{int(cells.axis[i]) + 1}",
-             "u_lo": cells.u_lo[i].tolist(), "u_hi": cells.u_hi[i].tolist(), "reason": reason}
-            for i in range(min(len(cells), 20))]
+    return [
+        {
+            "rho_inf_norm": [float(np.exp(cells.s_lo[i])), float(np.exp(cells.s_hi[i]))],
+            "face": f"{'+' if cells.sign[i] > 0 else '-'}x{int(cells.axis[i]) + 1}",
+            "u_lo": cells.u_lo[i].tolist(),
+            "u_hi": cells.u_hi[i].tolist(),
+            "reason": reason,
+        }
+        for i in range(min(len(cells), 20))
+    ]

@@ -321,8 +321,21 @@ def _d_cos(l, h):
 
 #: interval function -> interval of its derivative (for the mean-value linearisation)
 DERIVATIVES: dict[Callable, Callable] = {
-    i_exp: _d_exp, i_expm1: _d_exp, i_tanh: _d_tanh, i_log: _d_log, i_log1p: _d_log1p, i_sqrt: _d_sqrt,
-    i_inv: _d_inv, i_sin: _d_sin, i_cos: _d_cos, i_atan: _d_atan, i_asinh: _d_asinh, i_asin: _d_asin,
-    i_acos: _d_acos, i_atanh: _d_atanh, i_acosh: _d_acosh, i_sinh: lambda l, h: i_cosh(l, h),
+    i_exp: _d_exp,
+    i_expm1: _d_exp,
+    i_tanh: _d_tanh,
+    i_log: _d_log,
+    i_log1p: _d_log1p,
+    i_sqrt: _d_sqrt,
+    i_inv: _d_inv,
+    i_sin: _d_sin,
+    i_cos: _d_cos,
+    i_atan: _d_atan,
+    i_asinh: _d_asinh,
+    i_asin: _d_asin,
+    i_acos: _d_acos,
+    i_atanh: _d_atanh,
+    i_acosh: _d_acosh,
+    i_sinh: lambda l, h: i_cosh(l, h),
     i_cosh: lambda l, h: i_sinh(l, h),
 }

@@ -263,8 +263,20 @@ class _Compiler:
         self.unsupported: dict[str, int] = {}
 
     def compile(self) -> Program:
-        fn, prog, held, vid_of, origin, const_of = self.fn, self.prog, self.held, self.vid_of, self.origin, self.const_of
-        op_id, op_inputs, op_outputs, counts = fn.instruction_id, fn.instruction_input, fn.instruction_output, self.op_counts
+        fn, prog, held, vid_of, origin, const_of = (
+            self.fn,
+            self.prog,
+            self.held,
+            self.vid_of,
+            self.origin,
+            self.const_of,
+        )
+        op_id, op_inputs, op_outputs, counts = (
+            fn.instruction_id,
+            fn.instruction_input,
+            fn.instruction_output,
+            self.op_counts,
+        )
         instr: Instruction | None
         o: int | None
         in_vids: tuple[int, ...]
@@ -479,7 +491,9 @@ class IntervalFunction:
         if self.n_in == 1 and not isinstance(lo, (list, tuple)):
             lo, hi = [lo], [hi]
         if len(lo) != self.n_in or len(hi) != self.n_in:
-            raise DimensionError(f"{self.fn.name()!r} has {self.n_in} inputs; got {len(lo)} lower and {len(hi)} upper bounds")
+            raise DimensionError(
+                f"{self.fn.name()!r} has {self.n_in} inputs; got {len(lo)} lower and {len(hi)} upper bounds"
+            )
         L, H, B = [], [], None
         for k, (l, h) in enumerate(zip(lo, hi)):
             l, h = self._input_bounds(k, l, h, B)

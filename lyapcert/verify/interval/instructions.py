@@ -59,11 +59,37 @@ class Registers:
     :class:`~lyapcert.verify.interval.evaluator.IntervalResult` describes.
     """
 
-    __slots__ = ("lo", "hi", "defined", "continuous", "form", "radius", "bounded", "stash", "inputs_lo", "inputs_hi",
-                 "out_lo", "out_hi", "out_defined", "out_continuous", "out_forms", "boxes", "n_sym")
+    __slots__ = (
+        "lo",
+        "hi",
+        "defined",
+        "continuous",
+        "form",
+        "radius",
+        "bounded",
+        "stash",
+        "inputs_lo",
+        "inputs_hi",
+        "out_lo",
+        "out_hi",
+        "out_defined",
+        "out_continuous",
+        "out_forms",
+        "boxes",
+        "n_sym",
+    )
 
-    def __init__(self, n_work: int, n_slots: int, inputs_lo: list, inputs_hi: list, boxes: int, out_numel: list[int],
-                 n_sym: int, affine: bool) -> None:
+    def __init__(
+        self,
+        n_work: int,
+        n_slots: int,
+        inputs_lo: list,
+        inputs_hi: list,
+        boxes: int,
+        out_numel: list[int],
+        n_sym: int,
+        affine: bool,
+    ) -> None:
         self.lo: list = [0.0] * n_work
         self.hi: list = [0.0] * n_work
         self.defined: list = [None] * n_work
@@ -266,7 +292,10 @@ class Output(Instruction):
     def affine(self, regs: Registers) -> None:
         regs.materialise(self.inputs)
         self.interval(regs)
-        a, (Z, r) = self.inputs[0], cast("list", regs.out_forms)[self.k]  # a list: affine() runs on Registers(affine=True)
+        a, (Z, r) = (
+            self.inputs[0],
+            cast("list", regs.out_forms)[self.k],
+        )  # a list: affine() runs on Registers(affine=True)
         if regs.form[a] is None:
             Z[self.p, 0] = regs.lo[a]
         else:

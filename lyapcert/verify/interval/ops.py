@@ -325,7 +325,12 @@ def _domain_monotone(f, a_min, a_max, open_min, open_max, increasing=True, f_at_
         below = (al <= a_min) if open_min else (al < a_min)
         above = (ah >= a_max) if open_max else (ah > a_max)
         bad = below | above
-        empty = (ah < a_min) | (al > a_max) | ((ah <= a_min) if open_min else False) | ((al >= a_max) if open_max else False)
+        empty = (
+            (ah < a_min)
+            | (al > a_max)
+            | ((ah <= a_min) if open_min else False)
+            | ((al >= a_max) if open_max else False)
+        )
         xl = np.clip(al, a_min, a_max)
         xh = np.clip(ah, a_min, a_max)
         fl, fh = f(xl), f(xh)

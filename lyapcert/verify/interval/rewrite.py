@@ -92,7 +92,9 @@ def _rebuild_smooth(fn: Any) -> tuple[Any, int]:
                 e = ca.SX.binary(op, w[i[0]], w[i[1]]) if len(i) == 2 else ca.SX.unary(op, w[i[0]])
         vid = k
         w[o[0]], vid_of[o[0]], node[vid], origin[vid] = e, vid, e, org
-    outs = [ca.SX(fn.sparsity_out(k), ca.vertcat(*outs_nz[k]) if outs_nz[k] else ca.SX(0, 1)) for k in range(fn.n_out())]
+    outs = [
+        ca.SX(fn.sparsity_out(k), ca.vertcat(*outs_nz[k]) if outs_nz[k] else ca.SX(0, 1)) for k in range(fn.n_out())
+    ]
     new = ca.Function(fn.name() + "_smooth", ins_sym, outs, fn.name_in(), fn.name_out())
     return new, rewrites
 

@@ -1,2 +1,1 @@
-"""Regions of attraction (:func:`lyapcert.verify.certify_sublevel`, :func:`lyapcert.verify.largest_sublevel`).
-"""
+"""Regions of attraction (:func:`lyapcert.verify.certify_sublevel`, :func:`lyapcert.verify.largest_sublevel`)."""

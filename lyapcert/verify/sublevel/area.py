@@ -40,8 +40,16 @@ def ball_upper_bound(bounders: Bounders, r: float, n: int) -> float:
     return min(whole, parts)
 
 
-def volume_bounds(bounders: Bounders, problem: Problem, leaves: LevelBoxes, status: np.ndarray, c: float,
-                  budget: int, rtol: float, rng: np.random.Generator) -> dict[str, Any]:
+def volume_bounds(
+    bounders: Bounders,
+    problem: Problem,
+    leaves: LevelBoxes,
+    status: np.ndarray,
+    c: float,
+    budget: int,
+    rtol: float,
+    rng: np.random.Generator,
+) -> dict[str, Any]:
     """``{"lower", "estimate", "upper", "refined", "straddling"}`` of ``|S|``, ``S = {x in X: V(x)
     <= c}``, from the interior leaves of a search that proved the level ``c`` (every leaf
     neither proved nor inside the ball has ``v_lo > c``). Leaves inside the ball count as
@@ -71,5 +79,10 @@ def volume_bounds(bounders: Bounders, problem: Problem, leaves: LevelBoxes, stat
         P = (rest.lo[:, None, :] + u * (rest.hi - rest.lo)[:, None, :]).reshape(-1, n)
         V = problem.recheck(P)["V"].reshape(len(rest), ESTIMATE_SAMPLES)
         estimate += float((rest.volumes() * (V <= c).mean(axis=1)).sum())
-    return {"lower": lower, "estimate": estimate, "upper": lower + straddle, "refined": refined,
-            "straddling": int(len(rest))}
+    return {
+        "lower": lower,
+        "estimate": estimate,
+        "upper": lower + straddle,
+        "refined": refined,
+        "straddling": int(len(rest)),
+    }

@@ -43,9 +43,17 @@ class LevelBoxes(BoxRows):
     def new(cls, lo: np.ndarray, hi: np.ndarray, face: bool) -> LevelBoxes:
         """Boxes ``[lo, hi]`` (rows) at depth 0 with nothing known."""
         B = lo.shape[0]
-        return cls(lo=np.array(lo, dtype=float), hi=np.array(hi, dtype=float), depth=np.zeros(B, dtype=np.int16),
-                   face=np.full(B, face), v_lo=np.full(B, -np.inf), v_hi=np.full(B, np.inf),
-                   pos=np.zeros(B, dtype=bool), dec=np.zeros(B, dtype=bool), route=np.zeros(B, dtype=np.int8))
+        return cls(
+            lo=np.array(lo, dtype=float),
+            hi=np.array(hi, dtype=float),
+            depth=np.zeros(B, dtype=np.int16),
+            face=np.full(B, face),
+            v_lo=np.full(B, -np.inf),
+            v_hi=np.full(B, np.inf),
+            pos=np.zeros(B, dtype=bool),
+            dec=np.zeros(B, dtype=bool),
+            route=np.zeros(B, dtype=np.int8),
+        )
 
     def volumes(self) -> np.ndarray:
         """Box volumes (0 for face boxes)."""

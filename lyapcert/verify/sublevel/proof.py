@@ -58,21 +58,39 @@ from .search import LEVEL_STATUS, PROVED, LevelResult, LevelSearch, LevelSpec
 #: (:mod:`lyapcert.options`; ``r_min``, a parameter of its own, is
 #: :data:`~lyapcert.verify.core.excluded_ball.R_MIN`).
 SUBLEVEL_OPTIONS: tuple[Option, ...] = (
-    Integer("max_boxes", 2_000_000, minimum=1, help="box evaluations; the budget stops the search with the level proved so far"),
+    Integer(
+        "max_boxes",
+        2_000_000,
+        minimum=1,
+        help="box evaluations; the budget stops the search with the level proved so far",
+    ),
     Integer("max_depth", 60, minimum=0, help="bisections of one box"),
     Real("time_limit", 120.0, above=0, help="wall-time budget in seconds"),
     Integer("samples_per_box", 3, minimum=0, help="points re-checked in an unproved box"),
-    Integer("seed", 0, minimum=0, maximum=2**32 - 1, why="the random generators' seed range", help="of the random samples"),
+    Integer(
+        "seed", 0, minimum=0, maximum=2**32 - 1, why="the random generators' seed range", help="of the random samples"
+    ),
     Integer("batch", 1024, minimum=1, help="boxes evaluated together"),
     Flag("affine", True, help="propagate first-order affine forms besides the intervals"),
     Flag("mean_value", True, help="also use the mean-value form with the affine enclosure of gradVdot"),
-    Choice("second_order", "auto", choices=(True, False, "auto"),
-           help="also use the second-order form of V and Vdot (auto: where its Hessian program is short)"),
+    Choice(
+        "second_order",
+        "auto",
+        choices=(True, False, "auto"),
+        help="also use the second-order form of V and Vdot (auto: where its Hessian program is short)",
+    ),
     Flag("smooth_softplus", True, help="bound V with its softplus terms written as log1p(exp(z))"),
     Integer("initial_boxes", 256, minimum=1, maximum=10**6, why="memory", help="the first grid of boxes"),
-    Real("rtol", 1e-3, above=0, help="stop once the proved level is within rtol (relative) of the smallest refuted one"),
+    Real(
+        "rtol", 1e-3, above=0, help="stop once the proved level is within rtol (relative) of the smallest refuted one"
+    ),
     Integer("volume_boxes", 100_000, minimum=0, help="the volume refinement's budget (boxes)"),
-    Real("volume_rtol", 2e-3, above=0, help="the volume refinement's target (straddling volume over the proved lower bound)"),
+    Real(
+        "volume_rtol",
+        2e-3,
+        above=0,
+        help="the volume refinement's target (straddling volume over the proved lower bound)",
+    ),
     Integer("max_report", 20, minimum=0, help="failing points listed"),
     Flag("keep_leaves", True, help="keep the leaf boxes in the report"),
 )
@@ -81,8 +99,9 @@ DEFAULTS: dict[str, Any] = defaults(SUBLEVEL_OPTIONS, normalise=False)
 BINDING_SAMPLES = 4096
 
 
-def certify_sublevel(energy: Any, field: Any, domain: SublevelSet, r_min: float | None = None,
-                     **options: Any) -> SublevelReport:
+def certify_sublevel(
+    energy: Any, field: Any, domain: SublevelSet, r_min: float | None = None, **options: Any
+) -> SublevelReport:
     """Prove ``{x in X : V(x) <= c}`` a region of attraction (module docstring), ``domain =
     SublevelSet(c, within=X)``; :func:`~lyapcert.verify.certify` refuses such a domain.
 
@@ -100,14 +119,18 @@ def certify_sublevel(energy: Any, field: Any, domain: SublevelSet, r_min: float 
         a :class:`~lyapcert.verify.SublevelReport` (``mode="level"``).
     """
     if not isinstance(domain, SublevelSet):
-        raise InvalidInputError(f"certify_sublevel needs domain=SublevelSet(c, within=box); got {type(domain).__name__}")
+        raise InvalidInputError(
+            f"certify_sublevel needs domain=SublevelSet(c, within=box); got {type(domain).__name__}"
+        )
     c = domain.c
     if isinstance(c, bool) or not isinstance(c, (int, float, np.floating)) or not np.isfinite(c):
         raise InvalidInputError(f"SublevelSet needs a finite level c; got {c!r}")
     return _run(energy, field, domain.within, r_min, float(c), options)
 
 
-def largest_sublevel(energy: Any, field: Any, domain: Any, r_min: float | None = None, **options: Any) -> SublevelReport:
+def largest_sublevel(
+    energy: Any, field: Any, domain: Any, r_min: float | None = None, **options: Any
+) -> SublevelReport:
     """The largest level ``c`` with ``{x in X : V(x) <= c}`` proved a region of attraction
     (module docstring) for the box ``domain = X``, and its volume.
 
@@ -131,14 +154,17 @@ def largest_sublevel(energy: Any, field: Any, domain: Any, r_min: float | None =
         (``c_refuted``: the smallest refuted one), the volume of ``{V <= c}``.
     """
     if isinstance(domain, SublevelSet):
-        raise InvalidInputError("largest_sublevel takes the box itself (domain=(lo, hi)); SublevelSet fixes c, "
-                                "which is what certify_sublevel(V, f, SublevelSet(c, within=box)) decides")
+        raise InvalidInputError(
+            "largest_sublevel takes the box itself (domain=(lo, hi)); SublevelSet fixes c, "
+            "which is what certify_sublevel(V, f, SublevelSet(c, within=box)) decides"
+        )
     return _run(energy, field, domain, r_min, None, options)
 
 
 # ------------------------------------------------------------------ the run
-def _run(energy: Any, field: Any, box: Any, r_min: float | None, target: float | None,
-         options: dict[str, Any]) -> SublevelReport:
+def _run(
+    energy: Any, field: Any, box: Any, r_min: float | None, target: float | None, options: dict[str, Any]
+) -> SublevelReport:
     t_start = time.perf_counter()
     timings = {"setup": 0.0, "intervals": 0.0, "samples": 0.0, "bookkeeping": 0.0}
     opt = _check_options(options)
@@ -146,15 +172,36 @@ def _run(energy: Any, field: Any, box: Any, r_min: float | None, target: float |
     who = "largest_sublevel" if target is None else "certify_sublevel"
     notes = smoothness_check(prob, who) + recheck_conversions(prob, lo, hi, who)  # before any proof
     eq = equilibrium(prob, projected_field_check(prob)[0])  # the target in the set: an equilibrium?
-    notes.append(f"equilibrium ({eq.status}): {EQUILIBRIUM_STATEMENT}; {eq.method}" + (f"; {eq.evidence}" if eq.evidence else ""))
-    bounders, _ = Bounders.build(prob, None, direct=True, affine=opt["affine"], mean_value=opt["mean_value"],
-                                 smooth=opt["smooth_softplus"], second_order=opt["second_order"], value=True,
-                                 domain=(lo, hi))
+    notes.append(
+        f"equilibrium ({eq.status}): {EQUILIBRIUM_STATEMENT}; {eq.method}" + (f"; {eq.evidence}" if eq.evidence else "")
+    )
+    bounders, _ = Bounders.build(
+        prob,
+        None,
+        direct=True,
+        affine=opt["affine"],
+        mean_value=opt["mean_value"],
+        smooth=opt["smooth_softplus"],
+        second_order=opt["second_order"],
+        value=True,
+        domain=(lo, hi),
+    )
     ball = ball_upper_bound(bounders, r_min, prob.n)
     timings["setup"] = time.perf_counter() - t_start
-    spec = LevelSpec(problem=prob, bounders=bounders, r_min=r_min, target=target, rtol=opt["rtol"], floor=ball,
-                     max_boxes=opt["max_boxes"], max_depth=opt["max_depth"], time_limit=opt["time_limit"],
-                     samples_per_box=opt["samples_per_box"], batch=opt["batch"], seed=opt["seed"])
+    spec = LevelSpec(
+        problem=prob,
+        bounders=bounders,
+        r_min=r_min,
+        target=target,
+        rtol=opt["rtol"],
+        floor=ball,
+        max_boxes=opt["max_boxes"],
+        max_depth=opt["max_depth"],
+        time_limit=opt["time_limit"],
+        samples_per_box=opt["samples_per_box"],
+        batch=opt["batch"],
+        seed=opt["seed"],
+    )
     inner, faces = initial_boxes(lo, hi, opt["initial_boxes"])
     res = LevelSearch(spec, timings).run(LevelBoxes.concat([inner, faces]), t_start)
     c, verdict = _verdict(res, target, ball)
@@ -168,16 +215,27 @@ def _run(energy: Any, field: Any, box: Any, r_min: float | None, target: float |
     volume = None
     if verdict == VERDICT_SUBLEVEL:
         t0 = time.perf_counter()
-        volume = volume_bounds(bounders, prob, res.leaves, res.status, c, opt["volume_boxes"], opt["volume_rtol"],
-                               np.random.default_rng(opt["seed"] + 11))
+        volume = volume_bounds(
+            bounders,
+            prob,
+            res.leaves,
+            res.status,
+            c,
+            opt["volume_boxes"],
+            opt["volume_rtol"],
+            np.random.default_rng(opt["seed"] + 11),
+        )
         volume["box"] = float(np.prod(hi - lo))
         timings["volume"] = time.perf_counter() - t0
     rep = _report(prob, bounders, opt, (lo, hi, r_min, r_rule), target, c, verdict, ball, res, volume, t_start, timings)
     rep.notes[:0] = notes
     if rep.certified:
-        rep.statement += (" The target is an equilibrium (f(0) = 0, f continuous at 0): S is a region of attraction of it."
-                          if eq.status == "proved" else f" That the target is an equilibrium is open ({eq.evidence or eq.method}): "
-                          "S is proved a region of attraction of the small set above only.")
+        rep.statement += (
+            " The target is an equilibrium (f(0) = 0, f continuous at 0): S is a region of attraction of it."
+            if eq.status == "proved"
+            else f" That the target is an equilibrium is open ({eq.evidence or eq.method}): "
+            "S is proved a region of attraction of the small set above only."
+        )
     return rep
 
 
@@ -186,15 +244,21 @@ def _check_options(options: dict[str, Any]) -> dict[str, Any]:
     return validate(SUBLEVEL_OPTIONS, options, "sublevel")
 
 
-def _resolve(energy: Any, field: Any, box: Any, r_min: float | None) -> tuple[Problem, np.ndarray, np.ndarray, float, str]:
+def _resolve(
+    energy: Any, field: Any, box: Any, r_min: float | None
+) -> tuple[Problem, np.ndarray, np.ndarray, float, str]:
     """The problem, the box, the ball's radius and its rule, checked."""
     if field is None:
-        raise InvalidInputError("a sublevel-set certificate needs a field f (it proves Vdot < 0 on the set); got field=None")
+        raise InvalidInputError(
+            "a sublevel-set certificate needs a field f (it proves Vdot < 0 on the set); got field=None"
+        )
     prob = Problem(energy, field)
     bad = nonfinite_tensors(prob.energy, prob.field)
     if bad:
-        raise InvalidInputError(f"the model has non-finite weights ({', '.join(bad[:5])}); a certificate of it would "
-                                "be about numbers it does not compute")
+        raise InvalidInputError(
+            f"the model has non-finite weights ({', '.join(bad[:5])}); a certificate of it would "
+            "be about numbers it does not compute"
+        )
     lo, hi, _ = resolve_domain(box, prob.n, energy, field)
     r_min, r_rule = checked_r_min(r_min, lo, hi, ball_inside=True)
     return prob, lo, hi, r_min, r_rule
@@ -207,14 +271,22 @@ def _verdict(res: LevelResult, target: float | None, ball: float) -> tuple[float
         if np.isfinite(c) and c > ball:
             return c, VERDICT_SUBLEVEL
         if res.c_hi == -np.inf:
-            p = res.boundary_point if np.isnan(res.boundary_value) else (res.counterexamples[0].point if res.counterexamples else None)
+            p = (
+                res.boundary_point
+                if np.isnan(res.boundary_value)
+                else (res.counterexamples[0].point if res.counterexamples else None)
+            )
             return float("nan"), f"not certified: V is NaN at x = {_pt(p)}, so no level can be certified"
         if res.c_hi > ball and res.stop_reason:
-            return float("nan"), (f"undecided: the {res.stop_reason} budget ran out before a level above the bound of V "
-                                  f"on the ball ({ball:.4g}) was proved (proved below {res.c_lo:.6g}, refuted from "
-                                  f"{res.c_hi:.6g})")
-        return float("nan"), (f"not certified: no level above the bound of V on the ball ({ball:.4g}) was proved "
-                              f"(proved below {res.c_lo:.6g}, refuted from {res.c_hi:.6g})")
+            return float("nan"), (
+                f"undecided: the {res.stop_reason} budget ran out before a level above the bound of V "
+                f"on the ball ({ball:.4g}) was proved (proved below {res.c_lo:.6g}, refuted from "
+                f"{res.c_hi:.6g})"
+            )
+        return float("nan"), (
+            f"not certified: no level above the bound of V on the ball ({ball:.4g}) was proved "
+            f"(proved below {res.c_lo:.6g}, refuted from {res.c_hi:.6g})"
+        )
     if res.c_hi <= target:
         if res.boundary_min <= target and res.boundary_min == res.c_hi:
             where = f"at x = {_pt(res.boundary_point)} on the boundary of the box"
@@ -222,15 +294,20 @@ def _verdict(res: LevelResult, target: float | None, ball: float) -> tuple[float
                 return target, f"not certified: V is NaN {where}"
             return target, f"not certified: V = {res.boundary_value:.6g} <= c {where}: {{V <= c}} leaves it"
         cx = res.counterexamples[0]
-        return target, (f"not certified: {cx.condition} fails at x = {_pt(cx.point)} in {{V <= c}} (V = {cx.V:.6g}"
-                        + ("" if cx.Vdot is None else f", Vdot = {cx.Vdot:.6g}") + ")")
+        return target, (
+            f"not certified: {cx.condition} fails at x = {_pt(cx.point)} in {{V <= c}} (V = {cx.V:.6g}"
+            + ("" if cx.Vdot is None else f", Vdot = {cx.Vdot:.6g}")
+            + ")"
+        )
     if not ball < target:
-        return target, (f"undecided: V on the ball |x| <= r_min is bounded by {ball:.4g} only, not below c; "
-                        "give a smaller r_min")
+        return target, (
+            f"undecided: V on the ball |x| <= r_min is bounded by {ball:.4g} only, not below c; give a smaller r_min"
+        )
     if res.open_min > target:
         return target, VERDICT_SUBLEVEL
-    return target, (f"undecided: the {res.stop_reason or 'search'} budget ran out with levels below {res.c_lo:.6g} "
-                    "proved")
+    return target, (
+        f"undecided: the {res.stop_reason or 'search'} budget ran out with levels below {res.c_lo:.6g} proved"
+    )
 
 
 def _pt(p: Any) -> str:
@@ -248,49 +325,106 @@ def _bind(prob: Problem, res: LevelResult, lo: np.ndarray, hi: np.ndarray, seed:
     return twin_mismatch(prob, np.concatenate(X))
 
 
-def _report(prob: Problem, bounders: Bounders, opt: dict[str, Any], where: tuple, target: float | None, c: float,
-            verdict: str, ball: float, res: LevelResult, volume: dict[str, float] | None, t_start: float,
-            timings: dict[str, float]) -> SublevelReport:
+def _report(
+    prob: Problem,
+    bounders: Bounders,
+    opt: dict[str, Any],
+    where: tuple,
+    target: float | None,
+    c: float,
+    verdict: str,
+    ball: float,
+    res: LevelResult,
+    volume: dict[str, float] | None,
+    t_start: float,
+    timings: dict[str, float],
+) -> SublevelReport:
     lo, hi, r_min, r_rule = where
     leaves, status = res.leaves, res.status
     face_lo = leaves.v_lo[leaves.face]
     boundary = {"lower": float(face_lo.min()) if face_lo.size else float("inf"), "sampled": res.boundary_min}
     counts = {name: int(((status == code) & ~leaves.face).sum()) for code, name in enumerate(LEVEL_STATUS)}
     proved = status == PROVED
-    routes = {ROUTE_NAMES.get(int(k), str(k)): int((leaves.route[proved] == k).sum()) for k in np.unique(leaves.route[proved])}
+    routes = {
+        ROUTE_NAMES.get(int(k), str(k)): int((leaves.route[proved] == k).sum()) for k in np.unique(leaves.route[proved])
+    }
     notes = []
     if res.stop_reason:
-        notes.append(f"the search stopped on its {res.stop_reason} budget ({opt['max_boxes']} boxes, "
-                     f"{opt['time_limit']:g} s, depth {opt['max_depth']})")
+        notes.append(
+            f"the search stopped on its {res.stop_reason} budget ({opt['max_boxes']} boxes, "
+            f"{opt['time_limit']:g} s, depth {opt['max_depth']})"
+        )
     return SublevelReport(
-        verdict=verdict, certified=verdict == VERDICT_SUBLEVEL, mode="largest" if target is None else "level", c=c,
-        dim=prob.n, lo=lo.tolist(), hi=hi.tolist(), r_min=r_min, r_min_rule=r_rule,
+        verdict=verdict,
+        certified=verdict == VERDICT_SUBLEVEL,
+        mode="largest" if target is None else "level",
+        c=c,
+        dim=prob.n,
+        lo=lo.tolist(),
+        hi=hi.tolist(),
+        r_min=r_min,
+        r_min_rule=r_rule,
         statement=_statement(verdict, c, boundary, ball, volume),
         routes=_routes(opt, bounders),
-        c_proved=res.c_lo, c_refuted=res.c_hi, boundary_min=boundary, ball_max=ball, volume=volume,
-        boxes={"evaluated": res.evaluated, "leaves": int((~leaves.face).sum()), **counts, "max_depth": res.max_depth,
-               "samples": res.samples},
-        route_counts=routes, counterexamples=res.counterexamples[: opt["max_report"]],
-        n_counterexamples=res.n_counterexamples, energy=prob.energy_description, field=prob.field_description,
+        c_proved=res.c_lo,
+        c_refuted=res.c_hi,
+        boundary_min=boundary,
+        ball_max=ball,
+        volume=volume,
+        boxes={
+            "evaluated": res.evaluated,
+            "leaves": int((~leaves.face).sum()),
+            **counts,
+            "max_depth": res.max_depth,
+            "samples": res.samples,
+        },
+        route_counts=routes,
+        counterexamples=res.counterexamples[: opt["max_report"]],
+        n_counterexamples=res.n_counterexamples,
+        energy=prob.energy_description,
+        field=prob.field_description,
         **binding(prob.energy, prob.field),
-        seconds=time.perf_counter() - t_start, timings={k: float(v) for k, v in timings.items()},
-        settings={**opt, "target": target}, notes=notes,
-        leaves={"lo": leaves.lo, "hi": leaves.hi, "status": status, "face": leaves.face, "v_lo": leaves.v_lo,
-                "v_hi": leaves.v_hi} if opt["keep_leaves"] else None)
+        seconds=time.perf_counter() - t_start,
+        timings={k: float(v) for k, v in timings.items()},
+        settings={**opt, "target": target},
+        notes=notes,
+        leaves={
+            "lo": leaves.lo,
+            "hi": leaves.hi,
+            "status": status,
+            "face": leaves.face,
+            "v_lo": leaves.v_lo,
+            "v_hi": leaves.v_hi,
+        }
+        if opt["keep_leaves"]
+        else None,
+    )
 
 
 def _routes(opt: dict[str, Any], bounders: Bounders) -> dict[str, str]:
     aff = " with affine forms" if opt["affine"] else ""
-    return {"V": "interval enclosure of V" + aff + (" and its second-order form" if bounders.energy2 is not None else ""),
-            "Vdot": "interval enclosure of Vdot = gradV . f" + aff + (" and its mean-value form" if opt["mean_value"] else "")
-            + (" and its second-order form" if bounders.vdot2 is not None else "")}
+    return {
+        "V": "interval enclosure of V" + aff + (" and its second-order form" if bounders.energy2 is not None else ""),
+        "Vdot": "interval enclosure of Vdot = gradV . f"
+        + aff
+        + (" and its mean-value form" if opt["mean_value"] else "")
+        + (" and its second-order form" if bounders.vdot2 is not None else ""),
+    }
 
 
 def _statement(verdict: str, c: float, boundary: dict[str, float], ball: float, volume: dict[str, float] | None) -> str:
     if verdict != VERDICT_SUBLEVEL:
         return "nothing is proved about the level c (see the verdict)"
-    vol = "" if volume is None else (f" S has volume {volume['estimate']:.6g} (estimate; proved within "
-                                     f"[{volume['lower']:.6g}, {volume['upper']:.6g}]).")
-    return (f"S = {{x in X : V(x) <= {c:.6g}}} is compact and forward invariant: V > 0 and Vdot < 0 on S minus "
-            f"B(r_min), V >= {boundary['lower']:.6g} > c on the boundary of X, V <= {ball:.4g} < c on B(r_min). Every "
-            f"trajectory from S enters B(r_min) in finite time and then stays in {{x in S : V(x) <= {ball:.4g}}}." + vol)
+    vol = (
+        ""
+        if volume is None
+        else (
+            f" S has volume {volume['estimate']:.6g} (estimate; proved within "
+            f"[{volume['lower']:.6g}, {volume['upper']:.6g}])."
+        )
+    )
+    return (
+        f"S = {{x in X : V(x) <= {c:.6g}}} is compact and forward invariant: V > 0 and Vdot < 0 on S minus "
+        f"B(r_min), V >= {boundary['lower']:.6g} > c on the boundary of X, V <= {ball:.4g} < c on B(r_min). Every "
+        f"trajectory from S enters B(r_min) in finite time and then stays in {{x in S : V(x) <= {ball:.4g}}}." + vol
+    )

@@ -85,31 +85,44 @@ class SublevelReport(Report):
     leaves: dict[str, np.ndarray] | None = not_stored(default=None, repr=False)
 
     def text_body(self) -> list[str]:
-        lines = [f"domain: {{V <= c}} in X = box {box_text(self.lo, self.hi)} (dim {self.dim}), c = {self.c:.6g} "
-                 f"({self.mode}), minus the open ball |x| < r_min = {self.r_min:.4g} ({self.r_min_rule})"]
+        lines = [
+            f"domain: {{V <= c}} in X = box {box_text(self.lo, self.hi)} (dim {self.dim}), c = {self.c:.6g} "
+            f"({self.mode}), minus the open ball |x| < r_min = {self.r_min:.4g} ({self.r_min_rule})"
+        ]
         lines += [f"  {k}: {v}" for k, v in self.routes.items()]
-        refuted = f"refuted from {self.c_refuted:.6g} (sampled)" if np.isfinite(self.c_refuted) or self.c_refuted < 0 \
+        refuted = (
+            f"refuted from {self.c_refuted:.6g} (sampled)"
+            if np.isfinite(self.c_refuted) or self.c_refuted < 0
             else "none refuted"
+        )
         lines.append(f"levels: proved below {self.c_proved:.6g}; {refuted}")
         bm = self.boundary_min
         sampled = f"<= {bm['sampled']:.6g} (sampled)" if np.isfinite(bm["sampled"]) else "no point sampled there"
-        lines.append(f"boundary of X: min V >= {bm['lower']:.6g} (proved), {sampled}; "
-                     f"ball: max V <= {self.ball_max:.4g} (proved)")
+        lines.append(
+            f"boundary of X: min V >= {bm['lower']:.6g} (proved), {sampled}; "
+            f"ball: max V <= {self.ball_max:.4g} (proved)"
+        )
         if self.volume is not None:
             v = self.volume
-            lines.append(f"volume of {{V <= c}} in X: {v['estimate']:.6g} (estimate), proved within [{v['lower']:.6g}, "
-                         f"{v['upper']:.6g}]; the box X has {v['box']:.6g}")
+            lines.append(
+                f"volume of {{V <= c}} in X: {v['estimate']:.6g} (estimate), proved within [{v['lower']:.6g}, "
+                f"{v['upper']:.6g}]; the box X has {v['box']:.6g}"
+            )
         b = self.boxes
-        lines.append(f"boxes: {b.get('evaluated', 0)} evaluated, {b.get('leaves', 0)} leaves ("
-                     + ", ".join(f"{s} {b.get(s, 0)}" for s in LEVEL_STATUS)
-                     + f"); depth up to {b.get('max_depth', 0)}; {b.get('samples', 0)} points re-checked")
+        lines.append(
+            f"boxes: {b.get('evaluated', 0)} evaluated, {b.get('leaves', 0)} leaves ("
+            + ", ".join(f"{s} {b.get(s, 0)}" for s in LEVEL_STATUS)
+            + f"); depth up to {b.get('max_depth', 0)}; {b.get('samples', 0)} points re-checked"
+        )
         if self.route_counts:
             lines.append("Vdot < 0 proved by: " + ", ".join(f"{k} {n}" for k, n in self.route_counts.items()))
         if self.counterexamples:
             lines += ["", f"failing points ({self.n_counterexamples} boxes; each refutes the levels c >= its V):"]
             for cx in self.counterexamples:
                 vd = "" if cx.Vdot is None else f"  Vdot = {cx.Vdot:.6g}"
-                lines.append(f"  {cx.condition:<10}  x = ({', '.join(f'{p:.6g}' for p in cx.point)})  V = {cx.V:.6g}{vd}")
+                lines.append(
+                    f"  {cx.condition:<10}  x = ({', '.join(f'{p:.6g}' for p in cx.point)})  V = {cx.V:.6g}{vd}"
+                )
         return lines + ["", f"statement: {self.statement}"]
 
     def plot(self, ax: Any = None, demos: Any = None) -> Any:
@@ -120,8 +133,20 @@ class SublevelReport(Report):
         if self.leaves is not None:
             inner = ~np.asarray(self.leaves["face"], dtype=bool)
             codes = np.array([0, 1, 1, 2], dtype=np.int8)[np.asarray(self.leaves["status"])[inner]]
-            leaves = {"lo": np.asarray(self.leaves["lo"])[inner], "hi": np.asarray(self.leaves["hi"])[inner], "status": codes}
-        view = types.SimpleNamespace(dim=self.dim, lo=self.lo, hi=self.hi, r_min=self.r_min, leaves=leaves, open_boxes=[],
-                                     counterexamples=self.counterexamples, n_counterexamples=self.n_counterexamples,
-                                     verdict=f"c = {self.c:.4g}, {self.verdict.split(':')[0]}")
+            leaves = {
+                "lo": np.asarray(self.leaves["lo"])[inner],
+                "hi": np.asarray(self.leaves["hi"])[inner],
+                "status": codes,
+            }
+        view = types.SimpleNamespace(
+            dim=self.dim,
+            lo=self.lo,
+            hi=self.hi,
+            r_min=self.r_min,
+            leaves=leaves,
+            open_boxes=[],
+            counterexamples=self.counterexamples,
+            n_counterexamples=self.n_counterexamples,
+            verdict=f"c = {self.c:.4g}, {self.verdict.split(':')[0]}",
+        )
         return plot_certificate(view, ("proved", "excluded", "undecided"), ax=ax, demos=demos)

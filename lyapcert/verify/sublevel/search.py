@@ -148,9 +148,22 @@ class LevelSearch:
         leaves = LevelBoxes.concat([b for b, _ in self.leaves])
         status = np.concatenate([np.full(len(b), s, dtype=np.int8) for b, s in self.leaves])
         cex = [c for _, c in sorted(self.cex, key=lambda t: t[0])]
-        return LevelResult(leaves, status, c_lo, open_min, float(self.c_hi), float(self.boundary_min), self.boundary_point, self.boundary_value, cex,
-                           self.n_cex,
-                           self.evaluated, self.samples, self.max_depth, stop_reason)
+        return LevelResult(
+            leaves,
+            status,
+            c_lo,
+            open_min,
+            float(self.c_hi),
+            float(self.boundary_min),
+            self.boundary_point,
+            self.boundary_value,
+            cex,
+            self.n_cex,
+            self.evaluated,
+            self.samples,
+            self.max_depth,
+            stop_reason,
+        )
 
     def _decided(self, c_lo: float) -> bool:
         """Whether the level is decided: the target proved (``c_lo > target``) or refuted
@@ -258,16 +271,28 @@ class LevelSearch:
         if face.any():
             j = np.flatnonzero(face)[np.argmin(level[face])]
             if level[j] < self.boundary_min:
-                self.boundary_min, self.boundary_point, self.boundary_value = float(level[j]), P[j].tolist(), float(V[j])
+                self.boundary_min, self.boundary_point, self.boundary_value = (
+                    float(level[j]),
+                    P[j].tolist(),
+                    float(V[j]),
+                )
         bad = bad_pos | bad_dec
         if bad.any():
             order = np.flatnonzero(bad)[np.argsort(level[bad], kind="stable")]
             first = order[np.unique(owner[order], return_index=True)[1]]  # the lowest failing point per box
             self.n_cex += first.size
             for j in first[level[first] < self.c_hi][:KEEP_COUNTEREXAMPLES]:
-                self.cex.append((float(level[j]), LevelCounterexample(
-                    "positivity" if bad_pos[j] else "decrease", P[j].tolist(), float(V[j]),
-                    None if Vdot is None else float(Vdot[j]))))
+                self.cex.append(
+                    (
+                        float(level[j]),
+                        LevelCounterexample(
+                            "positivity" if bad_pos[j] else "decrease",
+                            P[j].tolist(),
+                            float(V[j]),
+                            None if Vdot is None else float(Vdot[j]),
+                        ),
+                    )
+                )
             self.c_hi = min(self.c_hi, float(level[first].min()))
         self.c_hi = min(self.c_hi, self.boundary_min)
         if len(self.cex) > 2 * KEEP_COUNTEREXAMPLES:
