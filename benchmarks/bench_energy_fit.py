@@ -7,8 +7,8 @@ Reference (the issue): a public NEUM implementation (scipy trust-constr, a Pytho
 samples; 7 demos, 1:5 downsampling, 10 hidden units, beta = 10) reaches E2 = 0.0175 on Snake
 in 93 s for 500 iterations and E2 = 0.0975 on Leaf_1 in 95 s. Here every family is fitted by
 full-batch L-BFGS (strong Wolfe line search; ``--optimizer adam`` for Adam) on the same
-objective, ``mean tanh(10 cos(gradV, xdot))``; E2 is one plus its final value. Each cell runs in a fresh process and reports wall time (model build
-excluded, data loading excluded).
+objective, ``mean tanh(10 cos(gradV, xdot))``; E2 is one plus its final value. Each cell runs
+in a fresh process and reports wall time (model build excluded, data loading excluded).
 """
 
 from __future__ import annotations

@@ -167,8 +167,10 @@ def main() -> None:
     for n in (2, 3):
         r = results[n]
         print(
-            f"\n{n}-D: torch / C (-O3, C-side loop) = {r['torch, model.terms (1 thread)'] / r['C export, C-side loop, -O3']:.0f}x; "
-            f"torch / C (-O3 -march=native) = {r['torch, model.terms (1 thread)'] / r['C export, C-side loop, -O3 -march=native']:.0f}x"
+            f"\n{n}-D: torch / C (-O3, C-side loop) = "
+            f"{r['torch, model.terms (1 thread)'] / r['C export, C-side loop, -O3']:.0f}x; "
+            "torch / C (-O3 -march=native) = "
+            f"{r['torch, model.terms (1 thread)'] / r['C export, C-side loop, -O3 -march=native']:.0f}x"
         )
 
 

@@ -131,7 +131,8 @@ def ipopt_rate(mods, lo, hi, repeats, quick):
             rows.append((name, label, k / t_loop, k / t_thr, run_loop.successes, run_loop.failures, run_thr.successes))
     print(f"\n### IPOPT local searches per second (max_iter 100, {len(starts)} random starts)\n")
     print(
-        "| model | search | loop, solves/s | map thread (2), solves/s | loop: converged / not | thread: converged (KKT) |"
+        "| model | search | loop, solves/s | map thread (2), solves/s | "
+        "loop: converged / not | thread: converged (KKT) |"
     )
     print("|---|---|---:|---:|---:|---:|")
     for name, label, a, b, ok, bad, okt in rows:
@@ -194,12 +195,14 @@ def needle(quick):
         )
     print("\n### Needle: grid + local (21 x 21 grid) vs grid alone at the same wall time\n")
     print(
-        "| disc radius rho | grid+local s | grid+local found | margin | grid-alone points | spacing | grid-alone s | grid alone found |"
+        "| disc radius rho | grid+local s | grid+local found | margin | "
+        "grid-alone points | spacing | grid-alone s | grid alone found |"
     )
     print("|---:|---:|---|---:|---:|---:|---:|---|")
     for rho, T, fb, mg, pts, sp, tg, fg in rows:
         print(
-            f"| {rho:g} | {T:.3f} | {'yes' if fb else 'no'} | {mg:.3g} | {pts:,} | {sp:.2g} | {tg:.3f} | {'yes' if fg else 'no'} |"
+            f"| {rho:g} | {T:.3f} | {'yes' if fb else 'no'} | {mg:.3g} | "
+            f"{pts:,} | {sp:.2g} | {tg:.3f} | {'yes' if fg else 'no'} |"
         )
 
 

@@ -364,10 +364,16 @@ def _energy_mismatch(entry: dict[str, Any], config: dict[str, Any], exc: BaseExc
     try:
         fresh = make(name, dim, dtype=getattr(torch, entry["dtype"]), **config)
     except _REBUILD_ERRORS as build:
-        return f"its energy cannot be rebuilt as family {name!r} in dimension {dim} from its saved options: {_one_line(build)}"
+        return (
+            f"its energy cannot be rebuilt as family {name!r} in dimension {dim} from its saved options: "
+            f"{_one_line(build)}"
+        )
     diff = state_dict_diff(fresh.state_dict(), entry["state_dict"])
     if diff:
-        return f"its saved energy weights do not fit family {name!r} in dimension {dim} with its saved options {config}: {diff}"
+        return (
+            f"its saved energy weights do not fit family {name!r} in dimension {dim} with its saved options "
+            f"{config}: {diff}"
+        )
     return f"its energy (family {name!r}, dimension {dim}) cannot be restored: {_one_line(exc)}"
 
 
@@ -384,7 +390,8 @@ def _model_energy(entry: dict[str, Any], path: Path) -> Energy:
         raise inconsistent(
             path,
             f"its energy is saved as family {name!r}, whose options are {declared}, but its saved options "
-            f"include {unknown} (the family or its options were edited, or the family changed since the file was written)",
+            f"include {unknown} (the family or its options were edited, or the family changed since the file was "
+            "written)",
         )
     try:
         return from_file_dict(entry, path)

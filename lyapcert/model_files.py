@@ -164,7 +164,8 @@ def check_model_dict(obj: Any, path: Path | str) -> ModelEntries:
     if "format" not in obj:
         raise not_a_model(
             path,
-            f"it holds a dict with keys {few(sorted(map(str, obj)), 8)} and no 'format' entry; expected format {MODEL_FORMAT!r}",
+            f"it holds a dict with keys {few(sorted(map(str, obj)), 8)} and no 'format' entry; "
+            f"expected format {MODEL_FORMAT!r}",
         )
     if obj["format"] != MODEL_FORMAT:
         raise ModelFileError(

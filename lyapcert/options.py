@@ -270,7 +270,10 @@ class Widths(Option):
     kind = "sequence"
 
     def describe(self) -> str:
-        return f"a {'non-empty ' if self.non_empty else ''}list of integers >= 1 (layer widths, at most {MAX_LAYERS} layers)"
+        return (
+            f"a {'non-empty ' if self.non_empty else ''}list of integers >= 1 "
+            f"(layer widths, at most {MAX_LAYERS} layers)"
+        )
 
     def admits(self, value: Any) -> bool:
         if not isinstance(value, (list, tuple)) or (self.non_empty and not value) or len(value) > MAX_LAYERS:

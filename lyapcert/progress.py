@@ -109,7 +109,8 @@ class Progress:
         filled = int(width * self.count / max(self.total, 1))
         bar = "#" * filled + "-" * (width - filled)
         self.stream.write(
-            f"\r{self.label} [{bar}] {self.count}/{self.total} {self._timing(now, padded=True)} {self.postfix}\x1b[K{end}"
+            f"\r{self.label} [{bar}] {self.count}/{self.total} {self._timing(now, padded=True)} "
+            f"{self.postfix}\x1b[K{end}"
         )
         self.stream.flush()
 

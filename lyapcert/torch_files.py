@@ -49,7 +49,10 @@ def describe_unreadable(path: Path, exc: BaseException) -> str:
         with open(path, "rb") as fh:
             head = fh.read(8)
         if head.startswith(b"PK"):
-            return f"it starts like a torch (zip) archive but its {size} bytes cannot be read as one (truncated or corrupt?)"
+            return (
+                f"it starts like a torch (zip) archive but its {size} bytes cannot be read as one "
+                "(truncated or corrupt?)"
+            )
         return f"found {size} bytes starting with {head!r}, not a torch archive"
     with zipfile.ZipFile(path) as z:
         entries = z.namelist()

@@ -3,9 +3,10 @@
 A cell trains with :func:`~lyapcert.fit.fit_model`, rolls out from every demonstration start
 and measures SEA (2-D only), DTW, final distance, convergence, reach-time ratio, V_rmse, E1/E2
 (:mod:`lyapcert.analysis.alignment`) and the share of radial-contradiction witness pairs the
-energy resolves; it then runs a small falsification audit (:func:`lyapcert.verify.falsify.audit.audit`) and, when asked, the
-interval proof (:func:`lyapcert.verify.boxproof.proof.certify`). Its result is one row of
-:data:`COLUMNS` and a dict of per-demonstration details.
+energy resolves; it then runs a small falsification audit
+(:func:`lyapcert.verify.falsify.audit.audit`) and, when asked, the interval proof
+(:func:`lyapcert.verify.boxproof.proof.certify`). Its result is one row of :data:`COLUMNS` and
+a dict of per-demonstration details.
 
 :func:`run_cell` is a top-level function of a plain dict returning a plain dict, so any
 :class:`concurrent.futures.Executor` can run it.

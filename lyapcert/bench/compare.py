@@ -55,7 +55,8 @@ def compare_markdown(
             ts.append(t)
             lines.append(
                 f"| {e} | {sh} | {xa.mean():.4g} ± {xa.std(ddof=1) if xa.size > 1 else 0:.2g} | "
-                f"{xb.mean():.4g} ± {xb.std(ddof=1) if xb.size > 1 else 0:.2g} | {xb.mean() - xa.mean():+.3g} | {t:+.2f} |"
+                f"{xb.mean():.4g} ± {xb.std(ddof=1) if xb.size > 1 else 0:.2g} | "
+                f"{xb.mean() - xa.mean():+.3g} | {t:+.2f} |"
             )
         t_arr = np.array([t for t in ts if np.isfinite(t)])
         lines += [

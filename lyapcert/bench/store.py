@@ -287,7 +287,8 @@ def load_cells(out: str | Path) -> list[tuple[Path, dict[str, Any], dict[str, An
     scan = scan_cells(out, recorded)
     if scan.invalid:
         raise InvalidCellsError(
-            f"{out / 'cells'} holds {len(scan.invalid)} invalid cell file(s): {describe_invalid(scan.invalid)}; no table "
+            f"{out / 'cells'} holds {len(scan.invalid)} invalid cell file(s): "
+            f"{describe_invalid(scan.invalid)}; no table "
             "is made from a directory with invalid cells: rerun the lyapcert bench command of its sweep.json to "
             "recompute them, or delete them"
         )
@@ -476,8 +477,8 @@ def _merge(
         if allow_different is None:
             raise DuplicateCellError(
                 f"{first['path']} and {path} hold the same cell, {label}, trained with the same settings, with other "
-                f"results: {col} {a!r} in the first, {b!r} in the second (expected identical metrics, as one experiment "
-                "gives: a code change between the two sweeps?); pass only one of the directories, or add "
+                f"results: {col} {a!r} in the first, {b!r} in the second (expected identical metrics, as one "
+                "experiment gives: a code change between the two sweeps?); pass only one of the directories, or add "
                 "--allow-duplicate-cells first to keep the first given"
             )
         report.kept_first.append(f"{label}: {col} {a!r} in {first['dir']}, {b!r} in {d}")

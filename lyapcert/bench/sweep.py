@@ -282,14 +282,16 @@ def _pending_cells(
     stray = {p: why for p, why in scan.invalid.items() if p not in paths}
     if stray:
         raise InvalidCellsError(
-            f"{out / 'cells'} holds {len(stray)} invalid file(s) that are none of this run's cells: {describe_invalid(stray)}; "
-            "nothing was run. Delete them (or move them out of cells/), or rerun with the energies, shapes and seeds they "
-            "are named for to recompute them"
+            f"{out / 'cells'} holds {len(stray)} invalid file(s) that are none of this run's cells: "
+            f"{describe_invalid(stray)}; "
+            "nothing was run. Delete them (or move them out of cells/), or rerun with the energies, shapes and seeds "
+            "they are named for to recompute them"
         )
     redo = {p: why for p, why in scan.invalid.items() if p in paths}
     if redo:
         print(
-            f"lyapcert bench: note: recomputing {len(redo)} invalid cell file(s) in {out / 'cells'}: {describe_invalid(redo)}",
+            f"lyapcert bench: note: recomputing {len(redo)} invalid cell file(s) in {out / 'cells'}: "
+            f"{describe_invalid(redo)}",
             file=sys.stderr,
         )
     specs, done = [], 0

@@ -562,8 +562,8 @@ def paper_tables_markdown(rows: Sequence[Row]) -> str:
             "## Mean SEA over the shapes every family has, best first (shapes won)\n",
             *_ordering_lines(sea_ordering(rows, families)),
             "\n## About the paper's numbers\n",
-            "- The paper never defines V_rmse; lyapcert's Table II column is the per-coordinate root of the trained MSE "
-            "(its vector V_rmse is sqrt(n) times larger).",
+            "- The paper never defines V_rmse; lyapcert's Table II column is the per-coordinate root of the trained "
+            "MSE (its vector V_rmse is sqrt(n) times larger).",
             *(f"- Table III is inconsistent: {line}." for line in table_three_inconsistencies()),
         ]
     )

@@ -191,8 +191,9 @@ def _check_sizes(args: argparse.Namespace, lo: np.ndarray, hi: np.ndarray, dim: 
         if r is not None and r >= radius:
             given = f"{r:.4g}" if option == "--r-min" else f"{args.certify_r_min:g} x box diameter = {r:.4g}"
             raise InvalidInputError(
-                f"{option} {given} is not less than the box's radius {radius:.4g} (its farthest point from the target): "
-                f"the excluded ball would cover the whole box and leave nothing to search; give a smaller {option}"
+                f"{option} {given} is not less than the box's radius {radius:.4g} (its farthest point from the "
+                f"target): the excluded ball would cover the whole box and leave nothing to search; "
+                f"give a smaller {option}"
             )
 
 

@@ -366,7 +366,8 @@ def add_data_source(parser: argparse.ArgumentParser, default_shape: str) -> None
         type=positive,
         default=None,
         metavar="TOL",
-        help="how far the demonstrations' ends may lie from the target, as a fraction of the data's extent (default 0.01)",
+        help="how far the demonstrations' ends may lie from the target, as a fraction of the data's extent "
+        "(default 0.01)",
     )
     user.add_argument(
         "--max-samples",
@@ -431,7 +432,10 @@ def _stored_bytes(path: Path) -> int:
 
 def _check_data_path(path: Path, limit: int, step: int) -> None:
     """``--data``: an existing ``.npz`` / ``.csv`` file, not larger than ``limit`` samples allow."""
-    formats = "a .npz or .csv file of demonstrations (see 'data formats' in lyapcert fit --help; e.g. examples/data/demo3d.npz)"
+    formats = (
+        "a .npz or .csv file of demonstrations (see 'data formats' in lyapcert fit --help; "
+        "e.g. examples/data/demo3d.npz)"
+    )
     if path.is_dir():
         run = (
             " (a run directory: its demonstrations are in demonstrations.npz there)"

@@ -52,9 +52,9 @@ def check_points_fit(points: int, model) -> None:
     per_point = (6 * model.dim + 4 + 2 * max(model.config["hidden"], default=0)) * 8
     if points * per_point > CHECK_BYTES:
         raise InvalidInputError(
-            f"--check-points {points} in {model.dim} dimensions needs about {points * per_point / 2**30:.1f} GiB for the "
-            f"check's arrays ({per_point} bytes a point: the states, f and gradV of the artefact and of the model, the "
-            f"field network's activations); give at most --check-points {CHECK_BYTES // per_point}"
+            f"--check-points {points} in {model.dim} dimensions needs about {points * per_point / 2**30:.1f} GiB for "
+            f"the check's arrays ({per_point} bytes a point: the states, f and gradV of the artefact and of the model, "
+            f"the field network's activations); give at most --check-points {CHECK_BYTES // per_point}"
         )
 
 

@@ -82,15 +82,16 @@ def configure(p: argparse.ArgumentParser) -> None:
         "--guard-mode",
         default="relative",
         choices=["relative", "absolute"],
-        help="Eq. 5's guard: relative (gamma V^2/|x|^2, provable globally) or absolute (the constant 1e-12 of earlier releases)",
+        help="Eq. 5's guard: relative (gamma V^2/|x|^2, provable globally) or absolute (the constant 1e-12 of "
+        "earlier releases)",
     )
     p.add_argument("--gamma", type=positive, default=1e-8, help="the factor of the relative guard, in (0, 1]")
     p.add_argument(
         "--trainer",
         default="converged",
         choices=["converged", "adam"],
-        help="converged (default): Adam with a nominal term against Eq. 5's dead gradient, a corrective tube of samples "
-        "around the demonstrations, the best iterate and an L-BFGS polish (lyapcert.fit.converge); "
+        help="converged (default): Adam with a nominal term against Eq. 5's dead gradient, a corrective tube of "
+        "samples around the demonstrations, the best iterate and an L-BFGS polish (lyapcert.fit.converge); "
         "adam: the paper's loop of constant-rate Adam on Eq. 2's loss, last iterate",
     )
     p.add_argument(
@@ -166,7 +167,8 @@ def run(args: argparse.Namespace) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     print(
-        f"data: {demos.name}: {demos.n_demos} demonstrations, {demos.n_samples} samples, dim {demos.dim}, scale {demos.scale:.4g}"
+        f"data: {demos.name}: {demos.n_demos} demonstrations, {demos.n_samples} samples, dim {demos.dim}, "
+        f"scale {demos.scale:.4g}"
     )
     fitted = fit_model(
         demos,

@@ -33,7 +33,8 @@ HELP = "print the paper's Tables II-III or Table I, measured from lyapcert bench
 DESCRIPTION = (
     "paper: Tables II and III of the cells beside the paper's, and the SEA ordering of the families; "
     "table-one: Table I measured from the cells (audit, Multi_Models, joint fit, curated sets) beside "
-    "the paper's; expressiveness: the radial contradictions each family resolves, per set and fit; compare A B: two sweeps side by side with Welch's t per cell. Markdown on stdout."
+    "the paper's; expressiveness: the radial contradictions each family resolves, per set and fit; "
+    "compare A B: two sweeps side by side with Welch's t per cell. Markdown on stdout."
 )
 
 

@@ -26,10 +26,10 @@ unpickles, so object arrays are refused). Exactly one of two layouts:
 Optional keys in either layout: ``target`` ``(n,)``, ``scale`` (one positive number),
 ``name`` (0-d string) and ``units`` (0-d string: the length unit of the positions, such as
 ``"mm"`` or ``"m"``, shown in the figures' axis labels; ``units=`` or ``lyapcert fit --units``
-override it, and without either the axes are labelled without a unit). No other key is accepted (a misspelt ``velocity`` would otherwise be
-ignored silently). Times are required: a file without them loads only with ``dt=`` (the
-sample period in the file's time unit; times are then ``k * dt``), and ``dt=`` is refused
-for a file that stores times.
+override it, and without either the axes are labelled without a unit). No other key is accepted
+(a misspelt ``velocity`` would otherwise be ignored silently). Times are required: a file
+without them loads only with ``dt=`` (the sample period in the file's time unit; times are then
+``k * dt``), and ``dt=`` is refused for a file that stores times.
 
 CSV files
 ---------

@@ -369,9 +369,9 @@ class ReshapedEnergyBase(Energy):
                 log_rs = math.log10(float(rs_u[j])) + 2 * int(k[j]) * math.log10(2.0)
                 raise InvalidInputError(
                     f"{type(self).__name__}: the rotation network theta_{i + 1} (hidden {list(self.rotation_hidden)}, "
-                    f"{self.activation}) overflows at r_s = |(y_{i + 1}, y_{i + 2})|^2 = 10^{log_rs:.1f}, so the rotated "
-                    f"direction is not defined in float64; expected a point where theta_{i + 1} is finite (it is "
-                    f"everywhere with a hidden layer of a bounded activation such as 'tanh'), got "
+                    f"{self.activation}) overflows at r_s = |(y_{i + 1}, y_{i + 2})|^2 = 10^{log_rs:.1f}, so the "
+                    f"rotated direction is not defined in float64; expected a point where theta_{i + 1} is finite "
+                    f"(it is everywhere with a hidden layer of a bounded activation such as 'tanh'), got "
                     f"theta = {float(theta[j])}, theta' = {float(dtheta[j])}"
                 )
             return theta, dtheta

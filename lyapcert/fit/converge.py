@@ -386,7 +386,8 @@ def _adam_model(model: StableDynamics, adam_dtype: str) -> tuple[StableDynamics,
     except MissingCapabilityError:
         return (
             model,
-            f"{str(model.dtype).removeprefix('torch.')} (a {type(model).__name__} around {type(model.energy).__name__} has no {adam_dtype} copy)",
+            f"{str(model.dtype).removeprefix('torch.')} (a {type(model).__name__} around "
+            f"{type(model.energy).__name__} has no {adam_dtype} copy)",
         )
 
 

@@ -186,7 +186,8 @@ class CertificateReport(Report):
     # ------------------------------------------------------------------ text
     def text_body(self) -> list[str]:
         lines = [
-            f"domain: D = box {box_text(self.lo, self.hi)} (dim {self.dim}) minus the open ball |x| < r_min = {self.r_min:.4g} ({self.r_min_rule})"
+            f"domain: D = box {box_text(self.lo, self.hi)} (dim {self.dim}) minus the open ball "
+            f"|x| < r_min = {self.r_min:.4g} ({self.r_min_rule})"
         ]
         lines += [f"  {c}: {self.routes.get(c, '')}" for c in self.conditions]
         b = self.boxes
@@ -229,7 +230,8 @@ class CertificateReport(Report):
         for ob in self.open_boxes:
             bd = ", ".join(f"{k} {v:.4g}" for k, v in ob.bounds.items())
             lines.append(
-                f"  {box_text(ob.lo, ob.hi, '.5g')}  depth {ob.depth}  open: {', '.join(ob.failed)}  ({bd})  [{ob.reason}]"
+                f"  {box_text(ob.lo, ob.hi, '.5g')}  depth {ob.depth}  open: {', '.join(ob.failed)}  "
+                f"({bd})  [{ob.reason}]"
             )
         if self.n_open > len(self.open_boxes):
             lines.append(f"  ... {self.n_open - len(self.open_boxes)} more")

@@ -77,7 +77,8 @@ def _corners(domain: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
     if a.shape == (n, 2) and n != 2:
         raise InvalidInputError(
             f"domain looks like {n} per-axis (lo, hi) pairs; the convention is (lo, hi), two arrays of length {n}. "
-            f"Write domain=Box.from_axes({a.tolist()}) for per-axis pairs, or domain=({a[:, 0].tolist()}, {a[:, 1].tolist()})"
+            f"Write domain=Box.from_axes({a.tolist()}) for per-axis pairs, "
+            f"or domain=({a[:, 0].tolist()}, {a[:, 1].tolist()})"
         )
     if a.shape != (2, n):
         raise DimensionError(f"domain (lo, hi) must hold two arrays of length {n}; got an array of shape {a.shape}")

@@ -81,8 +81,8 @@ def checked_r_min(
     radius = box_radius(lo, hi)
     if not value <= radius * (1.0 - MARGIN):
         raise InvalidInputError(
-            f"r_min {value:.4g} is not less than the box's radius {radius:.4g} (its farthest point from the target): the "
-            f"excluded ball |x| < r_min covers the whole box and leaves nothing to search; {fix}"
+            f"r_min {value:.4g} is not less than the box's radius {radius:.4g} (its farthest point from the target): "
+            f"the excluded ball |x| < r_min covers the whole box and leaves nothing to search; {fix}"
         )
     if ball_inside and not (np.all(np.asarray(lo) < -value) and np.all(np.asarray(hi) > value)):
         raise InvalidInputError(
@@ -93,6 +93,7 @@ def checked_r_min(
     if value < min_ratio * radius:
         raise InvalidInputError(
             f"r_min {value:.4g} is below {min_ratio:g} x the box's radius {radius:.4g}: the local positivity shells "
-            f"down to r_min/100 would lie where V is rounding noise next to V(0); give r_min >= {min_ratio * radius:.3g}"
+            f"down to r_min/100 would lie where V is rounding noise next to V(0); "
+            f"give r_min >= {min_ratio * radius:.3g}"
         )
     return value, rule

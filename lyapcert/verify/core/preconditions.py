@@ -96,8 +96,8 @@ def smoothness_check(prob: Problem, who: str) -> list[str]:
         s, said = smoothness_of(prob.field.energy)
         if s is not None and not at_least(s, "C1"):
             raise MissingCapabilityError(
-                f"{who}: the field is Eq. 5 on an energy that is only {s} ({said}): gradV jumps, so the field does, and "
-                "no decrease along its solutions follows from Eq. 9 or from gradV . f; certify V > 0 alone "
+                f"{who}: the field is Eq. 5 on an energy that is only {s} ({said}): gradV jumps, so the field does, "
+                "and no decrease along its solutions follows from Eq. 9 or from gradV . f; certify V > 0 alone "
                 f"(field=None), or refit with a smooth activation (e.g. activation='tanh')"
             )
     s, said = smoothness_of(prob.energy)

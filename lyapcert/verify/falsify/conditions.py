@@ -111,13 +111,15 @@ def describe(name: str, tol: Tolerances, r_min: float, far_factor: float, guard:
             "|f(0)|",
         ),
         "local_positivity": (
-            f"V(x) >= c |x|^2 with c > 0 inside the ball (shell {r_min / 100:.3g} <= |x| <= r_min = {r_min:.3g}, sampled and searched)",
+            f"V(x) >= c |x|^2 with c > 0 inside the ball (shell {r_min / 100:.3g} <= |x| <= r_min = {r_min:.3g}, "
+            "sampled and searched)",
             "-V / (kappa |x|^2)",
             f"V / |x|^2 <= {tol.pos_rtol:g} kappa in the shell",
             "V/|x|^2",
         ),
         "growth": (
-            f"V on a far shell |x| >= {far_factor:g} x (farthest box corner), pushed out x10 at a time up to the limit, exceeds max V on the box (proxy for radial unboundedness)",
+            f"V on a far shell |x| >= {far_factor:g} x (farthest box corner), pushed out x10 at a time up to the "
+            "limit, exceeds max V on the box (proxy for radial unboundedness)",
             "(Vmax - V) / |Vmax|",
             "V(far shell) <= Vmax",
             "V",

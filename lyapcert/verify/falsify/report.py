@@ -156,7 +156,8 @@ class AuditReport(Report):
         res = "x".join(str(r) for r in g.get("resolution", []))
         status = ", ".join(f"{k}: {v}" for k, v in sorted(lo.get("statuses", {}).items()))
         return [
-            f"domain: box {box_text(self.lo, self.hi)} (dim {self.dim}); excluded ball |x| < r_min = {self.r_min:.4g} ({self.r_min_rule})",
+            f"domain: box {box_text(self.lo, self.hi)} (dim {self.dim}); "
+            f"excluded ball |x| < r_min = {self.r_min:.4g} ({self.r_min_rule})",
             (
                 f"grid:   {g.get('points', 0)} scrambled Sobol points (seed {g.get('seed')}; a regular grid would have "
                 f"fewer than 3 points per axis), "
@@ -164,12 +165,15 @@ class AuditReport(Report):
                 else f"grid:   {g.get('points', 0)} points ({res}, spacing {g.get('spacing', float('nan')):.3g}), "
             )
             + f"backend {g.get('backend', '?')}, {g.get('seconds', 0.0):.2f} s",
-            f"local:  IPOPT from the {lo.get('top_k', 0)} worst grid points + {lo.get('random_starts', 0)} random starts "
-            f"per condition (max_iter {lo.get('max_iter', '?')}, {lo.get('mode', 'loop')}): {lo.get('solves', 0)} solves, "
+            f"local:  IPOPT from the {lo.get('top_k', 0)} worst grid points + "
+            f"{lo.get('random_starts', 0)} random starts "
+            f"per condition (max_iter {lo.get('max_iter', '?')}, {lo.get('mode', 'loop')}): "
+            f"{lo.get('solves', 0)} solves, "
             f"{lo.get('successes', 0)} converged, {lo.get('failures', 0)} did not"
             + (f" ({status})" if status else "")
             + f", {lo.get('seconds', 0.0):.2f} s",
-            f"re-check: every counterexample re-evaluated in float64 with the original model ({self.timings.get('recheck', 0.0):.2f} s)",
+            "re-check: every counterexample re-evaluated in float64 with the original model "
+            f"({self.timings.get('recheck', 0.0):.2f} s)",
         ]
 
     def _condition_lines(self, w: int) -> list[str]:

@@ -477,7 +477,8 @@ class IntervalFunction:
             l, h = l[:, None], h[:, None]
         if l.shape != h.shape or l.ndim != 2 or l.shape[0] != self._in_numel[k]:
             raise DimensionError(
-                f"input {k} of {self.fn.name()!r} needs bounds of shape ({self._in_numel[k]}, B); got {l.shape} and {h.shape}"
+                f"input {k} of {self.fn.name()!r} needs bounds of shape ({self._in_numel[k]}, B); "
+                f"got {l.shape} and {h.shape}"
             )
         if B is not None and l.shape[1] != B:
             raise DimensionError(f"every input needs the same number of boxes; got {B} and {l.shape[1]}")

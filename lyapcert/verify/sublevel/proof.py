@@ -211,7 +211,10 @@ def _run(
     if mismatch is not None:
         verdict = f"not certified: {mismatch.describe()}"
     elif eq.status == "refuted":
-        verdict = f"not certified: the target is not an equilibrium ({eq.evidence}), so {{V <= c}} is no region of attraction of it"
+        verdict = (
+            f"not certified: the target is not an equilibrium ({eq.evidence}), "
+            f"so {{V <= c}} is no region of attraction of it"
+        )
     volume = None
     if verdict == VERDICT_SUBLEVEL:
         t0 = time.perf_counter()

@@ -85,9 +85,9 @@ class LevelResult:
     dropped for: ``c_hi``, or the target), ``open_min`` (the smallest lower bound of ``V`` on
     a box left open; ``inf`` if none),
     ``c_hi`` (the smallest refuted level, ``inf`` if none), ``boundary_min`` (the smallest ``V``
-    sampled on ``dX``: an upper bound of its minimum there; ``boundary_point``: where; ``boundary_value``: ``V`` there, NaN for a NaN), the counterexamples (one per box,
-    lowest levels first), counts and the stop reason (``None``, ``"boxes"``, ``"time"``,
-    ``"depth"``)."""
+    sampled on ``dX``: an upper bound of its minimum there; ``boundary_point``: where;
+    ``boundary_value``: ``V`` there, NaN for a NaN), the counterexamples (one per box, lowest
+    levels first), counts and the stop reason (``None``, ``"boxes"``, ``"time"``, ``"depth"``)."""
 
     leaves: LevelBoxes
     status: np.ndarray
