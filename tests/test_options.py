@@ -25,7 +25,7 @@ from lyapcert.errors import InvalidInputError, UnknownNameError
 from lyapcert.export.exporter import EXPORT_OPTIONS, export_model
 from lyapcert.options import Choice, Flag, Integer, Real, Settings, Strings, Text, Widths, by_name, defaults, validate
 from lyapcert.verify import audit, certify, certify_global, largest_sublevel
-from lyapcert.verify.boxproof.proof import CERTIFY_OPTIONS
+from lyapcert.verify.boxproof.options import CERTIFY_OPTIONS
 from lyapcert.verify.core.excluded_ball import R_MIN
 from lyapcert.verify.falsify.options import AUDIT_OPTIONS
 from lyapcert.verify.globally.proof import GLOBAL_OPTIONS

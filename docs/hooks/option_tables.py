@@ -18,7 +18,7 @@ CODE_OR_PIPE = re.compile(r"(`+).*?\1|\|")
 #: Marker name -> (module, attribute) of the declarations.
 DECLARATIONS = {
     "audit": ("lyapcert.verify.falsify.options", "AUDIT_OPTIONS"),
-    "certify": ("lyapcert.verify.boxproof.proof", "CERTIFY_OPTIONS"),
+    "certify": ("lyapcert.verify.boxproof.options", "CERTIFY_OPTIONS"),
     "sublevel": ("lyapcert.verify.sublevel.proof", "SUBLEVEL_OPTIONS"),
     "certify_global": ("lyapcert.verify.globally.proof", "GLOBAL_OPTIONS"),
     "export_model": ("lyapcert.export.exporter", "EXPORT_OPTIONS"),

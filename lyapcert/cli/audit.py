@@ -47,7 +47,7 @@ from ..options import by_name
 from ..run import Run, RunInfo
 from ..run.folder import demonstrations_of, domain_from_info, read_demonstrations, run_folder
 from ..verify import audit, certify, certify_global
-from ..verify.boxproof.proof import CERTIFY_OPTIONS
+from ..verify.boxproof.options import CERTIFY_OPTIONS
 from ..verify.core.norms import scaled_diameter
 from ..verify.falsify.options import AUDIT_OPTIONS
 from .common import (

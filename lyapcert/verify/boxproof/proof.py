@@ -110,8 +110,9 @@ simplification (:func:`~lyapcert.verify.core.problem.faithful_sx`); and after th
 as called is compared with its twin at samples of the proved leaves and of the domain, a
 mismatch being the verdict. On Eq. 9 the report also states the float64 margin the proof
 leaves (:func:`~lyapcert.verify.core.binding.float64_margin`); Eq. 9 is not used for ``rho_scale <
-1e-10``. Ball tests use scaled norms (:mod:`lyapcert.verify.core.norms`), exact down to 1e-300. Assumptions of the interval evaluator (rounding,
-libm accuracy) are listed in :mod:`lyapcert.verify.interval`.
+1e-10``. Ball tests use scaled norms (:mod:`lyapcert.verify.core.norms`), exact down to 1e-300.
+Assumptions of the interval evaluator (rounding, libm accuracy) are listed in
+:mod:`lyapcert.verify.interval`.
 """
 
 from __future__ import annotations
@@ -125,7 +126,6 @@ import numpy as np
 
 from ...energies import Energy
 from ...errors import InvalidInputError
-from ...options import Choice, Flag, Integer, Option, Real, defaults, validate
 from ..core.binding import eq9_contradiction, float64_margin, twin_mismatch
 from ..core.bounds import ROUTE_NAMES, Bounders
 from ..core.boxes import Boxes
@@ -142,66 +142,10 @@ from ..core.preconditions import (
 )
 from ..core.problem import Guard, Problem, faithful_sx
 from ..core.report_base import binding
+from .options import check_options
 from .report import STATUS, VERDICT_CERTIFIED, CertificateReport, OpenBox
 from .search import EXCLUDED, PROVED, UNDECIDED, BranchAndBound, SearchResult, SearchSpec
 
-ROUTES = ("auto", "eq9", "direct")
-SPLITS = ("widest", "relative")
-_TRISTATE = (True, False, "auto")
-#: The options of :func:`certify`, each declared once (:mod:`lyapcert.options`; ``r_min``, a
-#: parameter of its own, is :data:`~lyapcert.verify.core.excluded_ball.R_MIN`).
-CERTIFY_OPTIONS: tuple[Option, ...] = (
-    Integer("max_boxes", 200_000, minimum=1, help="box evaluations before the remaining boxes are left undecided"),
-    Integer("max_depth", 60, minimum=0, help="bisections of one box before it is left undecided"),
-    Real("time_limit", 120.0, above=0, help="wall-time budget in seconds (checked between batches)"),
-    Integer("samples_per_box", 3, minimum=0, help="points re-checked in an unproved box (its centre plus random ones)"),
-    Integer(
-        "seed", 0, minimum=0, maximum=2**32 - 1, why="the random generators' seed range", help="of the random samples"
-    ),
-    Integer("batch", 1024, minimum=1, help="boxes evaluated together (one vectorised interval pass)"),
-    Choice(
-        "route",
-        "auto",
-        choices=ROUTES,
-        names=True,
-        help="how Vdot < 0 is proved: auto takes eq9 for lyapcert's projected fields, direct otherwise",
-    ),
-    Choice("mean_value", "auto", choices=_TRISTATE, help="also use the centred form (auto: not affine)"),
-    Choice(
-        "affine",
-        "auto",
-        choices=_TRISTATE,
-        help="propagate first-order affine forms besides the intervals (auto: unless the structural bound is used)",
-    ),
-    Integer(
-        "initial_boxes",
-        256,
-        minimum=1,
-        maximum=10**6,
-        why="memory",
-        help="the domain is first cut into a uniform grid of about this many boxes",
-    ),
-    Flag(
-        "smooth_softplus", True, help="bound V with its softplus terms written as log1p(exp(z)) (a smooth derivative)"
-    ),
-    Choice(
-        "split",
-        "widest",
-        choices=SPLITS,
-        names=True,
-        help="bisect the widest side, in absolute units or relative to the domain's sides",
-    ),
-    Integer("max_report", 20, minimum=0, help="open boxes and counterexamples listed in the report (all are counted)"),
-    Flag("keep_leaves", True, help="keep every leaf box in the report (for plots and JSON)"),
-    Flag("structural_grad_bound", True, help="on the Eq. 9 route, also try the energy's own lower bound of |gradV|"),
-    Choice(
-        "second_order",
-        "auto",
-        choices=_TRISTATE,
-        help="also use the second-order form where first-order bounds leave boxes open (auto: ill-conditioned quadratics)",
-    ),
-)
-DEFAULTS: dict[str, Any] = defaults(CERTIFY_OPTIONS, normalise=False)
 #: ``second_order="auto"`` is on up to this dimension, for an ill-conditioned quadratic ``V`` or
 #: ``Vdot`` (a constant Hessian whose eigenvalues' magnitudes span more than this ratio).
 SECOND_ORDER_MAX_DIM = 6
@@ -345,7 +289,7 @@ class _Inputs:
 
 
 def _resolve_inputs(energy: Any, field: Any, domain: Any, r_min: float | None, options: dict[str, Any]) -> _Inputs:
-    opt = _check_options(options)
+    opt = check_options(options)
     prob = Problem(energy, field)
     refuse_nonfinite_weights(prob)
     lo, hi, domain_rule = resolve_domain(domain, prob.n, energy, field)
@@ -357,15 +301,11 @@ def _resolve_inputs(energy: Any, field: Any, domain: Any, r_min: float | None, o
         notes.append("the box does not contain the target (origin); the ball is still taken around the origin")
     if prob.torch_energy and str(prob.energy.dtype) != "torch.float64":
         notes.append(
-            f"the energy's dtype is {prob.energy.dtype}: samples are re-checked in that precision; the proof is of the CasADi twin (float64 weights)"
+            f"the energy's dtype is {prob.energy.dtype}: samples are re-checked in that precision; "
+            "the proof is of the CasADi twin (float64 weights)"
         )
     notes += smoothness_check(prob, "certify") + recheck_conversions(prob, lo, hi, "certify")  # before any proof
     return _Inputs(prob, opt, lo, hi, domain_rule, r_min, r_rule, notes)
-
-
-def _check_options(opt: dict[str, Any]) -> dict[str, Any]:
-    """certify's options resolved by their declarations, :data:`CERTIFY_OPTIONS`."""
-    return validate(CERTIFY_OPTIONS, opt, "certify")
 
 
 # ------------------------------------------------------------------ 2. conditions and route
@@ -493,7 +433,8 @@ def _interval_functions(inputs: _Inputs, plan: _Plan) -> Bounders:
     )
     if n_softplus:
         inputs.notes.append(
-            f"bounds use V with its {n_softplus} softplus term(s) written as log1p(exp(z)) (the same function; its CasADi derivative is smooth)"
+            f"bounds use V with its {n_softplus} softplus term(s) written as log1p(exp(z)) "
+            "(the same function; its CasADi derivative is smooth)"
         )
     return bounders
 
@@ -542,7 +483,8 @@ def _report(
     notes = inputs.notes
     if res.stop_reason:
         notes.append(
-            f"the {'box' if res.stop_reason == 'boxes' else 'time'} budget ran out ({opt['max_boxes']} boxes, {opt['time_limit']:g} s)"
+            f"the {'box' if res.stop_reason == 'boxes' else 'time'} budget ran out "
+            f"({opt['max_boxes']} boxes, {opt['time_limit']:g} s)"
         )
     settings = dict(opt)
     settings.update(

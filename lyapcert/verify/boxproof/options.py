@@ -1,0 +1,72 @@
+"""The options of :func:`lyapcert.verify.certify`: their declarations, defaults and check (see
+the ``certify`` docstring for what each one does)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ...options import Choice, Flag, Integer, Option, Real, defaults, validate
+
+ROUTES = ("auto", "eq9", "direct")
+SPLITS = ("widest", "relative")
+_TRISTATE = (True, False, "auto")
+#: The options of :func:`~lyapcert.verify.certify`, each declared once (:mod:`lyapcert.options`; ``r_min``, a
+#: parameter of its own, is :data:`~lyapcert.verify.core.excluded_ball.R_MIN`).
+CERTIFY_OPTIONS: tuple[Option, ...] = (
+    Integer("max_boxes", 200_000, minimum=1, help="box evaluations before the remaining boxes are left undecided"),
+    Integer("max_depth", 60, minimum=0, help="bisections of one box before it is left undecided"),
+    Real("time_limit", 120.0, above=0, help="wall-time budget in seconds (checked between batches)"),
+    Integer("samples_per_box", 3, minimum=0, help="points re-checked in an unproved box (its centre plus random ones)"),
+    Integer(
+        "seed", 0, minimum=0, maximum=2**32 - 1, why="the random generators' seed range", help="of the random samples"
+    ),
+    Integer("batch", 1024, minimum=1, help="boxes evaluated together (one vectorised interval pass)"),
+    Choice(
+        "route",
+        "auto",
+        choices=ROUTES,
+        names=True,
+        help="how Vdot < 0 is proved: auto takes eq9 for lyapcert's projected fields, direct otherwise",
+    ),
+    Choice("mean_value", "auto", choices=_TRISTATE, help="also use the centred form (auto: not affine)"),
+    Choice(
+        "affine",
+        "auto",
+        choices=_TRISTATE,
+        help="propagate first-order affine forms besides the intervals (auto: unless the structural bound is used)",
+    ),
+    Integer(
+        "initial_boxes",
+        256,
+        minimum=1,
+        maximum=10**6,
+        why="memory",
+        help="the domain is first cut into a uniform grid of about this many boxes",
+    ),
+    Flag(
+        "smooth_softplus", True, help="bound V with its softplus terms written as log1p(exp(z)) (a smooth derivative)"
+    ),
+    Choice(
+        "split",
+        "widest",
+        choices=SPLITS,
+        names=True,
+        help="bisect the widest side, in absolute units or relative to the domain's sides",
+    ),
+    Integer("max_report", 20, minimum=0, help="open boxes and counterexamples listed in the report (all are counted)"),
+    Flag("keep_leaves", True, help="keep every leaf box in the report (for plots and JSON)"),
+    Flag("structural_grad_bound", True, help="on the Eq. 9 route, also try the energy's own lower bound of |gradV|"),
+    Choice(
+        "second_order",
+        "auto",
+        choices=_TRISTATE,
+        help="also use the second-order form where first-order bounds leave boxes open "
+        "(auto: ill-conditioned quadratics)",
+    ),
+)
+DEFAULTS: dict[str, Any] = defaults(CERTIFY_OPTIONS, normalise=False)
+
+
+def check_options(opt: dict[str, Any]) -> dict[str, Any]:
+    """certify's options resolved by their declarations, :data:`CERTIFY_OPTIONS`."""
+    return validate(CERTIFY_OPTIONS, opt, "certify")
