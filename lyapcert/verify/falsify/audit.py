@@ -1,6 +1,6 @@
 """``audit(energy, field, domain)``: search hard for counterexamples to a Lyapunov certificate.
 
-The audit is a pipeline of stages over one :class:`_AuditState`:
+The audit is a pipeline of stages over one :class:`~lyapcert.verify.falsify.state.AuditState`:
 
 1. *grid* -- ``V``, ``gradV``, ``f`` and ``Vdot`` on a dense grid of the box (a point budget,
    default 1e5: 316^2 in 2-D, 46^3 in 3-D; where the grid would have fewer than 3 points per
@@ -24,7 +24,6 @@ not a proof.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Callable
 from typing import Any
@@ -32,14 +31,14 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..core.domain import resolve_domain
 from ..core.local import LocalRun, LocalSearch, empty_run, ipopt_options, newton_polish
 from ..core.problem import Problem
 from ..core.report_base import binding
 from . import conditions as C
-from .options import check_options, check_r_min, select_conditions
+from .options import check_options
 from .points import dedup, directions, grid_points, into_box_outside_ball, onto_shell, random_in_box, spread_top
 from .report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
+from .state import AuditGrid, AuditState, prepare
 
 #: Most violating grid points re-checked per condition (all violating ones are counted).
 GRID_RECHECK = 200
@@ -87,7 +86,7 @@ def audit(energy: Any, field: Any = None, domain: Any = None, **options: Any) ->
         an :class:`~lyapcert.verify.AuditReport`.
     """
     t_start = time.perf_counter()
-    st = _prepare(energy, field, domain, check_options(options))
+    st = prepare(energy, field, domain, check_options(options))
     st.timings["setup"] = time.perf_counter() - t_start
     _evaluate_grid(st)
     for stage, run in (
@@ -102,89 +101,6 @@ def audit(energy: Any, field: Any = None, domain: Any = None, **options: Any) ->
     return _report(st, time.perf_counter() - t_start)
 
 
-# =============================================================== state and setup
-@dataclasses.dataclass
-class _Grid:
-    """The grid stage's points and terms (``V``, ``gradV``, ``f``, ``Vdot`` by row)."""
-
-    X: np.ndarray
-    terms: dict[str, np.ndarray]
-    outside: np.ndarray  # |x| >= r_min
-    finite: np.ndarray  # every term finite
-    spacing: float
-    start_distance: float  # least distance between two IPOPT starts taken from these points
-
-
-@dataclasses.dataclass
-class _AuditState:
-    """What the stages of one audit share: the checked options, the problem and its box, and
-    what the stages add -- the grid and its scales, the shell samples, the grid scores and each
-    condition's final IPOPT iterates."""
-
-    opt: dict[str, Any]
-    tol: C.Tolerances
-    rng: np.random.Generator
-    prob: Problem
-    lo: np.ndarray
-    hi: np.ndarray
-    domain_rule: str
-    r_min: float
-    r_min_rule: str
-    far_radius: float
-    results: dict[str, ConditionResult]
-    notes: list[str]
-    timings: dict[str, float] = dataclasses.field(default_factory=dict)
-    grid: _Grid | None = None
-    grid_info: dict[str, Any] = dataclasses.field(default_factory=dict)
-    sc: C.Scales | None = None
-    #: the points of a shell condition and their scores
-    samples: dict[str, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
-    #: the far shell's points and V there (scored once Vmax is final)
-    far_shell: tuple[np.ndarray, np.ndarray] | None = None
-    grid_scores: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
-    finals: dict[str, LocalRun] = dataclasses.field(default_factory=dict)
-    do_local: bool = False
-    ipopts: dict[str, Any] = dataclasses.field(default_factory=dict)
-
-    @property
-    def diameter(self) -> float:
-        return float(np.linalg.norm(self.hi - self.lo))
-
-    @property
-    def grid_stage(self) -> _Grid:  # the grid and the scales, for the stages after the grid stage
-        assert self.grid is not None, "the audit's grid stage has not run"
-        return self.grid
-
-    @property
-    def scales(self) -> C.Scales:
-        assert self.sc is not None, "the audit's grid stage has not measured the scales"
-        return self.sc
-
-
-def _prepare(energy: Any, field: Any, domain: Any, opt: dict[str, Any]) -> _AuditState:
-    """The problem, the box, ``r_min``, the far radius and an empty result per condition."""
-    tol = C.Tolerances(opt["pos_rtol"], opt["dec_rtol"], opt["crit_rtol"], opt["zero_rtol"])
-    rng = np.random.default_rng(opt["seed"])
-    prob = Problem(energy, field)
-    lo, hi, domain_rule = resolve_domain(domain, prob.n, energy, field)
-    r_min, r_rule = check_r_min(opt["r_min"], lo, hi)
-    notes = []
-    if np.any(lo > 0) or np.any(hi < 0):
-        notes.append("the box does not contain the target (origin); the audit still treats the origin as the target")
-    if prob.torch_energy and str(prob.energy.dtype) != "torch.float64":
-        notes.append(
-            f"the energy's dtype is {prob.energy.dtype}: the grid and the re-checks run in that precision, not float64"
-        )
-    if domain_rule != "given":
-        notes.append(f"domain: {domain_rule}")
-    far_radius = opt["far_factor"] * float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))))  # farthest corner
-    results = {
-        c: ConditionResult(name=c, **C.describe(c, tol, r_min, opt["far_factor"], prob.guard))
-        for c in select_conditions(opt["conditions"], prob)
-    }
-    return _AuditState(opt, tol, rng, prob, lo, hi, domain_rule, r_min, r_rule, far_radius, results, notes)
-
-
 def _all_finite(terms: dict[str, np.ndarray], has_field: bool) -> np.ndarray:
     """Rows where ``V``, ``gradV`` (and ``f``, ``Vdot``) are all finite."""
     finite = np.isfinite(terms["V"]) & np.all(np.isfinite(terms["gradV"]), axis=1)
@@ -194,7 +110,7 @@ def _all_finite(terms: dict[str, np.ndarray], has_field: bool) -> np.ndarray:
 
 
 # =============================================================== stage 1: grid
-def _evaluate_grid(st: _AuditState) -> None:
+def _evaluate_grid(st: AuditState) -> None:
     """The grid, its terms, the scales measured on it and (torch) the twin's deviation."""
     prob = st.prob
     t0 = time.perf_counter()
@@ -203,7 +119,7 @@ def _evaluate_grid(st: _AuditState) -> None:
     seconds = st.timings["grid"] = time.perf_counter() - t0
     outside = np.linalg.norm(X, axis=1) >= st.r_min
     finite = _all_finite(terms, prob.has_field)
-    st.grid = _Grid(X, terms, outside, finite, cover["spacing"], cover["start_distance"])
+    st.grid = AuditGrid(X, terms, outside, finite, cover["spacing"], cover["start_distance"])
     st.sc = C.measure_scales(X[finite], {k: v[finite] for k, v in terms.items()}, outside[finite])
     st.grid_info = {
         "points": int(X.shape[0]),
@@ -224,11 +140,12 @@ def _evaluate_grid(st: _AuditState) -> None:
         st.grid_info["twin_max_rel_diff"] = twin_diff
         if twin_diff > 1e-8:
             st.notes.append(
-                f"the CasADi twin differs from the torch model by up to {twin_diff:.2g} (relative); IPOPT searches the twin, every reported point is re-checked with the torch model"
+                f"the CasADi twin differs from the torch model by up to {twin_diff:.2g} (relative); "
+                "IPOPT searches the twin, every reported point is re-checked with the torch model"
             )
 
 
-def _twin_difference(st: _AuditState) -> float:
+def _twin_difference(st: AuditState) -> float:
     """Largest relative difference of ``V`` (and ``Vdot``) between the CasADi twin, which
     IPOPT searches, and the torch model, at up to 64 random grid points."""
     X, terms = st.grid_stage.X, st.grid_stage.terms
@@ -244,7 +161,7 @@ def _twin_difference(st: _AuditState) -> float:
 
 
 # =============================================================== stage 2: exact checks
-def _exact_checks(st: _AuditState) -> None:
+def _exact_checks(st: AuditState) -> None:
     """``|V(0)| <= zero_rtol Vtyp``, ``|f(0)| <= zero_rtol F`` and finiteness on the grid."""
     n, sc, res = st.prob.n, st.scales, st.results
     at0 = st.prob.recheck(np.zeros((1, n)))
@@ -265,7 +182,7 @@ def _exact_checks(st: _AuditState) -> None:
         _check_finite(st, res["finite"])
 
 
-def _check_finite(st: _AuditState, res: ConditionResult) -> None:
+def _check_finite(st: AuditState, res: ConditionResult) -> None:
     """Count the grid points with a non-finite term; those still non-finite when re-checked
     (at most ``GRID_RECHECK``) are counterexamples."""
     X = st.grid_stage.X
@@ -280,7 +197,7 @@ def _check_finite(st: _AuditState, res: ConditionResult) -> None:
 
 
 # =============================================================== stage 3: shells
-def _sample_shells(st: _AuditState) -> None:
+def _sample_shells(st: AuditState) -> None:
     """Points on the spheres ``|x| = r_min, r_min/10, r_min/100`` (local positivity) and on
     the far shell (growth; scored in the local stage, once ``Vmax`` is final)."""
     opt, n = st.opt, st.prob.n
@@ -295,7 +212,7 @@ def _sample_shells(st: _AuditState) -> None:
         st.far_shell = _push_far_shell(st)
 
 
-def _push_far_shell(st: _AuditState) -> tuple[np.ndarray, np.ndarray]:
+def _push_far_shell(st: AuditState) -> tuple[np.ndarray, np.ndarray]:
     """The far shell, from ``far_factor`` x the farthest corner out by factors of 10 (up to
     ``far_factor_max``) until ``min V`` on it exceeds ``2 Vmax``: a radially unbounded ``V``
     that grows slowly (``eps |x|^2`` with a small ``eps``) passes, a bounded ``V`` does not.
@@ -315,7 +232,7 @@ def _push_far_shell(st: _AuditState) -> tuple[np.ndarray, np.ndarray]:
 
 
 # =============================================================== stage 4: local searches
-def _local_searches(st: _AuditState) -> None:
+def _local_searches(st: AuditState) -> None:
     """IPOPT from the worst points of each condition (see the module docstring)."""
     opt, prob, grid = st.opt, st.prob, st.grid_stage
     st.do_local = opt["local"] and (opt["top_k"] + opt["random_starts"]) > 0
@@ -342,7 +259,7 @@ def _local_searches(st: _AuditState) -> None:
         _search_far_shell(st, r2)
 
 
-def _score_grid(st: _AuditState) -> None:
+def _score_grid(st: AuditState) -> None:
     """Scores of the box conditions on the grid (NaN inside the ball and where not finite)."""
     grid = st.grid_stage
     for name in ("positivity", "decrease", "critical_point", "guard"):
@@ -354,7 +271,7 @@ def _score_grid(st: _AuditState) -> None:
             st.results[name].grid_violations = int(C.violates(name, s[grid.outside & grid.finite], st.tol).sum())
 
 
-def _box_objective(st: _AuditState, name: str, r2: Any) -> Any:
+def _box_objective(st: AuditState, name: str, r2: Any) -> Any:
     """What IPOPT minimises for a box condition other than decrease: minus its score, up to
     a monotone change (squares, where the score has a norm)."""
     prob, sc = st.prob, st.scales
@@ -368,7 +285,7 @@ def _box_objective(st: _AuditState, name: str, r2: Any) -> Any:
 
 
 def _search(
-    st: _AuditState,
+    st: AuditState,
     name: str,
     objective: Any,
     constraints: list[tuple[Any, float, float]],
@@ -388,7 +305,7 @@ def _search(
     st.results[name].seconds += time.perf_counter() - t
 
 
-def _search_decrease(st: _AuditState, starts: np.ndarray, r2: Any) -> None:
+def _search_decrease(st: AuditState, starts: np.ndarray, r2: Any) -> None:
     """Maximise ``Vdot / (nu |x|^2)``: for a StableDynamics field on the smooth piece of Eq. 5
     each start lies in (the pieces share their boundary), else ``Vdot`` itself."""
     prob, nu, r_min, lo, hi = st.prob, st.scales.nu, st.r_min, st.lo, st.hi
@@ -398,7 +315,8 @@ def _search_decrease(st: _AuditState, starts: np.ndarray, r2: Any) -> None:
         _search(st, "decrease", -prob.vdot_expr() / (nu * r2), [(r2, r_min**2, np.inf)], starts, lo, hi)
         if prob.torch_field:
             st.notes.append(
-                "decrease: the StableDynamics structure could not be rebuilt; searched Vdot directly (kinked at the projection switch)"
+                "decrease: the StableDynamics structure could not be rebuilt; "
+                "searched Vdot directly (kinked at the projection switch)"
             )
         return
     xp = pieces["x"]
@@ -434,7 +352,7 @@ def _search_decrease(st: _AuditState, starts: np.ndarray, r2: Any) -> None:
     )
 
 
-def _polish_critical_points(st: _AuditState) -> None:
+def _polish_critical_points(st: AuditState) -> None:
     """Newton steps on ``gradV = 0`` from the near-critical iterates, so that ``|gradV|``
     really reaches ~0; the polished points join the iterates."""
     prob, run = st.prob, st.finals["critical_point"]
@@ -447,7 +365,7 @@ def _polish_critical_points(st: _AuditState) -> None:
         run.points = np.vstack([P, newton_polish(gh, P[near])])
 
 
-def _search_small_shell(st: _AuditState, r2: Any) -> None:
+def _search_small_shell(st: AuditState, r2: Any) -> None:
     """Minimise ``V / (kappa |x|^2)`` on the shell ``r_min/100 <= |x| <= r_min``."""
     opt, r_min, n = st.opt, st.r_min, st.prob.n
     P, s = st.samples["local_positivity"]
@@ -467,7 +385,7 @@ def _search_small_shell(st: _AuditState, r2: Any) -> None:
     )
 
 
-def _sharpen_vmax(st: _AuditState) -> None:
+def _sharpen_vmax(st: AuditState) -> None:
     """Raise ``Vmax`` (the largest ``V`` on the box) by maximising ``V`` from the three
     highest grid points; the solves count to the growth condition."""
     grid, prob, lo, hi = st.grid_stage, st.prob, st.lo, st.hi
@@ -485,7 +403,7 @@ def _sharpen_vmax(st: _AuditState) -> None:
     st.results["growth"].seconds += time.perf_counter() - t
 
 
-def _search_far_shell(st: _AuditState, r2: Any) -> None:
+def _search_far_shell(st: AuditState, r2: Any) -> None:
     """Score the far shell against the final ``Vmax`` and minimise ``V`` on it."""
     opt, n, R = st.opt, st.prob.n, st.far_radius
     assert st.far_shell is not None  # pushed out by the local-positivity stage, which runs before
@@ -505,7 +423,7 @@ def _search_far_shell(st: _AuditState, r2: Any) -> None:
 
 
 # =============================================================== stage 5: re-check
-def _recheck(st: _AuditState) -> None:
+def _recheck(st: AuditState) -> None:
     """Re-check every candidate with the original model, record margins and counterexamples,
     then keep the ``max_report`` worst of each condition (all are counted)."""
     for name, res in st.results.items():
@@ -527,7 +445,7 @@ def _worst_and_violating(name: str, s: np.ndarray, tol: C.Tolerances) -> np.ndar
     return np.unique(np.concatenate([best[:1], viol]))
 
 
-def _project(st: _AuditState, name: str, P: np.ndarray) -> np.ndarray:
+def _project(st: AuditState, name: str, P: np.ndarray) -> np.ndarray:
     """Put final iterates exactly into their region (IPOPT satisfies bounds to ~1e-8)."""
     if name == "growth":
         return onto_shell(P, st.far_radius, st.far_radius)
@@ -536,7 +454,7 @@ def _project(st: _AuditState, name: str, P: np.ndarray) -> np.ndarray:
     return into_box_outside_ball(P, st.lo, st.hi, st.r_min)
 
 
-def _candidates(st: _AuditState, name: str, res: ConditionResult) -> tuple[list[np.ndarray], list[str]]:
+def _candidates(st: AuditState, name: str, res: ConditionResult) -> tuple[list[np.ndarray], list[str]]:
     """The points to re-check for ``name`` (grid or shell, then final iterates) and their sources."""
     cand: list[np.ndarray] = []
     src: list[str] = []
@@ -560,7 +478,7 @@ def _candidates(st: _AuditState, name: str, res: ConditionResult) -> tuple[list[
     return cand, src
 
 
-def _recheck_condition(st: _AuditState, name: str, res: ConditionResult) -> None:
+def _recheck_condition(st: AuditState, name: str, res: ConditionResult) -> None:
     """Solver outcomes, margin and the distinct re-checked counterexamples of ``name``."""
     run = st.finals[name]
     res.solver_successes, res.solver_failures, res.statuses = run.successes, run.failures, dict(run.statuses)
@@ -603,7 +521,7 @@ def _record_margin(
 
 
 # =============================================================== stage 6: report
-def _report(st: _AuditState, seconds: float) -> AuditReport:
+def _report(st: AuditState, seconds: float) -> AuditReport:
     """The report of the finished stages; ``seconds``: the audit's wall time."""
     opt, prob, results = st.opt, st.prob, st.results
     found = any(r.n_counterexamples for r in results.values())
@@ -640,7 +558,7 @@ def _terms_at(prob: Problem, backend: str) -> Callable[[np.ndarray], dict[str, n
     return lambda P: prob.grid_terms(P, backend)[0]
 
 
-def _local_info(st: _AuditState) -> dict[str, Any]:
+def _local_info(st: AuditState) -> dict[str, Any]:
     """The local stage's settings and its solver outcomes summed over the conditions."""
     opt, results = st.opt, st.results.values()
     solves = sum(r.solver_successes + r.solver_failures for r in results)
