@@ -82,7 +82,6 @@ from .instructions import (
     Binary,
     Constant,
     Copy,
-    IfElseZero,
     Input,
     Instruction,
     LePair,
@@ -92,7 +91,6 @@ from .instructions import (
     Power,
     Registers,
     Scale,
-    Select,
     Unary,
     ZeroOf,
 )
@@ -138,6 +136,7 @@ from .ops import (
     i_twice,
 )
 from .rounding import MAX, fpu_check
+from .selections import IfElseZero, Select
 
 #: CasADi's operation codes -> their names (``OP_ADD``, ...).
 OP_NAMES: dict[int, str] = {getattr(ca, k): k for k in dir(ca) if k.startswith("OP_")}
