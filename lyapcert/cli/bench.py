@@ -46,6 +46,31 @@ def configure(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seeds", type=seeds, default=3, help="number of seeds (0..N-1) or a comma-separated list")
     p.add_argument("--out", type=Path, default=Path("results/bench"), help="output directory")
+    _add_training_options(p)
+    p.add_argument(
+        "--audit-budget", type=count(1), default=None, help="audit grid points (default 20000; 400 with --small)"
+    )
+    p.add_argument("--no-audit", action="store_true", help="skip the falsification audit")
+    p.add_argument(
+        "--certify",
+        nargs="?",
+        const="box",
+        default=None,
+        choices=("box", "global"),
+        help="also try to prove each model: 'box' (the default) runs lyapcert.verify.certify on the audit box "
+        "minus a 1%% ball; 'global' also runs lyapcert.verify.certify_global (all of R^n)",
+    )
+    p.add_argument(
+        "--certify-time-limit", type=positive, default=None, help="seconds per cell for --certify (default 30)"
+    )
+    p.add_argument(
+        "--small", action="store_true", help="CI-sized settings (30 epochs, o = [32, 32], downsample 20, tiny audit)"
+    )
+    _add_running_options(p)
+
+
+def _add_training_options(p: argparse.ArgumentParser) -> None:
+    """How each cell's model is trained: the fit method, the trainer and its budgets, the data and o."""
     p.add_argument("--fit", default="joint", choices=FIT_METHODS, help="fit method")
     p.add_argument(
         "--epochs",
@@ -81,25 +106,10 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--hidden", type=widths, default=None, help="hidden widths of o (default 200,200; 32,32 with --small)"
     )
-    p.add_argument(
-        "--audit-budget", type=count(1), default=None, help="audit grid points (default 20000; 400 with --small)"
-    )
-    p.add_argument("--no-audit", action="store_true", help="skip the falsification audit")
-    p.add_argument(
-        "--certify",
-        nargs="?",
-        const="box",
-        default=None,
-        choices=("box", "global"),
-        help="also try to prove each model: 'box' (the default) runs lyapcert.verify.certify on the audit box "
-        "minus a 1%% ball; 'global' also runs lyapcert.verify.certify_global (all of R^n)",
-    )
-    p.add_argument(
-        "--certify-time-limit", type=positive, default=None, help="seconds per cell for --certify (default 30)"
-    )
-    p.add_argument(
-        "--small", action="store_true", help="CI-sized settings (30 epochs, o = [32, 32], downsample 20, tiny audit)"
-    )
+
+
+def _add_running_options(p: argparse.ArgumentParser) -> None:
+    """Where and how the sweep runs: workers or Dask, resuming, waiting, progress."""
     p.add_argument(
         "--workers",
         type=workers,
@@ -195,7 +205,8 @@ def run(args: argparse.Namespace) -> int:
                 client.close()
     n_err = sum(r["status"] == "error" for r in rows)
     print(
-        f"{len(rows)} cells ({n_err} errors); wrote {args.out / 'cells.csv'}, {args.out / 'cells.json'}, {args.out / 'summary.md'}"
+        f"{len(rows)} cells ({n_err} errors); wrote {args.out / 'cells.csv'}, {args.out / 'cells.json'}, "
+        f"{args.out / 'summary.md'}"
     )
     return 1 if n_err else 0
 

@@ -182,17 +182,10 @@ def certify_global(
             say, a float64 violation refutes its obligation (0: no falsifier).
     """
     t_start = time.perf_counter()
+    settings = {"rho0": rho0, "rho_inf": rho_inf, "time_limit": time_limit, "max_cells": max_cells, "seed": seed}
     validate(
         GLOBAL_OPTIONS,
-        {
-            "rho0": rho0,
-            "rho_inf": rho_inf,
-            "time_limit": time_limit,
-            "max_cells": max_cells,
-            "seed": seed,
-            "binding_samples": binding_samples,
-            "falsifier_samples": falsifier_samples,
-        },
+        {**settings, "binding_samples": binding_samples, "falsifier_samples": falsifier_samples},
         "certify_global",
     )
     energy, field = _split(model)
@@ -212,17 +205,12 @@ def certify_global(
         _smoothness(prob),
     ]
     obligations += _energy_obligations(prob, projected, gamma, rho0, rho_inf, time_limit, max_cells, seed)
-    found = (
-        falsify_global(
+    found = None
+    if falsifier_samples > 0:
+        found = falsify_global(
             prob, gamma, projected, samples=falsifier_samples, r_lo=rho0 * rho0, r_hi=rho_inf * rho_inf, seed=seed
         )
-        if falsifier_samples > 0
-        else None
-    )
-    for o in obligations:
-        line = found.describe(o.name) if found is not None else None
-        if line:
-            o.status, o.evidence = "refuted", line + ("; " + o.evidence if o.evidence else "")
+        _refute_where_falsified(obligations, found)
     _derive_decrease(obligations)
     verdict = _verdict(obligations)
     return GlobalCertificate(
@@ -231,7 +219,7 @@ def certify_global(
         seconds=time.perf_counter() - t_start,
         timings={},
         **binding(prob.energy, prob.field),
-        settings={"rho0": rho0, "rho_inf": rho_inf, "time_limit": time_limit, "max_cells": max_cells, "seed": seed},
+        settings=settings,
         notes=[] if projected else [f"Eq. 9 does not apply: {why}"],
         verdict=verdict,
         proved=verdict == VERDICT_GLOBAL,
@@ -407,6 +395,15 @@ def _energy_obligations(
 EQ9_DECREASE = "Eq. 9 from positive_definite and guard_inactive (real arithmetic; float64 margin as in certify)"
 
 
+def _refute_where_falsified(obligations: list[Obligation], found: Any) -> None:
+    """Whatever the proofs say, an obligation the global falsifier ``found`` violated in float64
+    is refuted, its line leading the evidence."""
+    for o in obligations:
+        line = found.describe(o.name)
+        if line:
+            o.status, o.evidence = "refuted", line + ("; " + o.evidence if o.evidence else "")
+
+
 def _derive_decrease(obligations: list[Obligation]) -> None:
     """On the Eq. 9 route, ``decrease`` holds exactly when ``positive_definite`` and
     ``guard_inactive`` do; a float64 counterexample of its own refutes it whatever they say."""
@@ -427,7 +424,10 @@ def _from_search(name: str, statement: str, found: Any, condition: str, ends: st
         evidence += f"; counterexample at x = {np.array2string(np.array(cx[0]['point']), precision=6)}"
     elif found.open_cells:
         c = found.open_cells[0]
-        evidence += f"; open cells, e.g. |x|_inf in [{c['rho_inf_norm'][0]:.3g}, {c['rho_inf_norm'][1]:.3g}] on face {c['face']} ({c['reason']})"
+        evidence += (
+            f"; open cells, e.g. |x|_inf in [{c['rho_inf_norm'][0]:.3g}, {c['rho_inf_norm'][1]:.3g}] "
+            f"on face {c['face']} ({c['reason']})"
+        )
     if status == "proved":
         status = "open"  # the annulus is proved, but the ends are not
         evidence += f"; proved on the annulus; {ends}"
