@@ -17,7 +17,7 @@
    other piece often end "not converged" (IPOPT declares the piece locally infeasible from
    there, sometimes slowly); the audit runs each start on the piece it lies in. The last
    table runs whole audits at their defaults.
-3. **The needle** (``tests/test_verify.py``): ``V = |x|^2``, ``f = -x + a exp(-|x-c|^2/s^2) x``,
+3. **The needle** (``tests/verify/falsify/test_audit.py``): ``V = |x|^2``, ``f = -x + a exp(-|x-c|^2/s^2) x``,
    ``Vdot > 0`` only on a disc of radius ``rho`` around ``c`` on a broad hump. Grid + local at a
    coarse budget (21 x 21) beside the grid alone given the same wall time (its budget
    raised until it takes as long), for several ``rho``; which found it.

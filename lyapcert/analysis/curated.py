@@ -3,7 +3,7 @@
 For comparing how expressive the energy families are. Every set is a
 :class:`~lyapcert.data.Demonstrations` in data units with the target at the origin; synthetic
 sets come with a label, ``contains_radial_contradictions``, that holds by construction (and
-that ``tests/test_curated.py`` holds the diagnostic to):
+that ``tests/analysis/test_curated.py`` holds the diagnostic to):
 
 * ``loop_out`` (2-D, contradictions): each demo leaves the ray at its start angle, turns once
   around the target while its radius grows by a factor 1.6-2, then spirals in -- the same

@@ -23,7 +23,7 @@ functions (import from here, not from the rooms):
 * ``core/`` -- what they share (problem, domain, binding, norms, boxes, bounders, report
   base, guards, preconditions of Eq. 9); ``interval/`` -- the outward-rounded arithmetic.
   ``core`` imports only ``interval``; the activities import only ``core`` and ``interval``
-  (tests/test_layout.py holds them to it).
+  (tests/cross/test_layout.py holds them to it).
 
 ::
 

@@ -5,7 +5,7 @@ opset)``), never against defaults written here: an attribute the node leaves uns
 schema's default, an attribute that the schema does not define is refused, and every
 attribute and input the schema does define is listed in :data:`SPEC` as *handled* (the op's
 rebuild reads it; a value it does not cover is refused there, by name and value) or
-*refused* (any value). ``tests/test_from_onnx.py`` walks every covered op's schema at every
+*refused* (any value). ``tests/verify/convert/test_from_onnx.py`` walks every covered op's schema at every
 opset from :data:`MIN_OPSET` on and fails when one of its attributes or inputs is missing from
 this table, so that a newly covered op cannot be read without its attributes.
 """

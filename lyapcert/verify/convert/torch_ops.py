@@ -5,7 +5,7 @@ A call's arguments are bound to the parameter names of the callable's real signa
 signature otherwise), never by position. :data:`ARGUMENTS` says, for every covered op, what is
 done with each parameter: read (``HANDLED``) or accepted at one value only (anything else is
 refused by name and value); a parameter the table does not list is refused, so that a torch
-version that adds one cannot be misread silently. ``tests/test_from_torch.py`` plants a
+version that adds one cannot be misread silently. ``tests/verify/convert/test_from_torch.py`` plants a
 non-default value of every parameter of every covered callable and checks that the rebuilt
 function equals torch's at random points or that the call is refused.
 """

@@ -65,7 +65,7 @@ CONVEX_FAMILIES = (QuadraticEnergy, WSAQFEnergy, ICNNEnergy)
 #: Families whose positive definiteness and radial unboundedness hold by construction, with
 #: the property tests that check them (parametrised over every family).
 BY_CONSTRUCTION = (QuadraticEnergy, WSAQFEnergy, ICNNEnergy, ReshapedEnergy, NEUMEnergy, SOSEnergy)
-PROPERTY_TESTS = "tests/test_energy_families.py (declared properties, every family, hypothesis over random weights)"
+PROPERTY_TESTS = "tests/energies/test_families.py (declared properties, every family, hypothesis over random weights)"
 
 
 @dataclasses.dataclass

@@ -62,7 +62,7 @@ where an operand is undefined stays flagged). The identity, and when it holds:
   ``casadi.gradient``.
 
 Patterns match on register or value identity, never on equal-looking expressions, so two
-different values are never merged. ``tests/test_soundness_round3.py`` plants each with an
+different values are never merged. ``tests/cross/test_soundness_round3.py`` plants each with an
 undefined operand.
 """
 

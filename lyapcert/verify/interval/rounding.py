@@ -19,7 +19,7 @@ normal numbers, out of the slow subnormal range of the FPU):
   implementations of these (its SIMD loops or the platform libm) return, for a finite
   float64 input, a result within 4 ulps of the exact value. NumPy's own accuracy tests hold
   its SIMD float64 loops to that bound, and glibc documents at most 1-3 ulps for them on
-  x86_64; the factor ~2 is margin, not measurement (``tests/test_interval.py`` checks
+  x86_64; the factor ~2 is margin, not measurement (``tests/verify/interval/test_interval.py`` checks
   samples against 60-digit mpmath). Results are then clipped to the function's exact range
   (``tanh`` in ``[-1, 1]``, ``exp >= 0``, ...), which is always sound.
 * exact operations are not widened: ``neg, fabs, fmax, fmin, sign, floor, ceil``,
