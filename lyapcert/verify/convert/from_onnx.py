@@ -179,7 +179,7 @@ def _float_types(onnx: Any, proto: Any, x_info: Any) -> set[int]:
         for a in node.attribute:
             if node.op_type == "Cast" and a.name == "to":
                 types.add(int(a.i))
-            elif node.op_type == "Constant" and a.name == "value":
+            elif node.op_type in ("Constant", "ConstantOfShape") and a.name == "value":
                 types.add(int(a.t.data_type))
     return {t for t in types if t in FLOAT_TYPES}
 

@@ -17,6 +17,7 @@ import casadi as ca
 import numpy as np
 
 from ...errors import UnsupportedOnnxError
+from .onnx_shape_ops import INT_TYPES, SHAPE_OPS, reshape_state
 from .torch_ops import UNARY
 
 #: The float element types (``onnx.TensorProto`` codes): numpy type and the relative
@@ -90,6 +91,8 @@ def evaluate(onnx: Any, op: str, args: list, attrs: dict) -> Any:
         return _gather(args, attrs)
     if op == "Slice":
         return _slice(args, attrs)
+    if op in SHAPE_OPS:
+        return SHAPE_OPS[op](args, attrs)
     return _reshape(op, args, attrs)
 
 
@@ -117,6 +120,8 @@ def _pass_through(op: str, args: list, attrs: dict) -> Any:
                 "from_onnx: Dropout with training_mode not a constant false is not covered (random)"
             )
     if op == "Cast":
+        if attrs["to"] in INT_TYPES and not _symbolic(v):  # shape arithmetic, folded
+            return as_constant(np.asarray(v).astype(INT_TYPES[attrs["to"]]))
         if attrs["to"] not in FLOAT_TYPES:
             raise UnsupportedOnnxError(
                 f"from_onnx: Cast with to={attrs['to']} is not covered (float types {sorted(FLOAT_TYPES)} only)"
@@ -246,6 +251,8 @@ def _reduce(op: str, args: list, attrs: dict) -> Any:
 
 def _concat(args: list, attrs: dict) -> Any:
     if not any(_symbolic(a) for a in args):
+        if all(_integer(a) for a in args):  # shape arithmetic stays int64
+            return np.concatenate([np.asarray(a, dtype=np.int64) for a in args], axis=attrs["axis"])
         return np.concatenate([np.asarray(a, dtype=float) for a in args], axis=attrs["axis"])
     if attrs["axis"] not in (1, -1):
         raise UnsupportedOnnxError(
@@ -262,7 +269,14 @@ def _gather(args: list, attrs: dict) -> Any:
         raise UnsupportedOnnxError("from_onnx: Gather with indices computed from the state is not covered")
     idx = np.asarray(args[1]).astype(np.int64)
     if not _symbolic(v):
-        return np.take(np.asarray(v), idx, axis=axis)
+        a = np.asarray(v)
+        n = a.shape[axis] if -a.ndim <= axis < a.ndim else None
+        if n is None or (idx.size and (idx.min() < -n or idx.max() >= n)):
+            raise UnsupportedOnnxError(
+                f"from_onnx: Gather indices {idx.ravel().tolist()} on axis {axis} out of range for a constant "
+                f"of shape {a.shape} (expected indices in [-{n}, {n}) on an axis of the tensor)"
+            )
+        return np.take(a, idx, axis=axis)
     if axis not in (1, -1) or idx.ndim > 1:
         raise UnsupportedOnnxError(
             f"from_onnx: Gather with axis={axis} and indices of shape {idx.shape} on the state is "
@@ -325,6 +339,8 @@ def _reshape(op: str, args: list, attrs: dict) -> Any:
     """``Reshape``, ``Squeeze``, ``Unsqueeze``: of a constant, as numpy; of the state, the
     identity on a single number (anything else is not covered)."""
     v = args[0]
+    if _symbolic(v) and op == "Reshape" and v.numel() > 1:
+        return reshape_state(v, args[1], attrs)
     if _symbolic(v):
         if v.numel() == 1:
             return v

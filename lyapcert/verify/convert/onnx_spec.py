@@ -83,6 +83,12 @@ SPEC: dict[str, dict[str, Any]] = {
     "Squeeze": {"attributes": {"axes": HANDLED}, "inputs": ("data", "axes")},
     "Unsqueeze": {"attributes": {"axes": HANDLED}, "inputs": ("data", "axes")},
     "Gather": {"attributes": {"axis": HANDLED}, "inputs": ("data", "indices")},
+    # shape arithmetic (folded to constants: .onnx_shape_ops)
+    "Shape": {"attributes": {"start": HANDLED, "end": HANDLED}, "inputs": ("data",)},
+    "ConstantOfShape": {"attributes": {"value": HANDLED}, "inputs": ("input",)},
+    "Expand": {"inputs": ("input", "shape")},
+    "Equal": _TWO_INPUTS,
+    "Where": {"inputs": ("condition", "X", "Y")},
     "Slice": {
         "attributes": {"starts": HANDLED, "ends": HANDLED, "axes": HANDLED},
         "inputs": ("data", "starts", "ends", "axes", "steps"),
@@ -109,6 +115,11 @@ def node_attributes(onnx: Any, node: Any, opset: int) -> dict[str, Any]:
 
     Also refuses inputs the schema does not define or :data:`SPEC` does not read, and any
     output but the first (Dropout's mask)."""
+    if not onnx.defs.has(node.op_type, opset, ""):
+        raise UnsupportedOnnxError(
+            f"from_onnx: {node.op_type} does not exist at ONNX opset {opset} (the model's); "
+            f"import the opset that introduced it"
+        )
     schema = onnx.defs.get_schema(node.op_type, opset, "")
     spec, where = SPEC[node.op_type], f"{node.op_type}-{schema.since_version}"
     values = {

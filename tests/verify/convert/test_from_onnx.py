@@ -264,6 +264,8 @@ def _schemas(op):
 
     seen = {}
     for opset in range(MIN_OPSET, onnx.defs.onnx_opset_version() + 1):
+        if not onnx.defs.has(op, opset, ""):  # ops introduced after MIN_OPSET (ConstantOfShape-9)
+            continue
         schema = onnx.defs.get_schema(op, opset, "")
         seen[schema.since_version] = schema
     return list(seen.values())
@@ -423,3 +425,116 @@ def test_recheck_on_the_certification_box_catches_a_misread_that_vanishes_on_the
         certify(quadratic, V, domain=([-3.0, -3.0], [3.0, 3.0]), time_limit=5)
     x = ca.SX.sym("x", 2)
     assert recheck(ca.Function("f", [x], [x]), ([-3.0, -3.0], [3.0, 3.0])) is False
+
+
+class ClosedLoop(torch.nn.Module):
+    """The peers' kind, 6-D: a ReLU controller ``u = W2 relu(W1 x)``, trigonometric dynamics,
+    one Euler step ``x + dt f(x, u)``, and a quadratic Lyapunov ``V = x^T P x``."""
+
+    def __init__(self):
+        super().__init__()
+        g = torch.Generator().manual_seed(0)
+        self.l1, self.l2 = torch.nn.Linear(6, 8), torch.nn.Linear(8, 2, bias=False)
+        A = torch.randn(6, 6, generator=g)
+        self.register_buffer("P", A @ A.T + torch.eye(6))
+
+    def forward(self, x):
+        u = self.l2(torch.relu(self.l1(x)))
+        f = torch.cat([x[:, 3:4], x[:, 4:5], x[:, 5:], torch.sin(x[:, 0:1]) + u[:, 0:1],
+                       torch.cos(x[:, 1:2]) * u[:, 1:2], -x[:, 2:3] * torch.cos(x[:, 0:1])], dim=1)
+        return x + 0.05 * f, ((x @ self.P) * x).sum(dim=1, keepdim=True)
+
+
+class ShapeUser(torch.nn.Module):
+    """``x.shape[0]``, ``reshape(x.shape[0], -1)``, ``torch.zeros(x.shape[0], 1)``: exported as
+    Shape / Gather / Unsqueeze / Concat / Reshape / ConstantOfShape on the dynamic batch."""
+
+    def __init__(self):
+        super().__init__()
+        self.lin = torch.nn.Linear(6, 6)
+
+    def forward(self, x):
+        h = torch.tanh(self.lin(x)).reshape(x.shape[0], -1)
+        return torch.cat([h, torch.zeros(x.shape[0], 1) + 1.0, h[:, 2:].expand(x.shape[0], 4)], dim=1)
+
+
+def exported(module, outputs=("y",)):
+    buf = io.BytesIO()
+    axes = {"x": {0: "batch"}, **{o: {0: "batch"} for o in outputs}}
+    torch.onnx.export(module.eval(), torch.zeros(1, 6), buf, dynamo=False, input_names=["x"],
+                      output_names=list(outputs), dynamic_axes=axes)
+    return onnx.load_from_string(buf.getvalue())
+
+
+def test_exported_closed_loop_and_shape_arithmetic_with_a_dynamic_batch_agree_with_onnx_runtime():
+    """Torch exports with a symbolic batch (Slice to INT64_MAX, Shape / Gather / ConstantOfShape /
+    Reshape / Expand on the batch) are read, at batch 1, as ONNX Runtime computes them."""
+    X = np.random.default_rng(3).uniform(-2, 2, size=(40, 6))
+    for model, output in ((exported(ClosedLoop(), ("y", "V")), "y"), (exported(ClosedLoop(), ("y", "V")), "V"),
+                          (exported(ShapeUser()), "y")):
+        assert model.graph.input[0].type.tensor_type.shape.dim[0].dim_param == "batch"
+        fn = from_onnx(model, output=output, check_box=([-2] * 6, [2] * 6))
+        ref = run_ort(model, X, output=output)
+        np.testing.assert_allclose(evaluate(fn, X), ref, rtol=1e-5, atol=1e-5)
+    ops = {n.op_type for n in exported(ShapeUser()).graph.node}
+    assert {"Shape", "Gather", "ConstantOfShape", "Reshape", "Unsqueeze", "Concat"} <= ops
+
+
+def test_a_misfolded_shape_is_refused_in_one_line():
+    """A Gather out of range on a shape, and a Reshape of the state that moves its batch, are
+    refused by name and value rather than folded into something ONNX Runtime does not compute."""
+    for index in (2, -3):
+        nodes = [helper.make_node("Shape", ["x"], ["s"]), helper.make_node("Gather", ["s", "i"], ["n"], axis=0),
+                 helper.make_node("Unsqueeze", ["n", "zero"], ["n1"]),
+                 helper.make_node("Concat", ["n1", "m1"], ["shape"], axis=0),
+                 helper.make_node("Reshape", ["x", "shape"], ["y"])]
+        model = graph_model(nodes, {"i": np.asarray(index, dtype=np.int64), "zero": np.asarray([0], dtype=np.int64),
+                                    "m1": np.asarray([-1], dtype=np.int64)}, out_width=3)
+        with pytest.raises(UnsupportedOnnxError, match=r"Gather indices \[-?\d\] on axis 0 out of range") as err:
+            from_onnx(model)
+        assert "\n" not in str(err.value)
+    nodes = [helper.make_node("Reshape", ["x", "shape"], ["y"])]
+    model = graph_model(nodes, {"shape": np.asarray([3, -1], dtype=np.int64)})
+    with pytest.raises(UnsupportedOnnxError, match=r"Reshape of the state's \(batch, 3\) tensor to \[3, -1\]"):
+        from_onnx(model)
+
+
+@pytest.mark.parametrize("opset", [11, 13, 17])
+def test_shape_subgraphs_fold_as_onnx_runtime_computes_them(opset):
+    """Shape (start/end from 15), Cast to int, Mul/Add on shapes, Squeeze/Unsqueeze with axes as
+    inputs (13+) or attributes, ConstantOfShape with a value, Expand: checked against ONNX Runtime."""
+    axes_in = opset >= 13
+    unsq = (helper.make_node("Unsqueeze", ["n", "zero"], ["n1"]) if axes_in
+            else helper.make_node("Unsqueeze", ["n"], ["n1"], axes=[0]))
+    sq = (helper.make_node("Squeeze", ["n1", "zero"], ["n2"]) if axes_in
+          else helper.make_node("Squeeze", ["n1"], ["n2"], axes=[0]))
+    nodes = [helper.make_node("Shape", ["x"], ["s"]),
+             helper.make_node("Gather", ["s", "zero_s"], ["n"], axis=0), unsq, sq,
+             helper.make_node("Cast", ["n2"], ["n3"], to=TensorProto.INT32),
+             helper.make_node("Cast", ["n3"], ["n4"], to=TensorProto.INT64),
+             helper.make_node("Mul", ["n4", "two"], ["n5"]), helper.make_node("Add", ["n5", "one"], ["w"]),
+             helper.make_node("Unsqueeze", ["w", "zero"], ["w1"]) if axes_in
+             else helper.make_node("Unsqueeze", ["w"], ["w1"], axes=[0]),
+             helper.make_node("Concat", ["n1", "w1"], ["cshape"], axis=0),
+             helper.make_node("ConstantOfShape", ["cshape"], ["c"],
+                              value=helper.make_tensor("v", F64, [1], [0.5])),
+             helper.make_node("Slice", ["x", "st", "en", "ax"], ["x2"]),
+             helper.make_node("Expand", ["x2", "eshape"], ["x3"]),
+             helper.make_node("Concat", ["x", "c", "x3"], ["y"], axis=1)]
+    weights = {"zero": np.asarray([0], dtype=np.int64), "zero_s": np.asarray(0, dtype=np.int64),
+               "two": np.asarray(2, dtype=np.int64), "one": np.asarray(1, dtype=np.int64),
+               "st": np.asarray([2], dtype=np.int64), "en": np.asarray([2**63 - 1], dtype=np.int64),
+               "ax": np.asarray([1], dtype=np.int64), "eshape": np.asarray([1, 4], dtype=np.int64)}
+    model = graph_model(nodes, weights, out_width=10, opset=opset)
+    X = np.random.default_rng(1).uniform(-1, 1, size=(10, 3))
+    fn = from_onnx(model)
+    np.testing.assert_allclose(evaluate(fn, X), run_ort(model, X), rtol=1e-12)
+    assert fn.numel_out() == 3 + 3 + 4
+
+
+def test_a_shape_op_older_than_its_opset_is_refused_by_name():
+    """ConstantOfShape exists from opset 9: at opset 8 it is refused in one line, not a SchemaError."""
+    nodes = [helper.make_node("Shape", ["x"], ["s"]), helper.make_node("ConstantOfShape", ["s"], ["c"]),
+             helper.make_node("Add", ["x", "c"], ["y"])]
+    with pytest.raises(UnsupportedOnnxError, match=r"ConstantOfShape does not exist at ONNX opset 8"):
+        from_onnx(graph_model(nodes, {}, out_width=3, opset=8), check_points=0)
