@@ -14,9 +14,12 @@ constants), ``MatMul`` (a row times a constant matrix), ``Add Sub Mul Div Pow`` 
 exponent), ``Tanh Relu Sigmoid Softplus Softsign LeakyRelu Elu Exp Log Sqrt Abs Neg
 Reciprocal Sin Cos Clip``, ``ReduceSum ReduceMean`` over the feature axis, ``Concat`` on the
 feature axis, ``Gather`` and ``Slice`` of columns (constant indices, the feature axis),
-``Identity Dropout Flatten Cast`` (to a float type), ``Constant``, and ``Reshape Squeeze
-Unsqueeze`` of a single number. Softplus is ONNX's, ``log(1 + exp(x))`` with no
-threshold (written ``max(x, 0) + log1p(exp(-|x|))``, the same real number without overflow).
+``Identity Dropout Flatten Cast`` (to a float type), ``Constant``, ``Reshape Squeeze
+Unsqueeze`` of a single number, ``Reshape`` of the state to ``(batch, features)``, and the shape
+arithmetic of a dynamic batch dimension (``Shape ConstantOfShape Expand Equal Where`` and the
+integer ops above, folded to constants at batch one: :mod:`.onnx_shape_ops`). Softplus is
+ONNX's, ``log(1 + exp(x))`` with no threshold (written ``max(x, 0) + log1p(exp(-|x|))``, the
+same real number without overflow).
 
 Every node that is not covered is named in one :class:`~lyapcert.errors.UnsupportedOnnxError`
 (its op type, name and domain), with the list of what is covered, before anything is built.
