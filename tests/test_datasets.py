@@ -41,7 +41,9 @@ def test_bench_and_cli_load_through_it(tmp_path):
     )
     with pytest.raises(UnknownNameError, match="curated sets: .*hook.*LASA shapes: .*Snake"):
         load_shape("hooks")  # was: load_lasa's error, naming the LASA shapes only
-    assert same(load_shape("stacked4"), load_dataset("stacked4"))  # lyapcert bench --shapes stacked4
+    assert same(
+        load_shape("stacked4"), load_dataset("stacked4")
+    )  # bench's loader (its --shapes check does not list them yet)
     assert main(["diagnose", "--curated", "lines", "--out", str(tmp_path / "d")]) == 0
 
 
