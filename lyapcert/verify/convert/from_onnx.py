@@ -158,7 +158,9 @@ def _output_name(graph: Any, output: str | None) -> str:
 def _dimension(x_info: Any, dim: int | None) -> int:
     """The state dimension: ``dim``, checked against the input's fixed last axis if it has one."""
     shape = x_info.type.tensor_type.shape.dim
+    # a dim_value of 0 or -1 is how some exporters write a dynamic axis: not fixed
     fixed = int(shape[-1].dim_value) if len(shape) and shape[-1].HasField("dim_value") else None
+    fixed = fixed if fixed is None or fixed > 0 else None
     if x_info.type.tensor_type.elem_type not in FLOAT_TYPES:
         raise InvalidInputError(
             f"from_onnx: the input {x_info.name!r} must be a float tensor; got ONNX element type "
@@ -203,6 +205,23 @@ def _run(onnx: Any, node: Any, values: dict[str, Any], dim: int, opset: int) -> 
     values[node.output[0]] = result
 
 
+def _dynamic_batch(proto: Any) -> Any:
+    """The model with every input and output axis written as ``0`` or ``-1`` made symbolic
+    (ONNX Runtime reads a ``0`` literally, and would refuse the check's batch of one)."""
+    if not any(d.HasField("dim_value") and d.dim_value <= 0 for d in _io_dims(proto)):
+        return proto
+    copy = type(proto)()
+    copy.CopyFrom(proto)
+    for d in _io_dims(copy):
+        if d.HasField("dim_value") and d.dim_value <= 0:
+            d.dim_param = "batch"
+    return copy
+
+
+def _io_dims(proto: Any) -> list[Any]:
+    return [d for v in (*proto.graph.input, *proto.graph.output) for d in v.type.tensor_type.shape.dim]
+
+
 def _check(
     proto: Any, x_name: str, out_name: str, elem: int, fn: Any, dim: int, check_box: Any, n: int, seed: int, rtol: float
 ) -> None:
@@ -212,7 +231,7 @@ def _check(
         purpose="checking an ONNX file's conversion against ONNX Runtime",
         alternative="or pass check_points=0 to skip the check",
     )
-    session = ort.InferenceSession(proto.SerializeToString(), providers=["CPUExecutionProvider"])
+    session = ort.InferenceSession(_dynamic_batch(proto).SerializeToString(), providers=["CPUExecutionProvider"])
     X = sample_box(dim, check_box, n, seed).astype(FLOAT_TYPES[elem][0] if elem != 16 else np.float32)
     ref = np.array(
         [np.asarray(session.run([out_name], {x_name: X[i : i + 1]})[0], dtype=float).ravel() for i in range(len(X))]

@@ -538,3 +538,18 @@ def test_a_shape_op_older_than_its_opset_is_refused_by_name():
              helper.make_node("Add", ["x", "c"], ["y"])]
     with pytest.raises(UnsupportedOnnxError, match=r"ConstantOfShape does not exist at ONNX opset 8"):
         from_onnx(graph_model(nodes, {}, out_width=3, opset=8), check_points=0)
+
+
+@pytest.mark.parametrize("batch", [0, -1, "batch", None])
+@pytest.mark.parametrize("features", [0, -1])
+def test_axes_written_as_zero_or_minus_one_are_dynamic(batch, features):
+    """An axis stored as 0 or -1 (how some exporters write a dynamic one) is not a fixed size:
+    the last axis then needs dim= (it was read as a state of 0 or -1 numbers), and a batch of 0
+    is read as batch 1 (ONNX Runtime, which takes the 0 literally, is run with it symbolic)."""
+    model = graph_model([helper.make_node("Add", ["x", "c"], ["y"])], {"c": np.arange(3.0)}, batch=batch)
+    model.graph.input[0].type.tensor_type.shape.dim[1].dim_value = features
+    model.graph.output[0].CopyFrom(helper.make_tensor_value_info("y", F64, [batch, 3]))
+    with pytest.raises(DimensionError, match="has no fixed last axis; pass dim="):
+        from_onnx(model)
+    X = np.random.default_rng(0).uniform(-1, 1, (4, 3))
+    np.testing.assert_allclose(evaluate(from_onnx(model, dim=3), X), X + np.arange(3.0))
