@@ -477,7 +477,7 @@ def test_exported_closed_loop_and_shape_arithmetic_with_a_dynamic_batch_agree_wi
         ref = run_ort(model, X, output=output)
         np.testing.assert_allclose(evaluate(fn, X), ref, rtol=1e-5, atol=1e-5)
     ops = {n.op_type for n in exported(ShapeUser()).graph.node}
-    assert {"Shape", "Gather", "ConstantOfShape", "Reshape", "Unsqueeze", "Concat"} <= ops
+    assert {"Shape", "Gather", "ConstantOfShape", "Reshape", "Unsqueeze", "Concat", "Expand", "Equal", "Where"} <= ops
 
 
 def test_a_misfolded_shape_is_refused_in_one_line():
@@ -553,3 +553,17 @@ def test_axes_written_as_zero_or_minus_one_are_dynamic(batch, features):
         from_onnx(model)
     X = np.random.default_rng(0).uniform(-1, 1, (4, 3))
     np.testing.assert_allclose(evaluate(from_onnx(model, dim=3), X), X + np.arange(3.0))
+
+
+@settings(max_examples=12, deadline=None)
+@given(start=st.integers(-5, 5), end=st.one_of(st.none(), st.integers(-5, 5)), of_state=st.booleans())
+def test_shape_start_and_end_are_clamped_as_onnx_runtime_clamps_them(start, end, of_state):
+    """Shape-15's start/end (negative from the end, clamped to the rank) on a rank-3 constant
+    and on the state, folded and then concatenated to the state: equal to ONNX Runtime."""
+    ends = {} if end is None else {"end": end}
+    nodes = [helper.make_node("Shape", ["x" if of_state else "c"], ["s"], start=start, **ends),
+             helper.make_node("Cast", ["s"], ["sf"], to=F64), helper.make_node("Unsqueeze", ["sf", "zero"], ["s1"]),
+             helper.make_node("Concat", ["x", "s1"], ["y"], axis=1)]
+    model = graph_model(nodes, {"c": np.zeros((2, 4, 5)), "zero": np.asarray([0], dtype=np.int64)}, opset=15)
+    X = np.random.default_rng(0).uniform(-1, 1, (3, 3))
+    np.testing.assert_array_equal(evaluate(from_onnx(model), X), run_ort(model, X))
