@@ -325,6 +325,11 @@ def _slice(args: list, attrs: dict) -> Any:
         for st, en, ax, sp in zip(starts, ends, axes, steps):
             a = np.take(a, slice_indices(a.shape[int(ax)], int(st), int(en), int(sp)), axis=int(ax))
         return a
+    # the whole batch axis (``x[0:]``: start 0, end INT64_MAX, step 1) is the identity at any batch
+    whole = np.isin(axes, (0, -2)) & (starts == 0) & (ends == 2**63 - 1) & (steps == 1)
+    starts, ends, axes, steps = starts[~whole], ends[~whole], axes[~whole], steps[~whole]
+    if not len(axes):
+        return v
     if list(axes) not in ([1], [-1]):
         raise UnsupportedOnnxError(
             f"from_onnx: Slice over axes {axes.tolist()} of the state is not covered (only the feature axis)"

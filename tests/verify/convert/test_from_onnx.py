@@ -567,3 +567,20 @@ def test_shape_start_and_end_are_clamped_as_onnx_runtime_clamps_them(start, end,
     model = graph_model(nodes, {"c": np.zeros((2, 4, 5)), "zero": np.asarray([0], dtype=np.int64)}, opset=15)
     X = np.random.default_rng(0).uniform(-1, 1, (3, 3))
     np.testing.assert_array_equal(evaluate(from_onnx(model), X), run_ort(model, X))
+
+
+def test_a_slice_of_the_whole_batch_axis_is_the_identity_and_a_part_of_it_is_refused():
+    """``x[0:, 1:]`` (exporters write the batch axis as start 0, end INT64_MAX) is read; a slice
+    that keeps part of the batch (``x[:1]``) is a different function at batch > 1: refused."""
+    big = 2**63 - 1
+    for ax in ([0, 1], [-2, 1]):
+        model = graph_model([helper.make_node("Slice", ["x", "st", "en", "ax"], ["y"])],
+                            {"st": np.asarray([0, 1], dtype=np.int64), "en": np.asarray([big, big], dtype=np.int64),
+                             "ax": np.asarray(ax, dtype=np.int64)})
+        X = np.random.default_rng(0).uniform(-1, 1, (5, 3))
+        np.testing.assert_array_equal(evaluate(from_onnx(model), X), X[:, 1:])
+    model = graph_model([helper.make_node("Slice", ["x", "st", "en", "ax"], ["y"])],
+                        {"st": np.asarray([0], dtype=np.int64), "en": np.asarray([1], dtype=np.int64),
+                         "ax": np.asarray([0], dtype=np.int64)}, out_width=3)
+    with pytest.raises(UnsupportedOnnxError, match=r"Slice over axes \[0\] of the state is not covered"):
+        from_onnx(model)
