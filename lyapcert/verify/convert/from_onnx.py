@@ -166,6 +166,16 @@ def _dimension(x_info: Any, dim: int | None) -> int:
             f"from_onnx: the input {x_info.name!r} must be a float tensor; got ONNX element type "
             f"{x_info.type.tensor_type.elem_type}"
         )
+    rank_known = x_info.type.tensor_type.HasField("shape")
+    if rank_known and len(shape) != 2:
+        raise DimensionError(
+            f"from_onnx: the input {x_info.name!r} has rank {len(shape)}; expected (batch, dim) (rank 2)"
+        )
+    if rank_known and shape[0].HasField("dim_value") and shape[0].dim_value > 1:
+        raise DimensionError(
+            f"from_onnx: the input {x_info.name!r} has a fixed batch of {shape[0].dim_value}; from_onnx reads "
+            f"a batch of one row (export with batch 1 or a dynamic batch axis)"
+        )
     if dim is None:
         if fixed is None:
             raise DimensionError(f"from_onnx: the input {x_info.name!r} has no fixed last axis; pass dim=")

@@ -584,3 +584,15 @@ def test_a_slice_of_the_whole_batch_axis_is_the_identity_and_a_part_of_it_is_ref
                          "ax": np.asarray([0], dtype=np.int64)}, out_width=3)
     with pytest.raises(UnsupportedOnnxError, match=r"Slice over axes \[0\] of the state is not covered"):
         from_onnx(model)
+
+
+@pytest.mark.parametrize("shape, match", [([3], "has rank 1; expected"), (["N", 1, 3], "has rank 3; expected"),
+                                          ([4, 3], "has a fixed batch of 4")])
+def test_inputs_that_are_not_a_batch_of_rows_are_refused_in_one_line(shape, match):
+    """An input of rank other than 2, or with a fixed batch of several rows, is refused by
+    name (it reached ONNX Runtime's own shape error during the check)."""
+    model = graph_model([helper.make_node("Identity", ["x"], ["y"])], {})
+    model.graph.input[0].CopyFrom(helper.make_tensor_value_info("x", F64, shape))
+    with pytest.raises(DimensionError, match=match) as err:
+        from_onnx(model)
+    assert "\n" not in str(err.value)
