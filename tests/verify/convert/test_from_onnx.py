@@ -596,3 +596,18 @@ def test_inputs_that_are_not_a_batch_of_rows_are_refused_in_one_line(shape, matc
     with pytest.raises(DimensionError, match=match) as err:
         from_onnx(model)
     assert "\n" not in str(err.value)
+
+
+def test_expand_of_the_state_along_the_features_and_not_the_batch():
+    """``Expand`` of a ``(batch, 1)`` column to ``(batch, 3)`` repeats it as ONNX Runtime does; to
+    two rows it would change the batch: refused by name."""
+    def model(shape):
+        nodes = [helper.make_node("Slice", ["x", "st", "en", "ax"], ["c"]), helper.make_node("Expand", ["c", "s"], ["y"])]
+        return graph_model(nodes, {"st": np.asarray([1], dtype=np.int64), "en": np.asarray([2], dtype=np.int64),
+                                   "ax": np.asarray([1], dtype=np.int64), "s": np.asarray(shape, dtype=np.int64)},
+                           out_width=3)
+    X = np.random.default_rng(0).uniform(-1, 1, (6, 3))
+    np.testing.assert_array_equal(evaluate(from_onnx(model([1, 3])), X), run_ort(model([1, 3]), X))
+    np.testing.assert_array_equal(evaluate(from_onnx(model([3])), X), np.repeat(X[:, 1:2], 3, axis=1))
+    with pytest.raises(UnsupportedOnnxError, match=r"Expand of the state's \(1, 1\) row to \[2, 3\] is not covered"):
+        from_onnx(model([2, 3]))
