@@ -283,7 +283,9 @@ def _gather(args: list, attrs: dict) -> Any:
             f"not covered (only constant scalar or 1-D indices on the feature axis)"
         )
     k = v.shape[1]
-    if idx.size and (idx.min() < -k or idx.max() >= k):
+    if not idx.size:
+        raise UnsupportedOnnxError("from_onnx: a Gather of the state that keeps no column is not covered")
+    if idx.min() < -k or idx.max() >= k:
         raise UnsupportedOnnxError(f"from_onnx: Gather indices {idx.ravel().tolist()} out of range for {k} columns")
     cols = [int(i) % k for i in idx.ravel()]
     return v[0, cols[0]] if idx.ndim == 0 else v[0, cols]

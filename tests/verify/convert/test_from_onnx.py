@@ -611,3 +611,11 @@ def test_expand_of_the_state_along_the_features_and_not_the_batch():
     np.testing.assert_array_equal(evaluate(from_onnx(model([3])), X), np.repeat(X[:, 1:2], 3, axis=1))
     with pytest.raises(UnsupportedOnnxError, match=r"Expand of the state's \(1, 1\) row to \[2, 3\] is not covered"):
         from_onnx(model([2, 3]))
+
+
+def test_a_gather_of_no_column_of_the_state_is_refused():
+    """Empty indices made a (1, 0) tensor that failed later as an obscure broadcasting error."""
+    nodes = [helper.make_node("Gather", ["x", "i"], ["g"], axis=1), helper.make_node("Add", ["x", "g"], ["y"])]
+    model = graph_model(nodes, {"i": np.zeros(0, dtype=np.int64)}, out_width=3)
+    with pytest.raises(UnsupportedOnnxError, match="a Gather of the state that keeps no column"):
+        from_onnx(model, check_points=0)
