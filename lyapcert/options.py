@@ -181,6 +181,18 @@ class Integer(Option):
         return None if value is None else int(value)
 
 
+#: Largest seed of a random generator (numpy's and torch's take any value up to 2^32 - 1).
+MAX_SEED = 2**32 - 1
+#: What :data:`MAX_SEED` protects, as the messages say it.
+SEED_RANGE = "the random generators' seed range"
+
+
+def seed_option(help: str = "of the random samples") -> Integer:
+    """The ``seed`` option of a verification function: an integer in ``[0, MAX_SEED]``,
+    default 0 (declared once here for every function that takes one)."""
+    return Integer("seed", 0, minimum=0, maximum=MAX_SEED, why=SEED_RANGE, help=help)
+
+
 @dataclasses.dataclass(frozen=True)
 class Real(Option):
     """A number, optionally bounded: ``above`` / ``at_least`` from below, ``below`` /

@@ -23,6 +23,7 @@ from ..data.validation import printable
 from ..datasets import load_dataset, shape_kind
 from ..energies.option_spec import MAX_ENTRIES
 from ..errors import InvalidInputError, LyapcertError, UnknownNameError
+from ..options import MAX_SEED, SEED_RANGE
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -279,11 +280,8 @@ def workers(text: str) -> int:
 #: million epochs or iterations is already hours; more restarts or threads than these help nothing.
 MAX_EPOCHS, MAX_ITERATIONS, MAX_RESTARTS, MAX_THREADS = 1_000_000, 1_000_000, 1_000, 1_024
 
-#: Largest seed accepted (numpy's and torch's generators take any value up to 2^32 - 1 everywhere).
-MAX_SEED = 2**32 - 1
-
-#: ``--seed``: an integer in ``[0, 2^32 - 1]``.
-seed = count(0, MAX_SEED, "the random generators' seed range")
+#: ``--seed``: an integer in ``[0, MAX_SEED]`` (:data:`lyapcert.options.MAX_SEED`).
+seed = count(0, MAX_SEED, SEED_RANGE)
 
 
 def readable(value: float) -> str:

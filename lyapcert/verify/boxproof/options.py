@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ...options import Choice, Flag, Integer, Option, Real, defaults, validate
+from ...options import Choice, Flag, Integer, Option, Real, defaults, seed_option, validate
 
 ROUTES = ("auto", "eq9", "direct")
 SPLITS = ("widest", "relative")
@@ -17,9 +17,7 @@ CERTIFY_OPTIONS: tuple[Option, ...] = (
     Integer("max_depth", 60, minimum=0, help="bisections of one box before it is left undecided"),
     Real("time_limit", 120.0, above=0, help="wall-time budget in seconds (checked between batches)"),
     Integer("samples_per_box", 3, minimum=0, help="points re-checked in an unproved box (its centre plus random ones)"),
-    Integer(
-        "seed", 0, minimum=0, maximum=2**32 - 1, why="the random generators' seed range", help="of the random samples"
-    ),
+    seed_option(),
     Integer("batch", 1024, minimum=1, help="boxes evaluated together (one vectorised interval pass)"),
     Choice(
         "route",

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from ...errors import InvalidInputError, UnknownNameError
-from ...options import Choice, Flag, Integer, Option, Real, Settings, Strings, by_name, defaults, validate
+from ...options import Choice, Flag, Integer, Option, Real, Settings, Strings, by_name, defaults, seed_option, validate
 from ..core.excluded_ball import R_MIN, checked_r_min
 from . import conditions as C
 
@@ -36,14 +36,7 @@ AUDIT_OPTIONS: tuple[Option, ...] = (
     ),
     Integer("random_starts", 20, minimum=0, maximum=10_000, why="time", help="random IPOPT starts per condition"),
     Integer("max_iter", 100, minimum=1, maximum=100_000, why="time", help="IPOPT iterations per start"),
-    Integer(
-        "seed",
-        0,
-        minimum=0,
-        maximum=2**32 - 1,
-        why="the random generators' seed range",
-        help="seed of the random starts and of the Sobol points",
-    ),
+    seed_option("seed of the random starts and of the Sobol points"),
     Strings(
         "conditions",
         None,

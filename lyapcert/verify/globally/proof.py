@@ -50,7 +50,7 @@ import numpy as np
 from ...dynamics import StableDynamics
 from ...energies import at_least
 from ...errors import InvalidInputError
-from ...options import Integer, Option, Real, validate
+from ...options import Integer, Option, Real, seed_option, validate
 from ..core.binding import twin_mismatch
 from ..core.equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
 from ..core.equilibrium import equilibrium
@@ -77,7 +77,7 @@ GLOBAL_OPTIONS: tuple[Option, ...] = (
     Real("rho_inf", 1e6, above=0, help="outer radius of that annulus (> rho0)"),
     Real("time_limit", 30.0, above=0, help="time budget of that search, in seconds"),
     Integer("max_cells", 200_000, minimum=1, help="cell budget of that search"),
-    Integer("seed", 0, minimum=0, maximum=2**32 - 1, why="the random generators' seed range", help="of the samples"),
+    seed_option("of the samples"),
     Integer(
         "binding_samples",
         2048,

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from ...errors import InvalidInputError
-from ...options import Choice, Flag, Integer, Option, Real, defaults, validate
+from ...options import Choice, Flag, Integer, Option, Real, defaults, seed_option, validate
 from ..core.binding import nonfinite_tensors, twin_mismatch
 from ..core.bounds import ROUTE_NAMES, Bounders
 from ..core.domain import SublevelSet, resolve_domain
@@ -67,9 +67,7 @@ SUBLEVEL_OPTIONS: tuple[Option, ...] = (
     Integer("max_depth", 60, minimum=0, help="bisections of one box"),
     Real("time_limit", 120.0, above=0, help="wall-time budget in seconds"),
     Integer("samples_per_box", 3, minimum=0, help="points re-checked in an unproved box"),
-    Integer(
-        "seed", 0, minimum=0, maximum=2**32 - 1, why="the random generators' seed range", help="of the random samples"
-    ),
+    seed_option(),
     Integer("batch", 1024, minimum=1, help="boxes evaluated together"),
     Flag("affine", True, help="propagate first-order affine forms besides the intervals"),
     Flag("mean_value", True, help="also use the mean-value form with the affine enclosure of gradVdot"),
