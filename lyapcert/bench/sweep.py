@@ -42,6 +42,7 @@ import numpy as np
 
 from ..analysis.curated import SETS
 from ..data import LASA_NAMES
+from ..datasets import STACKED_PREFIX, STACKED_PRESETS, resolve_kind, stacked_shapes
 from ..energies import names
 from ..errors import InvalidInputError, UnknownNameError
 from ..progress import Progress
@@ -62,7 +63,8 @@ from .store import (
 
 
 def check_names(energies: Sequence[str], shapes: Sequence[str]) -> None:
-    """Refuse, before any cell runs, an energy family or a shape that does not exist."""
+    """Refuse, before any cell runs, an energy family or a shape that does not exist (LASA shapes, curated
+    sets and stacked LASA sets resolve as :func:`lyapcert.datasets.resolve_kind` does)."""
     if not energies or not shapes:
         raise InvalidInputError(
             f"a sweep needs at least one energy and one shape; got energies {list(energies)}, shapes {list(shapes)}"
@@ -72,12 +74,18 @@ def check_names(energies: Sequence[str], shapes: Sequence[str]) -> None:
         raise UnknownNameError(
             f"unknown energy famil{'y' if len(bad) == 1 else 'ies'} {bad}; expected some of {names()}"
         )
-    known = {n.lower() for n in LASA_NAMES} | set(SETS)
-    bad = [sh for sh in shapes if sh.lower() not in known and sh not in known]
+    bad = []
+    for sh in shapes:
+        try:
+            if resolve_kind(sh) == "stacked":
+                stacked_shapes(sh)  # the stacked set's own error for an unknown or repeated shape
+        except UnknownNameError:
+            bad.append(sh)
     if bad:
         raise UnknownNameError(
             f"unknown shape(s) {bad}; expected LASA shapes ({', '.join(LASA_NAMES)}), curated sets "
-            f"({', '.join(SETS)}) or groups ({', '.join(shape_groups())})"
+            f"({', '.join(SETS)}), stacked LASA sets ({', '.join(STACKED_PRESETS)} or {STACKED_PREFIX}A+B[+...]) "
+            f"or groups ({', '.join(shape_groups())})"
         )
 
 

@@ -42,7 +42,10 @@ DESCRIPTION = (
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--energies", default="ref,neum,wsaqf,qf,sos,icnn", help="comma-separated energy families")
     p.add_argument(
-        "--shapes", default="hardest6", help=f"comma-separated shape names and/or groups ({', '.join(shape_groups())})"
+        "--shapes",
+        default="hardest6",
+        help=f"comma-separated shape names (LASA, curated, stacked4/6/8 or stacked:A+B) and/or groups "
+        f"({', '.join(shape_groups())})",
     )
     p.add_argument("--seeds", type=seeds, default=3, help="number of seeds (0..N-1) or a comma-separated list")
     p.add_argument("--out", type=Path, default=Path("results/bench"), help="output directory")

@@ -235,3 +235,20 @@ def test_compare_flags_a_shift_beyond_seed_noise_and_not_noise():
     assert welch_t(np.array([3.0, 3.01, 2.99]), np.array([4.0, 4.01, 3.99])) > 50
     md = compare_markdown(a, b, "A", "B", metrics=("v_rmse",))
     assert "|t| >= 2 in 1" in md and "| ref | Leaf_1 |" in md
+
+
+def test_stacked_sets_run_in_a_sweep(tmp_path):
+    """``--shapes stacked4`` (issue 27): a stacked LASA set is a shape of the sweep, its cell
+    fitted in its own dimension (was refused by the name check before any cell)."""
+    rows = run_sweep(["qf"], ["stacked4"], 1, tmp_path, settings=tiny(), progress=False, command="test")
+    assert len(rows) == 1 and rows[0]["shape"] == "stacked4" and rows[0]["status"] == "ok", rows[0]
+    assert rows[0]["dim"] == 4 and rows[0]["n_demos"] == 7
+    cell = json.loads(next((tmp_path / "cells").glob("*.json")).read_text())
+    assert cell["row"]["dim"] == 4
+
+
+@pytest.mark.parametrize("shape, named", [("stacked:Snake+NoSuch", "NoSuch"), ("stacked9", "stacked9")])
+def test_unknown_stacked_sets_refused_before_any_cell(tmp_path, shape, named):
+    with pytest.raises(UnknownNameError, match=named):
+        run_sweep(["qf"], [shape], 1, tmp_path, settings=tiny(), progress=False)
+    assert not (tmp_path / "cells").exists()
