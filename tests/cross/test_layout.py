@@ -190,7 +190,7 @@ FLOORS: list[tuple[str, set[str], bool]] = [
     ("models", {"model_files", "data", "energies", "dynamics", "analysis", "datasets", "plotting"}, True),
     ("verify", {"verify"}, False),
     ("run", {"run"}, False),
-    ("workflows", {"fit", "export"}, False),
+    ("workflows", {"fit", "export", "given"}, False),
     ("bench", {"bench"}, False),
     ("cli", {"cli"}, False),
 ]
