@@ -12,6 +12,8 @@ The public API, re-exported here:
 * reproduction (:mod:`lyapcert.rollout`): :func:`rollout`, returning :class:`Rollouts`;
 * run directories (:mod:`lyapcert.run`): :class:`Run` (save, load, its metadata
   :class:`RunInfo`, demonstrations, default audit box and reports);
+* certificates of a given system (:mod:`lyapcert.given`): :func:`fit_certificate` (fit a
+  Lyapunov function of a given field and prove its largest sublevel set);
 * datasets by name or path (:mod:`lyapcert.datasets`): :func:`load_dataset` (a LASA shape, a
   curated set, a ``.npz`` / ``.csv`` file);
 * the subpackages :mod:`~lyapcert.data`, :mod:`~lyapcert.energies` (``make(name, dim,
@@ -36,6 +38,7 @@ if TYPE_CHECKING:  # what the lazy loader below provides, for type checkers and 
     from .datasets import load_dataset
     from .dynamics import StableDynamics, load_model
     from .fit import FitResult, FittedModel, build_model, fit_joint, fit_model
+    from .given.fit import fit_certificate
     from .rollout import Rollouts, rollout
     from .run import Run, RunInfo
 
@@ -62,6 +65,7 @@ _NAMES = {
     "Run": ".run",
     "RunInfo": ".run",
     "load_dataset": ".datasets",
+    "fit_certificate": ".given.fit",
 }
 
 __all__ = [
@@ -77,6 +81,7 @@ __all__ = [
     "data",
     "energies",
     "fit",
+    "fit_certificate",
     "fit_joint",
     "fit_model",
     "from_arrays",

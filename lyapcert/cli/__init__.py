@@ -5,7 +5,8 @@
 * ``lyapcert audit`` (:mod:`.audit`) -- falsification audit (and ``--certify``: proof) of a saved model;
 * ``lyapcert export`` (:mod:`.export`) -- the saved field as C, ONNX or a CasADi Function, checked against the model;
 * ``lyapcert bench`` (:mod:`.bench`) -- the sweep over (energy, shape, seed) cells;
-* ``lyapcert tables`` (:mod:`.tables`) -- the paper's tables from ``bench`` output directories.
+* ``lyapcert tables`` (:mod:`.tables`) -- the paper's tables from ``bench`` output directories;
+* ``lyapcert roa`` (:mod:`.roa`) -- a certified region of attraction of a given system.
 
 Each sub-command module declares ``HELP``, ``DESCRIPTION``, ``configure(parser)`` and
 ``run(args) -> exit status``. A :class:`~lyapcert.errors.LyapcertError` ends any of them with
@@ -30,7 +31,7 @@ from types import ModuleType
 from typing import Any, NoReturn
 
 #: The sub-commands, in the order ``lyapcert --help`` lists them; each is the module of its name.
-COMMANDS = ("fit", "diagnose", "audit", "export", "bench", "tables")
+COMMANDS = ("fit", "diagnose", "audit", "export", "bench", "tables", "roa")
 
 
 #: What exit status 1 means for each sub-command (it ran to the end, but what it checks failed);
@@ -43,6 +44,7 @@ EXIT_ONE = {
     "export": "the artefact differs from the model beyond the check's tolerance",
     "bench": "a cell failed",
     "tables": None,
+    "roa": "no sublevel set was certified (the folder holds the verdict)",
 }
 
 

@@ -1,0 +1,148 @@
+"""``fit_certificate``: a Lyapunov function of a *given* field, aimed at the largest provable
+region of attraction, and the proof of its largest sublevel set.
+
+    result = lyapcert.fit_certificate("van_der_pol_mu_1", energy="network")
+    result.report.c, result.report.volume      # the proved level, its area with proved bounds
+
+The pipeline (each step argued in its module):
+
+1. the field and its box, checked (:mod:`lyapcert.given.problem`): a ``casadi.Function``, a
+   torch callable or a system name of :mod:`lyapcert.given.systems`;
+2. samples, uniform and concentrated at the boundary of the simulated region
+   (:mod:`lyapcert.given.samples`), and their cost-to-go ``J = int |x|^2 dt`` by RK4
+   (:mod:`lyapcert.given.targets`): the Zubov-type target ``T = log(1 + J)``;
+3. the two training stages (:mod:`lyapcert.given.training`): the fit of ``T`` with its decay
+   law and a decrease hinge, then the shaping of the level set ``{V <= level}`` around the
+   region's boundary;
+4. :func:`~lyapcert.verify.largest_sublevel` of the float64 copy of the trained ``V`` on the
+   box: the level proved, and the area (volume) of ``{V <= c}`` with proved lower and upper
+   bounds. Nothing of steps 1-3 is trusted: the verdict is the verifier's alone.
+
+The result (:class:`~lyapcert.given.result.GivenFit`) holds the float64 energy, the report
+(bound to the energy's and the field's hashes), the timings and the options; it saves
+atomically and loads with the binding checked.
+
+**Defaults.** ``samples = 60000`` uniform and ``boundary_samples = 40000`` points: 2-D grids of
+spacing about 0.01-0.02 on the peers' boxes, the boundary band sampled about ten times more
+densely. ``j_clip = 25`` clips ``J`` where the target stops mattering (a trajectory that
+accrues ``int |x|^2 dt = 25`` has stayed near the boundary for several of its escape times),
+``j_inner = 16`` and ``level = 2.8 = log(1 + 15.4)`` place the shaped level between them, with
+the margin ``0.03``. ``steps = 8000`` and ``shape_steps = 3000`` of batch 4096 take about 3 min
+on one core for the 2 x 30 network (``lyapcert.given`` is for the benchmark-sized run; the
+tests pass small budgets). ``dt = 0.01`` (shortened to ``1 / rho(A)`` for a stiff
+linearisation) and ``horizon = 40`` s.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..energies import names as energy_names
+from ..errors import InvalidInputError
+from ..fingerprint import model_sha256
+from ..options import Choice, Integer, Option, Real, Settings, Widths, defaults, seed_option, validate
+from ..verify import from_torch, largest_sublevel
+from ..verify.core.report_base import SOURCE_HASH_ATTRIBUTE
+from .problem import given_problem
+from .result import GivenFit
+from .samples import training_samples
+from .training import PlainNetwork, TrainingData, as_float64, candidate, train
+
+#: The candidates: the plain network of the peers and every registered family.
+ENERGIES = ("network", *energy_names())
+
+#: The options of :func:`fit_certificate`, each declared once (the CLI's flags follow).
+FIT_OPTIONS: tuple[Option, ...] = (
+    Choice("energy", "network", choices=ENERGIES, help="the candidate V: the plain network or a registered family"),
+    Widths("hidden", [30, 30], non_empty=True, help="hidden widths of the plain network (tanh)"),
+    Settings("energy_options", {}, help="options of the energy family (energies.options(name))"),
+    Integer("samples", 60_000, minimum=16, help="uniform training samples in the box"),
+    Integer("boundary_samples", 40_000, minimum=0, help="training samples near the simulated region's boundary"),
+    Real("dt", 0.01, above=0, help="RK4 step of the cost-to-go simulation (shortened for a stiff field)"),
+    Real("horizon", 40.0, above=0, help="simulated time of the cost-to-go"),
+    Real("j_clip", 25.0, above=0, help="the cost-to-go is clipped here (the points above count as outside)"),
+    Real("j_inner", 16.0, above=0, help="points with cost-to-go up to this are shaped below the level"),
+    Real("level", 2.8, above=0, help="the level of V the shaping stage aims at (log(1 + J) units)"),
+    Real("margin", 0.03, above=0, help="the shaping stage's margin around the level"),
+    Integer("steps", 8000, minimum=0, help="Adam steps of the Zubov-type fit"),
+    Integer("shape_steps", 3000, minimum=0, help="Adam steps of the level-set shaping"),
+    Integer("batch", 4096, minimum=1, help="samples per Adam step"),
+    Real("lr", 3e-3, above=0, help="Adam's learning rate (cosine schedule; the shaping stage uses a third)"),
+    Integer("threads", 1, minimum=1, maximum=256, why="cores", help="torch threads during training"),
+    seed_option("of the samples and the initial weights"),
+    Settings("proof", {}, help="options of largest_sublevel (time_limit, max_boxes, ...)"),
+)
+DEFAULTS: dict[str, Any] = defaults(FIT_OPTIONS, normalise=False)
+
+
+def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, **options: Any) -> GivenFit:
+    """Fit ``V`` for the given field on the box and prove its largest sublevel set (module docstring).
+
+    Args:
+        field: a ``casadi.Function`` ``R^n -> R^n``, a torch callable of a ``(batch, n)``
+            float64 tensor, or a system name of :mod:`lyapcert.given.systems`.
+        domain: the box ``(lo, hi)``, holding the equilibrium ``0`` inside (default: the named
+            system's; required otherwise).
+        r_min: the radius of the ball left out of the proof (default: largest_sublevel's).
+
+    Options: see :data:`FIT_OPTIONS` (``energy="network"`` or a family name, ``hidden``,
+    ``energy_options``, the sample sizes, the simulation's ``dt``/``horizon``/``j_clip``, the
+    shaping's ``j_inner``/``level``/``margin``, the training budgets, ``seed``, and ``proof``:
+    options of :func:`~lyapcert.verify.largest_sublevel`).
+
+    Returns:
+        a :class:`~lyapcert.given.result.GivenFit`.
+    """
+    opt = validate(FIT_OPTIONS, options, "fit_certificate", normalise=True)
+    if opt["j_inner"] >= opt["j_clip"]:
+        raise InvalidInputError(
+            f"fit_certificate needs j_inner < j_clip (the inner points lie inside the clipped region); got "
+            f"j_inner = {opt['j_inner']:g}, j_clip = {opt['j_clip']:g}"
+        )
+    t0 = time.perf_counter()
+    prob = given_problem(field, domain)
+    rng = np.random.default_rng(opt["seed"])
+    X, F, J = training_samples(prob, opt, rng)
+    t_data = time.perf_counter() - t0
+    data = TrainingData.of(X, F, J, opt["j_clip"], opt["j_inner"])
+    threads = torch.get_num_threads()
+    torch.set_num_threads(opt["threads"])
+    try:
+        torch.manual_seed(opt["seed"])
+        model = candidate(opt["energy"], prob.dim, opt["hidden"], dict(opt["energy_options"]))
+        secs = train(model, data, opt, opt["level"], opt["seed"])
+    finally:
+        torch.set_num_threads(threads)
+    energy = as_float64(model)
+    t1 = time.perf_counter()
+    V = verifier_energy(energy, prob.lo, prob.hi)
+    report = largest_sublevel(V, prob.field_casadi, prob.domain, r_min=r_min, **dict(opt["proof"]))
+    t_proof = time.perf_counter() - t1
+    timings = {"simulation": t_data, **secs, "proof": t_proof, "total": time.perf_counter() - t0}
+    return GivenFit(
+        energy=energy,
+        report=report,
+        system=prob.name,
+        source=prob.source,
+        lo=prob.lo.tolist(),
+        hi=prob.hi.tolist(),
+        timings=timings,
+        options=opt,
+        samples={"total": len(X), "inside": int(np.sum(J < opt["j_clip"]))},
+        field=prob.field_casadi,
+    )
+
+
+def verifier_energy(energy: torch.nn.Module, lo: np.ndarray, hi: np.ndarray) -> Any:
+    """What the verifier is given: a family energy as it is, the plain network through
+    :func:`~lyapcert.verify.from_torch` (checked on the box), tagged with the network's hash
+    so that the report is bound to its weights."""
+    if not isinstance(energy, PlainNetwork):
+        return energy
+    fn = from_torch(energy, energy.dim, name="V", check_box=(lo, hi), check_points=2000)
+    setattr(fn, SOURCE_HASH_ATTRIBUTE, (model_sha256(energy), "the network's weights and configuration"))
+    return fn

@@ -1,0 +1,63 @@
+"""The training samples of a given system: uniform in the box, then concentrated at the
+boundary of the region the simulation found (:func:`training_samples`).
+
+The region's boundary is where a certificate's level set has to be placed precisely: a
+uniform sample puts few points there. After the uniform sample's cost-to-go is known, every
+point of it inside the region (``J < j_clip``) whose nearest point outside (``J >= j_clip``) is
+closer than ``h`` (twice the uniform spacing ``(vol / N)^(1/n)``), and every such outside point,
+is a seed; the boundary sample is Gaussian jitter (standard deviation ``h / 2``) around seeds
+drawn at random, kept in the box. A system whose region covers the whole box has no seeds:
+the boundary sample is then uniform too.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .problem import GivenProblem
+from .targets import cost_to_go
+
+
+def simulate(prob: GivenProblem, X: np.ndarray, opt: dict[str, Any]) -> np.ndarray:
+    """The cost-to-go of each row of ``X`` with the options ``dt``, ``horizon``, ``j_clip``."""
+    blow = 3.0 * float(np.linalg.norm(np.maximum(np.abs(prob.lo), np.abs(prob.hi))))
+    return cost_to_go(
+        prob.field_np, X, prob.jacobian, dt=opt["dt"], horizon=opt["horizon"], blow=blow, j_max=2 * opt["j_clip"]
+    )
+
+
+def training_samples(
+    prob: GivenProblem, opt: dict[str, Any], rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(X, F, J)``: ``samples`` uniform points and ``boundary_samples`` near the region's
+    boundary (module docstring), the field at them and their cost-to-go."""
+    lo, hi, n = prob.lo, prob.hi, prob.dim
+    U = rng.uniform(lo, hi, (opt["samples"], n))
+    JU = simulate(prob, U, opt)
+    inside = JU < opt["j_clip"]
+    m = opt["boundary_samples"]
+    if m == 0:
+        X, J = U, JU
+    else:
+        h = 2.0 * (float(np.prod(hi - lo)) / max(len(U), 1)) ** (1.0 / n)
+        seeds = _seeds(U, inside, h)
+        if len(seeds) == 0:
+            B = rng.uniform(lo, hi, (m, n))
+        else:
+            B = np.clip(seeds[rng.integers(0, len(seeds), m)] + rng.normal(0.0, h / 2, (m, n)), lo, hi)
+        X, J = np.concatenate([U, B]), np.concatenate([JU, simulate(prob, B, opt)])
+    return X, prob.field_np(X), J
+
+
+def _seeds(U: np.ndarray, inside: np.ndarray, h: float) -> np.ndarray:
+    """The points of ``U`` within ``h`` of a point on the other side of ``J = j_clip``."""
+    if inside.all() or not inside.any():
+        return U[:0]
+    out = []
+    for a, b in ((inside, ~inside), (~inside, inside)):
+        d, _ = cKDTree(U[b]).query(U[a], k=1, distance_upper_bound=h)
+        out.append(U[a][np.isfinite(d)])
+    return np.concatenate(out)

@@ -1,0 +1,98 @@
+"""The Zubov-type target: the cost-to-go ``J(x) = int_0^inf |x(t)|^2 dt`` by simulation.
+
+For an asymptotically stable equilibrium with region of attraction ``R``, ``J`` is finite
+exactly on ``R`` (for a hyperbolic equilibrium; it tends to ``inf`` at the boundary of ``R``,
+where trajectories stay near the boundary for ever longer), and along every trajectory in ``R``
+
+    d/dt J(x(t)) = -|x(t)|^2,    so    d/dt log(1 + J) = -|x|^2 / (1 + J) < 0   off 0.
+
+``T = log(1 + J)`` is therefore a Lyapunov function on ``R`` whose sublevel sets ``{T <= l}``
+exhaust ``R`` as ``l`` grows (Zubov's construction up to the monotone change ``W = 1 -
+exp(-J)``, which saturates at 1 near the boundary, where a fit cannot resolve it; ``log(1 +
+J)`` grows there instead, so a network can follow the level sets near ``dR``).
+
+:func:`cost_to_go` integrates the field with the classical fourth-order Runge-Kutta scheme
+(fixed step ``dt``, vectorised over all points, float64) and the trapezoid rule for ``J``. A
+trajectory is stopped
+
+* converged, once ``|x| <= r_tail``, with the tail ``x^T P x`` added, ``P`` of the
+  linearisation ``A^T P + P A = -I`` (exact for the linear part: ``int |x|^2 = x0^T P x0``);
+  without a Hurwitz ``A`` (e.g. a cubic decay) the trajectory runs to the horizon and no tail
+  is added (``J`` is then an underestimate there, as the sampled target may be);
+* escaped, with ``J = inf``, once ``|x| > blow`` or ``J >= j_max`` (the target is clipped
+  there anyway);
+* at the horizon, with its ``J`` so far plus the tail where ``|x| <= 100 r_tail``, else ``inf``
+  (never converging in the time allowed: counted outside).
+
+This is a training target, not a proof: its accuracy only shapes the network, which the
+interval verifier then proves or refutes on its own.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from scipy.linalg import solve_continuous_lyapunov
+
+
+def lyapunov_tail(A: np.ndarray) -> np.ndarray | None:
+    """``P`` with ``A^T P + P A = -I`` when ``A`` is Hurwitz (else None): ``int |x|^2 = x^T P x``."""
+    if not np.all(np.isfinite(A)) or np.max(np.linalg.eigvals(A).real) >= -1e-9:
+        return None
+    P = solve_continuous_lyapunov(A.T, -np.eye(A.shape[0]))
+    return 0.5 * (P + P.T)
+
+
+def rk4_step(f: Callable[[np.ndarray], np.ndarray], X: np.ndarray, dt: float) -> np.ndarray:
+    k1 = f(X)
+    k2 = f(X + 0.5 * dt * k1)
+    k3 = f(X + 0.5 * dt * k2)
+    k4 = f(X + dt * k3)
+    return X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def default_step(A: np.ndarray, dt: float) -> float:
+    """``dt``, shortened to ``1 / rho(A)`` for a stiff linearisation (RK4 is stable for ``|dt
+    lambda| < 2.78`` on the real axis)."""
+    rho = float(np.max(np.abs(np.linalg.eigvals(A)))) if np.all(np.isfinite(A)) else 0.0
+    return min(dt, 1.0 / rho) if rho > 0 else dt
+
+
+def cost_to_go(
+    f: Callable[[np.ndarray], np.ndarray],
+    X: np.ndarray,
+    A: np.ndarray,
+    dt: float = 0.01,
+    horizon: float = 40.0,
+    blow: float = 10.0,
+    j_max: float = 1e3,
+) -> np.ndarray:
+    """``J(x)`` for each row of ``X`` (module docstring); ``inf`` outside the region found."""
+    P = lyapunov_tail(A)
+    dt = default_step(A, dt)
+    r_tail = 1e-3 * max(1.0, float(np.max(np.abs(X))) if X.size else 1.0)
+    X = np.array(X, dtype=np.float64)
+    J = np.zeros(len(X))
+    alive = np.arange(len(X))
+    q0 = (X**2).sum(-1)
+    for _ in range(int(np.ceil(horizon / dt))):
+        if alive.size == 0:
+            break
+        Xn = rk4_step(f, X[alive], dt)
+        q1 = (Xn**2).sum(-1)
+        J[alive] += 0.5 * dt * (q0[alive] + q1)
+        X[alive], q0[alive] = Xn, q1
+        bad = ~np.isfinite(q1) | (q1 > blow**2) | (J[alive] >= j_max)
+        J[alive[bad]] = np.inf
+        done = np.zeros_like(bad)
+        if P is not None:
+            done = ~bad & (q1 <= r_tail**2)
+            idx = alive[done]
+            J[idx] += np.einsum("ij,jk,ik->i", X[idx], P, X[idx])
+        alive = alive[~bad & ~done]
+    if alive.size:
+        near = q0[alive] <= (100 * r_tail) ** 2
+        tail = np.zeros(alive.size) if P is None else np.einsum("ij,jk,ik->i", X[alive], P, X[alive])
+        J[alive] = np.where(near, J[alive] + tail, np.inf)
+    return J

@@ -1,0 +1,187 @@
+"""Training a candidate ``V`` for a given field on the simulated cost-to-go (:mod:`.targets`).
+
+The candidate is a registered energy family (``energies.make(name, dim)``: positive definite by
+construction) or :class:`PlainNetwork`, ``W(x) = N(x) - N(0)`` with ``N`` a tanh network (as
+the peers' learned ``V``; ``W(0) = 0`` by construction, ``W > 0`` only where the verifier
+proves it). With ``T = log(1 + min(J, j_clip))`` and ``q = |x|^2``:
+
+**Stage 1, the Zubov-type fit.** ``mean (W - T)^2`` over all samples, plus, on the samples
+with ``J < j_clip`` (in the region, not clipped), the residual of the decay law ``d/dt T =
+-q / (1 + J)`` and a hinge that asks for at least ``0.3`` of that decay::
+
+    0.3 mean ((Wdot + q/(1+J)) / (q + 0.05))^2 + 3 mean (relu(Wdot + 0.3 q/(1+J)) / (q + 0.05))^2
+
+(``Wdot = gradW . f`` with ``f`` evaluated once at the samples; the weight ``1 / (q + 0.05)``
+keeps the small decay near the target, ``O(q)``, as visible as the large one further out).
+The value fit alone leaves ``Wdot`` to chance; the residual makes the fit a Lyapunov function
+of this ``f``, not just of the samples' values; the hinge, one-sided, is what the verifier
+checks.
+
+**Stage 2, the level-set shaping.** A sublevel certificate ``{W <= c}`` is as large as the
+largest level at which ``Wdot < 0`` holds on the whole set and the set stays in the box and
+in the region. So the level ``l = log(1 + j_level)`` is chosen in advance and shaped: the
+samples with ``J <= j_inner`` are pushed below ``l - m``, those with ``J >= j_clip`` (outside
+the region, or nearly) above ``l + m``, and the hinge on ``Wdot`` (the decay at least ``0.3
+q / (1 + J)``) is enforced where ``W <= l + 3 m``: the band the proof will look at. The value
+fit stays on with weight 0.1, so the shape elsewhere is kept. The verifier then finds the
+largest level it can prove, near ``l`` when the shaping worked, lower otherwise.
+
+Float32 Adam with a cosine learning-rate schedule (the proof is of the float64 copy), fixed
+seeds: the same options give the same weights on one machine and torch build.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..energies import Energy, registry
+
+#: The file format of a saved :class:`PlainNetwork`.
+NETWORK_FORMAT = "lyapcert-given-network/1"
+
+
+class PlainNetwork(torch.nn.Module):
+    """``W(x) = N(x) - N(0)``, ``N`` a tanh network of the given hidden widths (the peers' ``V``)."""
+
+    family = "network"
+
+    def __init__(self, dim: int, hidden: list[int], dtype: torch.dtype = torch.float32) -> None:
+        super().__init__()
+        layers: list[torch.nn.Module] = []
+        width = dim
+        for h in hidden:
+            layers += [torch.nn.Linear(width, h), torch.nn.Tanh()]
+            width = h
+        layers.append(torch.nn.Linear(width, 1))
+        self.net = torch.nn.Sequential(*layers).to(dtype)
+        self.register_buffer("zero", torch.zeros(1, dim, dtype=dtype))
+        self.dim, self.hidden = int(dim), [int(h) for h in hidden]
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return (self.net(x) - self.net(self.zero))[:, 0]
+
+    def to_file_dict(self) -> dict[str, Any]:
+        """The weights and configuration (what :func:`~lyapcert.fingerprint.model_sha256` hashes)."""
+        return {
+            "format": NETWORK_FORMAT,
+            "family": self.family,
+            "dim": self.dim,
+            "hidden": list(self.hidden),
+            "state_dict": {k: v.detach().clone() for k, v in self.state_dict().items()},
+        }
+
+
+@dataclasses.dataclass
+class TrainingData:
+    """Samples ``X``, the field ``F`` at them, the clipped cost-to-go ``J`` and ``T = log(1 + J)``,
+    the masks ``inside`` (``J < j_clip``), ``inner`` (``J <= j_inner``), ``outer`` (``J >= j_clip``)."""
+
+    X: torch.Tensor
+    F: torch.Tensor
+    J: torch.Tensor
+    T: torch.Tensor
+    inside: torch.Tensor
+    inner: torch.Tensor
+    outer: torch.Tensor
+
+    @classmethod
+    def of(cls, X: np.ndarray, F: np.ndarray, J: np.ndarray, j_clip: float, j_inner: float) -> TrainingData:
+        Jc = np.minimum(J, j_clip)
+        t = torch.float32
+        return cls(
+            torch.tensor(X, dtype=t),
+            torch.tensor(F, dtype=t),
+            torch.tensor(Jc, dtype=t),
+            torch.log1p(torch.tensor(Jc, dtype=t)),
+            torch.tensor(J < j_clip),
+            torch.tensor(J <= j_inner),
+            torch.tensor(J >= j_clip),
+        )
+
+
+def v_and_vdot(model: torch.nn.Module, X: torch.Tensor, F: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    x = X.clone().requires_grad_(True)
+    v = model(x)
+    (g,) = torch.autograd.grad(v.sum(), x, create_graph=True)
+    return v, (g * F).sum(-1)
+
+
+def stage1(model: torch.nn.Module, d: TrainingData, steps: int, batch: int, lr: float) -> None:
+    """The Zubov-type fit (module docstring)."""
+    idx_in = torch.nonzero(d.inside).ravel()
+    if steps == 0 or idx_in.numel() == 0:
+        return
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps, eta_min=lr / 300)
+    for _ in range(steps):
+        i = torch.randint(0, len(d.X), (batch,))
+        j = idx_in[torch.randint(0, idx_in.numel(), (batch,))]
+        fit = ((model(d.X[i]) - d.T[i]) ** 2).mean()
+        _, vd = v_and_vdot(model, d.X[j], d.F[j])
+        q = (d.X[j] ** 2).sum(-1)
+        rate = -q / (1 + d.J[j])
+        w = q + 0.05
+        loss = fit + 0.3 * (((vd - rate) / w) ** 2).mean() + 3.0 * ((torch.relu(vd - 0.3 * rate) / w) ** 2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+
+
+def stage2(model: torch.nn.Module, d: TrainingData, steps: int, batch: int, lr: float, level: float, m: float) -> None:
+    """The level-set shaping around ``level`` with margin ``m`` (module docstring)."""
+    if steps == 0:
+        return
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps, eta_min=lr / 100)
+    for _ in range(steps):
+        i = torch.randint(0, len(d.X), (batch,))
+        v, vd = v_and_vdot(model, d.X[i], d.F[i])
+        q = (d.X[i] ** 2).sum(-1)
+        loss = 0.1 * ((v - d.T[i]) ** 2).mean()
+        for sel, gap in ((d.inner[i], torch.relu(v - (level - m))), (d.outer[i], torch.relu((level + m) - v))):
+            if bool(sel.any()):
+                loss = loss + 10 * (gap[sel] ** 2).mean()
+        rel = (v.detach() <= level + 3 * m) & (q > 0.0025)
+        if bool(rel.any()):
+            hinge = torch.relu(vd + 0.3 * q / (1 + d.J[i])) / (q + 0.05)
+            loss = loss + 30 * (hinge[rel] ** 2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+
+
+def candidate(energy: str, dim: int, hidden: list[int], energy_options: dict[str, Any]) -> torch.nn.Module:
+    """The float32 model trained: :class:`PlainNetwork` or the energy family ``energy``."""
+    if energy == "network":
+        return PlainNetwork(dim, hidden)
+    return registry.make(energy, dim, dtype=torch.float32, **energy_options)
+
+
+def as_float64(model: torch.nn.Module) -> torch.nn.Module:
+    """The float64 copy the verifier is given (the same weights, widened exactly)."""
+    if isinstance(model, PlainNetwork):
+        out = PlainNetwork(model.dim, model.hidden, dtype=torch.float64)
+        out.load_state_dict({k: v.to(torch.float64) for k, v in model.state_dict().items()})
+        return out.eval()
+    assert isinstance(model, Energy)
+    cfg = dict(model.config)
+    out64 = registry.make(model.family, model.dim, dtype=torch.float64, **cfg)
+    out64.load_state_dict({k: v.to(torch.float64) for k, v in model.state_dict().items()})
+    return out64.eval()
+
+
+def train(model: torch.nn.Module, d: TrainingData, opt: dict[str, Any], level: float, seed: int) -> dict[str, float]:
+    """Both stages with the options of :func:`~lyapcert.given.fit.fit_certificate`; returns seconds."""
+    torch.manual_seed(seed)
+    t0 = time.perf_counter()
+    stage1(model, d, opt["steps"], opt["batch"], opt["lr"])
+    t1 = time.perf_counter()
+    stage2(model, d, opt["shape_steps"], 2 * opt["batch"], opt["lr"] / 3, level, opt["margin"])
+    return {"stage 1": t1 - t0, "stage 2": time.perf_counter() - t1}
