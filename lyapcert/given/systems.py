@@ -153,13 +153,17 @@ class GivenSystem:
         comps = self.rhs([x[:, i] for i in range(self.dim)], torch)
         return torch.stack([c.expand(x.shape[0]) if c.dim() == 0 else c for c in comps], -1)
 
-    def jacobian_numpy(self, x: np.ndarray) -> np.ndarray:
-        """``df/dx`` at one point ``x`` (CasADi's exact derivative, float64)."""
+    @cached_property
+    def jacobian_casadi(self) -> Any:
+        """``df/dx`` as a ``casadi.Function`` (CasADi's exact derivative)."""
         import casadi as ca
 
         s = ca.SX.sym("x", self.dim)
-        J = ca.Function("J", [s], [ca.jacobian(self.field_casadi(s), s)])
-        return np.array(J(np.asarray(x, dtype=float)), dtype=float)
+        return ca.Function("J", [s], [ca.jacobian(self.field_casadi(s), s)])
+
+    def jacobian_numpy(self, x: np.ndarray) -> np.ndarray:
+        """``df/dx`` at one point ``x`` (float64)."""
+        return np.array(self.jacobian_casadi(np.asarray(x, dtype=float)), dtype=float)
 
     def linearisation(self) -> np.ndarray:
         """``A = df/dx(0)``."""
@@ -280,8 +284,8 @@ _TRUE_METHOD_CYCLE = (
 _TRUE_METHOD_GRID = (
     "801 x 801 cell-centred grid of the domain, every point integrated (vectorised Dormand-Prince "
     "5(4), rtol 1e-9) until it settles at the origin or reaches the escape set "
-    "(lyapcert.given.truth.true_region); the error is the estimate's change from the 401 x 401 grid, "
-    "inside the grid's boundary-cell bracket"
+    "(lyapcert.given.truth.true_region); the error is five times the estimate's change from the 401 x 401 "
+    "grid (4e-4), well inside the grid's boundary-cell bracket [9.850, 10.030]"
 )
 
 
@@ -449,8 +453,11 @@ def _fossil_systems() -> tuple[GivenSystem, GivenSystem]:
 #: from half the points (below 1e-8). Recomputed by ``tests/given/test_truth.py``.
 VDP_TRUE_AREA = {1.0: 13.7222, 3.0: 20.4914}
 #: The two-machine region inside its domain, by :func:`lyapcert.given.truth.true_region` on an
-#: 801 x 801 grid, and its stated error (see ``_TRUE_METHOD_GRID``).
-TWO_MACHINE_TRUE_AREA = (9.94, 0.02)
+#: 801 x 801 grid (9.93993; 401 x 401: 9.93954, 201 x 201: 9.94097; bracket at 801: [9.850,
+#: 10.030]), and its stated error: five times the last change (see ``_TRUE_METHOD_GRID``).
+#: Van der Pol on the same grid, as a cross-check of the cycle: 13.7214 (mu = 1, 401 x 401:
+#: 13.7250), 20.4918 (mu = 3; 401 x 401: 20.4863).
+TWO_MACHINE_TRUE_AREA = (9.9399, 0.002)
 
 POLY_1_ARGUMENT = (
     "Vdot = 2 x.f = -2 (x1^4 + x2^2 (1 + x1^2) + x3^2 (4 - 2 x1^2)) is negative off the origin unless "

@@ -166,7 +166,7 @@ def _implicit(system: GivenSystem, X: np.ndarray, t_max: float, rtol: float, ato
         )  # fmt: skip
         steps += sol.t.size
         X[i], when[i] = sol.y[:, -1], sol.t[-1]
-        status[i] = _decide(system, X[i : i + 1])[0]
+        status[i] = CONVERGED if sol.status == 1 else _decide(system, X[i : i + 1])[0]
     return Simulation(status, when, X, steps, time.perf_counter() - t0)
 
 
