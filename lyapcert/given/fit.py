@@ -66,7 +66,13 @@ FIT_OPTIONS: tuple[Option, ...] = (
     Real("horizon", 40.0, above=0, help="simulated time of the cost-to-go"),
     Real("j_clip", 25.0, above=0, help="the cost-to-go is clipped here (the points above count as outside)"),
     Real("j_inner", 16.0, above=0, help="points with cost-to-go up to this are shaped below the level"),
-    Real("level", 2.8, above=0, help="the level of V the shaping stage aims at (log(1 + J) units)"),
+    Real(
+        "level",
+        None,
+        above=0,
+        optional=True,
+        help="the level of V the shaping stage aims at (None: midway between log(1 + j_inner) and log(1 + j_clip))",
+    ),
     Real("margin", 0.03, above=0, help="the shaping stage's margin around the level"),
     Integer("steps", 8000, minimum=0, help="Adam steps of the Zubov-type fit"),
     Integer("shape_steps", 3000, minimum=0, help="Adam steps of the level-set shaping"),
@@ -114,7 +120,7 @@ def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, 
     try:
         torch.manual_seed(opt["seed"])
         model = candidate(opt["energy"], prob.dim, opt["hidden"], dict(opt["energy_options"]))
-        secs = train(model, data, opt, opt["level"], opt["seed"])
+        secs = train(model, data, opt, shaped_level(opt), opt["seed"])
     finally:
         torch.set_num_threads(threads)
     energy = as_float64(model)
@@ -135,6 +141,14 @@ def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, 
         samples={"total": len(X), "inside": int(np.sum(J < opt["j_clip"]))},
         field=prob.field_casadi,
     )
+
+
+def shaped_level(opt: dict[str, Any]) -> float:
+    """The level the shaping stage aims at: ``level``, or midway (in ``log(1 + J)``) between the
+    inner points' largest target and the clipped points' smallest."""
+    if opt["level"] is not None:
+        return float(opt["level"])
+    return 0.5 * (float(np.log1p(opt["j_inner"])) + float(np.log1p(opt["j_clip"])))
 
 
 def verifier_energy(energy: torch.nn.Module, lo: np.ndarray, hi: np.ndarray) -> Any:

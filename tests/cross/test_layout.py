@@ -150,8 +150,8 @@ VERIFY_ROOMS: dict[str, set[str]] = {
     "interval": set(),
     "core": {"interval"},
     "falsify": {"core", "interval"},
-    "boxproof": {"core", "interval"},
-    "sublevel": {"core", "interval"},
+    "boxproof": {"core", "interval", "globally"},  # the global route (boxproof/route.py)
+    "sublevel": {"core", "interval", "globally"},  # the global route of the sublevel sets
     "globally": {"core", "interval"},
     "convert": {"core", "interval"},
 }

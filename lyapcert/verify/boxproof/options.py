@@ -61,6 +61,12 @@ CERTIFY_OPTIONS: tuple[Option, ...] = (
         help="also use the second-order form where first-order bounds leave boxes open "
         "(auto: ill-conditioned quadratics)",
     ),
+    Flag(
+        "global_route",
+        True,
+        help="for lyapcert's projected field on the certified energy, certify by a proved global certificate "
+        "when certify_global proves one (False: the box engine alone decides)",
+    ),
 )
 DEFAULTS: dict[str, Any] = defaults(CERTIFY_OPTIONS, normalise=False)
 

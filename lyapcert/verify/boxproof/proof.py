@@ -144,6 +144,7 @@ from ..core.problem import Guard, Problem, faithful_sx
 from ..core.report_base import binding
 from .options import check_options
 from .report import STATUS, VERDICT_CERTIFIED, CertificateReport, OpenBox
+from .route import global_route_report
 from .search import EXCLUDED, PROVED, UNDECIDED, BranchAndBound, SearchResult, SearchSpec
 
 #: ``second_order="auto"`` is on up to this dimension, for an ill-conditioned quadratic ``V`` or
@@ -161,7 +162,13 @@ BINDING_LEAVES_EQ9 = 200_000
 
 
 def certify(
-    energy: Any, field: Any = None, domain: Any = None, r_min: float | None = None, **options: Any
+    energy: Any,
+    field: Any = None,
+    domain: Any = None,
+    r_min: float | None = None,
+    *,
+    global_certificate: Any = None,
+    **options: Any,
 ) -> CertificateReport:
     """Prove ``V > 0`` and ``Vdot < 0`` on ``domain`` minus the ball ``|x| < r_min``.
 
@@ -176,71 +183,61 @@ def certify(
             is a FittedModel, which carries its data.
         r_min: radius of the excluded open ball around the target (default 0.01 x the box
             diameter, as the audit).
+        global_certificate: a :class:`~lyapcert.verify.GlobalCertificate` of the same weights to
+            reuse on the global route (checked: hash, obligations, guard); default: made here.
 
     Options (keyword):
         max_boxes (200000): box evaluations before the remaining boxes are left undecided.
         max_depth (60): bisections of one box before it is left undecided.
         time_limit (120 s): wall-time budget (checked between batches).
         samples_per_box (3): points re-checked in an unproved box (its centre plus random ones).
-        seed (0): of the random samples.
-        batch (1024): boxes evaluated together (one vectorised interval pass).
+        seed (0): of the random samples; batch (1024): boxes evaluated together (one interval pass).
         route ("auto" | "eq9" | "direct"): how ``Vdot < 0`` is proved (module docstring);
             ``auto`` takes ``eq9`` for lyapcert's projected fields, ``direct`` otherwise.
-        affine ("auto" | True | False): propagate first-order affine forms besides the
-            intervals (:class:`~lyapcert.verify.IntervalFunction`): tighter bounds of ``V``
-            and ``gradV``, at a higher cost per pass. ``auto``: on, unless the energy's
-            structural bound of ``|gradV|`` is used (then the gradient's enclosure is not
-            needed, and plain intervals are faster).
+        affine ("auto" | True | False): propagate first-order affine forms besides the intervals
+            (:class:`~lyapcert.verify.IntervalFunction`): tighter bounds of ``V`` and ``gradV``, dearer per
+            pass. ``auto``: on, unless the energy's structural bound of ``|gradV|`` is used (then unneeded).
         mean_value ("auto" = not affine): also use the centred form (module docstring).
         initial_boxes (256): the domain is first cut into a uniform grid of about this many
             boxes (one batch instead of ~log2(256) nearly empty ones).
-        smooth_softplus (True): bound ``V`` rewritten by
-            :func:`~lyapcert.verify.interval.smooth_softplus` (the same function, a smooth
-            CasADi derivative); without it a REF model's gradient stays loose along curves.
+        smooth_softplus (True): bound ``V`` rewritten by :func:`~lyapcert.verify.interval.smooth_softplus`
+            (the same function, a smooth derivative); without it a REF gradient stays loose along curves.
         split ("widest" | "relative"): bisect the widest side, in absolute units or relative
             to the domain's sides.
         max_report (20): open boxes and counterexamples listed in the report (all are counted).
         keep_leaves (True): keep every leaf box in the report (for plots and JSON).
-        second_order ("auto" | True | False): also use the second-order form (module
-            docstring) on the boxes the first-order bounds leave open; ``auto``: on where
-            first-order bounds are known to need millions of boxes, an ill-conditioned
-            quadratic ``V`` or ``Vdot`` (constant Hessian, eigenvalue magnitudes spanning more
-            than 100x; at most 6 dimensions). It costs a Hessian graph per box.
-        structural_grad_bound (True): on the Eq. 9 route, where the enclosure of ``gradV``
-            does not prove ``|gradV|^2 > guard``, also try the energy's own lower bound of
-            ``|gradV|`` (``gradient_norm_lower_bound_casadi``, e.g. REF's from Eq. 24), for
-            an energy that declares one (``has_gradient_norm_bound``).
-
-    A ``SublevelSet`` domain is refused: ``certify_sublevel(V, f, SublevelSet(c, within=box))``
-    (:func:`~lyapcert.verify.certify_sublevel`) proves a region of attraction and returns a
-    :class:`~lyapcert.verify.SublevelReport`; each entry point returns one report type.
+        second_order ("auto" | True | False): also use the second-order form (module docstring) on the
+            boxes first-order bounds leave open; ``auto``: on for an ill-conditioned quadratic ``V`` or ``Vdot``
+            (constant Hessian, eigenvalue magnitudes spanning > 100x; n <= 6). A Hessian graph per box.
+        structural_grad_bound (True): on the Eq. 9 route, where the enclosure of ``gradV`` does not prove
+            ``|gradV|^2 > guard``, also try the energy's own lower bound of ``|gradV|``
+            (``gradient_norm_lower_bound_casadi``, e.g. REF's from Eq. 24) if it declares one.
+        global_route (True): for lyapcert's projected field on the certified energy, a proved
+            :func:`~lyapcert.verify.certify_global` (or ``global_certificate``) certifies the box by route
+            ``"global"``, with no box search (:mod:`~lyapcert.verify.boxproof.route`); False: the engine decides.
 
     Returns:
-        a :class:`~lyapcert.verify.CertificateReport`.
+        a :class:`~lyapcert.verify.CertificateReport` (a ``SublevelSet`` domain is refused:
+        :func:`~lyapcert.verify.certify_sublevel` proves a region of attraction).
     """
-    if isinstance(domain, SublevelSet):
-        raise InvalidInputError(
-            "certify proves a box minus a ball and returns a CertificateReport; got a "
-            f"SublevelSet domain (c={domain.c!r}): call certify_sublevel(V, f, "
-            "SublevelSet(c, within=box)) for a region of attraction"
-        )
     t_start = time.perf_counter()
     timings = {"setup": 0.0, "intervals": 0.0, "samples": 0.0, "bookkeeping": 0.0}
     inputs = _resolve_inputs(energy, field, domain, r_min, options)
     plan = _plan(inputs)
+    if (proved_globally := global_route_report(inputs, global_certificate, t_start)) is not None:
+        return proved_globally  # the global certificate implies the box statement (boxproof/route.py)
     bounders = _interval_functions(inputs, plan)
     timings["setup"] = time.perf_counter() - t_start
     spec, grid = _search_setup(inputs, plan, bounders)
     result = BranchAndBound(spec, timings).run(grid, t_start)
-    t0 = time.perf_counter()
-    _bind(inputs, plan, result)
-    timings["binding"] = time.perf_counter() - t0
+    _bind(inputs, plan, result, timings)
     return _report(inputs, plan, result, t_start, timings)
 
 
-def _bind(inputs: _Inputs, plan: _Plan, res: SearchResult) -> None:
+def _bind(inputs: _Inputs, plan: _Plan, res: SearchResult, timings: dict[str, float]) -> None:
     """Hold the model equal to its twin on samples of the proved leaves and of the domain;
     on Eq. 9 also measure the float64 margin. A mismatch becomes the verdict."""
+    t0 = time.perf_counter()
     rng = np.random.default_rng(inputs.opt["seed"] + 7)
     leaves = res.leaves
     proved = np.flatnonzero(res.status == PROVED)
@@ -268,6 +265,7 @@ def _bind(inputs: _Inputs, plan: _Plan, res: SearchResult) -> None:
             f"equilibrium ({eq.status}): {EQUILIBRIUM_STATEMENT}; {eq.method}"
             + (f"; {eq.evidence}" if eq.evidence else "")
         )
+    timings["binding"] = time.perf_counter() - t0
 
 
 # ------------------------------------------------------------------ 1. inputs and options
@@ -286,9 +284,16 @@ class _Inputs:
     notes: list[str]
     binding: Any = None
     equilibrium: Any = None
+    global_route: dict[str, Any] = dataclasses.field(default_factory=dict)
 
 
 def _resolve_inputs(energy: Any, field: Any, domain: Any, r_min: float | None, options: dict[str, Any]) -> _Inputs:
+    if isinstance(domain, SublevelSet):
+        raise InvalidInputError(
+            "certify proves a box minus a ball and returns a CertificateReport; got a "
+            f"SublevelSet domain (c={domain.c!r}): call certify_sublevel(V, f, "
+            "SublevelSet(c, within=box)) for a region of attraction"
+        )
     opt = check_options(options)
     prob = Problem(energy, field)
     refuse_nonfinite_weights(prob)
@@ -518,6 +523,7 @@ def _report(
         n_open=int(open_idx.size),
         counterexamples=res.counterexamples[: opt["max_report"]],
         n_counterexamples=len(res.counterexamples),
+        global_route=inputs.global_route,
         energy=inputs.prob.energy_description,
         field=inputs.prob.field_description,
         **binding(inputs.prob.energy, inputs.prob.field),
