@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import concurrent.futures as cf
 import json
+import math
 import os
 import sys
 import time
@@ -142,6 +143,26 @@ def run_cell(dim: int, family: str, args: dict[str, Any], cell_dir: str) -> dict
     return row
 
 
+def json_ready(v: Any) -> Any:
+    """``v`` with every non-finite float written as the string ``"nan"`` / ``"inf"`` / ``"-inf"`` (JSON has none)."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return str(v)
+    if isinstance(v, dict):
+        return {k: json_ready(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [json_ready(x) for x in v]
+    return v
+
+
+def number(v: Any, fmt: str) -> str:
+    """``v`` formatted, or ``-`` for what is not a finite number."""
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return "-"
+    return format(x, fmt) if math.isfinite(x) else str(x)
+
+
 def table(rows: list[dict[str, Any]]) -> str:
     head = (
         "| D | family | fit s | audit s | box verdict | proved volume of D | box s (stop) | certificate | "
@@ -156,9 +177,10 @@ def table(rows: list[dict[str, Any]]) -> str:
         extra = ""
         if "sublevel_verdict" in r:
             lower = r["sublevel_volume"][0]
-            extra = f"; sublevel c = {r['sublevel_c']:.4g} (volume >= {lower:.3g}), {r['sublevel_s']:.0f} s"
+            extra = f"; sublevel c = {number(r['sublevel_c'], '.4g')} (volume >= {number(lower, '.3g')}), "
+            extra += f"{number(r['sublevel_s'], '.0f')} s"
         lines.append(
-            f"| {r['dim']} | {r['family']} | {r['fit_s']:.1f} | {r['audit_s']:.1f} | {verdict}{extra} | "
+            f"| {r['dim']} | {r['family']} | {number(r['fit_s'], '.1f')} | {r['audit_s']:.1f} | {verdict}{extra} | "
             f"{r['box_proved']:.6f} | {r['box_s']:.1f} ({r['box_stop'] or 'done'}) | "
             f"{r['cert_bytes'] / 1e6:.2f} MB | {r['global_verdict'].split(':')[0]} | {r['global_s']:.1f} |"
         )
@@ -248,6 +270,7 @@ def run_all(out: Path, dims: list[int], families: list[str], settings: dict[str,
                 row = fut.result()
             except Exception as exc:  # a failed cell is a row of the table, not a lost run
                 row = {"dim": dim, "family": fam, "error": f"{type(exc).__name__}: {exc}"[:300]}
+            row = json_ready(row)
             rows.append(row)
             atomic.write_json(out / "cells" / f"d{dim}_{fam}.json", {"settings": settings, "row": row}, indent=1)
             print(f"  {dim}-D {fam}: {row.get('box_verdict', row.get('error'))}", flush=True)
