@@ -8,7 +8,7 @@ import argparse
 from collections.abc import Callable
 from typing import Any
 
-from ..options import Integer, Option, Real, Text
+from ..options import Flag, Integer, Option, Real, Text
 from .common import MAX_COUNT, count, nonnegative, positive
 
 
@@ -35,9 +35,19 @@ def declared_maximum(opt: Option) -> int:
 
 def add_declared(p: argparse.ArgumentParser, flag: str, opt: Option, **overrides: Any) -> argparse.Action:
     """``p.add_argument(flag, ...)`` with ``opt``'s type, default and help (``overrides``: what the
-    command line says otherwise, e.g. the help of ``--certify-time``, which bounds several proofs)."""
+    command line says otherwise, e.g. the help of ``--certify-time``, which bounds several proofs).
+
+    A :class:`~lyapcert.options.Flag` is a switch with no value: ``--no-NAME`` turns a flag
+    declared ``True`` off (``store_false`` into ``NAME``), any other spelling turns a flag
+    declared ``False`` on; the other pairings are refused (TypeError), as a switch that could
+    only set the default would do nothing."""
     kwargs: dict[str, Any] = {"default": opt.default, "help": opt.help}
     kwargs.update(overrides)
+    if isinstance(opt, Flag):
+        off = flag.startswith("--no-")
+        if off != bool(opt.default):
+            raise TypeError(f"flag {flag} of option {opt.name!r} (default {opt.default!r}) would only set the default")
+        return p.add_argument(flag, dest=opt.name, action="store_false" if off else "store_true", **kwargs)
     if "type" not in kwargs:
         kwargs["type"] = parser_type(opt)
     return p.add_argument(flag, **kwargs)

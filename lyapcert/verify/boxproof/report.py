@@ -154,6 +154,14 @@ class CertificateReport(Report):
             ``Vdot``).
         open_boxes: the undecided boxes (at most ``max_report``; ``n_open`` counts all).
         counterexamples: at most ``max_report``; ``n_counterexamples`` counts all (one per box).
+        proof_route: what proved the verdict's conditions: ``"engine"`` (the branch and bound
+            over ``D``) or ``"global"`` (a proved :class:`~lyapcert.verify.GlobalCertificate` of
+            the same weights, whose obligations imply the box statement:
+            :mod:`lyapcert.verify.boxproof.route`); reports written before the route read ``"engine"``.
+        global_route: what the global route found: ``taken``, ``reason`` and, when a global
+            certificate was made or given, its ``verdict``, ``model_sha256``, ``obligations``
+            (name, status, method), ``obligations_sha256``, ``reused``, ``seconds``; empty in
+            reports written before the route.
         energy, field: what was certified; ``seconds``, ``timings``; ``settings``; ``notes``.
         leaves: every leaf box (``lo``, ``hi`` arrays ``(L, n)``, ``status`` codes into
             :data:`STATUS`, ``depth``, ``proved`` ``(L, len(conditions))``: which conditions
@@ -181,6 +189,8 @@ class CertificateReport(Report):
     n_open: int
     counterexamples: list[BoxCounterexample] = records(BoxCounterexample)
     n_counterexamples: int
+    proof_route: str = "engine"
+    global_route: dict[str, Any] = numbers(default_factory=dict)
     leaves: dict[str, np.ndarray] | None = not_stored(default=None, repr=False)
 
     # ------------------------------------------------------------------ text
@@ -190,6 +200,7 @@ class CertificateReport(Report):
             f"|x| < r_min = {self.r_min:.4g} ({self.r_min_rule})"
         ]
         lines += [f"  {c}: {self.routes.get(c, '')}" for c in self.conditions]
+        lines.append(self.route_line())
         b = self.boxes
         lines.append(
             f"boxes:  {b.get('evaluated', 0)} evaluated, {b.get('leaves', 0)} leaves: {b.get('proved', 0)} proved, "
@@ -207,6 +218,18 @@ class CertificateReport(Report):
         if rc:
             lines.append(f"leaves proved by route: {rc}")
         return lines + self._counterexample_lines() + self._open_box_lines()
+
+    def route_line(self) -> str:
+        """One line: which route proved what (``proof_route``, ``global_route``)."""
+        g = self.global_route
+        if self.proof_route == "global":
+            return (
+                f"route: global -- V > 0 and Vdot < 0 on D minus B(r_min) follow from the global certificate "
+                f"({g.get('verdict', '')}; obligations sha256 {str(g.get('obligations_sha256', ''))[:12]}"
+                f"{', reused' if g.get('reused') else ''}); the box search did not run"
+            )
+        why = f" (global route not taken: {g['reason']})" if g.get("reason") else ""
+        return f"route: engine -- the box branch and bound decided every condition{why}"
 
     def _counterexample_lines(self) -> list[str]:
         if not self.counterexamples:

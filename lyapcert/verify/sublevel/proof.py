@@ -21,6 +21,18 @@ reaches the smallest refuted level is dropped, and the proved level rises until 
 ``rtol`` of the refuted one. Both report the volume (area in 2-D) of ``S``: proved lower and
 upper bounds from the leaves, and an estimate (:mod:`lyapcert.verify.sublevel.area`).
 
+**The global route** (``global_route=True``, the default; :mod:`lyapcert.verify.globally.implies`
+says when a global certificate applies: lyapcert's projected field on the certified energy
+itself, every obligation proved, the same weights, dimension and ``gamma``). A proved
+:class:`~lyapcert.verify.GlobalCertificate` gives ``V(x) > 0`` (``positive_definite``) and
+``Vdot <= -rho(x) < 0`` (``decrease``, Eq. 9) for every ``x != 0``, so condition 1 on ``S``
+minus ``B`` (``r_min > 0``): the interior boxes start with it proved (route ``"global"``). It
+gives nothing about the box: conditions 2 and 3 are proved by the search as always, which then
+bounds ``V`` alone. The statement above follows unchanged; the certificate adds that the target
+is globally asymptotically stable (its ``equilibrium`` obligation included), so every trajectory
+from ``S`` converges to the target. The volume bounds come from the bounds of ``V`` on the
+leaves, whatever proved condition 1. ``global_route=False``: the engine alone decides.
+
 The bounds are those of :func:`~lyapcert.verify.certify`'s direct route (:class:`~lyapcert.
 verify.certify_bounds.Bounders`: outward-rounded intervals over the SX graph built without
 on-the-fly simplification, affine forms, and here by default the second-order form of ``V``
@@ -49,6 +61,7 @@ from ..core.norms import uniform_in_boxes
 from ..core.preconditions import projected_field_check, recheck_conversions, smoothness_check
 from ..core.problem import Problem
 from ..core.report_base import binding
+from ..globally.implies import GlobalRoute, global_route
 from .area import ball_upper_bound, volume_bounds
 from .boxes import LevelBoxes, initial_boxes
 from .report import VERDICT_SUBLEVEL, SublevelReport
@@ -91,14 +104,28 @@ SUBLEVEL_OPTIONS: tuple[Option, ...] = (
     ),
     Integer("max_report", 20, minimum=0, help="failing points listed"),
     Flag("keep_leaves", True, help="keep the leaf boxes in the report"),
+    Flag(
+        "global_route",
+        True,
+        help="for lyapcert's projected field on the certified energy, take V > 0 and Vdot < 0 from a proved "
+        "certify_global (False: the engine alone decides)",
+    ),
 )
 DEFAULTS: dict[str, Any] = defaults(SUBLEVEL_OPTIONS, normalise=False)
 #: Points at which the model is compared with its twin after a search (proved leaves, then the box).
 BINDING_SAMPLES = 4096
+#: ``route_counts`` code of the interior leaves whose condition 1 the global certificate proved.
+ROUTE_GLOBAL = 100
 
 
 def certify_sublevel(
-    energy: Any, field: Any, domain: SublevelSet, r_min: float | None = None, **options: Any
+    energy: Any,
+    field: Any,
+    domain: SublevelSet,
+    r_min: float | None = None,
+    *,
+    global_certificate: Any = None,
+    **options: Any,
 ) -> SublevelReport:
     """Prove ``{x in X : V(x) <= c}`` a region of attraction (module docstring), ``domain =
     SublevelSet(c, within=X)``; :func:`~lyapcert.verify.certify` refuses such a domain.
@@ -110,6 +137,8 @@ def certify_sublevel(
         domain: the level ``c`` and the box ``X`` (``lo``, ``hi`` in any accepted form).
         r_min: radius of the open ball left out (default 0.01 x the box diameter); the cube
             ``[-r_min, r_min]^n`` must lie inside the box.
+        global_certificate: a proved :class:`~lyapcert.verify.GlobalCertificate` of the same
+            weights to reuse on the global route (module docstring); default: made here.
 
     Options: see :data:`DEFAULTS` and :func:`largest_sublevel`.
 
@@ -123,11 +152,17 @@ def certify_sublevel(
     c = domain.c
     if isinstance(c, bool) or not isinstance(c, (int, float, np.floating)) or not np.isfinite(c):
         raise InvalidInputError(f"SublevelSet needs a finite level c; got {c!r}")
-    return _run(energy, field, domain.within, r_min, float(c), options)
+    return _run(energy, field, domain.within, r_min, float(c), options, global_certificate)
 
 
 def largest_sublevel(
-    energy: Any, field: Any, domain: Any, r_min: float | None = None, **options: Any
+    energy: Any,
+    field: Any,
+    domain: Any,
+    r_min: float | None = None,
+    *,
+    global_certificate: Any = None,
+    **options: Any,
 ) -> SublevelReport:
     """The largest level ``c`` with ``{x in X : V(x) <= c}`` proved a region of attraction
     (module docstring) for the box ``domain = X``, and its volume.
@@ -146,6 +181,10 @@ def largest_sublevel(
         volume_boxes (100000), volume_rtol (2e-3): the volume refinement's budget (boxes) and
             target (straddling volume over the proved lower bound).
         max_report (20): failing points listed; keep_leaves (True): keep the leaf boxes.
+        global_route (True): for lyapcert's projected field on the certified energy, a proved
+            :func:`~lyapcert.verify.certify_global` (or ``global_certificate``, as for
+            :func:`certify_sublevel`) discharges condition 1 (module docstring); the search then
+            bounds ``V`` alone, on the faces and the ball. False: the engine alone decides.
 
     Returns:
         a :class:`~lyapcert.verify.SublevelReport` (``mode="largest"``): ``c`` the level proved
@@ -156,12 +195,12 @@ def largest_sublevel(
             "largest_sublevel takes the box itself (domain=(lo, hi)); SublevelSet fixes c, "
             "which is what certify_sublevel(V, f, SublevelSet(c, within=box)) decides"
         )
-    return _run(energy, field, domain, r_min, None, options)
+    return _run(energy, field, domain, r_min, None, options, global_certificate)
 
 
 # ------------------------------------------------------------------ the run
 def _run(
-    energy: Any, field: Any, box: Any, r_min: float | None, target: float | None, options: dict[str, Any]
+    energy: Any, field: Any, box: Any, r_min: float | None, target: float | None, options: dict[str, Any], given: Any
 ) -> SublevelReport:
     t_start = time.perf_counter()
     timings = {"setup": 0.0, "intervals": 0.0, "samples": 0.0, "bookkeeping": 0.0}
@@ -201,6 +240,9 @@ def _run(
         seed=opt["seed"],
     )
     inner, faces = initial_boxes(lo, hi, opt["initial_boxes"])
+    route = global_route(prob, opt, given)
+    if route.certificate is not None:  # condition 1 on all of R^n minus the target (module docstring)
+        inner.pos[:], inner.dec[:], inner.route[:] = True, True, ROUTE_GLOBAL
     res = LevelSearch(spec, timings).run(LevelBoxes.concat([inner, faces]), t_start)
     c, verdict = _verdict(res, target, ball)
     t0 = time.perf_counter()
@@ -213,23 +255,12 @@ def _run(
             f"not certified: the target is not an equilibrium ({eq.evidence}), "
             f"so {{V <= c}} is no region of attraction of it"
         )
-    volume = None
-    if verdict == VERDICT_SUBLEVEL:
-        t0 = time.perf_counter()
-        volume = volume_bounds(
-            bounders,
-            prob,
-            res.leaves,
-            res.status,
-            c,
-            opt["volume_boxes"],
-            opt["volume_rtol"],
-            np.random.default_rng(opt["seed"] + 11),
-        )
-        volume["box"] = float(np.prod(hi - lo))
-        timings["volume"] = time.perf_counter() - t0
+    volume = (
+        _volume(bounders, prob, res, c, opt, float(np.prod(hi - lo)), timings) if verdict == VERDICT_SUBLEVEL else None
+    )
     rep = _report(prob, bounders, opt, (lo, hi, r_min, r_rule), target, c, verdict, ball, res, volume, t_start, timings)
     rep.notes[:0] = notes
+    _record_route(rep, route)
     if rep.certified:
         rep.statement += (
             " The target is an equilibrium (f(0) = 0, f continuous at 0): S is a region of attraction of it."
@@ -238,6 +269,38 @@ def _run(
             "S is proved a region of attraction of the small set above only."
         )
     return rep
+
+
+def _volume(
+    bounders: Bounders, prob: Problem, res: LevelResult, c: float, opt: dict[str, Any], box: float, timings: dict
+) -> dict[str, float]:
+    """The volume bounds of ``{V <= c}`` (:func:`~lyapcert.verify.sublevel.area.volume_bounds`), ``box``: of X."""
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(opt["seed"] + 11)
+    volume = volume_bounds(bounders, prob, res.leaves, res.status, c, opt["volume_boxes"], opt["volume_rtol"], rng)
+    volume["box"] = box
+    timings["volume"] = time.perf_counter() - t0
+    return volume
+
+
+def _record_route(rep: SublevelReport, route: GlobalRoute) -> None:
+    """The report says the route: ``global_route`` always; on the route, condition 1's text and
+    what the global certificate adds to the statement (module docstring)."""
+    rep.global_route = route.summary
+    cert = route.certificate
+    if cert is None:
+        return
+    rep.proof_route = "global"
+    rep.routes["Vdot"] = (
+        f"global: V > 0 and Vdot <= -rho < 0 on R^n minus the target (gamma = {cert.gamma:g}), by the global "
+        f"certificate ({cert.verdict}; obligations sha256 {route.summary['obligations_sha256'][:12]}); the search "
+        "bounded V alone, on the faces of X and the ball"
+    )
+    if rep.certified:
+        rep.statement += (
+            " By the global certificate the target is globally asymptotically stable: every trajectory, from S or "
+            "anywhere else, converges to it."
+        )
 
 
 def _check_options(options: dict[str, Any]) -> dict[str, Any]:
@@ -346,8 +409,9 @@ def _report(
     boundary = {"lower": float(face_lo.min()) if face_lo.size else float("inf"), "sampled": res.boundary_min}
     counts = {name: int(((status == code) & ~leaves.face).sum()) for code, name in enumerate(LEVEL_STATUS)}
     proved = status == PROVED
+    names = {**ROUTE_NAMES, ROUTE_GLOBAL: "global"}
     routes = {
-        ROUTE_NAMES.get(int(k), str(k)): int((leaves.route[proved] == k).sum()) for k in np.unique(leaves.route[proved])
+        names.get(int(k), str(k)): int((leaves.route[proved] == k).sum()) for k in np.unique(leaves.route[proved])
     }
     notes = []
     if res.stop_reason:

@@ -54,6 +54,13 @@ class SublevelReport(Report):
         route_counts: how many proved leaves each bound proved ``Vdot < 0`` on.
         counterexamples: the lowest-level failing points (at most ``max_report``),
             ``n_counterexamples`` boxes held one.
+        proof_route: ``"engine"`` (every condition by the interval search) or ``"global"``
+            (condition 1, ``V > 0`` and ``Vdot < 0``, from a proved global certificate of the same
+            weights; ``V > c`` on ``dX`` and ``V < c`` on the ball by the search, as always);
+            reports written before the route read ``"engine"``.
+        global_route: what the global route found (``taken``, ``reason``, the certificate's
+            ``verdict``, ``obligations``, ``obligations_sha256``, ...; see
+            :mod:`lyapcert.verify.globally.implies`); empty in reports written before it.
         leaves: the leaf boxes (``lo``, ``hi``, ``status`` codes into :data:`LEVEL_STATUS`,
             ``face``, ``v_lo``, ``v_hi``), not stored in JSON; ``None`` when not kept.
     """
@@ -82,7 +89,21 @@ class SublevelReport(Report):
     route_counts: dict[str, int] = numbers()
     counterexamples: list[LevelCounterexample] = records(LevelCounterexample)
     n_counterexamples: int
+    proof_route: str = "engine"
+    global_route: dict[str, Any] = numbers(default_factory=dict)
     leaves: dict[str, np.ndarray] | None = not_stored(default=None, repr=False)
+
+    def route_line(self) -> str:
+        """One line: which route proved what (``proof_route``, ``global_route``)."""
+        if self.proof_route == "global":
+            return (
+                "route: global -- V > 0 and Vdot < 0 on S minus B(r_min) from the global certificate "
+                f"({self.global_route.get('verdict', '')}); V > c on dX and V < c on B(r_min) by the engine"
+            )
+        why = self.global_route.get("reason")
+        return "route: engine -- every condition by the interval search" + (
+            f" (global route not taken: {why})" if why else ""
+        )
 
     def text_body(self) -> list[str]:
         lines = [
@@ -90,6 +111,7 @@ class SublevelReport(Report):
             f"({self.mode}), minus the open ball |x| < r_min = {self.r_min:.4g} ({self.r_min_rule})"
         ]
         lines += [f"  {k}: {v}" for k, v in self.routes.items()]
+        lines.append(self.route_line())
         refuted = (
             f"refuted from {self.c_refuted:.6g} (sampled)"
             if np.isfinite(self.c_refuted) or self.c_refuted < 0

@@ -257,7 +257,7 @@ def trained_ref():
 
 def test_trained_ref_model_is_certified_or_names_its_open_boxes(trained_ref):
     run = trained_ref
-    rep = certify(run.model.energy, run.model, domain=domain_from_demos(run.demos), time_limit=45)
+    rep = certify(run.model.energy, run.model, domain=domain_from_demos(run.demos), time_limit=45, global_route=False)
     assert rep.routes["decrease"].startswith("Eq. 9") and rep.settings["route_used"] == "eq9"
     assert rep.n_counterexamples == 0, rep.to_text()
     if rep.certified:
@@ -268,7 +268,7 @@ def test_trained_ref_model_is_certified_or_names_its_open_boxes(trained_ref):
         text = rep.to_text()
         assert "open boxes" in text and all(o.failed and o.bounds for o in rep.open_boxes)
     # a FittedModel carries its data: the domain defaults to its demonstrations' box
-    rep2 = certify(run, max_boxes=5, initial_boxes=16)
+    rep2 = certify(run, max_boxes=5, initial_boxes=16, global_route=False)
     np.testing.assert_allclose(rep2.lo, domain_from_demos(run.demos)[0])
     assert not rep2.certified  # 5 of the 16 initial boxes are evaluated, and nothing is claimed
 
@@ -283,7 +283,7 @@ def test_structural_gradient_bound_only_adds_proofs_and_certifies_a_random_ref(d
     V = make("ref", dim)
     field = StableDynamics(V, hidden=[16, 16])
     box = (-np.ones(dim), np.ones(dim))
-    kw = dict(domain=box, r_min=0.1, max_boxes=12000, time_limit=60)
+    kw = dict(domain=box, r_min=0.1, max_boxes=12000, time_limit=60, global_route=False)  # the engine
     with_bound = certify(V, field, **kw)
     without = certify(V, field, structural_grad_bound=False, **kw)
     assert with_bound.certified, with_bound.to_text()
