@@ -27,7 +27,10 @@ default 0.01), prints its report and writes ``certificate.json`` (and, in 2-D,
 ``certificate.png``); its counterexamples also make the exit status 1. ``--certify --global``
 then proves global asymptotic stability on all of ``R^n`` (:func:`lyapcert.verify.certify_global`),
 prints the obligations and writes ``global_certificate.json``; a refuted obligation makes the
-exit status 1.
+exit status 1. For lyapcert's projected field, ``--certify`` first tries that global proof
+(with ``--global``, the one made there) as a route: a proved global certificate certifies the
+box without a search (:mod:`lyapcert.verify.boxproof.route`), and one line says which route
+proved what; ``--no-global-route`` leaves the box to the engine alone.
 """
 
 from __future__ import annotations
@@ -135,6 +138,13 @@ def configure(p: argparse.ArgumentParser) -> None:
     )
     add_declared(p, "--certify-max-boxes", CERTIFY["max_boxes"], help="box evaluations allowed to --certify")
     add_declared(p, "--certify-time", CERTIFY["time_limit"], metavar="SECONDS", help="time allowed to --certify")
+    add_declared(
+        p,
+        "--no-global-route",
+        CERTIFY["global_route"],
+        help="with --certify, the box engine alone decides (by default a proved global certificate of "
+        "lyapcert's projected field certifies the box: lyapcert.verify.boxproof.route)",
+    )
 
 
 def run_frame(info: dict[str, Any], dim: int, source: str = "the run") -> tuple[float, np.ndarray]:
@@ -249,6 +259,7 @@ def run(args: argparse.Namespace) -> int:
     for kind, path in paths.items():
         print(f"wrote {kind}: {path}")
     found = report.found
+    glob = certify_global(model, time_limit=args.certify_time) if args.global_proof else None  # reused by certify
     if args.certify:
         r_min = scaled_diameter(np.asarray(lo, float), np.asarray(hi, float), args.certify_r_min)
         cert = certify(
@@ -258,15 +269,17 @@ def run(args: argparse.Namespace) -> int:
             r_min=r_min,
             max_boxes=args.certify_max_boxes,
             time_limit=args.certify_time,
+            global_route=args.global_route,
+            global_certificate=glob if args.global_route else None,
         )
         cert.notes.append(f"domain: {rule}; r_min = {args.certify_r_min:g} x box diameter")
         print()
         print(cert.to_text())
         for kind, path in cert.save(out, **figure).items():
             print(f"wrote certificate {kind}: {path}")
+        print(f"certify: {cert.verdict}; {cert.route_line()}")
         found = found or cert.n_counterexamples > 0
-    if args.global_proof:
-        glob = certify_global(model, time_limit=args.certify_time)
+    if glob is not None:
         print()
         print(glob.to_text())
         for kind, path in glob.save(out, figure=False).items():

@@ -3,19 +3,26 @@
 The audit is a pipeline of stages over one :class:`~lyapcert.verify.falsify.state.AuditState`:
 
 1. *grid* -- ``V``, ``gradV``, ``f`` and ``Vdot`` on a dense grid of the box (a point budget,
-   default 1e5: 316^2 in 2-D, 46^3 in 3-D; where the grid would have fewer than 3 points per
-   axis, from 11-D at the default budget, as many scrambled Sobol points instead, see
-   :func:`~lyapcert.verify.falsify.points.grid_points`); the normalising scales of
-   :mod:`lyapcert.verify.falsify.conditions` are measured there;
+   default 1e5: 316^2 in 2-D, 46^3 in 3-D; from 6-D on, or where the grid would have fewer
+   than 3 points per axis, as many scrambled Sobol points instead, see
+   :func:`~lyapcert.verify.falsify.points.grid_points` for the numbers behind the rule); the
+   normalising scales of :mod:`lyapcert.verify.falsify.conditions` are measured there;
+   then *adaptive* -- ``adaptive_rounds`` rounds of ``adaptive_points`` Sobol points in
+   shrinking cubes around the worst points so far of each box condition, and *coverage* --
+   what all these points cover (:mod:`lyapcert.verify.falsify.adaptive`);
 2. *exact* -- ``V(0) = 0``, ``f(0) = 0`` and finiteness on the grid;
 3. *samples* -- the shell ``r_min/100 <= |x| <= r_min`` (local positivity) and the far shell
    of the growth condition, pushed out until ``V`` on it exceeds twice the box maximum;
 4. *local* -- IPOPT from the ``top_k`` worst grid (or shell) points of each condition
    (spread out: no two within three grid spacings) plus ``random_starts`` random points,
-   maximising the score under ``lo <= x <= hi`` and ``|x|^2 >= r_min^2``;
+   maximising the score under ``lo <= x <= hi`` and ``|x|^2 >= r_min^2``; under
+   ``local_time_limit`` each search gets an equal share of the time left, its starts run
+   worst first in pieces of :data:`LOCAL_CHUNK`, and those left when its share is spent are
+   counted, not run;
 5. *re-check* -- every candidate (the worst violating grid points and every final iterate)
    re-evaluated in float64 with the original model, deduplicated (points closer than
-   ``dedup_rtol`` times the box diameter are one) and counted;
+   ``dedup_rtol`` times the box diameter are one) and counted
+   (:mod:`lyapcert.verify.falsify.recheck`);
 6. *report* -- an :class:`~lyapcert.verify.AuditReport`.
 
 This is falsification: a counterexample is a point where a condition fails; finding none is
@@ -25,7 +32,7 @@ not a proof.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import casadi as ca
@@ -35,13 +42,12 @@ from ..core.local import LocalRun, LocalSearch, empty_run, ipopt_options, newton
 from ..core.problem import Problem
 from ..core.report_base import binding
 from . import conditions as C
+from .adaptive import adaptive_sampling, box_scores, measure_coverage
 from .options import check_options
-from .points import dedup, directions, grid_points, into_box_outside_ball, onto_shell, random_in_box, spread_top
-from .report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample
-from .state import AuditGrid, AuditState, prepare
-
-#: Most violating grid points re-checked per condition (all violating ones are counted).
-GRID_RECHECK = 200
+from .points import MIN_GRID_PER_AXIS, SOBOL_FROM_DIM, directions, grid_points, random_in_box, spread_top
+from .recheck import GRID_RECHECK, recheck
+from .report import VERDICT_FOUND, VERDICT_NONE, AuditReport, ConditionResult, Counterexample, searched_text
+from .state import AuditGrid, AuditState, all_finite, prepare
 
 
 def audit(energy: Any, field: Any = None, domain: Any = None, **options: Any) -> AuditReport:
@@ -61,8 +67,13 @@ def audit(energy: Any, field: Any = None, domain: Any = None, **options: Any) ->
 
     Options (keyword):
         budget (1e5): grid points; ``floor(budget^(1/n))`` per axis, or ``budget`` scrambled
-            Sobol points (seeded with ``seed``) when that is fewer than 3; the report's
-            ``grid`` says which (``sampling``, ``resolution``).
+            Sobol points (seeded with ``seed``) from 6-D on or when that is fewer than 3; the
+            report's ``grid`` says which (``sampling``, ``resolution``).
+        adaptive_rounds (8), adaptive_points (budget // 10), adaptive_centres (5): the
+            adaptive rounds (0 rounds: off); the report's ``adaptive`` says what they did.
+        coverage_probes (4000), coverage_radius (0.1): the coverage estimate (the report's
+            ``coverage``, in the box scaled to the unit cube).
+        local_time_limit (None): seconds of the local stage; starts not run are counted.
         r_min (0.01 x box diameter): radius of the ball around the target excluded from the
             positivity, decrease, critical-point and guard searches (checked by
             ``local_positivity`` instead); it must lie in ``[1e-12 R, R)`` with ``R`` the box's
@@ -90,23 +101,17 @@ def audit(energy: Any, field: Any = None, domain: Any = None, **options: Any) ->
     st.timings["setup"] = time.perf_counter() - t_start
     _evaluate_grid(st)
     for stage, run in (
+        ("adaptive", adaptive_sampling),
+        ("coverage", measure_coverage),
         ("exact", _exact_checks),
         ("samples", _sample_shells),
         ("local", _local_searches),
-        ("recheck", _recheck),
+        ("recheck", recheck),
     ):
         t0 = time.perf_counter()
         run(st)
         st.timings[stage] = time.perf_counter() - t0
     return _report(st, time.perf_counter() - t_start)
-
-
-def _all_finite(terms: dict[str, np.ndarray], has_field: bool) -> np.ndarray:
-    """Rows where ``V``, ``gradV`` (and ``f``, ``Vdot``) are all finite."""
-    finite = np.isfinite(terms["V"]) & np.all(np.isfinite(terms["gradV"]), axis=1)
-    if has_field:
-        finite &= np.all(np.isfinite(terms["f"]), axis=1) & np.isfinite(terms["Vdot"])
-    return finite
 
 
 # =============================================================== stage 1: grid
@@ -118,7 +123,7 @@ def _evaluate_grid(st: AuditState) -> None:
     terms, backend = prob.grid_terms(X, st.opt["grid_backend"])
     seconds = st.timings["grid"] = time.perf_counter() - t0
     outside = np.linalg.norm(X, axis=1) >= st.r_min
-    finite = _all_finite(terms, prob.has_field)
+    finite = all_finite(terms, prob.has_field)
     st.grid = AuditGrid(X, terms, outside, finite, cover["spacing"], cover["start_distance"])
     st.sc = C.measure_scales(X[finite], {k: v[finite] for k, v in terms.items()}, outside[finite])
     st.grid_info = {
@@ -131,9 +136,10 @@ def _evaluate_grid(st: AuditState) -> None:
     }
     if cover["sampling"] == "sobol":
         m = int(np.floor(st.opt["budget"] ** (1.0 / prob.n) + 1e-9))
+        why = "only the box's corners" if m < MIN_GRID_PER_AXIS else f"a grid is poor from {SOBOL_FROM_DIM}-D on"
         st.notes.append(
             f"grid stage: {X.shape[0]} scrambled Sobol points (seed {st.opt['seed']}) instead of a regular "
-            f"grid, which would have {m} point(s) per axis in {prob.n} dimensions (only the box's corners)"
+            f"grid, which would have {m} point(s) per axis in {prob.n} dimensions ({why})"
         )
     if backend == "torch":
         twin_diff = _twin_difference(st)
@@ -191,7 +197,7 @@ def _check_finite(st: AuditState, res: ConditionResult) -> None:
     res.grid_violations = int(bad.size)
     res.margin = float(bad.size / X.shape[0])
     if bad.size:
-        still = ~_all_finite(st.prob.recheck(X[bad[:GRID_RECHECK]]), st.prob.has_field)
+        still = ~all_finite(st.prob.recheck(X[bad[:GRID_RECHECK]]), st.prob.has_field)
         for i in np.flatnonzero(still):
             res.counterexamples.append(Counterexample("finite", X[bad[i]].tolist(), float("nan"), 1.0, "grid"))
 
@@ -241,10 +247,15 @@ def _local_searches(st: AuditState) -> None:
     rand = random_in_box(st.lo, st.hi, st.r_min, opt["random_starts"], st.rng)
     r2 = ca.dot(prob.x, prob.x)
     _score_grid(st)
+    left = len(st.grid_scores) + ("local_positivity" in st.results) + ("growth" in st.results)
+    if opt["local_time_limit"] is not None:
+        st.local_end = time.perf_counter() + opt["local_time_limit"]
+        st.ipopts["ipopt.max_wall_time"] = float(opt["local_time_limit"])  # no one solve outlasts the budget
     if st.do_local:
         for name, s in st.grid_scores.items():
             starts = np.vstack([grid.X[spread_top(grid.X, s, opt["top_k"], grid.start_distance)], rand])
             st.results[name].starts = starts.shape[0]
+            left = _share_time(st, left)
             if name == "decrease":
                 _search_decrease(st, starts, r2)
             else:
@@ -252,11 +263,40 @@ def _local_searches(st: AuditState) -> None:
         if "critical_point" in st.results and st.finals["critical_point"].points.size:
             _polish_critical_points(st)
         if "local_positivity" in st.results:
+            left = _share_time(st, left)
             _search_small_shell(st, r2)
         if "growth" in st.results:
+            left = _share_time(st, left)
             _sharpen_vmax(st)
     if "growth" in st.results:
         _search_far_shell(st, r2)
+
+
+#: Starts per call of the solver when a local time limit is set: the clock is read between calls.
+LOCAL_CHUNK = 4
+
+
+def _share_time(st: AuditState, left: int) -> int:
+    """Give the next of ``left`` local searches an equal share of the time left
+    (``st.local_deadline``; what one leaves unused goes to the later ones); returns ``left - 1``."""
+    now = time.perf_counter()
+    st.local_deadline = now + max(st.local_end - now, 0.0) / max(left, 1)
+    return left - 1
+
+
+def _budgeted(st: AuditState, name: str, starts: np.ndarray) -> Iterator[np.ndarray]:
+    """``starts`` in one piece, or, under ``local_time_limit``, in pieces of
+    :data:`LOCAL_CHUNK` (worst starts first) while the search's deadline is ahead; the starts
+    left are counted in the condition's ``extra["starts_not_run"]``."""
+    if not np.isfinite(st.local_deadline):
+        yield starts
+        return
+    for i in range(0, starts.shape[0], LOCAL_CHUNK):
+        if time.perf_counter() >= st.local_deadline:
+            extra = st.results[name].extra
+            extra["starts_not_run"] = extra.get("starts_not_run", 0) + starts.shape[0] - i
+            return
+        yield starts[i : i + LOCAL_CHUNK]
 
 
 def _score_grid(st: AuditState) -> None:
@@ -264,9 +304,7 @@ def _score_grid(st: AuditState) -> None:
     grid = st.grid_stage
     for name in ("positivity", "decrease", "critical_point", "guard"):
         if name in st.results:
-            s = C.scores(name, grid.X, grid.terms, st.scales, st.prob.guard)
-            s[~grid.outside | ~grid.finite] = np.nan
-            st.grid_scores[name] = s
+            s = st.grid_scores[name] = box_scores(st, name)
             st.results[name].grid_points = int((grid.outside & grid.finite).sum())
             st.results[name].grid_violations = int(C.violates(name, s[grid.outside & grid.finite], st.tol).sum())
 
@@ -300,8 +338,8 @@ def _search(
         return
     t = time.perf_counter()
     search = LocalSearch(st.prob.x if x is None else x, objective, constraints, st.ipopts, f"audit_{name}")
-    out = search.run(starts, lbx, ubx, st.opt["local_mode"])
-    st.finals[name] = st.finals[name].merge(out)
+    for chunk in _budgeted(st, name, starts):
+        st.finals[name] = st.finals[name].merge(search.run(chunk, lbx, ubx, st.opt["local_mode"]))
     st.results[name].seconds += time.perf_counter() - t
 
 
@@ -422,104 +460,6 @@ def _search_far_shell(st: AuditState, r2: Any) -> None:
         _search(st, "growth", st.prob.V / max(abs(st.scales.Vmax), 1e-300), [(r2, R**2, R**2)], starts, -inf, inf)
 
 
-# =============================================================== stage 5: re-check
-def _recheck(st: AuditState) -> None:
-    """Re-check every candidate with the original model, record margins and counterexamples,
-    then keep the ``max_report`` worst of each condition (all are counted)."""
-    for name, res in st.results.items():
-        if name not in ("equilibrium", "finite"):
-            _recheck_condition(st, name, res)
-    for res in st.results.values():
-        res.counterexamples.sort(key=lambda c: -c.score if np.isfinite(c.score) else -np.inf)
-        res.n_counterexamples = len(res.counterexamples)
-        res.counterexamples = res.counterexamples[: st.opt["max_report"]] if st.opt["max_report"] else []
-
-
-def _worst_and_violating(name: str, s: np.ndarray, tol: C.Tolerances) -> np.ndarray:
-    """Sorted indices of the best finite score and of the ``GRID_RECHECK`` worst violating ones."""
-    ok = np.flatnonzero(np.isfinite(s))
-    if not ok.size:
-        return ok
-    best = ok[np.argsort(-s[ok], kind="stable")]
-    viol = best[C.violates(name, s[best], tol)][:GRID_RECHECK]
-    return np.unique(np.concatenate([best[:1], viol]))
-
-
-def _project(st: AuditState, name: str, P: np.ndarray) -> np.ndarray:
-    """Put final iterates exactly into their region (IPOPT satisfies bounds to ~1e-8)."""
-    if name == "growth":
-        return onto_shell(P, st.far_radius, st.far_radius)
-    if name == "local_positivity":
-        return onto_shell(P, 0.01 * st.r_min, st.r_min)
-    return into_box_outside_ball(P, st.lo, st.hi, st.r_min)
-
-
-def _candidates(st: AuditState, name: str, res: ConditionResult) -> tuple[list[np.ndarray], list[str]]:
-    """The points to re-check for ``name`` (grid or shell, then final iterates) and their sources."""
-    cand: list[np.ndarray] = []
-    src: list[str] = []
-    if name in st.grid_scores:
-        points, s, source = st.grid_stage.X, st.grid_scores[name], "grid"
-    elif name in st.samples:
-        (points, s), source = st.samples[name], "sphere"
-        res.grid_points = int(points.shape[0])
-        res.grid_violations = int(C.violates(name, s[np.isfinite(s)], st.tol).sum())
-    else:
-        points = None
-    if points is not None:
-        pick = _worst_and_violating(name, s, st.tol)
-        if pick.size:
-            cand.append(points[pick])
-            src += [source] * pick.size
-    run = st.finals[name]
-    if run.points.size:
-        cand.append(_project(st, name, run.points))
-        src += ["local"] * run.points.shape[0]
-    return cand, src
-
-
-def _recheck_condition(st: AuditState, name: str, res: ConditionResult) -> None:
-    """Solver outcomes, margin and the distinct re-checked counterexamples of ``name``."""
-    run = st.finals[name]
-    res.solver_successes, res.solver_failures, res.statuses = run.successes, run.failures, dict(run.statuses)
-    cand, src = _candidates(st, name, res)
-    if not cand:
-        return
-    P = np.vstack(cand)
-    chk = st.prob.recheck(P)
-    s = C.scores(name, P, chk, st.scales, st.prob.guard)
-    if name == "growth":
-        res.extra.update({"far_radius": st.far_radius, "Vmax_on_box": st.scales.Vmax})
-    valid = np.isfinite(s)
-    if valid.any():
-        _record_margin(name, res, P, s, chk, valid)
-    bad = np.flatnonzero(valid & C.violates(name, s, st.tol))
-    if bad.size:
-        scale = {"growth": 2 * st.far_radius, "local_positivity": 2 * st.r_min}.get(name, st.diameter)
-        keep = [bad[j] for j in dedup(P[bad], s[bad], st.opt["dedup_rtol"] * scale)]
-        vals = C.values(name, P, chk)
-        res.counterexamples.extend(
-            Counterexample(name, P[i].tolist(), float(vals[i]), float(s[i]), src[i]) for i in keep
-        )
-
-
-def _record_margin(
-    name: str, res: ConditionResult, P: np.ndarray, s: np.ndarray, chk: dict[str, np.ndarray], valid: np.ndarray
-) -> None:
-    """The largest valid score, where it is, and the condition's extra numbers."""
-    i = int(np.flatnonzero(valid)[np.argmax(s[valid])])
-    res.margin, res.margin_point = float(s[i]), P[i].tolist()
-    if name == "local_positivity":
-        with np.errstate(divide="ignore", invalid="ignore"):
-            c_all = chk["V"][valid] / np.einsum("ij,ij->i", P[valid], P[valid])
-        res.extra["c"] = float(np.min(c_all))
-    if name == "growth":
-        res.extra["min_V_far"] = float(np.min(chk["V"][valid]))
-    if name == "guard":
-        g2 = np.einsum("ij,ij->i", chk["gradV"], chk["gradV"])[valid]
-        res.extra["min_|gradV|^2"] = float(np.min(g2))
-
-
 # =============================================================== stage 6: report
 def _report(st: AuditState, seconds: float) -> AuditReport:
     """The report of the finished stages; ``seconds``: the audit's wall time."""
@@ -529,6 +469,7 @@ def _report(st: AuditState, seconds: float) -> AuditReport:
     settings["ipopt_options"] = dict(st.ipopts)
     settings["domain_rule"] = st.domain_rule
     sc = st.scales
+    local = _local_info(st)
     return AuditReport(
         verdict=VERDICT_FOUND if found else VERDICT_NONE,
         conditions=list(results),
@@ -540,7 +481,10 @@ def _report(st: AuditState, seconds: float) -> AuditReport:
         r_min_rule=st.r_min_rule,
         far_radius=st.far_radius if "growth" in results else None,
         grid=st.grid_info,
-        local=_local_info(st),
+        adaptive=st.adaptive_info,
+        coverage=st.coverage,
+        searched=searched_text(st.grid_stage.X.shape[0], prob.n, st.adaptive_info, st.coverage, local),
+        local=local,
         scales={"kappa": sc.kappa, "nu": sc.nu, "G": sc.G, "F": sc.F, "Vtyp": sc.Vtyp, "Vmax": sc.Vmax},
         energy=prob.energy_description,
         field=prob.field_description,
@@ -579,4 +523,6 @@ def _local_info(st: AuditState) -> dict[str, Any]:
         "statuses": statuses,
         "seconds": st.timings["local"],
         "solves_per_second": solves / max(st.timings["local"], 1e-12),
+        "time_limit": opt["local_time_limit"],
+        "starts_not_run": sum(int(r.extra.get("starts_not_run", 0)) for r in results),
     }

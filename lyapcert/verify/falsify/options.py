@@ -22,8 +22,57 @@ AUDIT_OPTIONS: tuple[Option, ...] = (
         minimum=4,
         maximum=10**7,
         why="memory",
-        help="points of the search's first stage: a regular grid with floor(budget^(1/n)) points per axis, or, "
-        "when that is fewer than 3 (high dimensions), this many scrambled Sobol points",
+        help="points of the search's first stage: up to 5-D a regular grid with floor(budget^(1/n)) points per "
+        "axis, or, from 6-D on (or when that is fewer than 3 per axis), this many scrambled Sobol points",
+    ),
+    Integer(
+        "adaptive_rounds",
+        8,
+        minimum=0,
+        maximum=50,
+        why="time",
+        help="rounds of adaptive sampling after the first stage, each concentrating adaptive_points new Sobol "
+        "points in shrinking cubes around the worst points so far of each box condition (0: off)",
+    ),
+    Integer(
+        "adaptive_points",
+        None,
+        optional=True,
+        minimum=1,
+        maximum=10**7,
+        why="memory",
+        help="points of each adaptive round, shared equally by the box conditions and their centres "
+        "(None: budget // 10, at least 1)",
+    ),
+    Integer(
+        "adaptive_centres",
+        5,
+        minimum=1,
+        maximum=1000,
+        why="time",
+        help="worst points (spread out) of each box condition that an adaptive round samples around",
+    ),
+    Integer(
+        "coverage_probes",
+        4000,
+        minimum=0,
+        maximum=10**6,
+        why="time",
+        help="random probes of the coverage estimate (dispersion, fraction within coverage_radius; 0: not measured)",
+    ),
+    Real(
+        "coverage_radius",
+        0.1,
+        above=0,
+        help="radius, in the box scaled to the unit cube, of the coverage report's fraction of the box within it",
+    ),
+    Real(
+        "local_time_limit",
+        None,
+        optional=True,
+        above=0,
+        help="seconds of the IPOPT local searches, shared by the conditions (None: no limit); starts left "
+        "when it is spent are not run and are counted",
     ),
     R_MIN,
     Integer(
@@ -76,6 +125,8 @@ def check_options(options: dict[str, Any]) -> dict[str, Any]:
     """The audit's options resolved by their declarations (:func:`lyapcert.options.validate`),
     then the one rule between two of them, ``far_factor_max >= far_factor``."""
     opt = validate(AUDIT_OPTIONS, options, "audit")
+    if opt["adaptive_points"] is None:
+        opt["adaptive_points"] = max(opt["budget"] // 10, 1)
     if opt["far_factor_max"] < opt["far_factor"]:
         raise InvalidInputError(
             f"audit option far_factor_max must be >= far_factor ({opt['far_factor']}), got {opt['far_factor_max']}"

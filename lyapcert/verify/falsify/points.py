@@ -13,35 +13,51 @@ import numpy as np
 #: e.g. 100 000 points in 12-D) the grid would be the box's corners only, and
 #: :func:`grid_points` samples the box with scrambled Sobol points instead.
 MIN_GRID_PER_AXIS = 3
+#: From this dimension on the first stage is scrambled Sobol points, whatever the budget. The
+#: numbers (100 000 points, the box scaled to the unit cube, ``lyapcert.verify.falsify.coverage``):
+#: in 4-D the grid (17 per axis) has covering radius 0.062 against >= 0.080 for Sobol and
+#: the same median nearest-point distance (0.035, 0.034); in 5-D (10 per axis) 0.124 against
+#: >= 0.146, medians 0.071 and 0.067; in 6-D the grid has 6 points per axis and uses 46 656 of
+#: the points, median distance 0.140 against 0.108, 8% of the box within 0.1 of a point
+#: against 36%, and each axis sees 6 values against 100 000. A small violation is found when a
+#: point falls within its radius, so the median distance and the fraction within a radius are
+#: what the first stage is for: from 6-D on the grid loses them.
+SOBOL_FROM_DIM = 6
+
+
+def sobol_in(lo: np.ndarray, hi: np.ndarray, count: int, seed: Any) -> np.ndarray:
+    """``count`` scrambled Sobol points of the box ``[lo, hi]`` (``scipy.stats.qmc.Sobol``,
+    scrambled by ``numpy.random.default_rng(seed)``)."""
+    from scipy.stats import qmc
+
+    with warnings.catch_warnings():  # "balance properties ... n = 2^m": any count is allowed
+        warnings.simplefilter("ignore", UserWarning)
+        U = qmc.Sobol(d=lo.size, scramble=True, seed=np.random.default_rng(seed)).random(max(count, 1))
+    return np.asarray(lo + U * (hi - lo))[:count]
 
 
 def grid_points(lo: np.ndarray, hi: np.ndarray, budget: int, seed: int = 0) -> tuple[np.ndarray, dict[str, Any]]:
     """The first-stage points of the audit and what they cover: ``(points (N, n), info)``.
 
-    The regular grid with ``m = floor(budget^(1/n))`` points per axis when ``m >= 3``
-    (``info``: ``sampling="grid"``, ``resolution=[m] * n``, ``spacing`` the largest grid
-    step, and ``start_distance = 3 spacing``, the least distance between two IPOPT starts);
-    else ``budget`` scrambled Sobol points of the box (``scipy.stats.qmc.Sobol``, scrambled
-    with ``seed``; ``sampling="sobol"``, ``resolution=[]``, ``spacing`` the side of the cube
-    each point stands for, ``(volume / budget)^(1/n)``, which is also ``start_distance``)
-    among them the box's centre and the target (the origin, when in the box).
+    Below :data:`SOBOL_FROM_DIM` dimensions, the regular grid with ``m = floor(budget^(1/n))``
+    points per axis when ``m >= 3`` (``info``: ``sampling="grid"``, ``resolution=[m] * n``,
+    ``spacing`` the largest grid step, and ``start_distance = 3 spacing``, the least distance
+    between two IPOPT starts); else ``budget`` scrambled Sobol points of the box
+    (:func:`sobol_in` with ``seed``; ``sampling="sobol"``, ``resolution=[]``, ``spacing`` the
+    side of the cube each point stands for, ``(volume / budget)^(1/n)``, which is also
+    ``start_distance``) among them the box's centre and the target (the origin, when in the box).
     """
     n = lo.size
     m = int(np.floor(budget ** (1.0 / n) + 1e-9))
-    if m >= MIN_GRID_PER_AXIS:
+    if m >= MIN_GRID_PER_AXIS and n < SOBOL_FROM_DIM:
         axes = [np.linspace(lo[i], hi[i], m) for i in range(n)]
         mesh = np.meshgrid(*axes, indexing="ij")
         X = np.stack([a.ravel() for a in mesh], axis=1)
         spacing = float(np.max((hi - lo) / (m - 1)))
         return X, {"sampling": "grid", "resolution": [m] * n, "spacing": spacing, "start_distance": 3 * spacing}
-    from scipy.stats import qmc
-
     centre = 0.5 * lo + 0.5 * hi
     extra = [centre] + ([np.zeros(n)] if np.all(lo <= 0) and np.all(hi >= 0) and np.any(centre != 0) else [])
-    with warnings.catch_warnings():  # "balance properties ... n = 2^m": any budget is allowed
-        warnings.simplefilter("ignore", UserWarning)
-        U = qmc.Sobol(d=n, scramble=True, seed=np.random.default_rng(seed)).random(max(budget - len(extra), 1))
-    X = np.vstack([lo + U * (hi - lo), *extra])
+    X = np.vstack([sobol_in(lo, hi, max(budget - len(extra), 1), seed), *extra])
     spacing = float(np.exp(np.mean(np.log(hi - lo))) / X.shape[0] ** (1.0 / n))
     return X, {"sampling": "sobol", "resolution": [], "spacing": spacing, "start_distance": spacing, "seed": int(seed)}
 

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..core.plot import plot_audit
-from ..core.report_base import Record, Report, box_text, not_stored, numbers, record, records
+from ..core.report_base import Record, Report, box_text, not_stored, numbers, record, records, text_footer
 
 VERDICT_FOUND = "counterexamples found"
 VERDICT_NONE = "no counterexample found by falsification (not a proof)"
@@ -50,7 +50,10 @@ class ConditionResult(Record):
         name, description: the condition and what it asks.
         score: the definition of the normalised score; ``criterion``: when a point counts.
         value: what :attr:`Counterexample.value` holds for this condition.
-        grid_points: points of the grid this condition was evaluated on.
+        grid_points: points of the grid this condition was evaluated on (the first stage's and
+            every adaptive round's, outside the ball and with finite terms).
+        adaptive_points: how many of the adaptive rounds' points were placed around this
+            condition's worst points (every adaptive point is evaluated on every condition).
         grid_violations: how many of them met the criterion (before re-check and dedup).
         starts: IPOPT starts (``top_k`` worst grid points + random ones);
         solver_successes / solver_failures: IPOPT outcomes (a failure is any status other
@@ -74,6 +77,7 @@ class ConditionResult(Record):
     criterion: str
     value: str
     grid_points: int = 0
+    adaptive_points: int = 0
     grid_violations: int = 0
     starts: int = 0
     solver_successes: int = 0
@@ -101,6 +105,14 @@ class AuditReport(Report):
             positivity, decrease, critical-point and guard searches, and how it was chosen.
         far_radius: radius of the shell of the growth condition.
         grid: grid stage: points, resolution (per axis), spacing, backend, seconds.
+        adaptive: the adaptive rounds: ``rounds``, ``points``, ``half_widths`` (of the cubes
+            around the centres, box scaled to the unit cube) and ``best_score`` (per condition,
+            the best score before each round and after the last).
+        coverage: what the box points cover, in the box scaled to the unit cube
+            (:mod:`lyapcert.verify.falsify.coverage`): ``dispersion`` (a lower estimate of the
+            covering radius), ``median_distance``, ``within`` (the fraction of the box within
+            ``radius`` of a point, estimated, with ``within_stderr``), ``axis_bins_min``, ...
+        searched: what was searched, in one line (the verdict line of the text ends with it).
         local: local stage: settings, solves, successes, failures, statuses, seconds.
         scales: the normalising constants measured on the grid (``kappa``, ``nu``, ...).
         energy, field: what was audited.
@@ -128,6 +140,9 @@ class AuditReport(Report):
     grid: dict[str, Any] = numbers()
     local: dict[str, Any] = numbers()
     scales: dict[str, float] = numbers()
+    adaptive: dict[str, Any] = numbers(default_factory=dict)
+    coverage: dict[str, Any] = numbers(default_factory=dict)
+    searched: str = ""
     model_terms: Callable[[np.ndarray], dict[str, np.ndarray]] | None = not_stored(
         default=None, repr=False, compare=False
     )
@@ -146,10 +161,37 @@ class AuditReport(Report):
     def all_counterexamples(self) -> list[Counterexample]:
         return [c for r in self.results.values() for c in r.counterexamples]
 
+    @property
+    def verdict_line(self) -> str:
+        """The verdict in one line with what was searched: ``no counterexample found by
+        falsification (not a proof); searched: ...``, or the counterexamples found per
+        condition and what was searched."""
+        searched = f"searched: {self.searched}" if self.searched else "searched: see the report above"
+        if not self.found:
+            return f"{VERDICT_NONE}; {searched}"
+        per = ", ".join(f"{k} {r.n_counterexamples}" for k, r in self.results.items() if r.n_counterexamples)
+        return f"{VERDICT_FOUND} ({per}); {searched}"
+
     # ------------------------------------------------------------------ text
+    def to_text(self) -> str:
+        lines = [self.TITLE, f"energy: {self.energy}", f"field:  {self.field}", self.binding_line(), *self.text_body()]
+        return "\n".join(lines + text_footer(self.notes, self.seconds, self.timings, self.verdict_line))
+
     def text_body(self) -> list[str]:
         w = max(len(c) for c in self.conditions) if self.conditions else 10
-        return self._stage_lines() + self._condition_lines(w) + self._counterexample_lines(w)
+        stages = self._stage_lines()
+        lines = stages[:2] + coverage_lines(self.adaptive, self.coverage) + stages[2:]
+        return lines + self._searched_lines(w) + self._condition_lines(w) + self._counterexample_lines(w)
+
+    def _searched_lines(self, w: int) -> list[str]:
+        lines = ["", f"{'condition':<{w}}  {'points':>9}  {'adaptive':>8}  {'starts':>6}  {'converged':>9}  not run"]
+        for name in self.conditions:
+            r = self.results[name]
+            lines.append(
+                f"{name:<{w}}  {r.grid_points:>9}  {r.adaptive_points:>8}  {r.starts:>6}  "
+                f"{r.solver_successes:>9}  {int(r.extra.get('starts_not_run', 0))}"
+            )
+        return lines
 
     def _stage_lines(self) -> list[str]:
         g, lo = self.grid, self.local
@@ -159,8 +201,8 @@ class AuditReport(Report):
             f"domain: box {box_text(self.lo, self.hi)} (dim {self.dim}); "
             f"excluded ball |x| < r_min = {self.r_min:.4g} ({self.r_min_rule})",
             (
-                f"grid:   {g.get('points', 0)} scrambled Sobol points (seed {g.get('seed')}; a regular grid would have "
-                f"fewer than 3 points per axis), "
+                f"grid:   {g.get('points', 0)} scrambled Sobol points (seed {g.get('seed')}; a regular grid is poor "
+                f"from 6-D on, or would have fewer than 3 points per axis), "
                 if g.get("sampling") == "sobol"
                 else f"grid:   {g.get('points', 0)} points ({res}, spacing {g.get('spacing', float('nan')):.3g}), "
             )
@@ -233,3 +275,45 @@ def _format_extra(v: Any) -> str:
     if isinstance(v, list) and all(isinstance(u, (int, float)) for u in v):
         return "(" + ", ".join(f"{u:.4g}" for u in v) + ")"
     return str(v)
+
+
+def coverage_lines(adaptive: dict[str, Any], cov: dict[str, Any]) -> list[str]:
+    """The text lines of the adaptive rounds and of the coverage numbers."""
+    lines = []
+    if adaptive.get("rounds"):
+        hw = adaptive.get("half_widths") or [float("nan")]
+        lines.append(
+            f"adaptive: {adaptive.get('points', 0)} points in {adaptive['rounds']} rounds around the worst points "
+            f"of each box condition (cube half-widths {hw[0]:.3g} .. {hw[-1]:.3g}, box scaled to the unit cube)"
+        )
+    else:
+        lines.append("adaptive: off (adaptive_rounds = 0)")
+    if cov.get("dispersion") is not None:
+        lines.append(
+            f"coverage: {cov['samples']} box points; estimates from {cov['probes']} random probes, box scaled "
+            f"to the unit cube: covering radius >= {cov['dispersion']:.3g} (a lower estimate: a point that far "
+            f"from every sample was found), median distance to a sample {cov['median_distance']:.3g}, "
+            f"{100 * cov['within']:.3g}% (+- {100 * cov['within_stderr']:.2g}%) of the box within "
+            f"{cov['radius']:g} of a sample; each axis's projections fill >= {100 * cov['axis_bins_min']:.3g}% "
+            f"of {cov['axis_bins']} bins"
+        )
+        if "grid_dispersion" in cov:
+            lines[-1] += f"; the grid alone: covering radius {cov['grid_dispersion']:.3g} (exact)"
+    return lines
+
+
+def searched_text(points: int, dim: int, adaptive: dict[str, Any], cov: dict[str, Any], local: dict[str, Any]) -> str:
+    """What was searched, in one line (:attr:`AuditReport.searched`)."""
+    parts = [f"{points} points in {dim}-D" + (f" ({adaptive['points']} adaptive)" if adaptive.get("rounds") else "")]
+    if cov.get("dispersion") is not None:
+        parts.append(
+            f"covering radius >= {cov['dispersion']:.2g} of the unit-scaled box (estimate), "
+            f"{100 * cov['within']:.3g}% of it within {cov['radius']:g} of a point"
+        )
+    if local.get("enabled"):
+        parts.append(f"{local.get('solves', 0)} local searches, {local.get('successes', 0)} converged")
+        if local.get("starts_not_run"):
+            parts.append(f"{local['starts_not_run']} starts not run (local_time_limit)")
+    else:
+        parts.append("no local search")
+    return "; ".join(parts)

@@ -17,9 +17,18 @@ from .options import check_r_min, select_conditions
 from .report import ConditionResult
 
 
+def all_finite(terms: dict[str, np.ndarray], has_field: bool) -> np.ndarray:
+    """Rows where ``V``, ``gradV`` (and ``f``, ``Vdot``) are all finite."""
+    finite = np.isfinite(terms["V"]) & np.all(np.isfinite(terms["gradV"]), axis=1)
+    if has_field:
+        finite &= np.all(np.isfinite(terms["f"]), axis=1) & np.isfinite(terms["Vdot"])
+    return finite
+
+
 @dataclasses.dataclass
 class AuditGrid:
-    """The grid stage's points and terms (``V``, ``gradV``, ``f``, ``Vdot`` by row)."""
+    """The grid stage's points and terms (``V``, ``gradV``, ``f``, ``Vdot`` by row): the first
+    stage's, then the adaptive rounds' appended."""
 
     X: np.ndarray
     terms: dict[str, np.ndarray]
@@ -59,6 +68,14 @@ class AuditState:
     finals: dict[str, LocalRun] = dataclasses.field(default_factory=dict)
     do_local: bool = False
     ipopts: dict[str, Any] = dataclasses.field(default_factory=dict)
+    #: the adaptive rounds: points, half-widths, the best score of each condition per round
+    adaptive_info: dict[str, Any] = dataclasses.field(default_factory=dict)
+    #: the coverage numbers of the box points (:mod:`lyapcert.verify.falsify.coverage`)
+    coverage: dict[str, Any] = dataclasses.field(default_factory=dict)
+    #: when the current local search must stop starting solves (``local_time_limit``), and the
+    #: local stage's overall deadline
+    local_deadline: float = float("inf")
+    local_end: float = float("inf")
 
     @property
     def diameter(self) -> float:

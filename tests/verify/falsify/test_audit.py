@@ -110,11 +110,13 @@ def test_needle_missed_by_coarse_grid_found_by_local_search():
     c = np.array([0.55, 0.35])  # midway between nodes of the 21 x 21 grid (spacing 0.1)
     f = needle_field(c)
     coarse = dict(SMALL, budget=441)
-    grid_only = audit(quadratic_V(), f, domain=BOX, local=False, **coarse)
+    grid_only = audit(quadratic_V(), f, domain=BOX, local=False, adaptive_rounds=0, **coarse)
     assert grid_only.grid["resolution"] == [21, 21]
     assert grid_only.results["decrease"].n_counterexamples == 0
     assert grid_only.verdict == VERDICT_NONE and grid_only.results["decrease"].margin < -0.3
-    both = audit(quadratic_V(), f, domain=BOX, **coarse)
+    adaptive = audit(quadratic_V(), f, domain=BOX, local=False, **coarse)  # the adaptive rounds alone find it
+    assert adaptive.results["decrease"].n_counterexamples >= 1 and adaptive.adaptive["points"] == 8 * 44
+    both = audit(quadratic_V(), f, domain=BOX, adaptive_rounds=0, **coarse)
     dec = both.results["decrease"]
     assert dec.n_counterexamples >= 1 and both.verdict == VERDICT_FOUND
     assert all(np.linalg.norm(np.array(k.point) - c) < 0.0198 for k in dec.counterexamples)
@@ -141,8 +143,16 @@ def test_paper_ref_with_vanishing_lambda_found_on_its_sphere():
     assert rep.grid["backend"] == "torch"
     hits = rep.results["positivity"].counterexamples + rep.results["critical_point"].counterexamples
     assert hits, rep.to_text()
+    # V = 25 tanh(r - radius)^2 r^2 along every ray: critical where lambda = 0 (r = radius, V = 0)
+    # and where lambda + r lambda' = 0, tanh(r - radius) + r sech(r - radius)^2 = 0: the
+    # sphere of the rays' maxima inside it (r ~ 0.255), found since the adaptive rounds
+    from scipy.optimize import brentq
+
+    r_max = brentq(lambda r: math.tanh(r - radius) + r / math.cosh(r - radius) ** 2, 0.01, radius - 0.01)
     for c in hits:
-        assert abs(np.linalg.norm(c.point) - radius) < 1e-3, c
+        r = np.linalg.norm(c.point)
+        assert min(abs(r - radius), abs(r - r_max)) < 1e-3, (c, r_max)
+        assert c.condition == "critical_point" or abs(r - radius) < 1e-3  # V <= 0 only on the sphere
     # the projection's guard is active there too, and the field no longer decreases V
     assert rep.results["guard"].n_counterexamples and rep.results["decrease"].n_counterexamples
     # the default REF with the same planted weights is fine
