@@ -9,6 +9,7 @@ import casadi as ca
 import numpy as np
 import pytest
 import torch
+from scipy.integrate import solve_ivp
 
 import lyapcert
 from lyapcert.errors import DimensionError, InvalidInputError, StaleReportError, UnknownNameError
@@ -17,7 +18,7 @@ from lyapcert.given.fit import fit_certificate
 from lyapcert.given.problem import ZERO_TOL, given_problem
 from lyapcert.given.result import GivenFit
 from lyapcert.given.training import PlainNetwork
-from lyapcert.verify import SublevelReport
+from lyapcert.verify import SublevelReport, SublevelSet, certify_sublevel
 
 VDP_BOX = ([-2.5, -3.5], [2.5, 3.5])
 #: A budget of a few seconds: the verdict may well be "not certified", what is tested is its form.
@@ -144,11 +145,35 @@ def test_saved_result_round_trips_and_a_stale_report_is_refused(tiny_fit, tmp_pa
         GivenFit.load(folder)
 
 
-def test_a_family_is_fitted_and_saved(tmp_path):
+def test_a_family_is_fitted_saved_and_its_set_checked_by_integration(tmp_path):
+    """QF on Van der Pol (certifies at this budget); every point sampled in the certified set,
+    integrated by scipy's DOP853 (not the fit's RK4), converges to the target."""
     r = fit_certificate(vdp_casadi(), VDP_BOX, energy="qf", **TINY)
     assert r.energy.family == "qf" and r.report.model_sha256 is not None
     back = GivenFit.load(r.save(tmp_path / "qf"))
     assert back.energy.family == "qf" and model_sha256(back.energy) == model_sha256(r.energy)
+    assert r.certified, r.report.verdict
+    X = np.random.default_rng(1).uniform(VDP_BOX[0], VDP_BOX[1], (4000, 2))
+    with torch.no_grad():
+        inside = X[r.energy(torch.tensor(X)).numpy() <= r.report.c][:25]
+    assert len(inside) >= 10
+    for x0 in inside:
+        sol = solve_ivp(lambda t, x: [-x[1], x[0] - (1 - x[0] ** 2) * x[1]], (0, 40), x0, method="DOP853", rtol=1e-10)
+        assert np.linalg.norm(sol.y[:, -1]) < 1e-3
+
+
+def test_a_set_holding_the_saddle_is_never_certified():
+    """Two-machine: the saddle (pi/3, 0) is an equilibrium, so Vdot = 0 there; a quadratic level
+    reaching past it must be refuted, whatever the fit (the verifier's decrease obligation)."""
+    from lyapcert.given.systems import SADDLE, get
+
+    s = get("two_machine")
+    P = np.eye(2)
+    x = ca.SX.sym("x", 2)
+    V = ca.Function("V", [x], [ca.bilin(ca.DM(P), x, x)])
+    c = 1.2 * SADDLE**2  # {|x|^2 <= c} holds the saddle
+    rep = certify_sublevel(V, s.field_casadi, SublevelSet(c, within=s.domain), time_limit=20.0)
+    assert not rep.certified and rep.verdict.startswith("not certified")
 
 
 def test_public_name():
