@@ -70,6 +70,11 @@ class UnsupportedOnnxError(InvalidInputError):
     covered."""
 
 
+class VnnlibError(InvalidInputError):
+    """A VNN-LIB property file given to ``lyapcert verify-onnx`` uses what the reader does not
+    cover, or is malformed; the message names the construct and its line."""
+
+
 class FileWriteError(LyapcertError, OSError):
     """A file could not be written (no space left, permission denied, a read-only file
     system): the message names the file, the cause, and that the previous file, if any, was

@@ -6,7 +6,8 @@
 * ``lyapcert export`` (:mod:`.export`) -- the saved field as C, ONNX or a CasADi Function, checked against the model;
 * ``lyapcert bench`` (:mod:`.bench`) -- the sweep over (energy, shape, seed) cells;
 * ``lyapcert tables`` (:mod:`.tables`) -- the paper's tables from ``bench`` output directories;
-* ``lyapcert roa`` (:mod:`.roa`) -- a certified region of attraction of a given system.
+* ``lyapcert roa`` (:mod:`.roa`) -- a certified region of attraction of a given system;
+* ``lyapcert verify-onnx`` (:mod:`.verify_onnx`) -- a VNN-LIB property of an ONNX network (VNN-COMP's answer).
 
 Each sub-command module declares ``HELP``, ``DESCRIPTION``, ``configure(parser)`` and
 ``run(args) -> exit status``. A :class:`~lyapcert.errors.LyapcertError` ends any of them with
@@ -30,8 +31,9 @@ from collections.abc import Sequence
 from types import ModuleType
 from typing import Any, NoReturn
 
-#: The sub-commands, in the order ``lyapcert --help`` lists them; each is the module of its name.
-COMMANDS = ("fit", "diagnose", "audit", "export", "bench", "tables", "roa")
+#: The sub-commands, in the order ``lyapcert --help`` lists them; each is the module of its name
+#: (``-`` written ``_``).
+COMMANDS = ("fit", "diagnose", "audit", "export", "bench", "tables", "roa", "verify-onnx")
 
 
 #: What exit status 1 means for each sub-command (it ran to the end, but what it checks failed);
@@ -45,7 +47,10 @@ EXIT_ONE = {
     "bench": "a cell failed",
     "tables": None,
     "roa": "no sublevel set was certified (the folder holds the verdict)",
+    "verify-onnx": "sat: a counterexample was found",
 }
+#: Exit statuses past 2 of the sub-commands that have them.
+EXIT_MORE = {"verify-onnx": "; 3 unknown; 4 timeout"}
 
 
 def exit_statuses(command: str) -> str:
@@ -54,13 +59,15 @@ def exit_statuses(command: str) -> str:
     return (
         "Exit status: 0 done"
         + (f"; 1 {one}" if one else "")
-        + "; 2 a usage or input error (one line on stderr, nothing long run); 130 interrupted."
+        + "; 2 a usage or input error (one line on stderr, nothing long run)"
+        + EXIT_MORE.get(command, "")
+        + "; 130 interrupted."
     )
 
 
 def command_modules() -> dict[str, ModuleType]:
     """Sub-command name -> its module (imported on the first call: torch, CasADi)."""
-    return {name: importlib.import_module(f".{name}", __name__) for name in COMMANDS}
+    return {name: importlib.import_module(f".{name.replace('-', '_')}", __name__) for name in COMMANDS}
 
 
 class OneLineParser(argparse.ArgumentParser):

@@ -154,6 +154,7 @@ VERIFY_ROOMS: dict[str, set[str]] = {
     "sublevel": {"core", "interval", "globally"},  # the global route of the sublevel sets
     "globally": {"core", "interval"},
     "convert": {"core", "interval"},
+    "vnnlib": {"core", "interval", "convert"},
 }
 
 

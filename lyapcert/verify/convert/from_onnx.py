@@ -128,6 +128,25 @@ def from_onnx(
     return tag_source(attach_recheck(fn, check), proto.SerializeToString(), "the serialised ONNX ModelProto")
 
 
+def onnx_runtime(model: Any) -> tuple[Any, str, str, Any]:
+    """ONNX Runtime's session of ``model`` (a path or an ``onnx.ModelProto`` with one input and
+    one output; axes written ``0`` or ``-1`` made symbolic), its input's and output's names, and
+    the numpy type of its input: how the file's own runtime computes it, for checking a
+    counterexample (:func:`lyapcert.verify.vnnlib.proof.verify_onnx`)."""
+    onnx, ort = require("onnx", "onnxruntime", purpose="running an ONNX file with ONNX Runtime")
+    proto = _load(onnx, model)
+    weights = {t.name for t in proto.graph.initializer}
+    inputs = [i for i in proto.graph.input if i.name not in weights]
+    if len(inputs) != 1:
+        raise InvalidInputError(f"from_onnx needs a graph with one input (the state); got {len(inputs)}")
+    elem = inputs[0].type.tensor_type.elem_type
+    if elem not in FLOAT_TYPES:
+        raise InvalidInputError(f"from_onnx: the input {inputs[0].name!r} must be a float tensor; got type {elem}")
+    session = ort.InferenceSession(_dynamic_batch(proto).SerializeToString(), providers=["CPUExecutionProvider"])
+    dtype = FLOAT_TYPES[elem][0] if elem != 16 else np.float32
+    return session, inputs[0].name, _output_name(proto.graph, None), dtype
+
+
 def _load(onnx: Any, model: Any) -> Any:
     if isinstance(model, onnx.ModelProto):
         return model
