@@ -27,10 +27,13 @@ target is ``log(1 + J(x))``, ``J(x) = int_0^inf |x(t)|^2 dt`` along the trajecto
 for the exact ``J``, ``d/dt log(1 + J) = -|x|^2 / (1 + J) < 0``, and its level sets fill the
 region of attraction as the level grows. Stage 1 fits the target plus that decay rate (a
 Zubov-type residual and a hinge on ``Vdot``) on 100000 samples (60000 uniform in the box,
-40000 near the limit cycle); stage 2 shapes the level set ``{W <= 2.8}`` (points with ``J <=
+40000 near the boundary of the simulated region); stage 2 shapes the level set ``{W <= 2.8}`` (points with ``J <=
 16`` below it, with ``J >= 25`` above it) with the hinge on ``Vdot`` where ``W <= 2.8 + 0.09``.
 Float32 Adam, one thread, fixed seeds. The verifier then proves the largest level of the
-float64 network; training and certification times are reported apart.
+float64 network; training and certification times are reported apart. The training is
+:func:`lyapcert.fit_certificate` (``energy="network"``) with the options of :data:`LEARNED_V`,
+which keep this benchmark's level 2.8 (the package's defaults shape a higher level, see
+``docs/verification/fit-certificate.md``).
 
 The peers' figures are theirs, from their papers (as listed in peer-systems.md), on their
 machines and with their verifiers (dReal). This machine has 2 shared cores; the load average is
@@ -49,7 +52,8 @@ import numpy as np
 import torch
 from scipy.linalg import solve_continuous_lyapunov
 
-from lyapcert.verify import certify, from_onnx, from_torch, largest_sublevel
+from lyapcert.given.fit import fit_certificate, verifier_energy
+from lyapcert.verify import certify, from_onnx, largest_sublevel
 
 VDP_BOX = ([-2.5, -3.2], [2.5, 3.2])
 VDP_ROA_AREA = 13.72
@@ -117,142 +121,9 @@ def sampled_check(V: ca.Function, f: ca.Function, rep, m: int = 200_000, seed: i
 
 
 # ------------------------------------------------------------------ the learned V
-def vdp_np(X: np.ndarray) -> np.ndarray:
-    return np.stack([-X[:, 1], X[:, 0] - (1 - X[:, 0] ** 2) * X[:, 1]], -1)
-
-
-def rk4(f, X: np.ndarray, dt: float) -> np.ndarray:
-    k1 = f(X)
-    k2 = f(X + 0.5 * dt * k1)
-    k3 = f(X + 0.5 * dt * k2)
-    k4 = f(X + dt * k3)
-    return X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-
-def cost_to_go(X: np.ndarray, dt: float = 0.01, horizon: float = 40.0, blow: float = 8.0) -> np.ndarray:
-    """``J = int |x(t)|^2 dt`` along the reversed Van der Pol (trapezoid on RK4 steps, the tail by
-    the linearisation's ``x^T P x``); ``inf`` where the trajectory leaves ``|x| <= blow``."""
-    X, J, alive = X.copy(), np.zeros(len(X)), np.ones(len(X), dtype=bool)
-    for _ in range(int(horizon / dt)):
-        Xa = X[alive]
-        Xn = rk4(vdp_np, Xa, dt)
-        q1 = (Xn**2).sum(-1)
-        J[alive] += 0.5 * dt * ((Xa**2).sum(-1) + q1)
-        X[alive] = Xn
-        out = np.zeros(len(X), dtype=bool)
-        out[alive] = q1 > blow**2
-        J[out], alive = np.inf, alive & ~out
-    P = np.array([[1.5, -0.5], [-0.5, 1.0]])
-    J[alive] += np.einsum("ij,jk,ik->i", X[alive], P, X[alive])
-    return J
-
-
-def limit_cycle(dt: float = 0.001) -> np.ndarray:
-    """Points of the Van der Pol limit cycle (the forward system, integrated onto it)."""
-
-    def fwd(X):
-        return np.stack([X[:, 1], -X[:, 0] + (1 - X[:, 0] ** 2) * X[:, 1]], -1)
-
-    X = np.array([[2.0, 0.0]])
-    for _ in range(30000):
-        X = rk4(fwd, X, dt)
-    pts = []
-    for _ in range(6700):
-        X = rk4(fwd, X, dt)
-        pts.append(X[0].copy())
-    return np.array(pts)
-
-
-class LearnedV(torch.nn.Module):
-    """``W(x) = N(x) - N(0)``, ``N`` a 2 x 30 tanh network: what the verifier is given."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.net = torch.nn.Sequential(
-            torch.nn.Linear(2, 30), torch.nn.Tanh(), torch.nn.Linear(30, 30), torch.nn.Tanh(), torch.nn.Linear(30, 1)
-        )
-        self.register_buffer("zero", torch.zeros(1, 2))
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return (self.net(x) - self.net(self.zero))[:, 0]
-
-
-def vdp_torch(x: torch.Tensor) -> torch.Tensor:
-    return torch.stack([-x[:, 1], x[:, 0] - (1 - x[:, 0] ** 2) * x[:, 1]], -1)
-
-
-def v_and_vdot(model: LearnedV, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    x = x.clone().requires_grad_(True)
-    v = model(x)
-    (g,) = torch.autograd.grad(v.sum(), x, create_graph=True)
-    return v, (g * vdp_torch(x)).sum(-1)
-
-
-def train_learned_v(steps1: int, steps2: int, seed: int = 0) -> tuple[LearnedV, dict[str, float]]:
-    """The two training stages of the module docstring; returns the model and the seconds."""
-    t0 = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    cyc = limit_cycle()
-    U = rng.uniform(VDP_BOX[0], VDP_BOX[1], (60000, 2))
-    C = cyc[rng.integers(0, len(cyc), 40000)] + rng.normal(0, 0.08, (40000, 2))
-    X = np.concatenate([U, C])
-    J = cost_to_go(X)
-    t_data = time.perf_counter() - t0
-    torch.manual_seed(seed)
-    model = LearnedV()
-    Xt = torch.tensor(X, dtype=torch.float32)
-    Jc = torch.tensor(np.minimum(J, 25.0), dtype=torch.float32)
-    T = torch.log1p(Jc)
-    t1 = time.perf_counter()
-    _stage1(model, Xt, Jc, T, torch.tensor(J < 25.0), steps1)
-    t2 = time.perf_counter()
-    _stage2(model, Xt, Jc, T, torch.tensor(J <= 16.0), torch.tensor(J >= 25.0), steps2)
-    t3 = time.perf_counter()
-    return model, {"data": t_data, "stage 1": t2 - t1, "stage 2": t3 - t2, "total": t3 - t0}
-
-
-def _stage1(model, X, Jc, T, inside, steps: int) -> None:
-    """Fit ``log(1 + J)`` and its decay rate ``-|x|^2 / (1 + J)`` (residual and hinge)."""
-    Xin, Jin = X[inside], Jc[inside]
-    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps, eta_min=1e-5)
-    for _ in range(steps):
-        i, j = torch.randint(0, len(X), (4096,)), torch.randint(0, len(Xin), (4096,))
-        fit = ((model(X[i]) - T[i]) ** 2).mean()
-        _, vd = v_and_vdot(model, Xin[j])
-        q = (Xin[j] ** 2).sum(-1)
-        rate = -q / (1 + Jin[j])
-        loss = (
-            fit
-            + 0.3 * (((vd - rate) / (q + 0.05)) ** 2).mean()
-            + 3.0 * ((torch.relu(vd - 0.3 * rate) / (q + 0.05)) ** 2).mean()
-        )
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        sched.step()
-
-
-def _stage2(model, X, Jc, T, inner, outer, steps: int, level: float = 2.8, m: float = 0.03) -> None:
-    """Shape ``{W <= level}``: points with small ``J`` below it, large ``J`` above it, ``Vdot``
-    well below 0 where ``W <= level + 3 m``."""
-    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps, eta_min=1e-5)
-    for _ in range(steps):
-        i = torch.randint(0, len(X), (8192,))
-        v, vd = v_and_vdot(model, X[i])
-        q = (X[i] ** 2).sum(-1)
-        loss = 0.1 * ((v - T[i]) ** 2).mean()
-        for sel, gap in ((inner[i], torch.relu(v - (level - m))), (outer[i], torch.relu((level + m) - v))):
-            if sel.any():
-                loss = loss + 10 * (gap[sel] ** 2).mean()
-        rel = (v.detach() <= level + 3 * m) & (q > 0.0025)
-        if rel.any():
-            loss = loss + 30 * ((torch.relu(vd + 0.3 * q / (1 + Jc[i])) / (q + 0.05))[rel] ** 2).mean()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        sched.step()
+#: The learned V's training as this benchmark ran it before it moved into the package
+#: (lyapcert.given, energy="network"): the level shaped at 2.8 between J = 16 and J = 25.
+LEARNED_V = {"energy": "network", "hidden": [30, 30], "j_inner": 16.0, "j_clip": 25.0, "level": 2.8}
 
 
 # ------------------------------------------------------------------ rows
@@ -297,24 +168,21 @@ def run_vdp_quadratic(rows: list[str], tl: float) -> None:
 
 def run_vdp_learned(rows: list[str], tl: float, quick: bool) -> None:
     steps1, steps2 = (3000, 1500) if quick else (8000, 3000)
-    model, secs = train_learned_v(steps1, steps2)
-    t0 = time.perf_counter()
-    V = from_torch(model, 2, name="learned_V", check_box=VDP_BOX, check_points=20000)
-    t_conv = time.perf_counter() - t0
-    rep = largest_sublevel(V, vdp_field(), VDP_BOX, time_limit=tl)
-    train = ", ".join(f"{k} {v:.0f} s" for k, v in secs.items())
+    res = fit_certificate(vdp_field(), VDP_BOX, steps=steps1, shape_steps=steps2, proof={"time_limit": tl}, **LEARNED_V)
+    rep, secs = res.report, res.timings
+    train = ", ".join(f"{k} {secs[k]:.0f} s" for k in ("simulation", "stage 1", "stage 2"))
     rows.append(
         sublevel_row(
-            "VdP, learned 2 x 30 tanh V (lyapcert)",
+            "VdP, learned 2 x 30 tanh V (lyapcert.fit_certificate, energy='network')",
             rep,
-            f"true region 13.72; training {train}; conversion and its check at 20000 points "
-            f"{t_conv:.2f} s; {sampled_check(V, vdp_field(), rep)}; {LYZNET}",
+            f"true region 13.72; training {train}; "
+            f"{sampled_check(verifier_energy(res.energy, *map(np.array, VDP_BOX)), vdp_field(), rep)}; {LYZNET}",
         )
     )
-    rows.append(onnx_row(model, tl))
+    rows.append(onnx_row(res.energy, tl))
 
 
-def onnx_row(model: LearnedV, tl: float) -> str:
+def onnx_row(model: torch.nn.Module, tl: float) -> str:
     """The same learned V saved as ONNX (float32, torch's exporter, as a peer would hand it
     over) and read back with :func:`lyapcert.verify.from_onnx`: the same weights, so the same level."""
     try:
