@@ -356,6 +356,26 @@ def test_cli_audit_certify_writes_certificate(trained_ref, tmp_path, capsys):
     assert code == (1 if data["n_counterexamples"] else 0)
 
 
+def test_cli_audit_certify_takes_the_global_route_and_says_so(trained_ref, tmp_path, capsys):
+    """--certify --global: the global certificate made there is reused by certify, and one line
+    says which route proved what; --no-global-route leaves the box to the engine."""
+    trained_ref.save(tmp_path, figure=False)
+    base = [str(tmp_path), "--budget", "500", "--top-k", "0", "--random-starts", "0", "--certify", "--no-figure"]
+    main_audit([*base, "--global", "--certify-time", "30"])
+    out = capsys.readouterr().out
+    data = json.loads((tmp_path / "certificate.json").read_text())
+    glob = json.loads((tmp_path / "global_certificate.json").read_text())
+    assert glob["proved"], glob["verdict"]  # a default REF: its family's argument proves it
+    assert data["proof_route"] == "global" and data["global_route"]["reused"] is True
+    assert data["model_sha256"] == glob["model_sha256"]
+    assert "certify: certified on D minus B(r_min); route: global" in out
+    main_audit([*base, "--no-global-route", "--certify-time", "3"])
+    out = capsys.readouterr().out
+    data = json.loads((tmp_path / "certificate.json").read_text())
+    assert data["proof_route"] == "engine" and "global_route=False" in data["global_route"]["reason"]
+    assert "; route: engine -- the box branch and bound decided every condition" in out
+
+
 # =============================================================== the box store
 @st.composite
 def box_sets(draw, max_boxes=8):
