@@ -248,9 +248,12 @@ class _Compiler:
     (its index; a copy keeps its source's); ``origin`` records, per value id, the op and its
     operands' value ids, from which the patterns of the module docstring are recognised."""
 
-    def __init__(self, fn: Any, in_pos: list[np.ndarray], out_pos: list[np.ndarray], in_numel: list[int]) -> None:
-        self.fn, self.in_pos, self.out_pos = fn, in_pos, out_pos
-        self.offsets = np.cumsum([0] + in_numel)[:-1]
+    def __init__(
+        self, fn: Any, in_pos: list[np.ndarray], out_pos: list[np.ndarray], in_numel: list[int], parameters: tuple
+    ) -> None:
+        self.fn, self.in_pos, self.out_pos, self.parameters = fn, in_pos, out_pos, parameters
+        # noise symbols: one per entry of the inputs that are not parameters, in input order
+        self.offsets = np.cumsum([0] + [0 if k in parameters else m for k, m in enumerate(in_numel)])[:-1]
         self.prog: list[Instruction] = []
         self.held: dict[int, float] = {}  # register -> constant written to it and not yet read
         self.const_of: dict[int, float] = {}  # register -> constant it currently holds
@@ -332,7 +335,7 @@ class _Compiler:
         None for a constant, which is held (:meth:`_hold`), and for an uncovered op."""
         if name == "OP_INPUT":
             p = int(self.in_pos[ins[0]][ins[1]])
-            return Input(o, ins[0], p, int(1 + self.offsets[ins[0]] + p))
+            return Input(o, ins[0], p, None if ins[0] in self.parameters else int(1 + self.offsets[ins[0]] + p))
         if name == "OP_CONST":
             assert c is not None  # compile() passes the constant of every OP_CONST
             if math.isfinite(c):
@@ -410,10 +413,10 @@ class IntervalResult:
         continuous: one boolean array per output: no discontinuous operation feeding that
             entry is undecided on the box (the entry is a continuous function on the box).
         forms: with affine forms, one ``(Z, r)`` per output: ``Z`` of shape ``(numel_out,
-            1 + n_sym, B)`` (centre, then one coefficient per input entry, whose noise symbol
-            spans the box's half-width), ``r`` of shape ``(numel_out, B)`` the remainder: each
-            entry lies in ``Z[:, 0] + sum_j Z[:, j] eps_j +- r`` for some ``eps`` in
-            ``[-1, 1]^n_sym`` shared by all entries of all outputs; ``None`` otherwise.
+            1 + n_sym, B)`` (centre, then one coefficient per input entry but the
+            parameters', whose noise symbol spans the box's half-width), ``r`` of shape
+            ``(numel_out, B)`` the remainder: each entry lies in ``Z[:, 0] + sum_j Z[:, j]
+            eps_j +- r`` for some ``eps`` in ``[-1, 1]^n_sym`` shared by all entries of all outputs; ``None`` otherwise.
     """
 
     lo: list[np.ndarray]
@@ -436,10 +439,17 @@ class IntervalFunction:
             enclosures. This removes the dependency problem to first order (the bound of ``x
             - x`` is 0, of a network's output its linearisation's range plus a second-order
             remainder). Linear operations (``+ -``, negation, scaling by a constant) keep
-            only the affine form; their interval is its range, taken when a nonlinear
-            operation needs it. Remainders add up in absolute value through every layer of a
-            network (the "wrapping effect"), so the forms loosen faster than linearly with
-            the box width.
+            their plain interval and their form, intersected when a nonlinear operation or an
+            output needs the interval (:class:`~lyapcert.verify.interval.instructions.
+            Registers`), so every interval, outputs included, lies inside the plain
+            evaluation's (the interval operations are inclusion isotone). Remainders add up
+            in absolute value through every layer of a network (the "wrapping effect"), so
+            the forms loosen faster than linearly with the box width; the intervals do not
+            loosen with them.
+
+        parameters: indices of inputs given as a point per box (``lo == hi``, checked): with
+            affine forms they get no noise symbol (their form is the point itself, exact), so
+            e.g. a direction ``u`` of ``casadi.jtimes(V, x, u)`` costs no width in the forms.
 
     Attributes:
         op_counts: how many instructions of each CasADi operation (``OP_...``) ``fn`` has.
@@ -449,8 +459,9 @@ class IntervalFunction:
             message names it (``OP_...``) and lists the covered ones.
     """
 
-    def __init__(self, fn: Any, affine: bool = False) -> None:
+    def __init__(self, fn: Any, affine: bool = False, parameters: tuple[int, ...] = ()) -> None:
         self.affine = bool(affine)
+        self.parameters = tuple(int(k) for k in parameters)
         if not isinstance(fn, ca.Function):
             raise InvalidInputError(f"IntervalFunction needs a casadi.Function, got {type(fn).__name__}")
         if not fn.is_a("SXFunction"):
@@ -462,10 +473,14 @@ class IntervalFunction:
         self.n_in, self.n_out = fn.n_in(), fn.n_out()
         self._in_numel = [int(fn.numel_in(k)) for k in range(self.n_in)]
         self._out_numel = [int(fn.numel_out(k)) for k in range(self.n_out)]
-        self._n_sym = int(sum(self._in_numel))
+        if not all(0 <= k < self.n_in for k in self.parameters):
+            raise InvalidInputError(
+                f"parameters of {fn.name()!r} must be input indices in 0..{self.n_in - 1}; got {self.parameters}"
+            )
+        self._n_sym = int(sum(m for k, m in enumerate(self._in_numel) if k not in self.parameters))
         in_pos = [np.asarray(fn.sparsity_in(k).find(), dtype=int) for k in range(self.n_in)]
         out_pos = [np.asarray(fn.sparsity_out(k).find(), dtype=int) for k in range(self.n_out)]
-        self._program = _Compiler(fn, in_pos, out_pos, self._in_numel).compile()
+        self._program = _Compiler(fn, in_pos, out_pos, self._in_numel, self.parameters).compile()
         self.op_counts: dict[str, int] = self._program.op_counts
 
     def _input_bounds(self, k: int, l: Any, h: Any, B: int | None) -> tuple[np.ndarray, np.ndarray]:
@@ -485,6 +500,11 @@ class IntervalFunction:
             raise InvalidInputError("box bounds must be finite")
         if np.any(l > h):
             raise InvalidInputError("every box needs lo <= hi")
+        if k in self.parameters and np.any(l != h):
+            raise InvalidInputError(
+                f"input {k} of {self.fn.name()!r} is a parameter: it needs lo == hi (a point per box), "
+                f"got widths up to {float(np.max(h - l)):.3g}; pass it as a point, or not as a parameter"
+            )
         return l, h
 
     def _inputs(self, lo: Any, hi: Any) -> tuple[list[np.ndarray], list[np.ndarray], int]:

@@ -8,8 +8,21 @@ class says what one kind of SX instruction does to them: :meth:`Instruction.inte
 interval arithmetic, :meth:`Instruction.affine` with affine forms too (it computes the
 interval, then the form, then keeps their intersection). A *linear* instruction (``+ -``,
 negation, doubling, scaling by a constant: :class:`LinearUnary`, :class:`AddSub`) on bounded
-forms keeps only the form; its interval is the form's range, taken by
-:meth:`Registers.materialise` when a nonlinear instruction needs it.
+forms computes its plain interval from its operands' intervals (cheap: one operation on
+``(B,)`` arrays) and its form, and marks the register *pending*: the form's range (a sum over
+all ``1 + n_sym`` coefficients, the costly part) is intersected with the interval only by
+:meth:`Registers.materialise`, when a nonlinear instruction or an output needs it.
+
+**Never wider than plain intervals.** Every register's interval is the intersection of two
+enclosures of the same real value (the plain interval operation on the operands' intervals,
+and the form's range), so it is an enclosure; and since each interval operation is inclusion
+isotone (a narrower operand gives a result inside the wider one's: the exact operation is, and
+so is rounding to nearest followed by the monotone widenings of
+:mod:`~lyapcert.verify.interval.rounding`; for the libm functions up to the libm's own
+monotonicity), by induction over the program every interval, outputs included, lies inside the
+plain evaluation's. (Before issue 27 a linear instruction kept only the form, whose range can
+be far wider than the plain interval on wide boxes: ``V`` in ``[-1e-271, 1e189]`` against
+``[1e-3, 1.4e5]``.)
 
 Flags: an operation that may leave its domain clears *defined* on the boxes where it may; a
 discontinuous one (comparisons, ``sign``, ``floor``, an undecided ``if_else_zero``) clears
@@ -48,8 +61,9 @@ class Registers:
     """The state of one evaluation: one entry per work register in each of ``lo`` ...
     ``bounded``, the inputs' bounds, and the outputs' buffers.
 
-    ``lo``/``hi`` are None for a register whose interval is not computed yet (a linear
-    instruction's, with affine forms); ``form`` is None for a constant; ``stash`` keeps the
+    ``pending`` is True for a register whose ``lo``/``hi`` (a linear instruction's plain
+    interval, with affine forms) is not yet intersected with its form's range
+    (:meth:`materialise`); ``form`` is None for a constant; ``stash`` keeps the
     branches of selections (see :class:`~lyapcert.verify.interval.selections.IfElseZero`). The
     outputs (``out_lo``, ``out_hi``, ``out_defined``, ``out_continuous``: one ``(numel, B)``
     array per output; ``out_forms``: ``(Z, r)`` per output, or None without affine forms) are
@@ -64,6 +78,7 @@ class Registers:
         "form",
         "radius",
         "bounded",
+        "pending",
         "stash",
         "inputs_lo",
         "inputs_hi",
@@ -94,6 +109,7 @@ class Registers:
         self.form: list = [None] * n_work  # Z of shape (1 + n_sym, B)
         self.radius: list = [0.0] * n_work  # r of shape (B,)
         self.bounded: list = [True] * n_work  # the form is bounded on every box
+        self.pending: list = [False] * n_work  # lo/hi not yet intersected with the form's range
         self.stash: list = [None] * n_slots
         self.inputs_lo, self.inputs_hi = inputs_lo, inputs_hi
         self.out_lo = [np.zeros((m, boxes)) for m in out_numel]
@@ -106,10 +122,14 @@ class Registers:
         self.boxes, self.n_sym = boxes, n_sym
 
     def materialise(self, regs: tuple) -> None:
-        """Give the registers ``regs`` that only hold a form their interval (the form's range)."""
+        """Intersect the interval of each *pending* register of ``regs`` (a linear
+        instruction's plain interval) with its form's range: both enclose the register's value,
+        so their intersection does."""
         for j in regs:
-            if self.lo[j] is None:
-                self.lo[j], self.hi[j] = af.form_range(self.form[j], self.radius[j])
+            if self.pending[j]:
+                lo_a, hi_a = af.form_range(self.form[j], self.radius[j])
+                self.lo[j], self.hi[j] = np.maximum(self.lo[j], lo_a), np.minimum(self.hi[j], hi_a)
+                self.pending[j] = False
 
     def operand_intervals(self, regs: tuple) -> tuple:
         """``(lo_a, hi_a, lo_b, hi_b, ...)`` of the registers ``regs`` (materialised)."""
@@ -124,7 +144,7 @@ class Registers:
 
     def set_constant(self, o: int) -> None:
         """Register ``o`` holds a constant: no form."""
-        self.form[o], self.radius[o], self.bounded[o] = None, 0.0, True
+        self.form[o], self.radius[o], self.bounded[o], self.pending[o] = None, 0.0, True, False
 
     def set_form(self, o: int, Z, r, intersect: bool = True) -> None:
         """Store the form ``(Z, r)`` of register ``o``; with ``intersect``, also narrow its
@@ -141,6 +161,7 @@ class Registers:
             lo_a, hi_a = af.form_range(Z, r)
             self.lo[o] = np.maximum(self.lo[o], lo_a)
             self.hi[o] = np.minimum(self.hi[o], hi_a)
+        self.pending[o] = not intersect
         self.form[o], self.radius[o] = Z, r
 
     def set_interval_form(self, o: int) -> None:
@@ -176,11 +197,13 @@ class Instruction(ABC):
 
 # ---------------------------------------------------------------------------- leaves
 class Input(Instruction):
-    """Entry ``p`` of input ``k``; its noise symbol is row ``symbol`` of a form."""
+    """Entry ``p`` of input ``k``; its noise symbol is row ``symbol`` of a form (``None``: a
+    *parameter*, given as a point per box, whose form is that point with no noise term and no
+    remainder: exact, as the evaluator checks ``lo == hi`` for parameters)."""
 
     __slots__ = ("k", "p", "symbol")
 
-    def __init__(self, out: int, k: int, p: int, symbol: int) -> None:
+    def __init__(self, out: int, k: int, p: int, symbol: int | None) -> None:
         self.out, self.inputs, self.k, self.p, self.symbol = out, (), k, p, symbol
 
     def interval(self, regs: Registers) -> None:
@@ -190,8 +213,11 @@ class Input(Instruction):
 
     def form(self, regs: Registers, pre: tuple) -> None:
         o = self.out
-        regs.form[o], regs.radius[o] = af.input_form(regs.lo[o], regs.hi[o], self.symbol, regs.n_sym, regs.boxes)
-        regs.bounded[o] = True
+        if self.symbol is None:
+            regs.form[o], regs.radius[o] = af.constant_form(regs.lo[o], regs.n_sym, regs.boxes)
+        else:
+            regs.form[o], regs.radius[o] = af.input_form(regs.lo[o], regs.hi[o], self.symbol, regs.n_sym, regs.boxes)
+        regs.bounded[o], regs.pending[o] = True, False
 
 
 class Constant(Instruction):
@@ -229,7 +255,7 @@ class NonFiniteConstant(Instruction):
     def form(self, regs: Registers, pre: tuple) -> None:
         o = self.out
         regs.form[o], regs.radius[o] = af.interval_form(regs.lo[o], regs.hi[o], regs.n_sym, regs.boxes)
-        regs.bounded[o] = False
+        regs.bounded[o], regs.pending[o] = False, False
 
 
 class Copy(Instruction):
@@ -248,7 +274,7 @@ class Copy(Instruction):
         self.interval(regs)
         o, a = self.out, self.inputs[0]
         regs.form[o], regs.radius[o] = regs.form[a], regs.radius[a]
-        regs.bounded[o] = bool(np.all(np.isfinite(regs.radius[o])))
+        regs.bounded[o], regs.pending[o] = bool(np.all(np.isfinite(regs.radius[o]))), False
 
 
 class ZeroOf(Instruction):
@@ -308,10 +334,12 @@ class Arithmetic(Instruction):
     def affine(self, regs: Registers) -> None:
         pre = regs.operand_intervals(self.inputs)  # before: out may be one of the inputs
         self.interval(regs)
-        if all(regs.form[j] is None for j in self.inputs):
-            regs.set_constant(self.out)
-        else:
+        if not all(regs.form[j] is None for j in self.inputs):
             self.form(regs, pre)
+        elif np.all(regs.lo[self.out] == regs.hi[self.out]):
+            regs.set_constant(self.out)  # an exact float: constants' forms use it as it is
+        else:  # constants that were not folded, rounded to an interval: not an exact constant
+            regs.set_interval_form(self.out)
 
 
 class Unary(Arithmetic):
@@ -359,8 +387,9 @@ class Unary(Arithmetic):
 
 
 class LinearUnary(Unary):
-    """A linear map of one operand: its form alone is kept while the operand's is bounded
-    (its interval is the form's range, taken by :meth:`Registers.materialise` when needed)."""
+    """A linear map of one operand: while the operand's form is bounded, its plain interval
+    (from the operand's interval, pending or not) and its form are kept, the register
+    *pending* (:meth:`Registers.materialise` intersects the two when needed)."""
 
     __slots__ = ()
 
@@ -369,9 +398,9 @@ class LinearUnary(Unary):
         if regs.form[a] is None or not regs.bounded[a]:
             super().affine(regs)
             return
-        regs.set_form(o, *self.linear_map(regs.form[a], regs.radius[a]), intersect=False)
-        regs.lo[o] = regs.hi[o] = None
-        regs.defined[o], regs.continuous[o] = regs.defined[a], regs.continuous[a]
+        Z, r = self.linear_map(regs.form[a], regs.radius[a])  # before: out may be the operand
+        self.interval(regs)
+        regs.set_form(o, Z, r, intersect=False)
 
     def form(self, regs: Registers, pre: tuple) -> None:
         a = self.a
@@ -499,7 +528,8 @@ class Binary(Arithmetic):
 
 class AddSub(Binary):
     """``a + b`` (or ``a - b`` if ``f`` is ``i_sub``): while the operands' forms are bounded
-    (one may be a constant) only the form is kept, as for :class:`LinearUnary`."""
+    (one may be a constant) the plain interval and the form are kept, the register pending,
+    as for :class:`LinearUnary`."""
 
     __slots__ = ()
 
@@ -515,10 +545,8 @@ class AddSub(Binary):
             Z, r = af.shifted_form(A[a], R[a], regs.lo[b], subtract, constant_first=False)
         else:
             Z, r = af.sum_form(A[a], R[a], A[b], R[b], subtract)
+        self.interval(regs)  # the plain interval, from the operands' (pending or not)
         regs.set_form(o, Z, r, intersect=False)
-        regs.lo[o] = regs.hi[o] = None
-        D, C = regs.defined, regs.continuous
-        D[o], C[o] = flag_and(D[a], D[b]), flag_and(C[a], C[b])
 
     def form(self, regs: Registers, pre: tuple) -> None:
         regs.set_form(self.out, *af.sum_form(*self.operands(regs, pre), self.f is i_sub))
