@@ -28,6 +28,7 @@ shows a counterexample (:mod:`.proof`).
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from fractions import Fraction
 from itertools import product
@@ -62,7 +63,10 @@ class Row:
     strict: bool
 
     def holds(self, y: Any) -> bool:
-        """Whether the constraint holds at outputs ``y`` (floats, taken exactly)."""
+        """Whether the constraint holds at outputs ``y`` (floats, taken exactly; a NaN or
+        infinite output satisfies nothing)."""
+        if not all(math.isfinite(float(v)) for v in y):
+            return False
         s = self.const + sum((c * Fraction(float(v)) for c, v in zip(self.coeffs, y) if c), Fraction(0))
         return s < 0 if self.strict else s <= 0
 

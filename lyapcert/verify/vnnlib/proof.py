@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
@@ -42,7 +43,12 @@ from .search import SAT, Search
 
 #: The options of :func:`verify_onnx`, each declared once (:mod:`lyapcert.options`).
 VERIFY_ONNX_OPTIONS: tuple[Option, ...] = (
-    Real("timeout", 300.0, above=0, help="wall-time budget in seconds; then the answer is timeout"),
+    Real(
+        "timeout",
+        300.0,
+        above=0,
+        help="wall-time budget in seconds, reading the files included; then the answer is timeout",
+    ),
     Integer("batch", 1024, minimum=1, maximum=10**5, why="memory", help="boxes bounded together (one vectorised pass)"),
     Integer("max_depth", 200, minimum=0, help="bisections of one box before it is left open"),
     Integer("max_frontier", 2_000_000, minimum=1, maximum=10**7, why="memory", help="boxes waiting before giving up"),
@@ -59,7 +65,8 @@ class VnnlibResult:
         status: ``"unsat"``, ``"sat"``, ``"unknown"`` or ``"timeout"``.
         x, y: the counterexample's inputs and (ONNX Runtime's) outputs for ``sat``, else None.
         disjunct: which disjunct of the unsafe set the counterexample lies in (``sat``).
-        seconds: the wall time of the search (after reading the files).
+        seconds: the wall time from the call (reading the files and the ONNX Runtime check
+            included), as ``timeout`` counts it.
         boxes: boxes bounded; open_boxes: boxes left undecided.
         reason: why the answer is what it is, in one line.
     """
@@ -102,6 +109,7 @@ def verify_onnx(model: Any, prop: Any, **options: Any) -> VnnlibResult:
         UnsupportedOnnxError, InvalidInputError, MissingDependencyError: from
             :func:`~lyapcert.verify.from_onnx` (reading and checking the network).
     """
+    start = time.monotonic()
     opt = validate(VERIFY_ONNX_OPTIONS, options, "verify_onnx")
     if isinstance(prop, (str, Path)):
         prop = read_property(prop)
@@ -122,7 +130,7 @@ def verify_onnx(model: Any, prop: Any, **options: Any) -> VnnlibResult:
     members = [[index[r] for r in d.rows] for d in prop.disjuncts]
     bounds = RowBounds(fn, rows)
     witness = _Witness(model, fn, prop)
-    out = Search(bounds, boxes, members, witness, opt).run()
+    out = Search(bounds, boxes, members, witness, opt, start=start).run()
     x = y = None
     if out.witness is not None:
         x, y = tuple(float(v) for v in out.witness[1]), tuple(float(v) for v in out.witness[2])

@@ -49,7 +49,8 @@ class Outcome:
 
 class Search:
     """One branch and bound over the disjuncts ``boxes`` (a list of ``(lo, hi)`` float arrays,
-    outward rounded) whose rows are ``members[d]`` (indices into ``bounds``' rows)."""
+    outward rounded) whose rows are ``members[d]`` (indices into ``bounds``' rows); the time
+    limit ``options["timeout"]`` counts from ``start`` (``time.monotonic()``; default: now)."""
 
     def __init__(
         self,
@@ -58,6 +59,7 @@ class Search:
         members: list[list[int]],
         confirm: Callable[[int, np.ndarray], tuple[np.ndarray, np.ndarray] | None],
         options: dict[str, Any],
+        start: float | None = None,
     ) -> None:
         self.bounds, self.boxes, self.confirm, self.opt = bounds, boxes, confirm, options
         self.M = np.zeros((len(boxes), bounds.K), dtype=bool)
@@ -65,7 +67,7 @@ class Search:
             self.M[d, rows] = True
         self.rng = np.random.default_rng(options["seed"])
         self.evaluated = 0
-        self.start = time.monotonic()
+        self.start = time.monotonic() if start is None else start
         self.deadline = self.start + float(options["timeout"])
 
     def run(self) -> Outcome:

@@ -204,3 +204,17 @@ def test_row_lower_bounds_lie_below_every_sampled_value(seed, act, width, a0, a1
         g = float(row.const) + Y @ np.array([float(a) for a in row.coeffs])
         slack = 1e-9 * (1 + np.abs(Y).sum(axis=2).max(axis=1))  # the float64 sampling's own rounding
         assert ok[k].all() and np.all(L[k] <= g.min(axis=1) + slack)
+
+
+def test_a_network_undefined_on_part_of_the_box_is_never_proved_there():
+    """``y = sqrt(x)`` on ``x in [-1, 0.25]``, unsafe ``y >= 1``: where it is defined, ``y <= 0.5``
+    (the enclosure proves it), but for ``x < 0`` it is NaN (ONNX Runtime and CasADi). A box that
+    holds such points is flagged undefined and never proved, so the answer is unknown, and no
+    NaN output is taken for a counterexample of either row."""
+    x = helper.make_tensor_value_info("x", TensorProto.DOUBLE, ["N", 1])
+    y = helper.make_tensor_value_info("y", TensorProto.DOUBLE, ["N", 1])
+    graph = helper.make_graph([helper.make_node("Sqrt", ["x"], ["y"])], "sqrt", [x], [y])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    for body in ("(assert (>= Y_0 1))", "(assert (<= Y_0 -1))"):
+        res = verify_onnx(model, one_d("(assert (>= X_0 -1)) (assert (<= X_0 0.25))" + body), max_depth=6)
+        assert res.status == "unknown" and res.open_boxes > 0, res
