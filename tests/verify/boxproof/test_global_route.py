@@ -146,3 +146,19 @@ def test_the_route_needs_r_min_positive_which_certify_guarantees(ref4, ref4_glob
     """The implication uses |x| >= r_min > 0 on D minus the ball: r_min = 0 is refused first."""
     with pytest.raises(InvalidInputError):
         certify(ref4.energy, ref4, domain=BOX4, r_min=0.0, global_certificate=ref4_global)
+
+
+def test_a_reused_certificate_does_not_hide_an_energy_patched_afterwards(monkeypatch):
+    """The energy's class patched after the global proof: the same weights (the same hash), the
+    field unmodified, so the route is taken with the reused certificate; the model held to its
+    twin at samples of D must catch it (boxproof/route.py, domain_binding)."""
+    torch.manual_seed(0)
+    model = StableDynamics(make("qf", 2), hidden=(8,))
+    cert = certify_global(model, time_limit=5)
+    assert cert.proved
+    cls = type(model.energy)
+    original = cls._energy
+    monkeypatch.setattr(cls, "_energy", lambda self, x: 2 * original(self, x))
+    rep = certify(model.energy, model, domain=(-np.ones(2), np.ones(2)), global_certificate=cert, max_boxes=100)
+    assert rep.proof_route == "global" and not rep.certified
+    assert rep.verdict.startswith("not certified") and "differ" in " ".join(rep.notes)
