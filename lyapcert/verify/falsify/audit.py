@@ -253,7 +253,8 @@ def _local_searches(st: AuditState) -> None:
         st.ipopts["ipopt.max_wall_time"] = float(opt["local_time_limit"])  # no one solve outlasts the budget
     if st.do_local:
         for name, s in st.grid_scores.items():
-            starts = np.vstack([grid.X[spread_top(grid.X, s, opt["top_k"], grid.start_distance)], rand])
+            crowd = int(st.adaptive_info.get("points", 0))  # the adaptive points crowd the best ones
+            starts = np.vstack([grid.X[spread_top(grid.X, s, opt["top_k"], grid.start_distance, crowd)], rand])
             st.results[name].starts = starts.shape[0]
             left = _share_time(st, left)
             if name == "decrease":

@@ -86,21 +86,23 @@ def random_in_box(lo: np.ndarray, hi: np.ndarray, r_min: float, count: int, rng:
     return np.array(pts[:count]).reshape(-1, lo.size)
 
 
-def spread_top(X: np.ndarray, s: np.ndarray, k: int, min_dist: float) -> np.ndarray:
+def spread_top(X: np.ndarray, s: np.ndarray, k: int, min_dist: float, pool: int = 0) -> np.ndarray:
     """Indices of up to ``k`` highest-scoring rows (finite scores, among the
-    ``max(50 k, 5000)`` best), no two closer than ``min_dist``."""
+    ``max(50 k, 5000) + pool`` best), no two closer than ``min_dist``. ``pool``: more
+    candidates, for points crowded near the best (the adaptive rounds' points)."""
     if k <= 0 or X.shape[0] == 0:
         return np.zeros(0, dtype=int)
     s = np.where(np.isfinite(s), s, -np.inf)
-    order = np.argsort(-s, kind="stable")[: max(50 * k, 5000)]
+    order = np.argsort(-s, kind="stable")[: max(50 * k, 5000) + pool]
+    order = order[np.isfinite(s[order])]
+    eligible = np.ones(order.size, dtype=bool)
     chosen: list[int] = []
-    for i in order:
-        if not np.isfinite(s[i]):
-            break
-        if all(np.linalg.norm(X[i] - X[j]) >= min_dist for j in chosen):
-            chosen.append(int(i))
-            if len(chosen) >= k:
-                break
+    while len(chosen) < k and eligible.any():  # greedy, best first: each pick rules out its neighbours
+        pos = int(np.argmax(eligible))
+        i = int(order[pos])
+        chosen.append(i)
+        eligible &= np.linalg.norm(X[order] - X[i], axis=1) >= min_dist
+        eligible[pos] = False
     return np.array(chosen, dtype=int)
 
 

@@ -52,6 +52,7 @@ def test_a_small_violation_on_a_rippled_hump_is_found_by_the_adaptive_rounds_onl
     new = audit(V, f, domain=box, budget=20_000, adaptive_rounds=8, adaptive_points=2_500, **SEARCH)
     dec = new.results["decrease"]
     assert new.adaptive["points"] == dec.adaptive_points == 8 * 2_500
+    assert dec.starts == 15  # the 10 spread-out worst points, not crowded out by the rounds' clusters
     assert new.coverage["samples"] == old.coverage["samples"] == 40_000  # the same evaluations
     assert dec.n_counterexamples >= 1 and new.found
     P = np.array([k.point for k in dec.counterexamples])
