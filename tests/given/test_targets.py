@@ -1,0 +1,54 @@
+"""The cost-to-go target of lyapcert.given.targets against closed forms."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.linalg import solve_continuous_lyapunov
+
+from lyapcert.given.targets import cost_to_go, default_step, lyapunov_tail
+
+
+def stable_matrix(a: float, b: float, w: float) -> np.ndarray:
+    return np.array([[-a, w], [-w, -b]])
+
+
+@settings(deadline=None, max_examples=10)
+@given(
+    st.floats(0.5, 3.0), st.floats(0.5, 3.0), st.floats(-2.0, 2.0),
+    st.lists(st.floats(-2.0, 2.0), min_size=2, max_size=2).filter(lambda v: np.hypot(*v) > 0.2),
+)  # fmt: skip
+def test_linear_cost_to_go_is_the_lyapunov_quadratic(a, b, w, x0):
+    """For x' = A x, J(x0) = x0^T P x0 with A^T P + P A = -I, up to the trapezoid rule's
+    relative error (2 |lambda| dt)^2 / 12 <= 1.1e-4 here."""
+    A = stable_matrix(a, b, w)
+    P = solve_continuous_lyapunov(A.T, -np.eye(2))
+    X = np.array([x0])
+    J = cost_to_go(lambda Z: Z @ A.T, X, A, dt=0.005, horizon=40.0)
+    expected = float(X[0] @ P @ X[0])
+    assert abs(J[0] - expected) <= 2e-4 * expected
+
+
+def test_the_tail_is_added_at_the_horizon():
+    """x' = -x from (1, 0) for 3 s ends at exp(-3) = 0.05, inside 100 r_tail: J = 1/2 with the
+    tail x^T P x; dropped, J would be (1 - exp(-6)) / 2, 2.5e-3 too small."""
+    A = -np.eye(2)
+    J = cost_to_go(lambda Z: Z @ A.T, np.array([[1.0, 0.0]]), A, dt=0.005, horizon=3.0)
+    assert abs(J[0] - 0.5) <= 1e-5
+
+
+def test_escape_and_the_horizon_count_as_outside():
+    A = np.array([[0.0, -1.0], [1.0, -1.0]])
+    vdp = lambda Z: np.stack([-Z[:, 1], Z[:, 0] - (1 - Z[:, 0] ** 2) * Z[:, 1]], -1)  # noqa: E731
+    J = cost_to_go(vdp, np.array([[0.5, 0.5], [2.5, 0.0], [0.0, 3.2]]), A, horizon=30.0, blow=10.0, j_max=1e3)
+    assert np.isfinite(J[0]) and np.isinf(J[1]) and np.isinf(J[2])
+    # a centre (not attracting): no tail, never settles, counted outside
+    C = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    assert lyapunov_tail(C) is None
+    assert np.isinf(cost_to_go(lambda Z: Z @ C.T, np.array([[1.0, 0.0]]), C, horizon=5.0))[0]
+
+
+def test_a_stiff_linearisation_shortens_the_step():
+    A = np.diag([-1.0, -4000.0])
+    assert default_step(A, 0.01) == 1.0 / 4000.0 and default_step(np.diag([-1.0, -2.0]), 0.01) == 0.01
