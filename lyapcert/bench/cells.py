@@ -427,6 +427,7 @@ def _certify(
         max_boxes=int(s["certify_max_boxes"]),
         seed=seed,
         keep_leaves=False,
+        global_route=False,  # the engine's verdict; the global proof has columns of its own
     )
     row["cert_s"] = time.perf_counter() - t0
     certified, refuted, undecided = CERT_VERDICTS

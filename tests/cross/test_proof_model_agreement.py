@@ -57,7 +57,7 @@ def test_the_float64_field_contradicting_eq9_is_the_verdict(lazy_denominator, mo
 def test_an_unmodified_field_is_certified_by_eq9_without_contradiction(seed):
     m = _model(seed)
     assert binding.field_modifications(m) == []
-    rep = certify(m.energy, m, BOX, max_boxes=5000)
+    rep = certify(m.energy, m, BOX, max_boxes=5000, global_route=False)  # the engine's Eq. 9 route
     assert rep.settings["route_used"] == "eq9" and rep.verdict.startswith("certified"), rep.verdict
     X = torch.rand(512, 2, dtype=torch.float64).numpy() * 2 - 1
     from lyapcert.verify.core.problem import Problem
