@@ -24,7 +24,9 @@ them, in the model's training coordinates. Exit status: 0 when no counterexample
 ``--certify`` then runs the interval branch-and-bound proof (:func:`lyapcert.verify.certify`)
 on the same box minus a ball of radius ``--certify-r-min`` (a fraction of the box diameter,
 default 0.01), prints its report and writes ``certificate.json`` (and, in 2-D,
-``certificate.png``); its counterexamples also make the exit status 1. ``--certify --global``
+``certificate.png``); its counterexamples also make the exit status 1. ``--dask ADDRESS``
+evaluates its boxes on the workers of that Dask scheduler (:mod:`lyapcert.verify.boxproof.distributed`:
+the same verdict as without it). ``--certify --global``
 then proves global asymptotic stability on all of ``R^n`` (:func:`lyapcert.verify.certify_global`),
 prints the obligations and writes ``global_certificate.json``; a refuted obligation makes the
 exit status 1. For lyapcert's projected field, ``--certify`` first tries that global proof
@@ -50,6 +52,7 @@ from ..options import by_name
 from ..run import Run, RunInfo
 from ..run.folder import demonstrations_of, domain_from_info, read_demonstrations, run_folder
 from ..verify import audit, certify, certify_global
+from ..verify.boxproof.distributed import connect
 from ..verify.boxproof.options import CERTIFY_OPTIONS
 from ..verify.core.norms import scaled_diameter
 from ..verify.falsify.options import AUDIT_OPTIONS
@@ -136,14 +139,26 @@ def configure(p: argparse.ArgumentParser) -> None:
         metavar="FRACTION",
         help="radius of the ball excluded by --certify, as a fraction of the box diameter",
     )
-    add_declared(p, "--certify-max-boxes", CERTIFY["max_boxes"], help="box evaluations allowed to --certify")
+    add_declared(
+        p, "--certify-max-boxes", CERTIFY["max_boxes"], help="box evaluations allowed to --certify (default: no count)"
+    )
     add_declared(p, "--certify-time", CERTIFY["time_limit"], metavar="SECONDS", help="time allowed to --certify")
+    add_declared(
+        p, "--certify-memory", CERTIFY["memory_limit"], metavar="MB", help="megabytes of boxes --certify may hold"
+    )
     add_declared(
         p,
         "--no-global-route",
         CERTIFY["global_route"],
         help="with --certify, the box engine alone decides (by default a proved global certificate of "
         "lyapcert's projected field certifies the box: lyapcert.verify.boxproof.route)",
+    )
+    p.add_argument(
+        "--dask",
+        default=None,
+        metavar="ADDRESS",
+        help="with --certify, evaluate the boxes on the workers of a Dask scheduler, e.g. tcp://host:8786 "
+        "(the verdict of the run without it)",
     )
 
 
@@ -207,12 +222,38 @@ def _check_sizes(args: argparse.Namespace, lo: np.ndarray, hi: np.ndarray, dim: 
             )
 
 
+def _box_certificate(args: argparse.Namespace, model: Any, lo: np.ndarray, hi: np.ndarray, glob: Any = None) -> Any:
+    """``--certify``: :func:`lyapcert.verify.certify` on the box, on the Dask scheduler ``--dask`` if given."""
+    r_min = scaled_diameter(lo, hi, args.certify_r_min)
+    client = connect(args.dask) if args.dask else None
+    try:
+        return certify(
+            model.energy,
+            model,
+            domain=(lo, hi),
+            r_min=r_min,
+            max_boxes=args.certify_max_boxes,
+            time_limit=args.certify_time,
+            memory_limit=args.certify_memory,
+            client=client,
+            global_route=args.global_route,
+            global_certificate=glob if args.global_route else None,
+        )
+    finally:
+        if client is not None:
+            client.close()
+
+
 def run(args: argparse.Namespace) -> int:
     """Handler of ``lyapcert audit``; returns the exit status."""
     use_file_backend(args)
     formats = figure_formats(args)
     if args.global_proof and not args.certify:
         raise InvalidInputError("--global needs --certify (lyapcert audit RUN --certify --global)")
+    if args.dask and not args.certify:
+        raise InvalidInputError(
+            "--dask distributes the box proof and needs --certify (lyapcert audit RUN --certify --dask ADDR)"
+        )
     if args.data_units and args.box is None:
         raise InvalidInputError(
             "--data-units says what units --box is in, and no --box was given "
@@ -261,17 +302,7 @@ def run(args: argparse.Namespace) -> int:
     found = report.found
     glob = certify_global(model, time_limit=args.certify_time) if args.global_proof else None  # reused by certify
     if args.certify:
-        r_min = scaled_diameter(np.asarray(lo, float), np.asarray(hi, float), args.certify_r_min)
-        cert = certify(
-            model.energy,
-            model,
-            domain=(lo, hi),
-            r_min=r_min,
-            max_boxes=args.certify_max_boxes,
-            time_limit=args.certify_time,
-            global_route=args.global_route,
-            global_certificate=glob if args.global_route else None,
-        )
+        cert = _box_certificate(args, model, np.asarray(lo, float), np.asarray(hi, float), glob)
         cert.notes.append(f"domain: {rule}; r_min = {args.certify_r_min:g} x box diameter")
         print()
         print(cert.to_text())

@@ -6,16 +6,32 @@ from __future__ import annotations
 from typing import Any
 
 from ...options import Choice, Flag, Integer, Option, Real, defaults, seed_option, validate
+from ..core.branching import SPLIT_RULES
 
 ROUTES = ("auto", "eq9", "direct")
-SPLITS = ("widest", "relative")
+#: ``memory_limit``'s default (MB): the leaves and the queue of boxes certify may hold
+#: (:func:`~lyapcert.verify.core.boxes.held_bytes`), about 5 million boxes in 8-D.
+MEMORY_LIMIT_MB = 2048
+SPLITS = SPLIT_RULES
 _TRISTATE = (True, False, "auto")
 #: The options of :func:`~lyapcert.verify.certify`, each declared once (:mod:`lyapcert.options`; ``r_min``, a
 #: parameter of its own, is :data:`~lyapcert.verify.core.excluded_ball.R_MIN`).
 CERTIFY_OPTIONS: tuple[Option, ...] = (
-    Integer("max_boxes", 200_000, minimum=1, help="box evaluations before the remaining boxes are left undecided"),
+    Integer(
+        "max_boxes",
+        None,
+        minimum=1,
+        optional=True,
+        help="box evaluations before the remaining boxes are left undecided (None: no count, time and memory decide)",
+    ),
     Integer("max_depth", 60, minimum=0, help="bisections of one box before it is left undecided"),
     Real("time_limit", 120.0, above=0, help="wall-time budget in seconds (checked between batches)"),
+    Integer(
+        "memory_limit",
+        MEMORY_LIMIT_MB,
+        minimum=1,
+        help="megabytes the boxes held (leaves and queue) may take before the rest are left undecided",
+    ),
     Integer("samples_per_box", 3, minimum=0, help="points re-checked in an unproved box (its centre plus random ones)"),
     seed_option(),
     Integer("batch", 1024, minimum=1, help="boxes evaluated together (one vectorised interval pass)"),

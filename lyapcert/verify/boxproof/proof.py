@@ -142,10 +142,11 @@ from ..core.preconditions import (
 )
 from ..core.problem import Guard, Problem, faithful_sx
 from ..core.report_base import binding
+from .distributed import DistributedBranchAndBound
 from .options import check_options
 from .report import STATUS, VERDICT_CERTIFIED, CertificateReport, OpenBox
 from .route import global_route_report
-from .search import EXCLUDED, PROVED, UNDECIDED, BranchAndBound, SearchResult, SearchSpec
+from .search import EXCLUDED, PROVED, UNDECIDED, BranchAndBound, SearchResult, SearchSpec, budget_note
 
 #: ``second_order="auto"`` is on up to this dimension, for an ill-conditioned quadratic ``V`` or
 #: ``Vdot`` (a constant Hessian whose eigenvalues' magnitudes span more than this ratio).
@@ -168,6 +169,7 @@ def certify(
     r_min: float | None = None,
     *,
     global_certificate: Any = None,
+    client: Any = None,
     **options: Any,
 ) -> CertificateReport:
     """Prove ``V > 0`` and ``Vdot < 0`` on ``domain`` minus the ball ``|x| < r_min``.
@@ -185,11 +187,15 @@ def certify(
             diameter, as the audit).
         global_certificate: a :class:`~lyapcert.verify.GlobalCertificate` of the same weights to
             reuse on the global route (checked: hash, obligations, guard); default: made here.
+        client: a ``dask.distributed.Client``: the boxes are evaluated on its workers, with the
+            result of the run without it (:mod:`~lyapcert.verify.boxproof.distributed`).
 
     Options (keyword):
-        max_boxes (200000): box evaluations before the remaining boxes are left undecided.
+        time_limit (120 s): wall-time budget (checked between batches): the rule that stops a search.
+        memory_limit (2048 MB): the boxes held (leaves and queue, :func:`~lyapcert.verify.core.boxes.
+            held_bytes`) may take this much before the rest are left undecided: the guard.
+        max_boxes (None): box evaluations before the remaining boxes are left undecided (None: no count).
         max_depth (60): bisections of one box before it is left undecided.
-        time_limit (120 s): wall-time budget (checked between batches).
         samples_per_box (3): points re-checked in an unproved box (its centre plus random ones).
         seed (0): of the random samples; batch (1024): boxes evaluated together (one interval pass).
         route ("auto" | "eq9" | "direct"): how ``Vdot < 0`` is proved (module docstring);
@@ -202,8 +208,9 @@ def certify(
             boxes (one batch instead of ~log2(256) nearly empty ones).
         smooth_softplus (True): bound ``V`` rewritten by :func:`~lyapcert.verify.interval.smooth_softplus`
             (the same function, a smooth derivative); without it a REF gradient stays loose along curves.
-        split ("widest" | "relative"): bisect the widest side, in absolute units or relative
-            to the domain's sides.
+        split ("widest" | "relative" | "smear"): bisect the widest side, in absolute units or relative
+            to the domain's sides, or the side where the open condition's function varies most
+            (:mod:`~lyapcert.verify.core.branching`).
         max_report (20): open boxes and counterexamples listed in the report (all are counted).
         keep_leaves (True): keep every leaf box in the report (for plots and JSON).
         second_order ("auto" | True | False): also use the second-order form (module docstring) on the
@@ -229,7 +236,10 @@ def certify(
     bounders = _interval_functions(inputs, plan)
     timings["setup"] = time.perf_counter() - t_start
     spec, grid = _search_setup(inputs, plan, bounders)
-    result = BranchAndBound(spec, timings).run(grid, t_start)
+    if client is None:
+        result = BranchAndBound(spec, timings).run(grid, t_start)
+    else:  # the same batches on the workers of a Dask cluster, the same result (boxproof/distributed.py)
+        result = DistributedBranchAndBound(spec, timings, client, inputs.notes).run(grid, t_start)
     _bind(inputs, plan, result, timings)
     return _report(inputs, plan, result, t_start, timings)
 
@@ -462,6 +472,8 @@ def _search_setup(inputs: _Inputs, plan: _Plan, bounders: Bounders) -> tuple[Sea
         samples_per_box=opt["samples_per_box"],
         batch=opt["batch"],
         seed=opt["seed"],
+        split=opt["split"],
+        memory_limit=opt["memory_limit"],
     )
     grid = Boxes.grid(inputs.lo, inputs.hi, opt["initial_boxes"], len(plan.conditions), scale)
     return spec, grid
@@ -487,10 +499,7 @@ def _report(
         verdict = f"not certified: the target is not an equilibrium ({inputs.equilibrium.evidence})"
     notes = inputs.notes
     if res.stop_reason:
-        notes.append(
-            f"the {'box' if res.stop_reason == 'boxes' else 'time'} budget ran out "
-            f"({opt['max_boxes']} boxes, {opt['time_limit']:g} s)"
-        )
+        notes.append(budget_note(res.stop_reason, opt))
     settings = dict(opt)
     settings.update(
         route_used=plan.route,

@@ -12,8 +12,9 @@ The verdict is exactly one of
 **Files.** :meth:`CertificateReport.save` writes ``certificate.json``. Its leaf boxes (kept for
 the figure and :meth:`~CertificateReport.proved_boxes_containing`) are written inline up to
 :data:`INLINE_LEAVES` of them; beyond that into the binary sidecar ``certificate.leaves.npz``
-(float64 ``lo``/``hi``, int8 ``status``, int16 ``depth``, bool ``proved``; compressed), whose
-SHA-256 the JSON records and :meth:`~CertificateReport.load` checks: a sidecar that is not the
+(``lo``/``hi`` as the leaves' bisection paths from the domain, one or two bytes per axis, or as
+float64 where a leaf is not a bisection of it; int8 ``status``, int16 ``depth``, bool ``proved``;
+compressed), whose SHA-256 the JSON records and :meth:`~CertificateReport.load` checks: a sidecar that is not the
 one the JSON was written with is refused. (Every leaf in JSON made a 4-D certificate 20 MB.)
 """
 
@@ -30,6 +31,7 @@ import numpy as np
 
 from ... import atomic
 from ...errors import InvalidInputError, ModelFileError, UnknownNameError
+from ..core.boxes import boxes_from_paths, path_codes
 from ..core.plot import plot_certificate
 from ..core.report_base import Record, Report, box_text, not_stored, numbers, record, records
 
@@ -51,16 +53,35 @@ def sidecar_path(json_path: str | Path) -> Path:
     return json_path.with_name(json_path.stem + SIDECAR_SUFFIX)
 
 
-def leaves_npz(leaves: dict[str, Any]) -> bytes:
-    """The sidecar's bytes: :data:`LEAF_ARRAYS` of ``leaves``, compressed ``.npz``."""
+def sidecar_arrays(leaves: dict[str, Any], domain: tuple[Any, Any] | None = None) -> dict[str, np.ndarray]:
+    """What the sidecar stores of ``leaves``: :data:`LEAF_ARRAYS`, except that with the ``domain``
+    ``(lo, hi)`` the corners are stored as ``paths``, their bisection codes
+    (:func:`~lyapcert.verify.core.boxes.path_codes`: 1 or 2 bytes per axis instead of 16, exact),
+    when every leaf is a box the bisections of the domain make."""
+    arrays: dict[str, np.ndarray] = {k: np.ascontiguousarray(leaves[k], dtype=t) for k, t in LEAF_ARRAYS.items()}
+    if domain is not None:
+        codes = path_codes(arrays["lo"], arrays["hi"], np.asarray(domain[0], float), np.asarray(domain[1], float))
+        if codes is not None:
+            del arrays["lo"], arrays["hi"]
+            arrays["paths"] = codes
+    return arrays
+
+
+def leaves_npz(leaves: dict[str, Any], domain: tuple[Any, Any] | None = None) -> bytes:
+    """The sidecar's bytes: :func:`sidecar_arrays` of ``leaves``, compressed ``.npz``."""
+    return npz_bytes(sidecar_arrays(leaves, domain))
+
+
+def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """``arrays`` as the bytes of a compressed ``.npz``."""
     buffer = io.BytesIO()
     # dict[str, Any]: np.savez_compressed types its **arrays as it types its allow_pickle: bool
-    arrays: dict[str, Any] = {k: np.ascontiguousarray(leaves[k], dtype=t) for k, t in LEAF_ARRAYS.items()}
-    np.savez_compressed(buffer, **arrays)
+    kept: dict[str, Any] = arrays
+    np.savez_compressed(buffer, **kept)
     return buffer.getvalue()
 
 
-def read_sidecar(path: Path, sha256: str, fix: str) -> dict[str, np.ndarray]:
+def read_sidecar(path: Path, sha256: str, fix: str, domain: tuple[Any, Any] | None = None) -> dict[str, np.ndarray]:
     """The leaves stored in the sidecar ``path``, refused unless its bytes hash to ``sha256``.
 
     Raises:
@@ -79,7 +100,16 @@ def read_sidecar(path: Path, sha256: str, fix: str) -> dict[str, np.ndarray]:
         )
     try:
         with np.load(io.BytesIO(raw), allow_pickle=False) as z:
-            leaves: dict[str, np.ndarray] = {k: np.asarray(z[k], dtype=t) for k, t in LEAF_ARRAYS.items()}
+            corners = ("lo", "hi") if "paths" in z.files else ()  # stored as bisection paths of the domain
+            leaves: dict[str, np.ndarray] = {
+                k: np.asarray(z[k], dtype=t) for k, t in LEAF_ARRAYS.items() if k not in corners
+            }
+            if corners:
+                if domain is None:
+                    raise ValueError("the domain is needed to read leaves stored as paths")
+                leaves["lo"], leaves["hi"] = boxes_from_paths(
+                    np.asarray(z["paths"]), np.asarray(domain[0], float), np.asarray(domain[1], float)
+                )
     except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
         raise ModelFileError(
             f"{path} does not hold the certificate's leaf arrays ({type(exc).__name__}); {fix}"
@@ -292,7 +322,9 @@ class CertificateReport(Report):
                         "CertificateReport.load(path), which reads both files"
                     )
                 path = Path(folder) / Path(str(ref["sidecar"])).name
-                report.leaves = read_sidecar(path, ref.get("sha256", ""), "re-run lyapcert audit RUN_DIR --certify")
+                report.leaves = read_sidecar(
+                    path, ref.get("sha256", ""), "re-run lyapcert audit RUN_DIR --certify", (report.lo, report.hi)
+                )
                 n, c = report.dim, len(report.conditions)
                 report.leaves["lo"] = report.leaves["lo"].reshape(-1, n)
                 report.leaves["hi"] = report.leaves["hi"].reshape(-1, n)
@@ -330,14 +362,15 @@ class CertificateReport(Report):
             written = super().save_json(path, leaves=bool(leaves), **json_options)
             sidecar.unlink(missing_ok=True)
             return written
-        data = leaves_npz(kept)
+        arrays = sidecar_arrays(kept, (self.lo, self.hi))
+        data = npz_bytes(arrays)
         atomic.write_bytes(sidecar, data)  # first: the JSON below names its hash
         d = self.to_json(leaves=False, **json_options)
         d["leaves"] = {
             "sidecar": sidecar.name,
             "sha256": hashlib.sha256(data).hexdigest(),
             "count": int(len(kept["status"])),
-            "arrays": {k: np.dtype(t).name for k, t in LEAF_ARRAYS.items()},
+            "arrays": {k: a.dtype.name for k, a in arrays.items()},
         }
         return atomic.write_json(path, d, indent=self.JSON_INDENT)
 

@@ -19,6 +19,7 @@ from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
+from .branching import widest_axes
 from .norms import box_far_norm, half_widths, midpoints
 
 
@@ -54,8 +55,7 @@ class BoxRows(Rows):
 
     def widest_axes(self, scale: np.ndarray | None = None) -> np.ndarray:
         """Per box, the axis of its widest side (widths divided by ``scale`` when given)."""
-        w = half_widths(self.lo, self.hi)
-        return np.argmax(w if scale is None else w / scale, axis=1)
+        return widest_axes(self.lo, self.hi, scale)
 
     def bisect(self: B, axes: np.ndarray | None = None) -> B:
         """Box ``i`` cut at the midpoint of its side ``axes[i]`` (default: its widest side): the
@@ -139,6 +139,12 @@ class Boxes(BoxRows):
         relative margin of 1e-9 against its rounding."""
         return box_far_norm(self.lo, self.hi) < r
 
+    @classmethod
+    def row_bytes(cls, n: int, n_conditions: int) -> int:
+        """Bytes one box of ``R^n`` with ``n_conditions`` conditions holds in its arrays (corners
+        ``2 x 8n``, depth 2, ``proved`` and ``routes`` one each per condition, three float64 bounds)."""
+        return 16 * n + 2 + 2 * n_conditions + 24
+
     def contain_origin(self) -> np.ndarray:
         return np.all((self.lo <= 0) & (self.hi >= 0), axis=1)
 
@@ -148,6 +154,19 @@ class Boxes(BoxRows):
         newly = ok & ~self.proved[rows, k]
         self.routes[rows[newly], k] = np.broadcast_to(route, ok.shape)[newly]
         self.proved[rows, k] |= ok
+
+
+#: Bytes a search holds per box besides its :meth:`Boxes.row_bytes`: the second copy
+#: :meth:`Leaves.collect` makes of every row, the leaf's status (1) and reason (a reference, 8)
+#: and the report's per-leaf volume and masks (about 24).
+HELD_OVERHEAD = 33
+
+
+def held_bytes(rows: int, n: int, n_conditions: int) -> int:
+    """What a search holding ``rows`` boxes of ``R^n`` (leaves and queue) takes by the time
+    its report is assembled: each row's arrays twice (:meth:`Leaves.collect` concatenates
+    them) plus :data:`HELD_OVERHEAD` bytes."""
+    return rows * (2 * Boxes.row_bytes(n, n_conditions) + HELD_OVERHEAD)
 
 
 class BoxQueue:
@@ -184,10 +203,12 @@ class Leaves:
 
     def __init__(self) -> None:
         self._parts: list[tuple[Boxes, int, str]] = []
+        self.size = 0
 
     def add(self, boxes: Boxes, status: int, reason: str = "") -> None:
         if len(boxes):
             self._parts.append((boxes, status, reason))
+            self.size += len(boxes)
 
     def collect(self) -> tuple[Boxes, np.ndarray, list[str]]:
         """``(boxes, status, reasons)``: every leaf in the order added (at least one)."""
@@ -195,3 +216,70 @@ class Leaves:
         status = np.concatenate([np.full(len(b), s, dtype=np.int8) for b, s, _ in self._parts])
         reasons = [r for b, _, r in self._parts for _ in range(len(b))]
         return boxes, status, reasons
+
+
+# ------------------------------------------------------------------ leaves stored as bisection paths
+#: Most cuts along one axis a path code holds (a ``uint64``: a leading 1 bit, then one bit per cut).
+MAX_PATH_DEPTH = 63
+
+
+def path_codes(lo: np.ndarray, hi: np.ndarray, dom_lo: np.ndarray, dom_hi: np.ndarray) -> np.ndarray | None:
+    """The leaves ``[lo, hi]`` (``(L, n)``) as their bisection paths from the domain ``[dom_lo,
+    dom_hi]``, or ``None`` where some leaf is not a box the bisections make.
+
+    Along each axis a leaf of the search is the domain's side cut ``d`` times at the midpoint
+    (:meth:`BoxRows.bisect` cuts one side at :func:`~lyapcert.verify.core.norms.midpoints`, the
+    others untouched), keeping the lower or the upper half each time: code ``2^d + k``, ``k``'s
+    bits the halves kept (1: upper), first cut first, so ``k`` is the leaf's position among the
+    ``2^d`` slices of the side. ``d`` and ``k`` are read off the widths in float64, then every
+    leaf is replayed (:func:`boxes_from_paths`, the same float64 operations as the search) and
+    compared with its corners bit for bit: a code is returned only when it gives back exactly
+    these boxes. The codes take the smallest unsigned dtype that holds them (``uint8`` up to 7
+    cuts per axis)."""
+    L, n = lo.shape
+    if L == 0:
+        return np.zeros((0, n), dtype=np.uint8)
+    dom_lo, dom_hi = np.asarray(dom_lo, dtype=float), np.asarray(dom_hi, dtype=float)
+    with np.errstate(all="ignore"):
+        w = half_widths(lo, hi)
+        d = np.rint(np.log2(half_widths(dom_lo, dom_hi) / w))
+        k = np.rint((0.5 * lo - 0.5 * dom_lo) / w)
+    if not (np.all(np.isfinite(d) & np.isfinite(k)) and np.all((d >= 0) & (d <= MAX_PATH_DEPTH) & (k >= 0))):
+        return None
+    d, k = d.astype(np.uint64), k.astype(np.uint64)
+    if np.any(k >> d):  # k < 2^d
+        return None
+    code = (np.uint64(1) << d) | k
+    back_lo, back_hi = boxes_from_paths(code, dom_lo, dom_hi)
+    if not (np.array_equal(back_lo, lo) and np.array_equal(back_hi, hi)):
+        return None
+    bits = int(code.max()).bit_length()
+    dtype = next(t for t in (np.uint8, np.uint16, np.uint32, np.uint64) if bits <= 8 * np.dtype(t).itemsize)
+    return code.astype(dtype)
+
+
+def boxes_from_paths(code: np.ndarray, dom_lo: np.ndarray, dom_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The corners ``(lo, hi)`` of the leaves whose :func:`path_codes` are ``code``: each side of
+    the domain cut at :func:`~lyapcert.verify.core.norms.midpoints` as the code says, axis by
+    axis (the cuts along one axis do not depend on the others)."""
+    code = np.asarray(code).astype(np.uint64)
+    L, n = code.shape
+    lo = np.empty((L, n))
+    hi = np.empty((L, n))
+    for j in range(n):
+        c = code[:, j]
+        depth = np.zeros(L, dtype=np.int64)
+        for d in range(1, int(c.max(initial=1)).bit_length()):
+            depth[(c >> np.uint64(d)) > 0] = d
+        order = np.argsort(-depth, kind="stable")  # the deepest first: the cuts of step t are a prefix
+        c, depth = c[order], depth[order]
+        a = np.full(L, float(dom_lo[j]))
+        b = np.full(L, float(dom_hi[j]))
+        for t in range(int(depth.max(initial=0))):
+            m = int(np.count_nonzero(depth > t))
+            upper = ((c[:m] >> (depth[:m] - 1 - t).astype(np.uint64)) & np.uint64(1)).astype(bool)
+            mid = midpoints(a[:m], b[:m])
+            a[:m] = np.where(upper, mid, a[:m])
+            b[:m] = np.where(upper, b[:m], mid)
+        lo[order, j], hi[order, j] = a, b
+    return lo, hi
