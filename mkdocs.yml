@@ -106,12 +106,15 @@ nav:
       - Certify (proof on a box): verification/certify.md
       - Global proof: verification/global.md
       - Regions of attraction: verification/regions-of-attraction.md
+      - Certificates for a given system: verification/fit-certificate.md
+      - Given systems (the peers' benchmarks): verification/given-systems.md
       - Export (C, ONNX, CasADi): verification/export.md
   - Command line: cli.md
   - Benchmarks and results:
       - benchmarks/index.md
       - Tables I-III and audits: benchmarks/tables.md
       - Speed: benchmarks/speed.md
+      - Proofs against dimension: benchmarks/dimension.md
       - Why the defaults: benchmarks/defaults.md
   - Departures from the paper: paper.md
   - Notebooks:

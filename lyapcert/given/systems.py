@@ -95,7 +95,8 @@ class GivenSystem:
         stiff: explicit integrators need steps far below the time scale of interest
             (:mod:`lyapcert.given.truth` integrates such a system implicitly).
         settle_radius: a trajectory within this distance of the origin counts as converged in
-            :mod:`lyapcert.given.truth` (far inside the linearisation's region, see there).
+            :mod:`lyapcert.given.truth`: a ball far inside a region known to be attracted (the
+            linearisation's; ``poly_1``: the analytic ``|x|^2 < 7.46``, see its note).
         escape: ``(X) -> bool array``: states proved outside the region of attraction (a
             trajectory reaching one never converges; the argument is in the system's note);
             ``None``: no such set is used.
@@ -413,9 +414,15 @@ def _fossil_systems() -> tuple[GivenSystem, GivenSystem]:
                     "fossil's experiments/benchmarks/models.py, class Poly1",
                 ),
             ),
-            note="the domain [-3, 3]^3 holds the analytic level's ball (radius 2.732); fossil verifies on [-1, 1]^3",
+            note=(
+                "the domain [-3, 3]^3 holds the analytic level's ball (radius 2.732); fossil verifies on [-1, 1]^3; "
+                "x1' = -x1^3 decays only like 1/sqrt(2t), so a trajectory counts as converged in the ball of "
+                "radius 0.1 (invariant and attracted to the origin by the analytic argument, V = |x|^2 decreasing "
+                "off the origin for |x|^2 < 7.46)"
+            ),
         ),
         quadratic="identity",
+        settle_radius=0.1,
     )
     hi4 = GivenSystem(
         name="hi_ord_4",

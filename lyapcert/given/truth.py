@@ -7,9 +7,10 @@ numpy twin, ``GivenSystem.field_numpy``).
 
 **Integration.** :func:`simulate` integrates many points at once with the Dormand-Prince 5(4)
 pair (the tableau of ``scipy``'s RK45), each point with its own step, accepted when the
-embedded error estimate's RMS norm, scaled by ``atol + rtol |x|``, is at most 1; a stiff system
-(``GivenSystem.stiff``, e.g. ``hi_ord_4`` with eigenvalues from -0.31 to -3979) is integrated
-point by point with ``scipy``'s implicit Radau and the exact Jacobian. A point is
+embedded error estimate's RMS norm, scaled by ``atol + rtol |x|``, is at most 1; a few points of
+a stiff system (``GivenSystem.stiff``, e.g. ``hi_ord_4`` with eigenvalues from -0.31 to -3979)
+are integrated one by one with ``scipy``'s implicit Radau and the exact Jacobian, many with the
+explicit pair at its stability limit (:func:`simulate`). A point is
 
 * ``CONVERGED`` once its trajectory is within ``settle_radius`` of the origin (chosen per system
   far inside the linearisation's own region; e.g. ``1e-3`` where the nonlinear terms of Van der
@@ -177,17 +178,25 @@ def simulate(
     rtol: float = 1e-9,
     atol: float = 1e-12,
     max_steps: int = 200_000,
+    method: str = "auto",
 ) -> Simulation:
     """Integrate every row of ``X`` until it settles, escapes or reaches ``t_max`` (module
-    docstring); the stiff systems point by point (Radau), the others all at once (Dormand-Prince
-    5(4)) with at most ``max_steps`` steps."""
+    docstring), all at once (Dormand-Prince 5(4)) with at most ``max_steps`` steps (a million
+    for a stiff system), or row by row (Radau).
+
+    ``method``: ``"explicit"`` (all rows at once), ``"radau"`` (row by row, implicit, with the
+    exact Jacobian) or ``"auto"``: Radau for a stiff system and at most 8 rows, the explicit
+    pair otherwise (on a stiff system its step control settles at the stability limit, about
+    ``3 / |lambda_max|``: slow, but all rows at once beat Radau's ~5 s per row at ``rtol 1e-10``)."""
     system = get(system)
     X = np.asarray(X, dtype=float)
     if X.ndim != 2 or X.shape[1] != system.dim:
         raise InvalidInputError(f"simulate takes points of shape (N, {system.dim}) for {system.name}; got {X.shape}")
-    if system.stiff:
+    if method not in ("auto", "explicit", "radau"):
+        raise InvalidInputError(f"simulate: unknown method {method!r}; expected 'auto', 'explicit' or 'radau'")
+    if method == "radau" or (method == "auto" and system.stiff and len(X) <= 8):
         return _implicit(system, X, t_max, max(rtol, 1e-10), atol)
-    return _explicit(system, X, t_max, rtol, atol, max_steps)
+    return _explicit(system, X, t_max, rtol, atol, max_steps if not system.stiff else max(max_steps, 1_000_000))
 
 
 # ------------------------------------------------------------------ the true region on a grid
@@ -333,20 +342,10 @@ def cycle_area(mu: float, lo: Any = None, hi: Any = None, n_points: int = 200_00
 
 # ------------------------------------------------------------------ the check of a certified set
 def energy_numpy(energy: Any, dim: int) -> Any:
-    """``X (N, n) -> V (N,)`` in float64 for a ``casadi.Function`` (its first output), a lyapcert
-    energy (``to_casadi``), a torch module (a float64 copy) or a numpy callable."""
+    """``X (N, n) -> V (N,)`` in float64 for a ``casadi.Function`` (its first output), a torch
+    module (a float64 copy: a lyapcert energy is evaluated in torch, not by the CasADi twin the
+    verifier used), an object with ``to_casadi`` or a numpy callable."""
     import casadi as ca
-
-    if isinstance(energy, ca.Function) or hasattr(energy, "to_casadi"):
-        if not isinstance(energy, ca.Function):
-            x = ca.SX.sym("x", dim)
-            energy = ca.Function("V", [x], [energy.to_casadi(x)])
-
-        def by_casadi(X: np.ndarray) -> np.ndarray:
-            return np.asarray(energy.map(len(X))(np.asarray(X, dtype=float).T)[0] if energy.n_out() > 1
-                              else energy.map(len(X))(np.asarray(X, dtype=float).T), dtype=float).ravel()  # fmt: skip
-
-        return by_casadi
     import torch
 
     if isinstance(energy, torch.nn.Module):
@@ -359,6 +358,17 @@ def energy_numpy(energy: Any, dim: int) -> Any:
                 return module(torch.as_tensor(X, dtype=torch.float64)).reshape(-1).numpy()
 
         return by_torch
+    if isinstance(energy, ca.Function) or hasattr(energy, "to_casadi"):
+        if not isinstance(energy, ca.Function):
+            x = ca.SX.sym("x", dim)
+            energy = ca.Function("V", [x], [energy.to_casadi(x)])
+        fn = energy
+
+        def by_casadi(X: np.ndarray) -> np.ndarray:
+            out = fn.map(len(X))(np.asarray(X, dtype=float).T)
+            return np.asarray(out[0] if fn.n_out() > 1 else out, dtype=float).ravel()
+
+        return by_casadi
     return lambda X: np.asarray(energy(X), dtype=float).reshape(-1)
 
 
@@ -437,13 +447,14 @@ def check_certified_set(
     n: int = 2000,
     seed: int = 0,
     t_max: float = 200.0,
+    rtol: float = 1e-9,
 ) -> CertifiedSetCheck:
     """The independent check of the set ``{x in X : V(x) <= c}`` of ``system``'s domain ``X``.
 
     ``c`` is a level, or a :class:`~lyapcert.verify.SublevelReport` (its ``c``, box and leaves;
     an uncertified report is refused). ``n`` points of the set are integrated (:func:`simulate`,
     high accuracy) and must all converge; every escaped point of ``region`` (when given) must
-    have ``V > c``."""
+    have ``V > c``. ``t_max``, ``rtol``: :func:`simulate`'s."""
     t0 = time.perf_counter()
     system = get(system)
     lo, hi, leaves = np.array(system.lo), np.array(system.hi), None
@@ -457,7 +468,7 @@ def check_certified_set(
     problems = []
     if not len(X):
         problems.append(f"no point with V <= {c:.6g} was found in the box: the set was not checked")
-    sim = simulate(system, X, t_max=t_max)
+    sim = simulate(system, X, t_max=t_max, rtol=rtol)
     bad = X[sim.status != CONVERGED]
     if len(bad):
         problems.append(

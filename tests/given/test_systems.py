@@ -144,3 +144,13 @@ def test_two_machine_escape_set_never_converges():
     # the planted premise: every such trajectory stays right of the saddle and loses energy
     assert np.all(sim.final[:, 0] > systems.SADDLE) and np.all(systems.two_machine_energy(sim.final) <= E + 1e-9)
     assert systems.SADDLE_ENERGY == pytest.approx(1 - math.pi / 3 * math.sin(math.pi / 3), abs=1e-12)
+
+
+def test_poly_1_converges_into_its_settle_ball_inside_the_analytic_region():
+    """x1' = -x1^3 is slow (1/sqrt(2t)): with a settle ball of 1e-3 nothing would converge by
+    t_max and every certified set would be reported as failing."""
+    s = systems.get("poly_1")
+    rng = np.random.default_rng(5)
+    X = rng.normal(size=(60, 3))
+    X *= (2.7 * rng.random(60)[:, None] ** (1 / 3)) / np.linalg.norm(X, axis=1)[:, None]
+    assert s.settle_radius == 0.1 and np.all(truth.simulate(s, X, t_max=200.0).status == truth.CONVERGED)

@@ -31,11 +31,14 @@ def test_dormand_prince_matches_dop853():
 def test_stiff_system_is_integrated_implicitly_and_exactly():
     s = systems.get("hi_ord_4")
     X = np.random.default_rng(1).uniform(-2, 2, (5, 4))
-    sim = truth.simulate(s, X, t_max=0.5)
     want = X @ expm(systems.HI_ORD_4_A * 0.5).T
-    assert np.all(sim.status == truth.UNDECIDED)
-    assert np.allclose(sim.final, want, rtol=1e-6, atol=1e-8)
+    for method in ("radau", "explicit"):
+        sim = truth.simulate(s, X, t_max=0.5, method=method)
+        assert np.all(sim.status == truth.UNDECIDED)
+        assert np.allclose(sim.final, want, rtol=1e-6, atol=1e-8)
     assert np.all(truth.simulate(s, X[:1], t_max=200.0).status == truth.CONVERGED)
+    with pytest.raises(InvalidInputError, match="unknown method 'rk4'"):
+        truth.simulate(s, X, method="rk4")
 
 
 def test_simulate_refuses_the_wrong_shape():

@@ -1,0 +1,58 @@
+"""benchmarks/bench_given_systems.py at its smallest: one system, the quadratic row, the peers'
+rows labelled as theirs, strict JSON, --resume keeping a finished row."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_given_systems.py"
+
+
+@pytest.fixture(scope="module")
+def bench():
+    spec = importlib.util.spec_from_file_location("bench_given_systems", PATH)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_one_quadratic_row_with_its_check_and_the_peers(bench, tmp_path):
+    out = bench.main(
+        ["--quick", "--systems", "van_der_pol_mu_1", "--certificates", "quadratic", "--out", str(tmp_path)]
+    )
+    data = json.loads((out / "table.json").read_text())
+    (row,) = data["rows"]
+    assert row["certified"] and row["check"]["ok"] and row["check"]["escaped_checked"] > 0
+    assert row["area"]["lower"] <= row["area"]["estimate"] <= row["area"]["upper"]
+    assert row["fraction"]["estimate"] == pytest.approx(row["area"]["estimate"] / 13.7222)
+    md = (out / "table.md").read_text()
+    assert "| quadratic | " in md and "LyZNet (theirs)" in md and "NVIDIA H100" in md and "load average" in md
+    assert (out / "rows" / "van_der_pol_mu_1__quadratic.json").exists()
+
+
+def test_resume_keeps_a_row_of_the_same_budget_only(bench, tmp_path):
+    budget = bench.budget_key(bench.BUDGETS["quick"])
+    rows = tmp_path / "rows"
+    rows.mkdir()
+    planted = {"system": "two_machine", "certificate": "quadratic", "budget": budget, "certified": False,
+               "reason": "PLANTED"}  # fmt: skip
+    (rows / "two_machine__quadratic.json").write_text(json.dumps(planted))
+    args = ["--quick", "--systems", "two_machine", "--certificates", "quadratic", "--out", str(tmp_path), "--resume"]
+    bench.main(args)
+    assert "PLANTED" in (tmp_path / "table.md").read_text()
+    (rows / "two_machine__quadratic.json").write_text(json.dumps({**planted, "budget": "another"}))
+    bench.main(args)
+    assert "PLANTED" not in (tmp_path / "table.md").read_text()
+
+
+def test_rows_and_json_of_uncertified_and_nonfinite_values(bench):
+    line = bench.row_line({"certificate": "ref", "certified": False, "reason": "not certified: a | b", "fit_s": 1.0})
+    assert line.startswith("| ref | not certified |") and "a / b" in line
+    assert bench.json_safe({"a": [math.nan, math.inf, -math.inf, 1.5]}) == {"a": [None, "inf", "-inf", 1.5]}
+    with pytest.raises(SystemExit):
+        bench.parse(["--certificates", "quadratic", "nope"])
