@@ -65,6 +65,9 @@ class EnergyProperties:
             piecewise smooth, e.g. through ReLU kinks: ``gradV`` jumps), ``"C1"``, ``"C2"`` or
             ``"Cinf"``. On the class, what holds for *every* value of the options; an
             instance's own (:attr:`Energy.smoothness`) is derived from its options.
+        ball_max_on_sphere: ``max_{|x| <= r} V = max_{|x| = r} V`` for every ``r > 0`` (``V`` does not
+            decrease along the rays of a map that keeps ``|x|`` and fixes 0; needs ``positive_definite``),
+            so :func:`~lyapcert.verify.largest_sublevel` may bound ``V`` on its ball off the target.
     """
 
     positive_definite: bool
@@ -73,6 +76,7 @@ class EnergyProperties:
     radially_increasing: bool
     convex: bool = False
     smoothness: str = "Cinf"
+    ball_max_on_sphere: bool = False
 
     @classmethod
     def convex_positive_definite(cls, smoothness: str = "Cinf") -> EnergyProperties:
@@ -83,18 +87,13 @@ class EnergyProperties:
         convexity along rays gives ``V(x) >= |x| min_{|d|=1} V(d)`` for ``|x| >= 1``, a
         positive minimum over the compact sphere, so ``V`` is radially unbounded.
         """
-        return cls(
-            positive_definite=True,
-            radially_unbounded=True,
-            unique_minimum=True,
-            radially_increasing=True,
-            convex=True,
-            smoothness=smoothness,
-        )
+        return cls(True, True, True, True, convex=True, smoothness=smoothness)  # PD, RU, UM, RI
 
     def __post_init__(self) -> None:
         if self.smoothness not in SMOOTHNESS:
             raise TypeError(f"EnergyProperties: smoothness must be one of {SMOOTHNESS}, got {self.smoothness!r}")
+        if self.ball_max_on_sphere and not self.positive_definite:  # V(0) = 0 <= V(z) on the sphere
+            raise TypeError("EnergyProperties: ball_max_on_sphere needs positive_definite=True, got False")
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -435,6 +434,37 @@ class Energy(torch.nn.Module, ABC):
         """
         cond = ca.DM(-1.0) if self.float64_construction_issues() else ca.DM(1.0)  # convex only if its matrices are
         return self.to_casadi(x) / ca.sqrt(ca.dot(x, x)), cond
+
+    def guard_ratio_lower_bound_casadi(self, x: Any) -> tuple[Any, Any] | None:
+        """``(q, cond)``: CasADi expressions of the column ``x`` with
+
+            |gradV(x)|^2 |x|^2 >= q(x) V(x)^2   wherever cond(x) >= 0,
+
+        or ``None`` where the family declares no such bound. On the Eq. 9 route with the relative
+        guard ``G = gamma V^2 / |x|^2`` (:mod:`lyapcert.dynamics`) this proves ``|gradV|^2 > G``
+        on a box where ``V > 0``, ``cond >= 0`` and ``q > gamma``: the ratio holds ``V`` on both
+        sides, so the looseness of ``V``'s enclosure cancels instead of entering twice (once in
+        ``lb``, once in the guard's upper bound, as with :meth:`gradient_norm_lower_bound_casadi`).
+        Only for families with ``has_gradient_norm_bound``; the ratio is what the structural
+        bound ``|gradV| >= lb`` becomes when ``lb`` is ``V / |x|`` times a factor that does not
+        involve ``V`` (:meth:`_guard_ratio_lower_bound`).
+        """
+        if not self.has_gradient_norm_bound:
+            return None
+        return self._guard_ratio_lower_bound(x)
+
+    def _guard_ratio_lower_bound(self, x: Any) -> tuple[Any, Any] | None:
+        """The bound of :meth:`guard_ratio_lower_bound_casadi`; by default the convex one.
+
+        Convexity and ``V(0) = 0`` give ``|gradV(x)| |x| >= gradV(x) . x >= V(x) >= 0`` (see
+        :meth:`_gradient_norm_lower_bound`), so ``|gradV|^2 |x|^2 >= V^2``: ``q = 1``, for a family
+        declared convex and positive definite; any other has none (``None``) unless it writes
+        its own (REF).
+        """
+        if not (self.properties.convex and self.properties.positive_definite):
+            return None
+        cond = ca.DM(-1.0) if self.float64_construction_issues() else ca.DM(1.0)
+        return ca.DM(1.0), cond
 
     def float64_construction_issues(self) -> list[str]:
         """What breaks, in the float64 numbers this energy computes with, a property it declares

@@ -37,7 +37,8 @@ Consequences, for every weight: ``V(0) = 0`` and ``V > 0`` elsewhere (positive d
 ``gradV(x) . x / |x| = dV/dt > 0``, so ``gradV != 0`` away from the target (unique minimum),
 indeed ``gradV(x) . x >= 2 alpha |x|^2``; and the ``tanh`` part is non-negative, so
 ``V >= alpha |x|^2`` (radially unbounded -- the ``tanh`` part alone is bounded, by
-``2 sum w``, which is why ``alpha > 0`` is needed). ``V`` is not convex in general.
+``2 sum w``, which is why ``alpha > 0`` is needed); and ``V``'s maximum on a ball ``|x| <= r``
+lies on its sphere (``V(x) < V(r x / |x|)``). ``V`` is not convex in general.
 
 **Smoothness and the target.** ``V`` is C-infinity away from the target. At the target
 ``V = O(r^(1+e))`` and ``|gradV| = O(r^e) -> 0``, so ``V`` is C1 with ``gradV(0) = 0``, but not
@@ -108,6 +109,7 @@ class NEUMEnergy(Energy):
         radially_increasing=True,
         convex=False,
         smoothness="Cinf",
+        ball_max_on_sphere=True,  # V(x) < V(r x / |x|) for 0 < |x| < r, V(0) = 0: radially increasing
     )
     # the options, set by Energy.__init__ from option_spec (annotated for the type checker)
     units: int

@@ -31,8 +31,11 @@ outward. The default family ``"ref"`` (:class:`ReshapedEnergy`) uses
 ``beta = softplus(N_3(d))``, which makes ``beta > 0``, hence ``alpha r + beta > 0``,
 ``tanh(.) > 0`` and ``lambda > 0`` for every ``r >= 0``, and ``d lambda / d r > 0``. Then
 ``dV/dr = 2 lambda lambda' r^2 + 2 lambda^2 r > 0`` (Eq. 24) for ``r > 0``, which gives
-Propositions 1-3. The paper-faithful variant is registered as ``"ref_paper"``
-(:class:`PaperReshapedEnergy`) and declares none of these properties. Both are final classes
+Propositions 1-3, and ``V``'s maximum on a ball ``|xi| <= r`` lies on its sphere: ``V`` does not
+decrease along the rays of ``y`` and ``f_R`` is a bijection keeping norms, so ``V(xi) <=
+V(f_R^{-1}(r f_R(xi) / |xi|))`` (``properties.ball_max_on_sphere``). The paper-faithful
+variant is registered as ``"ref_paper"`` (:class:`PaperReshapedEnergy`) and declares none of
+these properties. Both are final classes
 over the abstract :class:`ReshapedEnergyBase`; they differ only in the declared
 :class:`BetaMap` (``beta`` from ``N_3``, its derivative and its CasADi twin, kept together)
 and in their ``properties``.
@@ -439,6 +442,21 @@ class ReshapedEnergyBase(Energy):
         Unlike ``casadi.gradient(V)``, this holds no reverse-mode graph through the networks,
         so its interval enclosure on a box stays tight where the gradient's does not.
         """
+        denominator, lam, r = self._structural_parts(x)
+        return 2 * lam * lam * r / denominator, lam
+
+    def _guard_ratio_lower_bound(self, x: Any) -> tuple[Any, Any]:
+        """``(q, cond) = (4 / D^2, lambda)``, ``D = prod_i (1 + 2 |theta_i'| r_s,i)``: with
+        ``V = lambda^2 r^2`` (``r = |x| = |f_R(x)|``) the structural bound ``|gradV| >= 2
+        lambda^2 r / D`` (:meth:`_gradient_norm_lower_bound`, where ``lambda >= 0``) reads
+        ``|gradV| r >= 2 V / D``, so ``|gradV|^2 |x|^2 >= (4 / D^2) V^2``. ``q`` holds only the
+        rotation networks' derivatives along the pair norms, none of the direction networks
+        whose enclosure makes ``lambda``'s loose (``lambda`` enters through its sign only)."""
+        denominator, lam, _ = self._structural_parts(x)
+        return 4 / (denominator * denominator), lam
+
+    def _structural_parts(self, x: Any) -> tuple[Any, Any, Any]:
+        """``(D, lambda, r)`` of the structural bounds, as CasADi expressions of ``x``."""
         kind = ca.MX if isinstance(x, ca.MX) else ca.SX
 
         def angle(i: int, rs: Any) -> tuple[Any, Any]:
@@ -453,7 +471,7 @@ class ReshapedEnergyBase(Energy):
             denominator = denominator * (1 + 2 * ca.fabs(step.dtheta) * step.rs)
         r = ca.sqrt(ca.dot(x, x))
         lam = self._casadi_lambda(r, ca.vertcat(*cols) / r)
-        return 2 * lam * lam * r / denominator, lam
+        return denominator, lam, r
 
 
 #: The hidden activations that are C-infinity (softplus as the function ``log(1 + exp(z))``,
@@ -475,6 +493,7 @@ class ReshapedEnergy(ReshapedEnergyBase):
         radially_increasing=False,  # increasing along rays of y = f_R(xi), not of xi
         convex=False,
         smoothness="C0",  # for every activation; an instance derives its own (_smoothness)
+        ball_max_on_sphere=True,  # lambda > 0, lambda_r >= 0 along rays of y, and |y| = |xi| (module docstring)
     )
     global_argument = "ref_rotation"
     beta = SOFTPLUS_BETA

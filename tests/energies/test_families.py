@@ -342,6 +342,30 @@ def test_structural_gradient_norm_bound_holds_where_a_family_has_one(name, dim, 
     assert np.all(lb[applies] <= g[applies] * (1 + 1e-9) + 1e-300)
 
 
+@pytest.mark.parametrize("name", FAMILIES)
+@pytest.mark.parametrize("dim", DIMS)
+@given(seed=seeds, scale=scales)
+def test_guard_ratio_bound_holds_where_a_family_has_one(name, dim, seed, scale):
+    """``guard_ratio_lower_bound_casadi``, with which certify proves Eq. 9's relative guard
+    (``|gradV|^2 > gamma V^2 / |x|^2`` where ``q > gamma``): ``|gradV|^2 |x|^2 >= q V^2``
+    wherever ``cond >= 0`` (convex positive definite families ``q = 1``, REF ``4 / D^2``); a
+    family without a structural bound has none (``None``)."""
+    V = random_energy(name, dim, seed, scale)
+    x = ca.SX.sym("x", dim, 1)
+    ratio = V.guard_ratio_lower_bound_casadi(x)
+    if not family(name).has_gradient_norm_bound:
+        assert ratio is None
+        return
+    assert ratio is not None
+    P = torch.cat([random_points(dim, 200, seed, radius=3.0), 1e-6 * unit_directions(dim, 20, seed + 1)])
+    q, cond = (np.broadcast_to(np.array(a, dtype=float).ravel(), (P.shape[0],)) for a in ca.Function("q", [x], list(ratio))(P.numpy().T))
+    lhs = (V.grad(P) ** 2).sum(-1).numpy() * (P**2).sum(-1).numpy()
+    rhs = q * V(P).detach().numpy() ** 2
+    applies = cond >= 0
+    assert np.all(rhs[applies] <= lhs[applies] * (1 + 1e-9) + 1e-300)
+    assert np.all(q > 0)
+
+
 # ------------------------------------------------------------------ smoothness (issue 25)
 def _variants():
     """Every family with its defaults and with each other value of each choice option (REF's

@@ -218,6 +218,7 @@ class DistributedBranchAndBound:
                 if not self._absorb_oldest(t_start):
                     stop = "time"
                     break
+                search.record_progress(t_start)
             self._settle(stop)
         finally:
             self.client.cancel([future for future, _, _ in pending] + self._shipped)

@@ -69,7 +69,18 @@ CERTIFY_OPTIONS: tuple[Option, ...] = (
     ),
     Integer("max_report", 20, minimum=0, help="open boxes and counterexamples listed in the report (all are counted)"),
     Flag("keep_leaves", True, help="keep every leaf box in the report (for plots and JSON)"),
-    Flag("structural_grad_bound", True, help="on the Eq. 9 route, also try the energy's own lower bound of |gradV|"),
+    Flag(
+        "structural_grad_bound",
+        True,
+        help="on the Eq. 9 route, also try the energy's own lower bound of |gradV| (and its guard ratio)",
+    ),
+    Choice(
+        "directional",
+        "auto",
+        choices=_TRISTATE,
+        help="on the Eq. 9 route, also bound |gradV| below by the derivative along gradV at the box's centre "
+        "(auto: on)",
+    ),
     Choice(
         "second_order",
         "auto",

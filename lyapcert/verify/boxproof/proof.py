@@ -84,6 +84,23 @@ its source on the box before any proof).
   graph and stay tight; with them the gradient's enclosure is not needed, and ``affine="auto"``
   turns the affine forms off.
 
+* by the energy's *guard ratio*, for the relative guard ``G = gamma V^2 / |x|^2`` (the
+  default): ``guard_ratio_lower_bound_casadi(x)`` returns ``(q, cond)`` with ``|gradV|^2 |x|^2
+  >= q V^2`` wherever ``cond >= 0``, so a box where ``V > 0`` is proved, ``cond >= 0`` and
+  ``q > gamma`` has ``|gradV|^2 > G`` (route ``guard_ratio``). The two sides of the guard test
+  share ``V``, and the ratio cancels it: comparing ``lb^2`` with the upper bound of ``G`` uses
+  the lower and the upper end of ``V``'s enclosure against each other, which fails wherever
+  that enclosure is wide (on the 4-D REF default, boxes of a twentieth of the domain's side
+  had ``V`` in ``[1e-7, 1.6e4]`` for a true ``[0.4, 113]``). Convex positive definite
+  families: ``q = 1`` (from ``|gradV| |x| >= gradV . x >= V``); REF: ``q = 4 / D^2`` with ``D =
+  prod_i (1 + 2 |theta_i'| r_s,i)``, the structural bound's denominator, and ``cond =
+  lambda``; ``q`` holds no direction network, so its enclosure stays tight. Measured on the
+  4-D REF default (``/tmp/d4/ref``, load 1.5): certified in 9.2 s after 530 boxes, against 34%
+  of the volume proved in 31 s without it;
+* by the directional derivative along ``gradV`` at the box's centre (option ``directional``,
+  :mod:`~lyapcert.verify.core.directional`): ``|gradV| >= u . gradV / |u|``, the tangent pass
+  enclosed on the box, tried where the bounds above fall short.
+
 (``x . gradV > sqrt(guard) |x|`` would also do for radially increasing energies, but REF
 increases along rays of ``f_R(x)``, not of ``x``.)
 
@@ -121,10 +138,8 @@ import dataclasses
 import time
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
-from ...energies import Energy
 from ...errors import InvalidInputError
 from ..core.binding import eq9_contradiction, float64_margin, twin_mismatch
 from ..core.bounds import ROUTE_NAMES, Bounders
@@ -135,24 +150,18 @@ from ..core.equilibrium import equilibrium
 from ..core.excluded_ball import checked_r_min
 from ..core.norms import outside_ball, uniform_in_boxes
 from ..core.preconditions import (
-    projected_field_check,
     recheck_conversions,
     refuse_nonfinite_weights,
     smoothness_check,
 )
-from ..core.problem import Guard, Problem, faithful_sx
+from ..core.problem import Problem
 from ..core.report_base import binding
 from .distributed import DistributedBranchAndBound
 from .options import check_options
+from .plan import Plan, make_plan
 from .report import STATUS, VERDICT_CERTIFIED, CertificateReport, OpenBox
 from .route import global_route_report
 from .search import EXCLUDED, PROVED, UNDECIDED, BranchAndBound, SearchResult, SearchSpec, budget_note
-
-#: ``second_order="auto"`` is on up to this dimension, for an ill-conditioned quadratic ``V`` or
-#: ``Vdot`` (a constant Hessian whose eigenvalues' magnitudes span more than this ratio).
-SECOND_ORDER_MAX_DIM = 6
-SECOND_ORDER_CONDITION = 100.0
-SECOND_ORDER_GRAPH_MAX = 5000
 
 #: Points at which the model is held equal to its twin after a search: one in each proved leaf
 #: (at most this many on the direct route, whose twin is the whole graph of f; on Eq. 9 only
@@ -218,7 +227,8 @@ def certify(
             (constant Hessian, eigenvalue magnitudes spanning > 100x; n <= 6). A Hessian graph per box.
         structural_grad_bound (True): on the Eq. 9 route, where the enclosure of ``gradV`` does not prove
             ``|gradV|^2 > guard``, also try the energy's own lower bound of ``|gradV|``
-            (``gradient_norm_lower_bound_casadi``, e.g. REF's from Eq. 24) if it declares one.
+            (``gradient_norm_lower_bound_casadi``, e.g. REF's from Eq. 24) and its guard ratio.
+        directional ("auto"): also the derivative along ``gradV`` at the centre (module docstring).
         global_route (True): for lyapcert's projected field on the certified energy, a proved
             :func:`~lyapcert.verify.certify_global` (or ``global_certificate``) certifies the box by route
             ``"global"``, with no box search (:mod:`~lyapcert.verify.boxproof.route`); False: the engine decides.
@@ -230,21 +240,28 @@ def certify(
     t_start = time.perf_counter()
     timings = {"setup": 0.0, "intervals": 0.0, "samples": 0.0, "bookkeeping": 0.0}
     inputs = _resolve_inputs(energy, field, domain, r_min, options)
-    plan = _plan(inputs)
+    plan = make_plan(inputs)
     if (proved_globally := global_route_report(inputs, global_certificate, t_start)) is not None:
         return proved_globally  # the global certificate implies the box statement (boxproof/route.py)
     bounders = _interval_functions(inputs, plan)
     timings["setup"] = time.perf_counter() - t_start
-    spec, grid = _search_setup(inputs, plan, bounders)
-    if client is None:
-        result = BranchAndBound(spec, timings).run(grid, t_start)
-    else:  # the same batches on the workers of a Dask cluster, the same result (boxproof/distributed.py)
-        result = DistributedBranchAndBound(spec, timings, client, inputs.notes).run(grid, t_start)
+    result = _search(inputs, plan, bounders, client, t_start, timings)
     _bind(inputs, plan, result, timings)
     return _report(inputs, plan, result, t_start, timings)
 
 
-def _bind(inputs: _Inputs, plan: _Plan, res: SearchResult, timings: dict[str, float]) -> None:
+def _search(
+    inputs: _Inputs, plan: Plan, bounders: Bounders, client: Any, t_start: float, timings: dict[str, float]
+) -> SearchResult:
+    """The branch and bound, here or (``client``) with the same batches on the workers of a Dask
+    cluster, with the same result (boxproof/distributed.py)."""
+    spec, grid = _search_setup(inputs, plan, bounders)
+    if client is None:
+        return BranchAndBound(spec, timings).run(grid, t_start)
+    return DistributedBranchAndBound(spec, timings, client, inputs.notes).run(grid, t_start)
+
+
+def _bind(inputs: _Inputs, plan: Plan, res: SearchResult, timings: dict[str, float]) -> None:
     """Hold the model equal to its twin on samples of the proved leaves and of the domain;
     on Eq. 9 also measure the float64 margin. A mismatch becomes the verdict."""
     t0 = time.perf_counter()
@@ -323,118 +340,8 @@ def _resolve_inputs(energy: Any, field: Any, domain: Any, r_min: float | None, o
     return _Inputs(prob, opt, lo, hi, domain_rule, r_min, r_rule, notes)
 
 
-# ------------------------------------------------------------------ 2. conditions and route
-@dataclasses.dataclass
-class _Plan:
-    """What is proved and how: the conditions, the route of the decrease (``"eq9"`` or
-    ``"direct"``; ``"direct"`` also without a field), its text per condition, the field's guard
-    and ``rho`` (Eq. 9 only) and the energy's structural ``(lb, cond)`` expressions or ``None``."""
-
-    conditions: list[str]
-    route: str
-    routes: dict[str, str]
-    guard: Guard | None
-    rho_quadratic: bool
-    structural: tuple[Any, Any] | None
-
-
-def _plan(inputs: _Inputs) -> _Plan:
-    """Choose the route (and resolve the ``auto`` options ``affine`` and ``mean_value`` in place)."""
-    prob, opt = inputs.prob, inputs.opt
-    conditions = ["positivity"] + (["decrease"] if prob.has_field else [])
-    eq9_ok, eq9_why = projected_field_check(prob)
-    route = opt["route"]
-    if route == "eq9" and not eq9_ok:
-        raise InvalidInputError(f"route='eq9' needs a lyapcert StableDynamics field on the certified energy: {eq9_why}")
-    if route == "auto":
-        route = "eq9" if eq9_ok else "direct"
-    structural = None
-    if prob.has_field and route == "eq9" and opt["structural_grad_bound"]:
-        structural = _structural_grad_bound(prob)
-    if opt["affine"] == "auto":  # affine forms tighten the gradient's enclosure, unneeded with a structural bound
-        opt["affine"] = structural is None
-    if opt["mean_value"] == "auto":
-        opt["mean_value"] = not opt["affine"]
-    if opt["second_order"] == "auto":
-        opt["second_order"] = prob.n <= SECOND_ORDER_MAX_DIM and any(
-            ill_conditioned_quadratic(e, prob.x)
-            for e in (prob.V, prob.Vdot if route == "direct" else None)
-            if e is not None
-        )
-    guard = prob.guard if eq9_ok else None
-    rho_quadratic = bool(eq9_ok and prob.field.rho_mode == "quadratic")
-    if prob.has_field and route == "direct" and prob.torch_field and not eq9_ok:
-        inputs.notes.append(f"decrease: Eq. 9 does not apply ({eq9_why}); Vdot is bounded directly")
-    routes = _route_texts(
-        prob, route, guard, rho_quadratic, structural is not None, opt["mean_value"], opt["second_order"]
-    )
-    return _Plan(conditions, route, routes, guard, rho_quadratic, structural)
-
-
-def ill_conditioned_quadratic(expr: Any, x: Any) -> bool:
-    """Whether the SX expression ``expr`` of ``x`` has a constant Hessian (a quadratic) whose
-    eigenvalues' magnitudes span more than :data:`SECOND_ORDER_CONDITION` (or hold a 0).
-
-    A heuristic that chooses a bound, not a bound: the Hessian is built with CasADi's
-    simplification on, which folds the ``0 * x`` terms of the faithful graph's derivative. A
-    graph longer than :data:`SECOND_ORDER_GRAPH_MAX` instructions is not a quadratic worth it
-    (and its Hessian would take seconds to build), so it is not looked at."""
-    if ca.Function("expr", [x], [expr]).n_instructions() > SECOND_ORDER_GRAPH_MAX:
-        return False
-    H, _ = ca.hessian(expr, x)
-    if ca.depends_on(H, x):
-        return False
-    Hn = np.array(ca.Function("hessian", [x], [H])(np.zeros(x.numel())), dtype=float)
-    if not np.all(np.isfinite(Hn)):
-        return False
-    ev = np.abs(np.linalg.eigvalsh(0.5 * (Hn + Hn.T)))
-    return bool(ev.max() > SECOND_ORDER_CONDITION * ev.min())
-
-
-def _structural_grad_bound(prob: Problem) -> tuple[Any, Any] | None:
-    """The energy's ``(lb, cond)``, ``|gradV| >= lb`` where ``cond >= 0``, as expressions of
-    ``prob.x``: only for a lyapcert Energy that declares it (``has_gradient_norm_bound``)."""
-    energy = prob.energy
-    if isinstance(energy, Energy) and energy.has_gradient_norm_bound:
-        with faithful_sx():
-            return energy.gradient_norm_lower_bound_casadi(prob.x)
-    return None
-
-
-def _route_texts(
-    prob: Problem,
-    route: str,
-    guard: Guard | None,
-    rho_quadratic: bool,
-    structural: bool,
-    mean_value: bool,
-    second_order: bool = False,
-) -> dict[str, str]:
-    """How each condition is proved, for the report."""
-    with_mv = (" and its mean-value form" if mean_value else "") + (
-        " and its second-order form" if second_order else ""
-    )
-    routes = {"positivity": "V > 0 from the interval of V" + with_mv}
-    if not prob.has_field:
-        return routes
-    if route == "eq9":
-        assert guard is not None  # the eq9 route is taken only with the field's guard (projected_field_check)
-        routes["decrease"] = (
-            f"Eq. 9: V > 0 and |gradV|^2 > G ({guard.describe()}) give Vdot = a - ReLU(a + rho) <= -rho < 0 "
-            f"(rho = {prob.field.rho_scale:g} {'|x|^2' if rho_quadratic else 'V'})"
-        )
-    else:
-        routes["decrease"] = "Vdot < 0 from the interval of Vdot = gradV . f" + with_mv
-    if structural:
-        routes["decrease"] += (
-            "; |gradV| is also bounded below by the energy's structural bound "
-            f"({type(prob.energy).__name__}.gradient_norm_lower_bound_casadi)"
-        )
-    return routes
-
-
 # ------------------------------------------------------------------ 3. interval functions, 4. the initial grid
-def _interval_functions(inputs: _Inputs, plan: _Plan) -> Bounders:
+def _interval_functions(inputs: _Inputs, plan: Plan) -> Bounders:
     prob, opt = inputs.prob, inputs.opt
     bounders, n_softplus = Bounders.build(
         prob,
@@ -445,6 +352,7 @@ def _interval_functions(inputs: _Inputs, plan: _Plan) -> Bounders:
         smooth=opt["smooth_softplus"],
         second_order=opt["second_order"],
         domain=(inputs.lo, inputs.hi),
+        directional=prob.has_field and plan.route == "eq9" and opt["directional"] is not False,
     )
     if n_softplus:
         inputs.notes.append(
@@ -454,7 +362,7 @@ def _interval_functions(inputs: _Inputs, plan: _Plan) -> Bounders:
     return bounders
 
 
-def _search_setup(inputs: _Inputs, plan: _Plan, bounders: Bounders) -> tuple[SearchSpec, Boxes]:
+def _search_setup(inputs: _Inputs, plan: Plan, bounders: Bounders) -> tuple[SearchSpec, Boxes]:
     """The branch and bound's settings and its first boxes: the domain cut into a grid."""
     opt = inputs.opt
     scale = inputs.hi - inputs.lo if opt["split"] == "relative" else None
@@ -481,10 +389,11 @@ def _search_setup(inputs: _Inputs, plan: _Plan, bounders: Bounders) -> tuple[Sea
 
 # ------------------------------------------------------------------ 5. the report
 def _report(
-    inputs: _Inputs, plan: _Plan, res: SearchResult, t_start: float, timings: dict[str, float]
+    inputs: _Inputs, plan: Plan, res: SearchResult, t_start: float, timings: dict[str, float]
 ) -> CertificateReport:
     opt, lo, hi = inputs.opt, inputs.lo, inputs.hi
     vols = res.leaves.volumes(relative_to=(lo, hi))
+    domain_volume = float(np.prod(np.asarray(hi, float) - np.asarray(lo, float)))
     fractions = {name: float(vols[res.status == code].sum()) for code, name in enumerate(STATUS)}
     counts = {name: int((res.status == code).sum()) for code, name in enumerate(STATUS)}
     proved_fraction, route_counts = _proved_per_condition(res, plan.conditions, vols)
@@ -533,6 +442,7 @@ def _report(
         counterexamples=res.counterexamples[: opt["max_report"]],
         n_counterexamples=len(res.counterexamples),
         global_route=inputs.global_route,
+        trace=[[t, v / domain_volume] for t, v in res.trace] if domain_volume > 0 else [],
         energy=inputs.prob.energy_description,
         field=inputs.prob.field_description,
         **binding(inputs.prob.energy, inputs.prob.field),
@@ -568,7 +478,7 @@ def _verdict(n_counterexamples: int, n_open: int, undecided_fraction: float) -> 
     return VERDICT_CERTIFIED
 
 
-def _open_box(res: SearchResult, i: int, plan: _Plan) -> OpenBox:
+def _open_box(res: SearchResult, i: int, plan: Plan) -> OpenBox:
     """Leaf ``i`` as an open box: the conditions it failed and their last bounds."""
     b = res.leaves
     failed = [c for k, c in enumerate(plan.conditions) if not b.proved[i, k]]

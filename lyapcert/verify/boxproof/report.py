@@ -192,6 +192,10 @@ class CertificateReport(Report):
             certificate was made or given, its ``verdict``, ``model_sha256``, ``obligations``
             (name, status, method), ``obligations_sha256``, ``reused``, ``seconds``; empty in
             reports written before the route.
+        trace: the search's progress, ``[seconds from the start, fraction of D's volume in leaves
+            proved for every condition]`` after each batch (at most 512 points, thinned evenly;
+            for plots of proved volume against time); empty on the global route and in reports
+            written before it.
         energy, field: what was certified; ``seconds``, ``timings``; ``settings``; ``notes``.
         leaves: every leaf box (``lo``, ``hi`` arrays ``(L, n)``, ``status`` codes into
             :data:`STATUS`, ``depth``, ``proved`` ``(L, len(conditions))``: which conditions
@@ -221,6 +225,7 @@ class CertificateReport(Report):
     n_counterexamples: int
     proof_route: str = "engine"
     global_route: dict[str, Any] = numbers(default_factory=dict)
+    trace: list[list[float]] = numbers(default_factory=list)
     leaves: dict[str, np.ndarray] | None = not_stored(default=None, repr=False)
 
     # ------------------------------------------------------------------ text

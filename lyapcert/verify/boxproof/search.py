@@ -26,7 +26,7 @@ from collections import defaultdict
 
 import numpy as np
 
-from ..core.bounds import ROUTE_EQ9, Bounders, guard_upper_bound
+from ..core.bounds import ROUTE_DIRECTIONAL, ROUTE_EQ9, ROUTE_GUARD_RATIO, Bounders, guard_upper_bound
 from ..core.boxes import Boxes, BoxQueue, Leaves, held_bytes
 from ..core.branching import bisection_axes
 from ..core.norms import half_widths, midpoints, outside_ball
@@ -94,6 +94,11 @@ class SearchResult:
     samples: int
     max_depth: int
     stop_reason: str | None
+    trace: list[tuple[float, float]] = dataclasses.field(default_factory=list)
+
+
+#: Most points :attr:`BranchAndBound.trace` keeps (every other one is dropped when it is full).
+TRACE_POINTS = 512
 
 
 @dataclasses.dataclass
@@ -144,6 +149,7 @@ class BranchAndBound:
         self.queue = BoxQueue()
         self.leaves = Leaves()
         self.counterexamples: list[BoxCounterexample] = []
+        self.trace: list[tuple[float, float]] = []  # (seconds from the start, volume of the proved leaves)
         self.evaluated = self.samples = self.max_depth = 0
 
     def run(self, boxes: Boxes, t_start: float) -> SearchResult:
@@ -157,7 +163,15 @@ class BranchAndBound:
                 break
             batch = self.pop_batch()
             self._step(batch)
+            self.record_progress(t_start)
         return self.finish(stop_reason)
+
+    def record_progress(self, t_start: float) -> None:
+        """Append ``(seconds since t_start, volume of the leaves proved so far)`` to :attr:`trace`
+        (at most :data:`TRACE_POINTS`: when full, every other point is dropped, the last kept)."""
+        self.trace.append((time.perf_counter() - t_start, self.leaves.volume.get(PROVED, 0.0)))
+        if len(self.trace) > TRACE_POINTS:
+            self.trace = self.trace[::2] if len(self.trace) % 2 else self.trace[::2] + self.trace[-1:]
 
     def budget_spent(self, t_start: float) -> str | None:
         """Why the search stops before its next batch (``"boxes"``, ``"time"``, ``"memory"``), or
@@ -194,7 +208,15 @@ class BranchAndBound:
             self.leaves.add(self.queue.pop(self.queue.size), UNDECIDED, stop_reason)
         leaves, status, reasons = self.leaves.collect()
         return SearchResult(
-            leaves, status, reasons, self.counterexamples, self.evaluated, self.samples, self.max_depth, stop_reason
+            leaves,
+            status,
+            reasons,
+            self.counterexamples,
+            self.evaluated,
+            self.samples,
+            self.max_depth,
+            stop_reason,
+            self.trace,
         )
 
     # ------------------------------------------------------------------ one batch elsewhere
@@ -276,23 +298,42 @@ class BranchAndBound:
         positive = boxes.proved[rows, POSITIVITY]
         assert self.spec.guard is not None  # the eq9 route is taken only with the field's guard
         guard_hi = guard_upper_bound(self.spec.guard, lo, hi, v_hi)
+        route = np.full(rows.size, ROUTE_EQ9, dtype=np.int8)
+        ratio = np.zeros(rows.size, dtype=bool)  # |gradV|^2 > gamma V^2 / |x|^2 from the energy's guard ratio
         if self.spec.bounders.grad_norm is not None:
-            self._add_structural_bound(boxes, rows, positive & ~(g_ok & (g2_lo > guard_hi)), g2_lo, g_ok)
+            ratio = self._add_structural_bound(boxes, rows, positive & ~(g_ok & (g2_lo > guard_hi)), g2_lo, g_ok)
+            route[ratio & ~(g_ok & (g2_lo > guard_hi))] = ROUTE_GUARD_RATIO
+        short = positive & ~(g_ok & (g2_lo > guard_hi)) & ~ratio
+        if self.spec.bounders.directional is not None and np.any(short):  # Cauchy-Schwarz along gradV(centre)
+            d2_lo = self.spec.bounders.directional_grad_sq_lower(lo[short], hi[short], guard_hi[short])
+            gain = d2_lo > np.where(g_ok[short], g2_lo[short], 0.0)
+            idx = np.flatnonzero(short)[gain]
+            g2_lo[idx], g_ok[idx], route[idx] = d2_lo[gain], True, ROUTE_DIRECTIONAL
         boxes.grad_sq_lo[rows] = g2_lo
         rho_positive = ~boxes.contain_origin()[rows] if self.spec.rho_quadratic else positive
-        boxes.mark_proved(DECREASE, rows, positive & g_ok & (g2_lo > guard_hi) & rho_positive, ROUTE_EQ9)
+        guard_ok = (g_ok & (g2_lo > guard_hi)) | ratio
+        boxes.mark_proved(DECREASE, rows, positive & guard_ok & rho_positive, route)
 
     def _add_structural_bound(
         self, boxes: Boxes, rows: np.ndarray, short: np.ndarray, g2_lo: np.ndarray, g_ok: np.ndarray
-    ) -> None:
+    ) -> np.ndarray:
         """Where ``short`` (aligned with ``rows``: ``V > 0`` proved, the gradient's enclosure
         short of the guard), raise ``g2_lo`` and ``g_ok`` (in place) to the energy's
-        structural bound where it applies on the box."""
+        structural bound where it applies on the box. Returns, aligned with ``rows``, where the
+        energy's guard ratio proves ``|gradV|^2 > gamma V^2 / |x|^2``: ``q > gamma`` on the box
+        (the relative guard, :data:`~lyapcert.verify.core.problem.Guard`; with ``V > 0`` on it,
+        which ``short`` implies, ``|gradV|^2 |x|^2 >= q V^2 > gamma V^2``, and ``|x| > 0``
+        outside the ball)."""
+        ratio = np.zeros(rows.size, dtype=bool)
         if not np.any(short):
-            return
-        s2_lo, s_ok = self.spec.bounders.structural_grad_sq_lower(boxes.lo[rows[short]], boxes.hi[rows[short]])
+            return ratio
+        s2_lo, s_ok, q_lo = self.spec.bounders.structural_bounds(boxes.lo[rows[short]], boxes.hi[rows[short]])
         g2_lo[short] = np.where(s_ok, np.maximum(np.where(g_ok[short], g2_lo[short], 0.0), s2_lo), g2_lo[short])
         g_ok[short] |= s_ok
+        guard = self.spec.guard
+        if guard is not None and guard.mode == "relative":
+            ratio[short] = q_lo > guard.value
+        return ratio
 
     def _prove_decrease_directly(self, boxes: Boxes, rows: np.ndarray) -> None:
         d_hi, d_route = self.spec.bounders.vdot_upper(boxes.lo[rows], boxes.hi[rows])

@@ -3,8 +3,10 @@
 :class:`Bounders` holds the three interval functions of a run (:class:`~lyapcert.verify.
 IntervalFunction`, outward rounded) and turns one vectorised pass of each over a batch of
 boxes into what the proof needs: a lower bound of ``V``, of ``|gradV|^2`` (from the
-enclosure of ``casadi.gradient(V)``, or from the energy's structural bound ``|gradV| >= lb``
-where ``cond >= 0``) and an upper bound of ``Vdot``. With ``mean_value``, the centred form
+enclosure of ``casadi.gradient(V)``, from the energy's structural bound ``|gradV| >= lb``
+where ``cond >= 0``, bounded with affine forms, or from the directional derivative along the
+gradient at the box's centre, :mod:`~lyapcert.verify.core.directional`) and an upper bound
+of ``Vdot``. With ``mean_value``, the centred form
 ``F(c) + gradF(X) . (X - c)`` is also tried where the evaluator proves ``F`` continuous and
 its gradient defined on the box (Lebourg's mean-value theorem; see the module docstring of
 :mod:`lyapcert.verify.certify`), and the tighter bound is kept. With ``second_order``, so is
@@ -25,16 +27,24 @@ import numpy as np
 from ..interval import IntervalFunction, i_add, i_dot, i_sq, i_sub, round_down_sum, round_up_sum, smooth_softplus
 from ..interval.ops import i_mul
 from ..interval.rounding import round_up
+from .directional import DirectionalBound
 from .norms import box_near_norm, midpoints
 from .problem import Guard, Problem, faithful_sx
 
 #: Codes of the bound that proved a condition on a box (:attr:`Boxes.routes`; 0: not proved).
-ROUTE_ENCLOSURE, ROUTE_MEAN_VALUE, ROUTE_EQ9, ROUTE_SECOND_ORDER = 1, 2, 3, 4
+#: ``ROUTE_DIRECTIONAL``: Eq. 9 with ``|gradV|^2 > guard`` from the directional bound
+#: (:mod:`~lyapcert.verify.core.directional`) where the other lower bounds fell short.
+#: ``ROUTE_GUARD_RATIO``: Eq. 9 with ``|gradV|^2 > gamma V^2 / |x|^2`` from the energy's guard
+#: ratio ``q > gamma`` (:meth:`~lyapcert.energies.Energy.guard_ratio_lower_bound_casadi`).
+ROUTE_ENCLOSURE, ROUTE_MEAN_VALUE, ROUTE_EQ9, ROUTE_SECOND_ORDER, ROUTE_DIRECTIONAL = 1, 2, 3, 4, 5
+ROUTE_GUARD_RATIO = 6
 ROUTE_NAMES = {
     ROUTE_ENCLOSURE: "enclosure",
     ROUTE_MEAN_VALUE: "mean_value",
     ROUTE_EQ9: "eq9",
     ROUTE_SECOND_ORDER: "second_order",
+    ROUTE_DIRECTIONAL: "directional",
+    ROUTE_GUARD_RATIO: "guard_ratio",
 }
 #: ``second_order="auto"`` keeps a second-order form whose program is at most this many times
 #: longer than the first-order function's, plus :data:`SECOND_ORDER_SIZE_SLACK` instructions (a
@@ -64,6 +74,9 @@ class Bounders:
         energy2, vdot2: ``x -> (F, gradF, hessF)`` of ``V`` and of ``Vdot`` for the
             second-order form, or ``None``.
         value: ``x -> V`` alone (for :meth:`value_bounds`), or ``None``.
+        directional: the directional lower bound of ``|gradV|^2`` (a tangent pass of ``V``
+            along the gradient at each box's centre, with affine forms;
+            :class:`~lyapcert.verify.core.directional.DirectionalBound`), or ``None``.
     """
 
     energy: IntervalFunction
@@ -73,12 +86,13 @@ class Bounders:
     energy2: TaylorFunction | None = None
     vdot2: TaylorFunction | None = None
     value: IntervalFunction | None = None
+    directional: DirectionalBound | None = None
 
     @classmethod
     def build(
         cls,
         prob: Problem,
-        structural: tuple[Any, Any] | None,
+        structural: tuple[Any, ...] | None,
         direct: bool,
         affine: bool,
         mean_value: bool,
@@ -86,29 +100,36 @@ class Bounders:
         second_order: bool | str = False,
         value: bool = False,
         domain: tuple[np.ndarray, np.ndarray] | None = None,
+        directional: bool = False,
     ) -> tuple[Bounders, int]:
         """The interval functions of ``prob``, and how many softplus terms of ``V`` were
         rewritten as ``log1p(exp(z))`` (``smooth``; the same function, a smooth derivative).
 
         ``structural``: the energy's ``(lb, cond)`` expressions of ``prob.x``, bounded with
-        plain intervals (the bound is a product of sums, and the affine evaluator's interval
-        of a sum is its affine form's range, much wider on wide boxes than the interval
-        sum). ``direct``: also bound ``Vdot``. ``second_order``: also build the functions of the
+        affine forms (the evaluator's intervals are never wider than plain ones, and on the
+        4-D REF default the forms prove ``lb > 0`` on 70% of boxes of a twentieth of the
+        domain's side against 34%, at 3x the cost of a pass run only where the gradient's
+        enclosure fell short). ``direct``: also bound ``Vdot``. ``second_order``: also build the functions of the
         second-order form (of ``V``, and of ``Vdot`` with ``direct``); ``"auto"``: each only
         where its program is at most :data:`SECOND_ORDER_SIZE_RATIO` times the first-order
         one's (plus :data:`SECOND_ORDER_SIZE_SLACK`). ``value``: also build ``x -> V`` alone (with
         ``affine``). ``domain``: the box ``(lo, hi)`` every bounded box lies in (lets the
         second-order form enclose the Hessian entries constant on it once, see
-        :class:`TaylorFunction`).
+        :class:`TaylorFunction`). ``directional``: also build the directional bound of
+        ``|gradV|^2`` (:meth:`directional_grad_sq_lower`; the tangent pass always with affine
+        forms, which it needs to be tight).
         """
         with faithful_sx():
-            return cls._build(prob, structural, direct, affine, mean_value, smooth, second_order, value, domain)
+            b, n = cls._build(prob, structural, direct, affine, mean_value, smooth, second_order, value, domain)
+            if directional:
+                b = dataclasses.replace(b, directional=DirectionalBound(b.energy.fn(prob.x)[0], prob.x, affine=True))
+            return b, n
 
     @classmethod
     def _build(
         cls,
         prob: Problem,
-        structural: tuple[Any, Any] | None,
+        structural: tuple[Any, ...] | None,
         direct: bool,
         affine: bool,
         mean_value: bool,
@@ -127,9 +148,9 @@ class Bounders:
                 grad_expr = ca.gradient(V_expr, x)
         energy = IntervalFunction(ca.Function("certify_V", [x], [V_expr, grad_expr]), affine=affine)
         grad_norm = None
-        if structural is not None:
-            lb_expr, cond_expr = structural
-            grad_norm = IntervalFunction(ca.Function("certify_grad_lb", [x], [lb_expr, cond_expr]), affine=False)
+        if structural is not None:  # (lb, cond), or (lb, cond, q, q_cond) with the guard ratio's bound
+            outs = list(structural)
+            grad_norm = IntervalFunction(ca.Function("certify_grad_lb", [x], outs), affine=True)
         vdot_expr = prob.Vdot
         vdot = None
         if direct:
@@ -170,11 +191,13 @@ class Bounders:
         route = np.full(B, ROUTE_ENCLOSURE, dtype=np.int8)
         if self.mean_value:
             mv_ok = v_def & r.continuous[0][0, :B] & g_def & r.defined[0][0, B:]
-            ml, _ = _mean_value_form(r.lo[0][0, B:], r.hi[0][0, B:], G_lo, G_hi, lo, hi, c)
+            ml, mh = _mean_value_form(r.lo[0][0, B:], r.hi[0][0, B:], G_lo, G_hi, lo, hi, c)
             better = mv_ok & (ml > v_lo)
             v_lo = np.where(better, ml, v_lo)
             route[better] = ROUTE_MEAN_VALUE
         v_hi = np.where(v_def, r.hi[0][0, :B], np.inf)
+        if self.mean_value:  # the form's upper end too: it sets the relative guard's bound (gamma v_hi^2 / |x|^2)
+            v_hi = np.where(mv_ok, np.minimum(v_hi, mh), v_hi)
         v_lo = np.where(v_def, v_lo, -np.inf)
         rows = np.flatnonzero(~(v_lo > 0))  # the second-order form where the others leave V > 0 open
         if self.energy2 is not None and rows.size:
@@ -188,12 +211,34 @@ class Bounders:
     def structural_grad_sq_lower(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``|gradV|^2 >= lb^2`` from the energy's ``(lb, cond)``: the lower bound, rounded
         down, and where it applies on the whole box (``cond >= 0`` and ``lb > 0`` there)."""
+        sq_lo, ok, _ = self.structural_bounds(lo, hi)
+        return sq_lo, ok
+
+    def structural_bounds(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One pass of the energy's structural bounds on the boxes: :meth:`structural_grad_sq_lower`'s
+        ``(sq_lo, ok)`` and a lower bound ``q_lo`` of the guard ratio ``q`` (``|gradV|^2 |x|^2 >=
+        q V^2``, :meth:`~lyapcert.energies.Energy.guard_ratio_lower_bound_casadi`) where ``cond >= 0``
+        (the ratio's own condition) and ``q`` are defined on the whole box, ``-inf`` elsewhere or
+        without the ratio."""
         assert self.grad_norm is not None, "built without the energy's structural bound"
         r = self.grad_norm(lo.T, hi.T)
         lb_lo, cond_lo = r.lo[0][0], r.lo[1][0]
-        ok = r.defined[0][0] & r.defined[1][0] & (cond_lo >= 0) & (lb_lo > 0)
+        cond_ok = r.defined[1][0] & (cond_lo >= 0)
+        ok = r.defined[0][0] & cond_ok & (lb_lo > 0)
         sq_lo, _ = i_sq(np.where(ok, lb_lo, 0.0), np.where(ok, lb_lo, 0.0))
-        return np.where(ok, sq_lo, 0.0), ok
+        q_lo = np.full(lo.shape[0], -np.inf)
+        if len(r.lo) > 2:
+            q_ok = r.defined[2][0] & r.defined[3][0] & (r.lo[3][0] >= 0)
+            q_lo = np.where(q_ok, r.lo[2][0], -np.inf)
+        return np.where(ok, sq_lo, 0.0), ok, q_lo
+
+    def directional_grad_sq_lower(self, lo: np.ndarray, hi: np.ndarray, need: np.ndarray) -> np.ndarray:
+        """A lower bound of ``|gradV|^2`` on each box from the directional derivative along the
+        gradient at its centre (0 where it gives none, or where it was not tried: it is tried
+        where it has paid at the box's width, see :class:`~lyapcert.verify.core.directional.
+        DirectionalBound`); ``need``: the value it must exceed to be of use on each box."""
+        assert self.directional is not None, "built without directional=True"
+        return self.directional.grad_sq_lower(lo, hi, need)
 
     def vdot_upper(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """On the boxes: an upper bound of ``Vdot`` (``inf`` where not defined) and its route code

@@ -204,11 +204,13 @@ class Leaves:
     def __init__(self) -> None:
         self._parts: list[tuple[Boxes, int, str]] = []
         self.size = 0
+        self.volume: dict[int, float] = {}  # status -> the leaves' volume (float64 products, for progress only)
 
     def add(self, boxes: Boxes, status: int, reason: str = "") -> None:
         if len(boxes):
             self._parts.append((boxes, status, reason))
             self.size += len(boxes)
+            self.volume[status] = self.volume.get(status, 0.0) + float(np.prod(boxes.hi - boxes.lo, axis=1).sum())
 
     def collect(self) -> tuple[Boxes, np.ndarray, list[str]]:
         """``(boxes, status, reasons)``: every leaf in the order added (at least one)."""

@@ -1,9 +1,11 @@
 """The two side computations of a sublevel-set certificate: ``V`` on the ball, and the volume.
 
-* :func:`ball_upper_bound`: a proved upper bound of ``V`` on the closed ball ``|x| <= r_min``
-  (on the cube ``[-r_min, r_min]^n`` around it, whole and cut into its ``2^n`` orthants). A
-  level ``c`` above it keeps the ball inside ``{V < c}``, so that no trajectory leaves the set
-  through the ball, where ``Vdot < 0`` is not proved.
+* :func:`ball_upper_bound`: a proved upper bound of ``V`` on the closed ball ``|x| <= r_min``:
+  on the cube ``[-r_min, r_min]^n`` around it, whole and cut into its ``2^n`` orthants
+  (:func:`cube_upper_bound`), and, for the families that declare ``V``'s maximum on a ball to
+  lie on its sphere, on boxes that cover the sphere and stay off the target
+  (:func:`sphere_upper_bound`). A level ``c`` above it keeps the ball inside ``{V < c}``, so
+  that no trajectory leaves the set through the ball, where ``Vdot < 0`` is not proved.
 * :func:`volume_bounds`: the volume of ``S = {x in X : V(x) <= c}`` from the leaves of the
   search: a proved lower bound (leaves on which ``V <= c`` is proved, ``v_hi <= c``), a proved
   upper bound (leaves not proved above the level, ``v_lo <= c``) and an estimate (the lower
@@ -15,21 +17,77 @@
 from __future__ import annotations
 
 import itertools
+import math
+from fractions import Fraction
 from typing import Any
 
 import numpy as np
 
 from ..core.bounds import Bounders
+from ..core.norms import box_far_norm, box_near_norm, midpoints, row_norms
 from ..core.problem import Problem
+from ..globally.families import exact_family
 from .boxes import LevelBoxes
 from .search import BALL, PROVED
 
 #: Uniform samples per straddling leaf for the volume estimate.
 ESTIMATE_SAMPLES = 16
+#: Box evaluations (boxes and sample points) the sphere cover may spend at most.
+SPHERE_BUDGET = 3000
+#: The sphere cover stops refining once its bound is within this relative gap of the largest
+#: value of ``V`` sampled on the sphere.
+SPHERE_RTOL = 0.02
+#: Boxes of the sphere cover before it is refined where its bound is loose.
+SPHERE_INITIAL = 256
+#: Relative amount by which the inner cube's half-width ``r / sqrt(n)`` is rounded down.
+INNER_SHRINK = 2.0**-40
 
 
-def ball_upper_bound(bounders: Bounders, r: float, n: int) -> float:
-    """A proved upper bound of ``V`` on the closed ball ``|x| <= r`` (``inf`` if none)."""
+def ball_upper_bound(bounders: Bounders, r: float, n: int, energy: Any = None, budget: int = SPHERE_BUDGET) -> float:
+    """A proved upper bound of ``V`` on the closed ball ``|x| <= r`` (``inf`` if none).
+
+    Always the bound on the cube around the ball (:func:`cube_upper_bound`); for an energy
+    that declares ``properties.ball_max_on_sphere`` (:func:`declares_ball_max_on_sphere`), the
+    smaller of that and the bound on a cover of the sphere (:func:`sphere_upper_bound`, at most
+    ``budget`` box evaluations). Both are upper bounds of ``sup_{|x| <= r} V``, so their minimum
+    is one.
+
+    *Why the sphere suffices.* The declaration says: for every ``x`` with ``|x| <= r`` there is
+    a ``z`` with ``|z| = r`` and ``V(z) >= V(x)``, so ``sup_{|x| <= r} V = sup_{|x| = r} V``.
+    NEUM: ``t -> V(t d)`` strictly increases on ``t > 0`` along every unit ``d`` and ``V(0) =
+    0 < V`` elsewhere (its module docstring), so ``z = r x / |x|`` (any ``|z| = r`` for ``x =
+    0``). REF (``"ref"``): ``y = f_R(x)`` is a bijection with ``|f_R(x)| = |x|`` (pair
+    rotations, undone step by step) and ``V = lambda(s, d)^2 s^2`` with ``s = |y|``, ``d = y /
+    s``, ``lambda = sum omega tanh(alpha s + beta) + lambda_min``, ``omega, alpha > 0``, ``beta =
+    softplus(.) > 0`` and ``lambda_min >= 0``: ``lambda > 0`` and ``lambda_s >= 0``, so ``V``
+    does not decrease along the rays of ``y``, and ``z = f_R^{-1}(r d)`` (for ``s <= tiny``,
+    where the twin takes ``V = lambda(0, e_1)^2 s^2``, ``z = f_R^{-1}(r e_1)``). ``ref_paper``
+    does not declare it: with ``beta`` free, ``lambda`` changes sign along a ray and ``V =
+    lambda^2 s^2`` falls back to 0 where ``lambda = 0``, so the maximum can lie inside the ball
+    (``tests/verify/sublevel/test_ball_bound.py`` plants one: the sphere's bound lies below
+    ``V`` sampled inside). The claims are about a family's code and validated options, so only
+    an exact lyapcert family is trusted (:func:`~lyapcert.verify.globally.families.exact_family`),
+    and only while its float64 weights keep what it declares.
+
+    *Why the boxes cover the sphere*, and the interval argument, in :func:`sphere_upper_bound`.
+    """
+    cube = cube_upper_bound(bounders, r, n)
+    if not declares_ball_max_on_sphere(energy):
+        return cube
+    return min(cube, sphere_upper_bound(bounders, r, n, budget))
+
+
+def declares_ball_max_on_sphere(energy: Any) -> bool:
+    """Whether ``energy`` is an exact lyapcert family whose class declares
+    ``properties.ball_max_on_sphere`` and whose float64 weights keep its declared properties."""
+    cls = exact_family(energy)
+    return cls is not None and cls.properties.ball_max_on_sphere and not energy.float64_construction_issues()
+
+
+def cube_upper_bound(bounders: Bounders, r: float, n: int) -> float:
+    """A proved upper bound of ``V`` on the cube ``[-r, r]^n`` (so on the ball ``|x| <= r``): the
+    smaller of the bound on the whole cube and the largest on its ``2^n`` orthants (the whole
+    cube alone for ``n > 12``); ``inf`` where ``V``'s enclosure is not defined."""
     cube_lo, cube_hi = np.full((1, n), -r), np.full((1, n), r)
     whole = float(bounders.value_bounds(cube_lo, cube_hi)[1][0])
     if n > 12:
@@ -38,6 +96,109 @@ def ball_upper_bound(bounders: Bounders, r: float, n: int) -> float:
     lo, hi = np.where(signs > 0, 0.0, -r), np.where(signs > 0, r, 0.0)
     parts = float(bounders.value_bounds(lo, hi)[1].max())
     return min(whole, parts)
+
+
+def sphere_cover(r: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``2 n`` slabs ``{x : +-x_i in [h, r], |x_j| <= r for j != i}``, ``h <= r / sqrt(n)``:
+    the cube ``[-r, r]^n`` minus the open inner cube ``(-h, h)^n``, as boxes ``(2 n, n)``.
+
+    ``h`` is ``r / sqrt(n)`` in float64 lowered by a relative :data:`INNER_SHRINK` (far more than
+    the rounding of the three operations, each within a relative ``2^-53`` for normal numbers),
+    then checked in exact rational arithmetic, ``n h^2 <= r^2``, and lowered by an ulp while it
+    fails (a subnormal ``h``, whose rounding is not relative)."""
+    h = r / math.sqrt(n) * (1.0 - INNER_SHRINK)
+    while n * Fraction(h) ** 2 > Fraction(r) ** 2:
+        h = float(np.nextafter(h, 0.0))
+    lo, hi = np.full((2 * n, n), -r), np.full((2 * n, n), r)
+    axes = np.arange(n)
+    lo[2 * axes, axes] = h
+    hi[2 * axes + 1, axes] = -h
+    return lo, hi
+
+
+def sphere_upper_bound(
+    bounders: Bounders, r: float, n: int, budget: int = SPHERE_BUDGET, rtol: float = SPHERE_RTOL
+) -> float:
+    """A proved upper bound of ``V`` on the sphere ``|x| = r`` (``inf`` if none): the largest
+    upper bound of ``V`` over boxes that cover the sphere, none holding the target.
+
+    *Cover.* The boxes start as the slabs of :func:`sphere_cover`. A point with ``|x| = r`` has
+    ``|x_j| <= r`` and ``max_i |x_i| >= r / sqrt(n) >= h`` (exactly: :func:`sphere_cover`), so
+    it lies in a slab; every point of a slab has ``|x_i| >= h > 0`` (``h = 0`` only for a radius
+    near the smallest subnormal, where the bound is ``inf``), so none holds the target, where
+    REF's and NEUM's enclosures are undefined. Refining, a box is bisected across its widest
+    side (the halves' union is the box), and a box is dropped only when it misses the sphere
+    provably: every point of it beyond ``r`` (``box_near_norm > r``) or short of it
+    (``box_far_norm < r``), both norms with a relative margin on the safe side
+    (:mod:`lyapcert.verify.core.norms`). So the boxes kept cover the sphere at every step, and
+    the largest of their outward-rounded upper bounds (``Bounders.value_bounds``, ``inf`` where
+    not defined) bounds ``V`` on it.
+
+    *Refinement.* The slabs are bisected breadth-first to about :data:`SPHERE_INITIAL` boxes;
+    then, round by round, the boxes whose bound exceeds by more than ``rtol`` the largest value
+    sampled on the sphere (the lower end of ``V``'s enclosure at the boxes' centres pushed onto
+    ``|x| = r``) are cut in four, largest bound first, until none does or ``budget`` evaluations
+    (boxes and sample points) are spent. The samples only choose what to split and when to
+    stop: they never enter the bound. One evaluation per round, as a call costs far more than
+    a box (0.17 s against 0.14 ms for the 2-D REF default).
+    """
+    lo, hi = sphere_cover(r, n)
+    for _ in range(64):
+        if 2 * 2 * len(lo) > min(SPHERE_INITIAL, budget // 2):
+            break
+        lo, hi = _split_on_sphere(lo, hi, r, 1)
+    ub, best = _evaluate(bounders, lo, hi, r)
+    used = 2 * len(lo)
+    while len(lo):
+        wide = ub > best + rtol * abs(best)
+        m = min(int(wide.sum()), (budget - used) // (2 * 4))  # four pieces, each a box and a point
+        if m <= 0:
+            break
+        order = np.argsort(-np.where(wide, ub, -np.inf), kind="stable")[:m]
+        keep = np.ones(len(lo), dtype=bool)
+        keep[order] = False
+        c_lo, c_hi = _split_on_sphere(lo[order], hi[order], r, 2)
+        c_ub, c_best = _evaluate(bounders, c_lo, c_hi, r)
+        used += 2 * len(c_lo)
+        best = max(best, c_best)
+        lo, hi = np.concatenate([lo[keep], c_lo]), np.concatenate([hi[keep], c_hi])
+        ub = np.concatenate([ub[keep], c_ub])
+    return float(ub.max()) if len(ub) else math.inf
+
+
+def _split_on_sphere(lo: np.ndarray, hi: np.ndarray, r: float, levels: int) -> tuple[np.ndarray, np.ndarray]:
+    """The boxes bisected ``levels`` times across their widest side, keeping the pieces that may
+    meet the sphere ``|x| = r`` (dropped: provably beyond it or provably short of it)."""
+    for _ in range(levels):
+        lo, hi = _bisect(lo, hi)
+        meets = (box_near_norm(lo, hi) <= r) & (box_far_norm(lo, hi) >= r)
+        lo, hi = lo[meets], hi[meets]
+    return lo, hi
+
+
+def _evaluate(bounders: Bounders, lo: np.ndarray, hi: np.ndarray, r: float) -> tuple[np.ndarray, float]:
+    """Upper bounds of ``V`` on the boxes (``inf`` where not defined, NaN included) and, in the
+    same call, the largest lower end of ``V``'s enclosure at their centres scaled onto ``|x| =
+    r`` (``-inf`` if none is defined): a float estimate of ``max V`` on the sphere, not a bound."""
+    if not len(lo):
+        return np.zeros(0), -math.inf
+    c = midpoints(lo, hi)
+    norms = row_norms(c)
+    P = np.where(norms[:, None] > 0, c * (r / np.where(norms > 0, norms, 1.0))[:, None], hi)
+    v_lo, v_hi = bounders.value_bounds(np.concatenate([lo, P]), np.concatenate([hi, P]))
+    B = len(lo)
+    samples = v_lo[B:][np.isfinite(v_lo[B:])]
+    return np.where(np.isnan(v_hi[:B]), np.inf, v_hi[:B]), float(samples.max()) if samples.size else -math.inf
+
+
+def _bisect(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each box cut across its widest side into two halves (rows ``2k``, ``2k + 1``)."""
+    rows = np.arange(len(lo))
+    axis = np.argmax(hi - lo, axis=1)
+    mid = midpoints(lo[rows, axis], hi[rows, axis])
+    a_hi, b_lo = hi.copy(), lo.copy()
+    a_hi[rows, axis], b_lo[rows, axis] = mid, mid
+    return np.stack([lo, b_lo], 1).reshape(-1, lo.shape[1]), np.stack([a_hi, hi], 1).reshape(-1, lo.shape[1])
 
 
 def volume_bounds(

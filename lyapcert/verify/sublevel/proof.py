@@ -6,7 +6,9 @@
 1. ``V > 0`` and ``Vdot = gradV . f < 0`` on ``S`` minus ``B``;
 2. ``V > c`` on the boundary ``dX`` of the box (face by face, by interval bounds), so ``S`` lies
    inside the box and is compact; the proved lower bound of ``min V`` on ``dX`` is reported;
-3. ``V < c`` on the closed ball (its cube ``[-r_min, r_min]^n``), so that ``S`` contains it.
+3. ``V < c`` on the closed ball (bounded on its cube ``[-r_min, r_min]^n``, or on a cover of its
+   sphere for an energy declaring ``ball_max_on_sphere``: :func:`~lyapcert.verify.sublevel.area.
+   ball_upper_bound`), so that ``S`` contains it.
 
 Then ``S`` is forward invariant (a trajectory could only leave it through a point with ``V =
 c``, which lies outside the ball and off ``dX``, where ``V`` strictly decreases), ``Vdot <=
@@ -223,7 +225,7 @@ def _run(
         value=True,
         domain=(lo, hi),
     )
-    ball = ball_upper_bound(bounders, r_min, prob.n)
+    ball = ball_upper_bound(bounders, r_min, prob.n, prob.energy)
     timings["setup"] = time.perf_counter() - t_start
     spec = LevelSpec(
         problem=prob,

@@ -262,7 +262,8 @@ def test_trained_ref_model_is_certified_or_names_its_open_boxes(trained_ref):
     assert rep.n_counterexamples == 0, rep.to_text()
     if rep.certified:
         assert rep.fractions["proved"] + rep.fractions["excluded"] == pytest.approx(1.0)
-        assert rep.route_counts["decrease"].get("eq9", 0) == rep.boxes["proved"]
+        eq9_family = ("eq9", "guard_ratio", "directional")  # Eq. 9 with one lower bound of |gradV|^2 or another
+        assert sum(rep.route_counts["decrease"].get(k, 0) for k in eq9_family) == rep.boxes["proved"]
     else:  # the report says which boxes stay open and what their bounds were
         assert rep.verdict.startswith("undecided") and rep.open_boxes
         text = rep.to_text()
