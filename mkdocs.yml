@@ -123,6 +123,7 @@ nav:
       - Certificate audit: notebooks/01_certificate_audit.ipynb
       - Radial contradiction: notebooks/02_radial_contradiction.ipynb
       - Energy comparison: notebooks/03_energy_comparison.ipynb
+      - A given system end to end: notebooks/04_given_system.ipynb
   - Development: development.md
   - API reference:
       - api/index.md

@@ -393,7 +393,8 @@ def _report(
 ) -> CertificateReport:
     opt, lo, hi = inputs.opt, inputs.lo, inputs.hi
     vols = res.leaves.volumes(relative_to=(lo, hi))
-    domain_volume = float(np.prod(np.asarray(hi, float) - np.asarray(lo, float)))
+    with np.errstate(over="ignore"):  # a box of 1e300 sides has no finite volume: no trace then
+        domain_volume = float(np.prod(np.asarray(hi, float) - np.asarray(lo, float)))
     fractions = {name: float(vols[res.status == code].sum()) for code, name in enumerate(STATUS)}
     counts = {name: int((res.status == code).sum()) for code, name in enumerate(STATUS)}
     proved_fraction, route_counts = _proved_per_condition(res, plan.conditions, vols)
@@ -442,7 +443,7 @@ def _report(
         counterexamples=res.counterexamples[: opt["max_report"]],
         n_counterexamples=len(res.counterexamples),
         global_route=inputs.global_route,
-        trace=[[t, v / domain_volume] for t, v in res.trace] if domain_volume > 0 else [],
+        trace=[[t, v / domain_volume] for t, v in res.trace] if 0 < domain_volume < np.inf else [],
         energy=inputs.prob.energy_description,
         field=inputs.prob.field_description,
         **binding(inputs.prob.energy, inputs.prob.field),

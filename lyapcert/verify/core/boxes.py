@@ -210,7 +210,8 @@ class Leaves:
         if len(boxes):
             self._parts.append((boxes, status, reason))
             self.size += len(boxes)
-            self.volume[status] = self.volume.get(status, 0.0) + float(np.prod(boxes.hi - boxes.lo, axis=1).sum())
+            with np.errstate(over="ignore", invalid="ignore"):  # huge boxes: an infinite volume, progress only
+                self.volume[status] = self.volume.get(status, 0.0) + float(np.prod(boxes.hi - boxes.lo, axis=1).sum())
 
     def collect(self) -> tuple[Boxes, np.ndarray, list[str]]:
         """``(boxes, status, reasons)``: every leaf in the order added (at least one)."""
