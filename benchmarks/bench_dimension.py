@@ -165,7 +165,7 @@ def number(v: Any, fmt: str) -> str:
 
 def table(rows: list[dict[str, Any]]) -> str:
     head = (
-        "| D | family | fit s | audit s | box verdict | proved volume of D | box s (stop) | certificate | "
+        "| D | family | fit s | audit s | box verdict | proved volume of D | box s (stop) / budget s | certificate | "
         "global | global s |\n|---|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
@@ -181,7 +181,8 @@ def table(rows: list[dict[str, Any]]) -> str:
             extra += f"{number(r['sublevel_s'], '.0f')} s"
         lines.append(
             f"| {r['dim']} | {r['family']} | {number(r['fit_s'], '.1f')} | {r['audit_s']:.1f} | {verdict}{extra} | "
-            f"{r['box_proved']:.6f} | {r['box_s']:.1f} ({r['box_stop'] or 'done'}) | "
+            f"{r['box_proved']:.6f} | {r['box_s']:.1f} ({r['box_stop'] or 'done'}) "
+            f"/ {number(r.get('time_limit'), '.0f')} | "
             f"{r['cert_bytes'] / 1e6:.2f} MB | {r['global_verdict'].split(':')[0]} | {r['global_s']:.1f} |"
         )
     return head + "\n".join(lines) + "\n"
@@ -189,6 +190,7 @@ def table(rows: list[dict[str, Any]]) -> str:
 
 def plot(rows: list[dict[str, Any]], path: Path) -> None:
     import matplotlib
+    import numpy as np
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -198,15 +200,15 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
     fig, axes = plt.subplots(1, len({r["dim"] for r in rows}) or 1, figsize=(12, 3.2), squeeze=False)
     for ax, dim in zip(axes[0], sorted({r["dim"] for r in rows})):
         for r in (r for r in rows if r["dim"] == dim and "error" not in r):
-            if r["trace"]:
-                t, v = zip(*r["trace"])
-                ax.plot(t, v, label=r["family"])
-            else:
-                ax.plot([r["box_s"]], [r["box_proved"]], "o", label=r["family"])
-        ax.set(title=f"{dim}-D", xlabel="box proof, s", ylim=(-0.02, 1.02))
-        ax.set_xscale("symlog", linthresh=1.0)
-    axes[0][0].set_ylabel("proved volume fraction")
-    axes[0][-1].legend(fontsize=7, loc="lower right")
+            t, v = zip(*r["trace"]) if r["trace"] else ([r["box_s"]], [r["box_proved"]])
+            open_fraction = np.maximum(1.0 - np.asarray(v, dtype=float), 1e-9)  # the ball's share stays open
+            colour = f"C{FAMILIES.index(r['family'])}"  # one colour per family in every panel
+            ax.plot(t, open_fraction, "-" if r["trace"] else "o", color=colour, label=r["family"])
+        ax.set(title=f"{dim}-D", xlabel="box proof, s (engine alone)", xscale="log", yscale="log", ylim=(5e-10, 1.5))
+        ax.grid(True, which="major", alpha=0.3)
+    axes[0][0].set_ylabel("volume of D not yet proved\n(floor: the ball B(r_min) left out)", fontsize=8)
+    handles = [plt.Line2D([], [], color=f"C{i}", label=f) for i, f in enumerate(FAMILIES)]
+    axes[0][-1].legend(handles=handles, fontsize=7, loc="lower left")
     fig.tight_layout()
     with atomic.atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
@@ -224,7 +226,10 @@ def main() -> None:
     ap.add_argument("--reuse", default=None, help="take fitted runs from DIR/D/FAMILY where they exist")
     ap.add_argument("--out", default="results/dimension", help="output directory")
     ap.add_argument("--quick", action="store_true", help="CI size: 2-D and 4-D, qf and ref, 5 s budgets, 30 epochs")
+    ap.add_argument("--table-only", action="store_true", help="rewrite table and figure from every cell of OUT")
     a = ap.parse_args()
+    if a.table_only:
+        return write_tables(Path(a.out), all_cells(Path(a.out)))
     dims = [int(d) for d in (a.dims or ("2,4" if a.quick else ",".join(map(str, DIMS)))).split(",")]
     families = (a.families or ("qf,ref" if a.quick else ",".join(FAMILIES))).split(",")
     bad = [f for f in families if f not in FAMILIES] + [str(d) for d in dims if d not in DIMS]
@@ -243,6 +248,24 @@ def main() -> None:
     out = Path(a.out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
     run_all(out, dims, families, settings, a.workers, " ".join(["python", *sys.argv]))
+
+
+def all_cells(out: Path) -> list[dict[str, Any]]:
+    """Every finished cell of ``OUT/cells`` (whatever its run's settings), with its time budget."""
+    rows = []
+    for f in sorted((out / "cells").glob("d*_*.json")):
+        cell = json.loads(f.read_text())
+        rows.append({**cell["row"], "time_limit": cell.get("settings", {}).get("time_limit")})
+    return rows
+
+
+def write_tables(out: Path, rows: list[dict[str, Any]]) -> None:
+    """``table.md``, ``table.json`` and ``proved_volume.png`` of ``rows``, atomically."""
+    from lyapcert import atomic
+
+    atomic.write_text(out / "table.md", table(rows))
+    atomic.write_json(out / "table.json", rows, indent=1)
+    plot(rows, out / "proved_volume.png")
 
 
 def run_all(out: Path, dims: list[int], families: list[str], settings: dict[str, Any], workers: int, cmd: str) -> None:
@@ -275,9 +298,7 @@ def run_all(out: Path, dims: list[int], families: list[str], settings: dict[str,
             atomic.write_json(out / "cells" / f"d{dim}_{fam}.json", {"settings": settings, "row": row}, indent=1)
             print(f"  {dim}-D {fam}: {row.get('box_verdict', row.get('error'))}", flush=True)
     wall = time.perf_counter() - t_start
-    atomic.write_text(out / "table.md", table(rows))
-    atomic.write_json(out / "table.json", rows, indent=1)
-    plot(rows, out / "proved_volume.png")
+    write_tables(out, all_cells(out))
     record = {
         "command": cmd,
         "settings": settings,
