@@ -246,14 +246,14 @@ def main() -> None:
 
         settings["audit_budget"] = DEFAULTS["budget"]
     out = Path(a.out)
-    (out / "cells").mkdir(parents=True, exist_ok=True)
+    (out / "rows").mkdir(parents=True, exist_ok=True)
     run_all(out, dims, families, settings, a.workers, " ".join(["python", *sys.argv]))
 
 
 def all_cells(out: Path) -> list[dict[str, Any]]:
-    """Every finished cell of ``OUT/cells`` (whatever its run's settings), with its time budget."""
+    """Every finished cell of ``OUT/rows`` (whatever its run's settings), with its time budget."""
     rows = []
-    for f in sorted((out / "cells").glob("d*_*.json")):
+    for f in sorted((out / "rows").glob("d*_*.json")):
         cell = json.loads(f.read_text())
         rows.append({**cell["row"], "time_limit": cell.get("settings", {}).get("time_limit")})
     return rows
@@ -276,7 +276,7 @@ def run_all(out: Path, dims: list[int], families: list[str], settings: dict[str,
     todo = []
     for dim in dims:
         for fam in families:
-            f = out / "cells" / f"d{dim}_{fam}.json"
+            f = out / "rows" / f"d{dim}_{fam}.json"
             if f.is_file() and json.loads(f.read_text()).get("settings") == settings:
                 rows.append(json.loads(f.read_text())["row"])
             else:
@@ -284,7 +284,7 @@ def run_all(out: Path, dims: list[int], families: list[str], settings: dict[str,
     print(f"{len(rows)} cells done before, {len(todo)} to run; load {load0[0]:.2f}", flush=True)
     with cf.ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
         futures = {
-            pool.submit(run_cell, dim, fam, settings, str(out / "cells" / f"d{dim}_{fam}")): (dim, fam)
+            pool.submit(run_cell, dim, fam, settings, str(out / "rows" / f"d{dim}_{fam}")): (dim, fam)
             for dim, fam in todo
         }
         for fut in cf.as_completed(futures):
@@ -295,7 +295,7 @@ def run_all(out: Path, dims: list[int], families: list[str], settings: dict[str,
                 row = {"dim": dim, "family": fam, "error": f"{type(exc).__name__}: {exc}"[:300]}
             row = json_ready(row)
             rows.append(row)
-            atomic.write_json(out / "cells" / f"d{dim}_{fam}.json", {"settings": settings, "row": row}, indent=1)
+            atomic.write_json(out / "rows" / f"d{dim}_{fam}.json", {"settings": settings, "row": row}, indent=1)
             print(f"  {dim}-D {fam}: {row.get('box_verdict', row.get('error'))}", flush=True)
     wall = time.perf_counter() - t_start
     write_tables(out, all_cells(out))

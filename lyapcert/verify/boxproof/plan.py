@@ -57,6 +57,11 @@ def make_plan(inputs: Any) -> Plan:
         opt["affine"] = structural is None
     if opt["mean_value"] == "auto":
         opt["mean_value"] = not opt["affine"]
+    if opt["second_order"] == "auto" and prob.n > SECOND_ORDER_MAX_DIM:
+        # a quadratic V: its second-order form is exact up to rounding, with the constant Hessian enclosed
+        # once per run, where the interval of x^T P x near the ball needs millions of boxes (8-D QF: 98.4%
+        # proved in 316 s without it, certified in 10.7 s with it)
+        opt["second_order"] = constant_hessian(prob.V, prob.x) is not None
     if opt["second_order"] == "auto":
         opt["second_order"] = prob.n <= SECOND_ORDER_MAX_DIM and any(
             ill_conditioned_quadratic(e, prob.x)
@@ -87,16 +92,24 @@ def ill_conditioned_quadratic(expr: Any, x: Any) -> bool:
     simplification on, which folds the ``0 * x`` terms of the faithful graph's derivative. A
     graph longer than :data:`SECOND_ORDER_GRAPH_MAX` instructions is not a quadratic worth it
     (and its Hessian would take seconds to build), so it is not looked at."""
-    if ca.Function("expr", [x], [expr]).n_instructions() > SECOND_ORDER_GRAPH_MAX:
-        return False
-    H, _ = ca.hessian(expr, x)
-    if ca.depends_on(H, x):
-        return False
-    Hn = np.array(ca.Function("hessian", [x], [H])(np.zeros(x.numel())), dtype=float)
-    if not np.all(np.isfinite(Hn)):
+    Hn = constant_hessian(expr, x)
+    if Hn is None:
         return False
     ev = np.abs(np.linalg.eigvalsh(0.5 * (Hn + Hn.T)))
     return bool(ev.max() > SECOND_ORDER_CONDITION * ev.min())
+
+
+def constant_hessian(expr: Any, x: Any) -> np.ndarray | None:
+    """The Hessian of the SX expression ``expr`` of ``x`` where it is constant and finite (a
+    quadratic), else ``None``; a graph longer than :data:`SECOND_ORDER_GRAPH_MAX` instructions
+    is not looked at (``None``). A heuristic that chooses a bound, not a bound."""
+    if ca.Function("expr", [x], [expr]).n_instructions() > SECOND_ORDER_GRAPH_MAX:
+        return None
+    H, _ = ca.hessian(expr, x)
+    if ca.depends_on(H, x):
+        return None
+    Hn = np.array(ca.Function("hessian", [x], [H])(np.zeros(x.numel())), dtype=float)
+    return Hn if np.all(np.isfinite(Hn)) else None
 
 
 def _structural_grad_bound(prob: Problem, guard: Guard | None = None) -> tuple[Any, ...] | None:

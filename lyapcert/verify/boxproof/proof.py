@@ -224,7 +224,7 @@ def certify(
         keep_leaves (True): keep every leaf box in the report (for plots and JSON).
         second_order ("auto" | True | False): also use the second-order form (module docstring) on the
             boxes first-order bounds leave open; ``auto``: on for an ill-conditioned quadratic ``V`` or ``Vdot``
-            (constant Hessian, eigenvalue magnitudes spanning > 100x; n <= 6). A Hessian graph per box.
+            (constant Hessian, magnitudes spanning > 100x; n <= 6), and for any quadratic V past 6-D.
         structural_grad_bound (True): on the Eq. 9 route, where the enclosure of ``gradV`` does not prove
             ``|gradV|^2 > guard``, also try the energy's own lower bound of ``|gradV|``
             (``gradient_norm_lower_bound_casadi``, e.g. REF's from Eq. 24) and its guard ratio.
