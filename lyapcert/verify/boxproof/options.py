@@ -7,8 +7,8 @@ from typing import Any
 
 from ...options import Choice, Flag, Integer, Option, Real, defaults, seed_option, validate
 from ..core.branching import SPLIT_RULES
+from ..core.eq9 import ROUTES
 
-ROUTES = ("auto", "eq9", "direct")
 #: ``memory_limit``'s default (MB): the leaves and the queue of boxes certify may hold
 #: (:func:`~lyapcert.verify.core.boxes.held_bytes`), about 5 million boxes in 8-D.
 MEMORY_LIMIT_MB = 2048
@@ -80,6 +80,12 @@ CERTIFY_OPTIONS: tuple[Option, ...] = (
         choices=_TRISTATE,
         help="on the Eq. 9 route, also bound |gradV| below by the derivative along gradV at the box's centre "
         "(auto: on)",
+    ),
+    Flag(
+        "tangent",
+        True,
+        help="for an energy declared convex (QF, WSAQF, ICNN), also bound V below by its tangent plane at the "
+        "box's centre",
     ),
     Choice(
         "second_order",

@@ -13,10 +13,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ...energies import Energy
 from ...errors import InvalidInputError
+from ..core.eq9 import structural_grad_bound
 from ..core.preconditions import projected_field_check
-from ..core.problem import Guard, Problem, faithful_sx
+from ..core.problem import Guard, Problem
 
 #: ``second_order="auto"`` is on up to this dimension, for an ill-conditioned quadratic ``V`` or
 #: ``Vdot`` (a constant Hessian whose eigenvalues' magnitudes span more than this ratio).
@@ -52,7 +52,7 @@ def make_plan(inputs: Any) -> Plan:
         route = "eq9" if eq9_ok else "direct"
     structural = None
     if prob.has_field and route == "eq9" and opt["structural_grad_bound"]:
-        structural = _structural_grad_bound(prob, prob.guard if eq9_ok else None)
+        structural = structural_grad_bound(prob, prob.guard if eq9_ok else None)
     if opt["affine"] == "auto":  # affine forms tighten the gradient's enclosure, unneeded with a structural bound
         opt["affine"] = structural is None
     if opt["mean_value"] == "auto":
@@ -110,20 +110,6 @@ def constant_hessian(expr: Any, x: Any) -> np.ndarray | None:
         return None
     Hn = np.array(ca.Function("hessian", [x], [H])(np.zeros(x.numel())), dtype=float)
     return Hn if np.all(np.isfinite(Hn)) else None
-
-
-def _structural_grad_bound(prob: Problem, guard: Guard | None = None) -> tuple[Any, ...] | None:
-    """The energy's ``(lb, cond)``, ``|gradV| >= lb`` where ``cond >= 0``, as expressions of
-    ``prob.x``: only for a lyapcert Energy that declares it (``has_gradient_norm_bound``); with
-    a relative ``guard`` and the energy's guard ratio (``|gradV|^2 |x|^2 >= q V^2`` where
-    ``q_cond >= 0``), ``(lb, cond, q, q_cond)``."""
-    energy = prob.energy
-    if isinstance(energy, Energy) and energy.has_gradient_norm_bound:
-        with faithful_sx():
-            lb, cond = energy.gradient_norm_lower_bound_casadi(prob.x)
-            ratio = energy.guard_ratio_lower_bound_casadi(prob.x) if guard and guard.mode == "relative" else None
-        return (lb, cond) if ratio is None else (lb, cond, *ratio)
-    return None
 
 
 def _route_texts(

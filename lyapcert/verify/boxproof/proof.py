@@ -156,6 +156,7 @@ from ..core.preconditions import (
 )
 from ..core.problem import Problem
 from ..core.report_base import binding
+from ..globally.families import declares_convex
 from .distributed import DistributedBranchAndBound
 from .options import check_options
 from .plan import Plan, make_plan
@@ -353,6 +354,7 @@ def _interval_functions(inputs: _Inputs, plan: Plan) -> Bounders:
         second_order=opt["second_order"],
         domain=(inputs.lo, inputs.hi),
         directional=prob.has_field and plan.route == "eq9" and opt["directional"] is not False,
+        convex=opt["tangent"] and declares_convex(prob.energy),
     )
     if n_softplus:
         inputs.notes.append(

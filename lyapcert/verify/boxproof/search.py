@@ -26,9 +26,10 @@ from collections import defaultdict
 
 import numpy as np
 
-from ..core.bounds import ROUTE_DIRECTIONAL, ROUTE_EQ9, ROUTE_GUARD_RATIO, Bounders, guard_upper_bound
+from ..core.bounds import Bounders
 from ..core.boxes import Boxes, BoxQueue, Leaves, held_bytes
 from ..core.branching import bisection_axes
+from ..core.eq9 import Eq9Decrease
 from ..core.norms import half_widths, midpoints, outside_ball
 from ..core.problem import Guard, Problem
 from .options import MEMORY_LIMIT_MB
@@ -288,52 +289,20 @@ class BranchAndBound:
 
     def _prove_from_energy(self, boxes: Boxes, rows: np.ndarray) -> None:
         """``V > 0`` from the bounds of ``V``; on the Eq. 9 route also ``Vdot < 0``, from
-        ``V > 0``, ``|gradV|^2 > guard`` and ``rho > 0`` on the box."""
+        ``V > 0``, ``|gradV|^2 > guard`` and ``rho > 0`` on the box (:mod:`lyapcert.verify.core.eq9`)."""
         lo, hi = boxes.lo[rows], boxes.hi[rows]
-        v_lo, v_route, g2_lo, g_ok, v_hi = self.spec.bounders.energy_bounds(lo, hi)
-        boxes.mark_proved(POSITIVITY, rows, v_lo > 0, v_route)
-        boxes.v_lo[rows] = v_lo
         if self.spec.decrease != "eq9":
+            v_lo, v_route, _, _, _ = self.spec.bounders.energy_bounds(lo, hi)
+            boxes.mark_proved(POSITIVITY, rows, v_lo > 0, v_route)
+            boxes.v_lo[rows] = v_lo
             return
-        positive = boxes.proved[rows, POSITIVITY]
         assert self.spec.guard is not None  # the eq9 route is taken only with the field's guard
-        guard_hi = guard_upper_bound(self.spec.guard, lo, hi, v_hi)
-        route = np.full(rows.size, ROUTE_EQ9, dtype=np.int8)
-        ratio = np.zeros(rows.size, dtype=bool)  # |gradV|^2 > gamma V^2 / |x|^2 from the energy's guard ratio
-        if self.spec.bounders.grad_norm is not None:
-            ratio = self._add_structural_bound(boxes, rows, positive & ~(g_ok & (g2_lo > guard_hi)), g2_lo, g_ok)
-            route[ratio & ~(g_ok & (g2_lo > guard_hi))] = ROUTE_GUARD_RATIO
-        short = positive & ~(g_ok & (g2_lo > guard_hi)) & ~ratio
-        if self.spec.bounders.directional is not None and np.any(short):  # Cauchy-Schwarz along gradV(centre)
-            d2_lo = self.spec.bounders.directional_grad_sq_lower(lo[short], hi[short], guard_hi[short])
-            gain = d2_lo > np.where(g_ok[short], g2_lo[short], 0.0)
-            idx = np.flatnonzero(short)[gain]
-            g2_lo[idx], g_ok[idx], route[idx] = d2_lo[gain], True, ROUTE_DIRECTIONAL
-        boxes.grad_sq_lo[rows] = g2_lo
-        rho_positive = ~boxes.contain_origin()[rows] if self.spec.rho_quadratic else positive
-        guard_ok = (g_ok & (g2_lo > guard_hi)) | ratio
-        boxes.mark_proved(DECREASE, rows, positive & guard_ok & rho_positive, route)
-
-    def _add_structural_bound(
-        self, boxes: Boxes, rows: np.ndarray, short: np.ndarray, g2_lo: np.ndarray, g_ok: np.ndarray
-    ) -> np.ndarray:
-        """Where ``short`` (aligned with ``rows``: ``V > 0`` proved, the gradient's enclosure
-        short of the guard), raise ``g2_lo`` and ``g_ok`` (in place) to the energy's
-        structural bound where it applies on the box. Returns, aligned with ``rows``, where the
-        energy's guard ratio proves ``|gradV|^2 > gamma V^2 / |x|^2``: ``q > gamma`` on the box
-        (the relative guard, :data:`~lyapcert.verify.core.problem.Guard`; with ``V > 0`` on it,
-        which ``short`` implies, ``|gradV|^2 |x|^2 >= q V^2 > gamma V^2``, and ``|x| > 0``
-        outside the ball)."""
-        ratio = np.zeros(rows.size, dtype=bool)
-        if not np.any(short):
-            return ratio
-        s2_lo, s_ok, q_lo = self.spec.bounders.structural_bounds(boxes.lo[rows[short]], boxes.hi[rows[short]])
-        g2_lo[short] = np.where(s_ok, np.maximum(np.where(g_ok[short], g2_lo[short], 0.0), s2_lo), g2_lo[short])
-        g_ok[short] |= s_ok
-        guard = self.spec.guard
-        if guard is not None and guard.mode == "relative":
-            ratio[short] = q_lo > guard.value
-        return ratio
+        eq9 = Eq9Decrease(self.spec.guard, self.spec.rho_quadratic)
+        e = eq9.prove(self.spec.bounders, lo, hi, positive_before=boxes.proved[rows, POSITIVITY])
+        boxes.mark_proved(POSITIVITY, rows, e.v_lo > 0, e.v_route)
+        boxes.v_lo[rows] = e.v_lo
+        boxes.grad_sq_lo[rows] = e.grad_sq_lo
+        boxes.mark_proved(DECREASE, rows, e.decrease, e.route)
 
     def _prove_decrease_directly(self, boxes: Boxes, rows: np.ndarray) -> None:
         d_hi, d_route = self.spec.bounders.vdot_upper(boxes.lo[rows], boxes.hi[rows])

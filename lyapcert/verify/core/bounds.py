@@ -30,6 +30,7 @@ from ..interval.rounding import round_up
 from .directional import DirectionalBound
 from .norms import box_near_norm, midpoints
 from .problem import Guard, Problem, faithful_sx
+from .tangent import Plane, two_plane_lower
 
 #: Codes of the bound that proved a condition on a box (:attr:`Boxes.routes`; 0: not proved).
 #: ``ROUTE_DIRECTIONAL``: Eq. 9 with ``|gradV|^2 > guard`` from the directional bound
@@ -38,6 +39,9 @@ from .problem import Guard, Problem, faithful_sx
 #: ratio ``q > gamma`` (:meth:`~lyapcert.energies.Energy.guard_ratio_lower_bound_casadi`).
 ROUTE_ENCLOSURE, ROUTE_MEAN_VALUE, ROUTE_EQ9, ROUTE_SECOND_ORDER, ROUTE_DIRECTIONAL = 1, 2, 3, 4, 5
 ROUTE_GUARD_RATIO = 6
+#: ``ROUTE_TANGENT``: ``V > 0`` from the tangent plane at the box's centre, a lower bound of a
+#: convex ``V`` on all of ``R^n`` (:meth:`Bounders.energy_bounds`).
+ROUTE_TANGENT = 7
 ROUTE_NAMES = {
     ROUTE_ENCLOSURE: "enclosure",
     ROUTE_MEAN_VALUE: "mean_value",
@@ -45,6 +49,7 @@ ROUTE_NAMES = {
     ROUTE_SECOND_ORDER: "second_order",
     ROUTE_DIRECTIONAL: "directional",
     ROUTE_GUARD_RATIO: "guard_ratio",
+    ROUTE_TANGENT: "tangent",
 }
 #: ``second_order="auto"`` keeps a second-order form whose program is at most this many times
 #: longer than the first-order function's, plus :data:`SECOND_ORDER_SIZE_SLACK` instructions (a
@@ -77,6 +82,9 @@ class Bounders:
         directional: the directional lower bound of ``|gradV|^2`` (a tangent pass of ``V``
             along the gradient at each box's centre, with affine forms;
             :class:`~lyapcert.verify.core.directional.DirectionalBound`), or ``None``.
+        convex: ``V`` is convex on ``R^n`` (the caller's word, from the energy's declaration:
+            :func:`~lyapcert.verify.globally.families.declares_convex`); then the tangent plane
+            at each box's centre bounds ``V`` below on the box (:meth:`energy_bounds`).
     """
 
     energy: IntervalFunction
@@ -87,6 +95,7 @@ class Bounders:
     vdot2: TaylorFunction | None = None
     value: IntervalFunction | None = None
     directional: DirectionalBound | None = None
+    convex: bool = False
 
     @classmethod
     def build(
@@ -101,6 +110,7 @@ class Bounders:
         value: bool = False,
         domain: tuple[np.ndarray, np.ndarray] | None = None,
         directional: bool = False,
+        convex: bool = False,
     ) -> tuple[Bounders, int]:
         """The interval functions of ``prob``, and how many softplus terms of ``V`` were
         rewritten as ``log1p(exp(z))`` (``smooth``; the same function, a smooth derivative).
@@ -117,13 +127,13 @@ class Bounders:
         second-order form enclose the Hessian entries constant on it once, see
         :class:`TaylorFunction`). ``directional``: also build the directional bound of
         ``|gradV|^2`` (:meth:`directional_grad_sq_lower`; the tangent pass always with affine
-        forms, which it needs to be tight).
+        forms, which it needs to be tight). ``convex``: ``V`` is convex (see the attribute).
         """
         with faithful_sx():
             b, n = cls._build(prob, structural, direct, affine, mean_value, smooth, second_order, value, domain)
             if directional:
                 b = dataclasses.replace(b, directional=DirectionalBound(b.energy.fn(prob.x)[0], prob.x, affine=True))
-            return b, n
+            return dataclasses.replace(b, convex=convex), n
 
     @classmethod
     def _build(
@@ -170,6 +180,10 @@ class Bounders:
         r = self.value(lo.T, hi.T)
         ok = r.defined[0][0]
         v_lo, v_hi = np.where(ok, r.lo[0][0], -np.inf), np.where(ok, r.hi[0][0], np.inf)
+        if self.convex:  # the tangent plane at the centre (_tangent_lower), from x -> (V, gradV) there
+            c = midpoints(lo, hi)
+            rc = self.energy(c.T, c.T)
+            v_lo = self._tangent_lower(rc, 0, lo, hi, c, v_lo, np.zeros(lo.shape[0], dtype=np.int8))
         rows = np.flatnonzero(~(v_lo > 0))
         if self.energy2 is not None and rows.size:
             l2, h2 = self.energy2.bounds(lo[rows], hi[rows])
@@ -183,7 +197,7 @@ class Bounders:
         defined). The second-order form (``energy2``) is only evaluated on the boxes where the
         cheaper bounds do not prove ``V > 0``."""
         B = lo.shape[0]
-        r, c = self._evaluate(self.energy, lo, hi)
+        r, c = self._evaluate(self.energy, lo, hi, centres=self.mean_value or self.convex)
         v_lo = r.lo[0][0, :B]
         v_def = r.defined[0][0, :B]
         G_lo, G_hi = r.lo[1][:, :B], r.hi[1][:, :B]
@@ -195,6 +209,9 @@ class Bounders:
             better = mv_ok & (ml > v_lo)
             v_lo = np.where(better, ml, v_lo)
             route[better] = ROUTE_MEAN_VALUE
+        if self.convex:
+            assert c is not None  # evaluated with the centres
+            v_lo = self._tangent_lower(r, B, lo, hi, c, v_lo, route)
         v_hi = np.where(v_def, r.hi[0][0, :B], np.inf)
         if self.mean_value:  # the form's upper end too: it sets the relative guard's bound (gamma v_hi^2 / |x|^2)
             v_hi = np.where(mv_ok, np.minimum(v_hi, mh), v_hi)
@@ -265,11 +282,37 @@ class Bounders:
             route[rows[better]] = ROUTE_SECOND_ORDER
         return d_hi, route
 
-    def _evaluate(self, F: IntervalFunction, lo: np.ndarray, hi: np.ndarray) -> tuple[Any, np.ndarray | None]:
+    def _tangent_lower(
+        self, r: Any, k: int, lo: np.ndarray, hi: np.ndarray, c: np.ndarray, v_lo: np.ndarray, route: np.ndarray
+    ) -> np.ndarray:
+        """``v_lo`` raised (``route`` set in place) where tangent planes of the convex ``V`` give
+        more (:mod:`lyapcert.verify.core.tangent`): the plane at the centre ``c`` (``V(c)`` and
+        ``gradV(c)`` enclosed on the degenerate box ``[c, c]``, columns ``k:`` of ``r``), and
+        where that leaves ``V > 0`` open, the pair of it and the plane at the vertex that
+        minimises it. A plane is used only where ``V`` and ``gradV`` are defined at its point
+        and no discontinuous operation of the gradient's graph is undecided there (so the
+        graph's derivative is the gradient of the C1 energy)."""
+        first, ok = _plane(r, k, c)
+        tl, _ = _mean_value_form(first.v_lo, r.hi[0][0, k:], first.g_lo, first.g_hi, lo, hi, c)
+        tl = np.where(ok, tl, -np.inf)
+        rows = np.flatnonzero(ok & ~(np.fmax(tl, v_lo) > 0))
+        if rows.size:
+            first = Plane(first.p[rows], first.v_lo[rows], first.g_lo[:, rows], first.g_hi[:, rows])
+            vert = first.minimising_vertex(lo[rows], hi[rows])
+            second, ok2 = _plane(self.energy(vert.T, vert.T), 0, vert)
+            pair = two_plane_lower(first, second, lo[rows], hi[rows])
+            tl[rows] = np.where(ok2, np.fmax(tl[rows], pair), tl[rows])
+        better = tl > v_lo
+        route[better] = ROUTE_TANGENT
+        return np.where(better, tl, v_lo)
+
+    def _evaluate(
+        self, F: IntervalFunction, lo: np.ndarray, hi: np.ndarray, centres: bool | None = None
+    ) -> tuple[Any, np.ndarray | None]:
         """One interval pass of ``F`` over the boxes ``(B, n)`` -- followed, with the mean-value
-        form, by their centres as degenerate boxes (columns ``B:``); returns the result and the
-        centres (``None`` without the mean-value form)."""
-        if not self.mean_value:
+        form (or ``centres``), by their centres as degenerate boxes (columns ``B:``); returns
+        the result and the centres (``None`` without them)."""
+        if not (self.mean_value if centres is None else centres):
             return F(lo.T, hi.T), None
         c = midpoints(lo, hi)
         return F(np.concatenate([lo, c]).T, np.concatenate([hi, c]).T), c
@@ -280,6 +323,13 @@ def _mean_value_form(fc_lo, fc_hi, G_lo, G_hi, lo, hi, c):
     dl, dh = i_sub(lo.T, hi.T, c.T, c.T)
     sl, sh = i_dot(G_lo, G_hi, dl, dh)
     return i_add(fc_lo, fc_hi, sl, sh)
+
+
+def _plane(r: Any, k: int, p: np.ndarray) -> tuple[Plane, np.ndarray]:
+    """The tangent plane at the points ``p`` from the interval result ``r`` of ``x -> (V, gradV)``
+    on the degenerate boxes ``[p, p]`` (its columns ``k:``), and where it may be used."""
+    ok = r.defined[0][0, k:] & r.defined[1][:, k:].all(axis=0) & r.continuous[1][:, k:].all(axis=0)
+    return Plane(p, r.lo[0][0, k:], r.lo[1][:, k:], r.hi[1][:, k:]), ok
 
 
 def _grad_sq_lower(G_lo: np.ndarray, G_hi: np.ndarray) -> np.ndarray:

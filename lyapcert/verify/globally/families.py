@@ -48,7 +48,7 @@ import casadi as ca
 import numpy as np
 import torch
 
-from ...energies.base import Energy, check_declarations
+from ...energies.base import Energy, at_least, check_declarations
 from ...energies.icnn import ICNNEnergy
 from ...energies.neum import NEUMEnergy
 from ...energies.qf import QuadraticEnergy
@@ -104,6 +104,23 @@ def exact_family(energy: Any) -> type[Energy] | None:
     except Exception:  # the recorded options no longer pass the family's own validation
         return None
     return cls
+
+
+def declares_convex(energy: Any) -> bool:
+    """Whether ``energy`` is an exact lyapcert family (:func:`exact_family`) that declares itself
+    convex and at least C1 (``properties``; QF, WSAQF, ICNN) and whose float64 weights keep
+    what it declares (``float64_construction_issues``: QF's and WSAQF's matrices positive
+    definite as stored). Then the twin's ``V`` -- the same formula with the same float64 weights,
+    in real arithmetic -- is convex on ``R^n`` and its graph's gradient is its gradient, which
+    is what the tangent-plane bound of certify and the sublevel search rests on
+    (:meth:`~lyapcert.verify.core.bounds.Bounders.energy_bounds`). A subclass, a patched
+    instance or a user's energy is not taken on its word."""
+    cls = exact_family(energy)
+    if cls is None:
+        return False
+    return bool(
+        cls.properties.convex and at_least(energy.smoothness, "C1") and not energy.float64_construction_issues()
+    )
 
 
 def prove_guard_inactive(energy: Any, c: float, time_limit: float = 10.0) -> FamilyProof | None:

@@ -56,6 +56,7 @@ from ...options import Choice, Flag, Integer, Option, Real, defaults, seed_optio
 from ..core.binding import nonfinite_tensors, twin_mismatch
 from ..core.bounds import ROUTE_NAMES, Bounders
 from ..core.domain import SublevelSet, resolve_domain
+from ..core.eq9 import ROUTES, Eq9Decrease, structural_grad_bound
 from ..core.equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
 from ..core.equilibrium import equilibrium
 from ..core.excluded_ball import checked_r_min
@@ -63,6 +64,7 @@ from ..core.norms import uniform_in_boxes
 from ..core.preconditions import projected_field_check, recheck_conversions, smoothness_check
 from ..core.problem import Problem
 from ..core.report_base import binding
+from ..globally.families import declares_convex
 from ..globally.implies import GlobalRoute, global_route
 from .area import ball_upper_bound, volume_bounds
 from .boxes import LevelBoxes, initial_boxes
@@ -84,13 +86,37 @@ SUBLEVEL_OPTIONS: tuple[Option, ...] = (
     Integer("samples_per_box", 3, minimum=0, help="points re-checked in an unproved box"),
     seed_option(),
     Integer("batch", 1024, minimum=1, help="boxes evaluated together"),
-    Flag("affine", True, help="propagate first-order affine forms besides the intervals"),
-    Flag("mean_value", True, help="also use the mean-value form with the affine enclosure of gradVdot"),
+    Choice(
+        "route",
+        "auto",
+        choices=ROUTES,
+        names=True,
+        help="how Vdot < 0 is proved: auto takes eq9 for lyapcert's projected fields, direct otherwise",
+    ),
+    Choice(
+        "affine",
+        "auto",
+        choices=(True, False, "auto"),
+        help="propagate first-order affine forms besides the intervals (auto: unless the energy's structural "
+        "bound is used)",
+    ),
+    Choice(
+        "mean_value",
+        "auto",
+        choices=(True, False, "auto"),
+        help="also use the mean-value form (auto: on the direct route, or without affine forms)",
+    ),
     Choice(
         "second_order",
         "auto",
         choices=(True, False, "auto"),
         help="also use the second-order form of V and Vdot (auto: where its Hessian program is short)",
+    ),
+    Flag(
+        "tangent",
+        True,
+        help="for an energy declared convex (QF, WSAQF, ICNN), also bound V below by its tangent plane at the "
+        "box's centre",
     ),
     Flag("smooth_softplus", True, help="bound V with its softplus terms written as log1p(exp(z))"),
     Integer("initial_boxes", 256, minimum=1, maximum=10**6, why="memory", help="the first grid of boxes"),
@@ -214,16 +240,18 @@ def _run(
     notes.append(
         f"equilibrium ({eq.status}): {EQUILIBRIUM_STATEMENT}; {eq.method}" + (f"; {eq.evidence}" if eq.evidence else "")
     )
+    eq9, structural = _decrease_route(prob, opt)
     bounders, _ = Bounders.build(
         prob,
-        None,
-        direct=True,
+        structural,
+        direct=eq9 is None,
         affine=opt["affine"],
         mean_value=opt["mean_value"],
         smooth=opt["smooth_softplus"],
         second_order=opt["second_order"],
         value=True,
         domain=(lo, hi),
+        convex=opt["tangent"] and declares_convex(prob.energy),
     )
     ball = ball_upper_bound(bounders, r_min, prob.n, prob.energy)
     timings["setup"] = time.perf_counter() - t_start
@@ -240,6 +268,7 @@ def _run(
         samples_per_box=opt["samples_per_box"],
         batch=opt["batch"],
         seed=opt["seed"],
+        eq9=eq9,
     )
     inner, faces = initial_boxes(lo, hi, opt["initial_boxes"])
     route = global_route(prob, opt, given)
@@ -303,6 +332,28 @@ def _record_route(rep: SublevelReport, route: GlobalRoute) -> None:
             " By the global certificate the target is globally asymptotically stable: every trajectory, from S or "
             "anywhere else, converges to it."
         )
+
+
+def _decrease_route(prob: Problem, opt: dict[str, Any]) -> tuple[Eq9Decrease | None, tuple[Any, ...] | None]:
+    """The route of ``Vdot < 0`` (``opt["route"]``, resolved in place): Eq. 9 from the energy's
+    bounds for lyapcert's projected field (:mod:`lyapcert.verify.core.eq9`, as certify does; no
+    bound of the network), with the energy's structural bounds of ``|gradV|``; else ``None``
+    (the direct bound of ``Vdot``). Also resolves ``affine`` and ``mean_value``."""
+    eq9_ok, why = projected_field_check(prob)
+    if opt["route"] == "eq9" and not eq9_ok:
+        raise InvalidInputError(f"route='eq9' needs a lyapcert StableDynamics field on the certified energy: {why}")
+    if opt["route"] == "auto":
+        opt["route"] = "eq9" if eq9_ok else "direct"
+    eq9 = structural = None
+    if opt["route"] == "eq9":
+        assert prob.guard is not None  # projected_field_check passes only with the field's guard
+        eq9 = Eq9Decrease(prob.guard, prob.field.rho_mode == "quadratic")
+        structural = structural_grad_bound(prob, prob.guard)
+    if opt["affine"] == "auto":
+        opt["affine"] = structural is None
+    if opt["mean_value"] == "auto":
+        opt["mean_value"] = eq9 is None or not opt["affine"]
+    return eq9, structural
 
 
 def _check_options(options: dict[str, Any]) -> dict[str, Any]:
@@ -432,7 +483,7 @@ def _report(
         r_min=r_min,
         r_min_rule=r_rule,
         statement=_statement(verdict, c, boundary, ball, volume),
-        routes=_routes(opt, bounders),
+        routes=_routes(opt, bounders, prob),
         c_proved=res.c_lo,
         c_refuted=res.c_hi,
         boundary_min=boundary,
@@ -468,10 +519,19 @@ def _report(
     )
 
 
-def _routes(opt: dict[str, Any], bounders: Bounders) -> dict[str, str]:
+def _routes(opt: dict[str, Any], bounders: Bounders, prob: Problem) -> dict[str, str]:
     aff = " with affine forms" if opt["affine"] else ""
+    v_text = "interval enclosure of V" + aff + (" and its second-order form" if bounders.energy2 is not None else "")
+    if opt["route"] == "eq9":
+        assert prob.guard is not None  # the eq9 route is taken only with the field's guard
+        return {
+            "V": v_text,
+            "Vdot": f"Eq. 9: V > 0 and |gradV|^2 > G ({prob.guard.describe()}) give Vdot <= -rho < 0, from the "
+            "bounds of V and gradV alone"
+            + (" (and the energy's structural bounds of |gradV|)" if bounders.grad_norm is not None else ""),
+        }
     return {
-        "V": "interval enclosure of V" + aff + (" and its second-order form" if bounders.energy2 is not None else ""),
+        "V": v_text,
         "Vdot": "interval enclosure of Vdot = gradV . f"
         + aff
         + (" and its mean-value form" if opt["mean_value"] else "")

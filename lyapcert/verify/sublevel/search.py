@@ -31,6 +31,7 @@ import time
 import numpy as np
 
 from ..core.bounds import Bounders
+from ..core.eq9 import Eq9Decrease
 from ..core.norms import box_far_norm, half_widths, outside_ball, uniform_in_boxes
 from ..core.problem import Problem
 from ..core.report_base import Record, numbers
@@ -49,7 +50,9 @@ class LevelSpec:
     functions, the ball's radius, the level to decide (``None``: the largest), the relative
     gap at which the largest level is accepted, the floor (no level at or below it can be
     certified: the bound of ``V`` on the ball; the search stops once ``c_hi`` or the target is
-    there), and the budget and sampling options."""
+    there), the budget and sampling options, and the route of ``Vdot < 0``: ``eq9`` for
+    lyapcert's projected field (:mod:`lyapcert.verify.core.eq9`), ``None`` for the direct bound
+    of ``Vdot``."""
 
     problem: Problem
     bounders: Bounders
@@ -63,6 +66,7 @@ class LevelSpec:
     samples_per_box: int
     batch: int
     seed: int
+    eq9: Eq9Decrease | None = None
 
 
 @dataclasses.dataclass
@@ -237,9 +241,19 @@ class LevelSearch:
         boxes.pos |= boxes.v_lo > 0
 
     def _bound_decrease(self, boxes: LevelBoxes) -> None:
-        """Mark ``Vdot < 0`` (in place) on the interior boxes where the bound of ``Vdot`` proves it."""
+        """Mark ``Vdot < 0`` (in place) on the interior boxes where it is proved: by Eq. 9 from the
+        bounds of ``V`` and ``gradV`` (``spec.eq9``; they also tighten ``v_lo``, ``v_hi`` and ``V >
+        0``), else by the bound of ``Vdot``."""
         rows = np.flatnonzero(~boxes.face & ~boxes.dec)
         if not rows.size:
+            return
+        if self.spec.eq9 is not None:
+            e = self.spec.eq9.prove(self.spec.bounders, boxes.lo[rows], boxes.hi[rows], boxes.pos[rows])
+            boxes.v_lo[rows] = np.maximum(boxes.v_lo[rows], e.v_lo)
+            boxes.v_hi[rows] = np.minimum(boxes.v_hi[rows], e.v_hi)
+            boxes.pos[rows] |= e.positive
+            boxes.dec[rows[e.decrease]] = True
+            boxes.route[rows[e.decrease]] = e.route[e.decrease]
             return
         d_hi, route = self.spec.bounders.vdot_upper(boxes.lo[rows], boxes.hi[rows])
         ok = d_hi < 0
