@@ -84,8 +84,8 @@ CERTIFY_OPTIONS: tuple[Option, ...] = (
     Flag(
         "tangent",
         True,
-        help="for an energy declared convex (QF, WSAQF, ICNN), also bound V below by its tangent plane at the "
-        "box's centre",
+        help="for an energy declared convex (QF, WSAQF, ICNN), also bound V below by its tangent planes at the "
+        "box's centre (and its vertex), and an SOS energy by the tangent of its Gram form",
     ),
     Choice(
         "second_order",

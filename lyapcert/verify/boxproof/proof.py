@@ -114,7 +114,7 @@ Hessian ``[H]`` of ``F`` enclosed over the box (Taylor's theorem, where the eval
 direct route, ``Vdot``; the quadratic term is maximised coordinate by coordinate in the axes
 of ``x`` and in the eigenbasis of the box's Hessian (the coordinates of ``F``'s local quadratic
 form), with the rotation's rounding kept as an interval remainder
-(:func:`~lyapcert.verify.core.bounds.second_order_upper`). An ill-conditioned quadratic
+(:func:`~lyapcert.verify.core.second_order.second_order_upper`). An ill-conditioned quadratic
 ``V`` or ``Vdot`` is then bounded about as tightly as ``|x|^2``: fossil's ``hi_ord_4``
 (``cond(P) = 1.8e5``) takes under a thousand boxes instead of millions.
 
@@ -156,7 +156,7 @@ from ..core.preconditions import (
 )
 from ..core.problem import Problem
 from ..core.report_base import binding
-from ..globally.families import declares_convex
+from ..globally.families import declares_convex, declares_gram_bound
 from .distributed import DistributedBranchAndBound
 from .options import check_options
 from .plan import Plan, make_plan
@@ -355,6 +355,7 @@ def _interval_functions(inputs: _Inputs, plan: Plan) -> Bounders:
         domain=(inputs.lo, inputs.hi),
         directional=prob.has_field and plan.route == "eq9" and opt["directional"] is not False,
         convex=opt["tangent"] and declares_convex(prob.energy),
+        gram=opt["tangent"] and declares_gram_bound(prob.energy),
     )
     if n_softplus:
         inputs.notes.append(

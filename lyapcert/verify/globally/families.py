@@ -123,6 +123,14 @@ def declares_convex(energy: Any) -> bool:
     )
 
 
+def declares_gram_bound(energy: Any) -> bool:
+    """Whether ``energy`` is an exact SOS energy (:func:`exact_family`) whose float64 Gram
+    matrix is positive definite with a rounding margin (``float64_construction_issues``), so
+    that :meth:`~lyapcert.energies.sos.SOSEnergy.gram_lower_bound_casadi` bounds its twin's
+    ``V`` below everywhere."""
+    return exact_family(energy) is SOSEnergy and not energy.float64_construction_issues()
+
+
 def prove_guard_inactive(energy: Any, c: float, time_limit: float = 10.0) -> FamilyProof | None:
     """(G) with ``c = sqrt(gamma)`` by the argument the family declares (``global_argument``),
     or ``None`` if it declares none (the general search) or is not an exact lyapcert family.

@@ -64,7 +64,7 @@ from ..core.norms import uniform_in_boxes
 from ..core.preconditions import projected_field_check, recheck_conversions, smoothness_check
 from ..core.problem import Problem
 from ..core.report_base import binding
-from ..globally.families import declares_convex
+from ..globally.families import declares_convex, declares_gram_bound
 from ..globally.implies import GlobalRoute, global_route
 from .area import ball_upper_bound, volume_bounds
 from .boxes import LevelBoxes, initial_boxes
@@ -115,8 +115,8 @@ SUBLEVEL_OPTIONS: tuple[Option, ...] = (
     Flag(
         "tangent",
         True,
-        help="for an energy declared convex (QF, WSAQF, ICNN), also bound V below by its tangent plane at the "
-        "box's centre",
+        help="for an energy declared convex (QF, WSAQF, ICNN), also bound V below by its tangent planes at the "
+        "box's centre (and its vertex), and an SOS energy by the tangent of its Gram form",
     ),
     Flag("smooth_softplus", True, help="bound V with its softplus terms written as log1p(exp(z))"),
     Integer("initial_boxes", 256, minimum=1, maximum=10**6, why="memory", help="the first grid of boxes"),
@@ -252,6 +252,7 @@ def _run(
         value=True,
         domain=(lo, hi),
         convex=opt["tangent"] and declares_convex(prob.energy),
+        gram=opt["tangent"] and declares_gram_bound(prob.energy),
     )
     ball = ball_upper_bound(bounders, r_min, prob.n, prob.energy)
     timings["setup"] = time.perf_counter() - t_start

@@ -22,7 +22,7 @@ from scipy.linalg import solve_continuous_lyapunov
 from lyapcert.errors import InvalidInputError, UnknownNameError
 from lyapcert.verify import (VERDICT_CERTIFIED, VERDICT_SUBLEVEL, SublevelReport, SublevelSet, certify, certify_sublevel,
                              largest_sublevel)
-from lyapcert.verify.core.bounds import second_order_lower, second_order_upper
+from lyapcert.verify.core.second_order import second_order_lower, second_order_upper
 from lyapcert.verify.interval import IntervalFunction
 from lyapcert.verify.core.problem import faithful_sx
 
