@@ -95,6 +95,12 @@ CERTIFY_OPTIONS: tuple[Option, ...] = (
         "(auto: ill-conditioned quadratics)",
     ),
     Flag(
+        "critical_points",
+        True,
+        help="where boxes stay open, look for zeros of gradV near them and prove them (Krawczyk): each refutes "
+        "Vdot < 0",
+    ),
+    Flag(
         "global_route",
         True,
         help="for lyapcert's projected field on the certified energy, certify by a proved global certificate "

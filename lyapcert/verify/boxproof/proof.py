@@ -138,25 +138,28 @@ import dataclasses
 import time
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from ...errors import InvalidInputError
 from ..core.binding import eq9_contradiction, float64_margin, twin_mismatch
 from ..core.bounds import ROUTE_NAMES, Bounders
 from ..core.boxes import Boxes
+from ..core.critical import MAX_STARTS, CriticalPointProver, ProvedCriticalPoint, proved_critical_points
 from ..core.domain import SublevelSet, resolve_domain
 from ..core.equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
 from ..core.equilibrium import equilibrium
 from ..core.excluded_ball import checked_r_min
-from ..core.norms import outside_ball, uniform_in_boxes
+from ..core.norms import midpoints, outside_ball, uniform_in_boxes
 from ..core.preconditions import (
     recheck_conversions,
     refuse_nonfinite_weights,
     smoothness_check,
 )
-from ..core.problem import Problem
+from ..core.problem import Problem, faithful_sx
 from ..core.report_base import binding
 from ..globally.families import declares_convex, declares_gram_bound
+from ..interval import IntervalFunction
 from .distributed import DistributedBranchAndBound
 from .options import check_options
 from .plan import Plan, make_plan
@@ -248,7 +251,34 @@ def certify(
     timings["setup"] = time.perf_counter() - t_start
     result = _search(inputs, plan, bounders, client, t_start, timings)
     _bind(inputs, plan, result, timings)
-    return _report(inputs, plan, result, t_start, timings)
+    critical = _critical_points(inputs, result, timings)
+    return _report(inputs, plan, result, t_start, timings, critical)
+
+
+def _critical_points(inputs: _Inputs, res: SearchResult, timings: dict[str, float]) -> list[ProvedCriticalPoint]:
+    """Where the search left boxes open and found no counterexample: zeros of ``gradV`` proved
+    near the open boxes with the smallest lower bound of ``|gradV|^2`` (:mod:`~lyapcert.verify.
+    core.critical`), kept where the field is finite on the zero's box (then ``Vdot = 0`` at the
+    zero). Off with ``critical_points=False``."""
+    prob = inputs.prob
+    open_ = np.flatnonzero(res.status == UNDECIDED)
+    if not (inputs.opt["critical_points"] and prob.has_field and open_.size and not res.counterexamples):
+        return []
+    t0 = time.perf_counter()
+    leaves = res.leaves
+    order = open_[np.argsort(leaves.grad_sq_lo[open_], kind="stable")][: 4 * MAX_STARTS]
+    starts = midpoints(leaves.lo[order], leaves.hi[order])
+    found = proved_critical_points(
+        CriticalPointProver.build(prob.V, prob.x), starts, (inputs.lo, inputs.hi), inputs.r_min
+    )
+    if found:
+        f_expr = prob.f
+        assert f_expr is not None  # has_field
+        with faithful_sx():
+            f = IntervalFunction(ca.Function("crit_f", [prob.x], [f_expr]))
+        found = [c for c in found if f(np.array(c.box_lo)[:, None], np.array(c.box_hi)[:, None]).defined[0].all()]
+    timings["critical_points"] = time.perf_counter() - t0
+    return found
 
 
 def _search(
@@ -392,7 +422,12 @@ def _search_setup(inputs: _Inputs, plan: Plan, bounders: Bounders) -> tuple[Sear
 
 # ------------------------------------------------------------------ 5. the report
 def _report(
-    inputs: _Inputs, plan: Plan, res: SearchResult, t_start: float, timings: dict[str, float]
+    inputs: _Inputs,
+    plan: Plan,
+    res: SearchResult,
+    t_start: float,
+    timings: dict[str, float],
+    critical: list[ProvedCriticalPoint] | None = None,
 ) -> CertificateReport:
     opt, lo, hi = inputs.opt, inputs.lo, inputs.hi
     vols = res.leaves.volumes(relative_to=(lo, hi))
@@ -406,6 +441,10 @@ def _report(
         open_idx = open_idx[np.argsort(-vols[open_idx], kind="stable")]
     open_boxes = [_open_box(res, i, plan) for i in open_idx[: opt["max_report"]]]
     verdict = _verdict(len(res.counterexamples), open_idx.size, fractions["undecided"])
+    critical = critical or []
+    if critical:
+        more = f" ({len(critical)} such points)" if len(critical) > 1 else ""
+        verdict = f"not certified: {critical[0].describe()}{more}"
     if inputs.binding is not None:
         verdict = f"not certified: {inputs.binding.describe()}"
     elif inputs.equilibrium is not None and inputs.equilibrium.status == "refuted":
@@ -445,6 +484,7 @@ def _report(
         n_open=int(open_idx.size),
         counterexamples=res.counterexamples[: opt["max_report"]],
         n_counterexamples=len(res.counterexamples),
+        critical_points=critical,
         global_route=inputs.global_route,
         trace=[[t, v / domain_volume] for t, v in res.trace] if 0 < domain_volume < np.inf else [],
         energy=inputs.prob.energy_description,

@@ -32,6 +32,7 @@ import numpy as np
 from ... import atomic
 from ...errors import InvalidInputError, ModelFileError, UnknownNameError
 from ..core.boxes import boxes_from_paths, path_codes
+from ..core.critical import ProvedCriticalPoint
 from ..core.plot import plot_certificate
 from ..core.report_base import Record, Report, box_text, not_stored, numbers, record, records
 
@@ -184,6 +185,8 @@ class CertificateReport(Report):
             ``Vdot``).
         open_boxes: the undecided boxes (at most ``max_report``; ``n_open`` counts all).
         counterexamples: at most ``max_report``; ``n_counterexamples`` counts all (one per box).
+        critical_points: zeros of ``gradV`` proved in tiny boxes of ``D`` minus the ball, where
+            ``Vdot = 0`` (:mod:`~lyapcert.verify.core.critical`): each refutes the decrease.
         proof_route: what proved the verdict's conditions: ``"engine"`` (the branch and bound
             over ``D``) or ``"global"`` (a proved :class:`~lyapcert.verify.GlobalCertificate` of
             the same weights, whose obligations imply the box statement:
@@ -224,6 +227,7 @@ class CertificateReport(Report):
     counterexamples: list[BoxCounterexample] = records(BoxCounterexample)
     n_counterexamples: int
     proof_route: str = "engine"
+    critical_points: list[ProvedCriticalPoint] = records(ProvedCriticalPoint, default_factory=list)
     global_route: dict[str, Any] = numbers(default_factory=dict)
     trace: list[list[float]] = numbers(default_factory=list)
     leaves: dict[str, np.ndarray] | None = not_stored(default=None, repr=False)
@@ -267,6 +271,11 @@ class CertificateReport(Report):
         return f"route: engine -- the box branch and bound decided every condition{why}"
 
     def _counterexample_lines(self) -> list[str]:
+        lines = ["", "proved critical points of V (Vdot = 0 there):"] if self.critical_points else []
+        lines += [f"  {c.describe()}" for c in self.critical_points]
+        return lines + self._sampled_counterexample_lines()
+
+    def _sampled_counterexample_lines(self) -> list[str]:
         if not self.counterexamples:
             return []
         lines = [
