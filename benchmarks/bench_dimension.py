@@ -174,6 +174,8 @@ def table(rows: list[dict[str, Any]]) -> str:
             lines.append(f"| {r['dim']} | {r['family']} | error: {r['error']} |||||||| ")
             continue
         verdict = "certified" if r["box_certified"] else r["box_verdict"].split(":")[0]
+        if "Krawczyk" in r["box_verdict"]:
+            verdict += " (gradV = 0 proved at a point of D, so Vdot = 0 there)"
         extra = ""
         if "sublevel_verdict" in r:
             lower = r["sublevel_volume"][0]

@@ -24,7 +24,10 @@ atomically and loads with the binding checked.
 
 **Defaults.** ``samples = 60000`` uniform and ``boundary_samples = 40000`` points: 2-D grids of
 spacing about 0.01-0.02 on the peers' boxes, the boundary band sampled about ten times more
-densely. ``j_clip = 25`` clips ``J`` where the target stops mattering (a trajectory that
+densely; ``near_samples = 8000`` in the ball of 5% of the box's half-side around the target,
+where the decrease hinge is relative to ``|x|^2`` (:func:`~lyapcert.given.training.near_hinge`:
+without it the fits of the two-machine system were refuted just outside the proof's ball).
+``j_clip = 25`` clips ``J`` where the target stops mattering (a trajectory that
 accrues ``int |x|^2 dt = 25`` has stayed near the boundary for several of its escape times),
 ``j_inner = 16`` and ``level = 2.8 = log(1 + 15.4)`` place the shaped level between them, with
 the margin ``0.03``. ``steps = 8000`` and ``shape_steps = 3000`` of batch 4096 take about 3 min
@@ -49,7 +52,7 @@ from ..verify import from_torch, largest_sublevel
 from ..verify.core.report_base import SOURCE_HASH_ATTRIBUTE
 from .problem import given_problem
 from .result import GivenFit
-from .samples import training_samples
+from .samples import near_radius, training_samples
 from .training import PlainNetwork, TrainingData, as_float64, candidate, train
 
 #: The candidates: the plain network of the peers and every registered family.
@@ -62,6 +65,12 @@ FIT_OPTIONS: tuple[Option, ...] = (
     Settings("energy_options", {}, help="options of the energy family (energies.options(name))"),
     Integer("samples", 60_000, minimum=16, help="uniform training samples in the box"),
     Integer("boundary_samples", 40_000, minimum=0, help="training samples near the simulated region's boundary"),
+    Integer(
+        "near_samples",
+        8000,
+        minimum=0,
+        help="training samples in a small ball around the target, where the decrease hinge is made relative",
+    ),
     Real("dt", 0.01, above=0, help="RK4 step of the cost-to-go simulation (shortened for a stiff field)"),
     Real("horizon", 40.0, above=0, help="simulated time of the cost-to-go"),
     Real("j_clip", 25.0, above=0, help="the cost-to-go is clipped here (the points above count as outside)"),
@@ -114,7 +123,7 @@ def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, 
     rng = np.random.default_rng(opt["seed"])
     X, F, J = training_samples(prob, opt, rng)
     t_data = time.perf_counter() - t0
-    data = TrainingData.of(X, F, J, opt["j_clip"], opt["j_inner"])
+    data = TrainingData.of(X, F, J, opt["j_clip"], opt["j_inner"], near_radius(prob) if opt["near_samples"] else 0.0)
     threads = torch.get_num_threads()
     torch.set_num_threads(opt["threads"])
     try:

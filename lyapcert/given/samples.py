@@ -49,7 +49,27 @@ def training_samples(
         else:
             B = np.clip(seeds[rng.integers(0, len(seeds), m)] + rng.normal(0.0, h / 2, (m, n)), lo, hi)
         X, J = np.concatenate([U, B]), np.concatenate([JU, simulate(prob, B, opt)])
+    k = opt["near_samples"]
+    if k:
+        N = near_target(prob, k, near_radius(prob), rng)
+        X, J = np.concatenate([X, N]), np.concatenate([J, simulate(prob, N, opt)])
     return X, prob.field_np(X), J
+
+
+def near_radius(prob: GivenProblem) -> float:
+    """The radius of the ball around the target sampled densely: 5% of the box's largest half-side
+    (five times the default excluded ball's order of magnitude, where the proof starts)."""
+    return 0.05 * float(np.max(np.maximum(np.abs(prob.lo), np.abs(prob.hi))))
+
+
+def near_target(prob: GivenProblem, k: int, radius: float, rng: np.random.Generator) -> np.ndarray:
+    """``k`` points uniform in the ball of ``radius`` around the target, kept in the box: where
+    the decrease is ``O(|x|^2)`` and a uniform sample of the box has almost no point."""
+    n = prob.dim
+    d = rng.normal(size=(k, n))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    r = radius * rng.uniform(0.0, 1.0, (k, 1)) ** (1.0 / n)
+    return np.clip(d * r, prob.lo, prob.hi)
 
 
 def _seeds(U: np.ndarray, inside: np.ndarray, h: float) -> np.ndarray:

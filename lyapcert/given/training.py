@@ -26,6 +26,10 @@ q / (1 + J)``) is enforced where ``W <= l + 3 m``: the band the proof will look 
 fit stays on with weight 0.1, so the shape elsewhere is kept. The verifier then finds the
 largest level it can prove, near ``l`` when the shaping worked, lower otherwise.
 
+**Near the target** both stages add the hinge relative to ``q`` on samples of a small ball
+around it (:func:`near_hinge`, weight 0.3 then 3): there ``Wdot = O(q)`` and the weights above
+make its sign invisible, while the proof needs it from the excluded ball outwards.
+
 Float32 Adam with a cosine learning-rate schedule (the proof is of the float64 copy), fixed
 seeds: the same options give the same weights on one machine and torch build.
 """
@@ -79,7 +83,8 @@ class PlainNetwork(torch.nn.Module):
 @dataclasses.dataclass
 class TrainingData:
     """Samples ``X``, the field ``F`` at them, the clipped cost-to-go ``J`` and ``T = log(1 + J)``,
-    the masks ``inside`` (``J < j_clip``), ``inner`` (``J <= j_inner``), ``outer`` (``J >= j_clip``)."""
+    the masks ``inside`` (``J < j_clip``), ``inner`` (``J <= j_inner``), ``outer`` (``J >= j_clip``)
+    and ``near`` (in the ball of radius ``near`` around the target, ``near`` > 0)."""
 
     X: torch.Tensor
     F: torch.Tensor
@@ -88,9 +93,12 @@ class TrainingData:
     inside: torch.Tensor
     inner: torch.Tensor
     outer: torch.Tensor
+    near: torch.Tensor
 
     @classmethod
-    def of(cls, X: np.ndarray, F: np.ndarray, J: np.ndarray, j_clip: float, j_inner: float) -> TrainingData:
+    def of(
+        cls, X: np.ndarray, F: np.ndarray, J: np.ndarray, j_clip: float, j_inner: float, near: float = 0.0
+    ) -> TrainingData:
         Jc = np.minimum(J, j_clip)
         t = torch.float32
         return cls(
@@ -101,6 +109,7 @@ class TrainingData:
             torch.tensor(J < j_clip),
             torch.tensor(J <= j_inner),
             torch.tensor(J >= j_clip),
+            torch.tensor((np.sum(X**2, axis=1) <= near**2) & (J < j_clip)),
         )
 
 
@@ -109,6 +118,20 @@ def v_and_vdot(model: torch.nn.Module, X: torch.Tensor, F: torch.Tensor) -> tupl
     v = model(x)
     (g,) = torch.autograd.grad(v.sum(), x, create_graph=True)
     return v, (g * F).sum(-1)
+
+
+def near_hinge(model: torch.nn.Module, d: TrainingData, batch: int) -> torch.Tensor:
+    """The decrease hinge relative to ``q = |x|^2`` on the samples of the small ball around the
+    target (``mean (relu(Wdot + 0.3 q / (1 + J)) / q)^2``): there ``Wdot`` is ``O(q)`` and the
+    hinge weighted by ``1 / (q + 0.05)`` does not see it, and a level that holds the ball is
+    refuted by the first point next to it where ``W`` does not decrease."""
+    near = torch.nonzero(d.near).ravel()
+    if near.numel() == 0:
+        return torch.zeros(())
+    j = near[torch.randint(0, near.numel(), (batch,))]
+    _, vd = v_and_vdot(model, d.X[j], d.F[j])
+    q = (d.X[j] ** 2).sum(-1)
+    return ((torch.relu(vd + 0.3 * q / (1 + d.J[j])) / (q + 1e-6)) ** 2).mean()
 
 
 def stage1(model: torch.nn.Module, d: TrainingData, steps: int, batch: int, lr: float) -> None:
@@ -127,6 +150,7 @@ def stage1(model: torch.nn.Module, d: TrainingData, steps: int, batch: int, lr: 
         rate = -q / (1 + d.J[j])
         w = q + 0.05
         loss = fit + 0.3 * (((vd - rate) / w) ** 2).mean() + 3.0 * ((torch.relu(vd - 0.3 * rate) / w) ** 2).mean()
+        loss = loss + 0.3 * near_hinge(model, d, batch // 4)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -151,6 +175,7 @@ def stage2(model: torch.nn.Module, d: TrainingData, steps: int, batch: int, lr: 
         if bool(rel.any()):
             hinge = torch.relu(vd + 0.3 * q / (1 + d.J[i])) / (q + 0.05)
             loss = loss + 30 * (hinge[rel] ** 2).mean()
+        loss = loss + 3.0 * near_hinge(model, d, batch // 4)
         opt.zero_grad()
         loss.backward()
         opt.step()

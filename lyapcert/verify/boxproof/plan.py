@@ -17,6 +17,7 @@ from ...errors import InvalidInputError
 from ..core.eq9 import structural_grad_bound
 from ..core.preconditions import projected_field_check
 from ..core.problem import Guard, Problem
+from ..globally.families import exact_family
 
 #: ``second_order="auto"`` is on up to this dimension, for an ill-conditioned quadratic ``V`` or
 #: ``Vdot`` (a constant Hessian whose eigenvalues' magnitudes span more than this ratio).
@@ -52,7 +53,8 @@ def make_plan(inputs: Any) -> Plan:
         route = "eq9" if eq9_ok else "direct"
     structural = None
     if prob.has_field and route == "eq9" and opt["structural_grad_bound"]:
-        structural = structural_grad_bound(prob, prob.guard if eq9_ok else None)
+        trusted = exact_family(prob.energy) is not None
+        structural = structural_grad_bound(prob, prob.guard if eq9_ok else None, trusted)
     if opt["affine"] == "auto":  # affine forms tighten the gradient's enclosure, unneeded with a structural bound
         opt["affine"] = structural is None
     if opt["mean_value"] == "auto":

@@ -121,13 +121,16 @@ class Eq9Decrease:
         return ratio
 
 
-def structural_grad_bound(prob: Problem, guard: Guard | None = None) -> tuple[Any, ...] | None:
+def structural_grad_bound(prob: Problem, guard: Guard | None = None, trusted: bool = True) -> tuple[Any, ...] | None:
     """The energy's ``(lb, cond)``, ``|gradV| >= lb`` where ``cond >= 0``, as expressions of
-    ``prob.x``: only for a lyapcert Energy that declares it (``has_gradient_norm_bound``); with
-    a relative ``guard`` and the energy's guard ratio (``|gradV|^2 |x|^2 >= q V^2`` where
-    ``q_cond >= 0``), ``(lb, cond, q, q_cond)``."""
+    ``prob.x``: only for a lyapcert Energy that declares it (``has_gradient_norm_bound``) and
+    that the caller trusts (``trusted``: an exact lyapcert family, whose derivation is argued
+    and tested here, :func:`~lyapcert.verify.globally.families.exact_family`; a subclass's or a
+    user's own bound is a claim the proof would rest on unchecked); with a relative ``guard``
+    and the energy's guard ratio (``|gradV|^2 |x|^2 >= q V^2`` where ``q_cond >= 0``),
+    ``(lb, cond, q, q_cond)``."""
     energy = prob.energy
-    if isinstance(energy, Energy) and energy.has_gradient_norm_bound:
+    if trusted and isinstance(energy, Energy) and energy.has_gradient_norm_bound:
         with faithful_sx():
             lb, cond = energy.gradient_norm_lower_bound_casadi(prob.x)
             ratio = energy.guard_ratio_lower_bound_casadi(prob.x) if guard and guard.mode == "relative" else None

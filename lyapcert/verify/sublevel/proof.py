@@ -64,7 +64,7 @@ from ..core.norms import uniform_in_boxes
 from ..core.preconditions import projected_field_check, recheck_conversions, smoothness_check
 from ..core.problem import Problem
 from ..core.report_base import binding
-from ..globally.families import declares_convex, declares_gram_bound
+from ..globally.families import declares_convex, declares_gram_bound, exact_family
 from ..globally.implies import GlobalRoute, global_route
 from .area import ball_upper_bound, volume_bounds
 from .boxes import LevelBoxes, initial_boxes
@@ -349,7 +349,7 @@ def _decrease_route(prob: Problem, opt: dict[str, Any]) -> tuple[Eq9Decrease | N
     if opt["route"] == "eq9":
         assert prob.guard is not None  # projected_field_check passes only with the field's guard
         eq9 = Eq9Decrease(prob.guard, prob.field.rho_mode == "quadratic")
-        structural = structural_grad_bound(prob, prob.guard)
+        structural = structural_grad_bound(prob, prob.guard, trusted=exact_family(prob.energy) is not None)
     if opt["affine"] == "auto":
         opt["affine"] = structural is None
     if opt["mean_value"] == "auto":

@@ -80,3 +80,23 @@ def test_a_lying_guard_ratio_is_caught_by_the_same_check(monkeypatch):
     field = _twisted_field()
     rep = certify(field.energy, field, domain=BOX, r_min=0.05, time_limit=20, global_route=False, max_boxes=20000)
     assert _guard_violations(field, rep) > 0
+
+
+def test_a_subclass_s_own_guard_ratio_is_not_taken_on_its_word():
+    """A user's subclass of REF declaring a ratio 1e4 times too large: certify uses no structural
+    bound of it (only an exact lyapcert family's derivation is trusted), so nothing is proved
+    where the guard is active."""
+    from lyapcert.energies.ref import ReshapedEnergy
+
+    class Boastful(ReshapedEnergy):
+        def _guard_ratio_lower_bound(self, x):
+            q, cond = super()._guard_ratio_lower_bound(x)
+            return 1e4 * q, cond
+
+    field = _twisted_field()
+    boastful = Boastful(2, **field.energy.config).double()
+    boastful.load_state_dict(field.energy.state_dict())
+    field.energy = boastful
+    rep = certify(boastful, field, domain=BOX, r_min=0.05, time_limit=20, global_route=False, max_boxes=20000)
+    assert "guard_ratio" not in rep.route_counts.get("decrease", {})
+    assert _guard_violations(field, rep) == 0
