@@ -7,7 +7,7 @@ from typing import Any
 
 from ...options import Choice, Flag, Integer, Option, Real, defaults, seed_option, validate
 from ..core.branching import SPLIT_RULES
-from ..core.eq9 import ROUTES
+from ..core.eq9 import ROUTE_OPTION, TANGENT_OPTION
 
 #: ``memory_limit``'s default (MB): the leaves and the queue of boxes certify may hold
 #: (:func:`~lyapcert.verify.core.boxes.held_bytes`), about 5 million boxes in 8-D.
@@ -35,13 +35,7 @@ CERTIFY_OPTIONS: tuple[Option, ...] = (
     Integer("samples_per_box", 3, minimum=0, help="points re-checked in an unproved box (its centre plus random ones)"),
     seed_option(),
     Integer("batch", 1024, minimum=1, help="boxes evaluated together (one vectorised interval pass)"),
-    Choice(
-        "route",
-        "auto",
-        choices=ROUTES,
-        names=True,
-        help="how Vdot < 0 is proved: auto takes eq9 for lyapcert's projected fields, direct otherwise",
-    ),
+    ROUTE_OPTION,
     Choice("mean_value", "auto", choices=_TRISTATE, help="also use the centred form (auto: not affine)"),
     Choice(
         "affine",
@@ -81,12 +75,7 @@ CERTIFY_OPTIONS: tuple[Option, ...] = (
         help="on the Eq. 9 route, also bound |gradV| below by the derivative along gradV at the box's centre "
         "(auto: on)",
     ),
-    Flag(
-        "tangent",
-        True,
-        help="for an energy declared convex (QF, WSAQF, ICNN), also bound V below by its tangent planes at the "
-        "box's centre (and its vertex), and an SOS energy by the tangent of its Gram form",
-    ),
+    TANGENT_OPTION,
     Choice(
         "second_order",
         "auto",

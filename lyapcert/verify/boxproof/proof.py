@@ -233,6 +233,8 @@ def certify(
             ``|gradV|^2 > guard``, also try the energy's own lower bound of ``|gradV|``
             (``gradient_norm_lower_bound_casadi``, e.g. REF's from Eq. 24) and its guard ratio.
         directional ("auto"): also the derivative along ``gradV`` at the centre (module docstring).
+        tangent (True): tangent-plane lower bounds of a convex or SOS ``V`` (:mod:`~lyapcert.verify.core.tangent`).
+        critical_points (True): prove zeros of ``gradV`` near open boxes (:mod:`~lyapcert.verify.core.critical`).
         global_route (True): for lyapcert's projected field on the certified energy, a proved
             :func:`~lyapcert.verify.certify_global` (or ``global_certificate``) certifies the box by route
             ``"global"``, with no box search (:mod:`~lyapcert.verify.boxproof.route`); False: the engine decides.

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from ...energies import Energy
+from ...options import Choice, Flag
 from .bounds import ROUTE_DIRECTIONAL, ROUTE_EQ9, ROUTE_GUARD_RATIO, Bounders, guard_upper_bound
 from .problem import Guard, Problem, faithful_sx
 
@@ -33,6 +34,22 @@ from .problem import Guard, Problem, faithful_sx
 #: for lyapcert's projected field (this module), ``direct`` through the interval of ``Vdot``,
 #: ``auto`` the first where it applies.
 ROUTES = ("auto", "eq9", "direct")
+#: The declaration of that option, shared by certify and the sublevel search (:mod:`lyapcert.options`).
+ROUTE_OPTION = Choice(
+    "route",
+    "auto",
+    choices=ROUTES,
+    names=True,
+    help="how Vdot < 0 is proved: auto takes eq9 for lyapcert's projected fields, direct otherwise",
+)
+#: The option of the tangent-plane and Gram-form bounds of ``V`` (:mod:`lyapcert.verify.core.tangent`,
+#: :meth:`~lyapcert.verify.core.bounds.Bounders.gram_lower`), shared by certify and the sublevel search.
+TANGENT_OPTION = Flag(
+    "tangent",
+    True,
+    help="for an energy declared convex (QF, WSAQF, ICNN), also bound V below by its tangent planes at the "
+    "box's centre (and its vertex), and an SOS energy by the tangent of its Gram form",
+)
 
 
 @dataclasses.dataclass

@@ -56,7 +56,7 @@ from ...options import Choice, Flag, Integer, Option, Real, defaults, seed_optio
 from ..core.binding import nonfinite_tensors, twin_mismatch
 from ..core.bounds import ROUTE_NAMES, Bounders
 from ..core.domain import SublevelSet, resolve_domain
-from ..core.eq9 import ROUTES, Eq9Decrease, structural_grad_bound
+from ..core.eq9 import ROUTE_OPTION, TANGENT_OPTION, Eq9Decrease, structural_grad_bound
 from ..core.equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
 from ..core.equilibrium import equilibrium
 from ..core.excluded_ball import checked_r_min
@@ -86,13 +86,7 @@ SUBLEVEL_OPTIONS: tuple[Option, ...] = (
     Integer("samples_per_box", 3, minimum=0, help="points re-checked in an unproved box"),
     seed_option(),
     Integer("batch", 1024, minimum=1, help="boxes evaluated together"),
-    Choice(
-        "route",
-        "auto",
-        choices=ROUTES,
-        names=True,
-        help="how Vdot < 0 is proved: auto takes eq9 for lyapcert's projected fields, direct otherwise",
-    ),
+    ROUTE_OPTION,
     Choice(
         "affine",
         "auto",
@@ -112,12 +106,7 @@ SUBLEVEL_OPTIONS: tuple[Option, ...] = (
         choices=(True, False, "auto"),
         help="also use the second-order form of V and Vdot (auto: where its Hessian program is short)",
     ),
-    Flag(
-        "tangent",
-        True,
-        help="for an energy declared convex (QF, WSAQF, ICNN), also bound V below by its tangent planes at the "
-        "box's centre (and its vertex), and an SOS energy by the tangent of its Gram form",
-    ),
+    TANGENT_OPTION,
     Flag("smooth_softplus", True, help="bound V with its softplus terms written as log1p(exp(z))"),
     Integer("initial_boxes", 256, minimum=1, maximum=10**6, why="memory", help="the first grid of boxes"),
     Real(
