@@ -244,16 +244,17 @@ class SOSEnergy(Energy):
         return ca.vertcat(*cols)
 
     def gram_lower_bound_casadi(self, x: Any, c: Any) -> Any:
-        """``L(x; c) = 2 (Q m(c))^T m(x) - m(c)^T Q m(c)``, with ``V(x) >= L(x; c)`` for every
-        ``x`` and ``c``, and ``L(c; c) = V(c)``: with ``Q`` positive semidefinite,
-        ``(m(x) - m(c))^T Q (m(x) - m(c)) >= 0`` expands to it (the tangent of the quadratic form
-        in the monomials). ``L`` has degree ``d`` in ``x`` (``V`` has ``2 d``) and is linear in
-        the monomials, so its enclosure over a box around ``c`` keeps their first-order terms
-        together (with affine forms) where ``V``'s double sum of products does not. Holds for
-        the twin's ``Q`` as stored (float64) exactly when that matrix is positive semidefinite:
-        :meth:`float64_construction_issues` says when it is not, and then the bound must not
-        be used (:func:`lyapcert.verify.globally.families.declares_gram_bound`)."""
+        """``L(x; c) = ((Q + Q^T) m(c))^T m(x) - m(c)^T Q m(c)``, with ``V(x) >= L(x; c)`` for
+        every ``x`` and ``c``, and ``L(c; c) = V(c)``: with ``Q`` positive semidefinite (its
+        symmetric part, all that ``m^T Q m`` sees), ``(m(x) - m(c))^T Q (m(x) - m(c)) >= 0``
+        expands to it (the tangent of the quadratic form in the monomials). ``L`` has degree
+        ``d`` in ``x`` (``V`` has ``2 d``) and is linear in the monomials, so its enclosure over
+        a box around ``c`` keeps their first-order terms together (with affine forms) where
+        ``V``'s double sum of products does not. Holds for the twin's ``Q`` as stored (float64)
+        exactly when that matrix is positive semidefinite: :meth:`float64_construction_issues`
+        says when it is not, and then the bound must not be used
+        (:func:`lyapcert.verify.globally.families.declares_gram_bound`)."""
         Q = ca.DM(numpy_weights(self.Q))
         mc = self._casadi_monomials(c)
-        w = ca.mtimes(Q, mc)
-        return 2 * ca.dot(w, self._casadi_monomials(x)) - ca.dot(w, mc)
+        w = ca.mtimes(Q, mc) + ca.mtimes(Q.T, mc)  # (Q + Q^T) m(c): no symmetry of the float64 Q assumed
+        return ca.dot(w, self._casadi_monomials(x)) - ca.bilin(Q, mc, mc)
