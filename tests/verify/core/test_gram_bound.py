@@ -86,3 +86,24 @@ def test_an_indefinite_gram_matrix_breaks_the_bound_and_is_refused():
         broken.L.zero_()
         broken.L[0, 0] = 1e9  # Q = L L^T + eps I: eps lost in float64 beside 1e18
     assert not declares_gram_bound(broken)
+
+
+class _SkewSOS(SOSEnergy):
+    """SOS with ``Q = I + 3 K``, ``K`` antisymmetric: ``m^T Q m = |m|^2`` (only the symmetric
+    part counts), a Gram matrix that is not symmetric as stored."""
+
+    @property
+    def Q(self) -> torch.Tensor:
+        n = self.size
+        K = torch.triu(torch.ones(n, n, dtype=self.L.dtype), 1)
+        return torch.eye(n, dtype=self.L.dtype) + 3.0 * (K - K.T)
+
+
+def test_the_bound_uses_the_symmetric_part_of_the_gram_matrix():
+    energy = _SkewSOS(2).double()
+    L = _gram_function(energy)
+    rng = np.random.default_rng(1)
+    X, C = rng.normal(size=(500, 2)), rng.normal(size=(500, 2))
+    with torch.no_grad():
+        V = energy(torch.as_tensor(X)).numpy()
+    assert np.all(np.array(L(X.T, C.T)).ravel() <= V + 1e-9 * (1 + np.abs(V)))
