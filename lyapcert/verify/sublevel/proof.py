@@ -53,14 +53,14 @@ import numpy as np
 
 from ...errors import InvalidInputError
 from ...options import Choice, Flag, Integer, Option, Real, defaults, seed_option, validate
-from ..core.binding import nonfinite_tensors, twin_mismatch
+from ..core.binding import eq9_contradiction, nonfinite_tensors, twin_mismatch
 from ..core.bounds import ROUTE_NAMES, Bounders
 from ..core.domain import SublevelSet, resolve_domain
 from ..core.eq9 import ROUTE_OPTION, TANGENT_OPTION, Eq9Decrease, structural_grad_bound
 from ..core.equilibrium import STATEMENT as EQUILIBRIUM_STATEMENT
 from ..core.equilibrium import equilibrium
 from ..core.excluded_ball import checked_r_min
-from ..core.norms import uniform_in_boxes
+from ..core.norms import outside_ball, uniform_in_boxes
 from ..core.preconditions import projected_field_check, recheck_conversions, smoothness_check
 from ..core.problem import Problem
 from ..core.report_base import binding
@@ -267,7 +267,7 @@ def _run(
     res = LevelSearch(spec, timings).run(LevelBoxes.concat([inner, faces]), t_start)
     c, verdict = _verdict(res, target, ball)
     t0 = time.perf_counter()
-    mismatch = _bind(prob, res, lo, hi, opt["seed"])
+    mismatch = _bind(prob, res, lo, hi, opt["seed"], eq9=opt["route"] == "eq9", r_min=r_min)
     timings["binding"] = time.perf_counter() - t0
     if mismatch is not None:
         verdict = f"not certified: {mismatch.describe()}"
@@ -421,15 +421,22 @@ def _pt(p: Any) -> str:
     return "(" + ", ".join(f"{v:.6g}" for v in (p or [])) + ")"
 
 
-def _bind(prob: Problem, res: LevelResult, lo: np.ndarray, hi: np.ndarray, seed: int) -> Any:
-    """The model as called against its twin at samples of the proved leaves and of the box."""
+def _bind(
+    prob: Problem, res: LevelResult, lo: np.ndarray, hi: np.ndarray, seed: int, eq9: bool = False, r_min: float = 0.0
+) -> Any:
+    """The model as called against its twin at samples of the proved leaves and of the box; on
+    the Eq. 9 route also the float64 field against the proof at the proved leaves' samples
+    (:func:`~lyapcert.verify.core.binding.eq9_contradiction`, as certify does)."""
     rng = np.random.default_rng(seed + 7)
     proved = np.flatnonzero(res.status == PROVED)
     if proved.size > BINDING_SAMPLES:
         proved = rng.choice(proved, BINDING_SAMPLES, replace=False)
     X = [uniform_in_boxes(rng, res.leaves.lo[proved], res.leaves.hi[proved])] if proved.size else []
     X.append(uniform_in_boxes(rng, lo, hi, size=(BINDING_SAMPLES // 4, lo.size)))
-    return twin_mismatch(prob, np.concatenate(X))
+    mismatch = twin_mismatch(prob, np.concatenate(X))
+    if mismatch is None and eq9 and proved.size:
+        return eq9_contradiction(prob, X[0][outside_ball(X[0], r_min)])
+    return mismatch
 
 
 def _report(
