@@ -82,7 +82,7 @@ def fit_row(system: systems.GivenSystem, cert: str, budget: dict[str, Any]) -> t
         V = system.quadratic_energy()
         t_fit = time.perf_counter() - t0
         t1 = time.perf_counter()
-        rep = largest_sublevel(V, system.field_casadi, system.domain, **budget["proof"])
+        rep = largest_sublevel(V, system.field_casadi, system.domain, r_min=system.r_min, **budget["proof"])
         return V, rep, t_fit, time.perf_counter() - t1
     if not hasattr(lyapcert, "fit_certificate"):
         raise LyapcertError("lyapcert.fit_certificate is not in this checkout yet")

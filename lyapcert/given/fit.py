@@ -26,7 +26,10 @@ atomically and loads with the binding checked.
 spacing about 0.01-0.02 on the peers' boxes, the boundary band sampled about ten times more
 densely; ``near_samples = 8000`` in the ball of 5% of the box's half-side around the target,
 where the decrease hinge is relative to ``|x|^2`` (:func:`~lyapcert.given.training.near_hinge`:
-without it the fits of the two-machine system were refuted just outside the proof's ball).
+without it the fits of the two-machine system were refuted just outside the proof's ball);
+``face_samples = 4000`` on the box's faces, taken as outside, with the inner samples within
+``FACE_BAND = 2%`` of the side of a face left out of the shaping (the set must end inside the
+box; :func:`~lyapcert.given.samples.on_faces`).
 ``j_clip = 25`` clips ``J`` where the target stops mattering (a trajectory that
 accrues ``int |x|^2 dt = 25`` has stayed near the boundary for several of its escape times),
 ``j_inner = 16`` and ``level = 2.8 = log(1 + 15.4)`` place the shaped level between them, with
@@ -50,11 +53,14 @@ from ..fingerprint import model_sha256
 from ..options import Choice, Integer, Option, Real, Settings, Widths, defaults, seed_option, validate
 from ..verify import from_torch, largest_sublevel
 from ..verify.core.report_base import SOURCE_HASH_ATTRIBUTE
-from .problem import given_problem
+from .problem import given_problem, system
 from .result import GivenFit
 from .samples import near_radius, training_samples
 from .training import PlainNetwork, TrainingData, as_float64, candidate, train
 
+#: Inner samples closer to a face than this fraction of the box's side are not pushed below the
+#: level (the face samples are pushed above it; a band keeps the two from fighting).
+FACE_BAND = 0.02
 #: The candidates: the plain network of the peers and every registered family.
 ENERGIES = ("network", *energy_names())
 
@@ -65,6 +71,12 @@ FIT_OPTIONS: tuple[Option, ...] = (
     Settings("energy_options", {}, help="options of the energy family (energies.options(name))"),
     Integer("samples", 60_000, minimum=16, help="uniform training samples in the box"),
     Integer("boundary_samples", 40_000, minimum=0, help="training samples near the simulated region's boundary"),
+    Integer(
+        "face_samples",
+        4000,
+        minimum=0,
+        help="training samples on the box's faces, taken as outside (V must exceed the level there)",
+    ),
     Integer(
         "near_samples",
         8000,
@@ -102,7 +114,8 @@ def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, 
             float64 tensor, or a system name of :mod:`lyapcert.given.systems`.
         domain: the box ``(lo, hi)``, holding the equilibrium ``0`` inside (default: the named
             system's; required otherwise).
-        r_min: the radius of the ball left out of the proof (default: largest_sublevel's).
+        r_min: the radius of the ball left out of the proof (default: the named system's
+            ``r_min`` where it has one, else largest_sublevel's).
 
     Options: see :data:`FIT_OPTIONS` (``energy="network"`` or a family name, ``hidden``,
     ``energy_options``, the sample sizes, the simulation's ``dt``/``horizon``/``j_clip``, the
@@ -123,7 +136,15 @@ def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, 
     rng = np.random.default_rng(opt["seed"])
     X, F, J = training_samples(prob, opt, rng)
     t_data = time.perf_counter() - t0
-    data = TrainingData.of(X, F, J, opt["j_clip"], opt["j_inner"], near_radius(prob) if opt["near_samples"] else 0.0)
+    data = TrainingData.of(
+        X,
+        F,
+        J,
+        opt["j_clip"],
+        opt["j_inner"],
+        near_radius(prob) if opt["near_samples"] else 0.0,
+        face_band=(prob.lo, prob.hi, FACE_BAND),
+    )
     threads = torch.get_num_threads()
     torch.set_num_threads(opt["threads"])
     try:
@@ -135,6 +156,8 @@ def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, 
     energy = as_float64(model)
     t1 = time.perf_counter()
     V = verifier_energy(energy, prob.lo, prob.hi)
+    if r_min is None and prob.source == "name":
+        r_min = system(prob.name).r_min
     report = largest_sublevel(V, prob.field_casadi, prob.domain, r_min=r_min, **dict(opt["proof"]))
     t_proof = time.perf_counter() - t1
     timings = {"simulation": t_data, **secs, "proof": t_proof, "total": time.perf_counter() - t0}

@@ -49,11 +49,29 @@ def training_samples(
         else:
             B = np.clip(seeds[rng.integers(0, len(seeds), m)] + rng.normal(0.0, h / 2, (m, n)), lo, hi)
         X, J = np.concatenate([U, B]), np.concatenate([JU, simulate(prob, B, opt)])
+    if opt["face_samples"]:
+        Fc = on_faces(prob, opt["face_samples"], rng)
+        X, J = np.concatenate([X, Fc]), np.concatenate([J, np.full(len(Fc), 2.0 * opt["j_clip"])])
     k = opt["near_samples"]
     if k:
         N = near_target(prob, k, near_radius(prob), rng)
         X, J = np.concatenate([X, N]), np.concatenate([J, simulate(prob, N, opt)])
     return X, prob.field_np(X), J
+
+
+def on_faces(prob: GivenProblem, k: int, rng: np.random.Generator) -> np.ndarray:
+    """``k`` points uniform on the boundary of the box (a face drawn with probability by its
+    area). The certified set ``{V <= c}`` must end inside the box, so ``V`` must exceed the
+    level on the faces: these points are taken as outside (``J = 2 j_clip``, not simulated).
+    Without them the two-machine network's level was set by the faces (``min V`` on them 2.26
+    while ``Vdot < 0`` held up to ``V = 3.04``)."""
+    lo, hi, n = prob.lo, prob.hi, prob.dim
+    side = hi - lo
+    area = np.array([np.prod(np.delete(side, i)) for i in range(n)])
+    axis = rng.choice(n, size=k, p=area / area.sum())
+    P = rng.uniform(lo, hi, (k, n))
+    P[np.arange(k), axis] = np.where(rng.uniform(size=k) < 0.5, lo[axis], hi[axis])
+    return P
 
 
 def near_radius(prob: GivenProblem) -> float:

@@ -103,6 +103,10 @@ class GivenSystem:
         quadratic: ``"lyapunov"``: :meth:`quadratic_energy` is ``x^T P x`` with ``A^T P + P A =
             -I``; ``"identity"``: ``x^T x`` (``poly_1``, whose linearisation has the eigenvalue
             0, so that the Lyapunov equation has no positive definite solution).
+        r_min: the ball the proofs leave out (``None``: largest_sublevel's default, 1% of the
+            box's diameter). ``hi_ord_4``: ``1e-3``, since its Lyapunov quadratic has
+            ``cond(P) ~ 1.8e5``: the default ball's ``max V`` (0.39) exceeds ``min V`` on the box's
+            faces (0.08), so no sublevel set could hold it. A smaller ball is a stronger statement.
     """
 
     name: str
@@ -117,6 +121,7 @@ class GivenSystem:
     settle_radius: float = 1e-3
     escape: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
     quadratic: str = "lyapunov"
+    r_min: float | None = None
 
     @property
     def domain(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -449,6 +454,7 @@ def _fossil_systems() -> tuple[GivenSystem, GivenSystem]:
             note="linear and Hurwitz: the region of attraction is all of R^4 (the box's volume, 256)",
         ),
         stiff=True,
+        r_min=1e-3,
     )
     return poly, hi4
 

@@ -97,8 +97,22 @@ class TrainingData:
 
     @classmethod
     def of(
-        cls, X: np.ndarray, F: np.ndarray, J: np.ndarray, j_clip: float, j_inner: float, near: float = 0.0
+        cls,
+        X: np.ndarray,
+        F: np.ndarray,
+        J: np.ndarray,
+        j_clip: float,
+        j_inner: float,
+        near: float = 0.0,
+        face_band: tuple[np.ndarray, np.ndarray, float] | None = None,
     ) -> TrainingData:
+        """``face_band = (lo, hi, b)``: ``inner`` leaves out the samples within ``b`` times the
+        side of a face of the box ``[lo, hi]`` (the face samples are pushed above the level)."""
+        inner = J <= j_inner
+        if face_band is not None:
+            lo, hi, b = face_band
+            gap = np.minimum(X - lo, hi - X) / (hi - lo)
+            inner &= np.min(gap, axis=1) > b
         Jc = np.minimum(J, j_clip)
         t = torch.float32
         return cls(
@@ -107,7 +121,7 @@ class TrainingData:
             torch.tensor(Jc, dtype=t),
             torch.log1p(torch.tensor(Jc, dtype=t)),
             torch.tensor(J < j_clip),
-            torch.tensor(J <= j_inner),
+            torch.tensor(inner),
             torch.tensor(J >= j_clip),
             torch.tensor((np.sum(X**2, axis=1) <= near**2) & (J < j_clip)),
         )
