@@ -435,8 +435,28 @@ def sample_in_set(
         X = X[V(X) <= c]
         found.append(X)
         total += len(X)
+    if total < n:  # a thin set (hi_ord_4's, 1e-7 of its box): points on rays from the target
+        found.append(_on_rays(V, c, lo, hi, n - total, rng))
     out = np.concatenate(found) if found else np.zeros((0, lo.size))
     return out[:n]
+
+
+def _on_rays(V: Any, c: float, lo: np.ndarray, hi: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
+    """Up to ``k`` points with ``V <= c`` (each checked) on rays from the target: along a random
+    direction, the ray's last point with ``V <= c`` before it leaves the box (40 bisections,
+    assuming the set meets the ray in a segment from 0, as a sublevel set of a radially
+    increasing ``V`` does), then a point uniform in volume on the segment up to it."""
+    d = rng.normal(size=(k, lo.size))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_box = np.min(np.where(d > 0, hi / d, np.where(d < 0, lo / d, np.inf)), axis=1)
+    a, b = np.zeros(k), t_box
+    for _ in range(40):
+        m = 0.5 * (a + b)
+        inside = V(m[:, None] * d) <= c
+        a, b = np.where(inside, m, a), np.where(inside, b, m)
+    X = (a * rng.random(k) ** (1.0 / lo.size))[:, None] * d
+    return X[V(X) <= c]
 
 
 def check_certified_set(
