@@ -201,6 +201,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--certificates", nargs="+", default=None, help="quadratic, network, family names")
     ap.add_argument("--out", default=str(ROOT / "results" / "given_systems"), help="output folder")
     ap.add_argument("--resume", action="store_true", help="keep the rows of OUT/rows made with the same budget")
+    ap.add_argument("--workers", type=int, default=1, help="rows computed at once (processes, one torch thread each)")
     args = ap.parse_args(argv)
     known = certificates()
     args.certificates = args.certificates or known
@@ -231,22 +232,53 @@ def main(argv: list[str] | None = None) -> Path:
         "threads": 1,
         "load_start": " ".join(f"{x:.2f}" for x in load0),
     }
+    header["workers"] = args.workers
     rows: list[dict[str, Any]] = []
+    todo: list[tuple[str, str]] = []
     for name in args.systems:
-        system = systems.get(name)
-        region = region_for(system, budget["truth_m"])
         for cert in args.certificates:
             path = out / "rows" / f"{name}__{cert}.json"
             old = json.loads(path.read_text()) if args.resume and path.exists() else None
             if old is not None and old.get("budget") == budget_key(budget):
                 rows.append(old)
+                print("   ", row_line(old), flush=True)
             else:
-                print(f"{name} / {cert} ...", flush=True)
-                rows.append(json_safe(run_row(system, cert, budget, region)))
-                write_json(path, rows[-1], indent=1)
-            print("   ", row_line(rows[-1]), flush=True)
-            write_outputs(out, rows, header, t0)
+                todo.append((name, cert))
+    order = {(n, c): i for i, (n, c) in enumerate((n, c) for n in args.systems for c in args.certificates)}
+
+    def done(row: dict[str, Any]) -> None:
+        write_json(out / "rows" / f"{row['system']}__{row['certificate']}.json", row, indent=1)
+        rows.append(row)
+        rows.sort(key=lambda r: order.get((r["system"], r["certificate"]), len(order)))
+        print(f"{row['system']} / {row['certificate']}:", row_line(row), flush=True)
+        write_outputs(out, rows, header, t0)
+
+    if args.workers <= 1:
+        for name, cert in todo:
+            print(f"{name} / {cert} ...", flush=True)
+            done(row_task(name, cert, args.quick))
+    else:
+        import concurrent.futures as cf
+        import multiprocessing as mp
+
+        with cf.ProcessPoolExecutor(args.workers, mp_context=mp.get_context("spawn")) as pool:
+            futures = [pool.submit(row_task, name, cert, args.quick) for name, cert in todo]
+            for fut in cf.as_completed(futures):
+                done(fut.result())
     return write_outputs(out, rows, header, t0)
+
+
+_REGIONS: dict[str, Any] = {}
+
+
+def row_task(name: str, cert: str, quick: bool) -> dict[str, Any]:
+    """One row, in this process or a worker's (the simulated region is made once per process)."""
+    torch.set_num_threads(1)
+    budget = BUDGETS["quick" if quick else "full"]
+    system = systems.get(name)
+    if name not in _REGIONS:
+        _REGIONS[name] = region_for(system, budget["truth_m"])
+    return json_safe(run_row(system, cert, budget, _REGIONS[name]))
 
 
 def write_outputs(out: Path, rows: list[dict[str, Any]], header: dict[str, Any], t0: float) -> Path:

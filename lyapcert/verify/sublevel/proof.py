@@ -68,6 +68,7 @@ from ..globally.families import declares_convex, declares_gram_bound, exact_fami
 from ..globally.implies import GlobalRoute, global_route
 from .area import ball_upper_bound, volume_bounds
 from .boxes import LevelBoxes, initial_boxes
+from .faces import apply_floors, sos_face_floors, use_face_sos
 from .report import VERDICT_SUBLEVEL, SublevelReport
 from .search import LEVEL_STATUS, PROVED, LevelResult, LevelSearch, LevelSpec
 
@@ -107,6 +108,12 @@ SUBLEVEL_OPTIONS: tuple[Option, ...] = (
         help="also use the second-order form of V and Vdot (auto: where its Hessian program is short)",
     ),
     TANGENT_OPTION,
+    Choice(
+        "face_sos",
+        "auto",
+        choices=(True, False, "auto"),
+        help="bound V on each face of the box by a sum-of-squares certificate (auto: for an exact SOS energy past 2-D)",
+    ),
     Flag("smooth_softplus", True, help="bound V with its softplus terms written as log1p(exp(z))"),
     Integer("initial_boxes", 256, minimum=1, maximum=10**6, why="memory", help="the first grid of boxes"),
     Real(
@@ -261,6 +268,10 @@ def _run(
         eq9=eq9,
     )
     inner, faces = initial_boxes(lo, hi, opt["initial_boxes"])
+    t0 = time.perf_counter()
+    floors = sos_face_floors(prob.energy, lo, hi) if use_face_sos(opt["face_sos"], prob.energy, prob.n) else []
+    apply_floors(faces, floors)
+    timings["face_sos"] = time.perf_counter() - t0
     route = global_route(prob, opt, given)
     if route.certificate is not None:  # condition 1 on all of R^n minus the target (module docstring)
         inner.pos[:], inner.dec[:], inner.route[:] = True, True, ROUTE_GLOBAL
@@ -280,7 +291,12 @@ def _run(
         _volume(bounders, prob, res, c, opt, float(np.prod(hi - lo)), timings) if verdict == VERDICT_SUBLEVEL else None
     )
     rep = _report(prob, bounders, opt, (lo, hi, r_min, r_rule), target, c, verdict, ball, res, volume, t_start, timings)
-    rep.notes[:0] = notes
+    rep.notes[:0] = notes + [f"face {f.describe()} (a sum-of-squares certificate)" for f in floors]
+    if floors:
+        rep.routes["boundary"] = (
+            "interval bounds of V on the face boxes, each raised to its face's proved sum-of-squares bound "
+            "(lyapcert.verify.core.putinar)"
+        )
     _record_route(rep, route)
     if rep.certified:
         rep.statement += (
