@@ -69,6 +69,18 @@ class PlainNetwork(torch.nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return (self.net(x) - self.net(self.zero))[:, 0]
 
+    def value_and_directional(self, x: torch.Tensor, d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(W(x), gradW(x) . d)`` row by row in one forward pass (forward-mode: the tangent
+        ``dh`` of each layer, ``dh' = (1 - tanh(z)^2) (A dh)``), without the double backward of
+        autograd; the same numbers as :func:`torch.autograd.grad` up to rounding."""
+        lins = [m for m in self.net if isinstance(m, torch.nn.Linear)]  # Linear, Tanh, ..., Linear
+        h, dh = x, d
+        for lin in lins[:-1]:
+            h = torch.tanh(lin(h))
+            dh = (1 - h * h) * (dh @ lin.weight.T)
+        last = lins[-1]
+        return (last(h) - self.net(self.zero))[:, 0], (dh @ last.weight.T)[:, 0]
+
     def to_file_dict(self) -> dict[str, Any]:
         """The weights and configuration (what :func:`~lyapcert.fingerprint.model_sha256` hashes)."""
         return {
@@ -128,6 +140,10 @@ class TrainingData:
 
 
 def v_and_vdot(model: torch.nn.Module, X: torch.Tensor, F: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(W, Wdot = gradW . F)`` at the rows of ``X``, differentiable in the weights: forward-mode
+    for :class:`PlainNetwork`, autograd's double backward for a family."""
+    if isinstance(model, PlainNetwork):
+        return model.value_and_directional(X, F)
     x = X.clone().requires_grad_(True)
     v = model(x)
     (g,) = torch.autograd.grad(v.sum(), x, create_graph=True)

@@ -293,3 +293,156 @@ def fraction_ceil(q: Fraction) -> float:
     while Fraction(f) < q:
         f = float(np.nextafter(f, math.inf))
     return f
+
+
+@dataclasses.dataclass(frozen=True)
+class EulerMargin:
+    """``x . gradV - kappa V >= margin |x|_inf^2`` on a box holding the origin (a proof when
+    ``margin > 0``; :func:`euler_margin`).
+
+    Attributes:
+        kappa: the exact rational ``kappa`` used (``>= sqrt(gamma)``).
+        margin: the proved margin (float64, rounded down; ``<= 0``: nothing proved).
+        proposed: the solver's ``delta``; residual: the exact residual's bound ``R'``, rounded up.
+        status, seconds: the solver's status and the time taken.
+    """
+
+    kappa: Fraction
+    margin: float
+    proposed: float
+    residual: float
+    status: str
+    seconds: float
+
+    @property
+    def proved(self) -> bool:
+        return self.margin > 0
+
+
+def euler_polynomial(poly: Poly, kappa: Fraction) -> Poly:
+    """``q(x) = x . gradV(x) - kappa V(x)``: ``x . grad(x^g) = |g| x^g`` (Euler), so ``q_g = (|g| -
+    kappa) V_g``, exactly."""
+    return {g: (sum(g) - kappa) * v for g, v in poly.items() if (sum(g) - kappa) * v != 0}
+
+
+def kappa_for(gamma: float) -> Fraction:
+    """The smallest float64 ``kappa`` with ``kappa^2 >= gamma`` exactly (a rational ``>= sqrt(gamma)``)."""
+    k = math.sqrt(gamma)
+    while Fraction(k) ** 2 < Fraction(gamma):
+        k = float(np.nextafter(k, math.inf))
+    return Fraction(k)
+
+
+def euler_margin(poly: Poly, gamma: float, lo: np.ndarray, hi: np.ndarray) -> EulerMargin:
+    """Prove ``x . gradV > sqrt(gamma) V`` on the box ``[lo, hi]`` minus the origin, for a
+    polynomial ``V`` with no constant or linear term (an SOS energy ``m^T Q m``, ``m`` of degree
+    ``1..d``), the box holding the origin.
+
+    *The certificate.* With ``q = x . gradV - kappa V`` (:func:`euler_polynomial`, ``kappa >=
+    sqrt(gamma)``, :func:`kappa_for`) and ``g_j = (x_j - lo_j)(hi_j - x_j) >= 0`` on the box, the
+    SDP ``max delta`` subject to ``q - delta |x|^2 = m^T G_0 m + sum_j g_j l^T G_j l`` (``m``: the
+    monomials of degree ``1..d``, ``l``: of degree ``1..d-1``; no constant monomial, so both
+    sides have terms of degree ``>= 2`` only) proposes ``delta`` and the ``G``. As in
+    :func:`putinar_lower_bound` each ``G`` is made ``L L^T`` exactly and the residual ``r`` (of
+    degree ``>= 2`` only) is exact; with ``A = max_i max(|lo_i|, |hi_i|)``, ``|x^g| <= |x|_inf^2
+    A^(|g| - 2)`` on the box, so ``|r(x)| <= R' |x|_inf^2``, ``R' = sum_g |r_g| A^(|g| - 2)``, and
+    ``q(x) >= delta |x|^2 - R' |x|_inf^2 >= (delta - R') |x|_inf^2``. A margin ``delta - R' > 0``
+    proves ``x . gradV > kappa V >= sqrt(gamma) V`` for ``x != 0``; where ``V > 0`` too, Cauchy-
+    Schwarz gives ``|gradV|^2 |x|^2 >= (x . gradV)^2 > gamma V^2``: the relative guard ``G =
+    gamma V^2 / |x|^2`` is inactive, and Eq. 9 gives ``Vdot <= -rho < 0``.
+    """
+    t0 = time.perf_counter()
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    n = lo.size
+    if not (np.all(lo <= 0) and np.all(hi >= 0) and np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise InvalidInputError(f"euler_margin needs a finite box holding the origin, got lo = {lo}, hi = {hi}")
+    if any(sum(g) < 2 for g in poly):
+        raise InvalidInputError("euler_margin needs a polynomial without constant or linear terms")
+    kappa = kappa_for(gamma)
+    q = euler_polynomial(poly, kappa)
+    deg = max((sum(g) for g in q), default=2)
+    d = max(1, math.ceil(deg / 2))
+    m0 = [g for g in basis(n, d) if sum(g) >= 1]
+    m1 = [g for g in basis(n, d - 1) if sum(g) >= 1] or [g for g in basis(n, 1) if sum(g) == 1]
+    delta, grams, status = _solve_euler(q, n, d, m0, m1, lo, hi)
+    if delta is None or not math.isfinite(delta):
+        return EulerMargin(kappa, -math.inf, math.nan, math.inf, status, time.perf_counter() - t0)
+    d_q = Fraction(float(delta))
+    cert: Poly = defaultdict(Fraction)
+    for i in range(n):
+        cert[unit2(n, i)] += d_q
+    _add_gram(cert, _exact_psd(grams[0]), m0, None)
+    for j in range(n):
+        _add_box_gram(cert, _exact_psd(grams[1 + j]), m1, j, Fraction(float(lo[j])), Fraction(float(hi[j])))
+    A = max(Fraction(float(max(abs(lo[i]), abs(hi[i])))) for i in range(n))
+    residual = sum(
+        (abs(q.get(g, Fraction(0)) - cert.get(g, Fraction(0))) * A ** (sum(g) - 2) for g in set(q) | set(cert)),
+        Fraction(0),
+    )
+    margin = fraction_floor(d_q - residual) if d_q > 0 else -math.inf
+    return EulerMargin(kappa, margin, float(delta), fraction_ceil(residual), status, time.perf_counter() - t0)
+
+
+def _box_factor(n: int, j: int, lo: Fraction, hi: Fraction) -> list[tuple[tuple[int, ...], Fraction]]:
+    """``g_j = (x_j - lo)(hi - x_j) = -lo hi + (lo + hi) x_j - x_j^2`` as (exponent, coefficient) pairs."""
+    e1 = [0] * n
+    e1[j] = 1
+    return [(zero_of(n), -lo * hi), (tuple(e1), lo + hi), (unit2(n, j), Fraction(-1))]
+
+
+def _add_box_gram(out: Poly, G: Any, b: list[tuple[int, ...]], j: int, lo: Fraction, hi: Fraction) -> None:
+    """``out += g_j(x) b^T G b`` exactly, ``g_j`` of :func:`_box_factor`."""
+    acc: Poly = defaultdict(Fraction)
+    for a in range(len(b)):
+        for c in range(len(b)):
+            if G[a][c] != 0:
+                acc[tuple(x + y for x, y in zip(b[a], b[c], strict=True))] += G[a][c]
+    for g, v in acc.items():
+        for f, w in _box_factor(len(g), j, lo, hi):
+            out[tuple(x + y for x, y in zip(g, f, strict=True))] += v * w
+
+
+def _solve_euler(
+    q: Poly, n: int, d: int, m0: list[tuple[int, ...]], m1: list[tuple[int, ...]], lo: np.ndarray, hi: np.ndarray
+) -> tuple[float | None, list[np.ndarray], str]:
+    """The SDP of :func:`euler_margin` in float64; ``(delta, [G_0, G_1..G_n], status)``."""
+    import cvxpy as cp
+    import scipy.sparse as sp
+
+    monos = [g for g in basis(n, 2 * d) if sum(g) >= 2]
+    index = {g: i for i, g in enumerate(monos)}
+
+    def gram_map(b: list[tuple[int, ...]], factor: list[tuple[tuple[int, ...], float]]) -> Any:
+        rows: list[int] = []
+        cols: list[int] = []
+        vals: list[float] = []
+        m = len(b)
+        for a in range(m):
+            for c in range(m):
+                s = tuple(x + y for x, y in zip(b[a], b[c], strict=True))
+                for f, w in factor:
+                    rows.append(index[tuple(x + y for x, y in zip(s, f, strict=True))])
+                    cols.append(a * m + c)
+                    vals.append(w)
+        return sp.csr_matrix((vals, (rows, cols)), shape=(len(monos), m * m))
+
+    target = np.zeros(len(monos))
+    for g, v in q.items():
+        target[index[g]] = float(v)
+    sq = np.zeros(len(monos))
+    for i in range(n):
+        sq[index[unit2(n, i)]] = 1.0
+    delta = cp.Variable()
+    G = [cp.Variable((len(m0), len(m0)), PSD=True)] + [cp.Variable((len(m1), len(m1)), PSD=True) for _ in range(n)]
+    expr = gram_map(m0, [(zero_of(n), 1.0)]) @ cp.vec(G[0], order="C")
+    for j in range(n):
+        factor = [(e, float(w)) for e, w in _box_factor(n, j, Fraction(float(lo[j])), Fraction(float(hi[j])))]
+        expr = expr + gram_map(m1, factor) @ cp.vec(G[1 + j], order="C")
+    problem = cp.Problem(cp.Maximize(delta), [expr + sq * delta == target, delta <= 1e3])
+    try:
+        problem.solve(solver=cp.CLARABEL)
+    except cp.error.SolverError as exc:
+        return None, [], f"solver error: {exc}"
+    if problem.status not in ("optimal", "optimal_inaccurate") or delta.value is None:
+        return None, [], str(problem.status)
+    return float(delta.value), [np.asarray(g.value, dtype=np.float64) for g in G], str(problem.status)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import time
 from fractions import Fraction
 from typing import Any
 
@@ -210,13 +211,15 @@ def volume_bounds(
     budget: int,
     rtol: float,
     rng: np.random.Generator,
+    time_limit: float = math.inf,
 ) -> dict[str, Any]:
     """``{"lower", "estimate", "upper", "refined", "straddling"}`` of ``|S|``, ``S = {x in X: V(x)
     <= c}``, from the interior leaves of a search that proved the level ``c`` (every leaf
     neither proved nor inside the ball has ``v_lo > c``). Leaves inside the ball count as
     inside ``S`` (``V`` is proved below ``c`` there). Straddling leaves are bisected (bounds of
     ``V`` only) while their volume exceeds ``rtol`` times the lower bound, for at most
-    ``budget`` box evaluations (``refined``)."""
+    ``budget`` box evaluations (``refined``) and ``time_limit`` seconds."""
+    t0 = time.perf_counter()
     inner = ~leaves.face
     vol = leaves.volumes()
     ball = inner & (status == BALL)
@@ -224,7 +227,12 @@ def volume_bounds(
     lower = float(vol[ball].sum() + vol[proved & (leaves.v_hi <= c)].sum())
     rest = leaves.take(proved & ~(leaves.v_hi <= c) & (leaves.v_lo <= c))
     refined = 0
-    while len(rest) and refined < budget and rest.volumes().sum() > rtol * max(lower, 1e-300):
+    while (
+        len(rest)
+        and refined < budget
+        and time.perf_counter() - t0 < time_limit
+        and rest.volumes().sum() > rtol * max(lower, 1e-300)
+    ):
         rest = rest.bisect()
         refined += len(rest)
         v_lo, v_hi = bounders.value_bounds(rest.lo, rest.hi)

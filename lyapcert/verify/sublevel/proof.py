@@ -68,9 +68,9 @@ from ..globally.families import declares_convex, declares_gram_bound, exact_fami
 from ..globally.implies import GlobalRoute, global_route
 from .area import ball_upper_bound, volume_bounds
 from .boxes import LevelBoxes, initial_boxes
-from .faces import apply_floors, sos_face_floors, use_face_sos
 from .report import VERDICT_SUBLEVEL, SublevelReport
 from .search import LEVEL_STATUS, PROVED, LevelResult, LevelSearch, LevelSpec
+from .sos import apply_floors, describe_guard, guard_certificate, sos_face_floors, use_face_sos
 
 #: The options of :func:`largest_sublevel` and :func:`certify_sublevel`, each declared once
 #: (:mod:`lyapcert.options`; ``r_min``, a parameter of its own, is
@@ -114,6 +114,13 @@ SUBLEVEL_OPTIONS: tuple[Option, ...] = (
         choices=(True, False, "auto"),
         help="bound V on each face of the box by a sum-of-squares certificate (auto: for an exact SOS energy past 2-D)",
     ),
+    Choice(
+        "guard_sos",
+        "auto",
+        choices=(True, False, "auto"),
+        help="prove the relative guard of lyapcert's field inactive on the whole box by a sum-of-squares "
+        "certificate (auto: for an exact SOS energy past 2-D)",
+    ),
     Flag("smooth_softplus", True, help="bound V with its softplus terms written as log1p(exp(z))"),
     Integer("initial_boxes", 256, minimum=1, maximum=10**6, why="memory", help="the first grid of boxes"),
     Real(
@@ -126,6 +133,7 @@ SUBLEVEL_OPTIONS: tuple[Option, ...] = (
         above=0,
         help="the volume refinement's target (straddling volume over the proved lower bound)",
     ),
+    Real("volume_time", 60.0, above=0, help="the volume refinement's wall-time budget in seconds"),
     Integer("max_report", 20, minimum=0, help="failing points listed"),
     Flag("keep_leaves", True, help="keep the leaf boxes in the report"),
     Flag(
@@ -140,6 +148,8 @@ DEFAULTS: dict[str, Any] = defaults(SUBLEVEL_OPTIONS, normalise=False)
 BINDING_SAMPLES = 4096
 #: ``route_counts`` code of the interior leaves whose condition 1 the global certificate proved.
 ROUTE_GLOBAL = 100
+#: ... and of those proved by the guard's sum-of-squares certificate (:mod:`.sos`).
+ROUTE_GUARD_SOS = 101
 
 
 def certify_sublevel(
@@ -271,7 +281,10 @@ def _run(
     t0 = time.perf_counter()
     floors = sos_face_floors(prob.energy, lo, hi) if use_face_sos(opt["face_sos"], prob.energy, prob.n) else []
     apply_floors(faces, floors)
-    timings["face_sos"] = time.perf_counter() - t0
+    guard = guard_certificate(opt["guard_sos"], prob, eq9 is not None, lo, hi)
+    if guard is not None and guard.proved:  # condition 1 on the box minus the target (sublevel.sos)
+        inner.pos[:], inner.dec[:], inner.route[:] = True, True, ROUTE_GUARD_SOS
+    timings["sos"] = time.perf_counter() - t0
     route = global_route(prob, opt, given)
     if route.certificate is not None:  # condition 1 on all of R^n minus the target (module docstring)
         inner.pos[:], inner.dec[:], inner.route[:] = True, True, ROUTE_GLOBAL
@@ -292,6 +305,7 @@ def _run(
     )
     rep = _report(prob, bounders, opt, (lo, hi, r_min, r_rule), target, c, verdict, ball, res, volume, t_start, timings)
     rep.notes[:0] = notes + [f"face {f.describe()} (a sum-of-squares certificate)" for f in floors]
+    rep.notes += [describe_guard(guard)] if guard is not None else []
     if floors:
         rep.routes["boundary"] = (
             "interval bounds of V on the face boxes, each raised to its face's proved sum-of-squares bound "
@@ -314,7 +328,9 @@ def _volume(
     """The volume bounds of ``{V <= c}`` (:func:`~lyapcert.verify.sublevel.area.volume_bounds`), ``box``: of X."""
     t0 = time.perf_counter()
     rng = np.random.default_rng(opt["seed"] + 11)
-    volume = volume_bounds(bounders, prob, res.leaves, res.status, c, opt["volume_boxes"], opt["volume_rtol"], rng)
+    volume = volume_bounds(
+        bounders, prob, res.leaves, res.status, c, opt["volume_boxes"], opt["volume_rtol"], rng, opt["volume_time"]
+    )
     volume["box"] = box
     timings["volume"] = time.perf_counter() - t0
     return volume
@@ -475,7 +491,7 @@ def _report(
     boundary = {"lower": float(face_lo.min()) if face_lo.size else float("inf"), "sampled": res.boundary_min}
     counts = {name: int(((status == code) & ~leaves.face).sum()) for code, name in enumerate(LEVEL_STATUS)}
     proved = status == PROVED
-    names = {**ROUTE_NAMES, ROUTE_GLOBAL: "global"}
+    names = {**ROUTE_NAMES, ROUTE_GLOBAL: "global", ROUTE_GUARD_SOS: "guard_sos"}
     routes = {
         names.get(int(k), str(k)): int((leaves.route[proved] == k).sum()) for k in np.unique(leaves.route[proved])
     }

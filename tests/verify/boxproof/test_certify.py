@@ -274,7 +274,7 @@ def test_trained_ref_model_is_certified_or_names_its_open_boxes(trained_ref):
     assert not rep2.certified  # 5 of the 16 initial boxes are evaluated, and nothing is claimed
 
 
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])  # 3-D: 50 s, the same argument
 def test_structural_gradient_bound_only_adds_proofs_and_certifies_a_random_ref(dim):
     """A default REF with any projected field is a certificate by construction (V > 0,
     gradV != 0 away from the target, then Eq. 9). With REF's structural bound of |gradV| the

@@ -382,7 +382,11 @@ def test_an_infinite_reference_value_does_not_widen_the_tolerance():
     assert first_mismatch(ref, ref.copy(), 1e-9) is None
 
 
-@pytest.mark.parametrize("op", ["Sqrt", "Log", "Pow", "Div", "Reciprocal"])
+@pytest.mark.parametrize(
+    "op",
+    # Log and Reciprocal take the path of Div (a pole at 0), 20 s each: in the slow run
+    ["Sqrt", pytest.param("Log", marks=pytest.mark.slow), "Pow", "Div", pytest.param("Reciprocal", marks=pytest.mark.slow)],
+)
 def test_undefined_points_stay_undefined_in_the_certificate(op):
     """``V = |x|^2 + 1e-3 op(x0 + 0.5)``: NaN (or a pole) for ``x0 <= -0.5`` in ONNX Runtime;
     converted on a box where it is defined, it is not certified on ``[-1, 1]^2``."""

@@ -1,5 +1,5 @@
 """Sum-of-squares bounds of ``V`` on the box's faces in the sublevel search
-(:mod:`lyapcert.verify.sublevel.faces`).
+(:mod:`lyapcert.verify.sublevel.sos`).
 
 * soundness: every face's proved floor, and the report's lower bound of ``V`` on the boundary,
   lie below ``V`` sampled on that face (an asymmetric box, whose faces differ: a floor given to
@@ -18,7 +18,7 @@ from lyapcert.dynamics import StableDynamics
 from lyapcert.energies import make
 from lyapcert.errors import InvalidInputError
 from lyapcert.verify import largest_sublevel
-from lyapcert.verify.sublevel.faces import sos_face_floors
+from lyapcert.verify.sublevel.sos import sos_face_floors
 from tests.helpers import random_energy
 
 LO, HI = np.array([-0.4, -1.0, -1.2, -0.9]), np.array([1.5, 0.8, 1.0, 0.7])

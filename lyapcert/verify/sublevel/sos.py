@@ -1,5 +1,7 @@
-"""Lower bounds of ``V`` on the faces of the box by sum-of-squares certificates (condition 2).
+"""The sublevel search's sum-of-squares routes for an SOS energy: ``V`` on the box's faces
+(condition 2) and the guard of lyapcert's field on the whole box (condition 1).
 
+**The faces.**
 For an SOS energy ``V = m^T Q m`` the interval bounds on a face of an ``n``-D box are those of
 a degree-``2d`` polynomial on an ``(n - 1)``-D box, and they are loose past three dimensions:
 the 8-D SOS default's faces were bounded at ``-0.21`` after 150 s of bisection, while ``V`` sampled
@@ -10,6 +12,15 @@ solver's Gram matrices made positive semidefinite by construction and the residu
 exact rational arithmetic), and every face box of that face starts with it as its lower bound
 of ``V`` (:func:`apply_floors`): a bound that holds on the whole face holds on every part of it,
 and the search keeps the larger of it and the interval bound of each part.
+
+**The guard** (:func:`guard_certificate`). For lyapcert's projected field with the relative
+guard ``G = gamma V^2 / |x|^2`` on a box holding the target, one certificate
+(:func:`~lyapcert.verify.core.putinar.euler_margin`) proves ``x . gradV > sqrt(gamma) V`` on all
+of the box minus the target; with ``V > 0`` there (``Q`` positive definite), ``|gradV|^2 > G``,
+so Eq. 9 gives ``Vdot <= -rho < 0``: condition 1 on every interior box at once, as the global
+route does on all of ``R^n`` (:mod:`lyapcert.verify.sublevel.proof`). In 8-D the engine's boxes
+cannot show it near the target (``V``'s interval bounds of a box next to the origin stay below
+0 after 38 000 boxes), while one SDP of 45 + 8 x 8 Gram entries does (a few seconds).
 
 Only an exact SOS family with a positive definite float64 ``Q`` is trusted to be the polynomial
 ``m^T Q m`` its twin evaluates (:func:`~lyapcert.verify.globally.families.declares_gram_bound`).
@@ -24,7 +35,8 @@ import numpy as np
 
 from ...energies.base import numpy_weights
 from ...errors import InvalidInputError
-from ..core.putinar import PutinarBound, gram_polynomial, putinar_lower_bound
+from ..core.problem import Problem
+from ..core.putinar import EulerMargin, PutinarBound, euler_margin, gram_polynomial, putinar_lower_bound
 from ..globally.families import declares_gram_bound
 from .boxes import LevelBoxes
 
@@ -76,3 +88,36 @@ def apply_floors(faces: LevelBoxes, floors: list[FaceFloor]) -> None:
     for f in floors:
         on = (faces.lo[:, f.axis] == f.value) & (faces.hi[:, f.axis] == f.value) & faces.face
         faces.v_lo[on] = np.maximum(faces.v_lo[on], f.bound.lower)
+
+
+def guard_certificate(choice: Any, prob: Problem, eq9: bool, lo: np.ndarray, hi: np.ndarray) -> EulerMargin | None:
+    """The certificate that the relative guard is inactive on the box minus the target (module
+    docstring), or ``None`` where it is not tried: ``choice`` (``True``, ``False``, ``"auto"``: for
+    an exact SOS energy past 2-D), on the Eq. 9 route (``eq9``) with the relative guard, the box
+    holding the target. ``True`` where it cannot apply is an error."""
+    trusted = declares_gram_bound(prob.energy)
+    relative = eq9 and prob.guard is not None and prob.guard.mode == "relative"
+    holds_target = bool(np.all(lo <= 0) and np.all(hi >= 0))
+    if choice is True and not (trusted and relative and holds_target):
+        raise InvalidInputError(
+            "guard_sos=True needs an exact lyapcert SOS energy with a positive definite float64 Gram matrix, "
+            "lyapcert's projected field on it with the relative guard (route eq9), and a box holding the target; "
+            f"got energy {type(prob.energy).__name__}, route eq9 {eq9}, guard "
+            f"{prob.guard.mode if prob.guard else None}, box holding the target {holds_target}"
+        )
+    if not (trusted and relative and holds_target) or choice is False or (choice == "auto" and lo.size < 3):
+        return None
+    assert prob.guard is not None
+    poly = gram_polynomial(prob.energy.exponents, numpy_weights(prob.energy.Q))
+    return euler_margin(poly, prob.guard.value, lo, hi)
+
+
+def describe_guard(cert: EulerMargin) -> str:
+    """The report's note on :func:`guard_certificate`'s result."""
+    what = "proved" if cert.proved else "not proved"
+    return (
+        f"guard by a sum-of-squares certificate ({what}): x . gradV - kappa V >= {cert.margin:.4g} |x|_inf^2 on the "
+        f"box, kappa = {float(cert.kappa):.6g} >= sqrt(gamma) (solver delta {cert.proposed:.4g}, exact residual "
+        f"<= {cert.residual:.2g}, {cert.seconds:.2f} s)"
+        + ("; so |gradV|^2 > gamma V^2 / |x|^2 and Vdot <= -rho < 0 on the box minus the target" if cert.proved else "")
+    )
