@@ -70,7 +70,7 @@ from .area import ball_upper_bound, volume_bounds
 from .boxes import LevelBoxes, initial_boxes
 from .report import VERDICT_SUBLEVEL, SublevelReport
 from .search import LEVEL_STATUS, PROVED, LevelResult, LevelSearch, LevelSpec
-from .sos import apply_floors, describe_guard, guard_certificate, sos_face_floors, use_face_sos
+from .sos import ROUTE_GUARD_SOS, describe_guard, inner_box_volume, sos_routes, use_face_sos
 
 #: The options of :func:`largest_sublevel` and :func:`certify_sublevel`, each declared once
 #: (:mod:`lyapcert.options`; ``r_min``, a parameter of its own, is
@@ -148,8 +148,6 @@ DEFAULTS: dict[str, Any] = defaults(SUBLEVEL_OPTIONS, normalise=False)
 BINDING_SAMPLES = 4096
 #: ``route_counts`` code of the interior leaves whose condition 1 the global certificate proved.
 ROUTE_GLOBAL = 100
-#: ... and of those proved by the guard's sum-of-squares certificate (:mod:`.sos`).
-ROUTE_GUARD_SOS = 101
 
 
 def certify_sublevel(
@@ -278,13 +276,7 @@ def _run(
         eq9=eq9,
     )
     inner, faces = initial_boxes(lo, hi, opt["initial_boxes"])
-    t0 = time.perf_counter()
-    floors = sos_face_floors(prob.energy, lo, hi) if use_face_sos(opt["face_sos"], prob.energy, prob.n) else []
-    apply_floors(faces, floors)
-    guard = guard_certificate(opt["guard_sos"], prob, eq9 is not None, lo, hi)
-    if guard is not None and guard.proved:  # condition 1 on the box minus the target (sublevel.sos)
-        inner.pos[:], inner.dec[:], inner.route[:] = True, True, ROUTE_GUARD_SOS
-    timings["sos"] = time.perf_counter() - t0
+    floors, guard = sos_routes(prob, opt, eq9 is not None, inner, faces, timings)
     route = global_route(prob, opt, given)
     if route.certificate is not None:  # condition 1 on all of R^n minus the target (module docstring)
         inner.pos[:], inner.dec[:], inner.route[:] = True, True, ROUTE_GLOBAL
@@ -300,9 +292,7 @@ def _run(
             f"not certified: the target is not an equilibrium ({eq.evidence}), "
             f"so {{V <= c}} is no region of attraction of it"
         )
-    volume = (
-        _volume(bounders, prob, res, c, opt, float(np.prod(hi - lo)), timings) if verdict == VERDICT_SUBLEVEL else None
-    )
+    volume = _volume(bounders, prob, res, c, opt, (lo, hi), timings) if verdict == VERDICT_SUBLEVEL else None
     rep = _report(prob, bounders, opt, (lo, hi, r_min, r_rule), target, c, verdict, ball, res, volume, t_start, timings)
     rep.notes[:0] = notes + [f"face {f.describe()} (a sum-of-squares certificate)" for f in floors]
     rep.notes += [describe_guard(guard)] if guard is not None else []
@@ -323,15 +313,20 @@ def _run(
 
 
 def _volume(
-    bounders: Bounders, prob: Problem, res: LevelResult, c: float, opt: dict[str, Any], box: float, timings: dict
+    bounders: Bounders, prob: Problem, res: LevelResult, c: float, opt: dict[str, Any], box: tuple, timings: dict
 ) -> dict[str, float]:
-    """The volume bounds of ``{V <= c}`` (:func:`~lyapcert.verify.sublevel.area.volume_bounds`), ``box``: of X."""
+    """The volume bounds of ``{V <= c}`` (:func:`~lyapcert.verify.sublevel.area.volume_bounds`) in the
+    box ``(lo, hi)`` of X; for SOS on the faces' route also a proved inner box (:mod:`.sos`)."""
     t0 = time.perf_counter()
     rng = np.random.default_rng(opt["seed"] + 11)
     volume = volume_bounds(
         bounders, prob, res.leaves, res.status, c, opt["volume_boxes"], opt["volume_rtol"], rng, opt["volume_time"]
     )
-    volume["box"] = box
+    if use_face_sos(opt["face_sos"], prob.energy, prob.n):
+        inner, _ = inner_box_volume(prob.energy, c, box[0], box[1])
+        volume["lower"] = max(volume["lower"], inner)
+        volume["estimate"] = max(volume["estimate"], inner)
+    volume["box"] = float(np.prod(box[1] - box[0]))
     timings["volume"] = time.perf_counter() - t0
     return volume
 

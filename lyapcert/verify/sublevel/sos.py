@@ -29,6 +29,8 @@ Only an exact SOS family with a positive definite float64 ``Q`` is trusted to be
 from __future__ import annotations
 
 import dataclasses
+import time
+from fractions import Fraction
 from typing import Any
 
 import numpy as np
@@ -39,6 +41,9 @@ from ..core.problem import Problem
 from ..core.putinar import EulerMargin, PutinarBound, euler_margin, gram_polynomial, putinar_lower_bound
 from ..globally.families import declares_gram_bound
 from .boxes import LevelBoxes
+
+#: ``route_counts`` code of the interior leaves whose condition 1 the guard's certificate proved.
+ROUTE_GUARD_SOS = 101
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,3 +126,44 @@ def describe_guard(cert: EulerMargin) -> str:
         f"<= {cert.residual:.2g}, {cert.seconds:.2f} s)"
         + ("; so |gradV|^2 > gamma V^2 / |x|^2 and Vdot <= -rho < 0 on the box minus the target" if cert.proved else "")
     )
+
+
+def inner_box_volume(
+    energy: Any, c: float, lo: np.ndarray, hi: np.ndarray, steps: int = 8
+) -> tuple[float, tuple[np.ndarray, np.ndarray] | None]:
+    """A proved lower bound of the volume of ``{x in [lo, hi] : V(x) <= c}`` for an SOS energy:
+    the volume of the largest box ``B_s = [-s w, s w] cap [lo, hi]`` found (``w_i = Q_ii^-1/2``,
+    the axes of ``V``'s quadratic part; ``s`` by bisection, ``steps`` certificates) on which
+    ``c - V >= 0`` is proved by :func:`~lyapcert.verify.core.putinar.putinar_lower_bound`, so
+    ``B_s`` lies in the set. Returns ``(volume, B_s)``; ``(0, None)`` where none is proved."""
+    poly = gram_polynomial(energy.exponents, numpy_weights(energy.Q))
+    minus = {g: -v for g, v in poly.items()}
+    zero = tuple([0] * lo.size)
+    minus[zero] = minus.get(zero, Fraction(0)) + Fraction(float(c))
+    Q = numpy_weights(energy.Q)
+    w = 1.0 / np.sqrt(np.maximum(np.diag(Q)[: lo.size], 1e-300))
+    s_lo, s_hi, best, box = 0.0, float(np.sqrt(c)), 0.0, None
+    for _ in range(steps):
+        s = 0.5 * (s_lo + s_hi)
+        a, b = np.maximum(-s * w, lo), np.minimum(s * w, hi)
+        if putinar_lower_bound(minus, a, b).lower >= 0:
+            s_lo, best, box = s, float(np.prod(b - a)), (a, b)
+        else:
+            s_hi = s
+    return best, box
+
+
+def sos_routes(
+    prob: Problem, opt: dict[str, Any], eq9: bool, inner: LevelBoxes, faces: LevelBoxes, timings: dict
+) -> tuple[list[FaceFloor], EulerMargin | None]:
+    """The sum-of-squares routes for an SOS energy (module docstring): the faces' floors, applied to
+    the face boxes, and the guard's certificate, which proves condition 1 on every interior box."""
+    t0 = time.perf_counter()
+    lo, hi = inner.lo.min(axis=0), inner.hi.max(axis=0)
+    floors = sos_face_floors(prob.energy, lo, hi) if use_face_sos(opt["face_sos"], prob.energy, prob.n) else []
+    apply_floors(faces, floors)
+    guard = guard_certificate(opt["guard_sos"], prob, eq9, lo, hi)
+    if guard is not None and guard.proved:  # condition 1 on the box minus the target
+        inner.pos[:], inner.dec[:], inner.route[:] = True, True, ROUTE_GUARD_SOS
+    timings["sos"] = time.perf_counter() - t0
+    return floors, guard

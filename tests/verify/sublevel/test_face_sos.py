@@ -53,7 +53,7 @@ def test_the_search_uses_them_soundly():
     with_sos = largest_sublevel(field.energy, field, (LO, HI), face_sos="auto", **kw)
     without = largest_sublevel(field.energy, field, (LO, HI), face_sos=False, **kw)
     assert "boundary" in with_sos.routes and "boundary" not in without.routes
-    assert sum("sum-of-squares certificate" in n for n in with_sos.notes) == 2 * LO.size
+    assert sum(n.startswith("face ") and "sum-of-squares certificate" in n for n in with_sos.notes) == 2 * LO.size
     low = min(_face_min(field.energy, i, v) for i in range(LO.size) for v in (LO[i], HI[i]))
     assert with_sos.boundary_min["lower"] <= low
 

@@ -27,6 +27,7 @@ from lyapcert.errors import InvalidInputError
 from lyapcert.verify import largest_sublevel
 from lyapcert.verify.core import putinar
 from lyapcert.verify.core.putinar import euler_margin, gram_polynomial, kappa_for
+from lyapcert.verify.sublevel.sos import inner_box_volume
 from tests.energies.test_wsaqf_sos import SPURIOUS_B, planted_sos
 from tests.helpers import random_energy
 
@@ -101,3 +102,19 @@ def test_guard_sos_true_needs_what_it_argues_from():
     field = StableDynamics(V, hidden=[8]).double()
     with pytest.raises(InvalidInputError, match="guard_sos=True"):
         largest_sublevel(V, field, (-np.ones(3), np.ones(3)), guard_sos=True, time_limit=5)
+
+
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 10_000), dim=st.integers(2, 4), c=st.sampled_from([0.01, 0.1, 1.0]))
+def test_the_proved_inner_box_lies_in_the_set(seed, dim, c):
+    V = random_energy("sos", dim, seed, weight_scale=1.5, degree=2).double()
+    lo, hi = -np.ones(dim), 0.7 * np.ones(dim)
+    volume, box = inner_box_volume(V, c, lo, hi)
+    assert box is not None and volume > 0  # V(0) = 0 < c: a small box is always provable
+    a, b = box
+    assert np.all(lo <= a) and np.all(b <= hi) and volume == pytest.approx(float(np.prod(b - a)))
+    X = np.random.default_rng(seed).uniform(a, b, (20_000, dim))
+    corners = np.array(np.meshgrid(*[[0, 1]] * dim)).reshape(dim, -1).T
+    X[: len(corners)] = a + corners * (b - a)  # the corners too
+    with torch.no_grad():
+        assert float(V(torch.tensor(X)).max()) <= c
