@@ -15,7 +15,8 @@ coordinates:
   turned off** (``global_route=False``, where certify declares that option: the column ``engine``
   says whether it was): the box columns measure the engine itself, which is what SOS, user energies,
   the peers' networks and every region of attraction get;
-* for SOS also ``largest_sublevel`` on the box (a proved region of attraction, with its volume bounds);
+* for SOS also ``largest_sublevel`` on the box, and where that is not certified on the largest cube
+  around the target inside it (a proved region of attraction, with its volume bounds);
 * ``certify_global`` (the proof on ``R^n`` through each family's declared argument).
 
 Columns: fit s, audit s and verdict, box verdict, proved volume fraction (of the box; the decrease
@@ -97,7 +98,7 @@ def run_cell(dim: int, family: str, args: dict[str, Any], cell_dir: str) -> dict
     import torch
 
     torch.set_num_threads(1)
-    from lyapcert.verify import audit, certify, certify_global, largest_sublevel
+    from lyapcert.verify import audit, certify, certify_global
 
     folder = Path(cell_dir)
     folder.mkdir(parents=True, exist_ok=True)
@@ -127,20 +128,41 @@ def run_cell(dim: int, family: str, args: dict[str, Any], cell_dir: str) -> dict
         trace=[list(map(float, p)) for p in getattr(rep, "trace", None) or []],
     )
     if family == "sos":
-        t0 = time.perf_counter()
-        sub = largest_sublevel(model.energy, model, domain, time_limit=args["time_limit"])
-        vol = sub.volume or {}
-        row.update(
-            sublevel_verdict=sub.verdict,
-            sublevel_c=float(sub.c),
-            sublevel_volume=[vol.get("lower"), vol.get("upper"), vol.get("box")],
-            sublevel_s=time.perf_counter() - t0,
-        )
+        row.update(sos_region(model, domain, args["time_limit"]))
     t0 = time.perf_counter()
     glob = certify_global(model)
     row["global_verdict"], row["global_s"] = glob.verdict, time.perf_counter() - t0
     row["load_end"] = os.getloadavg()[0]
     return row
+
+
+def sos_region(model: Any, domain: tuple[Any, Any], time_limit: float) -> dict[str, Any]:
+    """SOS's proved sublevel region: on the box, and, where that is not certified, on the largest
+    cube around the target inside it (where the guard's sum-of-squares certificate may hold: a
+    spurious minimum of V elsewhere in the box refutes every level through it)."""
+    import numpy as np
+
+    from lyapcert.verify import largest_sublevel
+
+    lo, hi = (np.asarray(v, dtype=float) for v in domain)
+    half = 0.99 * float(np.min(np.minimum(-lo, hi)))
+    out: dict[str, Any] = {}
+    for name, box in (("box", (lo, hi)), ("cube", (-half * np.ones(lo.size), half * np.ones(lo.size)))):
+        t0 = time.perf_counter()
+        sub = largest_sublevel(model.energy, model, box, time_limit=time_limit, volume_time=min(60.0, time_limit))
+        vol = sub.volume or {}
+        out.update(
+            sublevel_domain=name if name == "box" else f"cube [-{half:.4g}, {half:.4g}]^{lo.size}",
+            sublevel_verdict=sub.verdict,
+            sublevel_c=float(sub.c),
+            sublevel_volume=[vol.get("lower"), vol.get("upper"), vol.get("box")],
+            sublevel_estimate=vol.get("estimate"),
+            sublevel_s=time.perf_counter() - t0 + out.get("sublevel_s", 0.0),
+            sublevel_routes=dict(sub.route_counts),
+        )
+        if sub.certified:
+            break
+    return out
 
 
 def json_ready(v: Any) -> Any:
@@ -179,7 +201,9 @@ def table(rows: list[dict[str, Any]]) -> str:
         extra = ""
         if "sublevel_verdict" in r:
             lower = r["sublevel_volume"][0]
-            extra = f"; sublevel c = {number(r['sublevel_c'], '.4g')} (volume >= {number(lower, '.3g')}), "
+            where = r.get("sublevel_domain", "box")
+            extra = f"; sublevel c = {number(r['sublevel_c'], '.4g')} on the {where} (volume >= {number(lower, '.3g')}"
+            extra += f", of {number(r['sublevel_volume'][2], '.3g')}), "
             extra += f"{number(r['sublevel_s'], '.0f')} s"
         lines.append(
             f"| {r['dim']} | {r['family']} | {number(r['fit_s'], '.1f')} | {r['audit_s']:.1f} | {verdict}{extra} | "

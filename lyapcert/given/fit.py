@@ -16,7 +16,14 @@ The pipeline (each step argued in its module):
    region's boundary;
 4. :func:`~lyapcert.verify.largest_sublevel` of the float64 copy of the trained ``V`` on the
    box: the level proved, and the area (volume) of ``{V <= c}`` with proved lower and upper
-   bounds. Nothing of steps 1-3 is trusted: the verdict is the verifier's alone.
+   bounds. Nothing of steps 1-3 is trusted: the verdict is the verifier's alone;
+5. ``refine`` counterexample-guided rounds (default 1): 200 000 points of the box are sampled,
+   those in the shaped band (``V <= level + 3 margin``) where ``Vdot >= -0.05 |x|^2`` are the
+   hard points, the shaping continues ``refine_steps`` steps with a decrease hinge on them
+   (:func:`~lyapcert.given.training.refine_stage`), and the new weights are proved again. The
+   round is kept only if its proof is better (certified, with a larger proved lower bound of the
+   area); otherwise the weights go back. Both proofs are complete, so keeping the better one
+   claims nothing more than its own report.
 
 The result (:class:`~lyapcert.given.result.GivenFit`) holds the float64 energy, the report
 (bound to the energy's and the field's hashes), the timings and the options; it saves
@@ -41,7 +48,9 @@ linearisation) and ``horizon = 40`` s.
 
 from __future__ import annotations
 
+import contextlib
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -56,7 +65,7 @@ from ..verify.core.report_base import SOURCE_HASH_ATTRIBUTE
 from .problem import given_problem, system
 from .result import GivenFit
 from .samples import near_radius, training_samples
-from .training import PlainNetwork, TrainingData, as_float64, candidate, train
+from .training import PlainNetwork, TrainingData, as_float64, candidate, hard_points, refine_stage, train
 
 #: Inner samples closer to a face than this fraction of the box's side are not pushed below the
 #: level (the face samples are pushed above it; a band keeps the two from fighting).
@@ -98,6 +107,14 @@ FIT_OPTIONS: tuple[Option, ...] = (
     Integer("steps", 8000, minimum=0, help="Adam steps of the Zubov-type fit"),
     Integer("shape_steps", 3000, minimum=0, help="Adam steps of the level-set shaping"),
     Integer("batch", 4096, minimum=1, help="samples per Adam step"),
+    Integer(
+        "refine",
+        1,
+        minimum=0,
+        help="counterexample-guided rounds after the first proof (the shaping continued with a decrease hinge on "
+        "sampled points of the band where it is weak; the better proof is kept)",
+    ),
+    Integer("refine_steps", 1000, minimum=0, help="Adam steps of each counterexample-guided round"),
     Real("lr", 3e-3, above=0, help="Adam's learning rate (cosine schedule; the shaping stage uses a third)"),
     Integer("threads", 1, minimum=1, maximum=256, why="cores", help="torch threads during training"),
     seed_option("of the samples and the initial weights"),
@@ -145,21 +162,17 @@ def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, 
         near_radius(prob) if opt["near_samples"] else 0.0,
         face_band=(prob.lo, prob.hi, FACE_BAND),
     )
-    threads = torch.get_num_threads()
-    torch.set_num_threads(opt["threads"])
-    try:
+    with torch_threads(opt["threads"]):
         torch.manual_seed(opt["seed"])
         model = candidate(opt["energy"], prob.dim, opt["hidden"], dict(opt["energy_options"]))
         secs = train(model, data, opt, shaped_level(opt), opt["seed"])
-    finally:
-        torch.set_num_threads(threads)
-    energy = as_float64(model)
-    t1 = time.perf_counter()
-    V = verifier_energy(energy, prob.lo, prob.hi)
     if r_min is None and prob.source == "name":
         r_min = system(prob.name).r_min
-    report = largest_sublevel(V, prob.field_casadi, prob.domain, r_min=r_min, **dict(opt["proof"]))
+    t1 = time.perf_counter()
+    energy, report = _prove(model, prob, r_min, opt)
     t_proof = time.perf_counter() - t1
+    energy, report, t_more = _refine(model, data, prob, r_min, opt, (energy, report), secs)
+    t_proof += t_more
     timings = {"simulation": t_data, **secs, "proof": t_proof, "total": time.perf_counter() - t0}
     return GivenFit(
         energy=energy,
@@ -173,6 +186,68 @@ def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, 
         samples={"total": len(X), "inside": int(np.sum(J < opt["j_clip"]))},
         field=prob.field_casadi,
     )
+
+
+@contextlib.contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """torch's intra-op threads set to ``n`` while the block runs."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def _prove(model: torch.nn.Module, prob: Any, r_min: float | None, opt: dict[str, Any]) -> tuple[Any, Any]:
+    """The float64 copy of ``model`` and the proof of its largest sublevel set."""
+    energy = as_float64(model)
+    V = verifier_energy(energy, prob.lo, prob.hi)
+    return energy, largest_sublevel(V, prob.field_casadi, prob.domain, r_min=r_min, **dict(opt["proof"]))
+
+
+def _refine(
+    model: torch.nn.Module,
+    data: TrainingData,
+    prob: Any,
+    r_min: float | None,
+    opt: dict[str, Any],
+    proved: tuple[Any, Any],
+    secs: dict[str, float],
+) -> tuple[Any, Any, float]:
+    """The counterexample-guided rounds (option ``refine``): sample the band for weak decrease
+    (:func:`~lyapcert.given.training.hard_points`), continue the shaping with a hinge there
+    (:func:`~lyapcert.given.training.refine_stage`), prove again, and keep the round only if it
+    proves more (:func:`_better`; else the weights go back and the rounds stop). Returns the
+    energy and report kept and the seconds of the extra proofs (``secs`` gets the training's)."""
+    energy, report = proved
+    t_proof = 0.0
+    level = shaped_level(opt)
+    for r in range(opt["refine"]):
+        t0 = time.perf_counter()
+        saved = {k: v.clone() for k, v in model.state_dict().items()}
+        hard = hard_points(model, prob.lo, prob.hi, prob.field_np, level, opt["margin"], 200_000, opt["seed"] + r)
+        if not len(hard[0]):
+            break
+        with torch_threads(opt["threads"]):
+            refine_stage(model, data, hard, opt, level)
+        secs[f"refine {r + 1}"] = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        energy2, report2 = _prove(model, prob, r_min, opt)
+        t_proof += time.perf_counter() - t1
+        if not _better(report2, report):
+            model.load_state_dict(saved)
+            break
+        energy, report = energy2, report2
+    return energy, report, t_proof
+
+
+def _better(new: Any, old: Any) -> bool:
+    """Whether the report ``new`` proves more than ``old``: certified where ``old`` is not, or a
+    larger proved lower bound of the volume."""
+    if not new.certified:
+        return False
+    return not old.certified or float(new.volume["lower"]) > float(old.volume["lower"])
 
 
 def shaped_level(opt: dict[str, Any]) -> float:

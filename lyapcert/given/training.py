@@ -240,3 +240,52 @@ def train(model: torch.nn.Module, d: TrainingData, opt: dict[str, Any], level: f
     t1 = time.perf_counter()
     stage2(model, d, opt["shape_steps"], 2 * opt["batch"], opt["lr"] / 3, level, opt["margin"])
     return {"stage 1": t1 - t0, "stage 2": time.perf_counter() - t1}
+
+
+def hard_points(
+    model: torch.nn.Module, lo: np.ndarray, hi: np.ndarray, field_np: Any, level: float, m: float, k: int, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Points of the shaped band where the decrease is weak: ``k`` uniform points of the box whose
+    float32 ``W <= level + 3 m`` (the band the proof looks at), away from the target (``q >
+    0.0025``), with ``Wdot >= -0.05 q``; returns them and the field there. (The proof's own
+    counterexamples are points of the same kind; sampling finds many more per second.)"""
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(lo, hi, (k, lo.size))
+    F = field_np(X)
+    Xt, Ft = torch.tensor(X, dtype=torch.float32), torch.tensor(F, dtype=torch.float32)
+    v, vd = v_and_vdot(model, Xt, Ft)
+    q = (Xt**2).sum(-1)
+    keep = ((v <= level + 3 * m) & (q > 0.0025) & (vd >= -0.05 * q)).detach().numpy()
+    return X[keep], F[keep]
+
+
+def refine_stage(
+    model: torch.nn.Module, d: TrainingData, hard: tuple[np.ndarray, np.ndarray], opt: dict[str, Any], level: float
+) -> None:
+    """The shaping stage continued (:func:`stage2`'s losses at a tenth of its learning rate) with
+    a decrease hinge on the ``hard`` points, ``30 mean (relu(Wdot + 0.1 q) / (q + 0.05))^2``: the
+    counterexample-guided round of :func:`~lyapcert.given.fit.fit_certificate`."""
+    Xh, Fh = (torch.tensor(a, dtype=torch.float32) for a in hard)
+    steps, batch, m = opt["refine_steps"], 2 * opt["batch"], opt["margin"]
+    if steps == 0 or len(Xh) == 0:
+        return
+    opt_ = torch.optim.Adam(model.parameters(), lr=opt["lr"] / 30)
+    for _ in range(steps):
+        i = torch.randint(0, len(d.X), (batch,))
+        v, vd = v_and_vdot(model, d.X[i], d.F[i])
+        q = (d.X[i] ** 2).sum(-1)
+        loss = 0.1 * ((v - d.T[i]) ** 2).mean()
+        for sel, gap in ((d.inner[i], torch.relu(v - (level - m))), (d.outer[i], torch.relu((level + m) - v))):
+            if bool(sel.any()):
+                loss = loss + 10 * (gap[sel] ** 2).mean()
+        rel = (v.detach() <= level + 3 * m) & (q > 0.0025)
+        if bool(rel.any()):
+            loss = loss + 30 * ((torch.relu(vd + 0.3 * q / (1 + d.J[i])) / (q + 0.05))[rel] ** 2).mean()
+        j = torch.randint(0, len(Xh), (batch // 2,))
+        _, vdh = v_and_vdot(model, Xh[j], Fh[j])
+        qh = (Xh[j] ** 2).sum(-1)
+        loss = loss + 30 * ((torch.relu(vdh + 0.1 * qh) / (qh + 0.05)) ** 2).mean()
+        loss = loss + 3.0 * near_hinge(model, d, batch // 4)
+        opt_.zero_grad()
+        loss.backward()
+        opt_.step()

@@ -185,7 +185,7 @@ def _min_gradient_ratio(V, dim: int, seed: int, starts: int = 8) -> float:
 
 
 @pytest.mark.parametrize("name", [n for n in FAMILIES if family(n).properties.unique_minimum])
-@pytest.mark.parametrize("dim", DIMS)
+@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])  # 3-D: 30 s more, the slow run
 @settings(max_examples=max(4, settings.default.max_examples // 3))  # each example is a local search
 @given(seed=seeds, scale=scales)
 def test_declared_unique_minimum_has_no_critical_point(name, dim, seed, scale):

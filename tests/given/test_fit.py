@@ -29,6 +29,8 @@ TINY = {
     "steps": 60,
     "shape_steps": 20,
     "batch": 256,
+    "refine": 0,
+    "refine_steps": 20,
     "proof": {"time_limit": 4.0, "max_boxes": 20000, "volume_boxes": 2000},
 }
 
@@ -178,3 +180,20 @@ def test_a_set_holding_the_saddle_is_never_certified():
 
 def test_public_name():
     assert lyapcert.fit_certificate is fit_certificate
+
+
+@pytest.mark.parametrize("better", [False, True])
+def test_a_refinement_round_is_kept_only_when_it_proves_more(monkeypatch, better):
+    """The counterexample-guided round (``refine``): its weights are kept only if its proof is
+    better (``_better``); otherwise the first round's energy and report come back unchanged."""
+    import lyapcert.given.fit as fit_module
+    from lyapcert.fingerprint import model_sha256
+
+    small = {**TINY, "proof": {"time_limit": 1.0, "max_boxes": 3000, "volume_boxes": 500}}
+    base = fit_certificate("van_der_pol_mu_1", **small)
+    monkeypatch.setattr(fit_module, "_better", lambda new, old: better)
+    refined = fit_certificate("van_der_pol_mu_1", **{**small, "refine": 1})
+    assert "refine 1" in refined.timings
+    same = model_sha256(refined.energy) == model_sha256(base.energy)
+    assert same is (not better)
+    assert (refined.report.model_sha256 == base.report.model_sha256) is (not better)  # the report is the energy's

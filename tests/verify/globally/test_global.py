@@ -110,7 +110,7 @@ def test_family_bound_holds_at_random_points_over_twelve_decades(name, seed, sca
 
 # ------------------------------------------------------------------ proved families
 @pytest.mark.parametrize("name", PROVABLE)
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])  # the same arguments in 3-D: slow run
 def test_default_families_are_proved_globally(name, dim):
     cert = certify_global(model_of(random_energy(name, dim, 7), 7), time_limit=20)
     assert cert.verdict == VERDICT_GLOBAL, cert.to_text()
