@@ -17,13 +17,15 @@ The pipeline (each step argued in its module):
 4. :func:`~lyapcert.verify.largest_sublevel` of the float64 copy of the trained ``V`` on the
    box: the level proved, and the area (volume) of ``{V <= c}`` with proved lower and upper
    bounds. Nothing of steps 1-3 is trusted: the verdict is the verifier's alone;
-5. ``refine`` counterexample-guided rounds (default 1): 200 000 points of the box are sampled,
+5. ``refine`` counterexample-guided rounds (default 0, see below): 200 000 points of the box are sampled,
    those in the shaped band (``V <= level + 3 margin``) where ``Vdot >= -0.05 |x|^2`` are the
    hard points, the shaping continues ``refine_steps`` steps with a decrease hinge on them
    (:func:`~lyapcert.given.training.refine_stage`), and the new weights are proved again. The
    round is kept only if its proof is better (certified, with a larger proved lower bound of the
    area); otherwise the weights go back. Both proofs are complete, so keeping the better one
-   claims nothing more than its own report.
+   claims nothing more than its own report. Measured on ``van_der_pol_mu_1`` (defaults, one
+   run, load ~2): the round did not raise the certified area (13.15; the first decrease failure
+   stays at the same point of the level set), so it is off by default.
 
 The result (:class:`~lyapcert.given.result.GivenFit`) holds the float64 energy, the report
 (bound to the energy's and the field's hashes), the timings and the options; it saves
@@ -109,7 +111,7 @@ FIT_OPTIONS: tuple[Option, ...] = (
     Integer("batch", 4096, minimum=1, help="samples per Adam step"),
     Integer(
         "refine",
-        1,
+        0,
         minimum=0,
         help="counterexample-guided rounds after the first proof (the shaping continued with a decrease hinge on "
         "sampled points of the band where it is weak; the better proof is kept)",

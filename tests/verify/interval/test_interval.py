@@ -185,28 +185,39 @@ def test_gradients_of_random_expressions_are_enclosed(expr, bx, seed):
         _check_enclosure(fn, res, lo, hi, np.random.default_rng(seed), f"grad {desc} (affine={affine})")
 
 
-def test_energy_and_field_graphs_are_enclosed():
+def _family_names() -> list[str]:
+    from lyapcert.energies import names
+
+    return list(names())
+
+
+@pytest.mark.parametrize(
+    "name",
+    # every family; WSAQF, NEUM and the paper's REF (graphs of the same operations as QF, ICNN
+    # and REF) in the slow run
+    [n if n in ("qf", "sos", "icnn", "ref") else pytest.param(n, marks=pytest.mark.slow) for n in _family_names()],
+)
+def test_energy_and_field_graphs_are_enclosed(name):
     """Every energy family's V, gradV and the projected field of Eq. 5, on random boxes."""
     import torch
 
     from lyapcert.dynamics import StableDynamics
-    from lyapcert.energies import make, names
+    from lyapcert.energies import make
     from lyapcert.verify.core.problem import Problem
 
     rng = np.random.default_rng(0)
-    for name in names():
-        torch.manual_seed(1)
-        V = make(name, 2)
-        model = StableDynamics(V, hidden=[6, 6])
-        p = Problem(V, model)
-        fn = ca.Function("t", [p.x], [ca.vertcat(p.V, p.gradV, p.f, p.Vdot)])
-        c = rng.uniform(-1.5, 1.5, size=(2, 8))
-        w = np.array([0.2, 0.02, 0.002, 0.0])[rng.integers(0, 4, size=(2, 8))]
-        lo, hi = c - w, c + w
-        F = IntervalFunction(fn)
-        assert set(F.op_counts) <= set(COVERED_OPS)
-        for affine in (False, True):
-            _check_enclosure(fn, F(lo, hi, affine=affine), lo, hi, rng, f"{name} (affine={affine})")
+    torch.manual_seed(1)
+    V = make(name, 2)
+    model = StableDynamics(V, hidden=[6, 6])
+    p = Problem(V, model)
+    fn = ca.Function("t", [p.x], [ca.vertcat(p.V, p.gradV, p.f, p.Vdot)])
+    c = rng.uniform(-1.5, 1.5, size=(2, 8))
+    w = np.array([0.2, 0.02, 0.002, 0.0])[rng.integers(0, 4, size=(2, 8))]
+    lo, hi = c - w, c + w
+    F = IntervalFunction(fn)
+    assert set(F.op_counts) <= set(COVERED_OPS)
+    for affine in (False, True):
+        _check_enclosure(fn, F(lo, hi, affine=affine), lo, hi, rng, f"{name} (affine={affine})")
 
 
 # ------------------------------------------------------------------------------ rounding
