@@ -194,22 +194,28 @@ def stage2(model: torch.nn.Module, d: TrainingData, steps: int, batch: int, lr: 
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps, eta_min=lr / 100)
     for _ in range(steps):
-        i = torch.randint(0, len(d.X), (batch,))
-        v, vd = v_and_vdot(model, d.X[i], d.F[i])
-        q = (d.X[i] ** 2).sum(-1)
-        loss = 0.1 * ((v - d.T[i]) ** 2).mean()
-        for sel, gap in ((d.inner[i], torch.relu(v - (level - m))), (d.outer[i], torch.relu((level + m) - v))):
-            if bool(sel.any()):
-                loss = loss + 10 * (gap[sel] ** 2).mean()
-        rel = (v.detach() <= level + 3 * m) & (q > 0.0025)
-        if bool(rel.any()):
-            hinge = torch.relu(vd + 0.3 * q / (1 + d.J[i])) / (q + 0.05)
-            loss = loss + 30 * (hinge[rel] ** 2).mean()
-        loss = loss + 3.0 * near_hinge(model, d, batch // 4)
+        loss = shaping_loss(model, d, torch.randint(0, len(d.X), (batch,)), level, m)
         opt.zero_grad()
         loss.backward()
         opt.step()
         sched.step()
+
+
+def shaping_loss(model: torch.nn.Module, d: TrainingData, i: torch.Tensor, level: float, m: float) -> torch.Tensor:
+    """The shaping stage's loss on the samples ``i`` (module docstring): the value fit (weight
+    0.1), the inner points below ``level - m`` and the outer ones above ``level + m`` (10), the
+    decrease hinge in the band ``W <= level + 3 m`` (30) and the near-target hinge (3)."""
+    v, vd = v_and_vdot(model, d.X[i], d.F[i])
+    q = (d.X[i] ** 2).sum(-1)
+    loss = 0.1 * ((v - d.T[i]) ** 2).mean()
+    for sel, gap in ((d.inner[i], torch.relu(v - (level - m))), (d.outer[i], torch.relu((level + m) - v))):
+        if bool(sel.any()):
+            loss = loss + 10 * (gap[sel] ** 2).mean()
+    rel = (v.detach() <= level + 3 * m) & (q > 0.0025)
+    if bool(rel.any()):
+        hinge = torch.relu(vd + 0.3 * q / (1 + d.J[i])) / (q + 0.05)
+        loss = loss + 30 * (hinge[rel] ** 2).mean()
+    return loss + 3.0 * near_hinge(model, d, len(i) // 4)
 
 
 def candidate(energy: str, dim: int, hidden: list[int], energy_options: dict[str, Any]) -> torch.nn.Module:
@@ -271,21 +277,11 @@ def refine_stage(
         return
     opt_ = torch.optim.Adam(model.parameters(), lr=opt["lr"] / 30)
     for _ in range(steps):
-        i = torch.randint(0, len(d.X), (batch,))
-        v, vd = v_and_vdot(model, d.X[i], d.F[i])
-        q = (d.X[i] ** 2).sum(-1)
-        loss = 0.1 * ((v - d.T[i]) ** 2).mean()
-        for sel, gap in ((d.inner[i], torch.relu(v - (level - m))), (d.outer[i], torch.relu((level + m) - v))):
-            if bool(sel.any()):
-                loss = loss + 10 * (gap[sel] ** 2).mean()
-        rel = (v.detach() <= level + 3 * m) & (q > 0.0025)
-        if bool(rel.any()):
-            loss = loss + 30 * ((torch.relu(vd + 0.3 * q / (1 + d.J[i])) / (q + 0.05))[rel] ** 2).mean()
+        loss = shaping_loss(model, d, torch.randint(0, len(d.X), (batch,)), level, m)
         j = torch.randint(0, len(Xh), (batch // 2,))
         _, vdh = v_and_vdot(model, Xh[j], Fh[j])
         qh = (Xh[j] ** 2).sum(-1)
         loss = loss + 30 * ((torch.relu(vdh + 0.1 * qh) / (qh + 0.05)) ** 2).mean()
-        loss = loss + 3.0 * near_hinge(model, d, batch // 4)
         opt_.zero_grad()
         loss.backward()
         opt_.step()

@@ -191,9 +191,9 @@ def _solve(
         target[index[g]] = float(v)
     t = cp.Variable()
     G = [cp.Variable((len(b0), len(b0)), PSD=True)] + [cp.Variable((len(b1), len(b1)), PSD=True) for _ in range(k)]
-    expr = _gram_map(b0, None, index) @ cp.vec(G[0], order="C")
+    expr = _gram_map(b0, _interval_factor(k, None), index) @ cp.vec(G[0], order="C")
     for j in range(k):
-        expr = expr + _gram_map(b1, j, index) @ cp.vec(G[1 + j], order="C")
+        expr = expr + _gram_map(b1, _interval_factor(k, j), index) @ cp.vec(G[1 + j], order="C")
     e0 = np.zeros(len(monos))
     e0[index[zero_of(k)]] = 1.0
     problem = cp.Problem(cp.Maximize(t), [expr + e0 * t == target])
@@ -206,13 +206,14 @@ def _solve(
     return float(t.value), [np.asarray(g.value, dtype=np.float64) for g in G], str(problem.status)
 
 
-def _gram_map(b: list[tuple[int, ...]], j: int | None, index: dict[tuple[int, ...], int]) -> Any:
-    """The sparse linear map ``vec(G) -> `` coefficients (in ``index``'s order) of ``g_j(y) m^T G m``
-    (``g = 1`` for ``j = None``, else ``1 - y_j^2``), ``m`` the monomials ``b``."""
+def _gram_map(
+    b: list[tuple[int, ...]], factor: list[tuple[tuple[int, ...], float]], index: dict[tuple[int, ...], int]
+) -> Any:
+    """The sparse linear map ``vec(G) ->`` coefficients (in ``index``'s order) of ``g(y) m^T G m``,
+    ``m`` the monomials ``b`` and ``g`` the polynomial ``factor`` (``(exponent, coefficient)`` pairs)."""
     import scipy.sparse as sp
 
-    k, m = len(b[0]), len(b)
-    factor = [(zero_of(k), 1.0)] if j is None else [(zero_of(k), 1.0), (unit2(k, j), -1.0)]
+    m = len(b)
     rows: list[int] = []
     cols: list[int] = []
     vals: list[float] = []
@@ -224,6 +225,11 @@ def _gram_map(b: list[tuple[int, ...]], j: int | None, index: dict[tuple[int, ..
                 cols.append(a * m + c)
                 vals.append(w)
     return sp.csr_matrix((vals, (rows, cols)), shape=(len(index), m * m))
+
+
+def _interval_factor(k: int, j: int | None) -> list[tuple[tuple[int, ...], float]]:
+    """``1`` (``j = None``) or ``1 - y_j^2``."""
+    return [(zero_of(k), 1.0)] if j is None else [(zero_of(k), 1.0), (unit2(k, j), -1.0)]
 
 
 def zero_of(k: int) -> tuple[int, ...]:
@@ -407,24 +413,9 @@ def _solve_euler(
 ) -> tuple[float | None, list[np.ndarray], str]:
     """The SDP of :func:`euler_margin` in float64; ``(delta, [G_0, G_1..G_n], status)``."""
     import cvxpy as cp
-    import scipy.sparse as sp
 
     monos = [g for g in basis(n, 2 * d) if sum(g) >= 2]
     index = {g: i for i, g in enumerate(monos)}
-
-    def gram_map(b: list[tuple[int, ...]], factor: list[tuple[tuple[int, ...], float]]) -> Any:
-        rows: list[int] = []
-        cols: list[int] = []
-        vals: list[float] = []
-        m = len(b)
-        for a in range(m):
-            for c in range(m):
-                s = tuple(x + y for x, y in zip(b[a], b[c], strict=True))
-                for f, w in factor:
-                    rows.append(index[tuple(x + y for x, y in zip(s, f, strict=True))])
-                    cols.append(a * m + c)
-                    vals.append(w)
-        return sp.csr_matrix((vals, (rows, cols)), shape=(len(monos), m * m))
 
     target = np.zeros(len(monos))
     for g, v in q.items():
@@ -434,10 +425,10 @@ def _solve_euler(
         sq[index[unit2(n, i)]] = 1.0
     delta = cp.Variable()
     G = [cp.Variable((len(m0), len(m0)), PSD=True)] + [cp.Variable((len(m1), len(m1)), PSD=True) for _ in range(n)]
-    expr = gram_map(m0, [(zero_of(n), 1.0)]) @ cp.vec(G[0], order="C")
+    expr = _gram_map(m0, [(zero_of(n), 1.0)], index) @ cp.vec(G[0], order="C")
     for j in range(n):
         factor = [(e, float(w)) for e, w in _box_factor(n, j, Fraction(float(lo[j])), Fraction(float(hi[j])))]
-        expr = expr + gram_map(m1, factor) @ cp.vec(G[1 + j], order="C")
+        expr = expr + _gram_map(m1, factor, index) @ cp.vec(G[1 + j], order="C")
     problem = cp.Problem(cp.Maximize(delta), [expr + sq * delta == target, delta <= 1e3])
     try:
         problem.solve(solver=cp.CLARABEL)
