@@ -6,7 +6,8 @@ whose class computes something else and check that no "certified" verdict rests 
 * with that check disabled, the float64 samples of the proved leaves contradict Eq. 9
   (``Vdot + rho`` far above its rounding bound) and the verdict says so
   (:func:`lyapcert.verify.core.binding.eq9_contradiction`);
-* an unmodified field is still certified by Eq. 9, with no contradiction.
+* an unmodified field is still certified by Eq. 9, with no contradiction;
+* the sublevel search, with the twin check made blind too, is held to Eq. 9 the same way.
 """
 
 from __future__ import annotations
@@ -63,3 +64,26 @@ def test_an_unmodified_field_is_certified_by_eq9_without_contradiction(seed):
     from lyapcert.verify.core.problem import Problem
 
     assert binding.eq9_contradiction(Problem(m.energy, m), X[(X**2).sum(1) > 0.05]) is None
+
+
+@pytest.mark.parametrize("guard_sos", [False, True])
+def test_the_sublevel_search_holds_the_float64_field_to_eq9_too(lazy_denominator, monkeypatch, guard_sos):
+    """The same planted field in ``largest_sublevel`` on the Eq. 9 route, with the twin check made
+    blind as well: the float64 samples of the proved leaves still contradict Eq. 9, so no level is
+    certified; with an SOS energy in 3-D also where one sum-of-squares certificate proved
+    condition 1 on the whole box (``guard_sos``)."""
+    from lyapcert.verify import largest_sublevel
+    from lyapcert.verify.sublevel import proof as sublevel_proof
+
+    monkeypatch.setattr(binding, "_defined_by_lyapcert", lambda method, name: True)
+    monkeypatch.setattr(sublevel_proof, "twin_mismatch", lambda prob, X: None)  # the twin check misses it too
+    torch.manual_seed(0)
+    if guard_sos:
+        m = StableDynamics(energies.make("sos", 3), hidden=(8,))
+        box = ([-0.1] * 3, [0.1] * 3)
+    else:
+        m, box = _model(), ([-1.0, -1.0], [1.0, 1.0])
+    rep = largest_sublevel(m.energy, m, box, global_route=False, time_limit=10, volume_boxes=1000)
+    assert rep.settings["route"] == "eq9"
+    assert ("guard_sos" in rep.route_counts) is guard_sos or not rep.route_counts
+    assert not rep.certified and "the proof contradicts the model" in rep.verdict, rep.verdict
