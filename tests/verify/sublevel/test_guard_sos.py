@@ -4,7 +4,8 @@
 * property: where the certificate is proved, ``x . gradV > sqrt(gamma) V`` at every sampled point
   of the box (random SOS energies, boxes holding the origin, ``gamma`` up to 1), and it is
   proved on small boxes;
-* planted: a box holding the planted SOS's second minimum (``gradV = 0`` there) is never proved,
+* planted: a box holding the planted SOS's second minimum (``gradV = 0`` there) is never proved
+  (and the search then certifies no level through it),
   nor is a box where a lying solver overstates ``delta``;
 * the sublevel search takes it for an SOS field past 2-D, every interior leaf proved by it, and
   ``guard_sos=True`` where it cannot apply is refused.
@@ -118,3 +119,19 @@ def test_the_proved_inner_box_lies_in_the_set(seed, dim, c):
     X[: len(corners)] = a + corners * (b - a)  # the corners too
     with torch.no_grad():
         assert float(V(torch.tensor(X)).max()) <= c
+
+
+def test_no_level_through_a_second_minimum_when_the_guard_certificate_fails():
+    """guard_sos=True on a 3-D box holding the planted second minimum: the certificate fails, so the
+    interior is left to the engine, and no level at or above ``V`` there is certified (with the
+    failed certificate taken as proved, ``c = 0.087`` was certified above ``V = 0.0443`` there)."""
+    torch.manual_seed(0)
+    V = planted_sos(3).double()
+    field = StableDynamics(V, hidden=[8]).double()
+    t_min = (3 * SPURIOUS_B + math.sqrt(9 * SPURIOUS_B**2 - 32)) / 8
+    with torch.no_grad():
+        v_min = float(V(torch.tensor([[t_min, 0.0, 0.0]], dtype=torch.float64)))
+    box = (np.array([-0.3, -0.3, -0.3]), np.array([t_min + 0.2, 0.3, 0.3]))
+    rep = largest_sublevel(V, field, box, global_route=False, time_limit=10, volume_boxes=500, guard_sos=True)
+    assert any(n.startswith("guard by a sum-of-squares certificate (not proved)") for n in rep.notes)
+    assert "guard_sos" not in rep.route_counts and rep.c < v_min, (rep.c, v_min)
