@@ -153,27 +153,30 @@ def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, 
     t0 = time.perf_counter()
     prob = given_problem(field, domain)
     rng = np.random.default_rng(opt["seed"])
-    X, F, J = training_samples(prob, opt, rng)
+    X, F, J, J_faces = training_samples(prob, opt, rng)
     t_data = time.perf_counter() - t0
+    band = shaping_band(opt, J_faces)
     data = TrainingData.of(
         X,
         F,
         J,
         opt["j_clip"],
-        opt["j_inner"],
+        band["j_inner"],
         near_radius(prob) if opt["near_samples"] else 0.0,
         face_band=(prob.lo, prob.hi, FACE_BAND),
+        j_outer=band["j_outer"],
     )
+    opt_band = {**opt, "margin": band["margin"]}
     with torch_threads(opt["threads"]):
         torch.manual_seed(opt["seed"])
         model = candidate(opt["energy"], prob.dim, opt["hidden"], dict(opt["energy_options"]))
-        secs = train(model, data, opt, shaped_level(opt), opt["seed"])
+        secs = train(model, data, opt_band, band["level"], opt["seed"])
     if r_min is None and prob.source == "name":
         r_min = system(prob.name).r_min
     t1 = time.perf_counter()
     energy, report = _prove(model, prob, r_min, opt)
     t_proof = time.perf_counter() - t1
-    energy, report, t_more = _refine(model, data, prob, r_min, opt, (energy, report), secs)
+    energy, report, t_more = _refine(model, data, prob, r_min, opt_band, band["level"], (energy, report), secs)
     t_proof += t_more
     timings = {"simulation": t_data, **secs, "proof": t_proof, "total": time.perf_counter() - t0}
     return GivenFit(
@@ -185,7 +188,7 @@ def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, 
         hi=prob.hi.tolist(),
         timings=timings,
         options=opt,
-        samples={"total": len(X), "inside": int(np.sum(J < opt["j_clip"]))},
+        samples={"total": len(X), "inside": int(np.sum(J < opt["j_clip"])), "band": band},
         field=prob.field_casadi,
     )
 
@@ -214,6 +217,7 @@ def _refine(
     prob: Any,
     r_min: float | None,
     opt: dict[str, Any],
+    level: float,
     proved: tuple[Any, Any],
     secs: dict[str, float],
 ) -> tuple[Any, Any, float]:
@@ -224,7 +228,6 @@ def _refine(
     energy and report kept and the seconds of the extra proofs (``secs`` gets the training's)."""
     energy, report = proved
     t_proof = 0.0
-    level = shaped_level(opt)
     for r in range(opt["refine"]):
         t0 = time.perf_counter()
         saved = {k: v.clone() for k, v in model.state_dict().items()}
@@ -252,12 +255,27 @@ def _better(new: Any, old: Any) -> bool:
     return not old.certified or float(new.volume["lower"]) > float(old.volume["lower"])
 
 
-def shaped_level(opt: dict[str, Any]) -> float:
-    """The level the shaping stage aims at: ``level``, or midway (in ``log(1 + J)``) between the
-    inner points' largest target and the clipped points' smallest."""
-    if opt["level"] is not None:
-        return float(opt["level"])
-    return 0.5 * (float(np.log1p(opt["j_inner"])) + float(np.log1p(opt["j_clip"])))
+def shaping_band(opt: dict[str, Any], J_faces: np.ndarray) -> dict[str, Any]:
+    """The band the shaping stage places the level in: ``{"j_inner", "j_outer", "level",
+    "margin", "box_bound"}``.
+
+    By default the inner points are ``J <= j_inner`` and the outer ones ``J >= j_outer =
+    j_clip``: the region's boundary binds. When every face sample converges (``J_faces``
+    finite: the region holds the box's whole boundary, as for ``poly_1`` and ``hi_ord_4``), the
+    box binds instead: no sublevel set of ``J`` reaching past ``j_f = min J_faces`` fits in the
+    box, so ``j_outer = min(j_clip, j_f)`` and ``j_inner`` keeps its ratio to it (``j_inner /
+    j_clip``, 0.64 by default). The level is ``level``, or midway in ``log(1 + J)`` between
+    ``j_inner`` and ``j_outer``; the margin is ``margin``, at most an eighth of the band's width
+    ``log(1 + j_outer) - log(1 + j_inner)`` (so that a band at a small ``J`` still has room)."""
+    j_inner, j_outer = float(opt["j_inner"]), float(opt["j_clip"])
+    box_bound = bool(J_faces.size) and bool(np.all(np.isfinite(J_faces)))
+    if box_bound and float(np.min(J_faces)) < j_outer:
+        j_outer = float(np.min(J_faces))
+        j_inner = j_outer * float(opt["j_inner"]) / float(opt["j_clip"])
+    lo, hi = float(np.log1p(j_inner)), float(np.log1p(j_outer))
+    level = float(opt["level"]) if opt["level"] is not None else 0.5 * (lo + hi)
+    margin = min(float(opt["margin"]), (hi - lo) / 8)
+    return {"j_inner": j_inner, "j_outer": j_outer, "level": level, "margin": margin, "box_bound": box_bound}
 
 
 def verifier_energy(energy: torch.nn.Module, lo: np.ndarray, hi: np.ndarray) -> Any:

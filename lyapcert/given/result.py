@@ -46,8 +46,9 @@ NETWORK_WHAT = "the network's weights and configuration"
 class GivenFit:
     """The fitted energy (float64), its sublevel ``report``, the ``system`` (name or how it was
     given: ``source``), the box ``lo``/``hi``, ``timings`` (seconds: simulation, stage 1, stage 2,
-    proof, total), the resolved ``options``, the ``samples`` counts and the ``field`` (the
-    ``casadi.Function`` proved about)."""
+    proof, total), the resolved ``options``, the ``samples`` counts with the shaping ``band``
+    (:func:`~lyapcert.given.fit.shaping_band`) and the ``field`` (the ``casadi.Function``
+    proved about)."""
 
     energy: torch.nn.Module
     report: SublevelReport
@@ -57,7 +58,7 @@ class GivenFit:
     hi: list[float]
     timings: dict[str, float]
     options: dict[str, Any]
-    samples: dict[str, int]
+    samples: dict[str, Any]
     field: Any
 
     @property

@@ -31,9 +31,11 @@ def simulate(prob: GivenProblem, X: np.ndarray, opt: dict[str, Any]) -> np.ndarr
 
 def training_samples(
     prob: GivenProblem, opt: dict[str, Any], rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(X, F, J)``: ``samples`` uniform points and ``boundary_samples`` near the region's
-    boundary (module docstring), the field at them and their cost-to-go."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(X, F, J, J_faces)``: ``samples`` uniform points and ``boundary_samples`` near the
+    region's boundary (module docstring), the field at them and their cost-to-go (the face
+    samples' taken as outside), and the simulated cost-to-go of the face samples (for
+    :func:`~lyapcert.given.fit.shaping_band`; empty without face samples)."""
     lo, hi, n = prob.lo, prob.hi, prob.dim
     U = rng.uniform(lo, hi, (opt["samples"], n))
     JU = simulate(prob, U, opt)
@@ -49,14 +51,16 @@ def training_samples(
         else:
             B = np.clip(seeds[rng.integers(0, len(seeds), m)] + rng.normal(0.0, h / 2, (m, n)), lo, hi)
         X, J = np.concatenate([U, B]), np.concatenate([JU, simulate(prob, B, opt)])
+    J_faces = np.zeros(0)
     if opt["face_samples"]:
         Fc = on_faces(prob, opt["face_samples"], rng)
+        J_faces = simulate(prob, Fc, opt)
         X, J = np.concatenate([X, Fc]), np.concatenate([J, np.full(len(Fc), 2.0 * opt["j_clip"])])
     k = opt["near_samples"]
     if k:
         N = near_target(prob, k, near_radius(prob), rng)
         X, J = np.concatenate([X, N]), np.concatenate([J, simulate(prob, N, opt)])
-    return X, prob.field_np(X), J
+    return X, prob.field_np(X), J, J_faces
 
 
 def on_faces(prob: GivenProblem, k: int, rng: np.random.Generator) -> np.ndarray:

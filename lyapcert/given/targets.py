@@ -24,6 +24,11 @@ trajectory is stopped
 * at the horizon, with its ``J`` so far plus the tail where ``|x| <= 100 r_tail``, else ``inf``
   (never converging in the time allowed: counted outside).
 
+A linear field (``f(x) = A x`` at every sample, to rounding: :func:`is_linear`) with ``A``
+Hurwitz has the closed form ``J(x) = x^T P x``, exact, used instead of the simulation
+(``exact_linear``): fossil's ``hi_ord_4`` has ``rho(A) ~ 4000``, so RK4 would need ``dt =
+2.5e-4`` and 160 000 steps for the 40 s horizon per sample.
+
 This is a training target, not a proof: its accuracy only shapes the network, which the
 interval verifier then proves or refutes on its own.
 """
@@ -59,6 +64,18 @@ def default_step(A: np.ndarray, dt: float) -> float:
     return min(dt, 1.0 / rho) if rho > 0 else dt
 
 
+def is_linear(f: Callable[[np.ndarray], np.ndarray], X: np.ndarray, A: np.ndarray, rtol: float = 1e-9) -> bool:
+    """Whether ``f(x) = A x`` at every row of ``X`` up to ``rtol`` times ``|A| |x|`` (rounding),
+    and at ``2 x`` (a field that is linear only on the samples' scale is not)."""
+    if X.size == 0 or not np.all(np.isfinite(A)):
+        return False
+    for Z in (X, 2.0 * X):
+        scale = np.abs(Z) @ np.abs(A).T
+        if not np.all(np.abs(f(Z) - Z @ A.T) <= rtol * scale + 1e-300):
+            return False
+    return True
+
+
 def cost_to_go(
     f: Callable[[np.ndarray], np.ndarray],
     X: np.ndarray,
@@ -67,9 +84,14 @@ def cost_to_go(
     horizon: float = 40.0,
     blow: float = 10.0,
     j_max: float = 1e3,
+    exact_linear: bool = True,
 ) -> np.ndarray:
-    """``J(x)`` for each row of ``X`` (module docstring); ``inf`` outside the region found."""
+    """``J(x)`` for each row of ``X`` (module docstring); ``inf`` outside the region found.
+    ``exact_linear``: the closed form ``x^T P x`` for a linear field with ``A`` Hurwitz."""
     P = lyapunov_tail(A)
+    if exact_linear and P is not None and is_linear(f, np.asarray(X, dtype=np.float64), A):
+        X = np.asarray(X, dtype=np.float64)
+        return np.einsum("ij,jk,ik->i", X, P, X)
     dt = default_step(A, dt)
     r_tail = 1e-3 * max(1.0, float(np.max(np.abs(X))) if X.size else 1.0)
     X = np.array(X, dtype=np.float64)

@@ -45,6 +45,9 @@ import torch
 
 from ..energies import Energy, registry
 
+#: The near-target hinge's weight in stage 1 and in stage 2 (:func:`near_hinge`).
+NEAR_WEIGHTS = (0.3, 3.0)
+
 #: The file format of a saved :class:`PlainNetwork`.
 NETWORK_FORMAT = "lyapcert-given-network/1"
 
@@ -95,7 +98,7 @@ class PlainNetwork(torch.nn.Module):
 @dataclasses.dataclass
 class TrainingData:
     """Samples ``X``, the field ``F`` at them, the clipped cost-to-go ``J`` and ``T = log(1 + J)``,
-    the masks ``inside`` (``J < j_clip``), ``inner`` (``J <= j_inner``), ``outer`` (``J >= j_clip``)
+    the masks ``inside`` (``J < j_clip``), ``inner`` (``J <= j_inner``), ``outer`` (``J >= j_outer``)
     and ``near`` (in the ball of radius ``near`` around the target, ``near`` > 0)."""
 
     X: torch.Tensor
@@ -117,9 +120,12 @@ class TrainingData:
         j_inner: float,
         near: float = 0.0,
         face_band: tuple[np.ndarray, np.ndarray, float] | None = None,
+        j_outer: float | None = None,
     ) -> TrainingData:
         """``face_band = (lo, hi, b)``: ``inner`` leaves out the samples within ``b`` times the
-        side of a face of the box ``[lo, hi]`` (the face samples are pushed above the level)."""
+        side of a face of the box ``[lo, hi]`` (the face samples are pushed above the level).
+        ``j_outer``: ``outer`` is ``J >= j_outer`` (default ``j_clip``; lower where the box
+        binds, :func:`~lyapcert.given.fit.shaping_band`)."""
         inner = J <= j_inner
         if face_band is not None:
             lo, hi, b = face_band
@@ -134,7 +140,7 @@ class TrainingData:
             torch.log1p(torch.tensor(Jc, dtype=t)),
             torch.tensor(J < j_clip),
             torch.tensor(inner),
-            torch.tensor(J >= j_clip),
+            torch.tensor(J >= (j_clip if j_outer is None else j_outer)),
             torch.tensor((np.sum(X**2, axis=1) <= near**2) & (J < j_clip)),
         )
 
@@ -180,7 +186,7 @@ def stage1(model: torch.nn.Module, d: TrainingData, steps: int, batch: int, lr: 
         rate = -q / (1 + d.J[j])
         w = q + 0.05
         loss = fit + 0.3 * (((vd - rate) / w) ** 2).mean() + 3.0 * ((torch.relu(vd - 0.3 * rate) / w) ** 2).mean()
-        loss = loss + 0.3 * near_hinge(model, d, batch // 4)
+        loss = loss + NEAR_WEIGHTS[0] * near_hinge(model, d, batch // 4)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -215,7 +221,7 @@ def shaping_loss(model: torch.nn.Module, d: TrainingData, i: torch.Tensor, level
     if bool(rel.any()):
         hinge = torch.relu(vd + 0.3 * q / (1 + d.J[i])) / (q + 0.05)
         loss = loss + 30 * (hinge[rel] ** 2).mean()
-    return loss + 3.0 * near_hinge(model, d, len(i) // 4)
+    return loss + NEAR_WEIGHTS[1] * near_hinge(model, d, len(i) // 4)
 
 
 def candidate(energy: str, dim: int, hidden: list[int], energy_options: dict[str, Any]) -> torch.nn.Module:

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.linalg import solve_continuous_lyapunov
 
-from lyapcert.given.targets import cost_to_go, default_step, lyapunov_tail
+from lyapcert.given.targets import cost_to_go, default_step, is_linear, lyapunov_tail
 
 
 def stable_matrix(a: float, b: float, w: float) -> np.ndarray:
@@ -25,7 +25,7 @@ def test_linear_cost_to_go_is_the_lyapunov_quadratic(a, b, w, x0):
     A = stable_matrix(a, b, w)
     P = solve_continuous_lyapunov(A.T, -np.eye(2))
     X = np.array([x0])
-    J = cost_to_go(lambda Z: Z @ A.T, X, A, dt=0.005, horizon=40.0)
+    J = cost_to_go(lambda Z: Z @ A.T, X, A, dt=0.005, horizon=40.0, exact_linear=False)
     expected = float(X[0] @ P @ X[0])
     assert abs(J[0] - expected) <= 2e-4 * expected
 
@@ -34,7 +34,7 @@ def test_the_tail_is_added_at_the_horizon():
     """x' = -x from (1, 0) for 3 s ends at exp(-3) = 0.05, inside 100 r_tail: J = 1/2 with the
     tail x^T P x; dropped, J would be (1 - exp(-6)) / 2, 2.5e-3 too small."""
     A = -np.eye(2)
-    J = cost_to_go(lambda Z: Z @ A.T, np.array([[1.0, 0.0]]), A, dt=0.005, horizon=3.0)
+    J = cost_to_go(lambda Z: Z @ A.T, np.array([[1.0, 0.0]]), A, dt=0.005, horizon=3.0, exact_linear=False)
     assert abs(J[0] - 0.5) <= 1e-5
 
 
@@ -52,3 +52,21 @@ def test_escape_and_the_horizon_count_as_outside():
 def test_a_stiff_linearisation_shortens_the_step():
     A = np.diag([-1.0, -4000.0])
     assert default_step(A, 0.01) == 1.0 / 4000.0 and default_step(np.diag([-1.0, -2.0]), 0.01) == 0.01
+
+
+@settings(deadline=None, max_examples=10)
+@given(st.floats(0.5, 3.0), st.floats(0.5, 3.0), st.floats(-2.0, 2.0), st.integers(0, 2**31 - 1))
+def test_a_linear_field_gets_the_closed_form_and_a_nonlinear_one_is_simulated(a, b, w, seed):
+    """The closed form x^T P x for x' = A x (no simulation: a horizon of one step would leave J
+    far too small); a cubic term of 1e-2 is not linear, so it is simulated (its J differs)."""
+    A = stable_matrix(a, b, w)
+    P = solve_continuous_lyapunov(A.T, -np.eye(2))
+    X = np.random.default_rng(seed).uniform(-2.0, 2.0, (50, 2))
+    J = cost_to_go(lambda Z: Z @ A.T, X, A, dt=0.01, horizon=0.01)
+    assert np.allclose(J, np.einsum("ij,jk,ik->i", X, P, X), rtol=1e-12, atol=0.0)
+
+    def cubic(Z: np.ndarray) -> np.ndarray:
+        return Z @ A.T - 1e-2 * Z**3
+
+    assert is_linear(lambda Z: Z @ A.T, X, A) and not is_linear(cubic, X, A)
+    assert not np.allclose(cost_to_go(cubic, X, A, dt=0.01, horizon=0.01), J, rtol=1e-3)
