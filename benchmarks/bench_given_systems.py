@@ -94,6 +94,7 @@ def fit_row(system: systems.GivenSystem, cert: str, budget: dict[str, Any]) -> t
 
 def run_row(system: systems.GivenSystem, cert: str, budget: dict[str, Any], region: Any) -> dict[str, Any]:
     row: dict[str, Any] = {"system": system.name, "certificate": cert, "budget": budget_key(budget)}
+    row.update(code=code_version(), load_start=" ".join(f"{x:.2f}" for x in os.getloadavg()))
     try:
         V, rep, t_fit, t_proof = fit_row(system, cert, budget)
     except LyapcertError as exc:
@@ -115,6 +116,21 @@ def run_row(system: systems.GivenSystem, cert: str, budget: dict[str, Any], regi
         if cert == "quadratic":
             row["analytic_level"] = {"energy": name, "c": level}
     return row
+
+
+def code_version() -> str:
+    """The commit of the code that made a row (``+dirty`` with uncommitted changes; ``unknown``
+    outside a git checkout): rows kept by ``--resume`` may come from older code."""
+    import subprocess
+
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
+        dirty = subprocess.run(["git", "status", "--porcelain", "lyapcert"], cwd=ROOT, capture_output=True, text=True)
+    except OSError:
+        return "unknown"
+    if head.returncode != 0:
+        return "unknown"
+    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
 
 
 def true_volume(system: systems.GivenSystem) -> float | None:
@@ -175,6 +191,10 @@ def table(rows: list[dict[str, Any]], header: dict[str, Any]) -> str:
         f"torch threads {header['threads']}; budget `{header['budget']}`.",
         "",
     ]
+    versions: dict[str, int] = {}
+    for r in rows:
+        versions[r.get("code", "not recorded")] = versions.get(r.get("code", "not recorded"), 0) + 1
+    out += ["Rows by the commit that made them: " + ", ".join(f"{k} ({n})" for k, n in versions.items()) + ".", ""]
     for name in header["systems"]:
         s = systems.get(name)
         true = s.known.true_area

@@ -67,6 +67,7 @@ from ..verify.core.report_base import SOURCE_HASH_ATTRIBUTE
 from .problem import given_problem, system
 from .result import GivenFit
 from .samples import near_radius, training_samples
+from .targets import Target, zubov_rate
 from .training import PlainNetwork, TrainingData, as_float64, candidate, hard_points, refine_stage, train
 
 #: Inner samples closer to a face than this fraction of the box's side are not pushed below the
@@ -106,6 +107,20 @@ FIT_OPTIONS: tuple[Option, ...] = (
         help="the level of V the shaping stage aims at (None: midway between log(1 + j_inner) and log(1 + j_clip))",
     ),
     Real("margin", 0.03, above=0, help="the shaping stage's margin around the level"),
+    Choice(
+        "target",
+        "log",
+        choices=("log", "zubov"),
+        help="the transform of the cost-to-go fitted: log(1 + J) or Zubov's 1 - exp(-alpha J)",
+    ),
+    Real(
+        "zubov_alpha",
+        None,
+        above=0,
+        optional=True,
+        help="alpha of the Zubov target (None: estimated from the samples, so that 1 - exp(-alpha J) is linear in "
+        "the distance to the region's boundary)",
+    ),
     Integer("steps", 8000, minimum=0, help="Adam steps of the Zubov-type fit"),
     Integer("shape_steps", 3000, minimum=0, help="Adam steps of the level-set shaping"),
     Integer("batch", 4096, minimum=1, help="samples per Adam step"),
@@ -155,7 +170,8 @@ def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, 
     rng = np.random.default_rng(opt["seed"])
     X, F, J, J_faces = training_samples(prob, opt, rng)
     t_data = time.perf_counter() - t0
-    band = shaping_band(opt, J_faces)
+    target = training_target(opt, X, J)
+    band = shaping_band(opt, J_faces, target)
     data = TrainingData.of(
         X,
         F,
@@ -165,6 +181,7 @@ def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, 
         near_radius(prob) if opt["near_samples"] else 0.0,
         face_band=(prob.lo, prob.hi, FACE_BAND),
         j_outer=band["j_outer"],
+        target=target,
     )
     opt_band = {**opt, "margin": band["margin"]}
     with torch_threads(opt["threads"]):
@@ -255,7 +272,20 @@ def _better(new: Any, old: Any) -> bool:
     return not old.certified or float(new.volume["lower"]) > float(old.volume["lower"])
 
 
-def shaping_band(opt: dict[str, Any], J_faces: np.ndarray) -> dict[str, Any]:
+def training_target(opt: dict[str, Any], X: np.ndarray, J: np.ndarray) -> Target:
+    """The :class:`~lyapcert.given.targets.Target` of the options: ``log``, or ``zubov`` with
+    ``zubov_alpha`` or the rate estimated from the samples between ``j_inner / 2`` and ``j_clip``
+    (:func:`~lyapcert.given.targets.zubov_rate`; ``1 / j_clip`` when it cannot be estimated,
+    e.g. a region holding the whole box)."""
+    if opt["target"] == "log":
+        return Target("log")
+    alpha = opt["zubov_alpha"]
+    if alpha is None:
+        alpha = zubov_rate(X, J, 0.5 * float(opt["j_inner"]), float(opt["j_clip"])) or 1.0 / float(opt["j_clip"])
+    return Target("zubov", float(alpha))
+
+
+def shaping_band(opt: dict[str, Any], J_faces: np.ndarray, target: Target | None = None) -> dict[str, Any]:
     """The band the shaping stage places the level in: ``{"j_inner", "j_outer", "level",
     "margin", "box_bound"}``.
 
@@ -272,10 +302,19 @@ def shaping_band(opt: dict[str, Any], J_faces: np.ndarray) -> dict[str, Any]:
     if box_bound and float(np.min(J_faces)) < j_outer:
         j_outer = float(np.min(J_faces))
         j_inner = j_outer * float(opt["j_inner"]) / float(opt["j_clip"])
-    lo, hi = float(np.log1p(j_inner)), float(np.log1p(j_outer))
+    target = Target("log") if target is None else target
+    lo, hi = float(target.value(j_inner)), float(target.value(j_outer))
     level = float(opt["level"]) if opt["level"] is not None else 0.5 * (lo + hi)
     margin = min(float(opt["margin"]), (hi - lo) / 8)
-    return {"j_inner": j_inner, "j_outer": j_outer, "level": level, "margin": margin, "box_bound": box_bound}
+    return {
+        "j_inner": j_inner,
+        "j_outer": j_outer,
+        "level": level,
+        "margin": margin,
+        "box_bound": box_bound,
+        "target": target.kind,
+        "alpha": target.alpha,
+    }
 
 
 def verifier_energy(energy: torch.nn.Module, lo: np.ndarray, hi: np.ndarray) -> Any:

@@ -118,3 +118,51 @@ def cost_to_go(
         tail = np.zeros(alive.size) if P is None else np.einsum("ij,jk,ik->i", X[alive], P, X[alive])
         J[alive] = np.where(near, J[alive] + tail, np.inf)
     return J
+
+
+def zubov_rate(X: np.ndarray, J: np.ndarray, j_lo: float, j_hi: float) -> float | None:
+    """The rate ``alpha`` of the Zubov target ``1 - exp(-alpha J)`` that is linear in the
+    distance to the region's boundary: near a hyperbolic boundary (a repelling cycle, a
+    saddle's stable manifold) ``J ~ s log(1 / dist)``, so ``exp(-J / s) ~ dist``. ``s`` is the
+    least-squares slope of ``J`` against ``-log(dist)`` over the samples with ``j_lo <= J <=
+    j_hi`` (``dist``: to the nearest sample with ``J`` infinite); ``alpha = 1 / s``. None when
+    there are too few such samples or no sample outside, or the slope is not positive."""
+    from scipy.spatial import cKDTree
+
+    out = ~np.isfinite(J)
+    band = np.isfinite(J) & (J >= j_lo) & (J <= j_hi)
+    if out.sum() < 10 or band.sum() < 50:
+        return None
+    dist, _ = cKDTree(X[out]).query(X[band], k=1)
+    keep = dist > 0
+    if keep.sum() < 50:
+        return None
+    u, j = -np.log(dist[keep]), J[band][keep]
+    slope = float(np.polyfit(u, j, 1)[0])
+    return 1.0 / slope if np.isfinite(slope) and slope > 0 else None
+
+
+class Target:
+    """The training target ``T = phi(min(J, j_clip))`` and its rate ``phi'`` (so that ``d/dt T =
+    -phi'(J) |x|^2`` along a trajectory in the region, as ``d/dt J = -|x|^2``).
+
+    * ``"log"``: ``phi(J) = log(1 + J)``, ``phi' = 1 / (1 + J)``; grows without bound towards
+      the boundary, like ``log log(1 / dist)``, with a gradient singular like ``1 / dist``;
+    * ``"zubov"``: ``phi(J) = 1 - exp(-alpha J)`` (Zubov's transform), ``phi' = alpha exp(-alpha
+      J)``; with ``alpha`` from :func:`zubov_rate`, ``1 - phi ~ dist`` near the boundary: a
+      function a smooth network can follow up to it. Both have the same level sets."""
+
+    def __init__(self, kind: str, alpha: float = 1.0) -> None:
+        if kind not in ("log", "zubov"):
+            raise ValueError(f"target: expected 'log' or 'zubov', got {kind!r}")
+        if not (np.isfinite(alpha) and alpha > 0):
+            raise ValueError(f"target: expected a finite alpha > 0, got {alpha!r}")
+        self.kind, self.alpha = kind, float(alpha)
+
+    def value(self, J: np.ndarray | float) -> np.ndarray:
+        J = np.asarray(J, dtype=np.float64)
+        return np.log1p(J) if self.kind == "log" else -np.expm1(-self.alpha * J)
+
+    def rate(self, J: np.ndarray | float) -> np.ndarray:
+        J = np.asarray(J, dtype=np.float64)
+        return 1.0 / (1.0 + J) if self.kind == "log" else self.alpha * np.exp(-self.alpha * J)

@@ -3,7 +3,9 @@
 The candidate is a registered energy family (``energies.make(name, dim)``: positive definite by
 construction) or :class:`PlainNetwork`, ``W(x) = N(x) - N(0)`` with ``N`` a tanh network (as
 the peers' learned ``V``; ``W(0) = 0`` by construction, ``W > 0`` only where the verifier
-proves it). With ``T = log(1 + min(J, j_clip))`` and ``q = |x|^2``:
+proves it). With ``T = log(1 + min(J, j_clip))`` (option ``target = "log"``; the rate ``1 / (1
++ J)`` below is ``phi'(J)`` of the target ``phi``, :class:`~lyapcert.given.targets.Target`) and
+``q = |x|^2``:
 
 **Stage 1, the Zubov-type fit.** ``mean (W - T)^2`` over all samples, plus, on the samples
 with ``J < j_clip`` (in the region, not clipped), the residual of the decay law ``d/dt T =
@@ -27,7 +29,7 @@ fit stays on with weight 0.1, so the shape elsewhere is kept. The verifier then 
 largest level it can prove, near ``l`` when the shaping worked, lower otherwise.
 
 **Near the target** both stages add the hinge relative to ``q`` on samples of a small ball
-around it (:func:`near_hinge`, weight 0.3 then 3): there ``Wdot = O(q)`` and the weights above
+around it (:func:`near_hinge`, weights :data:`NEAR_WEIGHTS`): there ``Wdot = O(q)`` and the weights above
 make its sign invisible, while the proof needs it from the excluded ball outwards.
 
 Float32 Adam with a cosine learning-rate schedule (the proof is of the float64 copy), fixed
@@ -44,9 +46,15 @@ import numpy as np
 import torch
 
 from ..energies import Energy, registry
+from .targets import Target
 
-#: The near-target hinge's weight in stage 1 and in stage 2 (:func:`near_hinge`).
-NEAR_WEIGHTS = (0.3, 3.0)
+#: The near-target hinge's weight in stage 1 and in stage 2 (:func:`near_hinge`). Measured (one
+#: run each, default budget, load ~2; certified areas of Van der Pol mu = 1 / mu = 3 /
+#: two-machine): (0.3, 3) 13.15 / 17.00 / 8.34; (0.03, 0.3) 13.30 / 18.91 / 9.14; (0.01, 0.1)
+#: 13.38 / 18.34 / 9.41; (0.003, 0.03) 13.46 / 18.42 / 9.28; none 13.45 / - / 8.93. The hinge is
+#: relative (divided by ``|x|^2``), so a large weight lets a few points next to the target
+#: outweigh the whole level set.
+NEAR_WEIGHTS = (0.01, 0.1)
 
 #: The file format of a saved :class:`PlainNetwork`.
 NETWORK_FORMAT = "lyapcert-given-network/1"
@@ -97,7 +105,8 @@ class PlainNetwork(torch.nn.Module):
 
 @dataclasses.dataclass
 class TrainingData:
-    """Samples ``X``, the field ``F`` at them, the clipped cost-to-go ``J`` and ``T = log(1 + J)``,
+    """Samples ``X``, the field ``F`` at them, the clipped cost-to-go ``J``, the target ``T =
+    phi(J)`` and its rate ``R = phi'(J)`` (:class:`~lyapcert.given.targets.Target`),
     the masks ``inside`` (``J < j_clip``), ``inner`` (``J <= j_inner``), ``outer`` (``J >= j_outer``)
     and ``near`` (in the ball of radius ``near`` around the target, ``near`` > 0)."""
 
@@ -105,6 +114,7 @@ class TrainingData:
     F: torch.Tensor
     J: torch.Tensor
     T: torch.Tensor
+    R: torch.Tensor
     inside: torch.Tensor
     inner: torch.Tensor
     outer: torch.Tensor
@@ -121,6 +131,7 @@ class TrainingData:
         near: float = 0.0,
         face_band: tuple[np.ndarray, np.ndarray, float] | None = None,
         j_outer: float | None = None,
+        target: Target | None = None,
     ) -> TrainingData:
         """``face_band = (lo, hi, b)``: ``inner`` leaves out the samples within ``b`` times the
         side of a face of the box ``[lo, hi]`` (the face samples are pushed above the level).
@@ -132,12 +143,14 @@ class TrainingData:
             gap = np.minimum(X - lo, hi - X) / (hi - lo)
             inner &= np.min(gap, axis=1) > b
         Jc = np.minimum(J, j_clip)
+        target = Target("log") if target is None else target
         t = torch.float32
         return cls(
             torch.tensor(X, dtype=t),
             torch.tensor(F, dtype=t),
             torch.tensor(Jc, dtype=t),
-            torch.log1p(torch.tensor(Jc, dtype=t)),
+            torch.tensor(target.value(Jc), dtype=t),
+            torch.tensor(target.rate(Jc), dtype=t),
             torch.tensor(J < j_clip),
             torch.tensor(inner),
             torch.tensor(J >= (j_clip if j_outer is None else j_outer)),
@@ -167,7 +180,7 @@ def near_hinge(model: torch.nn.Module, d: TrainingData, batch: int) -> torch.Ten
     j = near[torch.randint(0, near.numel(), (batch,))]
     _, vd = v_and_vdot(model, d.X[j], d.F[j])
     q = (d.X[j] ** 2).sum(-1)
-    return ((torch.relu(vd + 0.3 * q / (1 + d.J[j])) / (q + 1e-6)) ** 2).mean()
+    return ((torch.relu(vd + 0.3 * q * d.R[j]) / (q + 1e-6)) ** 2).mean()
 
 
 def stage1(model: torch.nn.Module, d: TrainingData, steps: int, batch: int, lr: float) -> None:
@@ -183,7 +196,7 @@ def stage1(model: torch.nn.Module, d: TrainingData, steps: int, batch: int, lr: 
         fit = ((model(d.X[i]) - d.T[i]) ** 2).mean()
         _, vd = v_and_vdot(model, d.X[j], d.F[j])
         q = (d.X[j] ** 2).sum(-1)
-        rate = -q / (1 + d.J[j])
+        rate = -q * d.R[j]
         w = q + 0.05
         loss = fit + 0.3 * (((vd - rate) / w) ** 2).mean() + 3.0 * ((torch.relu(vd - 0.3 * rate) / w) ** 2).mean()
         loss = loss + NEAR_WEIGHTS[0] * near_hinge(model, d, batch // 4)
@@ -210,7 +223,7 @@ def stage2(model: torch.nn.Module, d: TrainingData, steps: int, batch: int, lr: 
 def shaping_loss(model: torch.nn.Module, d: TrainingData, i: torch.Tensor, level: float, m: float) -> torch.Tensor:
     """The shaping stage's loss on the samples ``i`` (module docstring): the value fit (weight
     0.1), the inner points below ``level - m`` and the outer ones above ``level + m`` (10), the
-    decrease hinge in the band ``W <= level + 3 m`` (30) and the near-target hinge (3)."""
+    decrease hinge in the band ``W <= level + 3 m`` (30) and the near-target hinge (``NEAR_WEIGHTS[1]``)."""
     v, vd = v_and_vdot(model, d.X[i], d.F[i])
     q = (d.X[i] ** 2).sum(-1)
     loss = 0.1 * ((v - d.T[i]) ** 2).mean()
@@ -219,7 +232,7 @@ def shaping_loss(model: torch.nn.Module, d: TrainingData, i: torch.Tensor, level
             loss = loss + 10 * (gap[sel] ** 2).mean()
     rel = (v.detach() <= level + 3 * m) & (q > 0.0025)
     if bool(rel.any()):
-        hinge = torch.relu(vd + 0.3 * q / (1 + d.J[i])) / (q + 0.05)
+        hinge = torch.relu(vd + 0.3 * q * d.R[i]) / (q + 0.05)
         loss = loss + 30 * (hinge[rel] ** 2).mean()
     return loss + NEAR_WEIGHTS[1] * near_hinge(model, d, len(i) // 4)
 

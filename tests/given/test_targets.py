@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.linalg import solve_continuous_lyapunov
 
-from lyapcert.given.targets import cost_to_go, default_step, is_linear, lyapunov_tail
+from lyapcert.given.targets import Target, cost_to_go, default_step, is_linear, lyapunov_tail, zubov_rate
 
 
 def stable_matrix(a: float, b: float, w: float) -> np.ndarray:
@@ -70,3 +71,35 @@ def test_a_linear_field_gets_the_closed_form_and_a_nonlinear_one_is_simulated(a,
 
     assert is_linear(lambda Z: Z @ A.T, X, A) and not is_linear(cubic, X, A)
     assert not np.allclose(cost_to_go(cubic, X, A, dt=0.01, horizon=0.01), J, rtol=1e-3)
+
+
+@settings(deadline=None, max_examples=40)
+@given(st.sampled_from(["log", "zubov"]), st.floats(1e-3, 5.0), st.floats(0.0, 60.0))
+def test_the_rate_is_the_derivative_of_the_target(kind, alpha, j):
+    """d/dt phi(J) = phi'(J) dJ/dt: the rate must be phi's derivative (central difference)."""
+    t = Target(kind, alpha)
+    h = 1e-5 * max(1.0, j)
+    fd = (t.value(j + h) - t.value(max(j - h, 0.0))) / (j + h - max(j - h, 0.0))
+    assert float(t.rate(j)) == pytest.approx(float(fd), rel=1e-5, abs=1e-12)
+    assert float(t.value(0.0)) == 0.0 and float(t.rate(j)) > 0.0
+
+
+@settings(deadline=None, max_examples=10)
+@given(st.floats(0.5, 6.0), st.floats(0.0, 3.0), st.integers(0, 2**31 - 1))
+def test_the_zubov_rate_makes_the_target_linear_in_the_distance(s, b, seed):
+    """A planted boundary, the unit circle, with J = s log(1 / dist) + b inside: the estimated
+    alpha is 1 / s (the grid of samples makes dist a little larger than the true one)."""
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-1.3, 1.3, (40_000, 2))
+    r = np.linalg.norm(X, axis=1)
+    J = np.where(r < 1.0, s * -np.log(np.maximum(1.0 - r, 1e-12)) + b, np.inf)
+    alpha = zubov_rate(X, J, 0.5 * s + b, 4.0 * s + b)
+    assert alpha is not None and alpha == pytest.approx(1.0 / s, rel=0.1)
+    assert zubov_rate(X[r < 1.0], J[r < 1.0], 0.0, 100.0) is None  # no sample outside
+
+
+def test_a_bad_target_is_refused():
+    with pytest.raises(ValueError, match="'log' or 'zubov'"):
+        Target("exp")
+    with pytest.raises(ValueError, match="alpha > 0"):
+        Target("zubov", 0.0)
