@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InvalidInputError
-from ..given.fit import ENERGIES, FIT_OPTIONS, fit_certificate
+from ..given.fit import FIT_OPTIONS, fit_certificate
 from ..options import Choice, Settings, Widths, by_name
 from ..verify.sublevel.proof import SUBLEVEL_OPTIONS
 from .common import box_bounds, check_out_dir, key_value, widths
@@ -43,7 +43,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     for opt in FIT_OPTIONS:
         flag = "--" + opt.name.replace("_", "-")
         if isinstance(opt, Choice):
-            add_declared(p, flag, opt, type=str, choices=ENERGIES)
+            add_declared(p, flag, opt, type=str, choices=list(opt.choices))
         elif isinstance(opt, Widths):
             add_declared(p, flag, opt, type=widths, default=",".join(map(str, opt.default)))
         elif isinstance(opt, Settings) and opt.name == "energy_options":

@@ -23,6 +23,19 @@ def test_every_declared_option_is_a_flag():
     assert "--time-limit" in text and "--max-boxes" in text
 
 
+def test_each_choice_flag_takes_its_own_choices():
+    """``--target`` takes log / zubov and ``--energy`` the candidates (every Choice flag had been
+    given the energies' choices: ``--target zubov`` was refused, ``--target qf`` taken)."""
+    from lyapcert.options import Choice
+
+    sub = build_parser()._subparsers._group_actions[0].choices["roa"]
+    actions = {a.dest: a for a in sub._actions}
+    choices = [o for o in FIT_OPTIONS if isinstance(o, Choice)]
+    assert {o.name for o in choices} >= {"energy", "target"}
+    for opt in choices:
+        assert list(actions[opt.name].choices) == list(opt.choices)
+
+
 def test_a_system_by_name_writes_a_loadable_folder(tmp_path, capsys):
     out = tmp_path / "roa"
     code = main(["roa", "van_der_pol_mu_1", "--energy", "qf", "--out", str(out), *TINY])
