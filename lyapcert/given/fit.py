@@ -39,6 +39,12 @@ without it the fits of the two-machine system were refuted just outside the proo
 ``face_samples = 4000`` on the box's faces, taken as outside, with the inner samples within
 ``FACE_BAND = 2%`` of the side of a face left out of the shaping (the set must end inside the
 box; :func:`~lyapcert.given.samples.on_faces`).
+``target = "log"`` fits ``log(1 + J)``; ``"zubov"`` fits ``1 - exp(-alpha J)`` with ``alpha``
+estimated so that it is linear in the distance to the region's boundary
+(:func:`training_target`): measured on ``van_der_pol_mu_1`` (one run, load ~2) it certified
+13.15 against the log target's 13.38, so ``log`` stays the default.
+The shaping band (:func:`shaping_band`) is ``j_inner .. j_clip``, with the margin at most an
+eighth of its width.
 ``j_clip = 25`` clips ``J`` where the target stops mattering (a trajectory that
 accrues ``int |x|^2 dt = 25`` has stayed near the boundary for several of its escape times),
 ``j_inner = 16`` and ``level = 2.8 = log(1 + 15.4)`` place the shaped level between them, with
@@ -287,31 +293,31 @@ def training_target(opt: dict[str, Any], X: np.ndarray, J: np.ndarray) -> Target
 
 def shaping_band(opt: dict[str, Any], J_faces: np.ndarray, target: Target | None = None) -> dict[str, Any]:
     """The band the shaping stage places the level in: ``{"j_inner", "j_outer", "level",
-    "margin", "box_bound"}``.
+    "margin", "faces_in_region", "target", "alpha"}``.
 
-    By default the inner points are ``J <= j_inner`` and the outer ones ``J >= j_outer =
-    j_clip``: the region's boundary binds. When every face sample converges (``J_faces``
-    finite: the region holds the box's whole boundary, as for ``poly_1`` and ``hi_ord_4``), the
-    box binds instead: no sublevel set of ``J`` reaching past ``j_f = min J_faces`` fits in the
-    box, so ``j_outer = min(j_clip, j_f)`` and ``j_inner`` keeps its ratio to it (``j_inner /
-    j_clip``, 0.64 by default). The level is ``level``, or midway in ``log(1 + J)`` between
-    ``j_inner`` and ``j_outer``; the margin is ``margin``, at most an eighth of the band's width
-    ``log(1 + j_outer) - log(1 + j_inner)`` (so that a band at a small ``J`` still has room)."""
-    j_inner, j_outer = float(opt["j_inner"]), float(opt["j_clip"])
-    box_bound = bool(J_faces.size) and bool(np.all(np.isfinite(J_faces)))
-    if box_bound and float(np.min(J_faces)) < j_outer:
-        j_outer = float(np.min(J_faces))
-        j_inner = j_outer * float(opt["j_inner"]) / float(opt["j_clip"])
+    The inner points are ``J <= j_inner``, the outer ones ``J >= j_outer = j_clip``. The level is
+    ``level``, or midway in the target's units between ``j_inner`` and ``j_outer``; the margin is
+    ``margin``, at most an eighth of the band's width in those units (so that a band at a small
+    ``J``, or the Zubov target's narrow one, still has room). ``faces_in_region``: the fraction
+    of the face samples whose cost-to-go is finite (1 when the region holds the whole box, as
+    for ``poly_1`` and ``hi_ord_4``).
+
+    A band moved below the faces' least ``J`` when every face sample converges was tried and
+    dropped: on ``poly_1`` the least ``J`` on the faces is 1.17, and ``{J <= 1.17}`` holds only
+    6.8 of the box's 216 (``|x|^2`` certifies 85.6), so the network's certified volume fell from
+    41.7 to 13.2 (docs/verification/fit-certificate.md)."""
     target = Target("log") if target is None else target
+    j_inner, j_outer = float(opt["j_inner"]), float(opt["j_clip"])
     lo, hi = float(target.value(j_inner)), float(target.value(j_outer))
     level = float(opt["level"]) if opt["level"] is not None else 0.5 * (lo + hi)
     margin = min(float(opt["margin"]), (hi - lo) / 8)
+    faces = float(np.mean(np.isfinite(J_faces))) if J_faces.size else float("nan")
     return {
         "j_inner": j_inner,
         "j_outer": j_outer,
         "level": level,
         "margin": margin,
-        "box_bound": box_bound,
+        "faces_in_region": faces,
         "target": target.kind,
         "alpha": target.alpha,
     }
