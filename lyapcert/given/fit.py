@@ -186,7 +186,6 @@ def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, 
         band["j_inner"],
         near_radius(prob) if opt["near_samples"] else 0.0,
         face_band=(prob.lo, prob.hi, FACE_BAND),
-        j_outer=band["j_outer"],
         target=target,
     )
     opt_band = {**opt, "margin": band["margin"]}

@@ -107,7 +107,7 @@ class PlainNetwork(torch.nn.Module):
 class TrainingData:
     """Samples ``X``, the field ``F`` at them, the clipped cost-to-go ``J``, the target ``T =
     phi(J)`` and its rate ``R = phi'(J)`` (:class:`~lyapcert.given.targets.Target`),
-    the masks ``inside`` (``J < j_clip``), ``inner`` (``J <= j_inner``), ``outer`` (``J >= j_outer``)
+    the masks ``inside`` (``J < j_clip``), ``inner`` (``J <= j_inner``), ``outer`` (``J >= j_clip``)
     and ``near`` (in the ball of radius ``near`` around the target, ``near`` > 0)."""
 
     X: torch.Tensor
@@ -130,13 +130,10 @@ class TrainingData:
         j_inner: float,
         near: float = 0.0,
         face_band: tuple[np.ndarray, np.ndarray, float] | None = None,
-        j_outer: float | None = None,
         target: Target | None = None,
     ) -> TrainingData:
         """``face_band = (lo, hi, b)``: ``inner`` leaves out the samples within ``b`` times the
-        side of a face of the box ``[lo, hi]`` (the face samples are pushed above the level).
-        ``j_outer``: ``outer`` is ``J >= j_outer`` (default ``j_clip``; lower where the box
-        binds, :func:`~lyapcert.given.fit.shaping_band`)."""
+        side of a face of the box ``[lo, hi]`` (the face samples are pushed above the level)."""
         inner = J <= j_inner
         if face_band is not None:
             lo, hi, b = face_band
@@ -153,7 +150,7 @@ class TrainingData:
             torch.tensor(target.rate(Jc), dtype=t),
             torch.tensor(J < j_clip),
             torch.tensor(inner),
-            torch.tensor(J >= (j_clip if j_outer is None else j_outer)),
+            torch.tensor(J >= j_clip),
             torch.tensor((np.sum(X**2, axis=1) <= near**2) & (J < j_clip)),
         )
 
