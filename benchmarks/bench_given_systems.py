@@ -86,14 +86,21 @@ def fit_row(system: systems.GivenSystem, cert: str, budget: dict[str, Any]) -> t
         return V, rep, t_fit, time.perf_counter() - t1
     if not hasattr(lyapcert, "fit_certificate"):
         raise LyapcertError("lyapcert.fit_certificate is not in this checkout yet")
-    opts = dict(budget["network" if cert == "network" else "family"])
+    opts = {**budget["network" if cert == "network" else "family"], **fit_options(system, cert)}
     res = lyapcert.fit_certificate(system.name, energy=cert, proof=dict(budget["proof"]), threads=1, **opts)
     proof_s = float(res.timings["proof"])
     return res.energy, res.report, float(res.timings["total"]) - proof_s, proof_s
 
 
+def fit_options(system: systems.GivenSystem, cert: str) -> dict[str, Any]:
+    """The system's measured options (``GivenSystem.fit_options``), for the plain network only."""
+    return dict(system.fit_options) if cert == "network" else {}
+
+
 def run_row(system: systems.GivenSystem, cert: str, budget: dict[str, Any], region: Any) -> dict[str, Any]:
     row: dict[str, Any] = {"system": system.name, "certificate": cert, "budget": budget_key(budget)}
+    if fit_options(system, cert):
+        row["fit_options"] = fit_options(system, cert)
     row.update(code=code_version(), load_start=" ".join(f"{x:.2f}" for x in os.getloadavg()))
     try:
         V, rep, t_fit, t_proof = fit_row(system, cert, budget)
@@ -173,7 +180,8 @@ def row_line(r: dict[str, Any]) -> str:
     if "analytic_level" in r:
         level += f" (analytic {r['analytic_level']['c']:.6g})"
     check = r["check"]["text"].replace("|", "/")
-    return f"| {r['certificate']} | {level} | {area} | {frac} | {r['fit_s']:.1f} | {r['proof_s']:.1f} | {check} |"
+    name = r["certificate"] + "".join(f" ({k} = {v})" for k, v in r.get("fit_options", {}).items())
+    return f"| {name} | {level} | {area} | {frac} | {r['fit_s']:.1f} | {r['proof_s']:.1f} | {check} |"
 
 
 def peer_line(p: systems.PeerFigure) -> str:

@@ -72,7 +72,7 @@ from ..verify import from_torch, largest_sublevel
 from ..verify.core.report_base import SOURCE_HASH_ATTRIBUTE
 from .problem import given_problem, system
 from .result import GivenFit
-from .samples import near_radius, training_samples
+from .samples import near_radius, target_directions, training_samples
 from .targets import Target, zubov_rate
 from .training import PlainNetwork, TrainingData, as_float64, candidate, hard_points, refine_stage, train
 
@@ -127,6 +127,13 @@ FIT_OPTIONS: tuple[Option, ...] = (
         help="alpha of the Zubov target (None: estimated from the samples, so that 1 - exp(-alpha J) is linear in "
         "the distance to the region's boundary)",
     ),
+    Real(
+        "direction_weight",
+        0.0,
+        at_least=0,
+        help="weight of the shaping stage's loss turning gradV towards gradJ (central differences of the simulated "
+        "cost-to-go; 0: off, and no extra simulation)",
+    ),
     Integer("steps", 8000, minimum=0, help="Adam steps of the Zubov-type fit"),
     Integer("shape_steps", 3000, minimum=0, help="Adam steps of the level-set shaping"),
     Integer("batch", 4096, minimum=1, help="samples per Adam step"),
@@ -175,6 +182,7 @@ def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, 
     prob = given_problem(field, domain)
     rng = np.random.default_rng(opt["seed"])
     X, F, J, J_faces = training_samples(prob, opt, rng)
+    directions = target_directions(prob, opt, X, J) if opt["direction_weight"] > 0 else None
     t_data = time.perf_counter() - t0
     target = training_target(opt, X, J)
     band = shaping_band(opt, J_faces, target)
@@ -187,6 +195,7 @@ def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, 
         near_radius(prob) if opt["near_samples"] else 0.0,
         face_band=(prob.lo, prob.hi, FACE_BAND),
         target=target,
+        directions=directions,
     )
     opt_band = {**opt, "margin": band["margin"]}
     with torch_threads(opt["threads"]):

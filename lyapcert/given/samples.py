@@ -18,7 +18,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .problem import GivenProblem
-from .targets import cost_to_go
+from .targets import cost_to_go, cost_to_go_gradient
 
 
 def simulate(prob: GivenProblem, X: np.ndarray, opt: dict[str, Any]) -> np.ndarray:
@@ -61,6 +61,28 @@ def training_samples(
         N = near_target(prob, k, near_radius(prob), rng)
         X, J = np.concatenate([X, N]), np.concatenate([J, simulate(prob, N, opt)])
     return X, prob.field_np(X), J, J_faces
+
+
+def target_directions(
+    prob: GivenProblem, opt: dict[str, Any], X: np.ndarray, J: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(D, graded)``: the unit direction of ``gradJ`` at the samples with ``j_inner / 4 <= J <
+    j_clip`` where its central difference can be trusted
+    (:func:`~lyapcert.given.targets.cost_to_go_gradient`, step ``1e-5`` times the box's largest
+    half-side), zero elsewhere, and those rows. Any monotone target ``phi(J)`` has the same
+    direction; the shaping stage turns ``gradV`` towards it (the level sets of ``V`` parallel to
+    those of ``J``, across which the flow goes inwards: ``gradJ . f = -|x|^2``)."""
+    sel = np.flatnonzero(np.isfinite(J) & (J >= 0.25 * opt["j_inner"]) & (J < opt["j_clip"]))
+    D, graded = np.zeros_like(X), np.zeros(len(X), dtype=bool)
+    if sel.size == 0:
+        return D, graded
+    h = 1e-5 * float(np.max(np.maximum(np.abs(prob.lo), np.abs(prob.hi))))
+    G, ok = cost_to_go_gradient(lambda Z: simulate(prob, Z, opt), X[sel], J[sel], h)
+    size = np.linalg.norm(G, axis=1)
+    ok &= size > 0
+    D[sel[ok]] = G[ok] / size[ok, None]
+    graded[sel[ok]] = True
+    return D, graded
 
 
 def on_faces(prob: GivenProblem, k: int, rng: np.random.Generator) -> np.ndarray:

@@ -107,6 +107,10 @@ class GivenSystem:
             box's diameter). ``hi_ord_4``: ``1e-3``, since its Lyapunov quadratic has
             ``cond(P) ~ 1.8e5``: the default ball's ``max V`` (0.39) exceeds ``min V`` on the box's
             faces (0.08), so no sublevel set could hold it. A smaller ball is a stronger statement.
+        fit_options: options of :func:`~lyapcert.fit_certificate` measured better than its
+            defaults for the plain network on this system; ``benchmarks/bench_given_systems.py``
+            passes them to the network's row (and records them there); ``fit_certificate`` itself
+            does not read them, so a system's name gives the same defaults as any other field.
     """
 
     name: str
@@ -122,6 +126,7 @@ class GivenSystem:
     escape: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
     quadratic: str = "lyapunov"
     r_min: float | None = None
+    fit_options: dict[str, Any] = field(default_factory=dict)
 
     @property
     def domain(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -337,6 +342,9 @@ def _van_der_pol_systems() -> tuple[GivenSystem, GivenSystem]:
             note=_VDP_NOTE.format(x1=2.009, x2=2.678),
         ),
         escape=_vdp_escape(4.0),
+        # The direction loss (fit-certificate.md, "Training"): 13.37 -> 13.59 here; on mu = 3
+        # and the two-machine system it lowered the area, so it is not a default.
+        fit_options={"direction_weight": 10.0},
     )
     vdp3 = GivenSystem(
         name="van_der_pol_mu_3",

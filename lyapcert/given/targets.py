@@ -166,3 +166,34 @@ class Target:
     def rate(self, J: np.ndarray | float) -> np.ndarray:
         J = np.asarray(J, dtype=np.float64)
         return 1.0 / (1.0 + J) if self.kind == "log" else self.alpha * np.exp(-self.alpha * J)
+
+
+def cost_to_go_gradient(
+    J_of: Callable[[np.ndarray], np.ndarray], X: np.ndarray, J: np.ndarray, h: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(G, ok)``: ``gradJ`` at the rows of ``X`` by central differences of the simulated
+    cost-to-go ``J_of`` (the derivative of the discrete RK4 map that :func:`cost_to_go` sums,
+    to ``O(h^2)``; ``J = J_of(X)`` given), and the rows where it can be trusted.
+
+    A row is kept (``ok``) when ``J`` and every neighbour ``J(x +- h e_k)`` are finite and every
+    second difference is at most a tenth of the first differences' norm, ``|J+ - 2 J + J-| <=
+    0.1 |J+ - J-| + 1e-9 (1 + J)`` (``|.|`` over ``k``): a trajectory that stops at another RK4
+    step (its tail added a step earlier or later) or at the clip makes ``J`` jump by more than
+    its slope moves it, and a difference across the jump is not a derivative. Rows not kept
+    get ``G = 0``. Costs ``2 n`` simulations of ``X``."""
+    X = np.asarray(X, dtype=np.float64)
+    J = np.asarray(J, dtype=np.float64)
+    n = X.shape[1]
+    first, second = np.zeros_like(X), np.zeros_like(X)
+    for k in range(n):
+        e = np.zeros(n)
+        e[k] = h
+        Jp, Jm = J_of(X + e), J_of(X - e)
+        with np.errstate(invalid="ignore"):
+            first[:, k], second[:, k] = Jp - Jm, Jp - 2.0 * J + Jm
+    with np.errstate(invalid="ignore"):
+        size = np.linalg.norm(first, axis=1)
+        ok = np.isfinite(J) & np.all(np.isfinite(first), axis=1) & np.all(np.isfinite(second), axis=1)
+        ok &= np.max(np.abs(second), axis=1) <= 0.1 * size + 1e-9 * (1.0 + np.abs(J))
+    G = np.where(ok[:, None], first / (2.0 * h), 0.0)
+    return G, ok

@@ -119,6 +119,8 @@ class TrainingData:
     inner: torch.Tensor
     outer: torch.Tensor
     near: torch.Tensor
+    D: torch.Tensor
+    graded: torch.Tensor
 
     @classmethod
     def of(
@@ -131,9 +133,12 @@ class TrainingData:
         near: float = 0.0,
         face_band: tuple[np.ndarray, np.ndarray, float] | None = None,
         target: Target | None = None,
+        directions: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> TrainingData:
         """``face_band = (lo, hi, b)``: ``inner`` leaves out the samples within ``b`` times the
-        side of a face of the box ``[lo, hi]`` (the face samples are pushed above the level)."""
+        side of a face of the box ``[lo, hi]`` (the face samples are pushed above the level).
+        ``directions = (D, graded)``: the unit directions of ``gradJ`` and the rows that have one
+        (:func:`~lyapcert.given.samples.target_directions`; none without)."""
         inner = J <= j_inner
         if face_band is not None:
             lo, hi, b = face_band
@@ -142,6 +147,7 @@ class TrainingData:
         Jc = np.minimum(J, j_clip)
         target = Target("log") if target is None else target
         t = torch.float32
+        D, graded = directions if directions is not None else (np.zeros_like(X), np.zeros(len(X), dtype=bool))
         return cls(
             torch.tensor(X, dtype=t),
             torch.tensor(F, dtype=t),
@@ -152,6 +158,8 @@ class TrainingData:
             torch.tensor(inner),
             torch.tensor(J >= j_clip),
             torch.tensor((np.sum(X**2, axis=1) <= near**2) & (J < j_clip)),
+            torch.tensor(D, dtype=t),
+            torch.tensor(graded),
         )
 
 
@@ -164,6 +172,34 @@ def v_and_vdot(model: torch.nn.Module, X: torch.Tensor, F: torch.Tensor) -> tupl
     v = model(x)
     (g,) = torch.autograd.grad(v.sum(), x, create_graph=True)
     return v, (g * F).sum(-1)
+
+
+def gradients(model: torch.nn.Module, X: torch.Tensor) -> torch.Tensor:
+    """``gradW`` at the rows of ``X``, differentiable in the weights (forward mode, one pass per
+    coordinate, for :class:`PlainNetwork`; autograd's double backward for a family)."""
+    n = X.shape[1]
+    if isinstance(model, PlainNetwork):
+        eye = torch.eye(n, dtype=X.dtype)
+        _, dw = model.value_and_directional(X.repeat(n, 1), eye.repeat_interleave(len(X), dim=0))
+        return dw.reshape(n, len(X)).T
+    x = X.clone().requires_grad_(True)
+    (g,) = torch.autograd.grad(model(x).sum(), x, create_graph=True)
+    return g
+
+
+def direction_loss(model: torch.nn.Module, d: TrainingData, i: torch.Tensor) -> torch.Tensor:
+    """``mean |gradW / |gradW| - D|`` over the samples ``i`` that have a direction ``D`` of
+    ``gradJ`` (zero when none has): the level sets of ``W`` turned parallel to those of ``J``.
+    Where ``gradW`` is parallel to ``gradJ``, ``Wdot = (|gradW| / |gradJ|) (-|x|^2) < 0``; near
+    the region's boundary the flow is nearly tangent to the level sets, so the decrease hangs on
+    their direction, which the value fit and the hinge on ``Wdot`` constrain only weakly
+    (docs/verification/fit-certificate.md, measured there). Not squared: a small angle still
+    pulls (the margin near the boundary is an angle of about ``1e-3``)."""
+    j = i[d.graded[i]]
+    if j.numel() == 0:
+        return torch.zeros(())
+    g = gradients(model, d.X[j])
+    return (g / (g.norm(dim=1, keepdim=True) + 1e-12) - d.D[j]).norm(dim=1).mean()
 
 
 def near_hinge(model: torch.nn.Module, d: TrainingData, batch: int) -> torch.Tensor:
@@ -203,24 +239,36 @@ def stage1(model: torch.nn.Module, d: TrainingData, steps: int, batch: int, lr: 
         sched.step()
 
 
-def stage2(model: torch.nn.Module, d: TrainingData, steps: int, batch: int, lr: float, level: float, m: float) -> None:
+def stage2(
+    model: torch.nn.Module,
+    d: TrainingData,
+    steps: int,
+    batch: int,
+    lr: float,
+    level: float,
+    m: float,
+    direction_weight: float = 0.0,
+) -> None:
     """The level-set shaping around ``level`` with margin ``m`` (module docstring)."""
     if steps == 0:
         return
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps, eta_min=lr / 100)
     for _ in range(steps):
-        loss = shaping_loss(model, d, torch.randint(0, len(d.X), (batch,)), level, m)
+        loss = shaping_loss(model, d, torch.randint(0, len(d.X), (batch,)), level, m, direction_weight)
         opt.zero_grad()
         loss.backward()
         opt.step()
         sched.step()
 
 
-def shaping_loss(model: torch.nn.Module, d: TrainingData, i: torch.Tensor, level: float, m: float) -> torch.Tensor:
+def shaping_loss(
+    model: torch.nn.Module, d: TrainingData, i: torch.Tensor, level: float, m: float, direction_weight: float = 0.0
+) -> torch.Tensor:
     """The shaping stage's loss on the samples ``i`` (module docstring): the value fit (weight
     0.1), the inner points below ``level - m`` and the outer ones above ``level + m`` (10), the
-    decrease hinge in the band ``W <= level + 3 m`` (30) and the near-target hinge (``NEAR_WEIGHTS[1]``)."""
+    decrease hinge in the band ``W <= level + 3 m`` (30), the near-target hinge
+    (``NEAR_WEIGHTS[1]``) and the direction loss (``direction_weight``, :func:`direction_loss`)."""
     v, vd = v_and_vdot(model, d.X[i], d.F[i])
     q = (d.X[i] ** 2).sum(-1)
     loss = 0.1 * ((v - d.T[i]) ** 2).mean()
@@ -231,7 +279,10 @@ def shaping_loss(model: torch.nn.Module, d: TrainingData, i: torch.Tensor, level
     if bool(rel.any()):
         hinge = torch.relu(vd + 0.3 * q * d.R[i]) / (q + 0.05)
         loss = loss + 30 * (hinge[rel] ** 2).mean()
-    return loss + NEAR_WEIGHTS[1] * near_hinge(model, d, len(i) // 4)
+    loss = loss + NEAR_WEIGHTS[1] * near_hinge(model, d, len(i) // 4)
+    if direction_weight > 0:
+        loss = loss + direction_weight * direction_loss(model, d, i)
+    return loss
 
 
 def candidate(energy: str, dim: int, hidden: list[int], energy_options: dict[str, Any]) -> torch.nn.Module:
@@ -260,7 +311,7 @@ def train(model: torch.nn.Module, d: TrainingData, opt: dict[str, Any], level: f
     t0 = time.perf_counter()
     stage1(model, d, opt["steps"], opt["batch"], opt["lr"])
     t1 = time.perf_counter()
-    stage2(model, d, opt["shape_steps"], 2 * opt["batch"], opt["lr"] / 3, level, opt["margin"])
+    stage2(model, d, opt["shape_steps"], 2 * opt["batch"], opt["lr"] / 3, level, opt["margin"], opt["direction_weight"])
     return {"stage 1": t1 - t0, "stage 2": time.perf_counter() - t1}
 
 
@@ -293,7 +344,7 @@ def refine_stage(
         return
     opt_ = torch.optim.Adam(model.parameters(), lr=opt["lr"] / 30)
     for _ in range(steps):
-        loss = shaping_loss(model, d, torch.randint(0, len(d.X), (batch,)), level, m)
+        loss = shaping_loss(model, d, torch.randint(0, len(d.X), (batch,)), level, m, opt["direction_weight"])
         j = torch.randint(0, len(Xh), (batch // 2,))
         _, vdh = v_and_vdot(model, Xh[j], Fh[j])
         qh = (Xh[j] ** 2).sum(-1)
