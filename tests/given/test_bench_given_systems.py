@@ -56,3 +56,29 @@ def test_rows_and_json_of_uncertified_and_nonfinite_values(bench):
     assert bench.json_safe({"a": [math.nan, math.inf, -math.inf, 1.5]}) == {"a": [None, "inf", "-inf", 1.5]}
     with pytest.raises(SystemExit):
         bench.parse(["--certificates", "quadratic", "nope"])
+
+
+def test_the_systems_options_reach_the_networks_fit_only(bench, monkeypatch):
+    """``GivenSystem.fit_options`` go to ``fit_certificate`` for the network's row, never for a
+    family's, and the network's row names them in the table."""
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def fake_fit(name, **opts):
+        seen.append(opts)
+        raise Stop
+
+    monkeypatch.setattr(bench.lyapcert, "fit_certificate", fake_fit)
+    system = bench.systems.get("van_der_pol_mu_1")
+    assert system.fit_options  # the registry holds measured options for this system
+    for cert in ("network", "qf"):
+        with pytest.raises(Stop):
+            bench.fit_row(system, cert, bench.BUDGETS["quick"])
+    net, qf = seen
+    assert all(net[k] == v for k, v in system.fit_options.items())
+    assert not set(system.fit_options) & set(qf)
+    row = {"certificate": "network", "certified": True, "fit_options": {"direction_weight": 10.0}, "c": 1.0,
+           "area": {"estimate": 1.0, "lower": 0.9, "upper": 1.1}, "fit_s": 1.0, "proof_s": 1.0, "check": {"text": "ok"}}  # fmt: skip
+    assert bench.row_line(row).startswith("| network (direction_weight = 10.0) |")
