@@ -43,6 +43,13 @@ box; :func:`~lyapcert.given.samples.on_faces`).
 estimated so that it is linear in the distance to the region's boundary
 (:func:`training_target`): measured on ``van_der_pol_mu_1`` (one run, load ~2) it certified
 13.15 against the log target's 13.38, so ``log`` stays the default.
+``direction_weight = 0``: the shaping stage's loss turning ``gradV`` towards ``gradJ``
+(:func:`~lyapcert.given.training.direction_loss`; ``gradJ`` by central differences of the
+simulated ``J``, :func:`~lyapcert.given.samples.target_directions`, ``2 n`` more simulations of
+the samples with ``j_inner / 4 <= J < j_clip``) is off by default: measured (one run each, load
+~1.5), weight 10 raised Van der Pol mu = 1 from 13.37 to 13.59 and lowered mu = 3 (18.35 to
+17.05) and the two-machine system (9.41 to 8.41, its level then set by ``V`` on the box's faces);
+weight 1 gave 13.54 / 18.32 / 8.39. ``GivenSystem.fit_options`` holds it for mu = 1.
 The shaping band (:func:`shaping_band`) is ``j_inner .. j_clip``, with the margin at most an
 eighth of its width.
 ``j_clip = 25`` clips ``J`` where the target stops mattering (a trajectory that
@@ -219,7 +226,12 @@ def fit_certificate(field: Any, domain: Any = None, r_min: float | None = None, 
         hi=prob.hi.tolist(),
         timings=timings,
         options=opt,
-        samples={"total": len(X), "inside": int(np.sum(J < opt["j_clip"])), "band": band},
+        samples={
+            "total": len(X),
+            "inside": int(np.sum(J < opt["j_clip"])),
+            "band": band,
+            "directions": 0 if directions is None else int(np.sum(directions[1])),
+        },
         field=prob.field_casadi,
     )
 

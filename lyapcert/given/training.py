@@ -25,8 +25,10 @@ in the region. So the level ``l = log(1 + j_level)`` is chosen in advance and sh
 samples with ``J <= j_inner`` are pushed below ``l - m``, those with ``J >= j_clip`` (outside
 the region, or nearly) above ``l + m``, and the hinge on ``Wdot`` (the decay at least ``0.3
 q / (1 + J)``) is enforced where ``W <= l + 3 m``: the band the proof will look at. The value
-fit stays on with weight 0.1, so the shape elsewhere is kept. The verifier then finds the
-largest level it can prove, near ``l`` when the shaping worked, lower otherwise.
+fit stays on with weight 0.1, so the shape elsewhere is kept. With ``direction_weight > 0``
+the direction of ``gradW`` is also pulled towards that of ``gradJ`` (:func:`direction_loss`).
+The verifier then finds the largest level it can prove, near ``l`` when the shaping worked,
+lower otherwise.
 
 **Near the target** both stages add the hinge relative to ``q`` on samples of a small ball
 around it (:func:`near_hinge`, weights :data:`NEAR_WEIGHTS`): there ``Wdot = O(q)`` and the weights above

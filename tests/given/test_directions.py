@@ -136,4 +136,12 @@ def test_no_direction_weight_no_simulation(monkeypatch):
         "van_der_pol_mu_1", direction_weight=0.0, samples=500, boundary_samples=100, face_samples=50,
         near_samples=50, steps=5, shape_steps=5, batch=64, proof={"time_limit": 2.0},
     )  # fmt: skip
-    assert r.options["direction_weight"] == 0.0
+    assert r.options["direction_weight"] == 0.0 and r.samples["directions"] == 0
+
+
+def test_a_direction_weight_grades_the_band_samples():
+    r = fit_module.fit_certificate(
+        "van_der_pol_mu_1", direction_weight=1.0, samples=500, boundary_samples=300, face_samples=50,
+        near_samples=50, steps=5, shape_steps=5, batch=64, proof={"time_limit": 2.0},
+    )  # fmt: skip
+    assert 50 <= r.samples["directions"] <= r.samples["inside"]
