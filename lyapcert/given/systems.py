@@ -372,6 +372,8 @@ def _van_der_pol_systems() -> tuple[GivenSystem, GivenSystem]:
             note=_VDP_NOTE.format(x1=2.023, x2=5.065),
         ),
         escape=_vdp_escape(7.0),
+        # A wider network (fit-certificate.md, "Training"): 18.35 -> 19.02 here, at a longer fit.
+        fit_options={"hidden": [48, 48]},
     )
     return vdp1, vdp3
 

@@ -78,6 +78,12 @@ def test_the_systems_options_reach_the_networks_fit_only(bench, monkeypatch):
             bench.fit_row(system, cert, bench.BUDGETS["quick"])
     net, qf = seen
     assert all(net[k] == v for k, v in system.fit_options.items())
+    small = bench.BUDGETS["quick"]["network"]["hidden"]
+    mu3 = bench.systems.get("van_der_pol_mu_3")
+    assert mu3.fit_options["hidden"] != small  # the budget's size wins over the system's
+    with pytest.raises(Stop):
+        bench.fit_row(mu3, "network", bench.BUDGETS["quick"])
+    assert seen[-1]["hidden"] == small
     assert not set(system.fit_options) & set(qf)
     row = {"certificate": "network", "certified": True, "fit_options": {"direction_weight": 10.0}, "c": 1.0,
            "area": {"estimate": 1.0, "lower": 0.9, "upper": 1.1}, "fit_s": 1.0, "proof_s": 1.0, "check": {"text": "ok"}}  # fmt: skip
