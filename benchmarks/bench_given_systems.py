@@ -100,8 +100,9 @@ def fit_options(system: systems.GivenSystem, cert: str) -> dict[str, Any]:
 
 def run_row(system: systems.GivenSystem, cert: str, budget: dict[str, Any], region: Any) -> dict[str, Any]:
     row: dict[str, Any] = {"system": system.name, "certificate": cert, "budget": budget_key(budget)}
-    if fit_options(system, cert):
-        row["fit_options"] = fit_options(system, cert)
+    measured = fit_options(system, cert)
+    if measured:
+        row["fit_options"] = measured
     row.update(code=code_version(), load_start=" ".join(f"{x:.2f}" for x in os.getloadavg()))
     try:
         V, rep, t_fit, t_proof = fit_row(system, cert, budget)

@@ -76,7 +76,7 @@ def target_directions(
     D, graded = np.zeros_like(X), np.zeros(len(X), dtype=bool)
     if sel.size == 0:
         return D, graded
-    h = 1e-5 * float(np.max(np.maximum(np.abs(prob.lo), np.abs(prob.hi))))
+    h = 1e-5 * half_side(prob)
     G, ok = cost_to_go_gradient(lambda Z: simulate(prob, Z, opt), X[sel], J[sel], h)
     size = np.linalg.norm(G, axis=1)
     ok &= size > 0
@@ -103,7 +103,13 @@ def on_faces(prob: GivenProblem, k: int, rng: np.random.Generator) -> np.ndarray
 def near_radius(prob: GivenProblem) -> float:
     """The radius of the ball around the target sampled densely: 5% of the box's largest half-side
     (five times the default excluded ball's order of magnitude, where the proof starts)."""
-    return 0.05 * float(np.max(np.maximum(np.abs(prob.lo), np.abs(prob.hi))))
+    return 0.05 * half_side(prob)
+
+
+def half_side(prob: GivenProblem) -> float:
+    """The box's largest half-side about the target, ``max_i max(|lo_i|, |hi_i|)``: the length
+    scale of the near ball and of the finite-difference step."""
+    return float(np.max(np.maximum(np.abs(prob.lo), np.abs(prob.hi))))
 
 
 def near_target(prob: GivenProblem, k: int, radius: float, rng: np.random.Generator) -> np.ndarray:
