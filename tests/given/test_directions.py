@@ -23,7 +23,7 @@ import lyapcert.given.fit as fit_module
 from lyapcert.energies import registry
 from lyapcert.given.fit import DEFAULTS
 from lyapcert.given.problem import given_problem
-from lyapcert.given.samples import simulate, target_directions
+from lyapcert.given.samples import half_side, simulate, target_directions
 from lyapcert.given.targets import cost_to_go_gradient
 from lyapcert.given.training import PlainNetwork, TrainingData, direction_loss, gradients
 
@@ -83,11 +83,13 @@ def test_simulated_directions_obey_the_decay_law():
     band = graded & (J < opt["j_clip"])
     assert band.sum() >= 200
     Xb, Jb = X[band][:200], J[band][:200]
-    G, ok = cost_to_go_gradient(lambda Z: simulate(prob, Z, opt), Xb, Jb, 1e-5 * 3.5)
+    G, ok = cost_to_go_gradient(lambda Z: simulate(prob, Z, opt), Xb, Jb, 1e-5 * half_side(prob))
     q = (Xb**2).sum(1)
     rel = np.abs((G * prob.field_np(Xb)).sum(1) + q) / q
     assert ok.mean() > 0.95 and np.quantile(rel[ok], 0.95) < 1e-3
     assert np.allclose(np.linalg.norm(D[graded], axis=1), 1.0)
+    Db = D[band][:200][ok]  # the directions the loss is given are those of this gradJ
+    assert np.allclose(Db, G[ok] / np.linalg.norm(G[ok], axis=1, keepdims=True), atol=1e-9)
     assert np.all(J[graded] >= 0.25 * opt["j_inner"]) and np.all(J[graded] < opt["j_clip"])
 
 
