@@ -194,6 +194,20 @@ class Bounders:
             v_lo[rows], v_hi[rows] = np.maximum(v_lo[rows], l2), np.minimum(v_hi[rows], h2)
         return v_lo, v_hi
 
+    def centred_form(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The parts of the centred form of ``V`` on each box ``(B, n)``: the box's centre ``c``,
+        the enclosure ``[vc_lo, vc_hi]`` of ``V(c)``, the enclosure ``[G_lo, G_hi]`` (``(n, B)``)
+        of ``gradV`` on the box, and where they may be used (``ok``: ``V`` continuous and
+        ``gradV`` defined on the box, ``V(c)`` defined; Lebourg's mean-value theorem, as in
+        :meth:`energy_bounds`). For every ``x`` in any part ``Q`` of a usable box, ``V(x)`` lies
+        in ``[vc] + [G] . (Q - c)`` (:func:`centred_bounds`)."""
+        B = lo.shape[0]
+        r, c = self._evaluate(self.energy, lo, hi, centres=True)
+        assert c is not None  # evaluated with the centres
+        G_lo, G_hi = r.lo[1][:, :B], r.hi[1][:, :B]
+        ok = r.defined[0][0, :B] & r.continuous[0][0, :B] & r.defined[1][:, :B].all(axis=0) & r.defined[0][0, B:]
+        return c, r.lo[0][0, B:], r.hi[0][0, B:], G_lo, G_hi, ok
+
     def energy_bounds(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, ...]:
         """On the boxes ``(B, n)``: a lower bound of ``V`` (``-inf`` where not defined), its
         route code, a lower bound of ``|gradV|^2`` from the gradient's enclosure, whether
@@ -350,6 +364,21 @@ def _mean_value_form(fc_lo, fc_hi, G_lo, G_hi, lo, hi, c):
     dl, dh = i_sub(lo.T, hi.T, c.T, c.T)
     sl, sh = i_dot(G_lo, G_hi, dl, dh)
     return i_add(fc_lo, fc_hi, sl, sh)
+
+
+def centred_bounds(
+    vc_lo: np.ndarray,
+    vc_hi: np.ndarray,
+    G_lo: np.ndarray,
+    G_hi: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    c: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``[vc] + [G] . ([lo, hi] - c)`` rounded outward, row by row: bounds of ``V`` on the boxes
+    ``[lo, hi]`` (``(B, n)``), each a part of a box with centre ``c`` on which ``[G]`` (``(n, B)``)
+    encloses ``gradV`` and ``[vc]`` encloses ``V(c)`` (:meth:`Bounders.centred_form`)."""
+    return _mean_value_form(vc_lo, vc_hi, G_lo, G_hi, lo, hi, c)
 
 
 def _plane(r: Any, k: int, p: np.ndarray) -> tuple[Plane, np.ndarray]:

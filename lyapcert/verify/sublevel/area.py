@@ -11,11 +11,14 @@
   upper bound (leaves not proved above the level, ``v_lo <= c``) and an estimate (the lower
   bound plus, in each leaf straddling the level, the fraction of uniform samples with ``V(x)
   <= c`` in float64). Straddling leaves are first bisected with the bounds of ``V`` alone, up to
-  a budget, so that the bounds close in on the estimate.
+  a budget, so that the bounds close in on the estimate; those still straddling are then cut
+  into a grid of parts, each decided by the centred form of ``V`` on its leaf
+  (:func:`centred_grid`: one pass of ``gradV`` per leaf instead of ``k^n`` passes of ``V``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import time
@@ -24,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.bounds import Bounders
+from ..core.bounds import Bounders, centred_bounds
 from ..core.norms import box_far_norm, box_near_norm, midpoints, row_norms
 from ..core.problem import Problem
 from ..globally.families import exact_family
@@ -33,6 +36,8 @@ from .search import BALL, PROVED
 
 #: Uniform samples per straddling leaf for the volume estimate.
 ESTIMATE_SAMPLES = 16
+#: Parts per side at most into which :func:`centred_grid` cuts a straddling box.
+SUBGRID_MAX_SIDE = 16
 #: Box evaluations (boxes and sample points) the sphere cover may spend at most.
 SPHERE_BUDGET = 3000
 #: The sphere cover stops refining once its bound is within this relative gap of the largest
@@ -212,13 +217,16 @@ def volume_bounds(
     rtol: float,
     rng: np.random.Generator,
     time_limit: float = math.inf,
+    subgrid_budget: int = 0,
 ) -> dict[str, Any]:
     """``{"lower", "estimate", "upper", "refined", "straddling"}`` of ``|S|``, ``S = {x in X: V(x)
     <= c}``, from the interior leaves of a search that proved the level ``c`` (every leaf
     neither proved nor inside the ball has ``v_lo > c``). Leaves inside the ball count as
     inside ``S`` (``V`` is proved below ``c`` there). Straddling leaves are bisected (bounds of
     ``V`` only) while their volume exceeds ``rtol`` times the lower bound, for at most
-    ``budget`` box evaluations (``refined``) and ``time_limit`` seconds."""
+    ``budget`` box evaluations (``refined``) and ``time_limit`` seconds; those left are cut into
+    at most ``subgrid_budget`` parts in all (:func:`centred_grid`; ``subgrid``: the parts per
+    side, 1 for none), and the estimate samples the parts left undecided."""
     t0 = time.perf_counter()
     inner = ~leaves.face
     vol = leaves.volumes()
@@ -240,18 +248,112 @@ def volume_bounds(
         inside = rest.v_hi <= c
         lower += float(rest.volumes()[inside].sum())
         rest = rest.take(~inside & (rest.v_lo <= c))
-    straddle = float(rest.volumes().sum())
+    grid = centred_grid(bounders, rest.lo, rest.hi, c, subgrid_budget)
+    lower += grid.inside
+    straddle = float(grid.volumes.sum())
     estimate = lower
-    if len(rest):
-        n = rest.lo.shape[1]
-        u = rng.uniform(size=(len(rest), ESTIMATE_SAMPLES, n))
-        P = (rest.lo[:, None, :] + u * (rest.hi - rest.lo)[:, None, :]).reshape(-1, n)
-        V = problem.recheck(P)["V"].reshape(len(rest), ESTIMATE_SAMPLES)
-        estimate += float((rest.volumes() * (V <= c).mean(axis=1)).sum())
+    if len(grid.lo):
+        n = grid.lo.shape[1]
+        u = rng.uniform(size=(len(grid.lo), grid.samples, n))
+        P = (grid.lo[:, None, :] + u * (grid.hi - grid.lo)[:, None, :]).reshape(-1, n)
+        V = problem.recheck(P)["V"].reshape(len(grid.lo), grid.samples)
+        estimate += float((grid.volumes * (V <= c).mean(axis=1)).sum())
     return {
         "lower": lower,
         "estimate": estimate,
         "upper": lower + straddle,
         "refined": refined,
         "straddling": int(len(rest)),
+        "subgrid": grid.k,
     }
+
+
+@dataclasses.dataclass(frozen=True)
+class CentredParts:
+    """Boxes cut into ``k^n`` parts each: ``whole`` marks the boxes left uncut (the centred form
+    may not be used there); the parts ``[lo, hi]`` of the others, box by box, and proved bounds
+    ``[v_lo, v_hi]`` of ``V`` on each part."""
+
+    whole: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    v_lo: np.ndarray
+    v_hi: np.ndarray
+
+
+def centred_parts(bounders: Bounders, lo: np.ndarray, hi: np.ndarray, k: int) -> CentredParts:
+    """Each box ``[lo, hi]`` on which the centred form may be used cut into ``k^n`` equal parts
+    with the form's bounds of ``V`` on each (the argument: :func:`centred_grid`)."""
+    n = lo.shape[1]
+    m, vc_lo, vc_hi, G_lo, G_hi, ok = bounders.centred_form(lo, hi)
+    ticks = np.arange(k + 1) / k
+    cuts = lo[ok][:, :, None] + (hi[ok] - lo[ok])[:, :, None] * ticks  # (b, n, k + 1)
+    cuts[:, :, 0] = lo[ok]
+    cuts[:, :, -1] = hi[ok]
+    index = np.array(list(itertools.product(range(k), repeat=n)))  # (k^n, n)
+    axes = np.arange(n)
+    q_lo = cuts[:, axes, index].reshape(-1, n)  # (b k^n, n), box by box
+    q_hi = cuts[:, axes, index + 1].reshape(-1, n)
+    count = len(index)
+
+    def each(a: np.ndarray) -> np.ndarray:
+        return np.repeat(a, count, axis=-1)
+
+    centres = np.repeat(m[ok], count, axis=0)
+    p_lo, p_hi = centred_bounds(
+        each(vc_lo[ok]), each(vc_hi[ok]), each(G_lo[:, ok]), each(G_hi[:, ok]), q_lo, q_hi, centres
+    )
+    return CentredParts(~ok, q_lo, q_hi, p_lo, p_hi)
+
+
+@dataclasses.dataclass(frozen=True)
+class CentredGrid:
+    """What :func:`centred_grid` leaves of straddling boxes: the volume proved inside ``{V <=
+    c}``, the undecided parts ``[lo, hi]`` and their volumes, the parts per side ``k`` (1: the
+    boxes were not cut) and the estimate's samples per part."""
+
+    inside: float
+    lo: np.ndarray
+    hi: np.ndarray
+    volumes: np.ndarray
+    k: int
+    samples: int
+
+
+def centred_grid(bounders: Bounders, lo: np.ndarray, hi: np.ndarray, c: float, budget: int) -> CentredGrid:
+    """Boxes ``[lo, hi]`` that straddle the level ``c``, each cut into ``k^n`` equal parts and
+    every part decided by the centred form of ``V`` on its box, from one pass of ``x -> (V,
+    gradV)`` per box (:meth:`~lyapcert.verify.core.bounds.Bounders.centred_form`).
+
+    *Why it is sound.* For ``x`` in a part ``Q`` of a box ``B`` with centre ``m``, the segment
+    from ``m`` to ``x`` lies in ``B``, so (mean value) ``V(x) = V(m) + gradV(xi) . (x - m)`` for a
+    ``xi`` in ``B``, and ``V(x)`` lies in ``[V(m)] + [G] . (Q - m)``, ``[G]`` the enclosure of
+    ``gradV`` on ``B`` (:func:`~lyapcert.verify.core.bounds.centred_bounds`, rounded outward).
+    A part whose upper bound is ``<= c`` lies in ``{V <= c}``; one whose lower bound is ``> c``
+    lies outside. The parts' corners are ``lo + (hi - lo) j / k`` with the last one ``hi``
+    itself, so adjacent parts share their corners and the parts tile ``B``. Boxes where the
+    form may not be used (``V`` not proved continuous, ``gradV`` not defined) stay whole.
+
+    *Why it pays.* Bisecting to a ``k`` times finer width costs about ``k^n`` passes of ``V``
+    per box near a smooth level set; the form costs one pass of ``(V, gradV)``, and its
+    overestimate on a part, ``|[G]| |Q - m|``, shrinks with the box (``[G]``'s width is about
+    the Hessian times the box's width). ``k`` is the largest integer, at most
+    :data:`SUBGRID_MAX_SIDE`, with ``k^n`` parts per box within ``budget`` parts in all (1, no
+    cut, below 2).
+    """
+    n = lo.shape[1]
+    B = len(lo)
+    k = 1
+    if B:
+        k = int(min(SUBGRID_MAX_SIDE, math.floor((budget / B) ** (1.0 / n) + 1e-9)))
+    if k < 2:
+        return CentredGrid(0.0, lo, hi, np.prod(hi - lo, axis=1), 1, ESTIMATE_SAMPLES)
+    parts = centred_parts(bounders, lo, hi, k)
+    whole, q_lo, q_hi, p_lo, p_hi = parts.whole, parts.lo, parts.hi, parts.v_lo, parts.v_hi
+    vols = np.prod(q_hi - q_lo, axis=1)
+    inside = p_hi <= c
+    open_ = ~inside & ~(p_lo > c)
+    lo_out = np.concatenate([lo[whole], q_lo[open_]])
+    hi_out = np.concatenate([hi[whole], q_hi[open_]])
+    samples = max(1, ESTIMATE_SAMPLES // k**n)
+    return CentredGrid(float(vols[inside].sum()), lo_out, hi_out, np.prod(hi_out - lo_out, axis=1), k, samples)

@@ -126,7 +126,7 @@ SUBLEVEL_OPTIONS: tuple[Option, ...] = (
     Real(
         "rtol", 1e-3, above=0, help="stop once the proved level is within rtol (relative) of the smallest refuted one"
     ),
-    Integer("volume_boxes", 100_000, minimum=0, help="the volume refinement's budget (boxes)"),
+    Integer("volume_boxes", 40_000, minimum=0, help="the volume refinement's budget (boxes)"),
     Real(
         "volume_rtol",
         2e-3,
@@ -134,6 +134,15 @@ SUBLEVEL_OPTIONS: tuple[Option, ...] = (
         help="the volume refinement's target (straddling volume over the proved lower bound)",
     ),
     Real("volume_time", 60.0, above=0, help="the volume refinement's wall-time budget in seconds"),
+    Integer(
+        "volume_parts",
+        4_000_000,
+        minimum=0,
+        why="memory",
+        maximum=10**8,
+        help="parts into which the boxes still straddling the level are cut, in all, each decided by the "
+        "centred form of V on its box (0: none)",
+    ),
     Integer("max_report", 20, minimum=0, help="failing points listed"),
     Flag("keep_leaves", True, help="keep the leaf boxes in the report"),
     Flag(
@@ -210,8 +219,12 @@ def largest_sublevel(
             its Hessian program is short, e.g. a quadratic's, not a network's third derivatives).
         rtol (1e-3): stop once the proved level is within ``rtol`` (relative) of the smallest
             level refuted by a sampled point.
-        volume_boxes (100000), volume_rtol (2e-3): the volume refinement's budget (boxes) and
+        volume_boxes (40000), volume_rtol (2e-3): the volume refinement's budget (boxes) and
             target (straddling volume over the proved lower bound).
+        volume_parts (4000000): the boxes still straddling the level after the refinement are
+            cut into at most this many equal parts in all (at most 16 per side), each decided
+            by the centred form of ``V`` on its box
+            (:func:`~lyapcert.verify.sublevel.area.centred_grid`; 0: none).
         max_report (20): failing points listed; keep_leaves (True): keep the leaf boxes.
         global_route (True): for lyapcert's projected field on the certified energy, a proved
             :func:`~lyapcert.verify.certify_global` (or ``global_certificate``, as for
@@ -319,9 +332,8 @@ def _volume(
     box ``(lo, hi)`` of X; for SOS on the faces' route also a proved inner box (:mod:`.sos`)."""
     t0 = time.perf_counter()
     rng = np.random.default_rng(opt["seed"] + 11)
-    volume = volume_bounds(
-        bounders, prob, res.leaves, res.status, c, opt["volume_boxes"], opt["volume_rtol"], rng, opt["volume_time"]
-    )
+    budgets = (opt["volume_boxes"], opt["volume_rtol"], rng, opt["volume_time"], opt["volume_parts"])
+    volume = volume_bounds(bounders, prob, res.leaves, res.status, c, *budgets)
     if use_face_sos(opt["face_sos"], prob.energy, prob.n):
         inner, _ = inner_box_volume(prob.energy, c, box[0], box[1])
         volume["lower"] = max(volume["lower"], inner)
