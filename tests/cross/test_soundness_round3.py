@@ -92,7 +92,7 @@ def test_a_torch_self_difference_is_not_certified_where_it_is_nan():
             return (x * x).sum(-1) + (l - l)
 
     fn = from_torch(SelfDifference(), 2, check_box=([0.0, 0.0], [1.0, 1.0]))
-    rep = certify(fn, domain=BOX, time_limit=20)
+    rep = certify(fn, domain=BOX, time_limit=6)  # |x|^2 alone is certified on BOX in well under a second
     assert not rep.certified
 
 

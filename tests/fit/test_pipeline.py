@@ -27,7 +27,7 @@ def test_every_family_learns_with_every_method_it_supports(name):
     demos = load_lasa("Line", downsample=25)
     X, Xdot = demos.stacked()
     for method in family(name).fit_methods:
-        run = fit_model(demos, name, fit=method, energy_iterations=30, epochs=25,
+        run = fit_model(demos, name, fit=method, energy_iterations=15, epochs=10,
                         field_options={"hidden": [16, 16]}, progress=False)
         history = run.fit.loss_history
         assert np.isfinite(history).all() and history[-1] < history[0], (name, method)

@@ -23,8 +23,9 @@ from lyapcert.verify.boxproof.report import VERDICT_CERTIFIED
 from lyapcert.verify.globally.implies import REQUIRED, obligations_sha256
 
 BOX4 = (-np.ones(4), np.ones(4))
-#: An engine budget far too small for a 4-D REF: the engine leaves it open.
-SMALL = {"max_boxes": 600, "time_limit": 20.0, "initial_boxes": 64, "batch": 256}
+#: An engine budget far too small for a 4-D REF: the engine leaves it open. (The search for
+#: proved critical points near the open boxes, 20 s here, is not what these tests are about.)
+SMALL = {"max_boxes": 600, "time_limit": 20.0, "initial_boxes": 64, "batch": 256, "critical_points": False}
 
 
 @pytest.fixture(scope="module")

@@ -55,7 +55,7 @@ def test_the_default_ref_field_is_certified_through_the_guard_ratio():
     rep = certify(V, field, **kw)
     assert rep.certified, rep.verdict
     assert rep.route_counts["decrease"].get("guard_ratio", 0) > 0
-    without = certify(V, field, structural_grad_bound=False, max_boxes=2000, **kw)
+    without = certify(V, field, structural_grad_bound=False, max_boxes=2000, critical_points=False, **kw)
     assert "guard_ratio" not in without.route_counts.get("decrease", {})
 
 

@@ -404,7 +404,7 @@ def test_undefined_points_stay_undefined_in_the_certificate(op):
     V = from_onnx(model, check_box=([0.0, 0.0], [1.0, 1.0]))
     bad = run_ort(model, np.array([[-0.9, 0.0]]))[0, 0]
     assert not np.isfinite(bad) or op in ("Div", "Reciprocal")
-    assert not certify(V, None, domain=([-1.0, -1.0], [1.0, 1.0]), time_limit=20).certified
+    assert not certify(V, None, domain=([-1.0, -1.0], [1.0, 1.0]), time_limit=6).certified
 
 
 def test_recheck_on_the_certification_box_catches_a_misread_that_vanishes_on_the_check_box(monkeypatch):

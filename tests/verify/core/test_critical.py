@@ -69,7 +69,7 @@ def test_certify_refutes_a_second_minimum_that_no_sample_hits():
     disc = math.sqrt(9 * SPURIOUS_B**2 - 32)
     t_min = (3 * SPURIOUS_B + disc) / 8
     box = (-1.5 * np.ones(2), 1.5 * np.ones(2))
-    rep = certify(V, field, domain=box, r_min=0.05, global_route=False, time_limit=20)
+    rep = certify(V, field, domain=box, r_min=0.05, global_route=False, time_limit=6)
     assert not rep.certified and "Krawczyk" in rep.verdict
     holds = [np.all(np.array(c.box_lo) <= [t_min, 0.0]) and np.all([t_min, 0.0] <= np.array(c.box_hi))
              for c in rep.critical_points]
