@@ -87,14 +87,16 @@ def fit_row(system: systems.GivenSystem, cert: str, budget: dict[str, Any]) -> t
     if not hasattr(lyapcert, "fit_certificate"):
         raise LyapcertError("lyapcert.fit_certificate is not in this checkout yet")
     opts = {**fit_options(system, cert), **budget["network" if cert == "network" else "family"]}
-    res = lyapcert.fit_certificate(system.name, energy=cert, proof=dict(budget["proof"]), threads=1, **opts)
+    proof = {**opts.pop("proof", {}), **budget["proof"]}
+    res = lyapcert.fit_certificate(system.name, energy=cert, proof=proof, threads=1, **opts)
     proof_s = float(res.timings["proof"])
     return res.energy, res.report, float(res.timings["total"]) - proof_s, proof_s
 
 
 def fit_options(system: systems.GivenSystem, cert: str) -> dict[str, Any]:
     """The system's measured options (``GivenSystem.fit_options``), for the plain network only
-    (what the budget sets wins: ``--quick`` keeps its small network)."""
+    (what the budget sets wins: ``--quick`` keeps its small network; their ``proof`` entry
+    joins the budget's proof options, the budget's winning there too)."""
     return dict(system.fit_options) if cert == "network" else {}
 
 

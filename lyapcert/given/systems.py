@@ -109,8 +109,9 @@ class GivenSystem:
             faces (0.08), so no sublevel set could hold it. A smaller ball is a stronger statement.
         fit_options: options of :func:`~lyapcert.fit_certificate` measured better than its
             defaults for the plain network on this system; ``benchmarks/bench_given_systems.py``
-            passes them to the network's row (and records them there); ``fit_certificate`` itself
-            does not read them, so a system's name gives the same defaults as any other field.
+            passes them to the network's row (and records them there; a ``proof`` entry joins the
+            benchmark's proof options); ``fit_certificate`` itself does not read them, so a
+            system's name gives the same defaults as any other field.
     """
 
     name: str
@@ -372,8 +373,12 @@ def _van_der_pol_systems() -> tuple[GivenSystem, GivenSystem]:
             note=_VDP_NOTE.format(x1=2.023, x2=5.065),
         ),
         escape=_vdp_escape(7.0),
-        # A wider network (fit-certificate.md, "Training"): 18.35 -> 19.02 here, at a longer fit.
-        fit_options={"hidden": [48, 48]},
+        # The band where mu = 3's cost-to-go saturates, and a wider network (fit-certificate.md,
+        # "Training"): {J <= 16} is already the whole region here, so the default band 16 / 25
+        # shapes the level onto the cycle itself; 9 / 14 puts it where {J <= 11} holds 20.0.
+        # 2 x 30: 18.35 -> 19.27; 2 x 40: 19.50 (seed 1: 19.40). The finer volume refinement
+        # (100 000 boxes, +12 s) brings the proved lower bound within 0.004 of the estimate.
+        fit_options={"hidden": [40, 40], "j_inner": 9.0, "j_clip": 14.0, "proof": {"volume_boxes": 100_000}},
     )
     return vdp1, vdp3
 
@@ -403,6 +408,8 @@ def _two_machine_system() -> GivenSystem:
         ),
         settle_radius=1e-3,
         escape=_two_machine_escape,
+        # The finer volume refinement (100 000 boxes): the proved bounds of the area within 0.01.
+        fit_options={"proof": {"volume_boxes": 100_000}},
     )
 
 

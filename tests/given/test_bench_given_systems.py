@@ -3,6 +3,7 @@ rows labelled as theirs, strict JSON, --resume keeping a finished row."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import math
@@ -88,3 +89,30 @@ def test_the_systems_options_reach_the_networks_fit_only(bench, monkeypatch):
     row = {"certificate": "network", "certified": True, "fit_options": {"direction_weight": 10.0}, "c": 1.0,
            "area": {"estimate": 1.0, "lower": 0.9, "upper": 1.1}, "fit_s": 1.0, "proof_s": 1.0, "check": {"text": "ok"}}  # fmt: skip
     assert bench.row_line(row).startswith("| network (direction_weight = 10.0) |")
+
+
+def test_a_systems_proof_options_join_the_budgets_without_overriding_it(bench, monkeypatch):
+    """A ``proof`` entry of ``GivenSystem.fit_options`` is added to the budget's proof options
+    (not passed twice, not dropped); where both set an option, the budget's value is used, and
+    the system's options are left as they were."""
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def fake_fit(name, **opts):
+        seen.append(opts)
+        raise Stop
+
+    monkeypatch.setattr(bench.lyapcert, "fit_certificate", fake_fit)
+    assert "proof" in bench.systems.get("two_machine").fit_options
+    mine = {"proof": {"volume_boxes": 7, "time_limit": 1e9}, "steps": 3}
+    custom = dataclasses.replace(bench.systems.get("two_machine"), fit_options=mine)
+    for budget in ("full", "quick"):
+        with pytest.raises(Stop):
+            bench.fit_row(custom, "network", bench.BUDGETS[budget])
+    full, quick = seen
+    assert full["proof"] == {"volume_boxes": 7, "time_limit": bench.BUDGETS["full"]["proof"]["time_limit"]}
+    assert quick["proof"] == bench.BUDGETS["quick"]["proof"]
+    assert full["steps"] == 3 and quick["steps"] == bench.BUDGETS["quick"]["network"]["steps"]
+    assert mine == {"proof": {"volume_boxes": 7, "time_limit": 1e9}, "steps": 3}
