@@ -344,8 +344,15 @@ def _van_der_pol_systems() -> tuple[GivenSystem, GivenSystem]:
         ),
         escape=_vdp_escape(4.0),
         # The direction loss (fit-certificate.md, "Training"): 13.37 -> 13.59 here; on mu = 3
-        # and the two-machine system it lowered the area, so it is not a default.
-        fit_options={"direction_weight": 10.0},
+        # and the two-machine system it lowered the area, so it is not a default. Then smaller
+        # batches and more steps in about the same time: 13.59 -> 13.65 (seed 1: 13.62).
+        fit_options={
+            "direction_weight": 10.0,
+            "batch": 1024,
+            "steps": 20_000,
+            "shape_steps": 16_000,
+            "proof": {"volume_boxes": 100_000},
+        },
     )
     vdp3 = GivenSystem(
         name="van_der_pol_mu_3",

@@ -78,14 +78,18 @@ def test_the_systems_options_reach_the_networks_fit_only(bench, monkeypatch):
         with pytest.raises(Stop):
             bench.fit_row(system, cert, bench.BUDGETS["quick"])
     net, qf = seen
-    assert all(net[k] == v for k, v in system.fit_options.items())
+    quick = bench.BUDGETS["quick"]
+    assert {k for k in system.fit_options if k not in quick["network"]} - {"proof"}  # some reach the fit as set
+    for k, v in system.fit_options.items():
+        expected = {**v, **quick["proof"]} if k == "proof" else quick["network"].get(k, v)
+        assert net[k] == expected, k
     small = bench.BUDGETS["quick"]["network"]["hidden"]
     mu3 = bench.systems.get("van_der_pol_mu_3")
     assert mu3.fit_options["hidden"] != small  # the budget's size wins over the system's
     with pytest.raises(Stop):
         bench.fit_row(mu3, "network", bench.BUDGETS["quick"])
     assert seen[-1]["hidden"] == small
-    assert not set(system.fit_options) & set(qf)
+    assert qf == {"energy": "qf", "proof": quick["proof"], "threads": 1, **quick["family"]}  # none of the system's
     row = {"certificate": "network", "certified": True, "fit_options": {"direction_weight": 10.0}, "c": 1.0,
            "area": {"estimate": 1.0, "lower": 0.9, "upper": 1.1}, "fit_s": 1.0, "proof_s": 1.0, "check": {"text": "ok"}}  # fmt: skip
     assert bench.row_line(row).startswith("| network (direction_weight = 10.0) |")
