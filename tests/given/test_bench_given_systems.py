@@ -59,23 +59,31 @@ def test_rows_and_json_of_uncertified_and_nonfinite_values(bench):
         bench.parse(["--certificates", "quadratic", "nope"])
 
 
-def test_the_systems_options_reach_the_networks_fit_only(bench, monkeypatch):
-    """``GivenSystem.fit_options`` go to ``fit_certificate`` for the network's row, never for a
-    family's, and the network's row names them in the table."""
-    seen = []
+class StopFit(Exception):
+    """Raised by the stand-in of ``fit_certificate`` once it has recorded its options."""
 
-    class Stop(Exception):
-        pass
+
+def fits_seen(bench, monkeypatch):
+    """The options of each call of ``lyapcert.fit_certificate`` the bench makes (the call then
+    stops with :class:`StopFit`)."""
+    seen = []
 
     def fake_fit(name, **opts):
         seen.append(opts)
-        raise Stop
+        raise StopFit
 
     monkeypatch.setattr(bench.lyapcert, "fit_certificate", fake_fit)
+    return seen
+
+
+def test_the_systems_options_reach_the_networks_fit_only(bench, monkeypatch):
+    """``GivenSystem.fit_options`` go to ``fit_certificate`` for the network's row, never for a
+    family's, and the network's row names them in the table."""
+    seen = fits_seen(bench, monkeypatch)
     system = bench.systems.get("van_der_pol_mu_1")
     assert system.fit_options  # the registry holds measured options for this system
     for cert in ("network", "qf"):
-        with pytest.raises(Stop):
+        with pytest.raises(StopFit):
             bench.fit_row(system, cert, bench.BUDGETS["quick"])
     net, qf = seen
     quick = bench.BUDGETS["quick"]
@@ -86,7 +94,7 @@ def test_the_systems_options_reach_the_networks_fit_only(bench, monkeypatch):
     small = bench.BUDGETS["quick"]["network"]["hidden"]
     mu3 = bench.systems.get("van_der_pol_mu_3")
     assert mu3.fit_options["hidden"] != small  # the budget's size wins over the system's
-    with pytest.raises(Stop):
+    with pytest.raises(StopFit):
         bench.fit_row(mu3, "network", bench.BUDGETS["quick"])
     assert seen[-1]["hidden"] == small
     assert qf == {"energy": "qf", "proof": quick["proof"], "threads": 1, **quick["family"]}  # none of the system's
@@ -99,21 +107,12 @@ def test_a_systems_proof_options_join_the_budgets_without_overriding_it(bench, m
     """A ``proof`` entry of ``GivenSystem.fit_options`` is added to the budget's proof options
     (not passed twice, not dropped); where both set an option, the budget's value is used, and
     the system's options are left as they were."""
-    seen = []
-
-    class Stop(Exception):
-        pass
-
-    def fake_fit(name, **opts):
-        seen.append(opts)
-        raise Stop
-
-    monkeypatch.setattr(bench.lyapcert, "fit_certificate", fake_fit)
+    seen = fits_seen(bench, monkeypatch)
     assert "proof" in bench.systems.get("two_machine").fit_options
     mine = {"proof": {"volume_boxes": 7, "time_limit": 1e9}, "steps": 3}
     custom = dataclasses.replace(bench.systems.get("two_machine"), fit_options=mine)
     for budget in ("full", "quick"):
-        with pytest.raises(Stop):
+        with pytest.raises(StopFit):
             bench.fit_row(custom, "network", bench.BUDGETS[budget])
     full, quick = seen
     assert full["proof"] == {"volume_boxes": 7, "time_limit": bench.BUDGETS["full"]["proof"]["time_limit"]}
