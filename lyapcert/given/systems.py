@@ -307,6 +307,29 @@ def _registry() -> dict[str, GivenSystem]:
     return {s.name: s for s in (*_van_der_pol_systems(), _two_machine_system(), *_fossil_systems())}
 
 
+#: The network's options for Van der Pol mu = 1 (fit-certificate.md, "Training"): the direction
+#: loss (13.37 -> 13.59; on mu = 3 and the two-machine system it lowered the area, so it is not a
+#: default), then smaller batches and more steps in about the same time (13.59 -> 13.65; seed 1:
+#: 13.62). The finer volume refinement (100 000 boxes, about 12 s more) tightens the proved bounds.
+VDP_1_FIT_OPTIONS: dict[str, Any] = {
+    "direction_weight": 10.0,
+    "batch": 1024,
+    "steps": 20_000,
+    "shape_steps": 16_000,
+    "proof": {"volume_boxes": 100_000},
+}
+#: ... for mu = 3: the band where its cost-to-go saturates, and a wider network. ``{J <= 16}`` is
+#: already the whole region here, so the default band 16 / 25 shapes the level onto the cycle
+#: itself; 9 / 14 puts it where ``{J <= 11}`` holds 20.0. 2 x 30: 18.35 -> 19.27; 2 x 40: 19.50
+#: (seed 1: 19.40).
+VDP_3_FIT_OPTIONS: dict[str, Any] = {
+    "hidden": [40, 40],
+    "j_inner": 9.0,
+    "j_clip": 14.0,
+    "proof": {"volume_boxes": 100_000},
+}
+
+
 def _van_der_pol_systems() -> tuple[GivenSystem, GivenSystem]:
     vdp1 = GivenSystem(
         name="van_der_pol_mu_1",
@@ -343,16 +366,7 @@ def _van_der_pol_systems() -> tuple[GivenSystem, GivenSystem]:
             note=_VDP_NOTE.format(x1=2.009, x2=2.678),
         ),
         escape=_vdp_escape(4.0),
-        # The direction loss (fit-certificate.md, "Training"): 13.37 -> 13.59 here; on mu = 3
-        # and the two-machine system it lowered the area, so it is not a default. Then smaller
-        # batches and more steps in about the same time: 13.59 -> 13.65 (seed 1: 13.62).
-        fit_options={
-            "direction_weight": 10.0,
-            "batch": 1024,
-            "steps": 20_000,
-            "shape_steps": 16_000,
-            "proof": {"volume_boxes": 100_000},
-        },
+        fit_options=VDP_1_FIT_OPTIONS,
     )
     vdp3 = GivenSystem(
         name="van_der_pol_mu_3",
@@ -380,12 +394,7 @@ def _van_der_pol_systems() -> tuple[GivenSystem, GivenSystem]:
             note=_VDP_NOTE.format(x1=2.023, x2=5.065),
         ),
         escape=_vdp_escape(7.0),
-        # The band where mu = 3's cost-to-go saturates, and a wider network (fit-certificate.md,
-        # "Training"): {J <= 16} is already the whole region here, so the default band 16 / 25
-        # shapes the level onto the cycle itself; 9 / 14 puts it where {J <= 11} holds 20.0.
-        # 2 x 30: 18.35 -> 19.27; 2 x 40: 19.50 (seed 1: 19.40). The finer volume refinement
-        # (100 000 boxes, +12 s) brings the proved lower bound within 0.004 of the estimate.
-        fit_options={"hidden": [40, 40], "j_inner": 9.0, "j_clip": 14.0, "proof": {"volume_boxes": 100_000}},
+        fit_options=VDP_3_FIT_OPTIONS,
     )
     return vdp1, vdp3
 

@@ -11,7 +11,7 @@ import math
 from fractions import Fraction
 
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from lyapcert.errors import VnnlibError
@@ -68,8 +68,14 @@ def properties(draw):
     return n_in, n_out, lo, hi, disjuncts, styles
 
 
+def number_comparison_holds(op, c):
+    """Whether ``0 op c`` holds: a row whose coefficients are all zero compares numbers only."""
+    return {"<=": 0 <= c, "<": 0 < c, ">=": 0 >= c, ">": 0 > c}[op]
+
+
 def render(n_in, n_out, lo, hi, disjuncts, styles):
-    """The file, and the rows the reader must produce for each disjunct."""
+    """The file, and the rows the reader must produce for each disjunct that is not empty (one
+    with a false comparison of numbers, ``0 < 0`` say, is empty, and the reader drops it)."""
     s = iter(styles * 10)
     text = header(n_in, n_out) + "; a comment\n"
     text += "".join(
@@ -85,18 +91,21 @@ def render(n_in, n_out, lo, hi, disjuncts, styles):
             sign = 1 if op in ("<=", "<") else -1
             want.append(Row(tuple(sign * a for a in coeffs), -sign * c, op in ("<", ">")))
         conj.append("(and " + " ".join(parts) + ")")
-        expected.append(want)
+        if all(any(coeffs) or number_comparison_holds(op, c) for coeffs, c, op in rows):
+            expected.append(want)
     return text + "(assert (or " + "\n  ".join(conj) + "))\n", expected
 
 
 @given(properties())
+@example((1, 1, [Fraction(0)], [Fraction(0)], [[([Fraction(0)], Fraction(0), "<")]], [0] * 64))  # 0 < 0: empty
+@example((1, 2, [Fraction(0)], [Fraction(1)], [[([Fraction(0)] * 2, Fraction(0), "<=")], [([Fraction(1), Fraction(0)], Fraction(1), ">")]], [1] * 64))  # fmt: skip
 def test_generated_properties_read_back_exactly(p):
     n_in, n_out, lo, hi, disjuncts, styles = p
     text, expected = render(*p)
     prop = parse_property(text)
     assert (prop.n_inputs, prop.n_outputs) == (n_in, n_out)
-    assert len(prop.disjuncts) == len(disjuncts)
-    for d, want in zip(prop.disjuncts, expected):
+    assert len(prop.disjuncts) == len(expected)
+    for d, want in zip(prop.disjuncts, expected, strict=True):
         assert list(d.lo) == lo and list(d.hi) == hi
         assert not any(d.lo_strict) and not any(d.hi_strict)
         for row, w in zip(d.rows, want):
