@@ -309,8 +309,8 @@ def _registry() -> dict[str, GivenSystem]:
 
 #: The network's options for Van der Pol mu = 1 (fit-certificate.md, "Training"): the direction
 #: loss (13.37 -> 13.59; on mu = 3 and the two-machine system it lowered the area, so it is not a
-#: default), then smaller batches and more steps in about the same time (13.59 -> 13.65; seed 1:
-#: 13.62). The finer volume refinement (100 000 boxes, about 12 s more) tightens the proved bounds.
+#: default), then smaller batches and more steps in about the same time (13.59 -> 13.65; seeds 1
+#: and 2: 13.62, 13.58). The finer volume refinement (100 000 boxes, about 12 s more) tightens the proved bounds.
 VDP_1_FIT_OPTIONS: dict[str, Any] = {
     "direction_weight": 10.0,
     "batch": 1024,
@@ -321,7 +321,7 @@ VDP_1_FIT_OPTIONS: dict[str, Any] = {
 #: ... for mu = 3: the band where its cost-to-go saturates, and a wider network. ``{J <= 16}`` is
 #: already the whole region here, so the default band 16 / 25 shapes the level onto the cycle
 #: itself; 9 / 14 puts it where ``{J <= 11}`` holds 20.0. 2 x 30: 18.35 -> 19.27; 2 x 40: 19.50
-#: (seed 1: 19.40).
+#: (seeds 1 and 2: 19.40, 19.34).
 VDP_3_FIT_OPTIONS: dict[str, Any] = {
     "hidden": [40, 40],
     "j_inner": 9.0,
