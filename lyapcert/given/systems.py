@@ -307,16 +307,21 @@ def _registry() -> dict[str, GivenSystem]:
     return {s.name: s for s in (*_van_der_pol_systems(), _two_machine_system(), *_fossil_systems())}
 
 
+#: The benchmark's proof options for the network rows: the finer volume refinement (100 000
+#: boxes instead of 40 000, about 12 s more) brings the proved bounds of the area within 0.01 of
+#: the estimate, where the issue's targets sit.
+FINE_VOLUME_PROOF: dict[str, Any] = {"volume_boxes": 100_000}
+
 #: The network's options for Van der Pol mu = 1 (fit-certificate.md, "Training"): the direction
 #: loss (13.37 -> 13.59; on mu = 3 and the two-machine system it lowered the area, so it is not a
 #: default), then smaller batches and more steps in about the same time (13.59 -> 13.65; seeds 1
-#: and 2: 13.62, 13.58). The finer volume refinement (100 000 boxes, about 12 s more) tightens the proved bounds.
+#: and 2: 13.62, 13.58).
 VDP_1_FIT_OPTIONS: dict[str, Any] = {
     "direction_weight": 10.0,
     "batch": 1024,
     "steps": 20_000,
     "shape_steps": 16_000,
-    "proof": {"volume_boxes": 100_000},
+    "proof": FINE_VOLUME_PROOF,
 }
 #: ... for mu = 3: the band where its cost-to-go saturates, and a wider network. ``{J <= 16}`` is
 #: already the whole region here, so the default band 16 / 25 shapes the level onto the cycle
@@ -326,7 +331,7 @@ VDP_3_FIT_OPTIONS: dict[str, Any] = {
     "hidden": [40, 40],
     "j_inner": 9.0,
     "j_clip": 14.0,
-    "proof": {"volume_boxes": 100_000},
+    "proof": FINE_VOLUME_PROOF,
 }
 
 
@@ -424,8 +429,7 @@ def _two_machine_system() -> GivenSystem:
         ),
         settle_radius=1e-3,
         escape=_two_machine_escape,
-        # The finer volume refinement (100 000 boxes): the proved bounds of the area within 0.01.
-        fit_options={"proof": {"volume_boxes": 100_000}},
+        fit_options={"proof": FINE_VOLUME_PROOF},
     )
 
 
