@@ -2,8 +2,10 @@
 
 Sound: the bounds of ``V`` on every part hold at random points of it (hypothesis, over random
 non-convex energies, boxes from 1e-4 to 1 wide and up to three dimensions), the parts tile their
-box, and a box on which ``V`` jumps is never cut (a planted step that the form, blind to the
-jump, would misjudge). Worth it: on an ellipse the bounds still bracket the exact area, several
+box, a box on which ``V`` jumps is never cut (a planted step that the form, blind to the
+jump, would misjudge), and across a kink, a cone's tip or a ridge the parts' bounds hold and no
+volume outside the set is counted inside (a gradient enclosure taken on one side of the kink
+would). Worth it: on an ellipse the bounds still bracket the exact area, several
 times closer than without the grid.
 """
 
@@ -109,3 +111,33 @@ def test_the_grid_brackets_an_ellipse_s_area_more_closely():
         assert vol["lower"] <= vol["estimate"] <= vol["upper"]
         gaps[parts] = vol["upper"] - vol["lower"]
     assert gaps[1_000_000] < gaps[0] / 4, gaps
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda x: ca.fabs(x[0]) + 2 * ca.fabs(x[1]),  # a kink: gradV jumps, V stays Lipschitz
+        lambda x: ca.sqrt(ca.dot(x, x)),  # a cone: gradV undefined at the tip
+        lambda x: ca.fmax(x[0], x[1]) + 0.1 * ca.dot(x, x),  # a ridge along x_0 = x_1
+    ],
+    ids=["fabs", "cone", "fmax"],
+)
+def test_across_a_kink_the_parts_bounds_hold_and_nothing_outside_is_counted_inside(make):
+    # boxes across the kink: the centred form needs an enclosure of every (Clarke) gradient on the
+    # box; one taken at a side of the kink only would put parts on the other side wrongly inside
+    x = ca.SX.sym("x", 2)
+    expr = make(x)
+    bounders, V = bounders_of(expr, x)
+    rng = np.random.default_rng(3)
+    lo = np.array([[-0.02, -0.01], [-0.3, -0.2], [-1e-4, -3e-4], [0.05, 0.04]])
+    hi = np.array([[0.01, 0.03], [0.2, 0.1], [2e-4, 1e-4], [0.06, 0.07]])
+    parts = centred_parts(bounders, lo, hi, 6)
+    Y = parts.lo[:, None] + rng.uniform(size=(1, 40, 2)) * (parts.hi - parts.lo)[:, None]
+    vals = values(V, Y.reshape(-1, 2)).reshape(len(parts.lo), -1)
+    assert np.all(vals.min(axis=1) >= parts.v_lo) and np.all(vals.max(axis=1) <= parts.v_hi)
+    for b in range(len(lo)):
+        pts = rng.uniform(lo[b], hi[b], (20_000, 2))
+        c = float(np.median(values(V, pts)))  # a level through the box's middle
+        grid = centred_grid(bounders, lo[b : b + 1], hi[b : b + 1], c, budget=10_000)
+        true_inside = np.mean(values(V, pts) <= c) * np.prod(hi[b] - lo[b])
+        assert grid.inside <= true_inside + 4 * np.sqrt(true_inside * np.prod(hi[b] - lo[b]) / 20_000)
